@@ -1,0 +1,1 @@
+"""Machine definitions shipped with sculptcam (configs/machines/*.yaml)."""

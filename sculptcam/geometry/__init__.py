@@ -1,0 +1,1 @@
+"""Exact geometry: NURBS surfaces, differential geometry, cutter, scene. Imports no stage."""

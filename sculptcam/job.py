@@ -1,0 +1,389 @@
+"""Job files: YAML → validated, frozen dataclasses with paths resolved.
+
+Every field is documented in the README (the one place the job format is
+described). Unknown keys are an error: they are usually typos. Every error is an
+`InputError` naming the job file and the dotted field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sculptcam.errors import InputError
+from sculptcam.geometry.cutter import Cutter, HolderSegment
+
+STRATEGIES = ("amap", "isoplanar")
+NORMAL_POLICIES = ("auto", "keep", "flip")
+DIALECTS = ("linuxcnc",)
+COOLANTS = ("flood", "mist", "off")
+
+
+@dataclass(frozen=True)
+class SurfaceSpec:
+    """Which surface to machine and how.
+
+    file : resolved path of the surface file (.yaml/.json/.igs/.iges)
+    index : which entity-128 surface of an IGES file (file order), or which
+        surface of a multi-surface YAML/JSON file (0 for a single one)
+    normal : 'auto' | 'keep' | 'flip'
+    domain : ((u0, u1), (v0, v1)) normalised sub-rectangle of [0, 1]²
+    """
+
+    file: Path
+    index: int = 0
+    normal: str = "auto"
+    domain: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 1.0), (0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """profile : τ, chord (step-forward) deviation, mm; scallop : h, mm."""
+
+    profile: float = 0.1
+    scallop: float = 0.1
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """Sample grid size over surface.domain: u × v points."""
+
+    u: int = 201
+    v: int = 201
+
+
+@dataclass(frozen=True)
+class AmapSettings:
+    """theta_bins : k; lambda_step : degrees; max_tilt : degrees from the normal."""
+
+    theta_bins: int = 72
+    lambda_step: float = 1.0
+    max_tilt: float = 90.0
+
+
+@dataclass(frozen=True)
+class PostSettings:
+    """Post-processor settings.
+
+    part_origin : None for 'auto' (centre the part's bounding box on the C axis,
+        lowest point on the table), else (x, y, z) of the part origin in the
+        table frame at A = C = 0, mm.
+    linearize_tol : mm; None means tolerances.profile / 10.
+    """
+
+    dialect: str = "linuxcnc"
+    tcp: bool = False
+    feed: float = 2000.0
+    spindle: float = 12000.0
+    tool: int = 1
+    clearance: float = 20.0
+    coolant: str = "flood"
+    part_origin: tuple[float, float, float] | None = None
+    linearize_tol: float | None = None
+
+
+@dataclass(frozen=True)
+class Job:
+    """A validated job. Paths are absolute."""
+
+    name: str
+    path: Path
+    surface: SurfaceSpec
+    cutter: Cutter
+    obstacles: tuple[Path, ...] = ()
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    sampling: Sampling = field(default_factory=Sampling)
+    amap: AmapSettings = field(default_factory=AmapSettings)
+    strategy: str = "amap"
+    machine: Path = Path()
+    post: PostSettings = field(default_factory=PostSettings)
+    output: Path = Path()
+    raw: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def linearize_tol(self) -> float:
+        """The effective linearisation tolerance, mm."""
+        if self.post.linearize_tol is not None:
+            return self.post.linearize_tol
+        return self.tolerances.profile / 10.0
+
+
+# ---------------------------------------------------------------------------
+# Field readers: each raises InputError(problem, file, field).
+
+
+class _Reader:
+    """Reads typed fields out of one mapping, naming the job file and field path."""
+
+    def __init__(self, data: Any, file: Path, prefix: str):
+        self.file = file
+        self.prefix = prefix
+        if not isinstance(data, dict):
+            raise InputError(f"expected a mapping, got {_kind(data)}", file, prefix or None)
+        self.data = data
+
+    def name(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def error(self, key: str, problem: str) -> InputError:
+        return InputError(problem, self.file, self.name(key))
+
+    def reject_unknown(self, allowed: tuple[str, ...]) -> None:
+        for key in self.data:
+            if key not in allowed:
+                hint = ", ".join(allowed)
+                raise InputError(f"unknown key (allowed: {hint})", self.file, self.name(str(key)))
+
+    def has(self, key: str) -> bool:
+        return key in self.data and self.data[key] is not None
+
+    def get(self, key: str, default: Any = None, required: bool = False) -> Any:
+        if key not in self.data or self.data[key] is None:
+            if required:
+                raise self.error(key, "missing required field")
+            return default
+        return self.data[key]
+
+    def number(self, key, default=None, *, required=False, minimum=None, positive=False):
+        value = self.get(key, default, required)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"expected a number, got {_kind(value)} {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"expected a finite number, got {value}")
+        if positive and not value > 0:
+            raise self.error(key, f"must be > 0, got {value:g}")
+        if minimum is not None and value < minimum:
+            raise self.error(key, f"must be ≥ {minimum:g}, got {value:g}")
+        return value
+
+    def integer(self, key, default=None, *, minimum=None):
+        value = self.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"expected an integer, got {_kind(value)} {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.error(key, f"must be ≥ {minimum}, got {value}")
+        return value
+
+    def boolean(self, key, default):
+        value = self.get(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"expected true or false, got {_kind(value)} {value!r}")
+        return value
+
+    def choice(self, key, options, default):
+        value = self.get(key, default)
+        if value not in options:
+            raise self.error(key, f"expected one of {', '.join(options)}, got {value!r}")
+        return value
+
+    def string(self, key, default=None, *, required=False):
+        value = self.get(key, default, required)
+        if value is not None and not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {_kind(value)} {value!r}")
+        return value
+
+    def sub(self, key) -> _Reader:
+        return _Reader(self.get(key, {}), self.file, self.name(key))
+
+    def existing_file(self, key, value=None) -> Path:
+        raw = self.string(key, required=True) if value is None else value
+        path = (self.file.parent / raw).resolve()
+        if not path.is_file():
+            raise self.error(key, f"file not found: {raw} (looked at {path})")
+        return path
+
+
+def _kind(value: Any) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def machine_path(name: str, job_file: Path, field_name: str = "machine") -> Path:
+    """Resolve a machine name (under configs/machines/) or a path (relative to the job file)."""
+    if name.endswith((".yaml", ".yml")) or "/" in name:
+        path = (job_file.parent / name).resolve()
+        if not path.is_file():
+            raise InputError(f"machine file not found: {name} (looked at {path})", job_file,
+                             field_name)
+        return path
+    folder = importlib.resources.files("sculptcam.configs").joinpath("machines")
+    candidate = folder.joinpath(f"{name}.yaml")
+    if not candidate.is_file():
+        known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+        raise InputError(
+            f"unknown machine {name!r} (known: {', '.join(known) or 'none'}; or give a path)",
+            job_file,
+            field_name,
+        )
+    return Path(str(candidate))
+
+
+def _range01(r: _Reader, key: str) -> tuple[float, float]:
+    value = r.get(key, [0.0, 1.0])
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or any(isinstance(x, bool) or not isinstance(x, int | float) for x in value)
+    ):
+        raise r.error(key, f"expected [start, end] with two numbers, got {value!r}")
+    a, b = float(value[0]), float(value[1])
+    if not (0.0 <= a < b <= 1.0):
+        raise r.error(key, f"expected 0 ≤ start < end ≤ 1 (normalised), got [{a:g}, {b:g}]")
+    return (a, b)
+
+
+def _read_surface(r: _Reader) -> SurfaceSpec:
+    s = r.sub("surface")
+    s.reject_unknown(("file", "index", "normal", "domain"))
+    path = s.existing_file("file")
+    index = s.integer("index", 0, minimum=0)
+    normal = s.choice("normal", NORMAL_POLICIES, "auto")
+    d = s.sub("domain")
+    d.reject_unknown(("u", "v"))
+    return SurfaceSpec(path, index, normal, (_range01(d, "u"), _range01(d, "v")))
+
+
+def _read_cutter(r: _Reader) -> Cutter:
+    c = r.sub("cutter")
+    c.reject_unknown(("radius", "corner_radius", "length", "holder"))
+    radius = c.number("radius", required=True, positive=True)
+    corner = c.number("corner_radius", required=True, minimum=0.0)
+    if corner > radius:
+        raise c.error("corner_radius", f"must be ≤ radius ({radius:g}), got {corner:g}")
+    length = c.number("length", required=True, positive=True)
+    if length <= corner:
+        raise c.error("length", f"must exceed corner_radius ({corner:g}), got {length:g}")
+    holder_raw = c.get("holder", [])
+    if not isinstance(holder_raw, list):
+        raise c.error("holder", f"expected a list of {{radius, length}}, got {_kind(holder_raw)}")
+    holder = []
+    for i, seg in enumerate(holder_raw):
+        h = _Reader(seg, r.file, c.name(f"holder[{i}]"))
+        h.reject_unknown(("radius", "length"))
+        holder.append(
+            HolderSegment(h.number("radius", required=True, positive=True),
+                          h.number("length", required=True, positive=True))
+        )
+    return Cutter(radius, corner, length, tuple(holder))
+
+
+def _read_post(r: _Reader) -> PostSettings:
+    p = r.sub("post")
+    p.reject_unknown(
+        ("dialect", "tcp", "feed", "spindle", "tool", "clearance", "coolant", "part_origin",
+         "linearize_tol")
+    )
+    origin = p.get("part_origin", "auto")
+    if origin == "auto":
+        part_origin = None
+    elif (
+        isinstance(origin, list)
+        and len(origin) == 3
+        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in origin)
+    ):
+        part_origin = tuple(float(x) for x in origin)
+    else:
+        raise p.error("part_origin", f"expected auto or [x, y, z] in mm, got {origin!r}")
+    return PostSettings(
+        dialect=p.choice("dialect", DIALECTS, "linuxcnc"),
+        tcp=p.boolean("tcp", False),
+        feed=p.number("feed", 2000.0, positive=True),
+        spindle=p.number("spindle", 12000.0, positive=True),
+        tool=p.integer("tool", 1, minimum=1),
+        clearance=p.number("clearance", 20.0, positive=True),
+        coolant=p.choice("coolant", COOLANTS, "flood"),
+        part_origin=part_origin,
+        linearize_tol=p.number("linearize_tol", None, positive=True),
+    )
+
+
+TOP_KEYS = ("name", "surface", "obstacles", "cutter", "tolerances", "sampling", "amap",
+            "strategy", "machine", "post", "output")
+
+
+def load_job(path) -> Job:
+    """Read and validate a job file.
+
+    Raises
+    ------
+    InputError
+        Naming the file and field, for any malformed or missing input.
+    """
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise InputError("job file not found", path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        line = getattr(getattr(exc, "problem_mark", None), "line", None)
+        where = f" at line {line + 1}" if line is not None else ""
+        raise InputError(f"not valid YAML{where}: {getattr(exc, 'problem', exc)}", path) from exc
+    r = _Reader(data, path, "")
+    r.reject_unknown(TOP_KEYS)
+
+    name = r.string("name", path.stem.removesuffix(".job") or "job")
+    surface = _read_surface(r)
+
+    obstacles_raw = r.get("obstacles", [])
+    if not isinstance(obstacles_raw, list):
+        raise r.error("obstacles", f"expected a list of mesh files, got {_kind(obstacles_raw)}")
+    obstacles = []
+    for i, item in enumerate(obstacles_raw):
+        if not isinstance(item, str):
+            raise r.error(f"obstacles[{i}]", f"expected a file name, got {_kind(item)}")
+        obstacles.append(r.existing_file(f"obstacles[{i}]", item))
+
+    cutter = _read_cutter(r)
+
+    t = r.sub("tolerances")
+    t.reject_unknown(("profile", "scallop"))
+    tolerances = Tolerances(t.number("profile", 0.1, positive=True),
+                            t.number("scallop", 0.1, positive=True))
+
+    s = r.sub("sampling")
+    s.reject_unknown(("u", "v"))
+    sampling = Sampling(s.integer("u", 201, minimum=3), s.integer("v", 201, minimum=3))
+
+    a = r.sub("amap")
+    a.reject_unknown(("theta_bins", "lambda_step", "max_tilt"))
+    amap = AmapSettings(
+        theta_bins=a.integer("theta_bins", 72, minimum=4),
+        lambda_step=a.number("lambda_step", 1.0, positive=True),
+        max_tilt=a.number("max_tilt", 90.0, positive=True),
+    )
+    if amap.max_tilt > 180.0:
+        raise a.error("max_tilt", f"must be ≤ 180 degrees, got {amap.max_tilt:g}")
+    if amap.lambda_step > amap.max_tilt:
+        raise a.error("lambda_step", f"must be ≤ max_tilt ({amap.max_tilt:g}), got "
+                      f"{amap.lambda_step:g}")
+
+    strategy = r.choice("strategy", STRATEGIES, "amap")
+    machine = machine_path(r.string("machine", "xyzac-trt"), path)
+    post = _read_post(r)
+    output = (path.parent / r.string("output", f"out/{name}")).resolve()
+
+    return Job(name=name, path=path, surface=surface, cutter=cutter, obstacles=tuple(obstacles),
+               tolerances=tolerances, sampling=sampling, amap=amap, strategy=strategy,
+               machine=machine, post=post, output=output, raw=data)
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes, hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def digest(*parts: Any) -> str:
+    """sha256 of a canonical JSON rendering of ``parts``, hex (16 chars)."""
+    text = json.dumps(parts, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
