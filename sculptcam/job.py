@@ -214,8 +214,9 @@ def machine_path(name: str, job_file: Path, field_name: str = "machine") -> Path
     if name.endswith((".yaml", ".yml")) or "/" in name:
         path = (job_file.parent / name).resolve()
         if not path.is_file():
-            raise InputError(f"machine file not found: {name} (looked at {path})", job_file,
-                             field_name)
+            raise InputError(
+                f"machine file not found: {name} (looked at {path})", job_file, field_name
+            )
         return path
     folder = importlib.resources.files("sculptcam.configs").joinpath("machines")
     candidate = folder.joinpath(f"{name}.yaml")
@@ -272,8 +273,10 @@ def _read_cutter(r: _Reader) -> Cutter:
         h = _Reader(seg, r.file, c.name(f"holder[{i}]"))
         h.reject_unknown(("radius", "length"))
         holder.append(
-            HolderSegment(h.number("radius", required=True, positive=True),
-                          h.number("length", required=True, positive=True))
+            HolderSegment(
+                h.number("radius", required=True, positive=True),
+                h.number("length", required=True, positive=True),
+            )
         )
     return Cutter(radius, corner, length, tuple(holder))
 
@@ -281,8 +284,17 @@ def _read_cutter(r: _Reader) -> Cutter:
 def _read_post(r: _Reader) -> PostSettings:
     p = r.sub("post")
     p.reject_unknown(
-        ("dialect", "tcp", "feed", "spindle", "tool", "clearance", "coolant", "part_origin",
-         "linearize_tol")
+        (
+            "dialect",
+            "tcp",
+            "feed",
+            "spindle",
+            "tool",
+            "clearance",
+            "coolant",
+            "part_origin",
+            "linearize_tol",
+        )
     )
     origin = p.get("part_origin", "auto")
     if origin == "auto":
@@ -308,8 +320,19 @@ def _read_post(r: _Reader) -> PostSettings:
     )
 
 
-TOP_KEYS = ("name", "surface", "obstacles", "cutter", "tolerances", "sampling", "amap",
-            "strategy", "machine", "post", "output")
+TOP_KEYS = (
+    "name",
+    "surface",
+    "obstacles",
+    "cutter",
+    "tolerances",
+    "sampling",
+    "amap",
+    "strategy",
+    "machine",
+    "post",
+    "output",
+)
 
 
 def load_job(path) -> Job:
@@ -348,8 +371,9 @@ def load_job(path) -> Job:
 
     t = r.sub("tolerances")
     t.reject_unknown(("profile", "scallop"))
-    tolerances = Tolerances(t.number("profile", 0.1, positive=True),
-                            t.number("scallop", 0.1, positive=True))
+    tolerances = Tolerances(
+        t.number("profile", 0.1, positive=True), t.number("scallop", 0.1, positive=True)
+    )
 
     s = r.sub("sampling")
     s.reject_unknown(("u", "v"))
@@ -365,17 +389,30 @@ def load_job(path) -> Job:
     if amap.max_tilt > 180.0:
         raise a.error("max_tilt", f"must be ≤ 180 degrees, got {amap.max_tilt:g}")
     if amap.lambda_step > amap.max_tilt:
-        raise a.error("lambda_step", f"must be ≤ max_tilt ({amap.max_tilt:g}), got "
-                      f"{amap.lambda_step:g}")
+        raise a.error(
+            "lambda_step", f"must be ≤ max_tilt ({amap.max_tilt:g}), got {amap.lambda_step:g}"
+        )
 
     strategy = r.choice("strategy", STRATEGIES, "amap")
     machine = machine_path(r.string("machine", "xyzac-trt"), path)
     post = _read_post(r)
     output = (path.parent / r.string("output", f"out/{name}")).resolve()
 
-    return Job(name=name, path=path, surface=surface, cutter=cutter, obstacles=tuple(obstacles),
-               tolerances=tolerances, sampling=sampling, amap=amap, strategy=strategy,
-               machine=machine, post=post, output=output, raw=data)
+    return Job(
+        name=name,
+        path=path,
+        surface=surface,
+        cutter=cutter,
+        obstacles=tuple(obstacles),
+        tolerances=tolerances,
+        sampling=sampling,
+        amap=amap,
+        strategy=strategy,
+        machine=machine,
+        post=post,
+        output=output,
+        raw=data,
+    )
 
 
 def file_digest(path: Path) -> str:

@@ -8,8 +8,9 @@ from sculptcam.cli import main
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "sculptcam", *args], capture_output=True,
-                          text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "sculptcam", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_version():

@@ -11,7 +11,11 @@ job_argument = click.argument(
     "job_file", metavar="JOB", type=click.Path(dir_okay=False, path_type=str)
 )
 output_option = click.option(
-    "-o", "--output", "output", type=click.Path(file_okay=False, path_type=str), default=None,
+    "-o",
+    "--output",
+    "output",
+    type=click.Path(file_okay=False, path_type=str),
+    default=None,
     help="Output folder (default: the job's `output`).",
 )
 json_option = click.option("--json", "as_json", is_flag=True, help="Print a JSON summary.")
