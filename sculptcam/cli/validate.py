@@ -1,0 +1,52 @@
+"""`sculptcam validate`: check a job and every file it names, computing nothing."""
+
+from __future__ import annotations
+
+import click
+
+from sculptcam.cli.options import echo_json, job_argument, json_option
+
+
+@click.command("validate")
+@job_argument
+@json_option
+def command(job_file, as_json):
+    """Check a job file and the surface, obstacle and machine files it names.
+
+    Exits 0 and prints "ok" when everything reads; otherwise one line naming the
+    file and field, exit code 2.
+
+    Example: sculptcam validate samples/chair_seat/job.yaml
+    """
+    from sculptcam.geometry.scene import load_obstacle
+    from sculptcam.job import load_job
+    from sculptcam.machine import load_machine
+    from sculptcam.sampling import job_surface
+
+    job = load_job(job_file)
+    surface = job_surface(job)
+    meshes = [load_obstacle(p) for p in job.obstacles]
+    machine = load_machine(job.machine)
+    info = {
+        "job": str(job.path),
+        "name": job.name,
+        "surface": {
+            "file": str(job.surface.file),
+            "index": job.surface.index,
+            "degree": [surface.degree_u, surface.degree_v],
+            "control_points": list(surface.control_points.shape[:2]),
+        },
+        "obstacles": [
+            {"file": str(p), "triangles": int(len(m.faces))}
+            for p, m in zip(job.obstacles, meshes, strict=True)
+        ],
+        "machine": str(job.machine),
+        "machine_kinematics": getattr(machine, "kinematics", None),
+    }
+    if as_json:
+        echo_json({"ok": True, **info})
+    else:
+        click.echo(f"ok: {job.path.name}")
+
+
+COMMAND = command
