@@ -1,0 +1,491 @@
+"""Exact NURBS surfaces: evaluation, rational derivatives, surface files.
+
+A `NurbsSurface` is a clamped tensor-product rational B-spline in the part
+frame (mm). Evaluation uses `scipy.interpolate.NdBSpline` on the homogeneous
+coordinates ``(w·P, w)`` and the quotient rule of FORMULAS.md, vectorised over
+any broadcast shape of ``(u, v)``.
+
+Parameters are in the surface's own knot domain ``((u0, u1), (v0, v1))``,
+which need not be ``[0, 1]``; `NurbsSurface.from_normalized` and
+`NurbsSurface.to_normalized` convert from and to ``[0, 1]²``. A point outside
+the domain by more than a relative slack of 1e-12 of the domain's scale
+(``max(u1 - u0, |u0|, |u1|)``) raises ValueError; inside that slack it is
+clamped. Nothing is extrapolated.
+
+Validity (checked by the constructor; `load_surface` reports the same checks
+as `InputError` naming the file and the field): degrees ≥ 1; knot vectors
+finite, non-decreasing, clamped (the first and the last ``degree + 1`` knots
+equal, ``u0 < u1``), interior multiplicity at most ``degree`` (so the surface
+is continuous); ``len(knots) = n_ctrl + degree + 1``; control points finite,
+``(nu, nv, 3)``; weights finite, > 0, ``(nu, nv)``.
+
+Surface files
+-------------
+``.yaml``/``.yml``/``.json`` hold the DESIGN.md §4 mapping (``type: nurbs``
+optional, ``weights`` optional — all 1 — and ``units`` optional but ``mm`` if
+given; any other key is an error, since it is usually a typo). A file may
+instead hold several surfaces as a list under the single key ``surfaces:``;
+``index`` picks one (a single-surface file is index 0 only). Fields inside a
+list are named ``surfaces[i].field``. ``.igs``/``.iges`` files are read by
+`sculptcam.geometry.io_iges` (entity 128, ``index`` among the file's
+entity-128 surfaces in file order).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.interpolate import NdBSpline
+
+from sculptcam.errors import InputError
+from sculptcam.fileio import write_text
+
+DOMAIN_SLACK = 1e-12  # relative; see the module docstring
+
+_KEYS = ("type", "degree_u", "degree_v", "knots_u", "knots_v", "control_points", "weights", "units")
+
+
+class SurfaceFieldError(ValueError):
+    """A surface definition is invalid; ``field`` names the offending field."""
+
+    def __init__(self, field: str, problem: str):
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
+
+
+@dataclass(frozen=True)
+class SurfaceDerivatives:
+    """Point and partial derivatives up to second order.
+
+    Attributes
+    ----------
+    S, Su, Sv, Suu, Suv, Svv : (..., 3) float, part frame, mm per parameter unit^k
+    """
+
+    S: np.ndarray
+    Su: np.ndarray
+    Sv: np.ndarray
+    Suu: np.ndarray
+    Suv: np.ndarray
+    Svv: np.ndarray
+
+
+def _num(x) -> str:
+    """A float as its shortest exact repr."""
+    return repr(float(x))
+
+
+def check_knots(knots, degree: int, name: str) -> np.ndarray:
+    """Validate one knot vector; return it as a float array.
+
+    Raises
+    ------
+    SurfaceFieldError
+        Naming ``name`` with the exact problem.
+    """
+    k = np.asarray(knots, dtype=float)
+    if k.ndim != 1:
+        raise SurfaceFieldError(name, f"expected a list of numbers, got shape {k.shape}")
+    if not np.all(np.isfinite(k)):
+        i = int(np.flatnonzero(~np.isfinite(k))[0])
+        raise SurfaceFieldError(name, f"knots must be finite (index {i}: {k[i]!r})")
+    if k.size < 2 * (degree + 1):
+        raise SurfaceFieldError(
+            name,
+            f"expected at least {2 * (degree + 1)} knots for degree {degree}, got {k.size}",
+        )
+    bad = np.flatnonzero(np.diff(k) < 0)
+    if bad.size:
+        i = int(bad[0])
+        raise SurfaceFieldError(
+            name, f"knots must be non-decreasing (index {i}: {_num(k[i])} > {_num(k[i + 1])})"
+        )
+    p = degree
+    if not (np.all(k[: p + 1] == k[0]) and np.all(k[-p - 1 :] == k[-1])):
+        raise SurfaceFieldError(
+            name,
+            f"knots must be clamped: the first and last {p + 1} (degree + 1) knots must be "
+            f"equal, got {[float(x) for x in k[: p + 1]]} ... {[float(x) for x in k[-p - 1 :]]}",
+        )
+    if not k[0] < k[-1]:
+        raise SurfaceFieldError(name, f"empty knot domain [{_num(k[0])}, {_num(k[-1])}]")
+    interior = k[p + 1 : -p - 1]
+    if interior.size:
+        values, counts = np.unique(interior, return_counts=True)
+        if np.any(counts > p):
+            j = int(np.argmax(counts > p))
+            raise SurfaceFieldError(
+                name,
+                f"interior knot {_num(values[j])} has multiplicity {counts[j]} > degree {p} "
+                "(the surface would be discontinuous)",
+            )
+    return k
+
+
+def check_surface(degree_u, degree_v, knots_u, knots_v, control_points, weights):
+    """Validate all parts of a surface; return them as arrays (weights may be None → ones).
+
+    Raises
+    ------
+    SurfaceFieldError
+        The first problem found, naming its field.
+    """
+    for name, d in (("degree_u", degree_u), ("degree_v", degree_v)):
+        if isinstance(d, bool) or not isinstance(d, int | np.integer):
+            raise SurfaceFieldError(name, f"expected an integer, got {d!r}")
+        if d < 1:
+            raise SurfaceFieldError(name, f"must be >= 1, got {d}")
+    ku = check_knots(knots_u, int(degree_u), "knots_u")
+    kv = check_knots(knots_v, int(degree_v), "knots_v")
+    nu = ku.size - degree_u - 1
+    nv = kv.size - degree_v - 1
+    cp = np.asarray(control_points, dtype=float)
+    expected = (
+        f"expected {nu} × {nv} points for degree_u {degree_u}, degree_v {degree_v}, "
+        f"{ku.size} knots_u and {kv.size} knots_v (n = knots - degree - 1)"
+    )
+    if cp.ndim != 3 or cp.shape[2] != 3:
+        raise SurfaceFieldError(
+            "control_points", f"expected a nu × nv grid of [x, y, z], got shape {cp.shape}"
+        )
+    if cp.shape[:2] != (nu, nv):
+        raise SurfaceFieldError("control_points", f"{expected}, got {cp.shape[0]} × {cp.shape[1]}")
+    if not np.all(np.isfinite(cp)):
+        i, j, c = (int(x) for x in np.argwhere(~np.isfinite(cp))[0])
+        raise SurfaceFieldError(f"control_points[{i}][{j}]", f"must be finite, got {cp[i, j, c]}")
+    if weights is None:
+        w = np.ones((nu, nv))
+    else:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (nu, nv):
+            raise SurfaceFieldError(
+                "weights", f"expected {nu} × {nv} like control_points, got shape {w.shape}"
+            )
+        bad = ~(np.isfinite(w) & (w > 0))
+        if np.any(bad):
+            i, j = (int(x) for x in np.argwhere(bad)[0])
+            got = w[i, j]
+            got_s = str(int(got)) if np.isfinite(got) and got == int(got) else repr(float(got))
+            raise SurfaceFieldError(f"weights[{i}][{j}]", f"must be > 0, got {got_s}")
+    return int(degree_u), int(degree_v), ku, kv, cp, w
+
+
+@dataclass(frozen=True, eq=False)
+class NurbsSurface:
+    """A clamped rational tensor-product B-spline surface, part frame, mm.
+
+    Attributes
+    ----------
+    degree_u, degree_v : int, ≥ 1
+    knots_u : (nu + degree_u + 1,) float, clamped, non-decreasing
+    knots_v : (nv + degree_v + 1,) float
+    control_points : (nu, nv, 3) float, mm; first index along u
+    weights : (nu, nv) float, > 0
+
+    Raises
+    ------
+    SurfaceFieldError (a ValueError)
+        When any part is invalid (see the module docstring).
+    """
+
+    degree_u: int
+    degree_v: int
+    knots_u: np.ndarray
+    knots_v: np.ndarray
+    control_points: np.ndarray
+    weights: np.ndarray
+    _spline: NdBSpline = field(init=False, repr=False)
+
+    def __post_init__(self):
+        p, q, ku, kv, cp, w = check_surface(
+            self.degree_u,
+            self.degree_v,
+            self.knots_u,
+            self.knots_v,
+            self.control_points,
+            self.weights,
+        )
+        for name, value in (
+            ("degree_u", p),
+            ("degree_v", q),
+            ("knots_u", ku),
+            ("knots_v", kv),
+            ("control_points", cp),
+            ("weights", w),
+        ):
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+                value.flags.writeable = False
+            object.__setattr__(self, name, value)
+        homogeneous = np.concatenate([cp * w[..., None], w[..., None]], axis=-1)
+        object.__setattr__(
+            self, "_spline", NdBSpline((ku, kv), homogeneous, (p, q), extrapolate=False)
+        )
+
+    @property
+    def domain(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Knot domain ``((u0, u1), (v0, v1))``."""
+        return (
+            (float(self.knots_u[0]), float(self.knots_u[-1])),
+            (float(self.knots_v[0]), float(self.knots_v[-1])),
+        )
+
+    def _clamp(self, u, v) -> np.ndarray:
+        """Broadcast, check against the domain (with slack) and clamp; return (..., 2)."""
+        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+        out = []
+        for name, x, (a, b) in (("u", u, self.domain[0]), ("v", v, self.domain[1])):
+            slack = DOMAIN_SLACK * max(b - a, abs(a), abs(b))
+            bad = ~((x >= a - slack) & (x <= b + slack))  # also catches NaN
+            if np.any(bad):
+                got = x[bad].flat[0]
+                raise ValueError(f"{name} = {got!r} is outside the knot domain [{a!r}, {b!r}]")
+            out.append(np.clip(x, a, b))
+        return np.stack(out, axis=-1)
+
+    def evaluate(self, u, v) -> np.ndarray:
+        """Surface points.
+
+        Parameters
+        ----------
+        u, v : array_like, broadcastable, knot domain
+
+        Returns
+        -------
+        points : (..., 3) float, mm, part frame
+        """
+        h = self._spline(self._clamp(u, v))
+        return h[..., :3] / h[..., 3:]
+
+    def derivatives(self, u, v) -> SurfaceDerivatives:
+        """Point and all rational partial derivatives up to second order.
+
+        Parameters
+        ----------
+        u, v : array_like, broadcastable, knot domain
+
+        Returns
+        -------
+        SurfaceDerivatives with (..., 3) arrays
+        """
+        xi = self._clamp(u, v)
+        ev = self._spline
+        h = ev(xi)
+        hu, hv = ev(xi, nu=(1, 0)), ev(xi, nu=(0, 1))
+        huu, huv, hvv = ev(xi, nu=(2, 0)), ev(xi, nu=(1, 1)), ev(xi, nu=(0, 2))
+        w = h[..., 3:]
+        wu, wv, wuu, wuv, wvv = (a[..., 3:] for a in (hu, hv, huu, huv, hvv))
+        S = h[..., :3] / w
+        Su = (hu[..., :3] - wu * S) / w
+        Sv = (hv[..., :3] - wv * S) / w
+        Suu = (huu[..., :3] - 2 * wu * Su - wuu * S) / w
+        Svv = (hvv[..., :3] - 2 * wv * Sv - wvv * S) / w
+        Suv = (huv[..., :3] - wu * Sv - wv * Su - wuv * S) / w
+        return SurfaceDerivatives(S, Su, Sv, Suu, Suv, Svv)
+
+    def from_normalized(self, s, t) -> tuple[np.ndarray, np.ndarray]:
+        """Map ``[0, 1]²`` to the knot domain (affine); returns (u, v) arrays."""
+        (u0, u1), (v0, v1) = self.domain
+        s, t = np.asarray(s, dtype=float), np.asarray(t, dtype=float)
+        return u0 + s * (u1 - u0), v0 + t * (v1 - v0)
+
+    def to_normalized(self, u, v) -> tuple[np.ndarray, np.ndarray]:
+        """Map knot-domain parameters to ``[0, 1]²`` (affine); returns (s, t) arrays."""
+        (u0, u1), (v0, v1) = self.domain
+        u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+        return (u - u0) / (u1 - u0), (v - v0) / (v1 - v0)
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _nested_numbers(value, field: str, depth: int):
+    """Check ``value`` is a rectangular nested list of numbers ``depth`` deep."""
+    if depth == 0:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SurfaceFieldError(field, f"expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise SurfaceFieldError(field, f"must be finite, got {value!r}")
+        return float(value)
+    if not isinstance(value, list | tuple):
+        raise SurfaceFieldError(field, f"expected a list, got {value!r}")
+    rows = [_nested_numbers(x, f"{field}[{i}]", depth - 1) for i, x in enumerate(value)]
+    if depth > 1 and rows:
+        n0 = len(rows[0])
+        for i, r in enumerate(rows):
+            if len(r) != n0:
+                raise SurfaceFieldError(
+                    f"{field}[{i}]", f"expected {n0} entries like {field}[0], got {len(r)}"
+                )
+    return rows
+
+
+def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
+    """Build a surface from a DESIGN.md §4 mapping.
+
+    Raises
+    ------
+    SurfaceFieldError
+        With ``prefix`` prepended to the field name.
+    """
+    try:
+        if not isinstance(data, dict):
+            raise SurfaceFieldError("(surface)", f"expected a mapping, got {type(data).__name__}")
+        unknown = sorted(str(k) for k in data if k not in _KEYS)
+        if unknown:
+            raise SurfaceFieldError(
+                unknown[0], f"unknown field (expected one of: {', '.join(_KEYS)})"
+            )
+        for key in ("degree_u", "degree_v", "knots_u", "knots_v", "control_points"):
+            if key not in data:
+                raise SurfaceFieldError(key, "missing")
+        if data.get("type", "nurbs") != "nurbs":
+            raise SurfaceFieldError("type", f"expected 'nurbs', got {data['type']!r}")
+        if data.get("units", "mm") != "mm":
+            raise SurfaceFieldError("units", f"must be 'mm', got {data['units']!r}")
+        ku = _nested_numbers(data["knots_u"], "knots_u", 1)
+        kv = _nested_numbers(data["knots_v"], "knots_v", 1)
+        cp = _nested_numbers(data["control_points"], "control_points", 3)
+        w = data.get("weights")
+        if w is not None:
+            w = _nested_numbers(w, "weights", 2)
+        if cp and cp[0] and len(cp[0][0]) != 3:
+            raise SurfaceFieldError(
+                "control_points[0][0]", f"expected [x, y, z], got {len(cp[0][0])} numbers"
+            )
+        return NurbsSurface(
+            data["degree_u"], data["degree_v"], np.array(ku), np.array(kv),
+            np.array(cp, dtype=float).reshape(len(cp), len(cp[0]) if cp else 0, 3),
+            None if w is None else np.array(w, dtype=float),
+        )  # fmt: skip
+    except SurfaceFieldError as exc:
+        if prefix:
+            raise SurfaceFieldError(f"{prefix}{exc.field}", exc.problem) from None
+        raise
+
+
+def surface_to_mapping(surface: NurbsSurface) -> dict:
+    """The DESIGN.md §4 mapping of a surface (plain Python floats)."""
+    return {
+        "type": "nurbs",
+        "degree_u": surface.degree_u,
+        "degree_v": surface.degree_v,
+        "knots_u": [float(x) for x in surface.knots_u],
+        "knots_v": [float(x) for x in surface.knots_v],
+        "control_points": surface.control_points.tolist(),
+        "weights": surface.weights.tolist(),
+        "units": "mm",
+    }
+
+
+def _yaml_float(x) -> str:
+    # repr is exact; YAML 1.1 (PyYAML) reads "1e-05" as a string, so give it a dot.
+    s = repr(float(x))
+    if "e" in s and "." not in s:
+        s = s.replace("e", ".0e", 1)
+    return s
+
+
+def _flow(values) -> str:
+    return "[" + ", ".join(_yaml_float(x) for x in values) + "]"
+
+
+def save_surface(path, surface: NurbsSurface) -> None:
+    """Write ``surface`` as a DESIGN.md §4 YAML file, atomically.
+
+    Floats are written as their exact ``repr``, so `load_surface` gives the
+    identical arrays back.
+    """
+    lines = [
+        "type: nurbs",
+        f"degree_u: {surface.degree_u}",
+        f"degree_v: {surface.degree_v}",
+        f"knots_u: {_flow(surface.knots_u)}",
+        f"knots_v: {_flow(surface.knots_v)}",
+        "control_points:",
+    ]
+    for row in surface.control_points:
+        lines.append("  - [" + ", ".join(_flow(p) for p in row) + "]")
+    lines.append("weights:")
+    for row in surface.weights:
+        lines.append(f"  - {_flow(row)}")
+    lines.append("units: mm")
+    write_text(path, "\n".join(lines) + "\n")
+
+
+def _load_mapping_file(path: Path, index: int) -> NurbsSurface:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", path, "(file)") from exc
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            data = yaml.safe_load(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON: {exc.msg}", path, f"line {exc.lineno}") from exc
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "(file)"
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise InputError(f"not valid YAML: {problem}", path, where) from exc
+    if isinstance(data, dict) and "surfaces" in data:
+        extra = sorted(str(k) for k in data if k != "surfaces")
+        if extra:
+            raise InputError("unknown field next to 'surfaces' (expected only 'surfaces')",
+                             path, extra[0])  # fmt: skip
+        items = data["surfaces"]
+        if not isinstance(items, list) or not items:
+            raise InputError("expected a non-empty list of surfaces", path, "surfaces")
+        prefix = lambda i: f"surfaces[{i}]."  # noqa: E731
+    else:
+        items = [data]
+        prefix = lambda i: ""  # noqa: E731
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
+        raise InputError(
+            f"out of range: file has {len(items)} surface{'s' if len(items) != 1 else ''}, "
+            f"got {index!r}",
+            path,
+            "index",
+        )
+    try:
+        return surface_from_mapping(items[index], prefix(index))
+    except SurfaceFieldError as exc:
+        raise InputError(exc.problem, path, exc.field) from exc
+
+
+def load_surface(path, index: int = 0) -> NurbsSurface:
+    """Read a surface file (YAML/JSON per DESIGN.md §4, or IGES entity 128).
+
+    Parameters
+    ----------
+    path : path-like, ``.yaml``, ``.yml``, ``.json``, ``.igs`` or ``.iges``
+    index : int
+        Which surface: among ``surfaces:`` of a YAML/JSON file, or among the
+        entity-128 surfaces of an IGES file in file order.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field for every problem.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml", ".json"):
+        return _load_mapping_file(path, index)
+    if suffix in (".igs", ".iges"):
+        from sculptcam.geometry.io_iges import load_iges_surface
+
+        return load_iges_surface(path, index)
+    raise InputError(
+        f"unknown surface file type {path.suffix!r} (expected .yaml, .yml, .json, .igs, .iges)",
+        path,
+        "(file)",
+    )

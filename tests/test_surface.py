@@ -1,0 +1,287 @@
+"""NurbsSurface: evaluation against geomdl, domain handling, file round trips and validation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from geomdl import NURBS
+
+from sculptcam.errors import InputError
+from sculptcam.geometry import analytic
+from sculptcam.geometry.surface import NurbsSurface, SurfaceFieldError, load_surface, save_surface
+
+
+def random_knots(rng, degree, n_ctrl, lo, hi, repeat=True):
+    """Clamped knots on [lo, hi], non-uniform, with one interior knot repeated (if room)."""
+    n_int = n_ctrl - degree - 1
+    interior = np.sort(rng.uniform(lo, hi, n_int))
+    if repeat and n_int >= 2 and degree >= 2:
+        interior[1] = interior[0]  # multiplicity 2 (≤ degree)
+    interior = np.sort(interior)
+    return np.r_[[lo] * (degree + 1), interior, [hi] * (degree + 1)]
+
+
+def random_surface(rng, p=3, q=2, nu=7, nv=6, dom=((-3.0, 5.5), (10.0, 12.5))):
+    ku = random_knots(rng, p, nu, *dom[0])
+    kv = random_knots(rng, q, nv, *dom[1])
+    cp = rng.uniform(-50, 50, (nu, nv, 3))
+    w = rng.uniform(0.3, 3.0, (nu, nv))
+    return NurbsSurface(p, q, ku, kv, cp, w)
+
+
+def to_geomdl(s: NurbsSurface) -> NURBS.Surface:
+    """geomdl twin. We feed ``ctrlptsw``: homogeneous (w·x, w·y, w·z, w), v fastest."""
+    g = NURBS.Surface(normalize_kv=False)
+    g.degree_u, g.degree_v = s.degree_u, s.degree_v
+    nu, nv = s.weights.shape
+    g.ctrlpts_size_u, g.ctrlpts_size_v = nu, nv
+    g.ctrlptsw = [
+        [*(s.control_points[i, j] * s.weights[i, j]), s.weights[i, j]]
+        for i in range(nu)
+        for j in range(nv)
+    ]
+    g.knotvector_u = list(s.knots_u)
+    g.knotvector_v = list(s.knots_v)
+    return g
+
+
+def test_derivatives_match_geomdl_on_random_rational_surfaces():
+    rng = np.random.default_rng(20261214)
+    for trial in range(4):
+        s = random_surface(rng, p=3 - trial % 2, q=2 + trial % 2)
+        assert np.unique(s.knots_u[s.degree_u + 1 : -s.degree_u - 1]).size < (
+            s.knots_u.size - 2 * (s.degree_u + 1)
+        )  # a repeated interior knot is really there
+        g = to_geomdl(s)
+        (u0, u1), (v0, v1) = s.domain
+        uu = np.r_[rng.uniform(u0, u1, 12), u0, u1]
+        vv = np.r_[rng.uniform(v0, v1, 12), v1, v0]
+        d = s.derivatives(uu, vv)
+        for k, (u, v) in enumerate(zip(uu, vv, strict=True)):
+            skl = np.array(g.derivatives(float(u), float(v), order=2), dtype=float)
+            ours = {
+                (0, 0): d.S, (1, 0): d.Su, (0, 1): d.Sv,
+                (2, 0): d.Suu, (1, 1): d.Suv, (0, 2): d.Svv,
+            }  # fmt: skip
+            for (i, j), arr in ours.items():
+                ref = skl[i, j]
+                scale = max(1.0, np.abs(ref).max())
+                assert np.abs(arr[k] - ref).max() <= 1e-9 * scale, (trial, k, i, j)
+        assert np.allclose(s.evaluate(uu, vv), d.S, rtol=0, atol=1e-12)
+
+
+def test_polynomial_surface_matches_geomdl_bspline():
+    from geomdl import BSpline
+
+    rng = np.random.default_rng(7)
+    s = random_surface(rng, p=2, q=3, nu=5, nv=6, dom=((0.0, 1.0), (-2.0, -1.0)))
+    s = NurbsSurface(s.degree_u, s.degree_v, s.knots_u, s.knots_v, s.control_points,
+                     np.ones(s.weights.shape))  # fmt: skip
+    g = BSpline.Surface(normalize_kv=False)
+    g.degree_u, g.degree_v = 2, 3
+    g.ctrlpts_size_u, g.ctrlpts_size_v = 5, 6
+    g.ctrlpts = s.control_points.reshape(-1, 3).tolist()  # v fastest
+    g.knotvector_u, g.knotvector_v = list(s.knots_u), list(s.knots_v)
+    u, v = 0.37, -1.21
+    skl = np.array(g.derivatives(u, v, order=2))
+    d = s.derivatives(u, v)
+    for (i, j), arr in {(0, 0): d.S, (1, 0): d.Su, (0, 1): d.Sv, (2, 0): d.Suu,
+                        (1, 1): d.Suv, (0, 2): d.Svv}.items():  # fmt: skip
+        assert np.allclose(arr, skl[i, j], rtol=1e-11, atol=1e-9)
+
+
+def test_broadcast_shapes_and_normalized_round_trip():
+    rng = np.random.default_rng(3)
+    s = random_surface(rng)
+    s_, t_ = np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 5), indexing="ij")
+    u, v = s.from_normalized(s_, t_)
+    assert s.evaluate(u, v).shape == (4, 5, 3)
+    assert s.derivatives(u[:, :1], v[:1, :]).Suv.shape == (4, 5, 3)
+    assert s.evaluate(u[0, 0], v[0, 0]).shape == (3,)
+    back = s.to_normalized(u, v)
+    assert np.allclose(back[0], s_, atol=1e-15) and np.allclose(back[1], t_, atol=1e-15)
+    assert s.domain == ((-3.0, 5.5), (10.0, 12.5))
+
+
+def test_outside_domain_raises_and_slack_clamps():
+    s = random_surface(np.random.default_rng(4))
+    (u0, u1), (v0, v1) = s.domain
+    with pytest.raises(ValueError, match="outside the knot domain"):
+        s.evaluate(u1 + 1e-6, v0)
+    with pytest.raises(ValueError, match="outside the knot domain"):
+        s.derivatives(u0, np.array([v0, v0 - 1e-3]))
+    with pytest.raises(ValueError, match="outside"):
+        s.evaluate(np.nan, v0)
+    inside = s.evaluate(u1, v1)
+    assert np.array_equal(s.evaluate(u1 + 1e-13 * (u1 - u0), v1 + 1e-14), inside)
+    assert np.all(np.isfinite(inside))
+
+
+def test_surface_is_immutable():
+    s = analytic.plane(10, 20)
+    with pytest.raises(ValueError):
+        s.control_points[0, 0, 0] = 1.0
+
+
+def test_yaml_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(5)
+    s = random_surface(rng)
+    # awkward floats: tiny, huge, many digits
+    cp = s.control_points.copy()
+    cp[0, 0] = [1e-05, 1.2345678901234567e17, -0.1]
+    s = NurbsSurface(s.degree_u, s.degree_v, s.knots_u, s.knots_v, cp, s.weights)
+    path = tmp_path / "s.yaml"
+    save_surface(path, s)
+    back = load_surface(path)
+    for name in ("knots_u", "knots_v", "control_points", "weights"):
+        assert np.array_equal(getattr(back, name), getattr(s, name)), name
+    assert (back.degree_u, back.degree_v) == (s.degree_u, s.degree_v)
+    save_surface(tmp_path / "t.yaml", back)
+    assert (tmp_path / "t.yaml").read_bytes() == path.read_bytes()
+
+
+def _mapping(**overrides):
+    m = {
+        "type": "nurbs",
+        "degree_u": 1,
+        "degree_v": 2,
+        "knots_u": [0, 0, 0.5, 1, 1],
+        "knots_v": [0, 0, 0, 1, 1, 1],
+        "control_points": [[[i, j, 0.1 * i * j] for j in range(3)] for i in range(3)],
+        "weights": [[1, 1, 1], [1, 2, 1], [1, 1, 1]],
+        "units": "mm",
+    }
+    m.update(overrides)
+    return {k: v for k, v in m.items() if v is not None}
+
+
+def test_json_and_multi_surface_yaml(tmp_path):
+    p = tmp_path / "s.json"
+    p.write_text(json.dumps(_mapping()))
+    s = load_surface(p)
+    assert s.weights[1, 1] == 2 and s.domain == ((0.0, 1.0), (0.0, 1.0))
+    import yaml
+
+    q = tmp_path / "multi.yml"
+    q.write_text(yaml.safe_dump({"surfaces": [_mapping(), _mapping(degree_u=2,
+                 knots_u=[0, 0, 0, 1, 1, 1])]}))  # fmt: skip
+    assert load_surface(q, index=1).degree_u == 2
+    assert load_surface(q, index=0).degree_u == 1
+    with pytest.raises(InputError) as e:
+        load_surface(q, index=2)
+    assert str(e.value) == f"{q}: index: out of range: file has 2 surfaces, got 2"
+    w = tmp_path / "noweights.yaml"
+    w.write_text(yaml.safe_dump(_mapping(weights=None, units=None, type=None)))
+    assert np.array_equal(load_surface(w).weights, np.ones((3, 3)))
+
+
+CP_3x3 = [[[i, j, 0] for j in range(3)] for i in range(3)]
+
+BAD_FILES = [
+    # (mapping overrides, field, message fragment)
+    (dict(knots_u=[0, 0, 0.6, 0.5, 1]), "knots_u",
+     "knots must be non-decreasing (index 2: 0.6 > 0.5)"),
+    (dict(control_points=[[[i, j, 0] for j in range(3)] for i in range(4)]), "control_points",
+     "expected 3 × 3 points for degree_u 1, degree_v 2, 5 knots_u and 6 knots_v"),
+    (dict(weights=[[1, 1, 1], [1, 1, 1], [1, 0, 1]]), "weights[2][1]", "must be > 0, got 0"),
+    (dict(weights=[[1, 1, 1], [1, -2.5, 1], [1, 1, 1]]), "weights[1][1]",
+     "must be > 0, got -2.5"),
+    (dict(knots_v=[0, 0, 0.1, 1, 1, 1]), "knots_v", "knots must be clamped"),
+    (dict(knots_u=[0, 0, 0.5, 1, 2]), "knots_u", "knots must be clamped"),
+    (dict(control_points=[[[i, j] for j in range(3)] for i in range(3)]),
+     "control_points[0][0]", "expected [x, y, z], got 2 numbers"),
+    (dict(control_points=[[[0, 0, 0]] * 3, [[0, 0, 0]] * 2, [[0, 0, 0]] * 3]),
+     "control_points[1]", "expected 3 entries like control_points[0], got 2"),
+    (dict(weights=[[1, 1], [1, 1], [1, 1]]), "weights", "expected 3 × 3 like control_points"),
+    (dict(weights=[[1, 1, 1], [1, "x", 1], [1, 1, 1]]), "weights[1][1]",
+     "expected a number, got 'x'"),
+    (dict(knots_u=None), "knots_u", "missing"),
+    (dict(control_points=None), "control_points", "missing"),
+    (dict(degree_u=0, knots_u=[0, 1, 1], control_points=CP_3x3), "degree_u",
+     "must be >= 1, got 0"),
+    (dict(degree_v=2.5), "degree_v", "expected an integer, got 2.5"),
+    (dict(units="inch"), "units", "must be 'mm', got 'inch'"),
+    (dict(type="mesh"), "type", "expected 'nurbs', got 'mesh'"),
+    (dict(knot_u=[0, 1]), "knot_u", "unknown field"),
+    (dict(knots_v=[0, 0, 0, 0.5, 0.5, 0.5, 1, 1, 1],
+          control_points=[[[i, j, 0] for j in range(6)] for i in range(3)],
+          weights=None), "knots_v", "interior knot 0.5 has multiplicity 3 > degree 2"),
+    (dict(knots_u=[0, 0, float("nan"), 1, 1]), "knots_u[2]", "must be finite, got nan"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("overrides", "field", "fragment"), BAD_FILES)
+def test_validation_errors_name_file_and_field(tmp_path, overrides, field, fragment):
+    import yaml
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_mapping(**overrides)))
+    with pytest.raises(InputError) as e:
+        load_surface(path)
+    assert e.value.file == str(path)
+    assert e.value.field == field
+    assert fragment in e.value.problem
+    assert str(e.value).startswith(f"{path}: {field}: ")
+    assert e.value.exit_code == 2
+
+
+def test_file_level_errors(tmp_path):
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("degree_u: [1\n")
+    with pytest.raises(InputError, match=r"bad\.yaml: line \d+: not valid YAML"):
+        load_surface(bad_yaml)
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text("{")
+    with pytest.raises(InputError, match=r"bad\.json: line 1: not valid JSON"):
+        load_surface(bad_json)
+    not_map = tmp_path / "list.yaml"
+    not_map.write_text("- 1\n- 2\n")
+    with pytest.raises(InputError, match=r"list\.yaml: \(surface\): expected a mapping"):
+        load_surface(not_map)
+    with pytest.raises(InputError, match=r"x\.stl: \(file\): unknown surface file type"):
+        load_surface(tmp_path / "x.stl")
+    with pytest.raises(InputError, match=r"missing\.yaml: \(file\): cannot read"):
+        load_surface(tmp_path / "missing.yaml")
+    import yaml
+
+    multi = tmp_path / "multi.yaml"
+    multi.write_text(yaml.safe_dump({"surfaces": [_mapping(), _mapping(weights=[[1, 1]])]}))
+    with pytest.raises(InputError) as e:
+        load_surface(multi, 1)
+    assert e.value.field == "surfaces[1].weights"
+
+
+def test_constructor_raises_field_errors():
+    with pytest.raises(SurfaceFieldError, match="knots_u: knots must be non-decreasing"):
+        NurbsSurface(1, 1, np.array([0, 0, 2, 1, 1.0]), np.array([0, 0, 1, 1.0]),
+                     np.zeros((3, 2, 3)), np.ones((3, 2)))  # fmt: skip
+    with pytest.raises(ValueError, match="control_points"):
+        NurbsSurface(1, 1, np.array([0, 0, 1, 1.0]), np.array([0, 0, 1, 1.0]),
+                     np.zeros((2, 2, 2)), np.ones((2, 2)))  # fmt: skip
+
+
+def test_analytic_surfaces_lie_on_their_surfaces():
+    rng = np.random.default_rng(11)
+
+    def params(s, n=400):
+        (u0, u1), (v0, v1) = s.domain
+        return rng.uniform(u0, u1, n), rng.uniform(v0, v1, n)
+
+    P = analytic.cylinder(10.0, 50.0, 200.0).evaluate(*params(analytic.cylinder(10, 50, 200)))
+    assert np.allclose(np.hypot(P[:, 1], P[:, 2] - 10.0), 10.0, atol=1e-12, rtol=0)
+    assert P[:, 2].max() > 10.0  # 200° reaches above the axis
+    s = analytic.sphere_cap(20.0, 70.0)
+    P = s.evaluate(*params(s))
+    assert np.allclose(np.linalg.norm(P, axis=1), 20.0, atol=1e-12, rtol=0)
+    assert P[:, 2].min() >= 20.0 * np.cos(np.radians(70.0)) - 1e-12
+    s = analytic.torus_patch(30.0, 8.0, 120.0, 250.0)
+    P = s.evaluate(*params(s))
+    assert np.allclose(np.hypot(np.hypot(P[:, 0], P[:, 1]) - 30.0, P[:, 2]), 8.0, atol=1e-12)
+    s = analytic.saddle(0.02, 40.0)
+    u, v = params(s)
+    assert np.allclose(s.evaluate(u, v), np.stack([u, v, 0.02 * (u**2 - v**2)], -1), atol=1e-12)
+    assert s.domain == ((-20.0, 20.0), (-20.0, 20.0))
+    s = analytic.plane(10.0, 20.0)
+    assert np.allclose(s.evaluate(10.0, 0.0), [5.0, -10.0, 0.0])
