@@ -1,0 +1,637 @@
+"""Point-vector ("mow the grass") cut simulation of a five-axis program.
+
+A blade is a line segment along the design-surface normal through a surface
+point ``p``: parameter ``t`` (mm) runs along the normal ``n`` from ``-below``
+(under the design surface) to ``+above`` (the stock allowance). Every tool pose
+cuts each blade it meets in one interval ``[t_in, t_out]`` (the cutter solid is
+convex, FORMULAS.md "Point-vector cut simulation"); the blade's remaining height
+is the lowest cut entry, ``min t_in`` over all poses. Positive = material left
+above the design surface (scallop, uncut), negative = gouge.
+
+The cutter solid (tool frame: axial height ``z`` from the tip along the unit
+axis ``V``, radial distance ``ρ`` from the axis), DESIGN.md §3:
+
+* lower part, ``0 ≤ z ≤ r_f``: the Minkowski sum of the disc of radius
+  ``R' = R - r_f`` (perpendicular to ``V``, centred at ``tip + r_f V``) and a
+  ball of radius ``r_f``, cut by the plane ``z = r_f``. That is the flat bottom
+  disc of radius R' plus the torus/fillet corner.
+* the cylinder ``ρ ≤ R`` for ``r_f ≤ z ≤ L``. The whole height ``0…L`` counts
+  as cutting (the cutter has no separate flute length): a flank or shank that
+  touches the design surface shows up here as a gouge, not as a collision.
+  Holder cylinders (above ``L``) are checked by :mod:`sculptcam.verify.collide`.
+
+Pose interpolation: :func:`simulate` only sees discrete poses. The caller
+interpolates between program points the way the machine moves — joint-linear
+in joint mode, through the machine kinematics module (``postproc``) — with at
+least :func:`substeps` sub-steps per segment, and passes the dense list.
+:func:`densify` (tip lerp + axis slerp) is the part-frame interpolation used
+by the tests and by callers whose moves are linear in the part frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sculptcam.geometry.cutter import Cutter
+
+# Newton on the convex distance function: stop when the step is below this
+# (mm); a hard cap on iterations catches nothing in practice (monotone
+# convergence, linear at worst — tangency — so 200 halvings are far more than
+# double precision can use).
+_NEWTON_STEP_TOL = 1e-13
+_NEWTON_MAX_ITER = 200
+# (blade, pose) pairs screened at once in simulate(): bounds temporary memory
+_PAIR_CHUNK = 1 << 20
+
+
+# --------------------------------------------------------------------------
+# exact line / cutter intersection
+
+
+def _line_frame(tip, axis, origins, dirs):
+    """Line coordinates in the tool frame, re-based at the closest approach.
+
+    Returns ``(t0, z0, dz, a, b, c)`` with, for ``x(s) = o + (t0 + s) d``:
+    axial height ``z(s) = z0 + s dz`` and squared radial distance
+    ``ρ(s)² = a s² + 2 b s + c`` (``a = |d⊥|²``, ``b = u0·d⊥``, ``c = |u0|²``).
+    Re-basing at the point nearest to the tip keeps ``ρ²`` free of
+    cancellation for origins far from the cutter.
+    """
+    w = origins - tip
+    t0 = -np.einsum("ij,ij->i", w, dirs)
+    w = w + t0[:, None] * dirs
+    z0 = np.einsum("ij,ij->i", w, axis)
+    dz = np.einsum("ij,ij->i", dirs, axis)
+    u0 = w - z0[:, None] * axis
+    ud = dirs - dz[:, None] * axis
+    a = np.einsum("ij,ij->i", ud, ud)
+    b = np.einsum("ij,ij->i", u0, ud)
+    c = np.einsum("ij,ij->i", u0, u0)
+    return t0, z0, dz, a, b, c
+
+
+def _cylinder_interval(z0, dz, a, b, c, radius, z_lo, z_hi):
+    """Interval of ``s`` with ``ρ(s) ≤ radius`` and ``z_lo ≤ z(s) ≤ z_hi``.
+
+    Closed form (a quadratic and a slab); ``(nan, nan)`` where empty.
+    """
+    n = z0.shape[0]
+    lo = np.full(n, -np.inf)
+    hi = np.full(n, np.inf)
+    # radial: a s² + 2 b s + (c - radius²) ≤ 0, stable root pair
+    cc = c - radius * radius
+    disc = b * b - a * cc
+    par = a <= 1e-300  # line parallel to the axis: ρ constant
+    ok = ~par & (disc >= 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        q = -(b + np.copysign(sq, b))
+        r1 = q / a
+        r2 = cc / q
+    r2 = np.where(q == 0.0, r1, r2)
+    lo = np.where(ok, np.minimum(r1, r2), lo)
+    hi = np.where(ok, np.maximum(r1, r2), hi)
+    miss = (~par & (disc < 0.0)) | (par & (cc > 0.0))
+    # axial slab
+    flat = dz == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1 = (z_lo - z0) / dz
+        s2 = (z_hi - z0) / dz
+    lo = np.where(flat, lo, np.maximum(lo, np.minimum(s1, s2)))
+    hi = np.where(flat, hi, np.minimum(hi, np.maximum(s1, s2)))
+    miss |= flat & ((z0 < z_lo) | (z0 > z_hi))
+    miss |= lo > hi
+    lo[miss] = np.nan
+    hi[miss] = np.nan
+    return lo, hi
+
+
+def _ball_interval(z0, dz, a, b, c, r):
+    """Ball-end lower part: ball of radius r centred at height r, cut at z = r."""
+    # |x - centre|² = ρ² + (z - r)²: a quadratic with leading coefficient 1
+    zc = z0 - r
+    bb = b + zc * dz
+    cc = c + zc * zc - r * r
+    disc = bb * bb - cc
+    ok = disc >= 0.0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    q = -(bb + np.copysign(sq, bb))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = np.where(q == 0.0, 0.0, cc / q)
+    lo = np.minimum(q, r2)
+    hi = np.maximum(q, r2)
+    # half-space z ≤ r
+    up = dz > 0.0
+    down = dz < 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (r - z0) / dz
+    hi = np.where(up, np.minimum(hi, s), hi)
+    lo = np.where(down, np.maximum(lo, s), lo)
+    miss = ~ok | (lo > hi) | ((dz == 0.0) & (z0 > r))
+    lo[miss] = np.nan
+    hi[miss] = np.nan
+    return lo, hi
+
+
+def _puck_f(s, z0c, dz, a, b, c, rp, r):
+    """Distance from x(s) to the tube-centre disc minus r, and its s-derivative."""
+    zc = z0c + s * dz
+    rho2 = np.maximum(a * s * s + 2.0 * b * s + c, 0.0)
+    rho = np.sqrt(rho2)
+    e = np.maximum(rho - rp, 0.0)
+    dist = np.hypot(zc, e)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        drho = np.where(e > 0.0, (a * s + b) / rho, 0.0)
+        df = (zc * dz + e * drho) / dist
+    return dist - r, df
+
+
+def _puck_entry(s, s_end, z0c, dz, a, b, c, rp, r):
+    """First s ≥ s_start where the line enters the puck (disc ⊕ ball), or nan.
+
+    ``f(s) = dist(x(s), disc) - r`` is convex in ``s`` (distance to a convex
+    set along a line) and C¹ outside the puck. Newton from a point outside
+    moves monotonically toward the entry and never overshoots (a convex
+    function lies above its tangents), so no bracketing is needed: if the
+    iterate reaches a point where ``f > 0`` and ``f' ≥ 0`` the minimum of
+    ``f`` is positive (a miss), and past ``s_end`` the entry lies outside the
+    bounding slab (a miss for the lower part).
+    """
+    s = s.copy()
+    out = np.full(s.shape, np.nan)
+    idx = np.arange(s.shape[0])
+    for _ in range(_NEWTON_MAX_ITER):
+        if idx.size == 0:
+            break
+        f, df = _puck_f(s, z0c, dz, a, b, c, rp, r)
+        inside = f <= 0.0
+        miss = ~inside & (df >= 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(inside | miss, 0.0, -f / df)
+        s_new = s + step
+        miss |= s_new > s_end
+        done = inside | (np.abs(step) <= _NEWTON_STEP_TOL * (1.0 + np.abs(s)))
+        done &= ~miss
+        out[idx[done]] = np.where(inside[done], s[done], s_new[done])
+        keep = ~(done | miss)
+        idx = idx[keep]
+        s = s_new[keep]
+        s_end = s_end[keep]
+        z0c, dz, a, b, c = z0c[keep], dz[keep], a[keep], b[keep], c[keep]
+    return out
+
+
+def _torus_interval(z0, dz, a, b, c, rp, r, radius):
+    """Fillet-end lower part (0 ≤ z ≤ r): Newton from both ends of its slab."""
+    lo, hi = _cylinder_interval(z0, dz, a, b, c, radius, 0.0, r)
+    hit = ~np.isnan(lo)
+    out_lo = np.full(z0.shape, np.nan)
+    out_hi = np.full(z0.shape, np.nan)
+    if not hit.any():
+        return out_lo, out_hi
+    i = np.flatnonzero(hit)
+    z0c = z0[i] - r
+    # entry: forward from lo; exit: backward from hi (reverse the line: s → -s)
+    ent = _puck_entry(lo[i], hi[i], z0c, dz[i], a[i], b[i], c[i], rp, r)
+    ext = -_puck_entry(-hi[i], -lo[i], z0c, -dz[i], a[i], -b[i], c[i], rp, r)
+    both = ~np.isnan(ent) & ~np.isnan(ext)
+    out_lo[i[both]] = ent[both]
+    out_hi[i[both]] = ext[both]
+    return out_lo, out_hi
+
+
+def line_cutter_interval(cutter: Cutter, tip, axis, origins, dirs):
+    """Exact entry and exit parameters of lines through the cutter solid.
+
+    Parameters
+    ----------
+    cutter : Cutter
+        The cutting part ``0 ≤ z ≤ L`` is used; the holder is not.
+    tip : (3,) or (n, 3) float, mm, part frame
+        CL point(s) (tool tip).
+    axis : (3,) or (n, 3) float, unit, part frame
+        Tool axis, tip → spindle.
+    origins : (n, 3) float, mm
+        Line origins ``o``.
+    dirs : (n, 3) float, unit
+        Line directions ``d``; the lines are ``x(t) = o + t d``.
+
+    Returns
+    -------
+    t_in, t_out : (n,) float, mm
+        ``x(t)`` is in the solid exactly for ``t_in ≤ t ≤ t_out``; NaN where
+        the line misses.
+
+    Notes
+    -----
+    The solid is the union of two convex pieces (the cylinder ``ρ ≤ R``,
+    ``r_f ≤ z ≤ L``, and the lower part ``z ≤ r_f``) whose union is convex, so
+    the line meets it in the hull of the two piece intervals. Cylinder pieces
+    and the ball-end lower part are closed forms (stable quadratic roots). The
+    torus part uses Newton on the convex 1-D function ``dist(x(t), disc) -
+    r_f`` started from both ends of the line's chord through the slab
+    ``ρ ≤ R, 0 ≤ z ≤ r_f``: the iteration is monotone (never overshoots, no
+    bracketing or root selection as with the quartic's four roots, no
+    ill-conditioned companion matrices near tangency), converges
+    quadratically on transversal hits and stays convergent (linearly) at
+    tangency, and a miss is detected by the sign of the derivative.
+    """
+    origins = np.atleast_2d(np.asarray(origins, dtype=float))
+    dirs = np.atleast_2d(np.asarray(dirs, dtype=float))
+    n = origins.shape[0]
+    tip = np.broadcast_to(np.asarray(tip, dtype=float), (n, 3))
+    axis = np.broadcast_to(np.asarray(axis, dtype=float), (n, 3))
+    big_r = float(cutter.radius)
+    r = float(cutter.corner_radius)
+    rp = float(cutter.torus_radius)
+    length = float(cutter.length)
+
+    t0, z0, dz, a, b, c = _line_frame(tip, axis, origins, dirs)
+    lo, hi = _cylinder_interval(z0, dz, a, b, c, big_r, r, length)
+    if r > 0.0:
+        if rp == 0.0:
+            lo2, hi2 = _ball_interval(z0, dz, a, b, c, r)
+        else:
+            lo2, hi2 = _torus_interval(z0, dz, a, b, c, rp, r, big_r)
+        lo = np.fmin(lo, lo2)
+        hi = np.fmax(hi, hi2)
+    return lo + t0, hi + t0
+
+
+def _outside_distance(z, rho, cutter):
+    """Distance (≥ 0, 0 inside) from points at (ρ, z) in the tool frame to the solid."""
+    big_r = cutter.radius
+    r = cutter.corner_radius
+    rp = cutter.torus_radius
+    upper = np.hypot(np.maximum(rho - big_r, 0.0), np.maximum(z - cutter.length, 0.0))
+    lower = np.maximum(np.hypot(np.maximum(rho - rp, 0.0), z - r) - r, 0.0)
+    return np.where(z >= r, upper, lower)
+
+
+# --------------------------------------------------------------------------
+# blades, spacing, sub-steps
+
+
+@dataclass(frozen=True)
+class BladeGrid:
+    """Blades of the point-vector simulation.
+
+    Attributes
+    ----------
+    points : (n, 3) float, mm, part frame
+        Design-surface points.
+    normals : (n, 3) float, unit
+        Surface normals (out of the material, toward the tool).
+    below : float, mm
+        Blade length under the surface (deepest gouge that is measured).
+    above : float, mm
+        Stock allowance above the surface (height of an uncut blade).
+    spacing : float, mm
+        Sampling distance of the points (for reports and plots).
+    uv : (n, 2) float or None
+        Surface parameters of the points, when the caller has them.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    below: float
+    above: float
+    spacing: float
+    uv: np.ndarray | None = None
+
+
+def blade_grid(points, normals, below, above, *, spacing=None, uv=None) -> BladeGrid:
+    """Blades at caller-sampled surface points.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+    normals : (n, 3) float; normalised here
+    below, above : float, mm
+        ``below ≥ 0``, ``above > 0``.
+    spacing : float, optional
+        The sampling distance; default: the median nearest-neighbour distance.
+    uv : (n, 2) float, optional
+    """
+    points = np.ascontiguousarray(points, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or normals.shape != points.shape:
+        raise ValueError(
+            f"points and normals must both be (n, 3), got {points.shape} and {normals.shape}"
+        )
+    nn = np.linalg.norm(normals, axis=1)
+    if np.any(~(nn > 1e-12)):
+        raise ValueError("normals must be non-zero and finite")
+    normals = np.ascontiguousarray(normals / nn[:, None])
+    if not below >= 0.0:
+        raise ValueError(f"below must be >= 0, got {below}")
+    if not above > 0.0:
+        raise ValueError(f"above must be > 0, got {above}")
+    if uv is not None:
+        uv = np.asarray(uv, dtype=float)
+        if uv.shape != (points.shape[0], 2):
+            raise ValueError(f"uv must be ({points.shape[0]}, 2), got {uv.shape}")
+    if spacing is None:
+        if points.shape[0] > 1:
+            d, _ = cKDTree(points).query(points, k=2)
+            spacing = float(np.median(d[:, 1]))
+        else:
+            spacing = 0.0
+    return BladeGrid(points, normals, float(below), float(above), float(spacing), uv)
+
+
+def grid_spacing(cutter: Cutter, scallop_h: float) -> float:
+    """Blade spacing that measures a scallop of height h to within h/10.
+
+    Two cutter profiles of curvature radius ρ that meet at height h form a
+    cusp whose flanks have slope ``m = √(2hρ - h²) / (ρ - h)`` (≈ √(2h/ρ)).
+    With a square grid of spacing s the ridge line passes within s/2 of a
+    blade, which then reads at most ``m s / 2`` low; ``s = h / (5 m)`` keeps
+    that below h/10. The sharpest cusp-forming profile is the smallest
+    radius of the cutting edge: r_f for a fillet or ball end (every
+    cross-section of the torus is an ellipse offset by r_f, never sharper),
+    and R for a flat end (its cross-section across the feed is an ellipse of
+    semi-axes R and R sin λ whose bottom has radius R / sin λ ≥ R).
+
+    Parameters
+    ----------
+    cutter : Cutter
+    scallop_h : float, mm
+        The scallop height tolerance h of the job.
+
+    Returns
+    -------
+    float, mm
+    """
+    h = float(scallop_h)
+    if not h > 0.0:
+        raise ValueError(f"scallop_h must be > 0, got {scallop_h}")
+    rho = cutter.corner_radius if cutter.corner_radius > 0.0 else cutter.radius
+    if h >= rho:
+        # the cusp is steeper than 45°; fall back to the height itself
+        return h / 5.0
+    m = np.sqrt(2.0 * h * rho - h * h) / (rho - h)
+    return float(h / (5.0 * m))
+
+
+def _axis_angles(axes):
+    """Angles (rad) between consecutive unit axes, stable for small angles."""
+    a0 = axes[:-1]
+    a1 = axes[1:]
+    return 2.0 * np.arctan2(np.linalg.norm(a1 - a0, axis=1), np.linalg.norm(a1 + a0, axis=1))
+
+
+def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps):
+    """Sub-steps per program segment so discrete poses stay within eps.
+
+    Between tool instances Δs apart the false ridge is
+    ``(Δs²/8)(κ_T - κ_S)`` (FORMULAS.md). The tool curvature along any
+    direction is at most ``1/r_f`` (meridian of the torus; ``1/R`` for a
+    ball end) and the surface is taken as convex with ``κ_S = -κ_max``, the
+    worst case, so ``Δs ≤ √(8 ε / (1/r_f + κ_max))``. A flat end
+    (``r_f = 0``) cuts with a sharp rim: the ridge between two notches with
+    flank slopes tan λ and cot λ is ``Δs sin λ cos λ ≤ Δs / 2``, so
+    ``Δs ≤ 2 ε``.
+
+    Δs bounds the displacement of every point of the cutting part between
+    sub-steps: ``|Δtip| + Δφ √(L² + R²)`` for a segment that moves the tip by
+    Δtip and turns the axis by Δφ (a rotation about the tip moves a point of
+    the solid by at most its distance from the tip times the angle).
+
+    Parameters
+    ----------
+    cutter : Cutter
+    tips : (p, 3) float, mm
+    axes : (p, 3) float, unit
+    kappa_surface_max : float, 1/mm
+        Largest |κ| of the surface under the segments (≥ 0).
+    eps : float, mm
+        Allowed discretisation error (h/10 for a scallop tolerance h).
+
+    Returns
+    -------
+    (p - 1,) int, ≥ 1
+        Number of sub-steps per segment (``k`` sub-steps = ``k - 1`` poses
+        inserted).
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    if not eps > 0.0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+    ks = abs(float(kappa_surface_max))
+    if cutter.corner_radius > 0.0:
+        ds = np.sqrt(8.0 * eps / (1.0 / cutter.corner_radius + ks))
+    else:
+        ds = 2.0 * eps
+    reach = np.hypot(cutter.length, cutter.radius)
+    move = np.linalg.norm(np.diff(tips, axis=0), axis=1) + _axis_angles(axes) * reach
+    return np.maximum(1, np.ceil(move / ds - 1e-12)).astype(np.int64)
+
+
+def subdivide(tips, axes, counts):
+    """Split segment i into ``counts[i]`` equal parts: tip lerp, axis slerp.
+
+    Parameters
+    ----------
+    tips : (p, 3) float, mm
+    axes : (p, 3) float, unit
+    counts : (p - 1,) int ≥ 1
+
+    Returns
+    -------
+    tips, axes : (1 + Σ counts, 3) float
+        The original poses are kept exactly (the last one too).
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    counts = np.asarray(counts, dtype=np.int64)
+    if tips.shape[0] < 2:
+        return tips.copy(), axes.copy()
+    seg = np.repeat(np.arange(counts.size), counts)
+    start = np.cumsum(counts) - counts
+    f = (np.arange(seg.size) - start[seg]) / counts[seg]
+    p0, p1 = tips[seg], tips[seg + 1]
+    new_tips = p0 + f[:, None] * (p1 - p0)
+    a0, a1 = axes[seg], axes[seg + 1]
+    ang = _axis_angles(axes)[seg]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sa = np.sin(ang)
+        w0 = np.where(sa > 1e-12, np.sin((1.0 - f) * ang) / sa, 1.0 - f)
+        w1 = np.where(sa > 1e-12, np.sin(f * ang) / sa, f)
+    v = w0[:, None] * a0 + w1[:, None] * a1
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    return np.vstack([new_tips, tips[-1:]]), np.vstack([v, axes[-1:]])
+
+
+def densify(tips, axes, max_step_mm, max_angle_deg):
+    """Insert poses so no step moves the tip more than ``max_step_mm`` or
+    turns the axis more than ``max_angle_deg`` (tip lerp, axis slerp).
+
+    This is interpolation in the part frame. A machine in joint mode moves
+    joint-linearly; that interpolation is the caller's, through the
+    kinematics module.
+
+    Returns
+    -------
+    tips, axes : (q, 3) float
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    if tips.shape[0] < 2:
+        return tips.copy(), axes.copy()
+    step = np.linalg.norm(np.diff(tips, axis=0), axis=1) / max_step_mm
+    turn = np.degrees(_axis_angles(axes)) / max_angle_deg
+    counts = np.maximum(1, np.ceil(np.maximum(step, turn) - 1e-12)).astype(np.int64)
+    return subdivide(tips, axes, counts)
+
+
+# --------------------------------------------------------------------------
+# simulation
+
+
+def _batches(cutter, tips, axes, span, max_poses):
+    """Split consecutive poses into batches whose motion stays within ``span``."""
+    p = tips.shape[0]
+    if p == 0:
+        return []
+    reach = np.hypot(cutter.length, cutter.radius)
+    move = np.zeros(p)
+    if p > 1:
+        move[1:] = np.linalg.norm(np.diff(tips, axis=0), axis=1) + _axis_angles(axes) * reach
+    cum = np.cumsum(move)
+    bounds = [0]
+    start = 0
+    while start < p:
+        end = int(np.searchsorted(cum, cum[start] + span, side="right"))
+        end = min(max(end, start + 1), start + max_poses, p)
+        bounds.append(end)
+        start = end
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+def _candidates(tree, cutter, tips, axes, reach):
+    """Blade indices whose points can lie within ``reach`` of any batch pose's axis."""
+    length = cutter.length
+    m = max(1, int(np.ceil(length / max(reach, 1e-9))))
+    hs = np.linspace(0.0, length, m + 1)
+    # points along every axis at heights hs: (B, m+1, 3)
+    pts = tips[:, None, :] + hs[None, :, None] * axes[:, None, :]
+    centres = pts.mean(axis=0)
+    spread = np.linalg.norm(pts - centres[None], axis=2).max(axis=0)
+    half = 0.5 * length / m
+    radii = np.hypot(reach, half) + spread
+    hits = tree.query_ball_point(centres, radii, return_sorted=False)
+    idx = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
+    return idx
+
+
+def _cut_batch(cutter, blades, height, cand, hc, bt, ba):
+    """Cut candidate blades ``cand`` (heights ``hc`` at batch start) with poses bt, ba."""
+    pts, nrm = blades.points, blades.normals
+    below, above = blades.below, blades.above
+    half = 0.5 * (hc + below)
+    mid = pts[cand] + (0.5 * (hc - below))[:, None] * nrm[cand]
+    origin = bt.mean(axis=0)
+    mid_o = mid - origin
+    tip_o = bt - origin
+    # tool-frame coordinates of every (blade midpoint, pose) pair
+    z = mid_o @ ba.T - np.einsum("ij,ij->i", tip_o, ba)[None, :]
+    d2 = (
+        np.einsum("ij,ij->i", mid_o, mid_o)[:, None]
+        - 2.0 * (mid_o @ tip_o.T)
+        + np.einsum("ij,ij->i", tip_o, tip_o)[None, :]
+    )
+    rho = np.sqrt(np.maximum(d2 - z * z, 0.0))
+    dist = _outside_distance(z, rho, cutter)
+    jj, ii = np.nonzero(dist <= half[:, None] + 1e-9)
+    if jj.size == 0:
+        return
+    blade = cand[jj]
+    t_in, t_out = line_cutter_interval(cutter, bt[ii], ba[ii], pts[blade], nrm[blade])
+    cut = (t_in <= above) & (t_out >= -below)
+    if cut.any():
+        np.minimum.at(height, blade[cut], np.maximum(t_in[cut], -below))
+
+
+def simulate(
+    cutter: Cutter,
+    blades: BladeGrid,
+    tips,
+    axes,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    batch_span: float | None = None,
+) -> np.ndarray:
+    """Remaining height per blade after every pose of the program.
+
+    Parameters
+    ----------
+    cutter : Cutter
+    blades : BladeGrid
+    tips : (p, 3) float, mm, part frame
+        Dense pose list: CL points (tips), already interpolated the way the
+        machine moves (see :func:`substeps`, :func:`densify`).
+    axes : (p, 3) float, unit, part frame
+    progress : callable(done, total), optional
+        Called after each batch of poses.
+    batch_span : float, optional
+        Motion (mm) covered by one batch of poses; default R.
+
+    Returns
+    -------
+    (n,) float, mm
+        The lowest cut entry along each blade, clipped to ``[-below,
+        above]``: > 0 material left above the design surface, < 0 gouge.
+        Blades never touched report ``+above``.
+
+    Notes
+    -----
+    A pose cuts a blade where its interval ``[t_in, t_out]`` overlaps the
+    blade ``[-below, above]``; the blade is then cut down to
+    ``max(t_in, -below)`` (mowing: whatever lies above the entry is removed,
+    also when the tool passes below the surface point). Culling: a
+    cKDTree over the surface points gives, per batch of consecutive poses,
+    the blades within ``R + max(below, above)`` of the axes; a pose is then
+    tested exactly only against blades whose *remaining* segment (from
+    ``-below`` to the height at the start of the batch) reaches the cutter:
+    the distance from the segment midpoint to the solid (closed form in the
+    tool frame) is at most half the segment length. Both tests are
+    conservative, so the result equals the uncullled minimum.
+    """
+    tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
+    if axes.shape != tips.shape:
+        raise ValueError(f"tips and axes must have the same shape, got {tips.shape}, {axes.shape}")
+    pts = blades.points
+    below, above = blades.below, blades.above
+    height = np.full(pts.shape[0], above)
+    p = tips.shape[0]
+    if p == 0 or pts.shape[0] == 0:
+        return height
+    reach = cutter.radius + max(below, above)
+    span = float(batch_span) if batch_span is not None else cutter.radius
+    tree = cKDTree(pts)
+    max_poses = 1024
+    done = 0
+    for b0, b1 in _batches(cutter, tips, axes, span, max_poses):
+        bt, ba = tips[b0:b1], axes[b0:b1]
+        cand = _candidates(tree, cutter, bt, ba, reach)
+        if cand.size:
+            hc = height[cand]
+            live = hc > -below
+            cand, hc = cand[live], hc[live]
+        if cand.size:
+            # chunks of poses keep the (blades × poses) arrays near _PAIR_CHUNK
+            step = max(1, _PAIR_CHUNK // cand.size)
+            for c0 in range(0, b1 - b0, step):
+                c1 = c0 + step
+                _cut_batch(cutter, blades, height, cand, hc, bt[c0:c1], ba[c0:c1])
+                hc = height[cand]
+        done += b1 - b0
+        if progress is not None:
+            progress(done, p)
+    return height
