@@ -1,0 +1,26 @@
+# LinuxCNC sample configuration sim/axis/vismach/5axis/table-rotary-tilting/xyzac-trt.ini
+# (linuxcnc-uspace 2.9.0~pre1, xyzac-trt-kins with sparm=identityfirst).
+# Units: mm, degrees, mm/min, deg/min. See /work/shared/KINEMATICS.md.
+name: xyzac-trt
+description: LinuxCNC sim xyzac-trt (table rotary/tilting, switchable kinematics)
+kinematics: xyzac-trt
+pivot:
+  rot_point: [0, 0, 0]   # HAL x/y/z-rot-point: C-axis centre relative to machine zero
+  y_offset: 20           # HAL y-offset: A-axis centre relative to the C centre
+  z_offset: 10           # HAL z-offset
+axes:
+  # direction +1: the program value is the angle of KINEMATICS.md's formulas
+  # (this build: +A = Rx(+A) of the table, +C = Rz(+C)); -1 reverses it.
+  # Velocities from the INI's MAX_VELOCITY (20 mm/s, 30 deg/s).
+  X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
+  Y: {min: -100, max: 100, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
+  Z: {min: -120, max: 120, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
+  A: {min: -100, max: 50, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
+  C: {min: -36000, max: 36000, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
+preferred_a_sign: negative   # N (A <= 0) reaches 100 deg of tilt, P only 50
+singularity_cone: 0.005      # deg: inside it C is held (axis error <= 1.5 x cone)
+controller:
+  tcp_on: M428               # remapped in the sample INI (switchkins type 1)
+  tcp_off: M429              # identity kinematics, the startup mode
+  linear_decimals: 4         # output resolution 0.0001 mm
+  angular_decimals: 4        # and 0.0001 deg

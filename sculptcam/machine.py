@@ -1,0 +1,307 @@
+"""Machine files (`configs/machines/NAME.yaml`): kinematics, pivots, axis limits.
+
+Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
+
+    name: xyzac-trt                 # optional, default: the file stem
+    description: text               # optional
+    kinematics: xyzac-trt           # the only type so far (KINEMATICS.md)
+    pivot:
+      rot_point: [x, y, z]          # C-axis centre relative to machine zero
+      y_offset: 20                  # A-axis centre relative to the C centre
+      z_offset: 10
+    axes:                           # all five: X Y Z A C
+      X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
+      ...
+    preferred_a_sign: negative      # negative | positive (solution at pass start)
+    singularity_cone: 0.005         # deg around A = 0 where C is held; default 0.005
+    controller:                     # optional
+      tcp_on: M428                  # M-code switching to tool-centre-point kinematics
+      tcp_off: M429                 # M-code switching to identity (joint) kinematics
+      linear_decimals: 4            # output resolution
+      angular_decimals: 4
+
+``direction`` (+1 or -1) maps the formulas' coordinate onto the program word:
+program value = direction × kinematic value. Limits are program values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from sculptcam.errors import InputError
+
+AXES = ("X", "Y", "Z", "A", "C")
+KINEMATICS = ("xyzac-trt",)
+A_SIGNS = ("negative", "positive")
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One machine axis (program units: mm or degrees; velocities per minute)."""
+
+    name: str
+    min: float
+    max: float
+    direction: int
+    feed_velocity: float
+    rapid_velocity: float
+
+
+@dataclass(frozen=True)
+class Machine:
+    """A validated machine definition.
+
+    Attributes
+    ----------
+    name, description : str
+    kinematics : str, 'xyzac-trt'
+    rot_point : (3,) tuple, mm, C-axis centre relative to machine zero
+    y_offset, z_offset : float, mm, A-axis centre relative to the C centre
+    axes : tuple of 5 AxisSpec, order X Y Z A C
+    preferred_a_sign : 'negative' | 'positive'
+    singularity_cone : float, degrees
+    tcp_on, tcp_off : str, M-codes
+    linear_decimals, angular_decimals : int
+    path : Path or None, the file it came from
+    """
+
+    name: str
+    kinematics: str
+    rot_point: tuple[float, float, float]
+    y_offset: float
+    z_offset: float
+    axes: tuple[AxisSpec, ...]
+    preferred_a_sign: str = "negative"
+    singularity_cone: float = 0.005
+    tcp_on: str = "M428"
+    tcp_off: str = "M429"
+    linear_decimals: int = 4
+    angular_decimals: int = 4
+    description: str = ""
+    path: Path | None = None
+
+    def axis(self, name: str) -> AxisSpec:
+        """The axis called ``name`` (X, Y, Z, A or C)."""
+        return self.axes[AXES.index(name)]
+
+    @property
+    def directions(self) -> np.ndarray:
+        """(5,) float, ±1 per axis X Y Z A C."""
+        return np.array([a.direction for a in self.axes], dtype=float)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(5,) float, program lower limits; A and C in radians."""
+        lo = np.array([a.min for a in self.axes], dtype=float)
+        lo[3:] = np.radians(lo[3:])
+        return lo
+
+    @property
+    def upper(self) -> np.ndarray:
+        """(5,) float, program upper limits; A and C in radians."""
+        hi = np.array([a.max for a in self.axes], dtype=float)
+        hi[3:] = np.radians(hi[3:])
+        return hi
+
+    @property
+    def feed_velocity(self) -> np.ndarray:
+        """(5,) float, mm/min and rad/min, the most each axis moves while feeding."""
+        v = np.array([a.feed_velocity for a in self.axes], dtype=float)
+        v[3:] = np.radians(v[3:])
+        return v
+
+    @property
+    def rapid_velocity(self) -> np.ndarray:
+        """(5,) float, mm/min and rad/min, each axis's rapid speed."""
+        v = np.array([a.rapid_velocity for a in self.axes], dtype=float)
+        v[3:] = np.radians(v[3:])
+        return v
+
+    def tool_tilt_range_deg(self) -> tuple[float, float]:
+        """Range of angles between the tool axis and part +Z that some (A, C) within limits reaches.
+
+        The tool axis in the part frame is (sin A sin C, sin A cos C, cos A), so its
+        angle to +Z is |A| (folded into 0…180°) whatever C is.
+        """
+        a = self.axis("A")
+        lo, hi = a.min, a.max
+        fold = lambda x: abs((x + 180.0) % 360.0 - 180.0)  # noqa: E731
+        if hi - lo >= 360.0:
+            return (0.0, 180.0)
+        # |A| folded is piecewise linear in A with kinks at multiples of 180: check them
+        candidates = [lo, hi] + [
+            k * 180.0 for k in range(math.ceil(lo / 180.0), math.floor(hi / 180.0) + 1)
+        ]
+        values = [fold(x) for x in candidates]
+        return (float(min(values)), float(max(values)))
+
+
+def _kind(value: Any) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def _number(data: dict, key: str, where: str, file, default=None, positive=False) -> float:
+    if key not in data or data[key] is None:
+        if default is None:
+            raise InputError("missing required field", file, f"{where}{key}")
+        return float(default)
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"expected a number, got {_kind(value)} {value!r}", file, f"{where}{key}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"expected a finite number, got {value}", file, f"{where}{key}")
+    if positive and not value > 0:
+        raise InputError(f"must be > 0, got {value:g}", file, f"{where}{key}")
+    return value
+
+
+def _mapping(value, file, field: str | None) -> dict:
+    if not isinstance(value, dict):
+        raise InputError(f"expected a mapping, got {_kind(value)}", file, field)
+    return value
+
+
+def _reject_unknown(data: dict, allowed: tuple[str, ...], file, where: str) -> None:
+    for key in data:
+        if key not in allowed:
+            raise InputError(f"unknown key (allowed: {', '.join(allowed)})", file, f"{where}{key}")
+
+
+def load_machine(path) -> Machine:
+    """Read and validate a machine file.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field, for anything malformed or missing.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("machine file not found", path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid YAML: {exc}", path) from exc
+    data = _mapping(data, path, None)
+    _reject_unknown(
+        data,
+        (
+            "name",
+            "description",
+            "kinematics",
+            "pivot",
+            "axes",
+            "preferred_a_sign",
+            "singularity_cone",
+            "controller",
+        ),
+        path,
+        "",
+    )
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise InputError(f"expected a non-empty string, got {name!r}", path, "name")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise InputError(f"expected a string, got {_kind(description)}", path, "description")
+    kin = data.get("kinematics")
+    if kin not in KINEMATICS:
+        raise InputError(
+            f"expected one of {', '.join(KINEMATICS)}, got {kin!r}", path, "kinematics"
+        )
+
+    pivot = _mapping(data.get("pivot"), path, "pivot")
+    _reject_unknown(pivot, ("rot_point", "y_offset", "z_offset"), path, "pivot.")
+    rot = pivot.get("rot_point", [0, 0, 0])
+    if (
+        not isinstance(rot, list)
+        or len(rot) != 3
+        or any(isinstance(x, bool) or not isinstance(x, int | float) for x in rot)
+        or not all(math.isfinite(x) for x in rot)
+    ):
+        raise InputError(f"expected [x, y, z] in mm, got {rot!r}", path, "pivot.rot_point")
+    y_offset = _number(pivot, "y_offset", "pivot.", path)
+    z_offset = _number(pivot, "z_offset", "pivot.", path)
+
+    axes_raw = _mapping(data.get("axes"), path, "axes")
+    _reject_unknown(axes_raw, AXES, path, "axes.")
+    axes = []
+    for ax in AXES:
+        if ax not in axes_raw:
+            raise InputError("missing required axis", path, f"axes.{ax}")
+        a = _mapping(axes_raw[ax], path, f"axes.{ax}")
+        where = f"axes.{ax}."
+        _reject_unknown(
+            a, ("min", "max", "direction", "feed_velocity", "rapid_velocity"), path, where
+        )
+        lo = _number(a, "min", where, path)
+        hi = _number(a, "max", where, path)
+        if not lo < hi:
+            raise InputError(f"must be < max ({hi:g}), got {lo:g}", path, f"{where}min")
+        direction = a.get("direction", 1)
+        if direction not in (1, -1) or isinstance(direction, bool):
+            raise InputError(f"expected 1 or -1, got {direction!r}", path, f"{where}direction")
+        feed = _number(a, "feed_velocity", where, path, positive=True)
+        rapid = _number(a, "rapid_velocity", where, path, default=feed, positive=True)
+        axes.append(AxisSpec(ax, lo, hi, int(direction), feed, rapid))
+    a_axis = axes[3]
+    if not (a_axis.min <= 0.0 <= a_axis.max):
+        raise InputError(
+            f"the A range must contain 0 (the vertical tool), got {a_axis.min:g}…{a_axis.max:g}",
+            path,
+            "axes.A",
+        )
+
+    sign = data.get("preferred_a_sign", "negative")
+    if sign not in A_SIGNS:
+        raise InputError(
+            f"expected one of {', '.join(A_SIGNS)}, got {sign!r}", path, "preferred_a_sign"
+        )
+    cone = _number(data, "singularity_cone", "", path, default=0.005, positive=True)
+    if cone >= 5.0:
+        raise InputError(f"must be < 5 degrees, got {cone:g}", path, "singularity_cone")
+
+    ctrl = _mapping(data.get("controller", {}) or {}, path, "controller")
+    _reject_unknown(
+        ctrl, ("tcp_on", "tcp_off", "linear_decimals", "angular_decimals"), path, "controller."
+    )
+    codes = {}
+    for key, default in (("tcp_on", "M428"), ("tcp_off", "M429")):
+        value = ctrl.get(key, default)
+        if not isinstance(value, str) or value[:1] not in ("M", "m") or not value[1:].isdigit():
+            raise InputError(
+                f"expected an M-code like M428, got {value!r}", path, f"controller.{key}"
+            )
+        codes[key] = value.upper()
+    decimals = {}
+    for key in ("linear_decimals", "angular_decimals"):
+        value = ctrl.get(key, 4)
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 6:
+            raise InputError(f"expected an integer 1…6, got {value!r}", path, f"controller.{key}")
+        decimals[key] = value
+
+    return Machine(
+        name=name,
+        kinematics=kin,
+        rot_point=tuple(float(x) for x in rot),
+        y_offset=y_offset,
+        z_offset=z_offset,
+        axes=tuple(axes),
+        preferred_a_sign=sign,
+        singularity_cone=cone,
+        tcp_on=codes["tcp_on"],
+        tcp_off=codes["tcp_off"],
+        linear_decimals=decimals["linear_decimals"],
+        angular_decimals=decimals["angular_decimals"],
+        description=description,
+        path=path.resolve(),
+    )

@@ -1,0 +1,143 @@
+"""CL data the post-processor reads: the paths file's ``passes[].cl`` and ``passes[].axis``.
+
+In memory a tool path is ragged (STYLE.md): ``tips (n, 3)``, ``axes (n, 3)``
+and ``offsets (passes + 1,)``; pass k is ``tips[offsets[k]:offsets[k + 1]]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sculptcam.errors import InputError
+
+#: how far from 1 an axis length may be before it is an error
+UNIT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ClPath:
+    """Cutter-location data of several passes.
+
+    Attributes
+    ----------
+    tips : (n, 3) float, mm, tool tip (CL point), part frame
+    axes : (n, 3) float, unit, tool axis tip → spindle, part frame
+    offsets : (passes + 1,) int, pass k is rows offsets[k]:offsets[k+1]
+    """
+
+    tips: np.ndarray
+    axes: np.ndarray
+    offsets: np.ndarray
+
+    def __post_init__(self):
+        if self.tips.shape != self.axes.shape or self.tips.ndim != 2 or self.tips.shape[1] != 3:
+            raise ValueError(f"tips and axes must both be (n, 3), got {self.tips.shape}")
+        if self.offsets[0] != 0 or self.offsets[-1] != len(self.tips):
+            raise ValueError("offsets must start at 0 and end at n")
+        if np.any(np.diff(self.offsets) < 2):
+            raise ValueError("every pass needs at least 2 CL points")
+
+    @property
+    def passes(self) -> int:
+        return len(self.offsets) - 1
+
+    def pass_slice(self, k: int) -> slice:
+        return slice(int(self.offsets[k]), int(self.offsets[k + 1]))
+
+    @classmethod
+    def from_passes(cls, passes) -> ClPath:
+        """From a list of (tips (m, 3), axes (m, 3)) pairs; axes are normalised."""
+        tips = np.concatenate([np.asarray(t, dtype=float).reshape(-1, 3) for t, _ in passes])
+        axes = np.concatenate([np.asarray(a, dtype=float).reshape(-1, 3) for _, a in passes])
+        axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+        sizes = [len(np.asarray(t).reshape(-1, 3)) for t, _ in passes]
+        return cls(tips, axes, np.concatenate([[0], np.cumsum(sizes)]).astype(int))
+
+
+def _vectors(value, file, field: str, unit: bool) -> np.ndarray:
+    if not isinstance(value, list) or not value:
+        raise InputError("expected a non-empty list of [x, y, z]", file, field)
+    for i, row in enumerate(value):
+        if (
+            not isinstance(row, list)
+            or len(row) != 3
+            or any(isinstance(x, bool) or not isinstance(x, int | float) for x in row)
+        ):
+            raise InputError(f"expected [x, y, z] numbers, got {row!r}", file, f"{field}[{i}]")
+        if not all(math.isfinite(x) for x in row):
+            raise InputError(f"expected finite numbers, got {row!r}", file, f"{field}[{i}]")
+    arr = np.asarray(value, dtype=float)
+    if unit:
+        length = np.linalg.norm(arr, axis=1)
+        bad = np.flatnonzero(np.abs(length - 1.0) > UNIT_TOL)
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"not a unit vector (|v| = {length[i]:.9g})", file, f"{field}[{i}]")
+        arr = arr / length[:, None]
+    return arr
+
+
+def read_paths(path) -> ClPath:
+    """Read a paths file (JSON), validating what the post needs.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field (``passes[3].axis[7]: not a unit vector``).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("paths file not found", path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid JSON: {exc}", path) from exc
+    if not isinstance(data, dict):
+        raise InputError("expected a JSON object", path)
+    units = data.get("units", "mm")
+    if units != "mm":
+        raise InputError(f"expected 'mm', got {units!r}", path, "units")
+    passes = data.get("passes")
+    if not isinstance(passes, list) or not passes:
+        raise InputError("expected a non-empty list of passes", path, "passes")
+    pairs = []
+    for k, item in enumerate(passes):
+        if not isinstance(item, dict):
+            raise InputError("expected an object", path, f"passes[{k}]")
+        for key in ("cl", "axis"):
+            if key not in item:
+                raise InputError("missing required field", path, f"passes[{k}].{key}")
+        cl = _vectors(item["cl"], path, f"passes[{k}].cl", unit=False)
+        ax = _vectors(item["axis"], path, f"passes[{k}].axis", unit=True)
+        if len(cl) != len(ax):
+            raise InputError(
+                f"expected as many axes as CL points ({len(cl)}), got {len(ax)}",
+                path,
+                f"passes[{k}].axis",
+            )
+        if len(cl) < 2:
+            raise InputError("a pass needs at least 2 CL points, got 1", path, f"passes[{k}].cl")
+        pairs.append((cl, ax))
+    return ClPath.from_passes(pairs)
+
+
+def auto_part_origin(part_bbox, rot_point=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The 'auto' setup: bounding box centred on the C axis, lowest point on the table (z = 0).
+
+    Parameters
+    ----------
+    part_bbox : (2, 3) float, mm, part frame: min and max corners
+    rot_point : (3,) float, mm, the C-axis centre (only x, y are used)
+
+    Returns
+    -------
+    (3,) float, W: the part origin in the table frame at A = C = 0
+    """
+    box = np.asarray(part_bbox, dtype=float)
+    centre = 0.5 * (box[0] + box[1])
+    return np.array([rot_point[0] - centre[0], rot_point[1] - centre[1], -box[0, 2]])

@@ -1,0 +1,338 @@
+"""Table-rotary-tilting A/C kinematics (LinuxCNC ``xyzac-trt``), vectorised.
+
+Frames and formulas are KINEMATICS.md's. ``joints`` are program values
+``(X, Y, Z, A, C)`` in mm and radians: XYZ the tool-tip joint coordinates
+under identity kinematics (G43 active), A and C with the machine file's
+direction signs applied (program = direction × formula value). ``tip`` and
+``axis`` are in the part frame; ``part_origin`` W is where the part frame's
+origin sits in the table frame at A = C = 0 (``p_table = p_part + W``).
+
+Solutions of the inverse: branch N has the formulas' A ≤ 0
+(``A = −acos(vz)``, ``C = atan2(−vx, −vy)``), branch P has A ≥ 0 and C + 180°.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sculptcam.errors import UnsafeError
+from sculptcam.machine import AXES, Machine
+
+TWO_PI = 2.0 * math.pi
+#: limit slack for round-off, in mm and rad
+LIMIT_EPS = 1e-9
+
+
+def _geometry(machine: Machine):
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    return r, d
+
+
+def _rx(v, a):
+    """Rotate (..., 3) vectors by Rx(a), a (...,)."""
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]], -1)
+
+
+def _rz(v, a):
+    """Rotate (..., 3) vectors by Rz(a), a (...,)."""
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
+
+
+def axis_from_angles(machine: Machine, a, c) -> np.ndarray:
+    """Tool axis (tip → spindle) in the part frame for program angles.
+
+    Parameters
+    ----------
+    a, c : (...,) float, rad, program A and C
+
+    Returns
+    -------
+    axis : (..., 3) float, unit, part frame
+    """
+    s = machine.directions
+    a = np.asarray(a, dtype=float) * s[3]
+    c = np.asarray(c, dtype=float) * s[4]
+    sa = np.sin(a)
+    return np.stack([sa * np.sin(c), sa * np.cos(c), np.cos(a)], -1)
+
+
+def forward(machine: Machine, joints, part_origin=(0.0, 0.0, 0.0)):
+    """Joints → tool tip and tool axis in the part frame.
+
+    Parameters
+    ----------
+    joints : (..., 5) float, program X Y Z (mm) A C (rad)
+    part_origin : (3,) float, mm, W in the table frame
+
+    Returns
+    -------
+    tip : (..., 3) float, mm, part frame
+    axis : (..., 3) float, unit, part frame
+    """
+    q = np.asarray(joints, dtype=float) * machine.directions
+    r, d = _geometry(machine)
+    a, c = q[..., 3], q[..., 4]
+    table = r + _rz(_rx(q[..., :3] - r - d, -a) + d, -c)
+    tip = table - np.asarray(part_origin, dtype=float)
+    sa = np.sin(a)
+    axis = np.stack([sa * np.sin(c), sa * np.cos(c), np.cos(a)], -1)
+    return tip, axis
+
+
+def joints_from_angles(machine: Machine, tip, a, c, part_origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Joint XYZ that put the tip at ``tip`` (part frame) for given program angles.
+
+    Parameters
+    ----------
+    tip : (..., 3) float, mm, part frame
+    a, c : (...,) float, rad, program A and C
+
+    Returns
+    -------
+    joints : (..., 5) float, program values
+    """
+    s = machine.directions
+    ak = np.asarray(a, dtype=float) * s[3]
+    ck = np.asarray(c, dtype=float) * s[4]
+    r, d = _geometry(machine)
+    table = np.asarray(tip, dtype=float) + np.asarray(part_origin, dtype=float)
+    shape = np.broadcast_shapes(table.shape[:-1], ak.shape, ck.shape)
+    table = np.broadcast_to(table, (*shape, 3))
+    ak, ck = np.broadcast_to(ak, shape), np.broadcast_to(ck, shape)
+    xyz = r + d + _rx(_rz(table - r, ck) - d, ak)
+    out = np.concatenate([xyz, ak[..., None], ck[..., None]], -1)
+    return out * s
+
+
+def inverse(machine: Machine, tip, axis, part_origin=(0.0, 0.0, 0.0)):
+    """Both inverse solutions for tool tips and axes in the part frame.
+
+    Parameters
+    ----------
+    tip : (..., 3) float, mm, part frame
+    axis : (..., 3) float, unit, part frame (tip → spindle)
+
+    Returns
+    -------
+    joints_n, joints_p : (..., 5) float, program values; N has the formulas'
+        A ≤ 0, P has A ≥ 0; C in (−π, π] before the direction sign. At the pole
+        (vertical axis) C is 0 for N and π for P.
+    """
+    axis = np.asarray(axis, dtype=float)
+    tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
+    cn = np.arctan2(-axis[..., 0], -axis[..., 1])
+    cp = np.where(cn > 0.0, cn - math.pi, cn + math.pi)
+    s = machine.directions
+    jn = joints_from_angles(machine, tip, -tilt * s[3], cn * s[4], part_origin)
+    jp = joints_from_angles(machine, tip, tilt * s[3], cp * s[4], part_origin)
+    return jn, jp
+
+
+def unwind(c, c_ref):
+    """C + 2πk nearest to ``c_ref`` (cumulative C, never a modulo jump). rad, broadcast."""
+    c = np.asarray(c, dtype=float)
+    return c + TWO_PI * np.round((np.asarray(c_ref, dtype=float) - c) / TWO_PI)
+
+
+def within_limits(machine: Machine, joints) -> np.ndarray:
+    """(...,) bool: every axis inside its limits (program values, with 1e-9 slack)."""
+    q = np.asarray(joints, dtype=float)
+    return np.all((q >= machine.lower - LIMIT_EPS) & (q <= machine.upper + LIMIT_EPS), axis=-1)
+
+
+def limit_violation(machine: Machine, joint: np.ndarray) -> str:
+    """Words for the first axis of one joint vector outside its limits ('' when inside)."""
+    lo, hi = machine.lower, machine.upper
+    for k, name in enumerate(AXES):
+        v = float(joint[k])
+        if v < lo[k] - LIMIT_EPS or v > hi[k] + LIMIT_EPS:
+            ax = machine.axes[k]
+            shown = math.degrees(v) if k >= 3 else v
+            unit = "°" if k >= 3 else " mm"
+            return f"{name} = {shown:.1f}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
+    return ""
+
+
+def solve_near(machine: Machine, tip, axis, reference, part_origin=(0.0, 0.0, 0.0)):
+    """The inverse solution nearest in joint space to ``reference``, vectorised.
+
+    C is unwound to the reference C; of the two branches the one with the
+    smaller |ΔA| + |ΔC| wins. Inside the singularity cone (tilt below
+    ``machine.singularity_cone``) C is held at the reference and the sign of A
+    is the one that best reproduces the axis.
+
+    Parameters
+    ----------
+    tip, axis : (n, 3) float, part frame
+    reference : (n, 5) float, program joints
+
+    Returns
+    -------
+    joints : (n, 5) float, program values
+    """
+    axis = np.asarray(axis, dtype=float)
+    ref = np.asarray(reference, dtype=float)
+    s = machine.directions
+    ak_ref, ck_ref = ref[..., 3] * s[3], ref[..., 4] * s[4]
+    tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
+    cn = unwind(np.arctan2(-axis[..., 0], -axis[..., 1]), ck_ref)
+    cp = unwind(cn + math.pi, ck_ref)
+    cost_n = np.abs(-tilt - ak_ref) + np.abs(cn - ck_ref)
+    cost_p = np.abs(tilt - ak_ref) + np.abs(cp - ck_ref)
+    use_p = cost_p < cost_n
+    ak = np.where(use_p, tilt, -tilt)
+    ck = np.where(use_p, cp, cn)
+    cone = tilt < math.radians(machine.singularity_cone)
+    if np.any(cone):
+        proj = axis[..., 0] * np.sin(ck_ref) + axis[..., 1] * np.cos(ck_ref)
+        sign = np.where(proj > 0, 1.0, np.where(proj < 0, -1.0, np.where(ak_ref < 0, -1.0, 1.0)))
+        ak = np.where(cone, sign * tilt, ak)
+        ck = np.where(cone, ck_ref, ck)
+    return joints_from_angles(machine, tip, ak * s[3], ck * s[4], part_origin)
+
+
+# ---------------------------------------------------------------------------
+# Solution choice along a pass
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A run of CL points machined on one branch without a link.
+
+    start, stop : int, CL point indices of the pass, inclusive (stop > start)
+    joints : (stop - start + 1, 5) float, program values at those points
+    """
+
+    start: int
+    stop: int
+    joints: np.ndarray
+
+
+def _follow(tilt, phi, axis, start, branch_p, c_ref, cone):
+    """Nearest-in-joint-space joint angles (formula values) from ``start`` to the end.
+
+    ``branch_p`` picks the solution at ``start``; its C is unwound to ``c_ref``.
+    Pure Python over floats: the choice is sequential, and this runs a few times
+    per pass only.
+    """
+    n = len(tilt)
+    a_out = [0.0] * (n - start)
+    c_out = [0.0] * (n - start)
+    # start point: a vertical start takes the azimuth of the first tilted point
+    first = start
+    while first < n and tilt[first] < cone:
+        first += 1
+    base = phi[first] if first < n else c_ref
+    c = base + (math.pi if branch_p else 0.0)
+    c += TWO_PI * round((c_ref - c) / TWO_PI)
+    a = tilt[start] if branch_p else -tilt[start]
+    a_out[0], c_out[0] = a, c
+    for i in range(start + 1, n):
+        t = tilt[i]
+        if t < cone:
+            vx, vy = axis[i][0], axis[i][1]
+            proj = vx * math.sin(c) + vy * math.cos(c)
+            a = t if (proj > 0 or (proj == 0 and a >= 0)) else -t
+        else:
+            cn = phi[i] + TWO_PI * round((c - phi[i]) / TWO_PI)
+            cp = phi[i] + math.pi
+            cp += TWO_PI * round((c - cp) / TWO_PI)
+            cost_n = abs(-t - a) + abs(cn - c)
+            cost_p = abs(t - a) + abs(cp - c)
+            if cost_p < cost_n:
+                a, c = t, cp
+            else:
+                a, c = -t, cn
+        a_out[i - start], c_out[i - start] = a, c
+    return np.array(a_out), np.array(c_out)
+
+
+def plan_pass(
+    machine: Machine,
+    tips,
+    axes,
+    part_origin=(0.0, 0.0, 0.0),
+    c_start: float = 0.0,
+    pass_index: int = 0,
+) -> list[Segment]:
+    """Choose the inverse solution along one pass, splitting it where one branch cannot go on.
+
+    At the start of each segment both branches are followed (nearest in joint
+    space, cumulative C unwound to the current C): a branch that keeps the
+    whole rest of the pass inside the limits wins, the preferred A sign first;
+    otherwise the one that goes farthest, and the pass is split there (the next
+    segment starts again at the last point the old one reached, so no CL segment
+    is lost). Linking the segments (retract, reorient, re-approach) is the
+    caller's.
+
+    Parameters
+    ----------
+    tips, axes : (n, 3) float, part frame; n ≥ 2
+    c_start : float, rad, program C before the pass (C is unwound to it)
+    pass_index : int, for messages
+
+    Returns
+    -------
+    segments : list of Segment, covering points 0 … n−1 in order
+
+    Raises
+    ------
+    UnsafeError
+        Naming the pass and point when a point is outside the limits on both
+        branches or a CL segment cannot be cut on either branch.
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    n = len(tips)
+    s = machine.directions
+    tilt = np.arccos(np.clip(axes[:, 2], -1.0, 1.0))
+    phi = np.arctan2(-axes[:, 0], -axes[:, 1])
+    cone = math.radians(machine.singularity_cone)
+
+    # Points outside the limits on both branches: nothing can machine them.
+    jn, jp = inverse(machine, tips, axes, part_origin)
+    ok_n, ok_p = within_limits(machine, jn), within_limits(machine, jp)
+    bad = np.flatnonzero(~ok_n & ~ok_p)
+    if bad.size:
+        i = int(bad[0])
+        why = limit_violation(machine, jn[i]) or limit_violation(machine, jp[i])
+        raise UnsafeError(f"pass {pass_index}, point {i}: {why} on both branches")
+
+    tilt_l, phi_l, axes_l = tilt.tolist(), phi.tolist(), axes.tolist()
+    prefer_p = (machine.preferred_a_sign == "positive") == (s[3] > 0)
+    order = (True, False) if prefer_p else (False, True)
+    segments: list[Segment] = []
+    start, c_ref = 0, c_start * s[4]
+    while True:
+        best = None
+        for branch_p in order:
+            ak, ck = _follow(tilt_l, phi_l, axes_l, start, branch_p, c_ref, cone)
+            joints = joints_from_angles(machine, tips[start:], ak * s[3], ck * s[4], part_origin)
+            ok = within_limits(machine, joints)
+            reach = len(ok) if ok.all() else int(np.argmin(ok))  # points inside, from start
+            if best is None or reach > best[0]:
+                best = (reach, joints)
+            if reach == len(ok):
+                break
+        reach, joints = best
+        last = start + reach - 1  # last point inside the limits on the best branch
+        if reach == n - start:
+            segments.append(Segment(start, n - 1, joints))
+            return segments
+        if last <= start:
+            # cannot even cut the CL segment start → start+1 on either branch
+            i = start + 1
+            why = limit_violation(machine, joints[1]) if len(joints) > 1 else ""
+            raise UnsafeError(
+                f"pass {pass_index}, point {i}: the move from point {start} cannot stay on one "
+                f"A branch inside the limits ({why})"
+            )
+        segments.append(Segment(start, last, joints[:reach]))
+        start = last
+        c_ref = joints[reach - 1, 4] * s[4]

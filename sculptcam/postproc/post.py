@@ -1,0 +1,369 @@
+"""CL data → machine motion: solutions, linearisation, links, limits, time.
+
+`plan_motion` turns passes of CL points into a `Motion`: a list of steps
+(cutting runs as arrays, link moves, kinematics switches) with every target in
+machine joints and in the part frame, checked against the limits. The dialect
+(`dialects.py`) only formats it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sculptcam.errors import UnsafeError
+from sculptcam.machine import Machine
+from sculptcam.postproc.cldata import ClPath, auto_part_origin
+from sculptcam.postproc.kinematics import (
+    forward,
+    joints_from_angles,
+    limit_violation,
+    plan_pass,
+    within_limits,
+)
+from sculptcam.postproc.linearize import linearize
+
+#: interior poses checked against the limits in each TCP block
+TCP_CHECKS = 3
+
+
+@dataclass(frozen=True)
+class PostOptions:
+    """What the post needs from the job (`PostOptions.from_job`).
+
+    tcp : bool, tool-centre-point output (else identity kinematics, joints)
+    feed : mm/min, tip feed of cutting moves
+    spindle : rpm; tool : tool number; clearance : mm; coolant : flood|mist|off
+    linearize_tol : mm, tip deviation allowed under joint interpolation
+    part_origin : None ('auto') or (x, y, z) mm, W in the table frame
+    """
+
+    tcp: bool = False
+    feed: float = 2000.0
+    spindle: float = 12000.0
+    tool: int = 1
+    clearance: float = 20.0
+    coolant: str = "flood"
+    linearize_tol: float = 0.01
+    part_origin: tuple[float, float, float] | None = None
+
+    @classmethod
+    def from_job(cls, job) -> PostOptions:
+        p = job.post
+        return cls(
+            tcp=p.tcp,
+            feed=p.feed,
+            spindle=p.spindle,
+            tool=p.tool,
+            clearance=p.clearance,
+            coolant=p.coolant,
+            linearize_tol=job.linearize_tol,
+            part_origin=p.part_origin,
+        )
+
+
+@dataclass(frozen=True)
+class Move:
+    """One link move. kind: 'rapid' | 'feed'; targets in joints and in the part frame."""
+
+    kind: str
+    joints: np.ndarray
+    tip: np.ndarray
+    axis: np.ndarray
+    time: float
+    tcp: bool
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A cutting run on one branch: moves to rows 1… (row 0 is where the approach ended).
+
+    joints (k, 5), tips (k, 3), axes (k, 3), times (k,) minutes (times[0] = 0),
+    source (k,) CL index + fraction, pass_index, segment (within the pass).
+    """
+
+    joints: np.ndarray
+    tips: np.ndarray
+    axes: np.ndarray
+    times: np.ndarray
+    source: np.ndarray
+    pass_index: int
+    segment: int
+    tcp: bool
+
+
+@dataclass(frozen=True)
+class Switch:
+    """Kinematics switch: tcp True (M428) or False (M429)."""
+
+    tcp: bool
+
+
+@dataclass(frozen=True)
+class Note:
+    """A comment line in the program."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Spindle and coolant off (before the rotaries go home)."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Everything the dialects format. Angles in radians, program values."""
+
+    steps: list
+    part_origin: np.ndarray
+    part_bbox: np.ndarray
+    options: PostOptions
+    summary: dict = field(default_factory=dict)
+
+
+def block_time(machine: Machine, q0, q1, length, feed: float | None, rapid: bool = False):
+    """Minutes per block: max(programmed time, each axis's travel / its max velocity).
+
+    q0, q1 : (..., 5) program joints; length : (...,) mm tip travel in the part
+    frame; feed : mm/min or None (rapid: no programmed time).
+    """
+    travel = np.abs(np.asarray(q1) - np.asarray(q0))
+    vmax = machine.rapid_velocity if rapid else machine.feed_velocity
+    t_axes = (travel / vmax).max(axis=-1)
+    if feed is None:
+        return t_axes
+    return np.maximum(np.asarray(length) / feed, t_axes)
+
+
+def _corners(box) -> np.ndarray:
+    box = np.asarray(box, dtype=float)
+    idx = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    return np.stack([box[idx[:, 0], 0], box[idx[:, 1], 1], box[idx[:, 2], 2]], -1)
+
+
+def _zk(machine: Machine, joints) -> np.ndarray:
+    """Formula (upward) Z of program joints."""
+    return np.asarray(joints)[..., 2] * machine.directions[2]
+
+
+def _link_height(machine, corners, origin, q_from, q_to, clearance, where) -> float:
+    """Formula Z at which the tip is above the part throughout the reorientation from → to."""
+    span = max(abs(q_to[3] - q_from[3]), abs(q_to[4] - q_from[4]))
+    steps = int(math.ceil(math.degrees(span))) + 1
+    s = np.linspace(0.0, 1.0, steps + 1)[:, None]
+    a = q_from[3] + s * (q_to[3] - q_from[3])
+    c = q_from[4] + s * (q_to[4] - q_from[4])
+    j = joints_from_angles(machine, corners[None, :, :], a, c, origin)
+    sweep = float(max(_zk(machine, j).max(), _zk(machine, q_from), _zk(machine, q_to)))
+    z_axis = machine.axis("Z")
+    top = z_axis.max if machine.directions[2] > 0 else -z_axis.min
+    want = sweep + clearance
+    if want <= top:
+        return want
+    if top >= sweep + 0.5 * clearance:
+        return top
+    raise UnsafeError(
+        f"{where}: reorienting needs the tip at Z ≥ {sweep + 0.5 * clearance:.1f} "
+        f"(part swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
+        f"{z_axis.min:g}…{z_axis.max:g}"
+    )
+
+
+def _with_z(machine, q, zk) -> np.ndarray:
+    out = np.array(q, dtype=float)
+    out[2] = zk * machine.directions[2]
+    return out
+
+
+class _Builder:
+    """Accumulates steps; tracks the current joints and kinematics mode."""
+
+    def __init__(self, machine: Machine, options: PostOptions, origin, corners):
+        self.m = machine
+        self.o = options
+        self.origin = origin
+        self.corners = corners
+        self.steps: list = []
+        self.q = None  # current joints (unknown at program start)
+        self.tcp = False
+
+    def switch(self, tcp: bool) -> None:
+        if tcp != self.tcp:
+            self.steps.append(Switch(tcp))
+            self.tcp = tcp
+
+    def move(self, kind: str, q, feed_length: float = 0.0) -> None:
+        """Append a move to ``q`` (program joints; NaN = axis not commanded)."""
+        q = np.asarray(q, dtype=float)
+        known = np.isfinite(q)
+        inside = (q >= self.m.lower - 1e-9) & (q <= self.m.upper + 1e-9)
+        if not np.all(inside | ~known):
+            raise UnsafeError(f"link move: {limit_violation(self.m, np.where(known, q, 0.0))}")
+        tip, axis = forward(self.m, q, self.origin)
+        if self.q is None:
+            t = 0.0
+        else:
+            prev = np.where(np.isfinite(self.q), self.q, q)
+            here = np.where(known, q, prev)
+            here = np.where(np.isfinite(here), here, 0.0)
+            prev = np.where(np.isfinite(prev), prev, here)
+            if kind == "rapid":
+                t = float(block_time(self.m, prev, here, 0.0, None, rapid=True))
+            else:
+                t = float(block_time(self.m, prev, here, feed_length, self.o.feed))
+            q = np.where(known, q, self.q)
+        self.steps.append(Move(kind, q, tip, axis, t, self.tcp))
+        self.q = q
+
+    def link(self, q_start, where: str, first: bool) -> None:
+        """Retract, reorient when clear, rapid at the clearance height, approach."""
+        m, clear = self.m, self.o.clearance
+        if first:
+            # unknown start: straight up to the top of Z first, then orient, then over the start
+            z_axis = m.axis("Z")
+            zl = z_axis.max if m.directions[2] > 0 else -z_axis.min
+            _link_height(m, self.corners, self.origin, np.zeros(5), q_start, clear, where)
+            self.steps.append(Note("safe start: Z up, then A and C, then X and Y"))
+            self.move("rapid", _with_z(m, np.full(5, np.nan), zl))
+            self.move("rapid", _with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
+        else:
+            q_end = self.q
+            zl = _link_height(m, self.corners, self.origin, q_end, q_start, clear, where)
+            self.move("rapid", _with_z(m, q_end, zl))  # retract along the tool axis
+            self.switch(False)
+            self.move("rapid", _with_z(m, np.r_[q_end[:3], q_start[3:]], zl))  # reorient
+        self.move("rapid", _with_z(m, q_start, zl))  # over the start at the clearance height
+        self.switch(self.o.tcp)
+        z0 = _zk(m, q_start)
+        if zl > z0 + clear + 1e-9:
+            self.move("rapid", _with_z(m, q_start, z0 + clear))
+        length = min(zl - z0, clear)
+        self.move("feed", q_start, feed_length=length)
+
+    def retract_home(self) -> None:
+        """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound)."""
+        m = self.m
+        home = np.zeros(5)
+        zl = _link_height(m, self.corners, self.origin, self.q, home, self.o.clearance, "end")
+        self.move("rapid", _with_z(m, self.q, zl))
+        self.switch(False)
+        self.steps.append(Stop())
+        self.move("rapid", _with_z(m, np.r_[self.q[:3], 0.0, 0.0], zl))
+
+
+def plan_motion(machine: Machine, cl: ClPath, options: PostOptions, part_bbox) -> Motion:
+    """Plan the whole program's motion.
+
+    Parameters
+    ----------
+    machine : Machine
+    cl : ClPath, part frame
+    options : PostOptions
+    part_bbox : (2, 3) float, mm, part frame: the part's bounding box (setup
+        'auto' and the clearance of reorientations)
+
+    Raises
+    ------
+    UnsafeError
+        Naming the pass and point (or link) when something cannot stay inside
+        the machine's limits.
+    """
+    box = np.asarray(part_bbox, dtype=float).reshape(2, 3)
+    if options.part_origin is None:
+        origin = auto_part_origin(box, machine.rot_point)
+    else:
+        origin = np.asarray(options.part_origin, dtype=float)
+    corners = _corners(box)
+    b = _Builder(machine, options, origin, corners)
+    n_segments = 0
+    cl_points = 0
+    for k in range(cl.passes):
+        sl = cl.pass_slice(k)
+        tips, axes = cl.tips[sl], cl.axes[sl]
+        cl_points += len(tips)
+        c_now = 0.0 if b.q is None else float(b.q[4])
+        segments = plan_pass(machine, tips, axes, origin, c_now, k)
+        for si, seg in enumerate(segments):
+            n_segments += 1
+            st, sp = seg.start, seg.stop
+            p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
+            if options.tcp:
+                src = np.arange(st, sp + 1, dtype=float)
+                _check_tcp(machine, p, q, origin, k, src)
+            else:
+                p, v, q, src = linearize(machine, p, v, q, options.linearize_tol, origin)
+                src = src + st
+                ok = within_limits(machine, q)
+                if not ok.all():
+                    i = int(np.argmin(ok))
+                    raise UnsafeError(
+                        f"pass {k}, point {int(src[i])}: {limit_violation(machine, q[i])} "
+                        "between CL points (linearised block)"
+                    )
+            where = f"link to pass {k}" + (f" (segment {si})" if si else "")
+            if si == 0:
+                b.steps.append(Note(f"pass {k}: CL points 0-{len(tips) - 1}"))
+            else:
+                b.steps.append(Note(f"pass {k} split at CL point {st}: other A branch"))
+            b.link(q[0], where, first=b.q is None)
+            length = np.r_[0.0, np.linalg.norm(np.diff(p, axis=0), axis=1)]
+            times = np.r_[0.0, block_time(machine, q[:-1], q[1:], length[1:], options.feed)]
+            b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp))
+            b.q = q[-1]
+    b.retract_home()
+    motion = Motion(b.steps, origin, box, options)
+    motion.summary.update(_summary(machine, motion, cl.passes, n_segments, cl_points))
+    return motion
+
+
+def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
+    """TCP blocks: the control moves the tip straight and A, C linearly; check poses between."""
+    s = (np.arange(1, TCP_CHECKS + 1) / (TCP_CHECKS + 1.0))[None, :, None]
+    p = tips[:-1, None, :] + s * (tips[1:] - tips[:-1])[:, None, :]
+    a = joints[:-1, None, 3] + s[..., 0] * (joints[1:, 3] - joints[:-1, 3])[:, None]
+    c = joints[:-1, None, 4] + s[..., 0] * (joints[1:, 4] - joints[:-1, 4])[:, None]
+    q = joints_from_angles(machine, p, a, c, origin)
+    ok = within_limits(machine, q).all(axis=1)
+    if not ok.all():
+        i = int(np.argmin(ok))
+        j = int(np.argmin(within_limits(machine, q[i])))
+        raise UnsafeError(
+            f"pass {pass_index}, point {int(src[i + 1])}: {limit_violation(machine, q[i, j])} "
+            "between CL points (TCP block)"
+        )
+
+
+def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
+    a_all, c_all, t_total, t_cut, blocks, cut_blocks = [], [], 0.0, 0.0, 0, 0
+    for step in motion.steps:
+        if isinstance(step, Cut):
+            a_all.append(step.joints[:, 3])
+            c_all.append(step.joints[:, 4])
+            t_cut += float(step.times.sum())
+            blocks += len(step.joints) - 1
+            cut_blocks += len(step.joints) - 1
+        elif isinstance(step, Move):
+            t_total += step.time
+            blocks += 1
+            if step.joints is not None and np.isfinite(step.joints[3]):
+                a_all.append(step.joints[3:4])
+                c_all.append(step.joints[4:5])
+    a = np.degrees(np.concatenate(a_all))
+    c = np.degrees(np.concatenate(c_all))
+    return {
+        "passes": passes,
+        "segments": segments,
+        "links": segments - 1,
+        "cl_points": cl_points,
+        "blocks": blocks,
+        "cut_blocks": cut_blocks,
+        "a_range": [round(float(a.min()), 4), round(float(a.max()), 4)],
+        "c_range": [round(float(c.min()), 4), round(float(c.max()), 4)],
+        "time_min": round(t_total + t_cut, 4),
+        "cut_time_min": round(t_cut, 4),
+        "part_origin": [round(float(x), 4) + 0.0 for x in motion.part_origin],
+        "tcp": motion.options.tcp,
+    }

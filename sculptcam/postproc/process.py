@@ -1,0 +1,50 @@
+"""The post-processor entry point: CL data + machine + settings → program text and APT."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sculptcam.machine import Machine
+from sculptcam.postproc.apt import apt_text
+from sculptcam.postproc.cldata import ClPath
+from sculptcam.postproc.dialects import ProgramInfo, linuxcnc
+from sculptcam.postproc.post import Motion, PostOptions, plan_motion
+
+
+@dataclass(frozen=True)
+class PostResult:
+    """program : G-code text; apt : CL file text; summary : JSON-ready dict; motion : the plan."""
+
+    program: str
+    apt: str
+    summary: dict
+    motion: Motion
+
+
+def post_process(
+    machine: Machine, cl: ClPath, options: PostOptions, part_bbox, info: ProgramInfo
+) -> PostResult:
+    """Post-process CL data for one machine.
+
+    Parameters
+    ----------
+    machine : Machine
+    cl : ClPath, tool tips and axes in the part frame
+    options : PostOptions (`PostOptions.from_job`)
+    part_bbox : (2, 3) float, mm, part frame: min and max corner of the part
+    info : ProgramInfo, header words
+
+    Raises
+    ------
+    UnsafeError
+        When a pass or a link cannot stay inside the machine's limits (named).
+    """
+    motion = plan_motion(machine, cl, options, part_bbox)
+    program = linuxcnc(machine, motion, info)
+    apt = apt_text(
+        cl, info, options.feed, options.clearance, options.tool, options.spindle, options.coolant
+    )
+    summary = dict(motion.summary)
+    summary["lines"] = program.count("\n")
+    summary["machine"] = machine.name
+    return PostResult(program, apt, summary, motion)
