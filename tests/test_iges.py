@@ -153,6 +153,17 @@ def test_transformation_matrix_is_applied(tmp_path):
     assert np.allclose(got.evaluate(0.0, 0.0), R @ [0, 0, 0] + T + [0, 0, 100], atol=1e-12)
 
 
+def test_parameter_sub_range_is_restricted_exactly(tmp_path):
+    s = random_rational(np.random.default_rng(3))
+    rng_ = ((-1.3, 2.0), (100.1, 101.0))
+    path = write_iges(tmp_path / "sub.igs", [(128, entity_128(s, param_range=rng_), 0)])
+    got = load_surface(path)
+    assert got.domain == rng_
+    u = np.random.default_rng(4).uniform(-1.3, 2.0, 50)
+    v = np.random.default_rng(5).uniform(100.1, 101.0, 50)
+    assert np.allclose(got.evaluate(u, v), s.evaluate(u, v), atol=1e-11, rtol=0)
+
+
 def test_other_delimiters_and_fortran_exponents(tmp_path):
     s = analytic.cylinder(10.0, 20.0, 100.0)
     params = [p.replace("e", "D") for p in entity_128(s)]
@@ -178,8 +189,10 @@ BAD = [
      "entity128[0] (D1).knots_u", "knots must be clamped"),
     ("text.igs", lambda p: p[:32] + ["abc"] + p[33:],
      "entity128[0] (D1).control_points[2]", "expected a number, got 'abc'"),
-    ("range.igs", lambda p: p[:-4] + ["-5.0", "5.0"] + p[-2:],
-     "entity128[0] (D1).U0 U1 V0 V1", "sub-range surfaces are not supported"),
+    ("range.igs", lambda p: p[:-4] + ["-5.0", "25.0"] + p[-2:],
+     "entity128[0] (D1).U0 U1 V0 V1", "is not an increasing range inside the knot domain"),
+    ("range2.igs", lambda p: p[:-2] + ["5.0", "-5.0"],
+     "entity128[0] (D1).U0 U1 V0 V1", "is not an increasing range inside the knot domain"),
     ("degree.igs", lambda p: p[:2] + ["0"] + p[3:], "entity128[0] (D1).M1", "must be >= 1, got 0"),
 ]  # fmt: skip
 

@@ -285,3 +285,31 @@ def test_analytic_surfaces_lie_on_their_surfaces():
     assert s.domain == ((-20.0, 20.0), (-20.0, 20.0))
     s = analytic.plane(10.0, 20.0)
     assert np.allclose(s.evaluate(10.0, 0.0), [5.0, -10.0, 0.0])
+
+
+def test_restricted_is_the_same_surface_on_the_sub_domain():
+    rng = np.random.default_rng(9)
+    s = random_surface(rng)
+    (u0, u1), (v0, v1) = s.domain
+    interior_knot = float(s.knots_u[s.degree_u + 1])  # restricting at an existing knot
+    ranges = [
+        ((-1.0, 4.0), (10.5, 12.0)),
+        ((u0, 1.0), (11.0, v1)),
+        ((interior_knot, u1), (v0, v1)),
+        (tuple(np.sort(rng.uniform(u0, u1, 2))), tuple(np.sort(rng.uniform(v0, v1, 2)))),
+    ]
+    for ur, vr in ranges:
+        r = s.restricted(ur, vr)
+        assert r.domain == (tuple(map(float, ur)), tuple(map(float, vr)))
+        u = np.r_[rng.uniform(*ur, 60), ur]
+        v = np.r_[rng.uniform(*vr, 60), vr]
+        a, b = r.derivatives(u, v), s.derivatives(u, v)
+        scale = np.abs(s.control_points).max()
+        assert np.allclose(a.S, b.S, atol=1e-12 * scale, rtol=0)
+        assert np.allclose(a.Suv, b.Suv, atol=1e-9 * scale, rtol=1e-9)
+    whole = s.restricted(*s.domain)
+    assert np.array_equal(whole.control_points, s.control_points)
+    with pytest.raises(ValueError, match="u range"):
+        s.restricted((2.0, 1.0), (v0, v1))
+    with pytest.raises(ValueError, match="v range"):
+        s.restricted((u0, u1), (v0, v1 + 1))

@@ -21,9 +21,10 @@ What is read
   U0 U1 V0 V1. Trailing associativity/property pointers are ignored.
   ``index`` counts entity-128 entries in directory order, whatever their
   status (a base surface of a trimmed surface counts too).
-- The parameter range U0..U1 × V0..V1 must equal the knot domain (to 1e-9
-  of its size); sub-range (trimmed-parameter) surfaces are refused with an
-  `InputError`.
+- The parameter range U0..U1 × V0..V1 must lie inside the knot domain; when
+  it is a strict sub-range (beyond 1e-9 of the domain's size) the surface is
+  restricted to it exactly by knot insertion (`NurbsSurface.restricted`), so
+  the returned knot domain is always the IGES parameter range.
 
 Every problem is an `InputError` naming the file and the field, for entity
 data ``entity128[i] (D<seq>).<field>``.
@@ -284,13 +285,17 @@ def _surface_128(entry, index, entries, sections, pd, rd, path) -> NurbsSurface:
     (a0, a1), (b0, b1) = surface.domain
     tol_u = 1e-9 * max(a1 - a0, abs(a0), abs(a1))
     tol_v = 1e-9 * max(b1 - b0, abs(b0), abs(b1))
-    if max(abs(u0 - a0), abs(u1 - a1)) > tol_u or max(abs(v0 - b0), abs(v1 - b1)) > tol_v:
+    if not (a0 - tol_u <= u0 < u1 <= a1 + tol_u and b0 - tol_v <= v0 < v1 <= b1 + tol_v):
         raise InputError(
-            f"parameter range [{u0!r}, {u1!r}] × [{v0!r}, {v1!r}] differs from the knot "
-            f"domain [{a0!r}, {a1!r}] × [{b0!r}, {b1!r}]; sub-range surfaces are not supported",
+            f"parameter range [{u0!r}, {u1!r}] × [{v0!r}, {v1!r}] is not an increasing "
+            f"range inside the knot domain [{a0!r}, {a1!r}] × [{b0!r}, {b1!r}]",
             path,
             f"{base}.U0 U1 V0 V1",
         )
+    u0, u1 = (a0 if abs(u0 - a0) <= tol_u else u0), (a1 if abs(u1 - a1) <= tol_u else u1)
+    v0, v1 = (b0 if abs(v0 - b0) <= tol_v else v0), (b1 if abs(v1 - b1) <= tol_v else v1)
+    if (u0, u1, v0, v1) != (a0, a1, b0, b1):
+        surface = surface.restricted((u0, u1), (v0, v1))
     return surface
 
 

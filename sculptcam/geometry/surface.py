@@ -289,6 +289,28 @@ class NurbsSurface:
         Suv = (huv[..., :3] - wu * Sv - wv * Su - wuv * S) / w
         return SurfaceDerivatives(S, Su, Sv, Suu, Suv, Svv)
 
+    def restricted(self, u_range, v_range) -> NurbsSurface:
+        """The same surface on a sub-domain ``u_range × v_range`` (exact, knot insertion).
+
+        Parameters
+        ----------
+        u_range, v_range : (float, float), inside the knot domain, increasing
+
+        Returns
+        -------
+        NurbsSurface whose knot domain is ``u_range × v_range`` and whose points
+        equal this surface's there (to rounding).
+        """
+        if (tuple(map(float, u_range)), tuple(map(float, v_range))) == self.domain:
+            return self
+        hw = np.concatenate([self.control_points * self.weights[..., None],
+                             self.weights[..., None]], axis=-1)  # fmt: skip
+        ku, hw = _restrict_axis(self.knots_u, self.degree_u, hw, *u_range, "u")
+        kv, hw_t = _restrict_axis(self.knots_v, self.degree_v, hw.swapaxes(0, 1), *v_range, "v")
+        hw = hw_t.swapaxes(0, 1)
+        w = hw[..., 3]
+        return NurbsSurface(self.degree_u, self.degree_v, ku, kv, hw[..., :3] / w[..., None], w)
+
     def from_normalized(self, s, t) -> tuple[np.ndarray, np.ndarray]:
         """Map ``[0, 1]²`` to the knot domain (affine); returns (u, v) arrays."""
         (u0, u1), (v0, v1) = self.domain
@@ -300,6 +322,39 @@ class NurbsSurface:
         (u0, u1), (v0, v1) = self.domain
         u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
         return (u - u0) / (u1 - u0), (v - v0) / (v1 - v0)
+
+
+def _insert_knot(knots, degree, ctrl, x):
+    """Boehm insertion of one knot ``x`` (interior) into a curve; ctrl is (n, ...)."""
+    p = degree
+    n = ctrl.shape[0]
+    k = int(np.searchsorted(knots, x, side="right")) - 1  # knots[k] <= x < knots[k + 1]
+    k = min(k, n - 1)
+    new = np.empty((n + 1, *ctrl.shape[1:]))
+    new[: k - p + 1] = ctrl[: k - p + 1]
+    new[k + 1 :] = ctrl[k:]
+    for i in range(k - p + 1, k + 1):
+        a = (x - knots[i]) / (knots[i + p] - knots[i])
+        new[i] = a * ctrl[i] + (1 - a) * ctrl[i - 1]
+    return np.insert(knots, k + 1, x), new
+
+
+def _restrict_axis(knots, degree, ctrl, a, b, name):
+    """Knots and control rows (axis 0) of the curve family restricted to [a, b]."""
+    lo, hi = float(knots[0]), float(knots[-1])
+    if not (lo <= a < b <= hi):
+        raise ValueError(f"{name} range [{a!r}, {b!r}] is not an increasing range inside "
+                         f"the knot domain [{lo!r}, {hi!r}]")  # fmt: skip
+    p = degree
+    for x in (a, b):
+        if lo < x < hi:
+            for _ in range(p - int(np.count_nonzero(knots == x))):
+                knots, ctrl = _insert_knot(knots, p, ctrl, x)
+    first = int(np.count_nonzero(knots < a)) + int(np.count_nonzero(knots == a)) - p - 1
+    last = int(np.count_nonzero(knots < b)) - 1
+    inner = knots[(knots > a) & (knots < b)]
+    new_knots = np.r_[[a] * (p + 1), inner, [b] * (p + 1)]
+    return new_knots, ctrl[first : last + 1]
 
 
 # ----------------------------------------------------------------------------- files
