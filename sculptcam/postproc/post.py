@@ -337,14 +337,13 @@ def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
 
 
 def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
-    a_all, c_all, t_total, t_cut, blocks, cut_blocks = [], [], 0.0, 0.0, 0, 0
+    a_all, c_all, t_total, t_cut, blocks = [], [], 0.0, 0.0, 0
     for step in motion.steps:
         if isinstance(step, Cut):
             a_all.append(step.joints[:, 3])
             c_all.append(step.joints[:, 4])
             t_cut += float(step.times.sum())
             blocks += len(step.joints) - 1
-            cut_blocks += len(step.joints) - 1
         elif isinstance(step, Move):
             t_total += step.time
             blocks += 1
@@ -359,7 +358,6 @@ def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
         "links": segments - 1,
         "cl_points": cl_points,
         "blocks": blocks,
-        "cut_blocks": cut_blocks,
         "a_range": [round(float(a.min()), 4), round(float(a.max()), 4)],
         "c_range": [round(float(c.min()), 4), round(float(c.max()), 4)],
         "time_min": round(t_total + t_cut, 4),

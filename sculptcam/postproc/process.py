@@ -46,5 +46,6 @@ def post_process(
     )
     summary = dict(motion.summary)
     summary["lines"] = program.count("\n")
+    summary["blocks"] = sum(1 for line in program.splitlines() if line.startswith(("G0 ", "G1 ")))
     summary["machine"] = machine.name
     return PostResult(program, apt, summary, motion)

@@ -209,7 +209,7 @@ def run_rs274(program, machine: Machine, ini=None, timeout: float = 120.0) -> st
             capture_output=True,
             text=True,
             timeout=timeout,
-            cwd=tmp,
+            cwd=ini_path.parent,  # the INI's SUBROUTINE_PATH is relative to the working folder
             stdin=subprocess.DEVNULL,
         )
     if p.returncode != 0:

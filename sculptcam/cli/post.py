@@ -1,0 +1,109 @@
+"""`sculptcam post`: CL data → LinuxCNC program and APT CL file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from sculptcam.cli.options import Progress, echo_json, json_option, quiet_option
+
+
+@click.command("post")
+@click.argument("paths_file", metavar="PATHS.json", type=click.Path(dir_okay=False, path_type=str))
+@click.option(
+    "--job",
+    "job_file",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="The job file (machine, cutter, post settings, surface for the setup).",
+)
+@click.option(
+    "-o",
+    "--output",
+    "output",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Program file (default: the job's output folder/program.ngc).",
+)
+@click.option(
+    "--apt",
+    "apt_file",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="APT CL file (default: cl.apt next to the program).",
+)
+@json_option
+@quiet_option
+def command(paths_file, job_file, output, apt_file, as_json, quiet):
+    """Post-process a paths file for the job's machine → program.ngc and cl.apt.
+
+    Reads passes[].cl (tool tips) and passes[].axis (tool axes) from PATHS.json,
+    the machine file and post settings from the job. Identity kinematics with
+    joint coordinates and G93 inverse-time feed by default, TCP (M428) with
+    post.tcp: true. Nothing is written when a pass cannot stay inside the
+    machine's limits (exit 3, naming the pass and point). With --json, prints
+    blocks, A/C ranges and the estimated machining time.
+
+    Example: sculptcam post out/seat/paths.json --job samples/chair_seat/job.yaml -o seat.ngc --json
+    """
+    import numpy as np
+
+    from sculptcam.fileio import write_text
+    from sculptcam.job import load_job
+    from sculptcam.machine import load_machine
+    from sculptcam.postproc.cldata import read_paths
+    from sculptcam.postproc.dialects import ProgramInfo
+    from sculptcam.postproc.post import PostOptions
+    from sculptcam.postproc.process import post_process
+
+    progress = Progress(quiet)
+    job = load_job(job_file)
+    machine = load_machine(job.machine)
+    cl = read_paths(paths_file)
+    bbox = part_bbox(job)
+    info = ProgramInfo(
+        name=job.name,
+        cutter_radius=job.cutter.radius,
+        corner_radius=job.cutter.corner_radius,
+        cutter_length=job.cutter.length,
+        profile_tol=job.tolerances.profile,
+        scallop_tol=job.tolerances.scallop,
+    )
+    progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
+    result = post_process(machine, cl, PostOptions.from_job(job), bbox, info)
+    program_path = Path(output) if output else job.output / "program.ngc"
+    apt_path = Path(apt_file) if apt_file else program_path.parent / "cl.apt"
+    write_text(program_path, result.program)
+    write_text(apt_path, result.apt)
+    s = result.summary
+    progress.stage(
+        f"post: {s['blocks']} blocks, A {s['a_range'][0]:g}…{s['a_range'][1]:g}°, "
+        f"C {s['c_range'][0]:g}…{s['c_range'][1]:g}°, ~{s['time_min']:.2f} min → {program_path}"
+    )
+    if as_json:
+        echo_json(
+            {
+                **s,
+                "program": str(program_path),
+                "apt": str(apt_path),
+                "part_bbox": np.round(bbox, 4).tolist(),
+            }
+        )
+
+
+def part_bbox(job):
+    """(2, 3) bounding box of the job's surface on a 101 × 101 grid over its domain, mm."""
+    import numpy as np
+
+    from sculptcam.geometry.surface import load_surface
+
+    surface = load_surface(job.surface.file, job.surface.index)
+    (s0, s1), (t0, t1) = job.surface.domain
+    s, t = np.meshgrid(np.linspace(s0, s1, 101), np.linspace(t0, t1, 101), indexing="ij")
+    u, v = surface.from_normalized(s, t)
+    points = np.asarray(surface.evaluate(u, v)).reshape(-1, 3)
+    return np.stack([points.min(axis=0), points.max(axis=0)])
+
+
+COMMAND = command

@@ -1,0 +1,197 @@
+"""xyzac-trt kinematics: identities, the sample configuration's numbers, solution choice."""
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sculptcam.errors import UnsafeError
+from sculptcam.postproc.kinematics import (
+    axis_from_angles,
+    forward,
+    inverse,
+    joints_from_angles,
+    plan_pass,
+    solve_near,
+    unwind,
+)
+
+sys.path.insert(0, str(Path(__file__).parent))
+from rs274.helpers import (  # noqa: E402
+    beyond_limits,
+    c_wrap,
+    machine,
+    must_split,
+    other_branch,
+    pole_crossing,
+)
+
+M = machine()
+
+
+def _with_directions(signs):
+    axes = tuple(dataclasses.replace(a, direction=s) for a, s in zip(M.axes, signs, strict=True))
+    return dataclasses.replace(M, axes=axes, rot_point=(3.0, -2.0, 1.5))
+
+
+def _random_poses(rng, n):
+    tips = rng.uniform(-60, 60, (n, 3))
+    axes = rng.normal(size=(n, 3))
+    return tips, axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("signs", [(1, 1, 1, 1, 1), (1, 1, 1, -1, -1), (-1, 1, -1, 1, -1)])
+def test_fk_of_ik_is_identity_for_both_solutions(signs):
+    m = _with_directions(signs)
+    rng = np.random.default_rng(7)
+    tips, axes = _random_poses(rng, 2000)
+    origin = rng.uniform(-30, 30, 3)
+    for joints in inverse(m, tips, axes, origin):
+        t, a = forward(m, joints, origin)
+        assert np.abs(t - tips).max() < 1e-9
+        assert np.abs(a - axes).max() < 1e-9
+
+
+def test_ik_of_fk_recovers_joints_on_their_branch():
+    rng = np.random.default_rng(3)
+    q = np.c_[
+        rng.uniform(-50, 50, (500, 3)),
+        np.radians(rng.uniform(-95, -1, 500)),
+        np.radians(rng.uniform(-179, 179, 500)),
+    ]
+    tips, axes = forward(M, q, (1.0, 2.0, 3.0))
+    jn, jp = inverse(M, tips, axes, (1.0, 2.0, 3.0))
+    assert np.abs(jn - q).max() < 1e-9
+    assert np.allclose(jp[:, 3], -q[:, 3], atol=1e-12)
+    assert np.allclose(np.cos(jp[:, 4] - q[:, 4]), -1.0)
+
+
+def test_sample_configuration_numbers():
+    # identity X10 Y0 C90 is part X0 Y-10 under this build's directions
+    tip, axis = forward(M, [10.0, 0.0, 0.0, 0.0, math.radians(90)])
+    assert np.allclose(tip, [0.0, -10.0, 0.0], atol=1e-12)
+    assert np.allclose(axis, [0.0, 0.0, 1.0])
+    # by hand: J = r + d + Rx(A)(Rz(C)(p - r) - d), d = (0, 20, 10); p = 0, A = -90
+    j = joints_from_angles(M, [0.0, 0.0, 0.0], math.radians(-90), 0.0)
+    assert np.allclose(j[:3], [0.0, 10.0, 30.0], atol=1e-12)
+    # +A tilts the table so its +Y edge rises
+    z0 = joints_from_angles(M, [0.0, 50.0, 0.0], 0.0, 0.0)[2]
+    z1 = joints_from_angles(M, [0.0, 50.0, 0.0], math.radians(10), 0.0)[2]
+    assert z1 > z0 + 5.0
+    # axis (sin A sin C, sin A cos C, cos A)
+    a, c = math.radians(30), math.radians(60)
+    assert np.allclose(
+        axis_from_angles(M, a, c),
+        [math.sin(a) * math.sin(c), math.sin(a) * math.cos(c), math.cos(a)],
+    )
+    # solutions: N with A = -acos(vz), C = atan2(-vx, -vy); P = (-A, C + 180)
+    v = np.array([0.5, 0.5, math.sqrt(0.5)])
+    jn, jp = inverse(M, [0.0, 0.0, 0.0], v)
+    assert math.degrees(jn[3]) == pytest.approx(-45.0)
+    assert math.degrees(jn[4]) == pytest.approx(-135.0)
+    assert math.degrees(jp[3]) == pytest.approx(45.0)
+    assert math.degrees(jp[4]) == pytest.approx(45.0)
+
+
+def test_reversed_directions_negate_the_program_angles():
+    m = _with_directions((1, 1, 1, -1, -1))
+    m = dataclasses.replace(m, rot_point=M.rot_point)
+    v = np.array([0.3, -0.4, math.sqrt(0.75)])
+    assert np.allclose(
+        inverse(m, [1.0, 2.0, 3.0], v)[0], inverse(M, [1.0, 2.0, 3.0], v)[0] * [1, 1, 1, -1, -1]
+    )
+
+
+def test_unwind_is_nearest_turn():
+    c = unwind(np.radians([1.0, 359.0, -179.0]), np.radians([359.0, 0.0, 900.0]))
+    assert np.allclose(np.degrees(c), [361.0, -1.0, 901.0])
+
+
+def test_solve_near_matches_brute_force():
+    rng = np.random.default_rng(11)
+    tips, axes = _random_poses(rng, 300)
+    axes[:, 2] = np.abs(axes[:, 2]) + 0.2
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    ref = np.c_[
+        np.zeros((300, 3)),
+        np.radians(rng.uniform(-80, 40, 300)),
+        np.radians(rng.uniform(-700, 700, 300)),
+    ]
+    got = solve_near(M, tips, axes, ref)
+    jn, jp = inverse(M, tips, axes)
+    for i in range(300):
+        best = None
+        for j in (jn[i], jp[i]):
+            for k in range(-4, 5):
+                cand = j.copy()
+                cand[4] += 2 * math.pi * k
+                cost = abs(cand[3] - ref[i, 3]) + abs(cand[4] - ref[i, 4])
+                if best is None or cost < best[0]:
+                    best = (cost, cand)
+        assert np.allclose(got[i], best[1], atol=1e-9)
+
+
+def test_pole_crossing_flips_a_and_holds_c():
+    cl, _ = pole_crossing()
+    (seg,) = plan_pass(M, cl.tips, cl.axes)
+    a, c = np.degrees(seg.joints[:, 3]), np.degrees(seg.joints[:, 4])
+    assert np.allclose(a, np.linspace(-20, 20, 9))
+    assert np.allclose(c, 90.0)
+
+
+def test_c_wrap_is_cumulative():
+    cl, _ = c_wrap()
+    (seg,) = plan_pass(M, cl.tips, cl.axes)
+    c = np.degrees(seg.joints[:, 4])
+    assert np.abs(np.diff(c)).max() == pytest.approx(15.0)
+    assert c[-1] - c[0] == pytest.approx(-450.0)
+    assert np.allclose(np.degrees(seg.joints[:, 3]), -30.0)
+
+
+def test_start_c_is_unwound_to_the_current_c():
+    cl, _ = pole_crossing()
+    (seg,) = plan_pass(M, cl.tips, cl.axes, c_start=math.radians(1000.0))
+    assert np.allclose(np.degrees(seg.joints[:, 4]), 1170.0)
+
+
+def test_other_branch_when_the_preferred_one_breaks_a_limit():
+    cl, _ = other_branch()
+    jn, _ = inverse(M, cl.tips, cl.axes)
+    assert (jn[:, 1] > 100).all()  # N: Y beyond its limit at every point
+    (seg,) = plan_pass(M, cl.tips, cl.axes)
+    assert np.allclose(np.degrees(seg.joints[:, 3]), 45.0)
+
+
+def test_must_split_changes_branch_at_a_shared_point():
+    cl, _ = must_split()
+    first, second = plan_pass(M, cl.tips, cl.axes)
+    assert (first.start, first.stop, second.start, second.stop) == (0, 12, 12, 14)
+    assert np.degrees(first.joints[-1, 3]) == pytest.approx(50.0)
+    assert np.degrees(second.joints[0, 3]) == pytest.approx(-50.0)
+    assert np.allclose(np.degrees(second.joints[:, 3]), [-50, -60, -70])
+
+
+def test_beyond_the_limits_names_pass_and_point():
+    cl, _ = beyond_limits()
+    sl = cl.pass_slice(1)
+    with pytest.raises(UnsafeError) as info:
+        plan_pass(M, cl.tips[sl], cl.axes[sl], pass_index=1)
+    assert str(info.value) == (
+        "pass 1, point 1: A = -105.0° beyond the A limit -100…50 on both branches"
+    )
+
+
+def test_inside_the_cone_c_is_held():
+    # a pass through the vertical with a tiny sideways wobble inside the cone
+    theta = np.radians([-5.0, -1e-3, 1e-3, 5.0])
+    axes = np.c_[np.sin(theta), [0, 1e-6, -1e-6, 0], np.cos(theta)]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    tips = np.c_[np.linspace(-3, 3, 4), np.zeros(4), np.zeros(4)]
+    (seg,) = plan_pass(M, tips, axes)
+    assert np.allclose(np.degrees(seg.joints[:, 4]), 90.0)
+    t, a = forward(M, seg.joints)
+    err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, axes), -1, 1)))
+    assert err.max() < 1.5 * M.singularity_cone

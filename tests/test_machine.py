@@ -1,0 +1,96 @@
+"""Machine files: the sample configuration's numbers, schema errors naming file and field."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sculptcam.errors import InputError
+from sculptcam.machine import load_machine
+
+MACHINE = Path(__file__).parent.parent / "configs" / "machines" / "xyzac-trt.yaml"
+
+
+def test_sample_configuration_values():
+    m = load_machine(MACHINE)
+    assert m.kinematics == "xyzac-trt"
+    assert m.rot_point == (0.0, 0.0, 0.0)
+    assert (m.y_offset, m.z_offset) == (20.0, 10.0)
+    limits = {a.name: (a.min, a.max) for a in m.axes}
+    assert limits == {
+        "X": (-200, 200),
+        "Y": (-100, 100),
+        "Z": (-120, 120),
+        "A": (-100, 50),
+        "C": (-36000, 36000),
+    }
+    assert m.directions.tolist() == [1, 1, 1, 1, 1]
+    assert m.preferred_a_sign == "negative"
+    assert (m.tcp_on, m.tcp_off) == ("M428", "M429")
+    # INI MAX_VELOCITY 20 mm/s and 30 deg/s
+    assert m.feed_velocity[0] == 1200 and m.feed_velocity[3] == pytest.approx(math.radians(1800))
+    assert np.allclose(m.lower[3:], np.radians([-100, -36000]))
+
+
+def test_tool_tilt_range():
+    assert load_machine(MACHINE).tool_tilt_range_deg() == (0.0, 100.0)
+
+
+def _write(tmp_path, data, name="m.yaml"):
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _sample():
+    return yaml.safe_load(MACHINE.read_text())
+
+
+def test_tilt_range_of_a_range_not_containing_the_vertical_is_refused(tmp_path):
+    data = _sample()
+    data["axes"]["A"].update(min=10, max=50)
+    with pytest.raises(InputError, match=r"m\.yaml: axes\.A: the A range must contain 0"):
+        load_machine(_write(tmp_path, data))
+
+
+def test_tilt_range_follows_the_a_limits(tmp_path):
+    data = _sample()
+    data["axes"]["A"].update(min=-30, max=120)
+    assert load_machine(_write(tmp_path, data)).tool_tilt_range_deg() == (0.0, 120.0)
+
+
+@pytest.mark.parametrize(
+    "edit, field, words",
+    [
+        (lambda d: d.update(kinematics="xyz-bc"), "kinematics", "expected one of xyzac-trt"),
+        (lambda d: d["axes"].pop("C"), "axes.C", "missing required axis"),
+        (lambda d: d["axes"]["A"].update(direction=2), "axes.A.direction", "expected 1 or -1"),
+        (lambda d: d["axes"]["X"].update(min=300), "axes.X.min", "must be < max"),
+        (lambda d: d["axes"]["Y"].update(feed_velocity=0), "axes.Y.feed_velocity", "must be > 0"),
+        (lambda d: d["pivot"].update(y_offset="20"), "pivot.y_offset", "expected a number"),
+        (lambda d: d.update(preferred_a_sign="up"), "preferred_a_sign", "expected one of"),
+        (lambda d: d.update(spindle=1), "spindle", "unknown key"),
+        (lambda d: d["controller"].update(tcp_on="G428"), "controller.tcp_on", "M-code"),
+        (lambda d: d["pivot"].update(rot_point=[0, 0]), "pivot.rot_point", "expected [x, y, z]"),
+    ],
+)
+def test_schema_errors_name_file_and_field(tmp_path, edit, field, words):
+    data = _sample()
+    edit(data)
+    path = _write(tmp_path, data)
+    with pytest.raises(InputError) as info:
+        load_machine(path)
+    assert info.value.file == str(path)
+    assert info.value.field == field
+    assert words in info.value.problem
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(InputError, match="machine file not found"):
+        load_machine(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("axes: [1, 2\n")
+    with pytest.raises(InputError, match="not valid YAML"):
+        load_machine(bad)
