@@ -46,6 +46,10 @@ _NEWTON_STEP_TOL = 1e-13
 _NEWTON_MAX_ITER = 200
 # (blade, pose) pairs screened at once in simulate(): bounds temporary memory
 _PAIR_CHUNK = 1 << 20
+# poses screened together against the same blade heights
+_POSE_CHUNK = 4
+# a pose that would lower a blade by less than this (mm) may be skipped
+_HEIGHT_TOL = 1e-9
 
 
 # --------------------------------------------------------------------------
@@ -513,8 +517,11 @@ def _batches(cutter, tips, axes, span, max_poses):
     return list(zip(bounds[:-1], bounds[1:], strict=True))
 
 
-def _candidates(tree, cutter, tips, axes, reach):
-    """Blade indices whose points can lie within ``reach`` of any batch pose's axis."""
+def _candidates(tree, mask, cutter, tips, axes, reach):
+    """Blade indices whose points can lie within ``reach`` of any batch pose's axis.
+
+    ``mask`` is an all-False scratch array of one flag per blade, left all-False.
+    """
     length = cutter.length
     m = max(1, int(np.ceil(length / max(reach, 1e-9))))
     hs = np.linspace(0.0, length, m + 1)
@@ -525,33 +532,77 @@ def _candidates(tree, cutter, tips, axes, reach):
     half = 0.5 * length / m
     radii = np.hypot(reach, half) + spread
     hits = tree.query_ball_point(centres, radii, return_sorted=False)
-    idx = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
+    # the balls overlap: de-duplicate through a scratch mask (cheaper than a sort)
+    for h in hits:
+        mask[h] = True
+    idx = np.flatnonzero(mask)
+    mask[idx] = False
     return idx
 
 
-def _cut_batch(cutter, blades, height, cand, hc, bt, ba):
-    """Cut candidate blades ``cand`` (heights ``hc`` at batch start) with poses bt, ba."""
-    pts, nrm = blades.points, blades.normals
+def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
+    """Cut the candidate blades ``cand`` (points, normals ``pts_c, nrm_c``) with poses ``bt, ba``.
+
+    Screen first, exactly in float64: a pose can lower a blade below its
+    current height h only if the cutter meets the remaining segment
+    ``[-below, h - _HEIGHT_TOL]``, and it can only meet that segment if the
+    distance from the segment's midpoint to the solid (closed form of
+    _outside_distance) is at most its half-length. Pairs that fail cannot
+    lower the height by more than _HEIGHT_TOL; the rest get the exact
+    line/cutter interval.
+    """
     below, above = blades.below, blades.above
-    half = 0.5 * (hc + below)
-    mid = pts[cand] + (0.5 * (hc - below))[:, None] * nrm[cand]
+    top = height[cand] - _HEIGHT_TOL
+    live = top > -below
+    if not live.all():
+        cand, top, pts_c, nrm_c = cand[live], top[live], pts_c[live], nrm_c[live]
+    if cand.size == 0:
+        return
+    half = 0.5 * (top + below)
+    mid = pts_c + (0.5 * (top - below))[:, None] * nrm_c
     origin = bt.mean(axis=0)
     mid_o = mid - origin
     tip_o = bt - origin
-    # tool-frame coordinates of every (blade midpoint, pose) pair
-    z = mid_o @ ba.T - np.einsum("ij,ij->i", tip_o, ba)[None, :]
-    d2 = (
-        np.einsum("ij,ij->i", mid_o, mid_o)[:, None]
-        - 2.0 * (mid_o @ tip_o.T)
-        + np.einsum("ij,ij->i", tip_o, tip_o)[None, :]
+    # z = (m - tip)·V and ρ² = |m - tip|² - z² for every (blade, pose) pair,
+    # from two matrix products; coordinates relative to the batch keep the
+    # rounding near 1e-14 mm, far inside the 1e-10 mm margin below
+    k = mid_o.shape[0]
+    m1 = np.empty((k, 4))
+    m1[:, :3] = mid_o
+    m1[:, 3] = 1.0
+    zv = np.empty((4, bt.shape[0]))
+    zv[:3] = ba.T
+    zv[3] = -np.einsum("ij,ij->i", tip_o, ba)
+    xv = np.empty((4, bt.shape[0]))
+    xv[:3] = -2.0 * tip_o.T
+    xv[3] = np.einsum("ij,ij->i", tip_o, tip_o)
+    r, rp, big_r, length = (
+        cutter.corner_radius,
+        cutter.torus_radius,
+        cutter.radius,
+        cutter.length,
     )
-    rho = np.sqrt(np.maximum(d2 - z * z, 0.0))
-    dist = _outside_distance(z, rho, cutter)
-    jj, ii = np.nonzero(dist <= half[:, None] + 1e-9)
+    z = m1 @ zv
+    rho = m1 @ xv
+    rho += np.einsum("ij,ij->i", mid_o, mid_o)[:, None]
+    rho -= z * z
+    np.maximum(rho, 0.0, out=rho)
+    np.sqrt(rho, out=rho)
+    low = z < r
+    # lower part: (max(ρ - R', 0), z - r) against half + r; above: (max(ρ - R, 0), max(z - L, 0))
+    rho -= np.where(low, rp, big_r)
+    np.maximum(rho, 0.0, out=rho)
+    dz = np.where(low, z - r, np.maximum(z - length, 0.0))
+    rho *= rho
+    dz *= dz
+    rho += dz
+    lim = (half + 1e-10)[:, None] + np.where(low, r, 0.0)
+    lim *= lim
+    jj, ii = np.nonzero(rho <= lim)
     if jj.size == 0:
         return
     blade = cand[jj]
-    t_in, t_out = line_cutter_interval(cutter, bt[ii], ba[ii], pts[blade], nrm[blade])
+    t_in, t_out = line_cutter_interval(cutter, bt[ii], ba[ii], pts_c[jj], nrm_c[jj])
     cut = (t_in <= above) & (t_out >= -below)
     if cut.any():
         np.minimum.at(height, blade[cut], np.maximum(t_in[cut], -below))
@@ -615,22 +666,19 @@ def simulate(
     reach = cutter.radius + max(below, above)
     span = float(batch_span) if batch_span is not None else cutter.radius
     tree = cKDTree(pts)
+    mask = np.zeros(pts.shape[0], dtype=bool)
     max_poses = 1024
     done = 0
     for b0, b1 in _batches(cutter, tips, axes, span, max_poses):
         bt, ba = tips[b0:b1], axes[b0:b1]
-        cand = _candidates(tree, cutter, bt, ba, reach)
-        if cand.size:
-            hc = height[cand]
-            live = hc > -below
-            cand, hc = cand[live], hc[live]
-        if cand.size:
-            # chunks of poses keep the (blades × poses) arrays near _PAIR_CHUNK
-            step = max(1, _PAIR_CHUNK // cand.size)
-            for c0 in range(0, b1 - b0, step):
-                c1 = c0 + step
-                _cut_batch(cutter, blades, height, cand, hc, bt[c0:c1], ba[c0:c1])
-                hc = height[cand]
+        cand = _candidates(tree, mask, cutter, bt, ba, reach)
+        # small chunks of poses: each chunk screens against the heights its
+        # predecessors left, so poses that cannot cut deeper are skipped
+        step = max(1, min(_POSE_CHUNK, _PAIR_CHUNK // max(cand.size, 1)))
+        pts_c, nrm_c = pts[cand], blades.normals[cand]
+        for c0 in range(0, b1 - b0 if cand.size else 0, step):
+            c1 = c0 + step
+            _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt[c0:c1], ba[c0:c1])
         done += b1 - b0
         if progress is not None:
             progress(done, p)
