@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.frames import align_frames, local_geometry, normal_sign, shape_operator
@@ -229,3 +231,39 @@ def test_shape_operator_matches_naive_normal_curvature():
     g = local_geometry(s, u, v)
     assert np.all(kappa <= g.k_max + 1e-12) and np.all(kappa >= g.k_min - 1e-12)
     assert_frames_ok(g)
+
+
+def _random_rational(seed):
+    rng = np.random.default_rng(seed)
+    ku = np.r_[[0.0] * 4, np.sort(rng.uniform(0, 7, 2)), [7.0] * 4]
+    kv = np.r_[[-2.0] * 3, -1.0, [1.0] * 3]
+    x, y = np.meshgrid(np.linspace(0, 50, 6), np.linspace(0, 40, 4), indexing="ij")
+    cp = np.stack([x, y, rng.uniform(-8, 8, (6, 4))], -1) + rng.uniform(-3, 3, (6, 4, 3))
+    return NurbsSurface(3, 2, ku, kv, cp, rng.uniform(0.5, 2.0, (6, 4))), rng
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_property_frames_and_reparametrisation_invariance(seed):
+    s, rng = _random_rational(seed)
+    u, v = random_params(s, rng, n=50)
+    g = local_geometry(s, u, v)
+    assert_frames_ok(g)
+    # reversing u (flip Su × Sv) with sign −1 describes the same oriented surface
+    (u0, u1), _ = s.domain
+    rev = NurbsSurface(3, 2, (u0 + u1) - s.knots_u[::-1], s.knots_v, s.control_points[::-1],
+                       s.weights[::-1])  # fmt: skip
+    gr = local_geometry(rev, (u0 + u1) - u, v, -1.0)
+    ok = ~g.degenerate & (g.k_max - g.k_min > 1e-6)
+    scale = 1e-9 * max(1.0, np.abs(np.r_[g.k_max, g.k_min]).max())
+    assert np.allclose(gr.points, g.points, atol=1e-9)
+    assert np.allclose(gr.normals, g.normals, atol=1e-9)
+    assert np.allclose(gr.k_max, g.k_max, atol=scale) and np.allclose(gr.k_min, g.k_min, atol=scale)
+    assert np.allclose(gr.frames[ok], g.frames[ok], atol=1e-6)
+    # a rigid motion of the part moves points/normals and keeps curvatures
+    c, si = np.cos(0.9), np.sin(0.9)
+    R = np.array([[c, 0, si], [0, 1, 0], [-si, 0, c]])
+    moved = NurbsSurface(3, 2, s.knots_u, s.knots_v, s.control_points @ R.T + [1, 2, 3], s.weights)
+    gm = local_geometry(moved, u, v)
+    assert np.allclose(gm.normals, g.normals @ R.T, atol=1e-9)
+    assert np.allclose(gm.k_max, g.k_max, atol=scale) and np.allclose(gm.k_min, g.k_min, atol=scale)

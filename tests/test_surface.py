@@ -313,3 +313,23 @@ def test_restricted_is_the_same_surface_on_the_sub_domain():
         s.restricted((2.0, 1.0), (v0, v1))
     with pytest.raises(ValueError, match="v range"):
         s.restricted((u0, u1), (v0, v1 + 1))
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize(
+    ("name", "make"),
+    [
+        ("cylinder_trough.yaml", lambda: analytic.cylinder(10.0, 40.0, 120.0)),
+        ("saddle.yaml", lambda: analytic.saddle(0.01, 40.0)),
+    ],
+)
+def test_golden_surface_files(tmp_path, name, make):
+    """save_surface output compared whole with the checked-in fixture, and read back exactly."""
+    out = tmp_path / name
+    save_surface(out, make())
+    assert out.read_text() == (DATA / name).read_text()
+    back, ref = load_surface(DATA / name), make()
+    assert np.array_equal(back.control_points, ref.control_points)
+    assert np.array_equal(back.weights, ref.weights)

@@ -16,8 +16,8 @@ import numpy as np
 from sculptcam.geometry.surface import NurbsSurface
 
 
-def circular_arc(angle: float):
-    """Rational quadratic unit-circle arc from angle 0 to ``angle`` (radians, CCW).
+def circular_arc(angle: float, start: float = 0.0):
+    """Rational quadratic unit-circle arc from ``start`` to ``start + angle`` (radians, CCW).
 
     Split into ``ceil(angle / 90°)`` equal segments joined by double knots.
 
@@ -33,7 +33,7 @@ def circular_arc(angle: float):
     half = angle / m / 2
     points, weights = [], []
     for i in range(m):
-        a0 = i * 2 * half
+        a0 = start + i * 2 * half
         if i == 0:
             points.append((math.cos(a0), math.sin(a0)))
             weights.append(1.0)
@@ -76,9 +76,7 @@ def cylinder(radius: float, length: float, angle_deg: float) -> NurbsSurface:
     bottom), so κ_max = +1/ρ (around the arc), κ_min = 0 (along X).
     """
     a = math.radians(angle_deg)
-    kv, arc, wv = circular_arc(a)
-    c, s = math.cos(-a / 2), math.sin(-a / 2)
-    rot = arc @ np.array([[c, s], [-s, c]])  # rotate by −a/2: arc from −a/2 to +a/2
+    kv, rot, wv = circular_arc(a, -a / 2)  # arc from −a/2 to +a/2
     # (y, z) = (ρ sin φ, ρ − ρ cos φ) is affine in the arc point (cos φ, sin φ), and
     # affine maps of control points are exact for rational curves.
     y = radius * rot[:, 1]
@@ -129,15 +127,9 @@ def torus_patch(major: float, minor: float, u_span_deg: float, v_span_deg: float
     Su × Sv): outward from the tube (+Z on top). Curvatures: across the tube
     −1/r; along φ −cos ψ / (R + r cos ψ); κ_max/κ_min are their max/min.
     """
-    ku, a1, wu = circular_arc(math.radians(u_span_deg))
-    kv, a2, wv = circular_arc(math.radians(v_span_deg))
-
-    def rotate(arc, angle):
-        c, s = math.cos(angle), math.sin(angle)
-        return arc @ np.array([[c, s], [-s, c]])
-
-    phi = rotate(a1, -math.radians(u_span_deg) / 2)
-    psi = rotate(a2, math.pi / 2 - math.radians(v_span_deg) / 2)
+    su, sv = math.radians(u_span_deg), math.radians(v_span_deg)
+    ku, phi, wu = circular_arc(su, -su / 2)
+    kv, psi, wv = circular_arc(sv, math.pi / 2 - sv / 2)
     # torus = rational tensor product: ρ(ψ) = R + r cos ψ is affine in the arc point
     rho = major + minor * psi[:, 0]
     cp = np.empty((len(wu), len(wv), 3))
