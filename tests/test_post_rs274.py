@@ -94,3 +94,23 @@ def test_library_stub_ini_works_without_the_test_ini(tmp_path):
     path.write_text(post_process(M, cl, PostOptions(tcp=True), box, INFO).program)
     out = run_rs274(path, M)
     assert 'MESSAGE("M428")' in out and 'MESSAGE("M429")' in out
+
+
+def test_rotary_blocks_near_the_c_axis_are_not_sped_up_by_the_rate_clamp(tmp_path):
+    # the tip sits 0.4 µm off the C axis while C turns: joint XYZ changes are
+    # sub-resolution; written as-is, rs274 would run them at 0.1 mm/min × …
+    az = np.linspace(0.0, 120.0, 25)
+    tips = np.tile([4e-4, 0.0, 5.0], (25, 1))
+    axes = np.c_[
+        np.sin(np.radians(20)) * np.cos(np.radians(az)),
+        np.sin(np.radians(20)) * np.sin(np.radians(az)),
+        np.full(25, np.cos(np.radians(20))),
+    ]
+    cl = ClPath.from_passes([(tips, axes)])
+    box = np.array([[-5.0, -5.0, 0.0], [5.0, 5.0, 5.0]])
+    result = post_process(M, cl, PostOptions(part_origin=(0.0, 0.0, 0.0)), box, INFO)
+    path = tmp_path / "rotary.ngc"
+    path.write_text(result.program)
+    check_program(path, result.program, M, cl, 0.01, False)
+    rotary = [line for line in result.program.splitlines() if line.startswith("G1 C")]
+    assert len(rotary) >= 20  # only C (and F) words: XYZ changes snapped

@@ -128,10 +128,10 @@ def check_program(path, text, m, cl: ClPath, tol: float, tcp: bool) -> dict:
     feed = moves.kind == 1
     ftips, faxes = moves.tips[feed], moves.axes[feed]
     d = np.linalg.norm(cl.tips[:, None, :] - ftips[None, :, :], axis=2)
-    nearest = d.argmin(axis=1)
-    tip_err = d[np.arange(len(cl.tips)), nearest]
-    cosang = np.clip(np.einsum("ij,ij->i", cl.axes, faxes[nearest]), -1.0, 1.0)
-    axis_err = np.degrees(np.arccos(cosang))
+    ang = np.degrees(np.arccos(np.clip(np.einsum("ik,jk->ij", cl.axes, faxes), -1.0, 1.0)))
+    nearest = (d + ang).argmin(axis=1)  # the feed move that reproduces tip and axis best
+    rows = np.arange(len(cl.tips))
+    tip_err, axis_err = d[rows, nearest], ang[rows, nearest]
     assert tip_err.max() <= 1e-3, f"CL point missed by {tip_err.max():.2e} mm"
     assert axis_err.max() <= 0.01, f"CL axis missed by {axis_err.max():.2e}°"
 
