@@ -1,0 +1,82 @@
+"""Post-processor timings as JSON: planning + linearisation + formatting, and rs274 -g.
+
+Usage: python benchmarks/bench_post.py [--passes 40] [--points 500] [--tcp]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+from rs274.helpers import INFO, machine  # noqa: E402
+
+from sculptcam.postproc.cldata import ClPath  # noqa: E402
+from sculptcam.postproc.post import PostOptions  # noqa: E402
+from sculptcam.postproc.process import post_process  # noqa: E402
+from sculptcam.postproc.reader import parse_rs274, run_rs274  # noqa: E402
+
+
+def wavy(passes: int, points: int) -> tuple[ClPath, np.ndarray]:
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(passes):
+        x = np.linspace(-50.0, 50.0, points)
+        if k % 2:
+            x = x[::-1]
+        y = np.full(points, -40.0 + 80.0 * k / max(passes - 1, 1))
+        z = 10.0 + 4.0 * np.sin(x / 11.0) * np.cos(y / 17.0)
+        tilt = np.radians(25.0 + 15.0 * np.sin(x / 13.0 + rng.uniform(0, 6.28)))
+        az = np.radians(30.0 * k) + x / 40.0
+        axes = np.c_[np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)]
+        out.append((np.c_[x, y, z], axes))
+    return ClPath.from_passes(out), np.array([[-50.0, -40.0, 6.0], [50.0, 40.0, 14.0]])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--passes", type=int, default=40)
+    ap.add_argument("--points", type=int, default=500)
+    ap.add_argument("--tcp", action="store_true")
+    ap.add_argument("--tol", type=float, default=0.01)
+    args = ap.parse_args()
+    m = machine()
+    cl, box = wavy(args.passes, args.points)
+    options = PostOptions(tcp=args.tcp, linearize_tol=args.tol)
+    t0 = time.perf_counter()
+    result = post_process(m, cl, options, box, INFO)
+    t_post = time.perf_counter() - t0
+    report = {
+        "cl_points": int(len(cl.tips)),
+        "blocks": result.summary["blocks"],
+        "tcp": args.tcp,
+        "linearize_tol": args.tol,
+        "post_s": round(t_post, 3),
+        "cl_points_per_s": round(len(cl.tips) / t_post),
+        "blocks_per_s": round(result.summary["blocks"] / t_post),
+        "program_bytes": len(result.program),
+    }
+    if shutil.which("rs274"):
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "bench.ngc"
+            path.write_text(result.program)
+            t0 = time.perf_counter()
+            out = run_rs274(path, m)
+            report["rs274_s"] = round(time.perf_counter() - t0, 3)
+            t0 = time.perf_counter()
+            parse_rs274(out, m, result.motion.part_origin)
+            report["parse_rs274_s"] = round(time.perf_counter() - t0, 3)
+    print(json.dumps(report, indent=2, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()
