@@ -9,19 +9,30 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (parents created). Returns the path."""
+    """Write ``data`` to ``path`` atomically (parents created). Returns the path.
+
+    The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -40,7 +51,18 @@ def write_json(path, data) -> Path:
 
 
 def write_npz(path, **arrays) -> Path:
-    """Write a compressed ``.npz`` atomically (deterministic bytes for equal arrays)."""
+    """Write a compressed ``.npz`` atomically, byte-identical for equal arrays.
+
+    ``numpy.savez_compressed`` stamps the current time into each zip member, so
+    the members are written here with a fixed timestamp instead; ``numpy.load``
+    reads the result as usual.
+    """
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+            archive.writestr(info, member.getvalue())
     return write_bytes(path, buffer.getvalue())

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import click
 
-from sculptcam.cli.options import echo_json, job_argument, json_option
+from sculptcam.cli.options import echo_json, job_argument, json_option, quiet_option
 
 
 @click.command("validate")
 @job_argument
 @json_option
-def command(job_file, as_json):
+@quiet_option
+def command(job_file, as_json, quiet):
     """Check a job file and the surface, obstacle and machine files it names.
 
     Exits 0 and prints "ok" when everything reads; otherwise one line naming the
@@ -45,7 +46,7 @@ def command(job_file, as_json):
     }
     if as_json:
         echo_json({"ok": True, **info})
-    else:
+    elif not quiet:
         click.echo(f"ok: {job.path.name}")
 
 
