@@ -189,6 +189,11 @@ def test_plane_frames_are_continuous_umbilic():
     wall = NurbsSurface(1, 1, s.knots_u, s.knots_v, s.control_points[..., [2, 0, 1]], s.weights)
     gw = local_geometry(wall, 1.0, 1.0)
     assert np.allclose(np.abs(gw.normals), [1, 0, 0]) and np.allclose(gw.frames[0], [0, 1, 0])
+    assert normal_sign(wall, "auto") == 1.0  # a vertical wall keeps Su × Sv
+    c, si = np.cos(1.1), np.sin(1.1)
+    spun = wall.control_points @ np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]]).T
+    spun_wall = NurbsSurface(1, 1, s.knots_u, s.knots_v, spun + 1e-3, s.weights)
+    assert normal_sign(spun_wall, "auto") == 1.0
 
 
 def test_normal_sign_policies():

@@ -136,8 +136,14 @@ def test_intersect_plane_max_length_and_point_on_curve():
     assert np.isclose(np.arctan2(Q[1], rho - Q[2]), 2 * np.arcsin(0.15), atol=1e-12)
     # the edge is ρ·π/3 ≈ 10.47 of arc (chord 10) away: a chord of 11 is never reached
     assert point_on_plane_curve(s, start, [-5, 0, 0], [1, 0, 0], [0, 1, 0], 11.0) is None
-    q = point_on_plane_curve(s, start, [-5, 0, 0], [1, 0, 0], [0, 1, 0], 9.99)
-    assert q is not None and np.isclose(np.linalg.norm(s.evaluate(*q) - P[0]), 9.99)
+    for substeps in (1, 4):  # chord 9.99 on radius 10: the section turns 60° within it
+        q = point_on_plane_curve(s, start, [-5, 0, 0], [1, 0, 0], [0, 1, 0], 9.99,
+                                 substeps=substeps)  # fmt: skip
+        assert q is not None and np.isclose(np.linalg.norm(s.evaluate(*q) - P[0]), 9.99)
+        assert np.isclose(np.arctan2(s.evaluate(*q)[1], rho - s.evaluate(*q)[2]),
+                          2 * np.arcsin(9.99 / 20), atol=1e-12)  # fmt: skip
+    with pytest.raises(ValueError, match="substeps"):
+        point_on_plane_curve(s, start, [-5, 0, 0], [1, 0, 0], [0, 1, 0], 1.0, substeps=0)
 
 
 def test_oblique_section_of_torus_stays_on_both():

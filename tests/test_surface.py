@@ -333,3 +333,14 @@ def test_golden_surface_files(tmp_path, name, make):
     back, ref = load_surface(DATA / name), make()
     assert np.array_equal(back.control_points, ref.control_points)
     assert np.array_equal(back.weights, ref.weights)
+
+
+def test_first_derivatives_agree_with_derivatives():
+    s = random_surface(np.random.default_rng(12))
+    (u0, u1), (v0, v1) = s.domain
+    u, v = np.linspace(u0, u1, 9), np.linspace(v0, v1, 9)
+    S, Su, Sv = s.first_derivatives(u, v)
+    d = s.derivatives(u, v)
+    assert np.array_equal(S, d.S) and np.array_equal(Su, d.Su) and np.array_equal(Sv, d.Sv)
+    with pytest.raises(ValueError, match="v = "):
+        s.first_derivatives(u0, v1 + 1.0)

@@ -92,7 +92,7 @@ def normal_sign(surface: NurbsSurface, policy: str) -> float:
         'keep' → +1, 'flip' → −1, 'auto' → the sign that makes the
         area-weighted mean normal (∑ Su × Sv over a 32 × 32 midpoint grid,
         which avoids degenerate edges) have +Z. A surface whose mean normal has
-        zero Z (a vertical wall) gets +1.
+        zero Z to within 1e-9 of the mean |Su × Sv| (a vertical wall) gets +1.
     """
     if policy == "keep":
         return 1.0
@@ -103,7 +103,11 @@ def normal_sign(surface: NurbsSurface, policy: str) -> float:
     s = (np.arange(32) + 0.5) / 32
     u, v = surface.from_normalized(*np.meshgrid(s, s, indexing="ij"))
     d = surface.derivatives(u, v)
-    z = np.cross(d.Su, d.Sv)[..., 2].sum()
+    cross = np.cross(d.Su, d.Sv)
+    z = cross[..., 2].sum()
+    # a wall (mean normal horizontal to rounding) keeps +1 deterministically
+    if abs(z) <= 1e-9 * np.linalg.norm(cross, axis=-1).sum():
+        return 1.0
     return -1.0 if z < 0 else 1.0
 
 

@@ -165,12 +165,12 @@ def _inside(uv, lo, hi, width):
 
 def _curve_tangent(surface, uv, m):
     """(uv tangent scaled to unit 3D speed, 3D unit tangent) of the plane-section curve."""
-    d = surface.derivatives(uv[0], uv[1])
-    gu, gv = _dot(d.Su, m), _dot(d.Sv, m)
+    _, Su, Sv = surface.first_derivatives(uv[0], uv[1])
+    gu, gv = _dot(Su, m), _dot(Sv, m)
     tuv = np.array([-gv, gu])
-    t3 = tuv[0] * d.Su + tuv[1] * d.Sv
+    t3 = tuv[0] * Su + tuv[1] * Sv
     speed = np.linalg.norm(t3)
-    if not speed > 1e-14 * max(1.0, np.linalg.norm(d.Su) * np.linalg.norm(d.Sv)):
+    if not speed > 1e-14 * max(1.0, np.linalg.norm(Su) * np.linalg.norm(Sv)):
         raise ValueError(
             f"the plane is tangent to the surface (or the surface is degenerate) at uv "
             f"{uv.tolist()}: the section curve has no direction there"
@@ -182,10 +182,10 @@ def _onto_plane(surface, uv, p0, m, lo, hi):
     """Minimal-norm Newton onto the plane (start points)."""
     uv = np.clip(np.array(uv, dtype=float), lo, hi)
     for _ in range(50):
-        d = surface.derivatives(uv[0], uv[1])
-        F = _dot(d.S - p0, m)
-        g = np.array([_dot(d.Su, m), _dot(d.Sv, m)])
-        if abs(F) <= _REL * max(1.0, np.linalg.norm(d.S)) or not g @ g > 0:
+        S, Su, Sv = surface.first_derivatives(uv[0], uv[1])
+        F = _dot(S - p0, m)
+        g = np.array([_dot(Su, m), _dot(Sv, m)])
+        if abs(F) <= _REL * max(1.0, np.linalg.norm(S)) or not g @ g > 0:
             break
         uv = np.clip(uv - F * g / (g @ g), lo, hi)
     return uv
@@ -201,13 +201,13 @@ def _chord_newton(surface, uv, centre, h, p0, m, lo, hi, width):
     for _ in range(40):
         if not _inside(uv, lo, hi, width):
             return "out", uv
-        d = surface.derivatives(*np.clip(uv, lo, hi))
-        r = d.S - centre
-        F = np.array([_dot(d.S - p0, m), 0.5 * (_dot(r, r) - h * h)])
-        tol = _REL * max(1.0, np.linalg.norm(d.S))
+        S, Su, Sv = surface.first_derivatives(*np.clip(uv, lo, hi))
+        r = S - centre
+        F = np.array([_dot(S - p0, m), 0.5 * (_dot(r, r) - h * h)])
+        tol = _REL * max(1.0, np.linalg.norm(S))
         if abs(F[0]) <= tol and abs(F[1]) <= tol * max(h, tol):
             return "ok", np.clip(uv, lo, hi)
-        J = np.array([[_dot(d.Su, m), _dot(d.Sv, m)], [_dot(r, d.Su), _dot(r, d.Sv)]])
+        J = np.array([[_dot(Su, m), _dot(Sv, m)], [_dot(r, Su), _dot(r, Sv)]])
         try:
             delta = np.linalg.solve(J, -F)
         except np.linalg.LinAlgError:
@@ -240,10 +240,10 @@ def _boundary_point(surface, uv_in, uv_out, p0, m, lo, hi, width):
         q[k] = bound
         q[j] = np.clip(q[j], lo[j], hi[j])
         for _ in range(50):
-            d = surface.derivatives(q[0], q[1])
-            F = _dot(d.S - p0, m)
-            dF = _dot(d.Sv if j == 1 else d.Su, m)
-            if abs(F) <= _REL * max(1.0, np.linalg.norm(d.S)):
+            S, Su, Sv = surface.first_derivatives(q[0], q[1])
+            F = _dot(S - p0, m)
+            dF = _dot(Sv if j == 1 else Su, m)
+            if abs(F) <= _REL * max(1.0, np.linalg.norm(S)):
                 dist = np.linalg.norm(q - uv_in)
                 if best is None or dist < best[0]:
                     best = (dist, q.copy())
@@ -356,13 +356,31 @@ def intersect_plane(
 
 
 def point_on_plane_curve(
-    surface: NurbsSurface, uv_start, plane_point, plane_normal, direction, distance: float
+    surface: NurbsSurface,
+    uv_start,
+    plane_point,
+    plane_normal,
+    direction,
+    distance: float,
+    *,
+    substeps: int = 1,
 ):
     """The point of the section curve at chord distance ``distance`` from ``S(uv_start)``.
 
     Follows the curve surface ∩ plane from ``uv_start`` in the sense of
-    ``direction`` (as `intersect_plane`, sub-steps of ``distance / 4``) to its
-    first point whose chord distance from the start is exactly ``distance``.
+    ``direction`` (as `intersect_plane`, in ``substeps`` chord steps of
+    ``distance / substeps``) to its first point whose chord distance from the
+    start is exactly ``distance`` (solved by Newton on the plane and the
+    sphere of radius ``distance`` about the start).
+
+    Parameters
+    ----------
+    substeps : int, ≥ 1
+        1 (default, about 1 ms) solves directly from the tangent predictor,
+        right for step-forward/step-over distances well below the section's
+        radius of curvature; more sub-steps follow a section that turns
+        sharply within ``distance`` more safely. A step that would converge
+        backward is halved automatically either way.
 
     Returns
     -------
@@ -371,18 +389,26 @@ def point_on_plane_curve(
     """
     if not distance > 0:
         raise ValueError(f"distance must be > 0, got {distance}")
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
     p0 = np.asarray(plane_point, dtype=float)
     m = _unit(plane_normal)
     lo, hi, width = _bounds(surface)
     pts = _march(
-        surface, uv_start, p0, m, np.asarray(direction, float), distance / 4, np.inf, distance
-    )
+        surface, uv_start, p0, m, np.asarray(direction, float), distance / substeps, np.inf,
+        distance,
+    )  # fmt: skip
+    if len(pts) < 2:
+        return None
     S0 = surface.evaluate(pts[0, 0], pts[0, 1])
     last = surface.evaluate(pts[-1, 0], pts[-1, 1])
-    if len(pts) < 2 or np.linalg.norm(last - S0) < distance * (1 - 1e-12):
+    c_b = np.linalg.norm(last - S0)
+    if c_b < distance * (1 - 1e-12):
         return None
+    if abs(c_b - distance) <= _REL * max(1.0, np.linalg.norm(S0)):
+        return pts[-1]  # the last chord step already ended on the sphere
     before = surface.evaluate(pts[-2, 0], pts[-2, 1])
-    c_a, c_b = np.linalg.norm(before - S0), np.linalg.norm(last - S0)
+    c_a = np.linalg.norm(before - S0)
     f = (distance - c_a) / (c_b - c_a) if c_b > c_a else 1.0
     start = pts[-2] + f * (pts[-1] - pts[-2])  # chord-interpolated start between the bracket
     status, uv = _chord_newton(surface, start, S0, distance, p0, m, lo, hi, width)

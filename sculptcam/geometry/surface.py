@@ -201,6 +201,7 @@ class NurbsSurface:
     control_points: np.ndarray
     weights: np.ndarray
     _spline: NdBSpline = field(init=False, repr=False)
+    _box: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
         p, q, ku, kv, cp, w = check_surface(
@@ -227,6 +228,9 @@ class NurbsSurface:
         object.__setattr__(
             self, "_spline", NdBSpline((ku, kv), homogeneous, (p, q), extrapolate=False)
         )
+        lo, hi = np.array([ku[0], kv[0]]), np.array([ku[-1], kv[-1]])
+        slack = DOMAIN_SLACK * np.maximum(hi - lo, np.maximum(np.abs(lo), np.abs(hi)))
+        object.__setattr__(self, "_box", (lo, hi, slack))
 
     @property
     def domain(self) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -238,16 +242,20 @@ class NurbsSurface:
 
     def _clamp(self, u, v) -> np.ndarray:
         """Broadcast, check against the domain (with slack) and clamp; return (..., 2)."""
-        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
-        out = []
-        for name, x, (a, b) in (("u", u, self.domain[0]), ("v", v, self.domain[1])):
-            slack = DOMAIN_SLACK * max(b - a, abs(a), abs(b))
-            bad = ~((x >= a - slack) & (x <= b + slack))  # also catches NaN
-            if np.any(bad):
-                got = x[bad].flat[0]
-                raise ValueError(f"{name} = {got!r} is outside the knot domain [{a!r}, {b!r}]")
-            out.append(np.clip(x, a, b))
-        return np.stack(out, axis=-1)
+        lo, hi, slack = self._box
+        if np.ndim(u) == 0 and np.ndim(v) == 0:  # fast path for scalar marching loops
+            xi = np.array([u, v], dtype=float)
+        else:
+            u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+            xi = np.stack([u, v], axis=-1)
+        bad = ~((xi >= lo - slack) & (xi <= hi + slack))  # also catches NaN
+        if bad.any():
+            k = int(np.argwhere(bad)[0][-1])
+            got = xi[..., k][bad[..., k]].flat[0]
+            raise ValueError(
+                f"{'uv'[k]} = {got!r} is outside the knot domain [{lo[k]!r}, {hi[k]!r}]"
+            )
+        return np.minimum(np.maximum(xi, lo), hi)
 
     def evaluate(self, u, v) -> np.ndarray:
         """Surface points.
@@ -262,6 +270,20 @@ class NurbsSurface:
         """
         h = self._spline(self._clamp(u, v))
         return h[..., :3] / h[..., 3:]
+
+    def first_derivatives(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Point and first partials only (half the cost of `derivatives`).
+
+        Returns
+        -------
+        S, Su, Sv : (..., 3) float, part frame
+        """
+        xi = self._clamp(u, v)
+        ev = self._spline
+        h, hu, hv = ev(xi), ev(xi, nu=(1, 0)), ev(xi, nu=(0, 1))
+        w = h[..., 3:]
+        S = h[..., :3] / w
+        return S, (hu[..., :3] - hu[..., 3:] * S) / w, (hv[..., :3] - hv[..., 3:] * S) / w
 
     def derivatives(self, u, v) -> SurfaceDerivatives:
         """Point and all rational partial derivatives up to second order.
