@@ -195,3 +195,42 @@ def test_inside_the_cone_c_is_held():
     t, a = forward(M, seg.joints)
     err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, axes), -1, 1)))
     assert err.max() < 1.5 * M.singularity_cone
+
+
+def test_short_c_travel_splits_to_unwind_c():
+    axes = tuple(
+        dataclasses.replace(a, min=-200.0, max=200.0) if a.name == "C" else a for a in M.axes
+    )
+    m = dataclasses.replace(M, axes=axes)
+    cl, _ = c_wrap()
+    segments = plan_pass(m, cl.tips, cl.axes)
+    assert len(segments) >= 2
+    for seg in segments:
+        c = np.degrees(seg.joints[:, 4])
+        assert c.min() >= -200 - 1e-9 and c.max() <= 200 + 1e-9
+    for a, b in zip(segments, segments[1:], strict=False):
+        assert a.stop == b.start  # no CL segment lost
+        # the same axis reached again: the other branch (180°) or one turn away (360°)
+        turn = abs(np.degrees(b.joints[0, 4] - a.joints[-1, 4]))
+        assert turn == pytest.approx(180.0) or turn == pytest.approx(360.0)
+    assert segments[0].start == 0 and segments[-1].stop == len(cl.tips) - 1
+
+
+def test_short_c_travel_unwinds_one_turn_when_the_branch_cannot_change():
+    # A limited to -100…0: only branch N exists, so C must come back a whole turn
+    axes = tuple(
+        dataclasses.replace(a, min=-200.0, max=200.0)
+        if a.name == "C"
+        else dataclasses.replace(a, max=0.0)
+        if a.name == "A"
+        else a
+        for a in M.axes
+    )
+    m = dataclasses.replace(M, axes=axes)
+    cl, _ = c_wrap()
+    segments = plan_pass(m, cl.tips, cl.axes)
+    assert len(segments) == 2
+    a, b = segments
+    assert a.stop == b.start
+    assert np.degrees(b.joints[0, 4] - a.joints[-1, 4]) == pytest.approx(360.0)
+    assert np.allclose(np.degrees(np.r_[a.joints[:, 3], b.joints[:, 3]]), -30.0)

@@ -264,7 +264,8 @@ def plan_pass(
     """Choose the inverse solution along one pass, splitting it where one branch cannot go on.
 
     At the start of each segment both branches are followed (nearest in joint
-    space, cumulative C unwound to the current C): a branch that keeps the
+    space, cumulative C unwound to the current C; on a machine whose C travel is
+    short, also starting one or two turns away): a branch that keeps the
     whole rest of the pass inside the limits wins, the preferred A sign first;
     otherwise the one that goes farthest, and the pass is split there (the next
     segment starts again at the last point the old one reached, so no CL segment
@@ -309,10 +310,17 @@ def plan_pass(
     order = (True, False) if prefer_p else (False, True)
     segments: list[Segment] = []
     start, c_ref = 0, c_start * s[4]
+    c_axis = machine.axis("C")
+    c_limited = c_axis.max - c_axis.min < 36000.0
     while True:
         best = None
-        for branch_p in order:
-            ak, ck = _follow(tilt_l, phi_l, axes_l, start, branch_p, c_ref, cone)
+        # C turns: the nearest first; others only when the C limits cut the pass short
+        tries = [(0, b) for b in order] + [(j, b) for j in (-1, 1, -2, 2) for b in order]
+        for turns, branch_p in tries:
+            if turns and not c_limited:
+                break
+            c0 = c_ref + TWO_PI * turns
+            ak, ck = _follow(tilt_l, phi_l, axes_l, start, branch_p, c0, cone)
             joints = joints_from_angles(machine, tips[start:], ak * s[3], ck * s[4], part_origin)
             ok = within_limits(machine, joints)
             reach = len(ok) if ok.all() else int(np.argmin(ok))  # points inside, from start
