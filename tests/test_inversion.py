@@ -191,3 +191,13 @@ def test_tangent_plane_and_bad_arguments_raise():
     # starting on an edge and heading out: just the start point
     uv = intersect_plane(s, [5.0, 10.0], [0, 0, 0], [1, 0, 0], [0, 1, 0], 0.5)
     assert uv.shape == (1, 2)
+
+
+def test_section_through_a_corner_ends_exactly_on_it():
+    s = analytic.plane(10.0, 10.0)
+    uv = intersect_plane(s, [5.0, 5.0], [0, 0, 0], [1, -1, 0], [1, 1, 0], 0.3)
+    assert np.array_equal(uv[-1], [10.0, 10.0])
+    P = s.evaluate(uv[:, 0], uv[:, 1])
+    assert np.allclose(np.linalg.norm(np.diff(P, axis=0), axis=1)[:-1], 0.3, atol=1e-12)
+    back = intersect_plane(s, [5.0, 5.0], [0, 0, 0], [1, -1, 0], [-1, -1, 0], 0.3)
+    assert np.array_equal(back[-1], [0.0, 0.0])

@@ -258,6 +258,17 @@ def _boundary_point(surface, uv_in, uv_out, p0, m, lo, hi, width):
     return best[1]
 
 
+def _exit_within(surface, uv, S, uv_out, h, p0, m, lo, hi, width):
+    """The boundary point where the curve leaves the domain, if it is within chord h of S."""
+    b = _boundary_point(surface, uv, uv_out, p0, m, lo, hi, width)
+    on_plane = abs(_dot(surface.evaluate(b[0], b[1]) - p0, m)) <= 1e3 * _REL * max(
+        1.0, np.linalg.norm(S)
+    )
+    if on_plane and np.linalg.norm(surface.evaluate(b[0], b[1]) - S) <= h * (1 + 1e-9):
+        return b
+    return None
+
+
 def _march(surface, uv_start, p0, m, direction, step, max_length, stop_chord=None):
     lo, hi, width = _bounds(surface)
     if not step > 0:
@@ -274,25 +285,31 @@ def _march(surface, uv_start, p0, m, direction, step, max_length, stop_chord=Non
         h = min(step, max_length - total)
         if h <= 0:
             break
+        boundary = None
         for _halve in range(30):
             pred = uv + h * tuv
-            status, new = ("out", pred) if not _inside(pred, lo, hi, width) else ("", None)
-            if not status:
-                status, new = _chord_newton(surface, pred, S, h, p0, m, lo, hi, width)
+            if not _inside(pred, lo, hi, width):
+                boundary = _exit_within(surface, uv, S, pred, h, p0, m, lo, hi, width)
+                if boundary is not None:
+                    break
+                pred = np.clip(pred, lo, hi)  # the curve turns back inside: march on
+            status, new = _chord_newton(surface, pred, S, h, p0, m, lo, hi, width)
             if status == "ok":
                 S_new = surface.evaluate(new[0], new[1])
                 if _dot(S_new - S, t3) > 0:
                     break
-                status = "fail"  # converged backward: step too long for the curvature
-            if status == "out":
-                break
+                # converged backward: the step is too long for the curvature
+            elif status == "out":
+                boundary = _exit_within(surface, uv, S, new, h, p0, m, lo, hi, width)
+                if boundary is not None:
+                    break
+                # a Newton overshoot, not a real exit: retry shorter
             h *= 0.5
         else:
             raise ValueError(f"plane section marching failed near uv {uv.tolist()}")
-        if status == "out":
-            b = _boundary_point(surface, uv, new, p0, m, lo, hi, width)
-            if np.any(np.abs(b - uv) > _UV_STOP * width):
-                pts.append(b)
+        if boundary is not None:
+            if np.any(np.abs(boundary - uv) > _UV_STOP * width):
+                pts.append(boundary)
             break
         pts.append(new)
         total += h
