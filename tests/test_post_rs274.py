@@ -68,7 +68,7 @@ def test_wavy_program_passes_rs274_and_reads_back(tmp_path, tcp):
 
 def test_checker_catches_an_interpreter_error(tmp_path):
     cl, box = CASES["pole_crossing"]()
-    text = post_process(M, cl, PostOptions(), box, INFO).program.replace("G0 Z120", "G0 Z1e3")
+    text = post_process(M, cl, PostOptions(), box, INFO).program.replace("G0 Z", "G0 Z1e3", 1)
     path = tmp_path / "bad.ngc"
     path.write_text(text)
     with pytest.raises(Rs274Error, match="exit 1"):

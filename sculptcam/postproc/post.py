@@ -222,11 +222,10 @@ class _Builder:
         """Retract, reorient when clear, rapid at the clearance height, approach."""
         m, clear = self.m, self.o.clearance
         if first:
-            # unknown start: straight up to the top of Z first, then orient, then over the start
-            z_axis = m.axis("Z")
-            zl = z_axis.max if m.directions[2] > 0 else -z_axis.min
-            _link_height(m, self.corners, self.origin, np.zeros(5), q_start, clear, where)
-            self.steps.append(Note("safe start: Z up, then A and C, then X and Y"))
+            # from A0 C0 (the program's assumed start): Z to the height that clears the
+            # part's sweep to the first orientation, then orient, then over the start
+            zl = _link_height(m, self.corners, self.origin, np.zeros(5), q_start, clear, where)
+            self.steps.append(Note("safe start from A0 C0: Z up, then A and C, then X and Y"))
             self.move("rapid", _with_z(m, np.full(5, np.nan), zl))
             self.move("rapid", _with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
         else:
