@@ -1,0 +1,360 @@
+"""The accessibility map (paper §3): feasibility over (θ, λ) at every sample point.
+
+For sample point i, θ bin j (θ_j = 360°·j/k in the local frame) and tilt
+λ_l = l·step (up to min(max_tilt, 90°)), ``feasible[i, j, l]`` says the
+cutter and holder at that posture interfere with nothing:
+
+- ML: the machine reaches the axis (`limits.ml_mask`);
+- LG: no local gouging at the contact (`gouge.lg_mask`);
+- RG: no part point near the contact inside the tool (`collision`, exact);
+- GC: no other part point or obstacle point inside the tool (`collision`).
+
+Every rejected cell records the first constraint, in that order, that
+rejects it. ``lambda_min`` is the smallest feasible λ of a bin,
+``lambda_max`` the top of the feasible run that starts there, and
+``bound_min`` / ``bound_max`` name what stops the run below / above:
+``none`` (λ_min = 0), ``ML``, ``LG``, ``RG``, ``GC``, or ``max_tilt`` (the run
+reaches the end of the λ grid). For a bin with nothing feasible both bounds
+are the constraint that rejects most of its cells, and both λ are NaN.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sculptcam.amap.collision import Scene, build_cloud, point_blocked
+from sculptcam.amap.gouge import curvature_tolerance, lg_mask
+from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid
+from sculptcam.errors import InputError
+from sculptcam.geometry.cutter import Cutter
+
+BOUND_NAMES = ("none", "ML", "LG", "RG", "GC", "max_tilt")
+NONE, ML, LG, RG, GC, MAX_TILT = range(6)
+CONSTRAINTS = ("ML", "LG", "RG", "GC")
+
+
+@dataclass(frozen=True)
+class AccessMap:
+    """A-maps of m sample points over k θ bins and n λ values.
+
+    Attributes
+    ----------
+    theta_deg : (k,) float, degrees, θ_j = 360·j/k in the local frame
+    lambda_deg : (n,) float, degrees, λ_l = l·step
+    feasible : (m, k, n) bool
+    lambda_min_deg, lambda_max_deg : (m, k) float, degrees, NaN where a bin is empty
+    bound_min, bound_max : (m, k) int8, codes into ``bound_names``
+    bound_names : tuple of str
+    meta : dict, JSON-serialisable (key, cutter, settings, tolerances)
+    """
+
+    theta_deg: np.ndarray
+    lambda_deg: np.ndarray
+    feasible: np.ndarray
+    lambda_min_deg: np.ndarray
+    lambda_max_deg: np.ndarray
+    bound_min: np.ndarray
+    bound_max: np.ndarray
+    bound_names: tuple = BOUND_NAMES
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return int(self.feasible.shape[0])
+
+    @property
+    def empty(self) -> np.ndarray:
+        """(m,) bool: points where no posture at all is feasible."""
+        return ~self.feasible.any(axis=(1, 2))
+
+    def subset(self, index) -> AccessMap:
+        """The maps at ``index`` (array or mask)."""
+        return AccessMap(
+            self.theta_deg,
+            self.lambda_deg,
+            self.feasible[index],
+            self.lambda_min_deg[index],
+            self.lambda_max_deg[index],
+            self.bound_min[index],
+            self.bound_max[index],
+            self.bound_names,
+            dict(self.meta),
+        )
+
+
+def save_amap(path, amap: AccessMap) -> Path:
+    """Write ``amap.npz`` atomically (feasible bit-packed along λ, metadata as JSON)."""
+    from sculptcam.fileio import write_npz
+
+    meta = {
+        **amap.meta,
+        "bound_names": list(amap.bound_names),
+        "lambda_count": int(amap.lambda_deg.size),
+    }
+    return write_npz(
+        path,
+        theta_deg=amap.theta_deg,
+        lambda_deg=amap.lambda_deg,
+        feasible=np.packbits(amap.feasible, axis=-1),
+        lambda_min_deg=amap.lambda_min_deg,
+        lambda_max_deg=amap.lambda_max_deg,
+        bound_min=amap.bound_min.astype(np.int8),
+        bound_max=amap.bound_max.astype(np.int8),
+        meta=np.asarray(json.dumps(meta, sort_keys=True)),
+    )
+
+
+def load_amap(path) -> AccessMap:
+    """Read ``amap.npz``; InputError naming the file if it is not one."""
+    path = Path(path)
+    names = ("theta_deg", "lambda_deg", "feasible", "lambda_min_deg", "lambda_max_deg")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in (*names, "bound_min", "bound_max", "meta")}
+        meta = json.loads(str(arrays["meta"]))
+        n = int(meta["lambda_count"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"not a sculptcam amap file ({exc})", path) from exc
+    feasible = np.unpackbits(arrays["feasible"], axis=-1, count=n).astype(bool)
+    return AccessMap(
+        arrays["theta_deg"],
+        arrays["lambda_deg"],
+        feasible,
+        arrays["lambda_min_deg"],
+        arrays["lambda_max_deg"],
+        arrays["bound_min"],
+        arrays["bound_max"],
+        tuple(meta.get("bound_names", BOUND_NAMES)),
+        meta,
+    )
+
+
+def bounds(reason: np.ndarray, lambda_deg: np.ndarray):
+    """λ_min, λ_max and their bounding constraints from per-cell reasons.
+
+    Parameters
+    ----------
+    reason : (..., n) int, 0 feasible, else the rejecting constraint's code
+    lambda_deg : (n,) float
+
+    Returns
+    -------
+    lambda_min_deg, lambda_max_deg : (...) float (NaN where empty)
+    bound_min, bound_max : (...) int8
+    """
+    n = reason.shape[-1]
+    feas = reason == 0
+    anyf = feas.any(axis=-1)
+    imin = np.argmax(feas, axis=-1)
+    ar = np.arange(n)
+    after = ~feas & (ar > imin[..., None])
+    has_end = after.any(axis=-1)
+    iend = np.where(has_end, np.argmax(after, axis=-1), n)
+    take = np.take_along_axis
+    below = take(reason, np.maximum(imin - 1, 0)[..., None], axis=-1)[..., 0]
+    above = take(reason, np.minimum(iend, n - 1)[..., None], axis=-1)[..., 0]
+    b_min = np.where(imin == 0, NONE, below)
+    b_max = np.where(has_end, above, MAX_TILT)
+    counts = np.stack([(reason == c).sum(axis=-1) for c in (ML, LG, RG, GC)], axis=-1)
+    dominant = np.argmax(counts, axis=-1) + ML
+    b_min = np.where(anyf, b_min, dominant).astype(np.int8)
+    b_max = np.where(anyf, b_max, dominant).astype(np.int8)
+    lmin = np.where(anyf, lambda_deg[imin], np.nan)
+    lmax = np.where(anyf, lambda_deg[iend - 1], np.nan)
+    return lmin, lmax, b_min, b_max
+
+
+def make_scene(
+    cutter: Cutter,
+    settings,
+    part_points,
+    obstacle_points=None,
+    *,
+    tol: float,
+    margin: float,
+    cluster: float | None = None,
+) -> Scene:
+    """The kernel's inputs: grids (radians) and the indexed part + obstacle points."""
+    cell = cluster if cluster is not None else max(1.0, 0.5 * cutter.radius)
+    cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, cell=cell)
+    theta = np.radians(theta_grid(settings.theta_bins))
+    lam = np.radians(lambda_grid(settings.lambda_step, settings.max_tilt))
+    return Scene(cutter, cloud, theta, lam, float(tol), float(margin))
+
+
+def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
+    """(c, k, n) int8 reasons for a chunk of sample points."""
+    ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
+    lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
+    reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
+    for i in range(points.shape[0]):
+        settled = reason[i] != 0
+        if settled.all():
+            continue
+        rg, gc = point_blocked(scene, points[i], frames[i], settled)
+        reason[i][rg] = RG
+        reason[i][gc & ~rg] = GC
+    return reason
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
+    # Process-local: each worker receives the scene once, not per chunk.
+    _WORKER.update(
+        scene=scene,
+        points=points,
+        frames=frames,
+        k_max=k_max,
+        k_min=k_min,
+        tilt_range=tilt_range,
+        kappa_tol=kappa_tol,
+    )
+
+
+def _run_chunk(i0: int, i1: int):
+    w = _WORKER
+    reason = _reasons(
+        w["scene"],
+        w["points"][i0:i1],
+        w["frames"][i0:i1],
+        w["k_max"][i0:i1],
+        w["k_min"][i0:i1],
+        w["tilt_range"],
+        w["kappa_tol"],
+    )
+    lam_deg = np.degrees(w["scene"].lam)
+    return i0, np.packbits(reason == 0, axis=-1), bounds(reason, lam_deg)
+
+
+def compute_amap(
+    samples,
+    cutter: Cutter,
+    settings,
+    tilt_range_deg: tuple[float, float],
+    *,
+    obstacle_points=None,
+    refine=None,
+    tol: float = 1e-3,
+    margin: float = 0.0,
+    workers: int = 2,
+    progress=None,
+    chunk: int = 128,
+    meta: dict | None = None,
+) -> AccessMap:
+    """A-maps at every sample point.
+
+    Parameters
+    ----------
+    samples : Samples (points, frames, k_max, k_min; plain arrays, no surface needed)
+    cutter : Cutter (with holder)
+    settings : AmapSettings (theta_bins, lambda_step °, max_tilt °)
+    tilt_range_deg : (lo, hi), degrees, the machine's reachable angle between
+        the tool axis and part +Z (`Machine.tool_tilt_range_deg`)
+    obstacle_points : (q, 3) float or None, mm, samples of obstacle surfaces
+        (`scene.sample_mesh`); tested with the tool grown by ``margin``
+    refine : (q, 3) float or None, mm, extra part surface points (a finer grid)
+        tested like the samples, so thin rear gouges between samples are found
+    tol : float, mm, gouge tolerance: a part point counts as cut when it is
+        more than ``tol`` inside the tool; also sets the LG curvature slack
+        (`gouge.curvature_tolerance`)
+    margin : float, mm, obstacle sampling margin (`scene.sample_mesh`)
+    workers : int, processes (chunks of points; results do not depend on it)
+    progress : callable (done, total) or None
+
+    Returns
+    -------
+    AccessMap
+    """
+    part = samples.points if refine is None else np.concatenate([samples.points, refine])
+    scene = make_scene(cutter, settings, part, obstacle_points, tol=tol, margin=margin)
+    kappa_tol = curvature_tolerance(cutter, tol)
+    m, k, n = samples.m, scene.theta.size, scene.lam.size
+    packed = np.zeros((m, k, (n + 7) // 8), np.uint8)
+    lmin = np.full((m, k), np.nan)
+    lmax = np.full((m, k), np.nan)
+    bmin = np.zeros((m, k), np.int8)
+    bmax = np.zeros((m, k), np.int8)
+    args = (
+        scene,
+        samples.points,
+        samples.frames,
+        samples.k_max,
+        samples.k_min,
+        tuple(tilt_range_deg),
+        kappa_tol,
+    )
+    starts = list(range(0, m, chunk))
+    done = 0
+
+    def store(result):
+        nonlocal done
+        i0, bits, (a, b, c, d) = result
+        i1 = i0 + bits.shape[0]
+        packed[i0:i1], lmin[i0:i1], lmax[i0:i1], bmin[i0:i1], bmax[i0:i1] = bits, a, b, c, d
+        done += i1 - i0
+        if progress is not None:
+            progress(done, m)
+
+    workers = max(1, min(int(workers), os.cpu_count() or 1, len(starts)))
+    if workers == 1:
+        _init_worker(*args)
+        for i0 in starts:
+            store(_run_chunk(i0, min(i0 + chunk, m)))
+        _WORKER.clear()
+    else:
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=args) as pool:
+            futures = [pool.submit(_run_chunk, i0, min(i0 + chunk, m)) for i0 in starts]
+            for fut in as_completed(futures):
+                store(fut.result())
+    feasible = np.unpackbits(packed, axis=-1, count=n).astype(bool)
+    info = {
+        "units": {"angles": "deg", "lengths": "mm"},
+        "cutter": cutter.as_dict(),
+        "theta_bins": int(settings.theta_bins),
+        "lambda_step": float(settings.lambda_step),
+        "max_tilt": float(settings.max_tilt),
+        "tilt_range_deg": [float(x) for x in tilt_range_deg],
+        "tol": float(tol),
+        "margin": float(margin),
+        "part_points": int(part.shape[0]),
+        "obstacle_points": 0 if obstacle_points is None else int(len(obstacle_points)),
+        "bound_names": list(BOUND_NAMES),
+    }
+    info.update(meta or {})
+    return AccessMap(
+        np.degrees(scene.theta),
+        np.degrees(scene.lam),
+        feasible,
+        lmin,
+        lmax,
+        bmin,
+        bmax,
+        BOUND_NAMES,
+        info,
+    )
+
+
+def point_detail(scene: Scene, point, frame, k_max, k_min, tilt_range_deg) -> dict:
+    """Every constraint's mask at one point (for plots and `amap --at`).
+
+    Returns
+    -------
+    dict of (k, n) bool arrays ``ML``, ``LG``, ``RG``, ``GC`` (True = that
+    constraint rejects the cell; RG/GC tested on every cell, not only the
+    cells ML/LG leave), and ``reason`` (k, n) int8 with the A-map's priority.
+    """
+    frames = np.asarray(frame, float)[None]
+    kappa_tol = curvature_tolerance(scene.cutter, scene.tol)
+    ml = ml_mask(frames, scene.lam, scene.theta, tilt_range_deg)[0]
+    lg = lg_mask(scene.cutter, [k_max], [k_min], scene.lam, scene.theta, kappa_tol)[0]
+    rg, gc = point_blocked(scene, point, frame, None)
+    reason = np.where(~ml, ML, np.where(~lg, LG, np.where(rg, RG, np.where(gc, GC, 0))))
+    return {"ML": ~ml, "LG": ~lg, "RG": rg, "GC": gc, "reason": reason.astype(np.int8)}

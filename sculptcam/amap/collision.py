@@ -1,0 +1,506 @@
+"""Exact point tests of the tool against point clouds, per θ as λ intervals.
+
+The rotation model
+------------------
+For λ > 0 the tool of posture (θ, λ) at a contact P is the *upright* tool
+U_θ — axis n, tip at ``P − (R − r_f) m − r_f n`` — turned by λ about the line
+through the tube centre ``C = P + r_f n`` along ``p = n × m`` (m = the tilt
+direction). Check: the turn keeps C (it is on the line) and takes n to V; the
+tip lands on the CL point of DESIGN.md §3 (tests/test_cutter.py checks it).
+So a point q with coordinates (a, b, c) about C in (m, p, n) is inside the tool
+at λ iff its turn back, ``(a', c') = s (cos(φ + λ), sin(φ + λ))`` with
+``(a, c) = s (cos φ, sin φ)``, lies in the meridian-plane section of U_θ at b.
+For a cylinder of the tool (flank, holder) that section is a rectangle, and
+the λ set where a circle meets a rectangle has a closed form: two arcs in
+``a'`` times two arcs in ``c'`` (`rect_intervals`).
+
+What is tested where
+--------------------
+- near stage (RG for part points, GC for obstacles): points within
+  `near_radius` of P against the exact cutting part (torus corner, bottom,
+  flank), candidates from the bounding cylinder's closed form, then the exact
+  signed distance at the candidate grid cells;
+- far stage (GC, RG when the point is a part point within `near_radius`):
+  every point against the cutter's flank cylinder and each holder cylinder,
+  exact closed forms, with cluster culling: a cluster (ball of radius ε)
+  gets the intervals of the cylinders grown by ε (a superset) and is opened
+  only where those reach grid cells not yet settled.
+The torus zone (heights below the tube centre) lies within
+``hypot(2R − r_f, r_f) + r_f`` of P, so a point beyond `near_radius` can only
+meet the cylinders, and the two stages together test the whole tool against
+every point.
+
+"Inside" means ``sd < −tol`` for part points (``tol`` the gouge tolerance) and
+``sd < margin`` for obstacle points (``margin`` covers the gaps between mesh
+samples: a mesh face entering the tool has a sample within ``margin`` of the
+entry, so the test never misses it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sculptcam.geometry.cutter import Cutter, cutter_profile_sd, holder_spans, tool_profile_sd
+
+TWO_PI = 2.0 * np.pi
+
+
+def _wrap(x):
+    """Angle into (−π, π]."""
+    return x - TWO_PI * np.ceil((x - np.pi) / TWO_PI)
+
+
+@dataclass(frozen=True)
+class Rect:
+    """A tool cylinder in the upright frame: radius, heights c0..c1 above the tube centre."""
+
+    radius: float
+    c0: float
+    c1: float
+
+
+def tool_rects(cutter: Cutter) -> tuple[Rect, ...]:
+    """The flank cylinder and the holder cylinders (heights from the tube centre)."""
+    r = cutter.corner_radius
+    rects = [Rect(cutter.radius, 0.0, cutter.length - r)]
+    rects += [Rect(rad, z0 - r, z1 - r) for rad, z0, z1 in holder_spans(cutter)]
+    return tuple(rects)
+
+
+def bounding_rect(cutter: Cutter) -> Rect:
+    """The cylinder around the whole cutting part (tip to L)."""
+    r = cutter.corner_radius
+    return Rect(cutter.radius, -r, cutter.length - r)
+
+
+def near_radius(cutter: Cutter, slack: float = 0.0) -> float:
+    """Distance from P beyond which no point can be in the torus zone of the tool, mm."""
+    R, r = cutter.radius, cutter.corner_radius
+    return float(np.hypot(2 * R - r, r) + r + slack + 1e-6)
+
+
+def reach(cutter: Cutter) -> float:
+    """Largest distance from the tube centre to any tool point, mm."""
+    Rp, r = cutter.torus_radius, cutter.corner_radius
+    far = [(cutter.radius, cutter.length - r)]
+    far += [(rad, z1 - r) for rad, _, z1 in holder_spans(cutter)]
+    return float(max(np.hypot(Rp + rad, max(abs(h), cutter.corner_radius)) for rad, h in far))
+
+
+def lowest_height(cutter: Cutter, lam_top: float) -> float:
+    """Lowest height above the tangent plane any tool point reaches for 0 ≤ λ ≤ λ_top, mm.
+
+    The cutting part is convex and touches the plane, so it never goes below
+    it; a holder wider than R − r_f can, at large tilts.
+    """
+    Rp, r = cutter.torus_radius, cutter.corner_radius
+    lam = np.linspace(0.0, lam_top, 2001)
+    low = 0.0
+    for rect in tool_rects(cutter)[1:]:
+        # Lowest point of the turned rectangle: front edge (a' = −R' + ρ) at c0.
+        h = r + rect.c0 * np.cos(lam) - (rect.radius - Rp) * np.sin(lam)
+        low = min(low, float(h.min()))
+    # The λ grid is fine, but the true minimum may fall between samples; the
+    # curvature of h in λ is at most its amplitude, so pad by amplitude·Δλ²/8.
+    return (
+        low
+        - 1e-6
+        - max((rc.radius + abs(rc.c0)) for rc in tool_rects(cutter)) * (lam_top / 2000) ** 2
+    )
+
+
+def rect_intervals(s, phi, b, rect: Rect, offset: float, grow, lam_hi: float):
+    """λ intervals in (0, λ_hi] where points turned by λ lie in a tool cylinder.
+
+    Parameters
+    ----------
+    s, phi : (P,) float, polar coordinates (mm, rad) of (a, c) about the tube centre
+    b : (P,) float, mm, coordinate along the turning line p
+    rect : Rect; offset : float, R − r_f (the upright axis is at a' = −offset)
+    grow : float or (P,), mm, grow the cylinder by this (negative shrinks)
+    lam_hi : float, radians
+
+    Returns
+    -------
+    lo, hi : (P, 4) float, radians; empty where lo > hi
+    """
+    b_eff = np.maximum(np.abs(b) - np.maximum(grow, 0.0), 0.0)
+    radius = rect.radius + grow
+    hw2 = radius * radius - b_eff * b_eff
+    ok = (hw2 >= 0) & (radius > 0)
+    hw = np.sqrt(np.maximum(hw2, 0.0))
+    xa, xb = -offset - hw, -offset + hw
+    ya, yb = rect.c0 - grow, rect.c1 + grow
+    ok &= (xa <= s) & (xb >= -s) & (ya <= s) & (yb >= -s) & (ya <= yb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(s > 0, 1.0 / s, np.inf)
+    a1 = np.arccos(np.clip(xa * inv, -1.0, 1.0))
+    a2 = np.arccos(np.clip(xb * inv, -1.0, 1.0))
+    b1 = np.arccos(np.clip(ya * inv, -1.0, 1.0))
+    b2 = np.arccos(np.clip(yb * inv, -1.0, 1.0))
+    cx, wx = 0.5 * (a1 + a2), 0.5 * (a1 - a2)
+    cy, wy = 0.5 * (b1 + b2), 0.5 * (b1 - b2)
+    win_c, win_w = 0.5 * lam_hi, 0.5 * lam_hi
+    los, his = [], []
+    for sx in (1.0, -1.0):
+        for sy in (1.0, -1.0):
+            c1 = sx * cx
+            c2 = 0.5 * np.pi + sy * cy
+            d = _wrap(c2 - c1)
+            lo = np.maximum(-wx, d - wy)
+            hi = np.minimum(wx, d + wy)
+            mid = c1 + 0.5 * (lo + hi) - phi
+            half = 0.5 * (hi - lo)
+            mid = win_c + _wrap(mid - win_c)
+            lo_l = np.maximum(mid - half, win_c - win_w)
+            hi_l = np.minimum(mid + half, win_c + win_w)
+            good = ok & (hi >= lo) & (hi_l >= lo_l)
+            los.append(np.where(good, lo_l, np.inf))
+            his.append(np.where(good, hi_l, -np.inf))
+    return np.stack(los, -1), np.stack(his, -1)
+
+
+def cell_ranges(lo, hi, step: float, n: int):
+    """Grid cells (indices 1..n−1, λ_i = i·step) inside closed intervals [lo, hi]."""
+    with np.errstate(invalid="ignore"):
+        i0 = np.ceil(lo / step - 1e-12)
+        i1 = np.floor(hi / step + 1e-12)
+    i0 = np.clip(np.nan_to_num(i0, posinf=n, neginf=n), 1, n).astype(np.int64)
+    i1 = np.clip(np.nan_to_num(i1, posinf=-1, neginf=-1), -1, n - 1).astype(np.int64)
+    return i0, i1
+
+
+def raster(jt, i0, i1, k: int, n: int) -> np.ndarray:
+    """(k, n) bool: cells [i0, i1] of θ bin jt set, for ragged intervals (any shape)."""
+    jt = np.broadcast_to(jt, i0.shape).ravel()
+    i0, i1 = i0.ravel(), i1.ravel()
+    good = i0 <= i1
+    jt, i0, i1 = jt[good], i0[good], i1[good]
+    width = n + 1
+    diff = np.bincount(jt * width + i0, minlength=k * width) - np.bincount(
+        jt * width + i1 + 1, minlength=k * width
+    )
+    return np.cumsum(diff.reshape(k, width), axis=1)[:, :n] > 0
+
+
+def expand_cells(i0, i1):
+    """Flatten ragged cell ranges: (row index into i0, cell index) for every covered cell."""
+    count = np.maximum(i1 - i0 + 1, 0)
+    rows = np.repeat(np.arange(i0.size), count)
+    start = np.repeat(i0 - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+    return rows, start + np.arange(rows.size)
+
+
+# ---------------------------------------------------------------------------
+# Point clouds and clusters
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """Points the tool must not enter, with culling structures.
+
+    points : (N, 3) float, mm; obstacle : (N,) bool (False = part surface)
+    shrink : (N,) float, mm: ``tol`` for part points, ``−margin`` for obstacles
+    tree : cKDTree over points
+    centres, radii : (Nc, 3), (Nc,) cluster balls; rep : (Nc,) a member near the centre
+    members : (N,) point indices sorted by cluster; offsets : (Nc + 1,)
+    ctree : cKDTree over centres
+    """
+
+    points: np.ndarray
+    obstacle: np.ndarray
+    shrink: np.ndarray
+    tree: cKDTree
+    centres: np.ndarray
+    radii: np.ndarray
+    rep: np.ndarray
+    members: np.ndarray
+    offsets: np.ndarray
+    ctree: cKDTree
+
+    @property
+    def max_radius(self) -> float:
+        return float(self.radii.max()) if self.radii.size else 0.0
+
+
+def build_cloud(part, obstacles=None, *, tol: float, margin: float, cell: float = 3.0) -> Cloud:
+    """Index part and obstacle points; clusters are the points of one voxel of size ``cell``.
+
+    Voxels are keyed separately for part and obstacle points so every cluster
+    has one kind (one shrink value).
+    """
+    part = np.asarray(part, float).reshape(-1, 3)
+    obst = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
+    points = np.concatenate([part, obst])
+    obstacle = np.concatenate([np.zeros(len(part), bool), np.ones(len(obst), bool)])
+    shrink = np.where(obstacle, -margin, tol)
+    if points.shape[0] == 0:
+        points = np.zeros((0, 3))
+    lo = points.min(axis=0) if len(points) else np.zeros(3)
+    keys = np.floor((points - lo) / cell).astype(np.int64)
+    keys = np.column_stack([keys, obstacle.astype(np.int64)])
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    order = np.argsort(inverse, kind="stable")
+    counts = np.bincount(inverse)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    nc = counts.size
+    centres = np.zeros((nc, 3))
+    np.add.at(centres, inverse, points)
+    centres /= np.maximum(counts, 1)[:, None]
+    dist = np.linalg.norm(points - centres[inverse], axis=1)
+    radii = np.zeros(nc)
+    np.maximum.at(radii, inverse, dist)
+    # The member closest to the centre (ties: lowest index): deterministic.
+    by = np.lexsort((np.arange(dist.size), dist, inverse))
+    rep = by[offsets[:-1]] if nc else np.zeros(0, np.int64)
+    return Cloud(
+        points,
+        obstacle,
+        shrink,
+        cKDTree(points),
+        centres,
+        radii,
+        rep,
+        order,
+        offsets,
+        cKDTree(centres),
+    )
+
+
+# ---------------------------------------------------------------------------
+# The per-point kernel
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the per-point kernel reads (angles in radians, lengths in mm)."""
+
+    cutter: Cutter
+    cloud: Cloud
+    theta: np.ndarray
+    lam: np.ndarray
+    tol: float
+    margin: float
+
+    @property
+    def step(self) -> float:
+        return float(self.lam[1] - self.lam[0]) if self.lam.size > 1 else 1.0
+
+    @property
+    def lam_hi(self) -> float:
+        return float(self.lam[-1])
+
+
+def _label(cloud: Cloud, idx, dist, r_near):
+    """True where a blocking point counts as rear gouging (a part point near the contact)."""
+    return ~cloud.obstacle[idx] & (dist <= r_near)
+
+
+def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndarray]:
+    """Cells where the tool at contact P (frame F) enters a cloud point.
+
+    Parameters
+    ----------
+    P : (3,) float, mm; F : (3, 3) float, rows X_L, Y_L, Z_L
+    settled : (k, n) bool or None, cells already rejected (skipped; their
+        result is left False). None tests every cell.
+
+    Returns
+    -------
+    rg, gc : (k, n) bool — blocked by part points near the contact (rear
+        gouging) / by other part points or obstacles (global collision). A
+        cell blocked by both is reported under ``rg`` only.
+    """
+    cutter, cloud = scene.cutter, scene.cloud
+    k, n = scene.theta.size, scene.lam.size
+    R, r, Rp = cutter.radius, cutter.corner_radius, cutter.torus_radius
+    step, lam_hi = scene.step, scene.lam_hi
+    settled = np.zeros((k, n), bool) if settled is None else settled.copy()
+    rg = np.zeros((k, n), bool)
+    gc = np.zeros((k, n), bool)
+    if cloud.points.shape[0] == 0:
+        return rg, gc
+    slack = max(scene.tol, scene.margin)
+    r_near = near_radius(cutter, slack)
+    ct, st = np.cos(scene.theta), np.sin(scene.theta)
+    P = np.asarray(P, float)
+    F = np.asarray(F, float)
+
+    def mark(j, cells, is_rg):
+        rg[j[is_rg], cells[is_rg]] = True
+        keep = ~is_rg & ~rg[j, cells]
+        gc[j[keep], cells[keep]] = True
+        settled[j, cells] = True
+
+    near = np.asarray(cloud.tree.query_ball_point(P, r_near), dtype=np.int64)
+    near.sort()
+    loc_near = (cloud.points[near] - P) @ F.T
+    dist_near = np.linalg.norm(loc_near, axis=1)
+
+    # --- λ = 0: the tool stands on its flat bottom, tip at P, for every θ.
+    if n and not settled[:, 0].all():
+        hit_rg, hit_gc = _upright_hits(scene, P, F, near, loc_near, dist_near, r_near)
+        free0 = ~settled[:, 0]
+        rg[:, 0] = hit_rg & free0
+        gc[:, 0] = hit_gc & ~hit_rg & free0
+        settled[:, 0] |= rg[:, 0] | gc[:, 0]
+
+    # --- near stage: exact cutting part against points near the contact.
+    shrink = cloud.shrink[near]
+    keep = loc_near[:, 2] > shrink  # the convex cutting part stays above the tangent plane
+    idx, loc, shrink = near[keep], loc_near[keep], shrink[keep]
+    if idx.size:
+        x, y, h = loc[:, 0:1], loc[:, 1:2], loc[:, 2:3]
+        b_all = -x * st + y * ct
+        pi, j = np.nonzero(np.abs(b_all) < R - shrink[:, None])
+        if pi.size:
+            a = x[pi, 0] * ct[j] + y[pi, 0] * st[j]
+            b = b_all[pi, j]
+            c = h[pi, 0] - r
+            s, phi = np.hypot(a, c), np.arctan2(c, a)
+            lo, hi = rect_intervals(s, phi, b, bounding_rect(cutter), Rp, -shrink[pi], lam_hi)
+            i0, i1 = cell_ranges(lo.ravel(), hi.ravel(), step, n)
+            rows, cells = expand_cells(i0, i1)
+            pr = rows // lo.shape[1]
+            jj = j[pr]
+            open_ = ~settled[jj, cells]
+            pr, jj, cells = pr[open_], jj[open_], cells[open_]
+            ang = phi[pr] + scene.lam[cells]
+            ap, cp = s[pr] * np.cos(ang), s[pr] * np.sin(ang)
+            sd = cutter_profile_sd(cutter, np.hypot(ap + Rp, b[pr]), cp + r)
+            hit = sd < -shrink[pi[pr]]
+            mark(jj[hit], cells[hit], ~cloud.obstacle[idx[pi[pr[hit]]]])
+
+    # --- far stage: flank and holder cylinders against every point, clustered.
+    _far_stage(scene, P, F, r_near, settled, mark, ct, st)
+    return rg, gc
+
+
+def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
+    """(rg, gc) booleans for the λ = 0 pose (tip at P, axis n)."""
+    cutter, cloud = scene.cutter, scene.cloud
+    sd = tool_profile_sd(cutter, np.hypot(loc_near[:, 0], loc_near[:, 1]), loc_near[:, 2])
+    hit = sd < -cloud.shrink[near]
+    is_rg = _label(cloud, near[hit], dist_near[hit], r_near)
+    hit_rg, hit_gc = bool(is_rg.any()), bool((~is_rg).any())
+    if hit_gc and hit_rg:
+        return True, True
+    top = max([cutter.length] + [z1 for _, _, z1 in holder_spans(cutter)])
+    wide = max([cutter.radius] + [rad for rad, _, _ in holder_spans(cutter)])
+    cl = np.asarray(
+        cloud.ctree.query_ball_point(P, np.hypot(top, wide) + cloud.max_radius + scene.margin),
+        dtype=np.int64,
+    )
+    if cl.size:
+        loc = (cloud.centres[cl] - P) @ F.T
+        eps = cloud.radii[cl]
+        sd_c = tool_profile_sd(cutter, np.hypot(loc[:, 0], loc[:, 1]), loc[:, 2])
+        grow = eps - np.where(cloud.obstacle[cloud.rep[cl]], -scene.margin, scene.tol)
+        cl = cl[sd_c < grow]
+        if cl.size:
+            mem = np.concatenate(
+                [cloud.members[cloud.offsets[c] : cloud.offsets[c + 1]] for c in cl]
+            )
+            lm = (cloud.points[mem] - P) @ F.T
+            sd_m = tool_profile_sd(cutter, np.hypot(lm[:, 0], lm[:, 1]), lm[:, 2])
+            hit = sd_m < -cloud.shrink[mem]
+            is_rg = _label(cloud, mem[hit], np.linalg.norm(lm[hit], axis=1), r_near)
+            hit_rg |= bool(is_rg.any())
+            hit_gc |= bool((~is_rg).any())
+    return hit_rg, hit_gc
+
+
+def _rect_cells(scene, s, phi, b, grow):
+    """Cell ranges (P, 4·rects) of the flank and holder cylinders."""
+    cutter = scene.cutter
+    i0s, i1s = [], []
+    for rect in tool_rects(cutter):
+        lo, hi = rect_intervals(s, phi, b, rect, cutter.torus_radius, grow, scene.lam_hi)
+        i0, i1 = cell_ranges(lo, hi, scene.step, scene.lam.size)
+        i0s.append(i0)
+        i1s.append(i1)
+    return np.concatenate(i0s, axis=1), np.concatenate(i1s, axis=1)
+
+
+def _polar(loc, pi, j, ct, st, r):
+    a = loc[pi, 0] * ct[j] + loc[pi, 1] * st[j]
+    c = loc[pi, 2] - r
+    return np.hypot(a, c), np.arctan2(c, a)
+
+
+def _far_stage(scene, P, F, r_near, settled, mark, ct, st):
+    cutter, cloud = scene.cutter, scene.cloud
+    k, n = scene.theta.size, scene.lam.size
+    r = cutter.corner_radius
+    C = P + r * F[2]
+    rho_max = max(rc.radius for rc in tool_rects(cutter))
+    h_floor = lowest_height(cutter, scene.lam_hi)
+    cl = np.asarray(
+        cloud.ctree.query_ball_point(C, reach(cutter) + cloud.max_radius + scene.margin),
+        dtype=np.int64,
+    )
+    if cl.size == 0:
+        return
+    cl.sort()
+    loc = (cloud.centres[cl] - P) @ F.T
+    shrink_c = cloud.shrink[cloud.rep[cl]]
+    grow = cloud.radii[cl] - shrink_c
+    keep = loc[:, 2] + grow >= h_floor
+    cl, loc, grow = cl[keep], loc[keep], grow[keep]
+    b_all = -loc[:, 0:1] * st + loc[:, 1:2] * ct
+    pi, j = np.nonzero(np.abs(b_all) - np.maximum(grow, 0)[:, None] <= rho_max)
+    if pi.size == 0:
+        return
+    b = b_all[pi, j]
+    s, phi = _polar(loc, pi, j, ct, st, r)
+    p0, p1 = _rect_cells(scene, s, phi, b, grow[pi])
+    live = (p0 <= p1).any(axis=1)
+    pi, j, b, s, phi, p0, p1 = pi[live], j[live], b[live], s[live], phi[live], p0[live], p1[live]
+    if pi.size == 0:
+        return
+    # Sure hits: each cluster's representative point, exact.
+    rep = cloud.rep[cl[pi]]
+    lr = (cloud.points[rep] - P) @ F.T
+    ar = lr[:, 0] * ct[j] + lr[:, 1] * st[j]
+    br = -lr[:, 0] * st[j] + lr[:, 1] * ct[j]
+    cr = lr[:, 2] - r
+    q0, q1 = _rect_cells(scene, np.hypot(ar, cr), np.arctan2(cr, ar), br, -cloud.shrink[rep])
+    _mark_ranges(cloud, rep, np.linalg.norm(lr, axis=1), j, q0, q1, settled, mark, r_near)
+    # Open the clusters that could still block an unsettled cell.
+    S = np.concatenate([np.zeros((k, 1), np.int64), np.cumsum(settled, axis=1)], axis=1)
+    jj = np.broadcast_to(j[:, None], p0.shape)
+    hi_c = np.clip(p1, -1, n - 1)
+    lo_c = np.clip(p0, 0, n)
+    width = hi_c - lo_c + 1
+    covered = S[jj, np.clip(hi_c + 1, 0, n)] - S[jj, np.clip(lo_c, 0, n)]
+    need = ((p0 <= p1) & (covered < width)).any(axis=1)
+    if not need.any():
+        return
+    pi, j = pi[need], j[need]
+    counts = cloud.offsets[cl[pi] + 1] - cloud.offsets[cl[pi]]
+    pair = np.repeat(np.arange(pi.size), counts)
+    first = np.repeat(cloud.offsets[cl[pi]] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    mem = cloud.members[first + np.arange(pair.size)]
+    jm = j[pair]
+    lm = (cloud.points[mem] - P) @ F.T
+    am = lm[:, 0] * ct[jm] + lm[:, 1] * st[jm]
+    bm = -lm[:, 0] * st[jm] + lm[:, 1] * ct[jm]
+    cm = lm[:, 2] - r
+    m0, m1 = _rect_cells(scene, np.hypot(am, cm), np.arctan2(cm, am), bm, -cloud.shrink[mem])
+    _mark_ranges(cloud, mem, np.linalg.norm(lm, axis=1), jm, m0, m1, settled, mark, r_near)
+
+
+def _mark_ranges(cloud, idx, dist, j, i0, i1, settled, mark, r_near):
+    """Mark the unsettled cells of ragged ranges as blocked, labelled per point."""
+    rows, cells = expand_cells(i0.ravel(), i1.ravel())
+    if rows.size == 0:
+        return
+    pr = rows // i0.shape[1]
+    jj = j[pr]
+    open_ = ~settled[jj, cells]
+    pr, jj, cells = pr[open_], jj[open_], cells[open_]
+    mark(jj, cells, _label(cloud, idx[pr], dist[pr], r_near))
