@@ -73,12 +73,28 @@ def test_sphere_pole_is_degenerate_with_a_finite_fallback():
     assert g.degenerate.all()
     assert np.allclose(g.points, [0, 0, rho], atol=1e-12)
     assert np.allclose(g.normals, [0, 0, 1], atol=1e-12)
-    assert np.allclose(g.k_max, -1 / rho, rtol=1e-6)
-    assert np.allclose(g.k_min, -1 / rho, rtol=1e-6)
+    assert np.allclose(g.k_max, -1 / rho, rtol=1e-8)
+    assert np.allclose(g.k_min, -1 / rho, rtol=1e-8)
     assert np.allclose(g.frames[:, 0], [1, 0, 0], atol=1e-9)  # umbilic rule, same at every v
     assert_frames_ok(g)
     near = local_geometry(s, 1e-3, v)
     assert not near.degenerate.any()
+
+
+def test_spheroid_pole_curvature_from_the_fallback():
+    # an oblate spheroid x²/a² + y²/a² + z²/c² = 1 (exact: affine image of the sphere cap);
+    # at its pole both curvatures are −c/a² with the outward normal
+    a, c = 30.0, 12.0
+    unit = analytic.sphere_cap(1.0, 60.0)
+    s = NurbsSurface(2, 2, unit.knots_u, unit.knots_v, unit.control_points * [a, a, c],
+                     unit.weights)  # fmt: skip
+    v = np.linspace(0.0, 4.0, 9)
+    g = local_geometry(s, np.zeros_like(v), v, normal_sign(s, "auto"))
+    assert g.degenerate.all()
+    assert np.allclose(g.k_max, -c / a**2, rtol=1e-8, atol=0)
+    assert np.allclose(g.k_min, -c / a**2, rtol=1e-8, atol=0)
+    assert np.allclose(g.normals, [0, 0, 1], atol=1e-12)
+    assert_frames_ok(g)
 
 
 def torus_oracle(points, R, r):

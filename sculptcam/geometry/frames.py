@@ -27,16 +27,17 @@ Choices
   torus around Z at one azimuth). Callers that walk a path or grid can use
   `align_frames` to keep X_L continuous relative to a neighbour.
 - Degenerate points (``|Su × Sv| ≤ 1e-9 · (|Su|² + |Sv|²) / 2``, e.g. the
-  collapsed pole edge of `analytic.sphere_cap`): the normal, curvatures and
-  frame are extrapolated from two points stepped into the domain toward its
-  centre by h and 2h (h = 1e-4 of the domain in normalised parameters,
-  balancing the O(h²) truncation against rounding that grows like ε/h²):
-  curvatures ``k ≈ 2 k(h) − k(2h)``; the normal is the exact limit
-  ``Su × Suv`` (or ``Suv × Sv``) of a collapsed edge when it exists, else the
-  extrapolated one; X_L comes from the point at h, re-orthonormalised about
-  the normal (and the umbilic rule applies as usual). The point itself stays
-  exact. Such points are flagged in ``LocalGeometry.degenerate``; no NaN is
-  ever returned.
+  collapsed pole edge of `analytic.sphere_cap`): the point itself stays
+  exact; the curvatures are extrapolated from three points stepped into the
+  domain toward its centre by h, 2h, 4h (h = 1e-3 of the domain in
+  normalised parameters): ``k ≈ (8 k(h) − 6 k(2h) + k(4h)) / 3``, which
+  removes the O(h) and O(h²) terms (about 1e-9 relative at a spheroid's
+  pole, where rounding, growing like ε/h², and truncation balance); the
+  normal is the exact limit ``Su × Suv`` (or ``Suv × Sv``) of a collapsed
+  edge when it exists, else extrapolated the same way; X_L comes from the
+  point at h, re-orthonormalised about the normal (and the umbilic rule
+  applies as usual). Such points are flagged in
+  ``LocalGeometry.degenerate``; no NaN is ever returned.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ import numpy as np
 from sculptcam.geometry.surface import NurbsSurface, SurfaceDerivatives
 
 DEGENERATE_TOL = 1e-9
-_DEGENERATE_STEP = 1e-4
+_DEGENERATE_STEP = 1e-3
 _SIGN_TOL = 1e-9
 
 
@@ -245,20 +246,25 @@ def _degenerate_fallback(surface, u, v, sign, d, idx):
     length = np.where(length > 0, length, 1.0)
     ds, dt = ds / length, dt / length
     out = []
-    for h in (_DEGENERATE_STEP, 2 * _DEGENERATE_STEP):
+    for h in (_DEGENERATE_STEP, 2 * _DEGENERATE_STEP, 4 * _DEGENERATE_STEP):
         uh, vh = surface.from_normalized(np.clip(s + h * ds, 0, 1), np.clip(t + h * dt, 0, 1))
         dh, n, _ = _raw(surface, uh, vh, sign)
         e1, e2, K = shape_operator(dh, n)
         out.append((n, *_principal_dirs(e1, e2, K)))
-    (n1, a1, b1, x1), (n2, a2, b2, x2) = out
+    (n1, a1, b1, x1), (n2, a2, b2, _), (n4, a4, b4, _) = out
+
+    def extrapolate(f1, f2, f4):  # removes the O(h) and O(h²) terms
+        return (8 * f1 - 6 * f2 + f4) / 3
+
     # Normal: at a collapsed edge Sv = 0 (or Su = 0), and Su × Sv ≈ δ (Su × Suv) (or
     # δ (Suv × Sv)); that limit is exact. Use it where it exists and agrees with the
-    # stepped normal, else Richardson-extrapolate the stepped normals.
+    # stepped normal, else extrapolate the stepped normals.
     Su, Sv, Suv = d.Su[idx], d.Sv[idx], d.Suv[idx]
     lim = np.cross(Su, Suv) + np.cross(Suv, Sv)
     lim = _unit(lim) * np.where(_dot(lim, n1) < 0, -1.0, 1.0)[..., None]
-    n = np.where((_dot(lim, n1) > 0.9)[..., None], lim, _unit(2 * n1 - n2))
-    return n, np.maximum(2 * a1 - a2, 2 * b1 - b2), np.minimum(2 * a1 - a2, 2 * b1 - b2), x1
+    n = np.where((_dot(lim, n1) > 0.9)[..., None], lim, _unit(extrapolate(n1, n2, n4)))
+    ka, kb = extrapolate(a1, a2, a4), extrapolate(b1, b2, b4)
+    return n, np.maximum(ka, kb), np.minimum(ka, kb), x1
 
 
 def align_frames(frames, reference):
