@@ -1,5 +1,8 @@
 """Time `local_geometry` (and its parts) on a 201 × 201 grid of a bicubic surface.
 
+Also `closest_point` (2000 points) and `point_on_plane_curve` (a step-forward
+search, 0.5–1.5 mm, one call at a time as a planner makes them).
+
 Prints one JSON object: seconds (best of ``--repeat``) and µs per point.
 Usage: ``python benchmarks/bench_surface.py [--n 201] [--repeat 5]``
 """
@@ -13,7 +16,7 @@ import time
 import numpy as np
 
 from sculptcam.geometry.frames import local_geometry
-from sculptcam.geometry.inversion import closest_point
+from sculptcam.geometry.inversion import closest_point, point_on_plane_curve
 from sculptcam.geometry.surface import NurbsSurface
 
 
@@ -50,6 +53,14 @@ def main() -> None:
     pts = s.evaluate(rng.uniform(0, 120, 2000), rng.uniform(0, 80, 2000))
     pts = pts + rng.normal(scale=0.5, size=pts.shape)
     t_cp = best_of(lambda: closest_point(s, pts), max(1, args.repeat // 2))
+    start = np.array([60.0, 40.0])
+    p0 = s.evaluate(*start)
+
+    def step_forward():
+        for i in range(100):
+            point_on_plane_curve(s, start, p0, [0, 1, 0], [1, 0, 0], 0.5 + 0.01 * i)
+
+    t_pc = best_of(step_forward, max(1, args.repeat // 2)) / 100
     out = {
         "grid": [args.n, args.n],
         "points": m,
@@ -60,6 +71,7 @@ def main() -> None:
         "closest_point_points": len(pts),
         "closest_point_seconds": round(t_cp, 6),
         "closest_point_us_per_point": round(1e6 * t_cp / len(pts), 3),
+        "point_on_plane_curve_ms_per_call": round(1e3 * t_pc, 3),
     }
     print(json.dumps(out, indent=2, sort_keys=True))
 
