@@ -94,16 +94,10 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
 
 def part_bbox(job):
     """(2, 3) bounding box of the job's surface on a 101 × 101 grid over its domain, mm."""
-    import numpy as np
-
     from sculptcam.geometry.surface import load_surface
+    from sculptcam.postproc.cldata import surface_bbox
 
-    surface = load_surface(job.surface.file, job.surface.index)
-    (s0, s1), (t0, t1) = job.surface.domain
-    s, t = np.meshgrid(np.linspace(s0, s1, 101), np.linspace(t0, t1, 101), indexing="ij")
-    u, v = surface.from_normalized(s, t)
-    points = np.asarray(surface.evaluate(u, v)).reshape(-1, 3)
-    return np.stack([points.min(axis=0), points.max(axis=0)])
+    return surface_bbox(load_surface(job.surface.file, job.surface.index), job.surface.domain)
 
 
 COMMAND = command

@@ -126,6 +126,25 @@ def read_paths(path) -> ClPath:
     return ClPath.from_passes(pairs)
 
 
+def surface_bbox(surface, domain=((0.0, 1.0), (0.0, 1.0)), n: int = 101) -> np.ndarray:
+    """Bounding box of a surface sampled on an n × n grid over a normalised domain.
+
+    Parameters
+    ----------
+    surface : NurbsSurface (``from_normalized``, ``evaluate``)
+    domain : ((s0, s1), (t0, t1)), normalised sub-rectangle of [0, 1]²
+
+    Returns
+    -------
+    (2, 3) float, mm, part frame: min and max corners
+    """
+    (s0, s1), (t0, t1) = domain
+    s, t = np.meshgrid(np.linspace(s0, s1, n), np.linspace(t0, t1, n), indexing="ij")
+    u, v = surface.from_normalized(s, t)
+    points = np.asarray(surface.evaluate(u, v), dtype=float).reshape(-1, 3)
+    return np.stack([points.min(axis=0), points.max(axis=0)])
+
+
 def auto_part_origin(part_bbox, rot_point=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The 'auto' setup: bounding box centred on the C axis, lowest point on the table (z = 0).
 

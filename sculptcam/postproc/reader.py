@@ -111,7 +111,7 @@ def read_program(text: str, machine: Machine) -> ProgramMoves:
         if not body or body == "%":
             continue
         words = _WORD.findall(body)
-        codes = [f"{w}{v}" for w, v in words if w in "GM"]
+        codes = [f"{w}{float(v):g}" for w, v in words if w in "GM"]  # G00 → G0
         values = {w: float(v) for w, v in words}
         if "G10" in codes:
             if values.get("L") == 2 and values.get("P") == 1:
