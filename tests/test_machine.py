@@ -94,3 +94,30 @@ def test_missing_and_malformed_files(tmp_path):
     bad.write_text("axes: [1, 2\n")
     with pytest.raises(InputError, match="not valid YAML"):
         load_machine(bad)
+
+
+SAMPLE_INI = Path(
+    "/usr/share/doc/linuxcnc/examples/sample-configs/sim/axis/vismach/5axis/"
+    "table-rotary-tilting/xyzac-trt.ini"
+)
+
+
+def test_machine_file_mirrors_the_linuxcnc_sample_ini():
+    # the INI ships with linuxcnc-uspace (installed by .ci/run, like rs274)
+    assert SAMPLE_INI.is_file(), "install linuxcnc-uspace (see .ci/run)"
+    import configparser
+
+    ini = configparser.ConfigParser(strict=False, interpolation=None)
+    ini.read_string(SAMPLE_INI.read_text())
+    m = load_machine(MACHINE)
+    for ax in m.axes:
+        section = ini[f"AXIS_{ax.name}"]
+        assert float(section["MIN_LIMIT"]) == ax.min
+        assert float(section["MAX_LIMIT"]) == ax.max
+        assert float(section["MAX_VELOCITY"]) * 60.0 == ax.feed_velocity == ax.rapid_velocity
+    text = SAMPLE_INI.read_text()
+    assert "sets :y-offset     20" in text and "sets :z-offset     10" in text
+    assert (m.y_offset, m.z_offset) == (20.0, 10.0)
+    for axis in "xyz":
+        assert f"setp xyzac-trt-kins.{axis}-rot-point 0" in text
+    assert "REMAP = M428" in text and "REMAP = M429" in text
