@@ -234,3 +234,14 @@ def test_short_c_travel_unwinds_one_turn_when_the_branch_cannot_change():
     assert a.stop == b.start
     assert np.degrees(b.joints[0, 4] - a.joints[-1, 4]) == pytest.approx(360.0)
     assert np.allclose(np.degrees(np.r_[a.joints[:, 3], b.joints[:, 3]]), -30.0)
+
+
+def test_unreachable_for_different_reasons_names_both():
+    # tilt 60° (P cannot) far out in Y (N breaks Y)
+    tips = np.array([[0.0, 95.0, 60.0], [1.0, 95.0, 60.0]])
+    axes = np.tile([0.0, -math.sin(math.radians(60)), math.cos(math.radians(60))], (2, 1))
+    with pytest.raises(UnsafeError) as info:
+        plan_pass(M, tips, axes, pass_index=4)
+    msg = str(info.value)
+    assert msg.startswith("pass 4, point 0: Y = ")
+    assert "beyond the Y limit -100…100 on branch N, A = 60.0° beyond the A limit" in msg

@@ -302,8 +302,12 @@ def plan_pass(
     bad = np.flatnonzero(~ok_n & ~ok_p)
     if bad.size:
         i = int(bad[0])
-        why = limit_violation(machine, jn[i]) or limit_violation(machine, jp[i])
-        raise UnsafeError(f"pass {pass_index}, point {i}: {why} on both branches")
+        wn, wp = limit_violation(machine, jn[i]), limit_violation(machine, jp[i])
+        if wn.split(" = ")[0] == wp.split(" = ")[0]:
+            why = f"{wn} on both branches"
+        else:
+            why = f"{wn} on branch N, {wp} on branch P"
+        raise UnsafeError(f"pass {pass_index}, point {i}: {why}")
 
     tilt_l, phi_l, axes_l = tilt.tolist(), phi.tolist(), axes.tolist()
     prefer_p = (machine.preferred_a_sign == "positive") == (s[3] > 0)
