@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sculptcam.errors import InputError
 from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
@@ -64,3 +66,29 @@ def test_rs274_reader_agrees_with_own_reader(tmp_path):
 def test_program_without_setup_line_is_refused():
     with pytest.raises(InputError, match="PART_ORIGIN"):
         read_program("G0 X1\nM2\n", M)
+
+
+def test_number_format_examples():
+    from sculptcam.postproc.dialects import fmt, fmt_feed
+
+    assert [fmt(x, 4) for x in (1.5, -2.0, -0.00004, 0.0, -0.0, 12.34567, 1e7)] == [
+        "1.5",
+        "-2",
+        "0",
+        "0",
+        "0",
+        "12.3457",
+        "10000000",
+    ]
+    feeds = [fmt_feed(x) for x in (886.2519, 0.0123456, 123456.7)]
+    assert feeds == ["886.25", "0.012346", "123457"]
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), st.integers(1, 6))
+def test_number_format_is_fixed_point_and_never_minus_zero(x, decimals):
+    from sculptcam.postproc.dialects import fmt
+
+    text = fmt(x, decimals)
+    assert "e" not in text.lower() and text != "-0" and not text.endswith(".")
+    assert not ("." in text and text.endswith("0"))
+    assert abs(float(text) - x) <= 0.5 * 10.0**-decimals + 1e-9 * max(1.0, abs(x))
