@@ -29,7 +29,8 @@ def paths_json(cl):
     for k in range(cl.passes):
         sl = cl.pass_slice(k)
         passes.append({"cl": cl.tips[sl].tolist(), "axis": cl.axes[sl].tolist()})
-    return {"units": "mm", "strategy": "amap", "passes": passes}
+    cutter = {"radius": 3.0, "corner_radius": 1.0, "length": 30.0, "holder": []}
+    return {"units": "mm", "strategy": "amap", "cutter": cutter, "passes": passes}
 
 
 @pytest.fixture
@@ -118,6 +119,10 @@ def test_beyond_limits_exits_3_names_the_pass_and_writes_nothing(tmp_path, job):
         (lambda d: d["passes"][1].pop("cl"), "passes[1].cl: missing required field"),
         (lambda d: d["passes"][0]["cl"].pop(), "passes[0].axis: expected as many axes"),
         (lambda d: d.update(units="inch"), "units: expected 'mm'"),
+        (
+            lambda d: d.update(cutter={"radius": 4, "corner_radius": 1, "length": 30}),
+            "cutter.radius: the paths were made for radius 4 mm but the job's cutter has 3 mm",
+        ),
         (
             lambda d: d["passes"][0]["cl"].__setitem__(2, [1, 2]),
             "passes[0].cl[2]: expected [x, y, z]",

@@ -60,7 +60,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     progress = Progress(quiet)
     job = load_job(job_file)
     machine = load_machine(job.machine)
-    cl = read_paths(paths_file)
+    cl = read_paths(paths_file, job.cutter)
     bbox = part_bbox(job)
     info = ProgramInfo(
         name=job.name,

@@ -82,8 +82,14 @@ def _vectors(value, file, field: str, unit: bool) -> np.ndarray:
     return arr
 
 
-def read_paths(path) -> ClPath:
+def read_paths(path, cutter=None) -> ClPath:
     """Read a paths file (JSON), validating what the post needs.
+
+    Parameters
+    ----------
+    path : the paths file
+    cutter : Cutter or None; when given and the file records its ``cutter``, the two
+        must agree (CL points made for another cutter would gouge or leave stock)
 
     Raises
     ------
@@ -102,6 +108,18 @@ def read_paths(path) -> ClPath:
     units = data.get("units", "mm")
     if units != "mm":
         raise InputError(f"expected 'mm', got {units!r}", path, "units")
+    recorded = data.get("cutter")
+    if cutter is not None and isinstance(recorded, dict):
+        for key in ("radius", "corner_radius", "length"):
+            got = recorded.get(key)
+            want = getattr(cutter, key)
+            if isinstance(got, int | float) and not math.isclose(got, want, abs_tol=1e-9):
+                raise InputError(
+                    f"the paths were made for {key} {got:g} mm but the job's cutter has "
+                    f"{want:g} mm",
+                    path,
+                    f"cutter.{key}",
+                )
     passes = data.get("passes")
     if not isinstance(passes, list) or not passes:
         raise InputError("expected a non-empty list of passes", path, "passes")
