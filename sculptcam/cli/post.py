@@ -62,14 +62,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
     bbox = part_bbox(job)
-    info = ProgramInfo(
-        name=job.name,
-        cutter_radius=job.cutter.radius,
-        corner_radius=job.cutter.corner_radius,
-        cutter_length=job.cutter.length,
-        profile_tol=job.tolerances.profile,
-        scallop_tol=job.tolerances.scallop,
-    )
+    info = ProgramInfo.from_job(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
     result = post_process(machine, cl, PostOptions.from_job(job), bbox, info)
     program_path = Path(output) if output else job.output / "program.ngc"

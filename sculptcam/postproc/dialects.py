@@ -34,6 +34,12 @@ class ProgramInfo:
     profile_tol: float
     scallop_tol: float
 
+    @classmethod
+    def from_job(cls, job) -> ProgramInfo:
+        c = job.cutter
+        t = job.tolerances
+        return cls(job.name, c.radius, c.corner_radius, c.length, t.profile, t.scallop)
+
 
 def fmt(value: float, decimals: int) -> str:
     """Fixed point, trailing zeros dropped, never ``-0`` (``1.5``, ``-2``, ``0``)."""
