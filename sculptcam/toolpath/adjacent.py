@@ -1,0 +1,214 @@
+"""Adjacent passes from the current one (§5.2) and the overall algorithm (§5.3).
+
+Sides: the feed f of a pass and its normal n define b = n × f, the pass's
+*left* (+1); *right* is −b (−1). Passes keep the feed sense of the pass they
+come from (all passes of a plan are cut in the same sense as the initial one).
+
+Candidates (`candidates`): at every station P_k of the current pass (its CC
+points, subdivided to ≤ ``ctx.station``), the instantaneous plane is the
+plane through P_k ⟂ f_k (it holds Z_L and Z_L × f); the section of the surface
+in it is marched toward the side. The candidate P_k^{i+1} is at the arclength
+``ΔW_k = w_side(P_k) + w_back(P_k^{i+1})`` — the strip widths of
+`stripwidth.widths` (the posture at the candidate is the §4.1 rule along the
+transported feed), solved by fixed-point iteration (`FIXED_POINT` rounds;
+it converges in 2–3).
+
+Boundary handling (ours, documented): a section that reaches the rectangle's
+boundary before ΔW_k clips the candidate to the boundary point (so boundary
+strips are cut, with the CC point on the edge); a station whose own strip
+already reaches the boundary (section end ≤ w_side) is *done* and drops out.
+The remaining stations form runs of consecutive indices; each run is
+corrected (RH/LH, `correct.rh_lh`), points that would move backward along
+the feed are dropped, both ends are extended along the pass to the boundary
+(normal-plane march), and the result is relocated by the step-forward
+correction (`correct.step_forward`). Each run becomes a pass and a front for
+the next one; a side is finished when every station is done.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sculptcam.errors import UnsafeError
+from sculptcam.toolpath.correct import rh_lh, step_forward
+from sculptcam.toolpath.plan import PlanContext, pass_geometry
+from sculptcam.toolpath.posture import axes_at
+from sculptcam.toolpath.stripwidth import widths
+from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
+
+FIXED_POINT = 4
+MAX_PASSES = 2000
+MIN_RUN = 2
+
+
+def stations(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
+    """The pass's CC points plus uv-linear subdivisions so that no gap exceeds ``ctx.station``."""
+    pts = ctx.patch.points(uv)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    pieces = np.maximum(1, np.ceil(seg / ctx.station).astype(int))
+    parts = [uv[:1]]
+    for i, k in enumerate(pieces):
+        t = (np.arange(1, k + 1) / k)[:, None]
+        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
+    return np.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Candidate step-overs from the stations of a pass toward one side.
+
+    uv, points, normals, feeds : (N, 2) / (N, 3), the stations
+    w_side : (N,) strip half-width of the current pass on that side, mm
+    dW : (N,) maximum step-over ΔW_k (scallop h), mm
+    reach : (N,) arclength to the boundary along the section (inf if not reached), mm
+    sections : Sections, toward the side, one row per station
+    """
+
+    uv: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    feeds: np.ndarray
+    w_side: np.ndarray
+    dW: np.ndarray
+    reach: np.ndarray
+    sections: Sections
+
+
+def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int) -> np.ndarray:
+    """Strip half-width on ``side`` (+1 left, −1 right) at points of a pass moving along
+    ``feeds`` (posture by the §4.1 rule), mm."""
+    axes = axes_at(ctx.field, points, feeds)
+    b = unit(np.cross(normals, feeds))
+    kb = ctx.patch.normal_curvature(uv, b)
+    return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]
+
+
+def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candidates:
+    """Maximum step-over candidates from the stations ``uv`` (N, 2) toward ``side`` (±1)."""
+    geo = pass_geometry(ctx, uv)
+    pts, nrm = geo["cc"], geo["normal"]
+    f = geo["feed"] if feeds is None else feeds
+    w_side = strip_at(ctx, uv, pts, nrm, f, side)
+    b = unit(np.cross(nrm, f))
+    length = 2.2 * ctx.cutter.radius + 1.0
+    sec = trace_sections(ctx.patch, uv, f, side * b, length, ctx.trace_step)
+    reach = np.where(sec.hit, sec.end, np.inf)
+    s = np.minimum(2.0 * w_side, sec.end)
+    dW = s
+    for _ in range(FIXED_POINT):
+        uvq = sec.at(s)
+        gq = ctx.patch.local(uvq)
+        fq = unit(f - np.sum(f * gq["n"], axis=1, keepdims=True) * gq["n"])
+        dW = w_side + strip_at(ctx, uvq, gq["S"], gq["n"], fq, -side)
+        s = np.minimum(dW, sec.end)
+    return Candidates(uv, pts, nrm, f, w_side, dW, reach, sec)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs [a, b) of True in ``mask``."""
+    out, start = [], None
+    for i, v in enumerate(mask):
+        if v and start is None:
+            start = i
+        elif not v and start is not None:
+            out.append((start, i))
+            start = None
+    if start is not None:
+        out.append((start, len(mask)))
+    return out
+
+
+def _extend(ctx: PlanContext, uv_end: np.ndarray, uv_inner: np.ndarray) -> np.ndarray:
+    """Points from ``uv_end`` onward (away from ``uv_inner``) to the boundary, excluding
+    ``uv_end``; empty if it is already on the boundary or the march does not get there."""
+    if not ctx.patch.inside(uv_end[None], tol=-1e-12)[0]:
+        return np.empty((0, 2))
+    g = ctx.patch.local(np.vstack([uv_end, uv_inner]))
+    n0 = g["n"][0]
+    d = g["S"][0] - g["S"][1]
+    d = unit(d - (d @ n0) * n0)
+    plane_n = unit(np.cross(n0, d))
+    sec = trace_sections(
+        ctx.patch, uv_end[None], plane_n[None], d[None], 4.0 * ctx.cutter.radius, ctx.trace_step
+    )
+    if not sec.hit[0]:
+        return np.empty((0, 2))
+    s = sec.s[0]
+    k_end = int(np.searchsorted(s, sec.end[0] - 1e-12))
+    every = max(1, int(round(1.0 / ctx.trace_step)))
+    idx = list(range(every, k_end, every)) + [k_end]
+    return sec.uv[0][idx]
+
+
+def next_passes(ctx: PlanContext, uv_pass: np.ndarray, side: int) -> list[np.ndarray]:
+    """The adjacent pass(es) of ``uv_pass`` on ``side`` (an empty list when it is done)."""
+    st = stations(ctx, uv_pass)
+    if len(st) < 2:
+        return []
+    cand = candidates(ctx, st, side)
+    done = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
+    passes = []
+    for a, b in _runs(~done):
+        if b - a < MIN_RUN:
+            continue
+        dW = cand.dW[a:b]
+        reach = cand.reach[a:b]
+        hi = np.minimum(dW, reach)
+        clipped = dW > reach
+        pool = np.flatnonzero(~clipped) if np.any(~clipped) else np.arange(b - a)
+        m = int(pool[np.argmin(hi[pool])])
+        dW_m = float(hi[m])
+        lo = np.minimum(dW_m, hi)
+        sub = Sections(
+            cand.sections.s[a:b],
+            cand.sections.uv[a:b],
+            cand.sections.points[a:b],
+            cand.sections.end[a:b],
+            cand.sections.hit[a:b],
+        )
+
+        def normals_at(uv):
+            return ctx.patch.local(np.atleast_2d(uv))["n"]
+
+        s = rh_lh(ctx, sub, lo, hi, m, normals_at)
+        uv_new = sub.at(s)
+        # drop points that would move backward along the feed
+        P = ctx.patch.points(uv_new)
+        keep = [0]
+        for k in range(1, len(P)):
+            if (P[k] - P[keep[-1]]) @ cand.feeds[a + k] > 1e-3:
+                keep.append(k)
+        uv_new = uv_new[keep]
+        if len(uv_new) < 2:
+            continue
+        head = _extend(ctx, uv_new[0], uv_new[1])[::-1]
+        tail = _extend(ctx, uv_new[-1], uv_new[-2])
+        poly = np.concatenate([head, uv_new, tail])
+        passes.append(step_forward(ctx, poly))
+    return passes
+
+
+def propagate(ctx: PlanContext, uv_initial: np.ndarray, side: int, progress=None):
+    """All passes on one side of the initial pass, in the order generated.
+
+    Returns
+    -------
+    list of (level, uv (n, 2)) with level 1 for the initial pass's neighbours.
+    """
+    out = []
+    front = [(1, uv_initial)]
+    while front:
+        level, uv = front.pop(0)
+        for new in next_passes(ctx, uv, side):
+            out.append((level, new))
+            front.append((level + 1, new))
+            if progress is not None:
+                progress(len(out))
+            if len(out) > MAX_PASSES:
+                raise UnsafeError(
+                    f"more than {MAX_PASSES} passes on one side: the step-over collapsed "
+                    "(check the scallop tolerance and the cutter)"
+                )
+    return out

@@ -1,0 +1,187 @@
+"""Corrections of a candidate pass (§5.2–5.3 of the paper).
+
+`rh_lh` — the RH and LH correction algorithms. The candidate CC points of the
+next pass lie on the instantaneous planes of the current pass's stations at
+the maximum step-over ΔW_k (scallop h); ΔW_m = min ΔW_k is the lower bound,
+and P_m stays. RH (k = m+1 … n): from the new P_{k−1}, the directions β_k
+(to the candidate) and β'_k (to the point at ΔW_m) bound an arc that is
+sampled uniformly (`ARC_SAMPLES`); the S-map at P_{k−1} picks β_o, and the
+new P_k is the point of station k's section (between ΔW_m and ΔW_k) seen from
+P_{k−1} under β_o — the intersection of the instantaneous plane with the
+normal plane along β_o. LH (k = m−1 … 1): the S-map optima at the candidate
+and at the ΔW_m point give angular deviations α₀, α₁ from the directions
+toward the new P_{k+1}; same sign → the one of the two with the smaller PCR,
+otherwise the step-over of Eq. 2,
+``ΔW = ΔW_m + |α₁| / (|α₀| + |α₁|) (ΔW_k − ΔW_m)``.
+Every corrected step-over stays in [ΔW_m, ΔW_k], so the scallop bound holds.
+
+`step_forward` — the final correction: the pass is mapped to (u, v), linked by
+line segments there, and CC points are relocated along that polyline so that
+every step is the longest whose chord stays within τ of the surface curve
+S(polyline) (checked on points every ``trace_step``, with the maximum refined
+between samples), capped at ``max_step``. The first and last points stay.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sculptcam.toolpath.plan import PlanContext
+from sculptcam.toolpath.posture import beta_of
+from sculptcam.toolpath.smap import smap_at, wrap
+from sculptcam.toolpath.surfwalk import Sections, longest_chord
+
+ARC_SAMPLES = 9
+SECTION_SAMPLES = 33
+
+
+def _densify(ctx: PlanContext, uv: np.ndarray):
+    """Points every ≤ trace_step along S(polyline in uv): (uv_dense, points, s)."""
+    pts = ctx.patch.points(uv)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    pieces = np.maximum(1, np.ceil(seg / ctx.trace_step).astype(int))
+    parts = [uv[:1]]
+    for i, k in enumerate(pieces):
+        t = (np.arange(1, k + 1) / k)[:, None]
+        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
+    uvd = np.concatenate(parts)
+    P = ctx.patch.points(uvd)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    return uvd, P, s
+
+
+def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
+    """Relocate CC points along the (u, v) polyline ``uv`` (n, 2): longest τ steps.
+
+    Returns
+    -------
+    uv : (k, 2) float, knot domain; first and last rows equal the input's.
+    """
+    uv = np.asarray(uv, dtype=float)
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(uv, axis=0)) > 1e-12, axis=1)])
+    uv = uv[keep]
+    if len(uv) < 2:
+        return uv
+    uvd, P, s = _densify(ctx, uv)
+    total = float(s[-1])
+
+    def uv_at(x: float) -> np.ndarray:
+        i = int(np.clip(np.searchsorted(s, x, side="right") - 1, 0, len(s) - 2))
+        span = s[i + 1] - s[i]
+        f = 0.0 if span <= 0 else min(max((x - s[i]) / span, 0.0), 1.0)
+        return uvd[i] * (1 - f) + uvd[i + 1] * f
+
+    out = [uv[0]]
+    a = 0.0
+    while total - a > 1e-9:
+        s_cap = min(total, a + ctx.max_step)
+        i0 = int(np.searchsorted(s, a, side="right"))
+        i1 = int(np.searchsorted(s, s_cap, side="left"))
+        start = ctx.patch.points(uv_at(a))
+        dense = np.vstack([start, P[i0:i1]])
+        s_loc = np.concatenate([[0.0], s[i0:i1] - a])
+
+        def endpoint(x, a=a):
+            return ctx.patch.points(uv_at(a + x))
+
+        step = longest_chord(dense, s_loc, endpoint, ctx.tau, s_cap - a)
+        step = max(step, min(ctx.trace_step, s_cap - a))  # always progress
+        a = a + step
+        out.append(uv[-1] if total - a <= 1e-9 else uv_at(a))
+    return np.array(out)
+
+
+def _section_points(ctx: PlanContext, sec: Sections, k: int, lo: float, hi: float):
+    s = np.linspace(lo, hi, SECTION_SAMPLES)
+    uv = _at_row(sec, k, s)
+    return s, uv, ctx.patch.points(uv)
+
+
+def _at_row(sec: Sections, k: int, s: np.ndarray) -> np.ndarray:
+    """uv on section row k at arclengths ``s`` (q,)."""
+    s = np.clip(s, 0.0, sec.end[k])
+    row_s, row_uv = sec.s[k], sec.uv[k]
+    idx = np.clip(np.searchsorted(row_s, s, side="right") - 1, 0, row_s.size - 2)
+    span = row_s[idx + 1] - row_s[idx]
+    f = np.divide(s - row_s[idx], span, out=np.zeros_like(s), where=span > 1e-15)
+    f = np.clip(f, 0, 1)[:, None]
+    return row_uv[idx] * (1 - f) + row_uv[idx + 1] * f
+
+
+def _s_toward(ctx, sec, k, lo, hi, origin, beta_o):
+    """Arclength on section k in [lo, hi] whose point is seen from ``origin`` under β_o."""
+    if hi - lo < 1e-9:
+        return hi
+    s, _, pts = _section_points(ctx, sec, k, lo, hi)
+    diff = wrap(beta_of(pts - origin) - beta_o)
+    sign = np.sign(diff)
+    cross = np.flatnonzero(sign[:-1] * sign[1:] <= 0)
+    if cross.size == 0:
+        return float(s[int(np.argmin(np.abs(diff)))])
+    i = int(cross[0])
+    d0, d1 = diff[i], diff[i + 1]
+    f = 0.0 if d1 == d0 else float(np.clip(d0 / (d0 - d1), 0.0, 1.0))
+    return float(s[i] + f * (s[i + 1] - s[i]))
+
+
+def rh_lh(
+    ctx: PlanContext,
+    sec: Sections,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    m: int,
+    normals_at,
+) -> np.ndarray:
+    """The RH and LH corrections over one run of stations.
+
+    Parameters
+    ----------
+    sec : Sections, one row per station (the instantaneous planes, toward the new pass)
+    lo, hi : (n,) float, admissible step-overs per station (ΔW_m and ΔW_k, both
+        clipped at the boundary), mm
+    m : int, the station of ΔW_m (kept)
+    normals_at : callable uv (k, 2) -> unit normals (k, 3)
+
+    Returns
+    -------
+    s : (n,) float, corrected step-over (arclength along each section), mm
+    """
+    n = len(lo)
+    R = ctx.cutter.radius
+    s_new = np.array(hi, dtype=float)
+    s_new[m] = hi[m]
+
+    def point(k: int, s: float) -> np.ndarray:
+        return ctx.patch.points(_at_row(sec, k, np.array([s])))[0]
+
+    # RH: k = m+1 … n-1, each from the corrected previous point
+    for k in range(m + 1, n):
+        uv_prev = _at_row(sec, k - 1, np.array([s_new[k - 1]]))
+        p_prev = ctx.patch.points(uv_prev)[0]
+        pc, pp = point(k, hi[k]), point(k, lo[k])
+        bc, bp = float(beta_of(pc - p_prev)), float(beta_of(pp - p_prev))
+        sm = smap_at(ctx.field, p_prev, normals_at(uv_prev)[0], R)
+        arc = bc + np.linspace(0.0, 1.0, ARC_SAMPLES) * float(wrap(bp - bc))
+        beta_o = float(arc[int(np.argmin(sm.along(arc)))])
+        s_new[k] = _s_toward(ctx, sec, k, lo[k], hi[k], p_prev, beta_o)
+    # LH: k = m-1 … 0, each toward the corrected next point
+    for k in range(m - 1, -1, -1):
+        if hi[k] - lo[k] < 1e-9:
+            s_new[k] = hi[k]
+            continue
+        p_next = point(k + 1, s_new[k + 1])
+        uvc = _at_row(sec, k, np.array([hi[k], lo[k]]))
+        pc, pp = ctx.patch.points(uvc)
+        nc, npr = normals_at(uvc)
+        bc, bp = float(beta_of(p_next - pc)), float(beta_of(p_next - pp))
+        smc = smap_at(ctx.field, pc, nc, R)
+        smp = smap_at(ctx.field, pp, npr, R)
+        vc, _ = smc.best(center=bc)
+        vp, _ = smp.best(center=bp)
+        a0, a1 = float(wrap(bc - vc)), float(wrap(bp - vp))
+        if a0 * a1 > 0 or (a0 == 0 and a1 == 0):
+            pcr_c, pcr_p = float(smc.along(bc)), float(smp.along(bp))
+            s_new[k] = hi[k] if pcr_c <= pcr_p else lo[k]
+        else:
+            s_new[k] = lo[k] + abs(a1) / (abs(a0) + abs(a1)) * (hi[k] - lo[k])
+    return s_new

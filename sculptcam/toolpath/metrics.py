@@ -1,0 +1,72 @@
+"""Tool-path metrics (the paper's Table 1 and a few more).
+
+Definitions (DESIGN.md §3):
+
+- ``passes``: number of passes; ``cc_points``: CC points over all passes.
+- ``path_length_mm``: Σ|ΔP| over consecutive CC points of each pass (cutting moves).
+- ``link_length_mm``: Σ of the straight distances between the CL point ending one
+  pass and the CL point starting the next, in cutting order (the air moves as
+  a direct link; retract heights are the post-processor's).
+- ``avg_pcr_per_mm``: Σ|ΔV| / Σ|ΔP| over the cutting moves (Eq. 1 summed).
+- ``max_pcr_per_mm``: the largest |ΔV|/|ΔP| of one cutting move.
+- ``max_axis_step_deg``: the largest angle between the tool axes of two
+  neighbouring CC points of a pass, degrees.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+KEYS = (
+    "passes",
+    "cc_points",
+    "path_length_mm",
+    "link_length_mm",
+    "avg_pcr_per_mm",
+    "max_pcr_per_mm",
+    "max_axis_step_deg",
+)
+
+
+def pcr(cc: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """PCR of each move of one pass (Eq. 1): |V_{i+1} − V_i| / |P_{i+1} − P_i|, 1/mm."""
+    dP = np.linalg.norm(np.diff(cc, axis=0), axis=1)
+    dV = np.linalg.norm(np.diff(axes, axis=0), axis=1)
+    return np.divide(dV, dP, out=np.zeros_like(dV), where=dP > 1e-12)
+
+
+def metrics(cc: np.ndarray, axes: np.ndarray, cl: np.ndarray, offsets: np.ndarray) -> dict:
+    """Table-1 metrics of ragged passes (``offsets`` (passes + 1,)); see the module docstring."""
+    offsets = np.asarray(offsets, dtype=int)
+    length = 0.0
+    turn = 0.0
+    max_pcr = 0.0
+    max_step = 0.0
+    link = 0.0
+    for i in range(len(offsets) - 1):
+        a, b = offsets[i], offsets[i + 1]
+        P, V = cc[a:b], axes[a:b]
+        if b - a >= 2:
+            dP = np.linalg.norm(np.diff(P, axis=0), axis=1)
+            dV = np.linalg.norm(np.diff(V, axis=0), axis=1)
+            length += float(dP.sum())
+            turn += float(dV.sum())
+            max_pcr = max(max_pcr, float(pcr(P, V).max()))
+            cosang = np.clip(np.sum(V[1:] * V[:-1], axis=1), -1.0, 1.0)
+            max_step = max(max_step, float(np.degrees(np.arccos(cosang)).max()))
+        if i > 0:
+            link += float(np.linalg.norm(cl[a] - cl[offsets[i] - 1]))
+    return {
+        "passes": int(len(offsets) - 1),
+        "cc_points": int(offsets[-1]),
+        "path_length_mm": length,
+        "link_length_mm": link,
+        "avg_pcr_per_mm": turn / length if length > 0 else 0.0,
+        "max_pcr_per_mm": max_pcr,
+        "max_axis_step_deg": max_step,
+    }
+
+
+def ratios(a: dict, b: dict) -> dict:
+    """a / b per metric key (None where b is 0)."""
+    return {k: (float(a[k]) / float(b[k]) if float(b[k]) != 0 else None) for k in KEYS}

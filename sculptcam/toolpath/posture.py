@@ -1,0 +1,262 @@
+"""Cutter posture along a cutting direction (§4.1 of the paper).
+
+Rule at a sample point P (from its A-map): take the θ bin closest to the
+cutting direction's angle in P's local frame (DESIGN.md §3: θ from X_L about
+Z_L), and the smallest allowed λ at that θ (``amap.lambda_min_deg``). Between
+two feasible bins the posture is continuous: θ is the direction's own angle and
+λ the linear interpolation of the two bins' λ_min (so a path whose direction
+turns slowly gets a slowly turning axis, not 5° jumps); when the nearest bin
+has no feasible λ, the nearest feasible bin (circular distance) is used with
+its own θ and λ_min. The axis is ``V_local = (sin λ cos θ, sin λ sin θ, cos λ)``
+in the rows X_L, Y_L, Z_L of the frame.
+
+At an arbitrary surface point: the postures of its ``neighbours`` (default 12,
+within the paper's 10–15) nearest sample points along the same direction are
+combined by inverse-distance weights (linear in the axis vectors, then
+normalised). Safety: when the combined axis is not feasible in the A-map of the
+nearest sample point (checked on its (θ, λ) grid), that sample's own posture is
+used instead, so the interpolation never leaves the accessible space.
+
+Directions: a cutting direction is a 3-D vector; at each sample it is projected
+onto the sample's tangent plane. `tangent_from_beta` gives the tangent with a
+given angle β in the part X–Y plane (DESIGN.md §3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sculptcam.errors import UnsafeError
+from sculptcam.samples import Samples
+from sculptcam.toolpath.surfwalk import unit
+
+NEIGHBOURS = 12
+
+
+def tangent_from_beta(normals: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Unit tangents whose projection on the part X–Y plane has angle ``beta``.
+
+    Parameters
+    ----------
+    normals : (..., 3) float, unit
+    beta : (...,) float, radians from +X
+
+    Returns
+    -------
+    (..., 3) float, unit, ⟂ normals. Where the normal is nearly horizontal
+    (|n_z| < 0.05) the direction (cos β, sin β, 0) is projected orthogonally.
+    """
+    c, s = np.cos(beta), np.sin(beta)
+    nx, ny, nz = normals[..., 0], normals[..., 1], normals[..., 2]
+    safe = np.abs(nz) >= 0.05
+    z = np.where(safe, -(nx * c + ny * s) / np.where(safe, nz, 1.0), 0.0)
+    t = np.stack([c, s, z], axis=-1)
+    t = t - np.where(safe, 0.0, 1.0)[..., None] * np.sum(t * normals, axis=-1)[..., None] * normals
+    return unit(t)
+
+
+def beta_of(vectors: np.ndarray) -> np.ndarray:
+    """Angle in [0, 2π) of the X–Y projection of ``vectors`` (..., 3), radians."""
+    return np.mod(np.arctan2(vectors[..., 1], vectors[..., 0]), 2 * np.pi)
+
+
+@dataclass(frozen=True)
+class PostureField:
+    """Posture lookup over the sample points (build with `posture_field`).
+
+    Attributes
+    ----------
+    samples : Samples
+    tree : cKDTree over ``samples.points``
+    theta : (k,) float, radians, A-map θ bins (local frame)
+    lam_min : (m, k) float, radians, NaN where no λ is feasible at that θ
+    nearest_bin : (m, k) int, nearest bin with a feasible λ (circular)
+    feasible : (m, k, n) bool, the A-map
+    lam_grid : (n,) float, radians, the A-map λ values
+    neighbours : int
+    """
+
+    samples: Samples
+    tree: cKDTree
+    theta: np.ndarray
+    lam_min: np.ndarray
+    nearest_bin: np.ndarray
+    feasible: np.ndarray
+    lam_grid: np.ndarray
+    neighbours: int = NEIGHBOURS
+
+
+def _nearest_feasible_bins(ok: np.ndarray) -> np.ndarray:
+    """(m, k) index of the nearest True bin along axis 1 (circular); −1 where a row is empty."""
+    m, k = ok.shape
+    out = np.where(ok, np.arange(k)[None, :], -1)
+    for d in range(1, k // 2 + 1):
+        unset = out < 0
+        if not unset.any():
+            break
+        for shift in (d, -d):  # +d first: deterministic tie-break toward larger θ
+            cand = np.roll(np.arange(k), -shift)  # bin j looks at j + shift
+            hit = unset & ok[:, cand] & (out < 0)
+            out = np.where(hit, cand[None, :], out)
+    return out
+
+
+def posture_field(samples: Samples, amap, neighbours: int = NEIGHBOURS) -> PostureField:
+    """Prepare the posture lookup for ``samples`` and their A-map.
+
+    Raises
+    ------
+    UnsafeError
+        If a sample point has no feasible posture at all (call
+        `amap.stage.require_accessible` first for a message naming the region).
+    """
+    lam_min = np.radians(np.asarray(amap.lambda_min_deg, dtype=float))
+    if lam_min.shape[0] != samples.m:
+        raise ValueError(
+            f"A-map has {lam_min.shape[0]} points, samples have {samples.m}: not the same grid"
+        )
+    ok = np.isfinite(lam_min)
+    empty = ~ok.any(axis=1)
+    if empty.any():
+        i = int(np.flatnonzero(empty)[0])
+        u, v = samples.uv[i]
+        raise UnsafeError(
+            f"{int(empty.sum())} sample points have an empty A-map (first at u={u:.6g}, "
+            f"v={v:.6g}); no tool path can reach them"
+        )
+    return PostureField(
+        samples=samples,
+        tree=cKDTree(samples.points),
+        theta=np.radians(np.asarray(amap.theta_deg, dtype=float)),
+        lam_min=lam_min,
+        nearest_bin=_nearest_feasible_bins(ok),
+        feasible=np.asarray(amap.feasible, dtype=bool),
+        lam_grid=np.radians(np.asarray(amap.lambda_deg, dtype=float)),
+        neighbours=min(int(neighbours), samples.m),
+    )
+
+
+def local_angles(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """θ in [0, 2π) of ``vectors`` (..., 3) in the local frames (..., 3, 3) (rows X_L, Y_L, Z_L)."""
+    x = np.sum(frames[..., 0, :] * vectors, axis=-1)
+    y = np.sum(frames[..., 1, :] * vectors, axis=-1)
+    return np.mod(np.arctan2(y, x), 2 * np.pi)
+
+
+def sample_postures(field: PostureField, idx: np.ndarray, directions: np.ndarray):
+    """Posture (λ, θ) at sample points ``idx`` along ``directions`` (§4.1).
+
+    Parameters
+    ----------
+    idx : (...,) int, sample indices
+    directions : (..., 3) float, cutting directions, part frame (projected here)
+
+    Returns
+    -------
+    lam, theta : (...,) float, radians, local frames of the samples
+    """
+    frames = field.samples.frames[idx]
+    th = local_angles(frames, directions)
+    k = field.theta.size
+    step = 2 * np.pi / k
+    x = (th - field.theta[0]) / step
+    b0 = np.floor(x).astype(int) % k
+    b1 = (b0 + 1) % k
+    frac = x - np.floor(x)
+    l0 = field.lam_min[idx, b0]
+    l1 = field.lam_min[idx, b1]
+    both = np.isfinite(l0) & np.isfinite(l1)
+    near = np.where(frac < 0.5, b0, b1)
+    nb = field.nearest_bin[idx, near]
+    lam = np.where(both, (1 - frac) * np.where(both, l0, 0) + frac * np.where(both, l1, 0), 0.0)
+    lam = np.where(both, lam, field.lam_min[idx, nb])
+    theta = np.where(both, th, field.theta[nb])
+    return lam, theta
+
+
+def axes_from_local(frames: np.ndarray, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Unit tool axes, part frame, from postures in local frames (DESIGN.md §3)."""
+    sl = np.sin(lam)
+    loc = np.stack([sl * np.cos(theta), sl * np.sin(theta), np.cos(lam)], axis=-1)
+    return np.einsum("...i,...ij->...j", loc, frames)
+
+
+def sample_axes(field: PostureField, idx: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Tool axes (…, 3) at sample points ``idx`` along ``directions`` (§4.1)."""
+    lam, theta = sample_postures(field, idx, directions)
+    return axes_from_local(field.samples.frames[idx], lam, theta)
+
+
+def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Whether each axis is inside the A-map of sample ``idx``, to one grid cell.
+
+    The A-map is itself sampled on its (θ, λ) grid, so an axis counts as
+    accessible when any of the 3 × 3 cells around its nearest cell is feasible.
+    """
+    frames = field.samples.frames[idx]
+    z = np.clip(np.sum(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
+    lam = np.arccos(z)
+    th = local_angles(frames, axes)
+    k = field.theta.size
+    tb = np.rint((th - field.theta[0]) / (2 * np.pi / k)).astype(int) % k
+    grid = field.lam_grid
+    n = grid.size
+    lb = np.clip(np.searchsorted(grid, lam), 0, n - 1)
+    lb_prev = np.clip(lb - 1, 0, n - 1)
+    lb = np.where(np.abs(grid[lb_prev] - lam) < np.abs(grid[lb] - lam), lb_prev, lb)
+    ok = np.zeros(len(idx), dtype=bool)
+    for dt in (-1, 0, 1):
+        for dl in (-1, 0, 1):
+            ok |= field.feasible[idx, (tb + dt) % k, np.clip(lb + dl, 0, n - 1)]
+    return ok
+
+
+def axes_at(
+    field: PostureField,
+    points: np.ndarray,
+    directions: np.ndarray,
+    *,
+    return_nearest: bool = False,
+):
+    """Tool axes at arbitrary surface points along cutting directions (§4.1).
+
+    Parameters
+    ----------
+    points : (N, 3) float, mm, on the surface
+    directions : (N, 3) float, cutting directions, part frame
+
+    Returns
+    -------
+    axes : (N, 3) float, unit, part frame (and the nearest sample index with
+    ``return_nearest``)
+    """
+    points = np.atleast_2d(points)
+    directions = np.atleast_2d(directions)
+    dist, idx = field.tree.query(points, k=field.neighbours)
+    axes, nearest = combine_neighbours(
+        field, dist.reshape(len(points), -1), idx.reshape(len(points), -1), directions
+    )
+    if return_nearest:
+        return axes, nearest
+    return axes
+
+
+def combine_neighbours(field: PostureField, dist, idx, directions):
+    """Inverse-distance combination of the neighbours' axes (the core of `axes_at`).
+
+    dist, idx : (N, k) from ``field.tree.query``; directions : (N, 3).
+    Returns (axes (N, 3), nearest sample index (N,)).
+    """
+    dirs = np.broadcast_to(directions[:, None, :], idx.shape + (3,))
+    V = sample_axes(field, idx, dirs)
+    exact = dist[:, :1] < 1e-9
+    w = np.where(exact, (dist < 1e-9).astype(float), 1.0 / np.maximum(dist, 1e-9))
+    axes = unit(np.einsum("nk,nkj->nj", w, V))
+    nearest = idx[:, 0]
+    bad = ~_feasible_at(field, nearest, axes)
+    if bad.any():
+        axes[bad] = V[bad, 0]
+    return axes, nearest

@@ -1,0 +1,149 @@
+"""The smoothness map (S-map) at a point: PCR along every cutting direction (§4.2).
+
+Step 1 (discrete PCRs): the neighbourhood of P is the sample points P_j with
+``|P P_j| ≤ d₀``, ``d₀ = min(1 / max(|κ_max|, |κ_min|), 2R)`` (R the cutter's
+outer radius; κ from the sample nearest to P). Each P_j gives a direction
+β_j (the angle of the X–Y projection of P P_j from +X), the posture of P along
+β_j (`posture.axes_at`, interpolated) and of P_j along β_j (its own A-map), and
+``PCR_j = |V_j − V| / |P_j − P|`` (Eq. 1).
+
+Convention (ours, documented): only the outer ring ``d₀/2 ≤ |P P_j| ≤ d₀``
+is used when it holds at least `MIN_RING` points (else the whole disc), thinned
+evenly to at most `MAX_NODES` nodes (a 201 × 201 grid puts ~500 points in the
+ring of a 12 mm d₀; 160 keep the angular resolution near 2°). A
+short baseline divides the A-map's λ quantisation (one λ step, typically 1°)
+by a small distance and turns it into spurious PCR; the outer ring measures
+the posture change over the distance the paper chose for it.
+
+Step 2 (any direction): PCR(β) is the linear interpolation, periodic in β,
+between the two β_j nearest to β. Its extrema are therefore at nodes, which is
+how `SMap.best` and `SMap.worst` find them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sculptcam.toolpath.posture import (
+    PostureField,
+    beta_of,
+    combine_neighbours,
+    sample_axes,
+    tangent_from_beta,
+)
+from sculptcam.toolpath.surfwalk import unit
+
+MIN_RING = 8
+MAX_NODES = 160
+TWO_PI = 2 * np.pi
+
+
+def wrap(angle):
+    """Angle(s) wrapped to (−π, π]."""
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), TWO_PI)
+
+
+@dataclass(frozen=True)
+class SMap:
+    """PCR along directions at one point.
+
+    Attributes
+    ----------
+    beta : (k,) float, radians in [0, 2π), sorted (the nodes β_j)
+    pcr : (k,) float, 1/mm
+    d0 : float, neighbourhood radius used, mm
+    """
+
+    beta: np.ndarray
+    pcr: np.ndarray
+    d0: float
+
+    def along(self, beta) -> np.ndarray:
+        """PCR(β) by periodic linear interpolation between the nearest nodes, 1/mm."""
+        beta = np.mod(np.asarray(beta, dtype=float), TWO_PI)
+        if self.beta.size == 1:
+            return np.full(beta.shape, float(self.pcr[0]))
+        return np.interp(beta, self.beta, self.pcr, period=TWO_PI)
+
+    def best(self, center: float | None = None, half_width: float = np.pi / 2):
+        """(β, PCR) of the smallest PCR, optionally only within ``center ± half_width``.
+
+        The interpolant is piecewise linear, so its minimum over an interval is
+        at a node or at an end of the interval.
+        """
+        return self._extreme(np.argmin, center, half_width)
+
+    def worst(self, center: float | None = None, half_width: float = np.pi / 2):
+        """(β, PCR) of the largest PCR (see `best`)."""
+        return self._extreme(np.argmax, center, half_width)
+
+    def _extreme(self, pick, center, half_width):
+        if center is None:
+            i = int(pick(self.pcr))
+            return float(self.beta[i]), float(self.pcr[i])
+        inside = np.abs(wrap(self.beta - center)) <= half_width
+        ends = np.mod(np.array([center - half_width, center + half_width]), TWO_PI)
+        cand_b = np.concatenate([self.beta[inside], ends])
+        cand_p = np.concatenate([self.pcr[inside], self.along(ends)])
+        i = int(pick(cand_p))
+        return float(cand_b[i]), float(cand_p[i])
+
+
+def neighbourhood_radius(k_max: float, k_min: float, cutter_radius: float) -> float:
+    """d₀ = min(1 / max(|κ_max|, |κ_min|), 2R), mm (§4.2)."""
+    k = max(abs(float(k_max)), abs(float(k_min)))
+    return float(min(1.0 / k if k > 0 else np.inf, 2.0 * cutter_radius))
+
+
+def smap_at(
+    field: PostureField, point: np.ndarray, normal: np.ndarray, cutter_radius: float
+) -> SMap:
+    """The S-map at a surface point (sample or not).
+
+    Parameters
+    ----------
+    point : (3,) float, mm, on the surface
+    normal : (3,) float, unit surface normal there (for the direction tangents)
+    cutter_radius : float, R, mm
+    """
+    samples = field.samples
+    point = np.asarray(point, dtype=float)
+    _, nearest = field.tree.query(point)
+    d0 = neighbourhood_radius(samples.k_max[nearest], samples.k_min[nearest], cutter_radius)
+    idx = np.asarray(field.tree.query_ball_point(point, d0), dtype=int)
+    rel = samples.points[idx] - point
+    dist = np.linalg.norm(rel, axis=1)
+    keep = dist > 1e-9
+    ring = keep & (dist >= 0.5 * d0)
+    if np.count_nonzero(ring) >= MIN_RING:
+        keep = ring
+    idx, rel, dist = idx[keep], rel[keep], dist[keep]
+    if idx.size > MAX_NODES:  # even thinning (index order is u-major, so spatially even)
+        order = np.argsort(idx, kind="stable")
+        pick = order[np.linspace(0, idx.size - 1, MAX_NODES).round().astype(int)]
+        idx, rel, dist = idx[pick], rel[pick], dist[pick]
+    if idx.size == 0:  # isolated point: no neighbours within d0, take the nearest few
+        dd, idx = field.tree.query(point, k=min(MIN_RING + 1, samples.m))
+        idx = np.atleast_1d(idx)[np.atleast_1d(dd) > 1e-9]
+        rel = samples.points[idx] - point
+        dist = np.linalg.norm(rel, axis=1)
+    beta = beta_of(rel)
+    dirs = tangent_from_beta(np.broadcast_to(normal, (beta.size, 3)), beta)
+    nd, ni = field.tree.query(point, k=field.neighbours)
+    nd = np.broadcast_to(np.atleast_1d(nd), (beta.size, np.size(nd)))
+    ni = np.broadcast_to(np.atleast_1d(ni), (beta.size, np.size(ni)))
+    V0, _ = combine_neighbours(field, nd, ni, dirs)
+    # neighbour j moves along the same global direction, on its own tangent plane
+    nj = samples.normals[idx]
+    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
+    Vj = sample_axes(field, idx, dirs_j)
+    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
+    order = np.lexsort((pcr, beta))
+    return SMap(beta[order], pcr[order], d0)
+
+
+def smaps_at(field, points, normals, cutter_radius) -> list[SMap]:
+    """`smap_at` for each row of ``points`` (N, 3), ``normals`` (N, 3)."""
+    return [smap_at(field, p, n, cutter_radius) for p, n in zip(points, normals, strict=True)]

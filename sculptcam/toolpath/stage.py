@@ -1,0 +1,148 @@
+"""The paths stage: plan with a strategy, write ``paths.json``, reuse it when current.
+
+Strategies:
+
+- ``amap`` — the paper's method (§5): the initial path (`initial`), then
+  adjacent passes on its right side, then on its left side (`adjacent`,
+  `correct`), until the domain is covered.
+- ``isoplanar`` — the baseline of ref. [25] (`isoplanar`).
+
+Cutting order and links (ours, documented): every pass is cut in the sense of
+the pass it was grown from (one-way; the initial path's sense for the A-map
+plan, +β* for iso-planar). A-map order: the left-side passes from the farthest
+in, the initial path, the right-side passes outward (so neighbouring passes
+follow each other); iso-planar order: by plane offset. A link joins the CL
+point ending one pass to the CL point starting the next (its length is
+``link_length_mm``; the post-processor adds the retract).
+
+Artifacts: the job's own strategy writes ``DIR/paths.json`` with
+``inputs_key = pipeline.stage_keys(job)["paths"]``. A strategy given on the
+command line that differs from the job's writes ``DIR/paths.<strategy>.json``
+with the key of the job *as if* it named that strategy (so each file is reused
+exactly when current, and ``paths.json`` always means the job's own plan).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from sculptcam.toolpath.adjacent import propagate
+from sculptcam.toolpath.initial import initial_path
+from sculptcam.toolpath.isoplanar import isoplanar_paths
+from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
+from sculptcam.toolpath.plan import PlanContext, finish_pass
+from sculptcam.toolpath.posture import posture_field
+from sculptcam.toolpath.surfwalk import Patch
+
+STRATEGIES = ("amap", "isoplanar")
+
+
+def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
+    """The planning context from a surface, its samples (grid over the machining
+    rectangle) and their A-map. ``tolerances`` has ``profile`` (τ) and ``scallop`` (h)."""
+    bounds = np.column_stack([samples.uv.min(axis=0), samples.uv.max(axis=0)])
+    sign = float(samples.meta.get("normal_sign", 1.0))
+    return PlanContext(
+        patch=Patch(surface, bounds, sign),
+        field=posture_field(samples, amap),
+        cutter=cutter,
+        tau=float(tolerances.profile),
+        scallop=float(tolerances.scallop),
+    )
+
+
+def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
+    """The A-map / S-map plan (§5): initial path, right side, left side."""
+    uv0, info = initial_path(ctx)
+    if progress is not None:
+        progress(f"initial path: {len(uv0)} CC points from uv {info['start_uv']}")
+    right = propagate(ctx, uv0, -1)
+    if progress is not None:
+        progress(f"right side: {len(right)} passes")
+    left = propagate(ctx, uv0, +1)
+    if progress is not None:
+        progress(f"left side: {len(left)} passes")
+    ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+    passes = [finish_pass(ctx, uv) for uv in ordered]
+    info = {**info, "left_passes": len(left), "right_passes": len(right)}
+    return ToolPaths.from_passes(passes, "amap", initial_pass=len(left), info=info)
+
+
+def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
+    """The iso-planar baseline plan."""
+    uvs, info = isoplanar_paths(ctx)
+    if progress is not None:
+        progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
+    passes = [finish_pass(ctx, uv) for uv in uvs]
+    return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
+
+
+def plan(ctx: PlanContext, strategy: str, progress=None) -> ToolPaths:
+    """Plan with ``strategy`` ('amap' | 'isoplanar')."""
+    if strategy == "amap":
+        return plan_amap(ctx, progress)
+    if strategy == "isoplanar":
+        return plan_isoplanar(ctx, progress)
+    raise ValueError(f"unknown strategy {strategy!r} (expected one of {', '.join(STRATEGIES)})")
+
+
+def artifact(job, strategy: str | None = None) -> tuple[str, str]:
+    """(file name, inputs key) of the paths artifact for ``strategy`` (default: the job's)."""
+    from sculptcam.pipeline import ARTIFACTS, stage_keys
+
+    strategy = strategy or job.strategy
+    if strategy == job.strategy:
+        return ARTIFACTS["paths"], stage_keys(job)["paths"]
+    other = dataclasses.replace(job, strategy=strategy)
+    stem, dot, ext = ARTIFACTS["paths"].rpartition(".")
+    return f"{stem}.{strategy}{dot}{ext}", stage_keys(other)["paths"]
+
+
+def job_context(job, out_dir=None, *, force: bool = False, progress=None) -> PlanContext:
+    """Samples and A-map of the job (reused when current), checked accessible."""
+    from sculptcam.amap.stage import amap_for, require_accessible
+    from sculptcam.pipeline import output_dir, samples_for
+    from sculptcam.sampling import job_surface
+
+    out = output_dir(job, out_dir)
+    samples, _ = samples_for(job, out)
+    amap, _ = amap_for(job, out, force=False, progress=progress)
+    require_accessible(amap, samples)
+    return make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+
+
+def paths_for(
+    job,
+    out_dir=None,
+    *,
+    strategy: str | None = None,
+    force: bool = False,
+    progress=None,
+    context: PlanContext | None = None,
+) -> tuple[ToolPaths, bool, Path]:
+    """The job's tool paths: reuse the artifact when current, else plan and write it.
+
+    Returns
+    -------
+    (ToolPaths, reused, path)
+    """
+    from sculptcam.pipeline import is_current, output_dir
+
+    strategy = strategy or job.strategy
+    name, key = artifact(job, strategy)
+    path = output_dir(job, out_dir) / name
+    if not force and is_current(path, key):
+        return read_paths(path), True, path
+    ctx = context if context is not None else job_context(job, out_dir, progress=None)
+    tp = plan(ctx, strategy, progress)
+    write_paths(
+        path,
+        tp,
+        cutter=job.cutter.as_dict(),
+        tolerances=dataclasses.asdict(job.tolerances),
+        inputs_key=key,
+    )
+    return read_paths(path), False, path

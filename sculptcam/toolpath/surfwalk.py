@@ -1,0 +1,359 @@
+"""Walking on the part surface: plane sections, chords and boundary crossings.
+
+Everything here works in the surface's own knot domain, restricted to the
+machining rectangle (the job's ``surface.domain`` mapped to knots). A `Patch`
+wraps any surface object with ``evaluate(u, v)`` and ``derivatives(u, v)``
+(`sculptcam.geometry.surface.NurbsSurface`) plus that rectangle and the normal
+sign (DESIGN.md §3: the normal points toward the tool).
+
+The tool-path algorithms of §5 of the paper all move along *plane sections*
+of the surface: the normal plane along a cutting direction (initial path, RH
+correction), the instantaneous plane ⟂ the feed (step-over), a vertical plane
+(iso-planar). `trace_sections` marches many such curves at once (vectorised
+over rows), with a fixed arclength step, a Newton corrector onto the plane and
+an exact stop on the rectangle's boundary (the last point lies on it).
+Arclength is the sum of chords of that step (error ≈ step³κ²/24 per step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def unit(a: np.ndarray) -> np.ndarray:
+    """Rows of ``a`` scaled to unit length (zero rows stay zero)."""
+    a = np.asarray(a, dtype=float)
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-300)
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A surface restricted to a knot-domain rectangle, with the tool-side normal.
+
+    Attributes
+    ----------
+    surface : object with ``evaluate(u, v)`` and ``derivatives(u, v)``
+    bounds : (2, 2) float, ``[[u0, u1], [v0, v1]]``, knot domain
+    sign : float, +1 or −1, multiplies ``Su × Sv`` to give the tool-side normal
+    """
+
+    surface: object
+    bounds: np.ndarray
+    sign: float = 1.0
+
+    @property
+    def lo(self) -> np.ndarray:
+        return self.bounds[:, 0]
+
+    @property
+    def hi(self) -> np.ndarray:
+        return self.bounds[:, 1]
+
+    def clip(self, uv: np.ndarray) -> np.ndarray:
+        """``uv`` clamped into the rectangle."""
+        return np.clip(uv, self.lo, self.hi)
+
+    def inside(self, uv: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """Rows of ``uv`` inside the rectangle (with absolute slack ``tol``)."""
+        return np.all((uv >= self.lo - tol) & (uv <= self.hi + tol), axis=-1)
+
+    def points(self, uv: np.ndarray) -> np.ndarray:
+        """Surface points at ``uv`` (…, 2) → (…, 3), mm."""
+        uv = self.clip(np.asarray(uv, dtype=float))
+        return self.surface.evaluate(uv[..., 0], uv[..., 1])
+
+    def local(self, uv: np.ndarray, second: bool = False) -> dict:
+        """Point, first derivatives, unit normal (and the second fundamental form).
+
+        Returns a dict with ``S, Su, Sv, n`` (…, 3) and, with ``second``,
+        ``L, M, N`` (…,) (second fundamental form coefficients with ``n``).
+        """
+        uv = self.clip(np.asarray(uv, dtype=float))
+        d = self.surface.derivatives(uv[..., 0], uv[..., 1])
+        n = unit(np.cross(d.Su, d.Sv)) * self.sign
+        out = {"S": d.S, "Su": d.Su, "Sv": d.Sv, "n": n}
+        if second:
+            out["L"] = np.sum(d.Suu * n, axis=-1)
+            out["M"] = np.sum(d.Suv * n, axis=-1)
+            out["N"] = np.sum(d.Svv * n, axis=-1)
+        return out
+
+    def to_uv_direction(self, g: dict, t: np.ndarray) -> np.ndarray:
+        """Parameter direction ``duv`` whose image ``Su du + Sv dv`` best matches ``t``."""
+        E = np.sum(g["Su"] * g["Su"], axis=-1)
+        F = np.sum(g["Su"] * g["Sv"], axis=-1)
+        G = np.sum(g["Sv"] * g["Sv"], axis=-1)
+        a = np.sum(g["Su"] * t, axis=-1)
+        b = np.sum(g["Sv"] * t, axis=-1)
+        det = E * G - F * F
+        det = np.where(np.abs(det) < 1e-300, 1e-300, det)
+        return np.stack([(G * a - F * b) / det, (E * b - F * a) / det], axis=-1)
+
+    def normal_curvature(self, uv: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Normal curvature II(t, t)/I(t, t) along tangent ``t`` (…, 3), 1/mm."""
+        g = self.local(uv, second=True)
+        tt = t - np.sum(t * g["n"], axis=-1, keepdims=True) * g["n"]
+        duv = self.to_uv_direction(g, tt)
+        du, dv = duv[..., 0], duv[..., 1]
+        II = g["L"] * du * du + 2 * g["M"] * du * dv + g["N"] * dv * dv
+        img = g["Su"] * du[..., None] + g["Sv"] * dv[..., None]
+        I = np.sum(img * img, axis=-1)
+        return np.divide(II, I, out=np.zeros_like(II), where=I > 1e-300)
+
+
+@dataclass(frozen=True)
+class Sections:
+    """Plane-section polylines traced from many start points (one row each).
+
+    Attributes
+    ----------
+    s : (N, K) float, cumulative arclength from the start, non-decreasing, mm
+    uv : (N, K, 2) float, knot domain (rows repeat their last point once stopped)
+    points : (N, K, 3) float, mm
+    end : (N,) float, arclength reached, mm
+    hit : (N,) bool, the row stopped on the rectangle's boundary
+    """
+
+    s: np.ndarray
+    uv: np.ndarray
+    points: np.ndarray
+    end: np.ndarray
+    hit: np.ndarray
+
+    def at(self, s_query: np.ndarray) -> np.ndarray:
+        """uv at arclength ``s_query`` (N,) per row, clipped to [0, end]; (N, 2)."""
+        s_query = np.minimum(np.maximum(np.asarray(s_query, dtype=float), 0.0), self.end)
+        n, k = self.s.shape
+        idx = np.empty(n, dtype=int)
+        for i in range(n):
+            idx[i] = np.searchsorted(self.s[i], s_query[i], side="right") - 1
+        idx = np.clip(idx, 0, k - 2)
+        rows = np.arange(n)
+        s0, s1 = self.s[rows, idx], self.s[rows, idx + 1]
+        span = s1 - s0
+        frac = np.divide(s_query - s0, span, out=np.zeros_like(span), where=span > 1e-15)
+        frac = np.clip(frac, 0.0, 1.0)[:, None]
+        return self.uv[rows, idx] * (1 - frac) + self.uv[rows, idx + 1] * frac
+
+
+def _project_to_plane(patch: Patch, uv, plane_p, plane_n, iterations: int = 3):
+    """Newton (minimum-norm in uv) onto the plane ``plane_n · (S − plane_p) = 0``."""
+    for _ in range(iterations):
+        g = patch.local(uv)
+        f = np.sum((g["S"] - plane_p) * plane_n, axis=-1)
+        gu = np.sum(g["Su"] * plane_n, axis=-1)
+        gv = np.sum(g["Sv"] * plane_n, axis=-1)
+        den = gu * gu + gv * gv
+        den = np.where(den < 1e-300, 1e-300, den)
+        uv = patch.clip(uv - (f / den)[:, None] * np.stack([gu, gv], axis=-1))
+    return uv
+
+
+def _project_fixed(patch: Patch, uv, plane_p, plane_n, g, iterations: int = 3):
+    """Chord-Newton onto the plane with the derivatives ``g`` of the step's start (a step
+    is short, so the gradient barely changes: linear convergence at a tiny rate)."""
+    gu = np.sum(g["Su"] * plane_n, axis=-1)
+    gv = np.sum(g["Sv"] * plane_n, axis=-1)
+    den = gu * gu + gv * gv
+    den = np.where(den < 1e-300, 1e-300, den)
+    grad = np.stack([gu, gv], axis=-1) / den[:, None]
+    for _ in range(iterations):
+        f = np.sum((patch.points(uv) - plane_p) * plane_n, axis=-1)
+        uv = patch.clip(uv - f[:, None] * grad)
+    return uv
+
+
+def _onto_boundary(patch: Patch, uv_prev, uv_new, plane_p, plane_n):
+    """Where the parameter segment ``uv_prev → uv_new`` leaves the rectangle, on the plane.
+
+    Returns (uv, crossed) with uv on the boundary for crossed rows.
+    """
+    lo, hi = patch.lo, patch.hi
+    d = uv_new - uv_prev
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = np.where(uv_new <= lo, (lo - uv_prev) / d, np.inf)
+        t_hi = np.where(uv_new >= hi, (hi - uv_prev) / d, np.inf)
+    t_lo = np.where(np.isnan(t_lo), 0.0, t_lo)
+    t_hi = np.where(np.isnan(t_hi), 0.0, t_hi)
+    t_all = np.minimum(t_lo, t_hi)
+    which = np.argmin(t_all, axis=1)
+    t = np.clip(t_all[np.arange(len(uv_prev)), which], 0.0, 1.0)
+    crossed = np.isfinite(t_all.min(axis=1))
+    uv = uv_prev + t[:, None] * d
+    rows = np.flatnonzero(crossed)
+    if rows.size:
+        fixed = which[rows]
+        value = np.where(t_lo[rows, fixed] <= t_hi[rows, fixed], lo[fixed], hi[fixed])
+        free = 1 - fixed
+        sub = uv[rows].copy()
+        sub[np.arange(rows.size), fixed] = value
+        for _ in range(4):  # 1-D Newton along the boundary edge onto the plane
+            g = patch.local(sub)
+            f = np.sum((g["S"] - plane_p[rows]) * plane_n[rows], axis=-1)
+            dS = np.where(free[:, None] == 0, g["Su"], g["Sv"])
+            df = np.sum(dS * plane_n[rows], axis=-1)
+            df = np.where(np.abs(df) < 1e-300, 1e-300, df)
+            step = f / df
+            sub[np.arange(rows.size), free] -= step
+            sub = patch.clip(sub)
+            sub[np.arange(rows.size), fixed] = value
+        uv[rows] = sub
+    return uv, crossed
+
+
+def trace_sections(
+    patch: Patch,
+    uv0: np.ndarray,
+    plane_n: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray | float,
+    step: float,
+) -> Sections:
+    """March the curves surface ∩ plane from ``uv0`` for ``length`` of arclength.
+
+    Parameters
+    ----------
+    uv0 : (N, 2) float, start points (on their planes), knot domain
+    plane_n : (N, 3) float, unit plane normals (planes through S(uv0))
+    direction : (N, 3) float, initial direction of travel (projected onto the curve tangent)
+    length : (N,) or float, arclength to travel, mm
+    step : float, arclength step, mm
+
+    Returns
+    -------
+    Sections; a row stops early, exactly on the boundary, when it leaves the rectangle.
+    """
+    uv0 = patch.clip(np.atleast_2d(np.asarray(uv0, dtype=float)))
+    n_rows = uv0.shape[0]
+    plane_n = unit(np.broadcast_to(plane_n, (n_rows, 3)))
+    length = np.broadcast_to(np.asarray(length, dtype=float), (n_rows,)).copy()
+    g = patch.local(uv0)
+    plane_p = g["S"]
+    tangent = unit(np.cross(g["n"], plane_n))
+    flip = np.sum(tangent * np.broadcast_to(direction, (n_rows, 3)), axis=-1) < 0
+    tangent[flip] *= -1
+    k_steps = int(np.ceil(max(float(length.max(initial=0.0)), 0.0) / step)) + 1
+    S_all = np.empty((n_rows, k_steps + 1))
+    UV = np.empty((n_rows, k_steps + 1, 2))
+    P = np.empty((n_rows, k_steps + 1, 3))
+    S_all[:, 0], UV[:, 0], P[:, 0] = 0.0, uv0, plane_p
+    s = np.zeros(n_rows)
+    active = length > 0
+    hit = np.zeros(n_rows, dtype=bool)
+    uv, pt = uv0.copy(), plane_p.copy()
+    for k in range(1, k_steps + 1):
+        rows = np.flatnonzero(active)
+        if rows.size:
+            h = np.minimum(step, length[rows] - s[rows])
+            gr = patch.local(uv[rows])
+            t = unit(np.cross(gr["n"], plane_n[rows]))
+            t *= np.where(np.sum(t * tangent[rows], axis=-1) < 0, -1.0, 1.0)[:, None]
+            duv = patch.to_uv_direction(gr, t * h[:, None])
+            raw = uv[rows] + duv
+            cand = _project_fixed(patch, patch.clip(raw), plane_p[rows], plane_n[rows], gr)
+            leaving = ~patch.inside(raw) | np.any((cand <= patch.lo) | (cand >= patch.hi), axis=1)
+            new = cand
+            stop = np.zeros(rows.size, dtype=bool)
+            if np.any(leaving):
+                o = np.flatnonzero(leaving)
+                target = np.where(patch.inside(raw[o])[:, None], cand[o], raw[o])
+                bnd, crossed = _onto_boundary(
+                    patch, uv[rows[o]], target, plane_p[rows[o]], plane_n[rows[o]]
+                )
+                new = cand.copy()
+                new[o] = np.where(crossed[:, None], bnd, cand[o])
+                stop[o] = crossed
+            new_pt = patch.points(new)
+            chord = np.linalg.norm(new_pt - pt[rows], axis=-1)
+            tangent[rows] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[rows]), tangent[rows])
+            s[rows] += chord
+            uv[rows], pt[rows] = new, new_pt
+            hit[rows] |= stop
+            done = stop | (s[rows] >= length[rows] - 1e-12) | (chord < 1e-12)
+            active[rows[done]] = False
+        S_all[:, k], UV[:, k], P[:, k] = s, uv, pt
+    scale = 1e-12 * np.maximum(1.0, np.abs(patch.bounds).max(axis=1))
+    on_edge = np.any((uv <= patch.lo + scale) | (uv >= patch.hi - scale), axis=1)
+    hit |= on_edge & (s > 0)
+    return Sections(S_all, UV, P, s.copy(), hit)
+
+
+def chord_deviation(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance from ``points`` (k, 3) to the segment ``a``–``b``, with a parabolic
+    refinement of the maximum between samples (exact for circular arcs sampled evenly)."""
+    if len(points) == 0:
+        return 0.0
+    ab = b - a
+    L2 = float(ab @ ab)
+    if L2 < 1e-300:
+        d = np.linalg.norm(points - a, axis=1)
+    else:
+        t = np.clip((points - a) @ ab / L2, 0.0, 1.0)
+        d = np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+    i = int(np.argmax(d))
+    best = float(d[i])
+    if 0 < i < len(d) - 1:
+        y0, y1, y2 = d[i - 1], d[i], d[i + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            best = max(best, float(y1 - (y0 - y2) ** 2 / (8 * den)))
+    return best
+
+
+def longest_chord(
+    dense: np.ndarray,
+    s_dense: np.ndarray,
+    endpoint,
+    tau: float,
+    s_max: float,
+    *,
+    iterations: int = 40,
+) -> float:
+    """The largest arclength ``s ≤ s_max`` whose chord from ``dense[0]`` to ``endpoint(s)``
+    keeps every curve point within ``tau``.
+
+    Parameters
+    ----------
+    dense : (K, 3) float, curve points at arclengths ``s_dense`` (K,), ``s_dense[0] = 0``
+    endpoint : callable ``s -> (3,)`` exact curve point at arclength ``s``
+    tau : float, profile tolerance, mm
+    s_max : float, largest admissible step (the curve's end or a cap), mm
+    """
+    a = dense[0]
+
+    def dev(s: float) -> float:
+        inner = dense[(s_dense > 1e-12) & (s_dense < s - 1e-12)]
+        return chord_deviation(inner, a, endpoint(s))
+
+    if dev(s_max) <= tau:
+        return float(s_max)
+    # first dense node whose chord exceeds tau (all nodes at once), then bisect the bracket
+    sel = (s_dense > 1e-12) & (s_dense < s_max)
+    nodes, pts = s_dense[sel], dense[sel]
+    lo, hi = 0.0, float(s_max)
+    if nodes.size:
+        ab = pts - a  # chord to node k
+        L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        rel = pts[None, :, :] - a  # point j
+        t = np.clip(np.einsum("jd,kd->kj", rel[0], ab) / L2[:, None], 0.0, 1.0)
+        d = np.linalg.norm(rel[0][None, :, :] - t[..., None] * ab[:, None, :], axis=2)
+        before = np.arange(nodes.size)[None, :] < np.arange(nodes.size)[:, None]
+        dev_nodes = np.where(before, d, 0.0).max(axis=1)
+        over = np.flatnonzero(dev_nodes > tau)
+        if over.size:
+            hi = float(nodes[over[0]])
+            lo = float(nodes[over[0] - 1]) if over[0] > 0 else 0.0
+        else:
+            lo = float(nodes[-1])
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if dev(mid) <= tau:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-9 * max(1.0, hi):
+            break
+    return lo
