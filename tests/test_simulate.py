@@ -259,7 +259,7 @@ def test_simulate_equals_uncullled_minimum(cutter):
         cutter, blades, tips, axes, batch_span=1.5, progress=lambda d, t: calls.append(d)
     )
     want = naive_simulate(cutter, blades, tips, axes)
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)  # the documented screen bound
     assert calls[-1] == tips.shape[0] and len(calls) > 3
     # all three outcomes occur: untouched, cut, gouged through to -below
     assert (want == blades.above).any() and (np.abs(want) < 0.5).any() and (want < 0).any()

@@ -543,7 +543,7 @@ def _candidates(tree, mask, cutter, tips, axes, reach):
 def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     """Cut the candidate blades ``cand`` (points, normals ``pts_c, nrm_c``) with poses ``bt, ba``.
 
-    Screen first, exactly in float64: a pose can lower a blade below its
+    Screen first (coarse in float32, then exact in float64): a pose can lower a blade below its
     current height h only if the cutter meets the remaining segment
     ``[-below, h - _HEIGHT_TOL]``, and it can only meet that segment if the
     distance from the segment's midpoint to the solid (closed form of
@@ -563,28 +563,31 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     origin = bt.mean(axis=0)
     mid_o = mid - origin
     tip_o = bt - origin
-    # z = (m - tip)·V and ρ² = |m - tip|² - z² for every (blade, pose) pair,
-    # from two matrix products; coordinates relative to the batch keep the
-    # rounding near 1e-14 mm, far inside the 1e-10 mm margin below
+    # Coarse screen of every (blade, pose) pair in float32: z = (m - tip)·V
+    # and X = |m - tip|² - |m|² from two matrix products, then the closed-form
+    # distance of _outside_distance against the half-length plus 1e-3 mm.
+    # Coordinates are relative to the batch, so float32 rounding (~1e-5 mm)
+    # stays far inside that margin: the coarse screen is conservative.
+    f32 = np.float32
     k = mid_o.shape[0]
-    m1 = np.empty((k, 4))
+    m1 = np.empty((k, 4), dtype=f32)
     m1[:, :3] = mid_o
     m1[:, 3] = 1.0
-    zv = np.empty((4, bt.shape[0]))
+    zv = np.empty((4, bt.shape[0]), dtype=f32)
     zv[:3] = ba.T
     zv[3] = -np.einsum("ij,ij->i", tip_o, ba)
-    xv = np.empty((4, bt.shape[0]))
+    xv = np.empty((4, bt.shape[0]), dtype=f32)
     xv[:3] = -2.0 * tip_o.T
     xv[3] = np.einsum("ij,ij->i", tip_o, tip_o)
     r, rp, big_r, length = (
-        cutter.corner_radius,
-        cutter.torus_radius,
-        cutter.radius,
-        cutter.length,
+        f32(cutter.corner_radius),
+        f32(cutter.torus_radius),
+        f32(cutter.radius),
+        f32(cutter.length),
     )
     z = m1 @ zv
     rho = m1 @ xv
-    rho += np.einsum("ij,ij->i", mid_o, mid_o)[:, None]
+    rho += np.einsum("ij,ij->i", mid_o, mid_o).astype(f32)[:, None]
     rho -= z * z
     np.maximum(rho, 0.0, out=rho)
     np.sqrt(rho, out=rho)
@@ -596,9 +599,18 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     rho *= rho
     dz *= dz
     rho += dz
-    lim = (half + 1e-10)[:, None] + np.where(low, r, 0.0)
+    lim = (half + 1e-3).astype(f32)[:, None] + np.where(low, r, f32(0.0))
     lim *= lim
     jj, ii = np.nonzero(rho <= lim)
+    if jj.size == 0:
+        return
+    # fine screen of the surviving pairs in float64 (rounding ~1e-14 mm)
+    w = mid_o[jj] - tip_o[ii]
+    zz = np.einsum("ij,ij->i", w, ba[ii])
+    w -= zz[:, None] * ba[ii]
+    dist = _outside_distance(zz, np.sqrt(np.einsum("ij,ij->i", w, w)), cutter)
+    keep = dist <= half[jj] + 1e-10
+    jj, ii = jj[keep], ii[keep]
     if jj.size == 0:
         return
     blade = cand[jj]
@@ -644,14 +656,18 @@ def simulate(
     A pose cuts a blade where its interval ``[t_in, t_out]`` overlaps the
     blade ``[-below, above]``; the blade is then cut down to
     ``max(t_in, -below)`` (mowing: whatever lies above the entry is removed,
-    also when the tool passes below the surface point). Culling: a
-    cKDTree over the surface points gives, per batch of consecutive poses,
-    the blades within ``R + max(below, above)`` of the axes; a pose is then
-    tested exactly only against blades whose *remaining* segment (from
-    ``-below`` to the height at the start of the batch) reaches the cutter:
-    the distance from the segment midpoint to the solid (closed form in the
-    tool frame) is at most half the segment length. Both tests are
-    conservative, so the result equals the uncullled minimum.
+    also when the tool passes below the surface point).
+
+    Culling, all conservative: a cKDTree over the surface points gives, per
+    batch of consecutive poses (motion ≤ ``batch_span``), the blades within
+    ``R + max(below, above)`` of the axes (0…L). Poses then go in chunks of
+    four; a (blade, pose) pair is intersected exactly only if the cutter can
+    reach the blade's *remaining* segment ``[-below, h - 1e-9]`` (h its height
+    so far): the distance from the segment midpoint to the solid (closed form
+    in the tool frame) must not exceed half its length — screened in float32
+    with a 1e-3 mm margin, then in float64. A pose skipped this way could
+    have lowered the height by at most 1e-9 mm, so the result equals the
+    uncullled minimum to 1e-9 mm.
     """
     tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
