@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.amap.collision import Scene, build_cloud, point_blocked
+from sculptcam.amap.collision import Scene, build_cloud, have_compiled, point_blocked
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid
 from sculptcam.errors import InputError
@@ -178,14 +178,16 @@ def make_scene(
     *,
     tol: float,
     margin: float,
-    cluster: float | None = None,
+    sizes=(6.0, 1.5),
+    compiled: bool | None = None,
 ) -> Scene:
     """The kernel's inputs: grids (radians) and the indexed part + obstacle points."""
-    cell = cluster if cluster is not None else max(1.0, 0.5 * cutter.radius)
-    cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, cell=cell)
+    cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, sizes=sizes)
     theta = np.radians(theta_grid(settings.theta_bins))
     lam = np.radians(lambda_grid(settings.lambda_step, settings.max_tilt))
-    return Scene(cutter, cloud, theta, lam, float(tol), float(margin))
+    if compiled is None:
+        compiled = have_compiled()
+    return Scene(cutter, cloud, theta, lam, float(tol), float(margin), bool(compiled))
 
 
 def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol):

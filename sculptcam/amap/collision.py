@@ -199,76 +199,99 @@ def expand_cells(i0, i1):
 
 
 @dataclass(frozen=True)
-class Cloud:
-    """Points the tool must not enter, with culling structures.
+class Level:
+    """One level of the cluster hierarchy (voxels of one size).
 
-    points : (N, 3) float, mm; obstacle : (N,) bool (False = part surface)
-    shrink : (N,) float, mm: ``tol`` for part points, ``−margin`` for obstacles
-    tree : cKDTree over points
-    centres, radii : (Nc, 3), (Nc,) cluster balls; rep : (Nc,) a member near the centre
-    members : (N,) point indices sorted by cluster; offsets : (Nc + 1,)
-    ctree : cKDTree over centres
+    centres, radii : (c, 3), (c,) balls holding every point below a cluster
+    rep : (c,) a point of the cluster near its centre (index into the cloud)
+    shrink : (c,) the shrink of the cluster's points (one kind per cluster)
+    offsets, children : the cluster's children in the next level (or its
+        points, in the last level) are ``children[offsets[c]:offsets[c + 1]]``
+    tree : cKDTree over centres
     """
 
-    points: np.ndarray
-    obstacle: np.ndarray
-    shrink: np.ndarray
-    tree: cKDTree
+    size: float
     centres: np.ndarray
     radii: np.ndarray
     rep: np.ndarray
-    members: np.ndarray
+    shrink: np.ndarray
     offsets: np.ndarray
-    ctree: cKDTree
+    children: np.ndarray
+    tree: cKDTree
 
     @property
     def max_radius(self) -> float:
         return float(self.radii.max()) if self.radii.size else 0.0
 
 
-def build_cloud(part, obstacles=None, *, tol: float, margin: float, cell: float = 3.0) -> Cloud:
-    """Index part and obstacle points; clusters are the points of one voxel of size ``cell``.
+@dataclass(frozen=True)
+class Cloud:
+    """Points the tool must not enter, with culling structures.
 
-    Voxels are keyed separately for part and obstacle points so every cluster
-    has one kind (one shrink value).
+    points : (N, 3) float, mm; obstacle : (N,) bool (False = part surface)
+    shrink : (N,) float, mm: ``tol`` for part points, ``−margin`` for obstacles
+    tree : cKDTree over points
+    levels : cluster hierarchy, coarsest first; the last level's children are points
+    """
+
+    points: np.ndarray
+    obstacle: np.ndarray
+    shrink: np.ndarray
+    tree: cKDTree
+    levels: tuple
+
+
+def _voxel_keys(points, obstacle, lo, size):
+    keys = np.floor((points - lo) / size).astype(np.int64)
+    return np.column_stack([keys, obstacle.astype(np.int64)])
+
+
+def build_cloud(part, obstacles=None, *, tol: float, margin: float, sizes=(6.0, 1.5)) -> Cloud:
+    """Index part and obstacle points in a voxel hierarchy (``sizes`` in mm, coarsest first).
+
+    Each size must be an integer multiple of the next, so a voxel lies in
+    exactly one voxel of the coarser level. Part and obstacle points are keyed
+    apart, so every cluster has one kind (one shrink value).
     """
     part = np.asarray(part, float).reshape(-1, 3)
     obst = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     points = np.concatenate([part, obst])
     obstacle = np.concatenate([np.zeros(len(part), bool), np.ones(len(obst), bool)])
     shrink = np.where(obstacle, -margin, tol)
-    if points.shape[0] == 0:
-        points = np.zeros((0, 3))
-    lo = points.min(axis=0) if len(points) else np.zeros(3)
-    keys = np.floor((points - lo) / cell).astype(np.int64)
-    keys = np.column_stack([keys, obstacle.astype(np.int64)])
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    order = np.argsort(inverse, kind="stable")
-    counts = np.bincount(inverse)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
-    nc = counts.size
-    centres = np.zeros((nc, 3))
-    np.add.at(centres, inverse, points)
-    centres /= np.maximum(counts, 1)[:, None]
-    dist = np.linalg.norm(points - centres[inverse], axis=1)
-    radii = np.zeros(nc)
-    np.maximum.at(radii, inverse, dist)
-    # The member closest to the centre (ties: lowest index): deterministic.
-    by = np.lexsort((np.arange(dist.size), dist, inverse))
-    rep = by[offsets[:-1]] if nc else np.zeros(0, np.int64)
-    return Cloud(
-        points,
-        obstacle,
-        shrink,
-        cKDTree(points),
-        centres,
-        radii,
-        rep,
-        order,
-        offsets,
-        cKDTree(centres),
-    )
+    n = points.shape[0]
+    lo = points.min(axis=0) - 1e-6 if n else np.zeros(3)
+    levels = []
+    # Finest first: points → voxels, then voxels → coarser voxels.
+    child_of = None
+    for size in sorted(sizes):
+        keys = _voxel_keys(points, obstacle, lo, size)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        nc = uniq.shape[0]
+        counts = np.bincount(inverse, minlength=nc)
+        centres = np.zeros((nc, 3))
+        np.add.at(centres, inverse, points)
+        centres /= np.maximum(counts, 1)[:, None]
+        dist = np.linalg.norm(points - centres[inverse], axis=1)
+        radii = np.zeros(nc)
+        np.maximum.at(radii, inverse, dist)
+        by = np.lexsort((np.arange(n), dist, inverse))
+        first = np.concatenate([[0], np.cumsum(counts)])
+        rep = by[first[:-1]]
+        if child_of is None:
+            children = np.argsort(inverse, kind="stable")
+            offsets = first
+        else:
+            # Children are the finer clusters; each lies in one coarse voxel.
+            parent = inverse[child_of]
+            children = np.argsort(parent, kind="stable")
+            offsets = np.concatenate([[0], np.cumsum(np.bincount(parent, minlength=nc))])
+        levels.append(
+            Level(size, centres, radii, rep, shrink[rep], offsets, children, cKDTree(centres))
+        )
+        # One representative point per cluster, to key the next (coarser) level.
+        child_of = rep
+    return Cloud(points, obstacle, shrink, cKDTree(points), tuple(reversed(levels)))
 
 
 # ---------------------------------------------------------------------------
@@ -285,6 +308,7 @@ class Scene:
     lam: np.ndarray
     tol: float
     margin: float
+    compiled: bool = True
 
     @property
     def step(self) -> float:
@@ -338,6 +362,9 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
 
     near = np.asarray(cloud.tree.query_ball_point(P, r_near), dtype=np.int64)
     near.sort()
+    if scene.compiled and len(cloud.levels) == 2:
+        _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st)
+        return rg, gc
     loc_near = (cloud.points[near] - P) @ F.T
     dist_near = np.linalg.norm(loc_near, axis=1)
 
@@ -380,6 +407,44 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
     return rg, gc
 
 
+_STATS: dict = {}
+
+
+def scene_stats(scene) -> np.ndarray:
+    """Work counters of the compiled kernel for this process (see `_kernel.point_kernel`)."""
+    return _STATS.setdefault(id(scene.cloud), np.zeros(8, np.int64))
+
+
+def have_compiled() -> bool:
+    """True when the numba kernel (`_kernel`) is importable."""
+    try:
+        import sculptcam.amap._kernel  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
+    from sculptcam.amap._kernel import point_kernel
+
+    cutter, cloud = scene.cutter, scene.cloud
+    rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
+    holders = np.array(holder_spans(cutter), float).reshape(-1, 3)
+    l0, l1 = cloud.levels
+    C = P + cutter.corner_radius * F[2]
+    radius = reach(cutter) + l0.max_radius + scene.margin
+    nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
+    nodes0.sort()
+    point_kernel(
+        P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
+        holders, r_near, lowest_height(cutter, scene.lam_hi), float(rects[:, 0].max()),
+        near, cloud.points, cloud.shrink, cloud.obstacle,
+        nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
+        l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
+        settled, rg, gc, scene_stats(scene),
+    )  # fmt: skip
+
+
 def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
     """(rg, gc) booleans for the λ = 0 pose (tip at P, axis n)."""
     cutter, cloud = scene.cutter, scene.cloud
@@ -391,27 +456,33 @@ def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
         return True, True
     top = max([cutter.length] + [z1 for _, _, z1 in holder_spans(cutter)])
     wide = max([cutter.radius] + [rad for rad, _, _ in holder_spans(cutter)])
-    cl = np.asarray(
-        cloud.ctree.query_ball_point(P, np.hypot(top, wide) + cloud.max_radius + scene.margin),
-        dtype=np.int64,
-    )
-    if cl.size:
-        loc = (cloud.centres[cl] - P) @ F.T
-        eps = cloud.radii[cl]
+    levels = cloud.levels
+    radius = np.hypot(top, wide) + levels[0].max_radius + scene.margin
+    nodes = np.asarray(levels[0].tree.query_ball_point(P, radius), dtype=np.int64)
+    for li, lv in enumerate(levels):
+        if nodes.size == 0:
+            break
+        loc = (lv.centres[nodes] - P) @ F.T
         sd_c = tool_profile_sd(cutter, np.hypot(loc[:, 0], loc[:, 1]), loc[:, 2])
-        grow = eps - np.where(cloud.obstacle[cloud.rep[cl]], -scene.margin, scene.tol)
-        cl = cl[sd_c < grow]
-        if cl.size:
-            mem = np.concatenate(
-                [cloud.members[cloud.offsets[c] : cloud.offsets[c + 1]] for c in cl]
-            )
-            lm = (cloud.points[mem] - P) @ F.T
+        nodes = nodes[sd_c < lv.radii[nodes] - lv.shrink[nodes]]
+        nodes = _children(lv, nodes)
+        if li == len(levels) - 1 and nodes.size:
+            lm = (cloud.points[nodes] - P) @ F.T
             sd_m = tool_profile_sd(cutter, np.hypot(lm[:, 0], lm[:, 1]), lm[:, 2])
-            hit = sd_m < -cloud.shrink[mem]
-            is_rg = _label(cloud, mem[hit], np.linalg.norm(lm[hit], axis=1), r_near)
+            hit = sd_m < -cloud.shrink[nodes]
+            is_rg = _label(cloud, nodes[hit], np.linalg.norm(lm[hit], axis=1), r_near)
             hit_rg |= bool(is_rg.any())
             hit_gc |= bool((~is_rg).any())
     return hit_rg, hit_gc
+
+
+def _children(lv: Level, nodes, j=None):
+    """Children of ``nodes`` (with their θ bins ``j`` repeated, if given)."""
+    counts = lv.offsets[nodes + 1] - lv.offsets[nodes]
+    pair = np.repeat(np.arange(nodes.size), counts)
+    first = np.repeat(lv.offsets[nodes] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    kids = lv.children[first + np.arange(pair.size)]
+    return kids if j is None else (kids, j[pair])
 
 
 def _rect_cells(scene, s, phi, b, grow):
@@ -439,59 +510,63 @@ def _far_stage(scene, P, F, r_near, settled, mark, ct, st):
     C = P + r * F[2]
     rho_max = max(rc.radius for rc in tool_rects(cutter))
     h_floor = lowest_height(cutter, scene.lam_hi)
-    cl = np.asarray(
-        cloud.ctree.query_ball_point(C, reach(cutter) + cloud.max_radius + scene.margin),
+    levels = cloud.levels
+    lv0 = levels[0]
+    nodes = np.asarray(
+        lv0.tree.query_ball_point(C, reach(cutter) + lv0.max_radius + scene.margin),
         dtype=np.int64,
     )
-    if cl.size == 0:
+    if nodes.size == 0:
         return
-    cl.sort()
-    loc = (cloud.centres[cl] - P) @ F.T
-    shrink_c = cloud.shrink[cloud.rep[cl]]
-    grow = cloud.radii[cl] - shrink_c
-    keep = loc[:, 2] + grow >= h_floor
-    cl, loc, grow = cl[keep], loc[keep], grow[keep]
+    nodes.sort()
+    loc = (lv0.centres[nodes] - P) @ F.T
+    grow = lv0.radii[nodes] - lv0.shrink[nodes]
     b_all = -loc[:, 0:1] * st + loc[:, 1:2] * ct
-    pi, j = np.nonzero(np.abs(b_all) - np.maximum(grow, 0)[:, None] <= rho_max)
-    if pi.size == 0:
+    ok = (np.abs(b_all) - np.maximum(grow, 0)[:, None] <= rho_max) & (
+        loc[:, 2:3] + grow[:, None] >= h_floor
+    )
+    pi, j = np.nonzero(ok)
+    nodes = nodes[pi]
+    for li, lv in enumerate(levels):
+        if nodes.size == 0:
+            return
+        loc = (lv.centres[nodes] - P) @ F.T
+        grow = lv.radii[nodes] - lv.shrink[nodes]
+        a = loc[:, 0] * ct[j] + loc[:, 1] * st[j]
+        b = -loc[:, 0] * st[j] + loc[:, 1] * ct[j]
+        c = loc[:, 2] - r
+        ok = (np.abs(b) - np.maximum(grow, 0) <= rho_max) & (loc[:, 2] + grow >= h_floor)
+        nodes, j, a, b, c, grow = nodes[ok], j[ok], a[ok], b[ok], c[ok], grow[ok]
+        p0, p1 = _rect_cells(scene, np.hypot(a, c), np.arctan2(c, a), b, grow)
+        live = (p0 <= p1).any(axis=1)
+        nodes, j, p0, p1 = nodes[live], j[live], p0[live], p1[live]
+        if nodes.size == 0:
+            return
+        # Sure hits: each cluster's representative point, exact.
+        _exact_points(scene, lv.rep[nodes], j, P, F, settled, mark, r_near, ct, st)
+        # Open the clusters that could still block an unsettled cell.
+        S = np.concatenate([np.zeros((k, 1), np.int64), np.cumsum(settled, axis=1)], axis=1)
+        jj = np.broadcast_to(j[:, None], p0.shape)
+        hi_c = np.clip(p1, -1, n - 1)
+        lo_c = np.clip(p0, 0, n)
+        covered = S[jj, hi_c + 1] - S[jj, lo_c]
+        need = ((p0 <= p1) & (covered < hi_c - lo_c + 1)).any(axis=1)
+        nodes, j = _children(lv, nodes[need], j[need])
+        if li == len(levels) - 1:
+            _exact_points(scene, nodes, j, P, F, settled, mark, r_near, ct, st)
+
+
+def _exact_points(scene, idx, j, P, F, settled, mark, r_near, ct, st):
+    """Exact flank/holder intervals of cloud points ``idx`` at θ bins ``j``; marks hits."""
+    if idx.size == 0:
         return
-    b = b_all[pi, j]
-    s, phi = _polar(loc, pi, j, ct, st, r)
-    p0, p1 = _rect_cells(scene, s, phi, b, grow[pi])
-    live = (p0 <= p1).any(axis=1)
-    pi, j, b, s, phi, p0, p1 = pi[live], j[live], b[live], s[live], phi[live], p0[live], p1[live]
-    if pi.size == 0:
-        return
-    # Sure hits: each cluster's representative point, exact.
-    rep = cloud.rep[cl[pi]]
-    lr = (cloud.points[rep] - P) @ F.T
-    ar = lr[:, 0] * ct[j] + lr[:, 1] * st[j]
-    br = -lr[:, 0] * st[j] + lr[:, 1] * ct[j]
-    cr = lr[:, 2] - r
-    q0, q1 = _rect_cells(scene, np.hypot(ar, cr), np.arctan2(cr, ar), br, -cloud.shrink[rep])
-    _mark_ranges(cloud, rep, np.linalg.norm(lr, axis=1), j, q0, q1, settled, mark, r_near)
-    # Open the clusters that could still block an unsettled cell.
-    S = np.concatenate([np.zeros((k, 1), np.int64), np.cumsum(settled, axis=1)], axis=1)
-    jj = np.broadcast_to(j[:, None], p0.shape)
-    hi_c = np.clip(p1, -1, n - 1)
-    lo_c = np.clip(p0, 0, n)
-    width = hi_c - lo_c + 1
-    covered = S[jj, np.clip(hi_c + 1, 0, n)] - S[jj, np.clip(lo_c, 0, n)]
-    need = ((p0 <= p1) & (covered < width)).any(axis=1)
-    if not need.any():
-        return
-    pi, j = pi[need], j[need]
-    counts = cloud.offsets[cl[pi] + 1] - cloud.offsets[cl[pi]]
-    pair = np.repeat(np.arange(pi.size), counts)
-    first = np.repeat(cloud.offsets[cl[pi]] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    mem = cloud.members[first + np.arange(pair.size)]
-    jm = j[pair]
-    lm = (cloud.points[mem] - P) @ F.T
-    am = lm[:, 0] * ct[jm] + lm[:, 1] * st[jm]
-    bm = -lm[:, 0] * st[jm] + lm[:, 1] * ct[jm]
-    cm = lm[:, 2] - r
-    m0, m1 = _rect_cells(scene, np.hypot(am, cm), np.arctan2(cm, am), bm, -cloud.shrink[mem])
-    _mark_ranges(cloud, mem, np.linalg.norm(lm, axis=1), jm, m0, m1, settled, mark, r_near)
+    cloud, r = scene.cloud, scene.cutter.corner_radius
+    lm = (cloud.points[idx] - P) @ F.T
+    a = lm[:, 0] * ct[j] + lm[:, 1] * st[j]
+    b = -lm[:, 0] * st[j] + lm[:, 1] * ct[j]
+    c = lm[:, 2] - r
+    i0, i1 = _rect_cells(scene, np.hypot(a, c), np.arctan2(c, a), b, -cloud.shrink[idx])
+    _mark_ranges(cloud, idx, np.linalg.norm(lm, axis=1), j, i0, i1, settled, mark, r_near)
 
 
 def _mark_ranges(cloud, idx, dist, j, i0, i1, settled, mark, r_near):

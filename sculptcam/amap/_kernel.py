@@ -1,0 +1,427 @@
+"""Compiled (numba) twin of the per-point kernel in `collision` — same math, in loops.
+
+Why: on the chair seat the numpy kernel spends ~0.2 s per point, almost all
+of it in the closed forms of `collision.rect_intervals` over tens of
+thousands of (cluster, θ) pairs, whose arrays are too small for numpy to run
+at full speed and too many to prune level by level. In loops, each pair is
+tested depth-first, a cluster's representative marks its cells at once, and a
+cluster is opened only while its grown intervals still reach unsettled
+cells, which prunes far more. The numpy kernel stays as the reference the
+tests compare this one to (and as the fallback when numba is missing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def _wrap(x):
+    return x - TWO_PI * math.ceil((x - math.pi) / TWO_PI)
+
+
+@njit(cache=True)
+def _clip1(x):
+    if x < -1.0:
+        return -1.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit(cache=True)
+def _rect_cells(s, phi, b, grow, radius, c0, c1, Rp, lam_hi, step, n, out, start):
+    """Cell ranges where a point turned by λ lies in a tool cylinder; see rect_intervals.
+
+    Writes up to 4 (i0, i1) rows into ``out[start:]``; returns the new end.
+    """
+    g = grow if grow > 0.0 else 0.0
+    be = abs(b) - g
+    if be < 0.0:
+        be = 0.0
+    rad = radius + grow
+    hw2 = rad * rad - be * be
+    if hw2 < 0.0 or rad <= 0.0:
+        return start
+    hw = math.sqrt(hw2)
+    xa = -Rp - hw
+    xb = -Rp + hw
+    ya = c0 - grow
+    yb = c1 + grow
+    if xa > s or xb < -s or ya > s or yb < -s or ya > yb or s <= 0.0:
+        return start
+    inv = 1.0 / s
+    a1 = math.acos(_clip1(xa * inv))
+    a2 = math.acos(_clip1(xb * inv))
+    b1 = math.acos(_clip1(ya * inv))
+    b2 = math.acos(_clip1(yb * inv))
+    cx = 0.5 * (a1 + a2)
+    wx = 0.5 * (a1 - a2)
+    cy = 0.5 * (b1 + b2)
+    wy = 0.5 * (b1 - b2)
+    win_c = 0.5 * lam_hi
+    end = start
+    for sx in (1.0, -1.0):
+        for sy in (1.0, -1.0):
+            cc1 = sx * cx
+            cc2 = 0.5 * math.pi + sy * cy
+            d = _wrap(cc2 - cc1)
+            lo = max(-wx, d - wy)
+            hi = min(wx, d + wy)
+            if hi < lo:
+                continue
+            mid = cc1 + 0.5 * (lo + hi) - phi
+            half = 0.5 * (hi - lo)
+            mid = win_c + _wrap(mid - win_c)
+            lo_l = max(mid - half, 0.0)
+            hi_l = min(mid + half, lam_hi)
+            if hi_l < lo_l:
+                continue
+            i0 = int(math.ceil(lo_l / step - 1e-12))
+            i1 = int(math.floor(hi_l / step + 1e-12))
+            if i0 < 1:
+                i0 = 1
+            if i1 > n - 1:
+                i1 = n - 1
+            if i0 <= i1:
+                out[end, 0] = i0
+                out[end, 1] = i1
+                end += 1
+    return end
+
+
+@njit(cache=True)
+def _seg_dist(rho, z, p0r, p0z, p1r, p1z):
+    d0 = p1r - p0r
+    d1 = p1z - p0z
+    l2 = d0 * d0 + d1 * d1
+    if l2 == 0.0:
+        return math.hypot(rho - p0r, z - p0z)
+    t = ((rho - p0r) * d0 + (z - p0z) * d1) / l2
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    return math.hypot(rho - p0r - t * d0, z - p0z - t * d1)
+
+
+@njit(cache=True)
+def _cutter_sd(rho, z, R, r, L):
+    """Scalar twin of geometry.cutter.cutter_profile_sd."""
+    Rp = R - r
+    d = _seg_dist(rho, z, 0.0, 0.0, Rp, 0.0)
+    d = min(d, _seg_dist(rho, z, R, r, R, L))
+    d = min(d, _seg_dist(rho, z, 0.0, L, R, L))
+    dr = rho - Rp
+    dz = z - r
+    if dr >= 0.0 and dz <= 0.0:
+        d = min(d, abs(math.hypot(dr, dz) - r))
+    low = r - z
+    if low < 0.0:
+        low = 0.0
+    elif low > r:
+        low = r
+    width = Rp + math.sqrt(max(r * r - low * low, 0.0))
+    if z >= 0.0 and z <= L and rho <= width:
+        return -d
+    return d
+
+
+@njit(cache=True)
+def _tool_sd(rho, z, R, r, L, holders):
+    """Scalar twin of geometry.cutter.tool_profile_sd (holders rows: radius, z0, z1)."""
+    sd = _cutter_sd(rho, z, R, r, L)
+    for h in range(holders.shape[0]):
+        qx = rho - holders[h, 0]
+        qz = abs(z - 0.5 * (holders[h, 1] + holders[h, 2])) - 0.5 * (holders[h, 2] - holders[h, 1])
+        o = math.hypot(max(qx, 0.0), max(qz, 0.0)) + min(max(qx, qz), 0.0)
+        if o < sd:
+            sd = o
+    return sd
+
+
+@njit(cache=True)
+def _local(P, F, q):
+    dx = q[0] - P[0]
+    dy = q[1] - P[1]
+    dz = q[2] - P[2]
+    x = F[0, 0] * dx + F[0, 1] * dy + F[0, 2] * dz
+    y = F[1, 0] * dx + F[1, 1] * dy + F[1, 2] * dz
+    h = F[2, 0] * dx + F[2, 1] * dy + F[2, 2] * dz
+    return x, y, h
+
+
+@njit(cache=True)
+def _half_widths(b, grow, rects, first, hw):
+    """Half-widths of the grown rectangles at b (−1 where the section is empty)."""
+    g = grow if grow > 0.0 else 0.0
+    be = abs(b) - g
+    if be < 0.0:
+        be = 0.0
+    any_ = False
+    for t in range(rects.shape[0]):
+        rad = rects[t, 0] + grow
+        hw2 = rad * rad - be * be
+        if t < first or hw2 < 0.0 or rad <= 0.0:
+            hw[t] = -1.0
+        else:
+            hw[t] = math.sqrt(hw2)
+            any_ = True
+    return any_
+
+
+@njit(cache=True)
+def _inside(a, c, grow, cl, sl, rects, hw, Rp):
+    """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?"""
+    ap = a * cl - c * sl
+    cp = a * sl + c * cl
+    for t in range(rects.shape[0]):
+        if hw[t] < 0.0:
+            continue
+        if cp < rects[t, 1] - grow or cp > rects[t, 2] + grow:
+            continue
+        if abs(ap + Rp) <= hw[t]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _test_cells(
+    q, j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink, obstacle, r_near,
+    cells, ncell, settled, rg, gc, hw,
+):  # fmt: skip
+    """Exact flank/holder test of cloud point q at the listed cells of θ bin j; marks hits."""
+    x, y, h = _local(P, F, points[q])
+    is_rg = (not obstacle[q]) and math.sqrt(x * x + y * y + h * h) <= r_near
+    # A part point near the contact met the whole cutting part in the near
+    # stage already; here it only needs the holder.
+    b = -x * st[j] + y * ct[j]
+    g = -shrink[q]
+    if not _half_widths(b, g, rects, 1 if is_rg else 0, hw):
+        return
+    a = x * ct[j] + y * st[j]
+    c = h - r
+    for u in range(ncell):
+        i = cells[u]
+        if settled[j, i]:
+            continue
+        if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
+            settled[j, i] = True
+            if is_rg:
+                rg[j, i] = True
+            else:
+                gc[j, i] = True
+
+
+@njit(cache=True)
+def _compact(cells, ncell, settled, j):
+    """Drop settled cells from the list; returns the new length."""
+    m = 0
+    for u in range(ncell):
+        if not settled[j, cells[u]]:
+            cells[m] = cells[u]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _ball_cells(centre, radius, nshrink, j, P, F, ct, st, r, Rp, rects, r_near, cosl, sinl,
+                cells, ncell, out, hw):  # fmt: skip
+    """Cells of the list where a cluster ball may reach into the grown cylinders."""
+    x, y, h = _local(P, F, centre)
+    grow = radius - nshrink
+    near_part = nshrink >= 0.0 and math.sqrt(x * x + y * y + h * h) + radius <= r_near
+    b = -x * st[j] + y * ct[j]
+    if not _half_widths(b, grow, rects, 1 if near_part else 0, hw):
+        return 0
+    a = x * ct[j] + y * st[j]
+    c = h - r
+    m = 0
+    for u in range(ncell):
+        i = cells[u]
+        if _inside(a, c, grow, cosl[i], sinl[i], rects, hw, Rp):
+            out[m] = i
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def point_kernel(
+    P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
+    near, points, shrink, obstacle,
+    nodes0, c0, rad0, rep0, sh0, off0, kids0,
+    c1, rad1, rep1, sh1, off1, kids1,
+    settled, rg, gc, stats,
+):  # fmt: skip
+    """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
+
+    ``stats`` (8,) int64 accumulates work counters: level-0 pairs with candidate
+    cells, their cells, child-ball tests, their cells, point tests, their
+    cells, near-stage pairs, near-stage exact cells.
+    """
+    k = ct.shape[0]
+    n = lam.shape[0]
+    Rp = R - r
+    step = lam[1] - lam[0] if n > 1 else 1.0
+    lam_hi = lam[n - 1]
+    buf = np.empty((8 * (rects.shape[0] + 1), 2), np.int64)
+    seen = np.zeros(n, np.bool_)
+    # λ = 0: upright on the flat bottom, tip at P, the same for every θ.
+    free0 = False
+    for j in range(k):
+        if not settled[j, 0]:
+            free0 = True
+    if free0:
+        hit_rg = False
+        hit_gc = False
+        for t in range(near.shape[0]):
+            q = near[t]
+            x, y, h = _local(P, F, points[q])
+            if _tool_sd(math.hypot(x, y), h, R, r, L, holders) < -shrink[q]:
+                if not obstacle[q]:
+                    hit_rg = True
+                else:
+                    hit_gc = True
+        if not (hit_rg and hit_gc):
+            for t0 in range(nodes0.shape[0]):
+                i0 = nodes0[t0]
+                x, y, h = _local(P, F, c0[i0])
+                if _tool_sd(math.hypot(x, y), h, R, r, L, holders) >= rad0[i0] - sh0[i0]:
+                    continue
+                for u in range(off0[i0], off0[i0 + 1]):
+                    i1 = kids0[u]
+                    x, y, h = _local(P, F, c1[i1])
+                    if _tool_sd(math.hypot(x, y), h, R, r, L, holders) >= rad1[i1] - sh1[i1]:
+                        continue
+                    for w in range(off1[i1], off1[i1 + 1]):
+                        q = kids1[w]
+                        x, y, h = _local(P, F, points[q])
+                        if _tool_sd(math.hypot(x, y), h, R, r, L, holders) < -shrink[q]:
+                            d = math.sqrt(x * x + y * y + h * h)
+                            if (not obstacle[q]) and d <= r_near:
+                                hit_rg = True
+                            else:
+                                hit_gc = True
+        for j in range(k):
+            if not settled[j, 0]:
+                if hit_rg:
+                    rg[j, 0] = True
+                    settled[j, 0] = True
+                elif hit_gc:
+                    gc[j, 0] = True
+                    settled[j, 0] = True
+    # Near stage: the exact cutting part against points near the contact.
+    brad = R
+    bc0 = -r
+    bc1 = L - r
+    for t in range(near.shape[0]):
+        q = near[t]
+        x, y, h = _local(P, F, points[q])
+        sh = shrink[q]
+        if h <= sh:
+            continue
+        for j in range(k):
+            b = -x * st[j] + y * ct[j]
+            if abs(b) >= R - sh:
+                continue
+            a = x * ct[j] + y * st[j]
+            c = h - r
+            s = math.hypot(a, c)
+            phi = math.atan2(c, a)
+            m = _rect_cells(s, phi, b, -sh, brad, bc0, bc1, Rp, lam_hi, step, n, buf, 0)
+            stats[6] += 1
+            for u in range(m):
+                for i in range(buf[u, 0], buf[u, 1] + 1):
+                    if settled[j, i]:
+                        continue
+                    stats[7] += 1
+                    ang = phi + lam[i]
+                    ap = s * math.cos(ang)
+                    cp = s * math.sin(ang)
+                    if _cutter_sd(math.hypot(ap + Rp, b), cp + r, R, r, L) < -sh:
+                        settled[j, i] = True
+                        if obstacle[q]:
+                            gc[j, i] = True
+                        else:
+                            rg[j, i] = True
+    # Far stage: flank and holder cylinders, clusters depth-first. A level-0
+    # cluster's grown cylinders give candidate cells in closed form; below it,
+    # children and points are tested only at the cells still open.
+    cosl = np.cos(lam)
+    sinl = np.sin(lam)
+    cells0 = np.empty(n, np.int64)
+    cells1 = np.empty(n, np.int64)
+    hw = np.empty(rects.shape[0])
+    for t0 in range(nodes0.shape[0]):
+        i0 = nodes0[t0]
+        x, y, h = _local(P, F, c0[i0])
+        grow0 = rad0[i0] - sh0[i0]
+        if h + grow0 < h_floor:
+            continue
+        near0 = sh0[i0] >= 0.0 and math.sqrt(x * x + y * y + h * h) + rad0[i0] <= r_near
+        first0 = 1 if near0 else 0
+        for j in range(k):
+            b = -x * st[j] + y * ct[j]
+            if abs(b) - max(grow0, 0.0) > rho_max:
+                continue
+            a = x * ct[j] + y * st[j]
+            c = h - r
+            s = math.hypot(a, c)
+            phi = math.atan2(c, a)
+            m = 0
+            for t in range(first0, rects.shape[0]):
+                m = _rect_cells(
+                    s, phi, b, grow0, rects[t, 0], rects[t, 1], rects[t, 2], Rp, lam_hi, step, n,
+                    buf, m,
+                )  # fmt: skip
+            n0 = 0
+            for u in range(m):
+                for i in range(buf[u, 0], buf[u, 1] + 1):
+                    if not settled[j, i] and not seen[i]:
+                        seen[i] = True
+                        cells0[n0] = i
+                        n0 += 1
+            for u in range(n0):
+                seen[cells0[u]] = False
+            if n0 == 0:
+                continue
+            stats[0] += 1
+            stats[1] += n0
+            _test_cells(
+                rep0[i0], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink, obstacle,
+                r_near, cells0, n0, settled, rg, gc, hw,
+            )  # fmt: skip
+            n0 = _compact(cells0, n0, settled, j)
+            for u in range(off0[i0], off0[i0 + 1]):
+                if n0 == 0:
+                    break
+                i1 = kids0[u]
+                stats[2] += 1
+                stats[3] += n0
+                n1 = _ball_cells(
+                    c1[i1], rad1[i1], sh1[i1], j, P, F, ct, st, r, Rp, rects, r_near, cosl,
+                    sinl, cells0, n0, cells1, hw,
+                )  # fmt: skip
+                if n1 == 0:
+                    continue
+                _test_cells(
+                    rep1[i1], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink,
+                    obstacle, r_near, cells1, n1, settled, rg, gc, hw,
+                )  # fmt: skip
+                n1 = _compact(cells1, n1, settled, j)
+                for w in range(off1[i1], off1[i1 + 1]):
+                    if n1 == 0:
+                        break
+                    stats[4] += 1
+                    stats[5] += n1
+                    _test_cells(
+                        kids1[w], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink,
+                        obstacle, r_near, cells1, n1, settled, rg, gc, hw,
+                    )  # fmt: skip
+                    n1 = _compact(cells1, n1, settled, j)
+                n0 = _compact(cells0, n0, settled, j)
