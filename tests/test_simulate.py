@@ -235,7 +235,7 @@ def naive_simulate(cutter, blades, tips, axes):
 
 
 @pytest.mark.parametrize("cutter", [BALL, FILLET, FLAT], ids=["ball", "fillet", "flat"])
-def test_simulate_equals_uncullled_minimum(cutter):
+def test_simulate_equals_unculled_minimum(cutter):
     rng = np.random.default_rng(7)
     # a wavy surface z = 0.4 sin(x/3) cos(y/4) with exact normals
     x, y = np.meshgrid(np.linspace(-12, 12, 61), np.linspace(-12, 12, 61), indexing="ij")

@@ -197,7 +197,15 @@ def _torus_interval(z0, dz, a, b, c, rp, r, radius):
     out_hi = np.full(z0.shape, np.nan)
     if not hit.any():
         return out_lo, out_hi
-    i = np.flatnonzero(hit)
+    # chords whose both ends lie within ρ ≤ R' stay there (ρ² is convex along
+    # the line): inside the flat-bottom cylinder, no iteration needed
+    lo0, hi0 = np.where(hit, lo, 0.0), np.where(hit, hi, 0.0)
+    rho2_lo = a * lo0 * lo0 + 2.0 * b * lo0 + c
+    rho2_hi = a * hi0 * hi0 + 2.0 * b * hi0 + c
+    inner = hit & (rho2_lo <= rp * rp) & (rho2_hi <= rp * rp)
+    out_lo[inner] = lo[inner]
+    out_hi[inner] = hi[inner]
+    i = np.flatnonzero(hit & ~inner)
     z0c = z0[i] - r
     # entry: forward from lo; exit: backward from hi (reverse the line: s → -s)
     ent = _puck_entry(lo[i], hi[i], z0c, dz[i], a[i], b[i], c[i], rp, r)
@@ -667,7 +675,7 @@ def simulate(
     in the tool frame) must not exceed half its length — screened in float32
     with a 1e-3 mm margin, then in float64. A pose skipped this way could
     have lowered the height by at most 1e-9 mm, so the result equals the
-    uncullled minimum to 1e-9 mm.
+    unculled minimum to 1e-9 mm.
     """
     tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
