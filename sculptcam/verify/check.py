@@ -1,0 +1,338 @@
+"""What the machine does with a program: how it moves between blocks, limits, steps, time.
+
+The blocks come from a program reader (`sculptcam.postproc.reader`): every
+motion block's end pose in machine joints and in the part frame, with the
+kinematics mode it ran in. Between two blocks the controller moves
+
+* in joint (identity) mode (M429): X Y Z A C linearly in joint space; the tip
+  in the part frame follows ``forward(joints)`` (a bowed curve when A or C turn);
+* in TCP mode (M428): the tip linearly in the part frame, A and C linearly.
+
+`interpolate` reproduces that motion at sub-steps small enough for the cut
+simulation and the collision check (`move_reach` bounds how far any point of
+the tool moves during a move). `machine_check` judges the program against the
+machine file: axis limits (every block end, and the interior of TCP moves,
+where the joints are not linear), the largest per-move axis steps, the largest
+A and C change per mm of cutting, and the machining time from the feeds and
+the axis velocity limits.
+
+A program starts from an unknown machine position: the first blocks usually
+name only some axes (``G0 Z15`` before XY are known). A move is *known* when
+both its start and end poses have all five axes; unknown moves are counted and
+reported, never interpolated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sculptcam.machine import AXES, Machine
+from sculptcam.postproc.kinematics import (
+    axis_from_angles,
+    forward,
+    joints_from_angles,
+    limit_violation,
+    within_limits,
+)
+from sculptcam.postproc.reader import ProgramMoves
+
+#: at most this many examples of each problem kind are listed in a report
+EXAMPLES = 5
+
+
+@dataclass(frozen=True)
+class Poses:
+    """Dense tool poses along a program, interpolated the way the machine moves.
+
+    Attributes
+    ----------
+    tips : (q, 3) float, mm, part frame
+    axes : (q, 3) float, unit, part frame
+    joints : (q, 5) float, program X Y Z (mm) A C (rad)
+    block : (q,) int, index of the block whose move reaches this pose (a chain's
+        first pose: the block it starts at)
+    frac : (q,) float, fraction of that move (1 at the block's end pose)
+    chains : (c + 1,) int, offsets of runs of consecutive known moves (poses
+        of different chains are not joined by a move)
+    feed : (q,) bool, the pose lies on a feed (G1) move
+    """
+
+    tips: np.ndarray
+    axes: np.ndarray
+    joints: np.ndarray
+    block: np.ndarray
+    frac: np.ndarray
+    chains: np.ndarray
+    feed: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.tips.shape[0])
+
+    def chain(self, k: int) -> slice:
+        return slice(int(self.chains[k]), int(self.chains[k + 1]))
+
+
+def known_blocks(moves: ProgramMoves) -> np.ndarray:
+    """(b,) bool: blocks whose end pose has all five axes."""
+    return np.all(np.isfinite(moves.joints), axis=1)
+
+
+def known_moves(moves: ProgramMoves) -> np.ndarray:
+    """(b,) bool: move i (block i-1 → block i) has a known start and end (False for i = 0)."""
+    k = known_blocks(moves)
+    out = np.zeros(k.shape, dtype=bool)
+    out[1:] = k[1:] & k[:-1]
+    return out
+
+
+def _pivot(machine: Machine):
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    return r, d
+
+
+def move_reach(machine: Machine, moves: ProgramMoves, reach: float) -> np.ndarray:
+    """Upper bound of how far any tool point within ``reach`` of the tip moves, per move.
+
+    Joint mode (joints linear): with ``M = max |J - r - d|`` over the two end
+    joints (the norm of an affine function is convex, so its maximum over the
+    move is at an end), the tip moves at most ``|ΔXYZ| + |ΔA| M + |ΔC| (M + |d|)``
+    (``Rx(-A)`` turns a vector of length ≤ M, then ``Rz(-C)`` a point at most
+    ``M + |d|`` from the C axis), and the tool axis turns by at most
+    ``|ΔA| + |ΔC|``, which moves a point ``reach`` from the tip by that times
+    ``reach``. TCP mode: ``|Δtip| + (|ΔA| + |ΔC|) reach``.
+
+    Parameters
+    ----------
+    reach : float, mm, the farthest tool point from the tip
+
+    Returns
+    -------
+    (b,) float, mm; 0 for move 0 and for unknown moves
+    """
+    q = moves.joints
+    b = q.shape[0]
+    out = np.zeros(b)
+    ok = known_moves(moves)
+    if not ok.any():
+        return out
+    i = np.flatnonzero(ok)
+    q0, q1 = q[i - 1], q[i]
+    r, d = _pivot(machine)
+    dq = np.abs(q1 - q0)
+    turn = dq[:, 3] + dq[:, 4]
+    m = np.maximum(
+        np.linalg.norm(q0[:, :3] * machine.directions[:3] - r - d, axis=1),
+        np.linalg.norm(q1[:, :3] * machine.directions[:3] - r - d, axis=1),
+    )
+    joint = (
+        np.linalg.norm(dq[:, :3], axis=1)
+        + dq[:, 3] * m
+        + dq[:, 4] * (m + np.linalg.norm(d))
+        + turn * reach
+    )
+    tcp = np.linalg.norm(moves.tips[i] - moves.tips[i - 1], axis=1) + turn * reach
+    out[i] = np.where(moves.tcp[i], tcp, joint)
+    return out
+
+
+def interpolate(machine: Machine, moves: ProgramMoves, counts) -> Poses:
+    """Poses along every known move, ``counts[i]`` equal sub-steps for move i.
+
+    Parameters
+    ----------
+    counts : (b,) int ≥ 1 (entries of unknown moves are ignored)
+
+    Returns
+    -------
+    Poses; the block end poses are kept exactly.
+    """
+    counts = np.maximum(np.asarray(counts, dtype=np.int64), 1)
+    ok = known_moves(moves)
+    kb = known_blocks(moves)
+    origin = moves.part_origin
+    q_all = moves.joints
+    # a chain starts at every known block that is not reached by a known move
+    starts = np.flatnonzero(kb & ~ok)
+    mv = np.flatnonzero(ok)
+    n_per = counts[mv]
+    # rows: chain-start poses (frac 1 at their block), then the sub-steps of each move
+    seg = np.repeat(mv, n_per)
+    first = np.cumsum(n_per) - n_per
+    f = (np.arange(seg.size) - np.repeat(first, n_per) + 1) / np.repeat(n_per, n_per)
+    q0, q1 = q_all[seg - 1], q_all[seg]
+    joints = q0 + f[:, None] * (q1 - q0)
+    tips, axes = forward(machine, joints, origin)
+    tcp = moves.tcp[seg]
+    if tcp.any():
+        t0, t1 = moves.tips[seg - 1][tcp], moves.tips[seg][tcp]
+        ft = f[tcp, None]
+        tips[tcp] = t0 + ft * (t1 - t0)
+        a, c = joints[tcp, 3], joints[tcp, 4]
+        axes[tcp] = axis_from_angles(machine, a, c)
+        joints[tcp] = joints_from_angles(machine, tips[tcp], a, c, origin)
+    # exact end poses (no round-off from the lerp)
+    end = f == 1.0
+    joints[end] = q1[end]
+    tips[end] = moves.tips[seg[end]]
+    axes[end] = moves.axes[seg[end]]
+    # merge chain starts and sub-steps in program order: a start at block s sorts
+    # before the sub-steps of move s + 1
+    key = np.concatenate([starts.astype(float), seg - 1 + f])
+    order = np.argsort(key, kind="stable")
+    block = np.concatenate([starts, seg])[order]
+    frac = np.concatenate([np.ones(starts.size), f])[order]
+    all_joints = np.concatenate([q_all[starts], joints])[order]
+    all_tips = np.concatenate([moves.tips[starts], tips])[order]
+    all_axes = np.concatenate([moves.axes[starts], axes])[order]
+    is_start = np.concatenate([np.ones(starts.size, bool), np.zeros(seg.size, bool)])[order]
+    chains = np.append(np.flatnonzero(is_start), block.size).astype(np.int64)
+    feed = moves.kind[block] == 1
+    feed[is_start] = False
+    return Poses(all_tips, all_axes, all_joints, block, frac, chains, feed)
+
+
+def limit_violations(machine: Machine, moves: ProgramMoves, poses: Poses | None = None) -> list:
+    """Blocks (and TCP-move interior poses) outside the machine's axis limits.
+
+    Under joint interpolation the joints between two in-limit ends stay inside
+    the (box-shaped) limits, so block ends suffice; TCP moves are checked at
+    their interpolated poses too.
+
+    Returns
+    -------
+    list of dict, one per offending block: ``block``, ``line``, ``what``
+        (``limit_violation``'s words), ``interior`` (True when only an
+        interpolated pose of a TCP move is outside).
+    """
+    out = {}
+    kb = known_blocks(moves)
+    bad = kb & ~within_limits(machine, np.where(np.isfinite(moves.joints), moves.joints, 0.0))
+    for i in np.flatnonzero(bad):
+        out[int(i)] = {
+            "block": int(i),
+            "line": int(moves.line[i]),
+            "what": limit_violation(machine, moves.joints[i]),
+            "interior": False,
+        }
+    if poses is not None and poses.count:
+        inner = moves.tcp[poses.block] & (poses.frac < 1.0)
+        bad_p = inner & ~within_limits(machine, poses.joints)
+        for j in np.flatnonzero(bad_p):
+            i = int(poses.block[j])
+            if i not in out:
+                out[i] = {
+                    "block": i,
+                    "line": int(moves.line[i]),
+                    "what": limit_violation(machine, poses.joints[j]) + " (inside the TCP move)",
+                    "interior": True,
+                }
+    return [out[k] for k in sorted(out)]
+
+
+def block_times(machine: Machine, moves: ProgramMoves, lengths) -> np.ndarray:
+    """Minutes per move: max(programmed time, each axis's travel / its velocity limit).
+
+    Programmed time: G93 ``1 / F``; G94 ``length / F`` (LinuxCNC's length: the
+    XYZ travel, or the A/C travel in degrees when XYZ do not move); rapids only
+    the axis limits (at the rapid velocities). Unknown moves count 0.
+
+    Parameters
+    ----------
+    lengths : (b,) float, mm, XYZ joint travel of each move
+    """
+    ok = known_moves(moves)
+    t = np.zeros(moves.kind.shape[0])
+    i = np.flatnonzero(ok)
+    if i.size == 0:
+        return t
+    dq = np.abs(moves.joints[i] - moves.joints[i - 1])
+    rapid = moves.kind[i] == 0
+    vmax = np.where(rapid[:, None], machine.rapid_velocity, machine.feed_velocity)
+    t_axes = (dq / vmax).max(axis=1)
+    f = moves.feed[i]
+    xyz = np.asarray(lengths)[i]
+    rot = np.degrees(np.hypot(dq[:, 3], dq[:, 4]))
+    length = np.where(xyz > 1e-7, xyz, rot)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        prog = np.where(moves.inverse_time[i], 1.0 / f, length / f)
+    prog = np.where(rapid | ~np.isfinite(prog), 0.0, prog)
+    t[i] = np.maximum(prog, t_axes)
+    return t
+
+
+def machine_check(machine: Machine, moves: ProgramMoves, poses: Poses) -> dict:
+    """Axis limits, steps, rotary rates and time of a program (JSON-ready).
+
+    Returns
+    -------
+    dict with
+        ``axis_limit_violations`` (int) and ``axis_limit_examples`` (the first
+        few, each with block, line and what),
+        ``max_axis_step`` ({X, Y, Z: mm, A, C: deg} over all known moves, and
+        the program line of each), ``max_a_deg_per_mm`` / ``max_c_deg_per_mm``
+        (largest |ΔA| and |ΔC| per mm of tip travel over feed moves that move
+        the tip at least 1 µm, with their lines), ``a_range_deg``,
+        ``c_range_deg``, ``machining_time_min``, ``cutting_time_min``,
+        ``rapid_time_min``, ``feed_length_mm`` (tip path in the part frame),
+        ``blocks``, ``unknown_moves`` (moves from a position not fully known).
+    """
+    viol = limit_violations(machine, moves, poses)
+    ok = known_moves(moves)
+    i = np.flatnonzero(ok)
+    q = moves.joints
+    dq = np.abs(q[i] - q[i - 1]) if i.size else np.zeros((0, 5))
+    steps = {}
+    for k, name in enumerate(AXES):
+        if dq.shape[0] == 0:
+            steps[name] = {"value": 0.0, "line": None}
+            continue
+        j = int(np.argmax(dq[:, k]))
+        value = float(dq[j, k])
+        steps[name] = {
+            "value": math.degrees(value) if k >= 3 else value,
+            "line": int(moves.line[i[j]]),
+        }
+    # tip path length per move from the dense poses (the bowed path in joint mode)
+    seg_len = np.zeros(q.shape[0])
+    if poses.count > 1:
+        d = np.linalg.norm(np.diff(poses.tips, axis=0), axis=1)
+        start = np.zeros(poses.count, dtype=bool)
+        start[poses.chains[:-1]] = True
+        np.add.at(seg_len, poses.block[1:], np.where(start[1:], 0.0, d))
+    xyz_len = np.zeros(q.shape[0])
+    if i.size:
+        xyz_len[i] = np.linalg.norm(q[i, :3] - q[i - 1, :3], axis=1)
+    times = block_times(machine, moves, xyz_len)
+    feed = ok & (moves.kind == 1)
+    fi = np.flatnonzero(feed & (seg_len >= 1e-3))
+    rates = {}
+    for k, name in ((3, "a"), (4, "c")):
+        if fi.size == 0:
+            rates[name] = {"value": 0.0, "line": None}
+            continue
+        r = np.degrees(np.abs(q[fi, k] - q[fi - 1, k])) / seg_len[fi]
+        j = int(np.argmax(r))
+        rates[name] = {"value": float(r[j]), "line": int(moves.line[fi[j]])}
+    kb = known_blocks(moves)
+    a = np.degrees(q[kb, 3]) if kb.any() else np.zeros(1)
+    c = np.degrees(q[kb, 4]) if kb.any() else np.zeros(1)
+    return {
+        "axis_limit_violations": len(viol),
+        "axis_limit_examples": viol[:EXAMPLES],
+        "max_axis_step": steps,
+        "max_a_deg_per_mm": rates["a"],
+        "max_c_deg_per_mm": rates["c"],
+        "a_range_deg": [float(a.min()), float(a.max())],
+        "c_range_deg": [float(c.min()), float(c.max())],
+        "machining_time_min": float(times.sum()),
+        "cutting_time_min": float(times[feed].sum()),
+        "rapid_time_min": float(times[ok & (moves.kind == 0)].sum()),
+        "feed_length_mm": float(seg_len[feed].sum()),
+        "blocks": int(q.shape[0]),
+        "unknown_moves": int(np.count_nonzero(~ok[1:])) if q.shape[0] > 1 else 0,
+    }

@@ -1,0 +1,569 @@
+"""The verify stage: judge a program for a job by re-simulating it.
+
+``verify_program(job, text)`` reads the G-code (our reader, or LinuxCNC's
+``rs274``), interpolates every move the way the controller does
+(`check.interpolate`), cuts a blade grid on the design surface with the
+resulting poses (`simulate.simulate`), checks the holder against the part and
+the whole tool (cutter body, holder) against every obstacle over all moves,
+links and rapids included (`collide.segment_collisions`), checks the machine
+(`check.machine_check`) and returns the report dict and the arrays behind it.
+It uses the job's surface, cutter, obstacles and machine, never the planner:
+any program for that job's machine can be checked, hand-edited or not.
+
+Choices (documented here and in the report's ``settings``):
+
+* **Blade spacing.** `simulate.grid_spacing(cutter, h)` is the spacing that
+  reads a cusp of height h to within h/10 (with the sharpest profile, r_f).
+  On a whole part that is often millions of blades (chair seat: 0.027 mm,
+  31 M), so the coarse grid is capped at ``max_blades``: its spacing is
+  ``max(grid_spacing, √(area / max_blades))`` along the surface (u and v
+  counts from the arc lengths of the parameter lines). The coarse grid gives
+  the map, the 99th percentile and the uncut area. Then *refinement*: around
+  the ``refine`` highest local maxima of the coarse heights and the
+  ``refine`` deepest local minima below ``gouge_tol / 2``, a patch of ±1
+  coarse cell is re-sampled at ``grid_spacing`` and simulated again; the
+  maximum scallop and the gouge depth are the extremes over both grids.
+  A ridge or a dip narrower than the coarse spacing that lies away from
+  every refined extreme can still be under-read: the report states the coarse
+  spacing as ``blade_spacing_mm``.
+* **Blades** run from ``below`` under the surface (deepest gouge measured) to
+  the stock allowance ``stock`` above it (height of an uncut blade).
+* **Sub-steps.** Every move is cut into ``ceil(D / Δs)`` sub-steps, with D
+  `check.move_reach`'s bound on how far any point of the cutting part moves
+  (reach ``hypot(L, R)``) and ``Δs`` the step of `simulate.substeps` for an
+  error ``eps = h / 10`` (``√(8 eps / (1/r_f + κ_max))``, ``2 eps`` for a flat
+  end), κ_max the largest |κ| of the surface on the blade grid.
+* **Collisions.** Part: the holder (there is no separate non-cutting shank:
+  the whole 0…L counts as cutting, and a flank that touches the part is a
+  gouge in the simulation) against the coarse blade points. Obstacles: the
+  cutter body from the tip and the holder against points of the obstacle
+  meshes (`collide.mesh_surface_points`, ``obstacle_spacing``). Each move is
+  sampled with ``collision_tol`` (`collide.segment_collisions`), and any
+  sample within ``collision_tol`` of touching counts (the holder is never
+  allowed to touch). ``collisions`` counts distinct (block, tool part, object)
+  triples.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sculptcam.errors import InputError
+from sculptcam.geometry.frames import local_geometry, normal_sign
+from sculptcam.machine import load_machine
+from sculptcam.verify import check
+from sculptcam.verify import simulate as sim
+from sculptcam.verify.collide import SHANK, mesh_surface_points, segment_collisions
+
+#: gouge depth beyond which a program is unsafe (mm), the issue's 0.005 mm
+GOUGE_TOL = 0.005
+#: blade cap of the coarse grid; ~10 s of simulation on the chair seat
+MAX_BLADES = 300_000
+#: fine points per patch side at most (a patch spans two coarse cells)
+MAX_PATCH = 41
+#: G-codes a program may use; other motion (arcs, canned cycles) is refused
+_UNSUPPORTED = re.compile(r"\bG0*(2|3|5|5\.1|5\.2|12|13|33|38\.\d|73|76|8[1-9])(?![0-9.])")
+
+
+@dataclass(frozen=True)
+class VerifySettings:
+    """How a program is judged (mm). See the module docstring for each choice.
+
+    ``spacing`` overrides the coarse blade spacing (None: `grid_spacing`, capped
+    at ``max_blades``); ``substep_eps`` the sub-step error (None: h / 10).
+    """
+
+    scallop: float
+    gouge_tol: float = GOUGE_TOL
+    max_blades: int = MAX_BLADES
+    stock: float = 0.5
+    below: float = 1.0
+    refine: int = 64
+    collision_tol: float = 0.05
+    obstacle_spacing: float = 0.5
+    spacing: float | None = None
+    substep_eps: float | None = None
+
+    @classmethod
+    def from_job(cls, job, **overrides) -> VerifySettings:
+        h = float(job.tolerances.scallop)
+        base = cls(scallop=h, stock=max(0.5, 5.0 * h))
+        return cls(**{**asdict(base), **overrides})
+
+    @property
+    def eps(self) -> float:
+        """Allowed discretisation error of the pose sub-steps (default h / 10), mm."""
+        return self.substep_eps if self.substep_eps is not None else self.scallop / 10.0
+
+
+@dataclass(frozen=True)
+class Verification:
+    """A verify result: the report and the arrays behind it (for the pictures).
+
+    report : dict, JSON-ready (see `sculptcam.verify.report`)
+    blades : BladeGrid, the coarse grid (u-major, ``grid`` = (nu, nv))
+    remaining : (n,) float, mm, remaining height per coarse blade
+    grid : (nu, nv)
+    fine_points, fine_remaining : (f, 3), (f,) the refined patches
+    moves : ProgramMoves
+    poses : check.Poses
+    problems : list of str, one line per reason the program is unsafe
+    """
+
+    report: dict
+    blades: sim.BladeGrid
+    remaining: np.ndarray
+    grid: tuple[int, int]
+    fine_points: np.ndarray
+    fine_remaining: np.ndarray
+    moves: object
+    poses: check.Poses
+    problems: list = field(default_factory=list)
+
+    @property
+    def safe(self) -> bool:
+        return not self.problems
+
+
+# --------------------------------------------------------------------------
+# reading
+
+
+def _setup_origin(job, machine) -> np.ndarray:
+    """W of the job's setup (post.part_origin, or 'auto' from the surface box)."""
+    if job.post.part_origin is not None:
+        return np.asarray(job.post.part_origin, dtype=float)
+    from sculptcam.postproc.cldata import auto_part_origin, surface_bbox
+    from sculptcam.sampling import job_surface
+
+    box = surface_bbox(job_surface(job), job.surface.domain)
+    return auto_part_origin(box, machine.rot_point)
+
+
+def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
+    """The program's motion blocks (`ProgramMoves`).
+
+    Parameters
+    ----------
+    parser : 'own' (sculptcam's reader of G0/G1/G93/G94/G10 L2/TCP M-codes) or
+        'rs274' (LinuxCNC's interpreter, which must be installed; ``path`` is
+        then the program file)
+    path : the program file, for messages (and for rs274)
+
+    A program without a ``(PART_ORIGIN …)`` line is read with the job's setup.
+    Arcs, canned cycles and probing moves are refused (InputError naming the
+    line): their motion is not simulated.
+    """
+    from sculptcam.postproc.reader import parse_rs274, part_origin_of, read_program, run_rs274
+
+    for number, raw in enumerate(text.splitlines(), start=1):
+        body = re.sub(r"\([^)]*\)", "", raw).upper()
+        body = body.split(";", 1)[0]
+        m = _UNSUPPORTED.search(body)
+        if m:
+            raise InputError(
+                f"line {number}: {m.group(0)} is not supported (verify simulates G0 and G1 "
+                "moves only); post the program with straight moves",
+                path,
+            )
+    try:
+        origin = part_origin_of(text)
+        has_origin = True
+    except InputError:
+        origin = _setup_origin(job, machine)
+        has_origin = False
+    if parser == "rs274":
+        if shutil.which("rs274") is None:
+            raise InputError(
+                "--parser rs274 needs LinuxCNC's rs274 (Debian package linuxcnc-uspace)", path
+            )
+        if path is None:
+            raise InputError("the rs274 parser needs the program as a file", None)
+        from sculptcam.postproc.reader import Rs274Error
+
+        try:
+            out = run_rs274(path, machine)
+        except Rs274Error as exc:
+            raise InputError(f"rs274 rejected the program: {exc}", path) from exc
+        return parse_rs274(out, machine, origin)
+    if parser != "own":
+        raise InputError(f"unknown parser {parser!r} (expected own or rs274)", path)
+    if has_origin:
+        return read_program(text, machine)
+    o = origin
+    header = f"(PART_ORIGIN X{o[0]:.6f} Y{o[1]:.6f} Z{o[2]:.6f})\n"
+    moves = read_program(header + text, machine)
+    # line numbers of the program as given
+    return type(moves)(**{**moves.__dict__, "line": moves.line - 1})
+
+
+# --------------------------------------------------------------------------
+# blades
+
+
+def _line_lengths(points: np.ndarray) -> tuple[float, float]:
+    """Largest polyline length along u and along v of a (a, b, 3) grid of points."""
+    du = np.linalg.norm(np.diff(points, axis=0), axis=2).sum(axis=0).max()
+    dv = np.linalg.norm(np.diff(points, axis=1), axis=2).sum(axis=1).max()
+    return float(du), float(dv)
+
+
+def _surface_points(surface, sign, u, v):
+    """Points, unit normals toward the tool and |Su × Sv| at (u, v) arrays."""
+    S, Su, Sv = surface.first_derivatives(u, v)
+    cross = np.cross(Su, Sv) * sign
+    jac = np.linalg.norm(cross, axis=-1)
+    scale = np.abs(S).max(initial=1.0)
+    bad = ~(jac > 1e-12 * scale * scale)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = cross / jac[..., None]
+    if bad.any():  # degenerate points: the frames module's fallback normal
+        geo = local_geometry(surface, u[bad], v[bad], sign)
+        normals[bad] = geo.normals
+    return S, normals, jac
+
+
+def design_blades(surface, domain, sign, spacing_req: float, settings: VerifySettings):
+    """The coarse blade grid over the normalised ``domain``.
+
+    Returns
+    -------
+    blades : BladeGrid (uv in the knot domain)
+    grid : (nu, nv)
+    weights : (n,) float, mm², surface area each blade stands for (trapezoid rule)
+    area : float, mm²
+    kappa_max : float, 1/mm, largest |κ| over a 41 × 41 grid of the domain
+    """
+    (s0, s1), (t0, t1) = domain
+    s = np.linspace(s0, s1, 41)
+    t = np.linspace(t0, t1, 41)
+    us, vs = surface.from_normalized(*np.meshgrid(s, t, indexing="ij"))
+    geo = local_geometry(surface, us, vs, sign)
+    lu, lv = _line_lengths(geo.points)
+    kappa = float(np.nanmax(np.abs(np.stack([geo.k_max, geo.k_min]))))
+    # area on the probe grid: |Su × Sv| du dv, trapezoid
+    _, _, jac = _surface_points(surface, sign, us, vs)
+    uu, vv = us[:, 0], vs[0, :]
+    area = float(np.trapezoid(np.trapezoid(jac, vv, axis=1), uu))
+    if settings.spacing is not None:
+        spacing = float(settings.spacing)
+    else:
+        spacing = max(spacing_req, math.sqrt(area / settings.max_blades))
+    nu = max(2, math.ceil(lu / spacing - 1e-9) + 1)
+    nv = max(2, math.ceil(lv / spacing - 1e-9) + 1)
+    s = np.linspace(s0, s1, nu)
+    t = np.linspace(t0, t1, nv)
+    u, v = surface.from_normalized(*np.meshgrid(s, t, indexing="ij"))
+    pts, nrm, jac = _surface_points(surface, sign, u, v)
+    # trapezoid weights in u and v times the Jacobian
+    wu = np.gradient(u[:, 0]) if nu > 1 else np.ones(1)
+    wv = np.gradient(v[0, :]) if nv > 1 else np.ones(1)
+    wu[[0, -1]] *= 0.5
+    wv[[0, -1]] *= 0.5
+    weights = (jac * wu[:, None] * wv[None, :]).ravel()
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    blades = sim.blade_grid(
+        pts.reshape(-1, 3),
+        nrm.reshape(-1, 3),
+        settings.below,
+        settings.stock,
+        spacing=spacing,
+        uv=uv,
+    )
+    return blades, (nu, nv), weights, float(weights.sum()), kappa
+
+
+def _local_extremes(height: np.ndarray, grid, sign: float) -> np.ndarray:
+    """Flat indices of the grid's local maxima of ``sign * height`` (3 × 3), best first."""
+    from scipy.ndimage import maximum_filter
+
+    g = (sign * height).reshape(grid)
+    peak = g >= maximum_filter(g, size=3, mode="nearest")
+    idx = np.flatnonzero(peak.ravel())
+    return idx[np.argsort(-(sign * height)[idx], kind="stable")]
+
+
+def refine_patches(surface, sign, blades, grid, centres, spacing_req, settings):
+    """Fine blades (spacing ``spacing_req``) over ±1 coarse cell around ``centres``."""
+    nu, nv = grid
+    uv = blades.uv.reshape(nu, nv, 2)
+    pts_all, nrm_all = [], []
+    for c in centres:
+        i, j = divmod(int(c), nv)
+        i0, i1 = max(i - 1, 0), min(i + 1, nu - 1)
+        j0, j1 = max(j - 1, 0), min(j + 1, nv - 1)
+        u0, u1 = uv[i0, j, 0], uv[i1, j, 0]
+        v0, v1 = uv[i, j0, 1], uv[i, j1, 1]
+        n_u = min(MAX_PATCH, max(2, math.ceil((i1 - i0) * blades.spacing / spacing_req) + 1))
+        n_v = min(MAX_PATCH, max(2, math.ceil((j1 - j0) * blades.spacing / spacing_req) + 1))
+        u, v = np.meshgrid(np.linspace(u0, u1, n_u), np.linspace(v0, v1, n_v), indexing="ij")
+        p, n, _ = _surface_points(surface, sign, u.ravel(), v.ravel())
+        pts_all.append(p)
+        nrm_all.append(n)
+    if not pts_all:
+        return None
+    return sim.blade_grid(
+        np.concatenate(pts_all),
+        np.concatenate(nrm_all),
+        settings.below,
+        settings.stock,
+        spacing=spacing_req,
+    )
+
+
+# --------------------------------------------------------------------------
+# collisions
+
+
+def _collisions(job, cutter, poses, part_points, settings, progress):
+    """Collision records (sorted by block) and the obstacle point count."""
+    from sculptcam.geometry.scene import load_obstacle
+
+    objects = [("part", part_points, None)]
+    for p in job.obstacles:
+        mesh = load_obstacle(p)
+        objects.append(
+            (f"obstacle {Path(p).name}", mesh_surface_points(mesh, settings.obstacle_spacing), 0.0)
+        )
+    found = {}
+    n_obstacle = 0
+    for name, points, shank_from in objects:
+        if points.shape[0] == 0:
+            continue
+        if name != "part":
+            n_obstacle += points.shape[0]
+        tree = cKDTree(points)
+        for k in range(poses.chains.size - 1):
+            sl = poses.chain(k)
+            tips, axes = poses.tips[sl], poses.axes[sl]
+            if tips.shape[0] < 2:
+                continue
+            hits = segment_collisions(
+                cutter,
+                tips,
+                axes,
+                points,
+                tol=settings.collision_tol,
+                shank_from=shank_from,
+                tree=tree,
+            )
+            for h in hits:
+                pose = sl.start + h["move"] + 1
+                block = int(poses.block[pose])
+                what = "tool body" if h["segment"] == SHANK else f"holder segment {h['segment']}"
+                key = (block, what, name)
+                if key not in found or h["depth"] > found[key]["depth_mm"]:
+                    found[key] = {
+                        "block": block,
+                        "tool": what,
+                        "object": name,
+                        "point": [round(float(x), 4) for x in points[h["point"]]],
+                        "depth_mm": float(h["depth"]),
+                        "points_inside": int(h["count"]),
+                    }
+        if progress is not None:
+            progress(f"collisions: {name} checked ({points.shape[0]} points)")
+    return [found[k] for k in sorted(found)], n_obstacle
+
+
+# --------------------------------------------------------------------------
+# the stage
+
+
+def _gouge_examples(cutter, blades, height, idx, poses, moves, limit):
+    """Where the deepest gouges are and which block cut them."""
+    out = []
+    tree = cKDTree(poses.tips)
+    reach = math.hypot(cutter.length, cutter.radius) + blades.below + blades.above
+    for b in idx[:limit]:
+        p = blades.points[b]
+        near = np.asarray(tree.query_ball_point(p, reach), dtype=int)
+        line = block = None
+        if near.size:
+            t_in, _ = sim.line_cutter_interval(
+                cutter,
+                poses.tips[near],
+                poses.axes[near],
+                np.broadcast_to(p, (near.size, 3)),
+                np.broadcast_to(blades.normals[b], (near.size, 3)),
+            )
+            if np.isfinite(t_in).any():
+                j = int(near[np.nanargmin(t_in)])
+                block = int(poses.block[j])
+                line = int(moves.line[block])
+        ex = {
+            "point": [round(float(x), 4) for x in p],
+            "depth_mm": round(float(-height[b]), 6),
+            "line": line,
+            "block": block,
+        }
+        if blades.uv is not None:
+            ex["uv"] = [round(float(x), 6) for x in blades.uv[b]]
+        out.append(ex)
+    return out
+
+
+def verify_program(
+    job,
+    text: str,
+    *,
+    settings: VerifySettings | None = None,
+    parser: str = "own",
+    path=None,
+    machine=None,
+    progress=None,
+) -> Verification:
+    """Verify a program's G-code for a job (see the module docstring).
+
+    Parameters
+    ----------
+    job : Job
+    text : str, the program
+    settings : VerifySettings, default `VerifySettings.from_job(job)`
+    parser : 'own' | 'rs274'
+    path : the program file (messages; required for rs274)
+    machine : Machine, default the job's
+    progress : callable(str), optional, one line per step
+
+    Returns
+    -------
+    Verification
+    """
+    from sculptcam.sampling import job_surface
+
+    say = progress or (lambda _msg: None)
+    settings = settings or VerifySettings.from_job(job)
+    machine = machine or load_machine(job.machine)
+    cutter = job.cutter
+    times = {}
+    t0 = time.perf_counter()
+    moves = read_moves(job, machine, text, parser=parser, path=path)
+    if moves.kind.size == 0:
+        raise InputError("the program has no motion blocks", path)
+    times["read_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    surface = job_surface(job)
+    sign = normal_sign(surface, job.surface.normal)
+    spacing_req = sim.grid_spacing(cutter, settings.scallop)
+    blades, grid, weights, area, kappa = design_blades(
+        surface, job.surface.domain, sign, spacing_req, settings
+    )
+    times["blades_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if cutter.corner_radius > 0.0:
+        ds = math.sqrt(8.0 * settings.eps / (1.0 / cutter.corner_radius + kappa))
+    else:
+        ds = 2.0 * settings.eps
+    reach = math.hypot(cutter.length, cutter.radius)
+    counts = np.maximum(1, np.ceil(check.move_reach(machine, moves, reach) / ds - 1e-12))
+    poses = check.interpolate(machine, moves, counts.astype(np.int64))
+    times["interpolate_s"] = time.perf_counter() - t0
+    say(
+        f"verify: {moves.kind.size} blocks → {poses.count} poses (Δs {ds:.3f} mm), "
+        f"{blades.points.shape[0]} blades at {blades.spacing:.3f} mm"
+    )
+
+    t0 = time.perf_counter()
+    height = sim.simulate(cutter, blades, poses.tips, poses.axes)
+    times["simulate_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    maxima = _local_extremes(height, grid, +1.0)
+    maxima = maxima[height[maxima] > 0.0][: settings.refine]
+    minima = _local_extremes(height, grid, -1.0)
+    minima = minima[height[minima] < -0.5 * settings.gouge_tol][: settings.refine]
+    centres = np.concatenate([maxima, minima])
+    fine_pts = np.zeros((0, 3))
+    fine_h = np.zeros(0)
+    if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
+        fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
+        fine_h = sim.simulate(cutter, fine, poses.tips, poses.axes)
+        fine_pts = fine.points
+    else:
+        centres = centres[:0]
+    times["refine_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    collisions, n_obstacle = _collisions(job, cutter, poses, blades.points, settings, say)
+    times["collide_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    mc = check.machine_check(machine, moves, poses)
+    times["machine_s"] = time.perf_counter() - t0
+
+    for c in collisions:
+        c["line"] = int(moves.line[c["block"]])
+    all_h = np.concatenate([height, fine_h])
+    gouge_mask = height < -settings.gouge_tol
+    deepest = np.flatnonzero(gouge_mask)
+    deepest = deepest[np.argsort(height[deepest], kind="stable")]
+    examples = _gouge_examples(cutter, blades, height, deepest, poses, moves, check.EXAMPLES)
+    uncut = weights[height > settings.scallop].sum()
+    max_gouge = max(0.0, float(-all_h.min()))
+    report = {
+        "max_scallop_mm": float(max(0.0, all_h.max())),
+        "p99_scallop_mm": float(max(0.0, np.percentile(height, 99))),
+        "max_gouge_mm": max_gouge,
+        "gouge_points": int(np.count_nonzero(gouge_mask))
+        + int(np.count_nonzero(fine_h < -settings.gouge_tol)),
+        "gouge_examples": examples,
+        "uncut_area_pct": float(100.0 * uncut / area) if area > 0 else 0.0,
+        "uncut_blades": int(np.count_nonzero(height >= settings.stock)),
+        "collisions": len(collisions),
+        "collision_examples": collisions[: check.EXAMPLES],
+        **mc,
+        "surface_area_mm2": area,
+        "blades": int(blades.points.shape[0]),
+        "blade_grid": [int(grid[0]), int(grid[1])],
+        "blade_spacing_mm": float(blades.spacing),
+        "blade_spacing_required_mm": float(spacing_req),
+        "fine_blades": int(fine_h.size),
+        "refined_patches": int(centres.size),
+        "poses": poses.count,
+        "substep_mm": ds,
+        "obstacle_points": n_obstacle,
+        "kappa_max_per_mm": kappa,
+        "parser": parser,
+        "settings": asdict(settings),
+        "verify_times_s": {k: round(v, 3) for k, v in times.items()},
+    }
+    problems = []
+    if max_gouge > settings.gouge_tol:
+        where = examples[0] if examples else None
+        at = f" at {where['point']} (line {where['line']})" if where else ""
+        problems.append(f"gouge {max_gouge:.4f} mm > {settings.gouge_tol:g} mm{at}")
+    if collisions:
+        c = collisions[0]
+        problems.append(
+            f"{len(collisions)} collision(s): first {c['tool']} touches the {c['object']} "
+            f"at {c['point']} (line {c['line']})"
+        )
+    if mc["axis_limit_violations"]:
+        e = mc["axis_limit_examples"][0]
+        problems.append(
+            f"{mc['axis_limit_violations']} axis-limit violation(s): first at line "
+            f"{e['line']}: {e['what']}"
+        )
+    report["safe"] = not problems
+    report["problems"] = problems
+    return Verification(report, blades, height, grid, fine_pts, fine_h, moves, poses, problems)
+
+
+def verify_file(job, program, **kwargs) -> Verification:
+    """`verify_program` on a program file (InputError when it cannot be read)."""
+    path = Path(program)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the program ({exc})", path) from exc
+    return verify_program(job, text, path=path, **kwargs)
