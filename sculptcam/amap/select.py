@@ -1,0 +1,144 @@
+"""Cutter selection (the paper's "optimal cutter", §3): the largest cutter whose
+A-map is non-empty at every sample point."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from sculptcam.errors import InputError
+from sculptcam.geometry.cutter import Cutter, HolderSegment
+
+
+def _number(value, file, field, *, minimum=None, positive=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"expected a number, got {value!r}", file, field)
+    value = float(value)
+    if positive and not value > 0:
+        raise InputError(f"must be > 0, got {value:g}", file, field)
+    if minimum is not None and value < minimum:
+        raise InputError(f"must be ≥ {minimum:g}, got {value:g}", file, field)
+    return value
+
+
+def load_tools(path) -> list[tuple[str, Cutter]]:
+    """Read a tool list: a YAML list (or ``{tools: [...]}``) of cutters with the
+    fields of a job's ``cutter:`` (radius, corner_radius, length, holder) and an
+    optional ``name``.
+
+    Raises
+    ------
+    InputError naming the file and the field.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("tool list not found", path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise InputError(f"not valid YAML: {exc}", path) from exc
+    if isinstance(data, dict) and set(data) == {"tools"}:
+        data = data["tools"]
+    if not isinstance(data, list) or not data:
+        raise InputError("expected a non-empty list of cutters (or {tools: [...]})", path)
+    tools = []
+    for i, item in enumerate(data):
+        where = f"tools[{i}]"
+        if not isinstance(item, dict):
+            raise InputError("expected a mapping with radius, corner_radius, length", path, where)
+        unknown = set(item) - {"name", "radius", "corner_radius", "length", "holder"}
+        if unknown:
+            key = sorted(unknown)[0]
+            raise InputError(
+                "unknown key (allowed: name, radius, corner_radius, length, holder)",
+                path,
+                f"{where}.{key}",
+            )
+        for key in ("radius", "corner_radius", "length"):
+            if key not in item:
+                raise InputError("missing required field", path, f"{where}.{key}")
+        radius = _number(item["radius"], path, f"{where}.radius", positive=True)
+        corner = _number(item["corner_radius"], path, f"{where}.corner_radius", minimum=0.0)
+        if corner > radius:
+            raise InputError(
+                f"must be ≤ radius ({radius:g}), got {corner:g}", path, f"{where}.corner_radius"
+            )
+        length = _number(item["length"], path, f"{where}.length", positive=True)
+        if length <= corner:
+            raise InputError(
+                f"must exceed corner_radius ({corner:g}), got {length:g}", path, f"{where}.length"
+            )
+        holder = []
+        raw = item.get("holder") or []
+        if not isinstance(raw, list):
+            raise InputError("expected a list of {radius, length}", path, f"{where}.holder")
+        for h, seg in enumerate(raw):
+            hw = f"{where}.holder[{h}]"
+            if not isinstance(seg, dict) or set(seg) - {"radius", "length"}:
+                raise InputError("expected {radius, length}", path, hw)
+            holder.append(
+                HolderSegment(
+                    _number(seg.get("radius"), path, f"{hw}.radius", positive=True),
+                    _number(seg.get("length"), path, f"{hw}.length", positive=True),
+                )
+            )
+        name = item.get("name") or f"R{radius:g} r{corner:g} L{length:g}"
+        tools.append((str(name), Cutter(radius, corner, length, tuple(holder))))
+    return tools
+
+
+def size_key(cutter: Cutter) -> tuple:
+    """Larger first: outer radius, then corner radius, then shorter gauge length."""
+    return (-cutter.radius, -cutter.corner_radius, cutter.length)
+
+
+def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
+    """Evaluate each cutter's A-maps on the job's samples; the largest with none empty wins.
+
+    Returns
+    -------
+    dict
+        ``selected`` (name or None), ``cutter`` (its fields), and ``tools``:
+        one entry per cutter, largest first, with ``accessible`` and, for a
+        rejected cutter, the inaccessible ``count``, ``regions`` and
+        ``bounds`` (`stage.inaccessible_report`).
+    """
+    from sculptcam.amap.amap import compute_amap
+    from sculptcam.amap.stage import inaccessible_report, job_inputs
+    from sculptcam.pipeline import samples_for
+
+    samples, _ = samples_for(job, None)
+    order = sorted(tools, key=lambda nt: size_key(nt[1]))
+    results, selected = [], None
+    base = job_inputs(job, samples)
+    for name, cutter in order:
+        # Obstacle sampling depends on the cutter: redo it for this one.
+        from dataclasses import replace
+
+        inputs = job_inputs(replace(job, cutter=cutter), samples) if job.obstacles else base
+        amap = compute_amap(
+            samples,
+            cutter,
+            job.amap,
+            inputs["tilt_range_deg"],
+            obstacle_points=inputs["obstacle_points"],
+            refine=base["refine"],
+            tol=inputs["tol"],
+            margin=inputs["margin"],
+            workers=workers,
+            progress=None if progress is None else progress(name),
+        )
+        report = inaccessible_report(amap, samples)
+        entry = {"name": name, "cutter": cutter.as_dict(), "accessible": report["count"] == 0}
+        if report["count"]:
+            entry.update(count=report["count"], regions=report["regions"], bounds=report["bounds"])
+        results.append(entry)
+        if selected is None and report["count"] == 0:
+            selected = entry
+    return {
+        "selected": None if selected is None else selected["name"],
+        "cutter": None if selected is None else selected["cutter"],
+        "points": samples.m,
+        "tools": results,
+    }

@@ -1,0 +1,106 @@
+"""`sculptcam amap`: accessibility maps at every sample point, or at one point."""
+
+from __future__ import annotations
+
+import time
+
+import click
+
+from sculptcam.cli.options import (
+    Progress,
+    echo_json,
+    force_option,
+    job_argument,
+    json_option,
+    output_option,
+    quiet_option,
+)
+
+
+@click.command("amap")
+@job_argument
+@output_option
+@click.option("--at", "at", default=None, metavar="U,V", help="One point, normalised (0–1).")
+@click.option(
+    "--plot",
+    "plot",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="With --at: draw the A-map in the (θ, λ) plane to this PNG.",
+)
+@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@json_option
+@force_option
+@quiet_option
+def command(job_file, output, at, plot, workers, as_json, force, quiet):
+    """Cutter accessibility maps (A-maps) over (θ, λ) → DIR/amap.npz.
+
+    For each sample point, θ bin and tilt λ: is the posture free of machine
+    limits (ML), local gouging (LG), rear gouging (RG) and global collision
+    (GC)? Writes the feasibility mask, λ_min / λ_max per bin and the bounding
+    constraints; reuses DIR/amap.npz (and samples.npz) when current unless
+    --force. Points with an empty A-map are reported (the map is still
+    written; later stages refuse to cut them).
+
+    With --at U,V: computes and prints the A-map at one point (JSON with
+    --json), and with --plot draws it.
+
+    Example: sculptcam amap samples/chair_seat/job.yaml -o out/seat --at 0.2,0.8 --plot a.png
+    """
+    from sculptcam.amap.stage import (
+        amap_at,
+        amap_for,
+        describe_region,
+        inaccessible_report,
+        parse_at,
+        plot_point,
+    )
+    from sculptcam.errors import InputError
+    from sculptcam.job import load_job
+    from sculptcam.pipeline import ARTIFACTS, output_dir, samples_for
+
+    job = load_job(job_file)
+    progress = Progress(quiet)
+    if plot and not at:
+        raise InputError("--plot needs --at U,V", field="--plot")
+    if at:
+        u, v = parse_at(at)
+        info, detail = amap_at(job, u, v, output)
+        if plot:
+            plot_point(info, detail, plot)
+            progress.stage(f"amap: plot written: {plot}")
+        if as_json:
+            echo_json(info)
+        elif not plot:
+            free = sum(sum(row) for row in info["feasible"])
+            click.echo(f"amap at u={u:g} v={v:g}: {free} feasible postures")
+        return 0
+    out = output_dir(job, output)
+    start = time.perf_counter()
+    amap, reused = amap_for(job, out, force=force, progress=progress.bar("amap"), workers=workers)
+    seconds = time.perf_counter() - start
+    samples, _ = samples_for(job, out)
+    report = inaccessible_report(amap, samples)
+    path = out / ARTIFACTS["amap"]
+    progress.stage(f"amap: {amap.m} points {'reused' if reused else 'written'}: {path}")
+    if report["count"]:
+        progress.stage(f"amap: {report['count']} inaccessible points (empty A-map):")
+        for region in report["regions"][:10]:
+            progress.stage(f"  {describe_region(region)}")
+    if as_json:
+        echo_json(
+            {
+                "file": str(path),
+                "reused": reused,
+                "points": amap.m,
+                "theta_bins": int(amap.theta_deg.size),
+                "lambda_count": int(amap.lambda_deg.size),
+                "seconds": round(seconds, 3),
+                "inaccessible": report,
+                "key": amap.meta.get("key", ""),
+            }
+        )
+    return 0
+
+
+COMMAND = command
