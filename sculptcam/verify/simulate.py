@@ -548,6 +548,21 @@ def _candidates(tree, mask, cutter, tips, axes, reach):
     return idx
 
 
+def _thin_matmul(a, b, rows=64):
+    """``a @ b`` for tall ``a`` (k, 4) and thin ``b`` (4, B), as stacked small products.
+
+    One large product with a tiny inner dimension makes a threaded BLAS spin
+    up all its threads; on a loaded machine that was 70× slower than the same
+    work as a stack of (64, 4) products, which stay single-threaded.
+    """
+    k = a.shape[0]
+    pad = (-k) % rows
+    if pad:
+        a = np.vstack([a, np.zeros((pad, a.shape[1]), dtype=a.dtype)])
+    out = np.matmul(a.reshape(-1, rows, a.shape[1]), b)
+    return out.reshape(-1, b.shape[1])[:k]
+
+
 def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     """Cut the candidate blades ``cand`` (points, normals ``pts_c, nrm_c``) with poses ``bt, ba``.
 
@@ -573,10 +588,17 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     tip_o = bt - origin
     # Coarse screen of every (blade, pose) pair in float32: z = (m - tip)·V
     # and X = |m - tip|² - |m|² from two matrix products, then the closed-form
-    # distance of _outside_distance against the half-length plus 1e-3 mm.
-    # Coordinates are relative to the batch, so float32 rounding (~1e-5 mm)
-    # stays far inside that margin: the coarse screen is conservative.
+    # distance of _outside_distance against the half-length plus a margin.
+    # With M = max|m| + max|tip| (relative to the batch) and u = 2⁻²⁴, ρ² is
+    # off by at most ~16 u M², so ρ by at most 4 √u M (|√(x+ε) - √x| ≤ √ε)
+    # and z by ~8 u M; the distance is 1-Lipschitz in (ρ, z), so the margin
+    # 1e-3 + 4 √u M + 8 u M keeps the coarse screen conservative.
     f32 = np.float32
+    mm = np.einsum("ij,ij->i", mid_o, mid_o)
+    tt = np.einsum("ij,ij->i", tip_o, tip_o)
+    big_m = np.sqrt(mm.max()) + np.sqrt(tt.max())
+    u = 2.0**-24
+    margin = 1e-3 + 4.0 * np.sqrt(u) * big_m + 8.0 * u * big_m
     k = mid_o.shape[0]
     m1 = np.empty((k, 4), dtype=f32)
     m1[:, :3] = mid_o
@@ -586,16 +608,16 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     zv[3] = -np.einsum("ij,ij->i", tip_o, ba)
     xv = np.empty((4, bt.shape[0]), dtype=f32)
     xv[:3] = -2.0 * tip_o.T
-    xv[3] = np.einsum("ij,ij->i", tip_o, tip_o)
+    xv[3] = tt
     r, rp, big_r, length = (
         f32(cutter.corner_radius),
         f32(cutter.torus_radius),
         f32(cutter.radius),
         f32(cutter.length),
     )
-    z = m1 @ zv
-    rho = m1 @ xv
-    rho += np.einsum("ij,ij->i", mid_o, mid_o).astype(f32)[:, None]
+    z = _thin_matmul(m1, zv)
+    rho = _thin_matmul(m1, xv)
+    rho += mm.astype(f32)[:, None]
     rho -= z * z
     np.maximum(rho, 0.0, out=rho)
     np.sqrt(rho, out=rho)
@@ -607,7 +629,7 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     rho *= rho
     dz *= dz
     rho += dz
-    lim = (half + 1e-3).astype(f32)[:, None] + np.where(low, r, f32(0.0))
+    lim = (half + margin).astype(f32)[:, None] + np.where(low, r, f32(0.0))
     lim *= lim
     jj, ii = np.nonzero(rho <= lim)
     if jj.size == 0:
@@ -673,7 +695,7 @@ def simulate(
     reach the blade's *remaining* segment ``[-below, h - 1e-9]`` (h its height
     so far): the distance from the segment midpoint to the solid (closed form
     in the tool frame) must not exceed half its length — screened in float32
-    with a 1e-3 mm margin, then in float64. A pose skipped this way could
+    with a margin that covers its rounding, then in float64. A pose skipped this way could
     have lowered the height by at most 1e-9 mm, so the result equals the
     unculled minimum to 1e-9 mm.
     """
