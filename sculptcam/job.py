@@ -302,11 +302,16 @@ def _read_post(r: _Reader) -> PostSettings:
     elif (
         isinstance(origin, list)
         and len(origin) == 3
-        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in origin)
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in origin
+        )
     ):
         part_origin = tuple(float(x) for x in origin)
     else:
-        raise p.error("part_origin", f"expected auto or [x, y, z] in mm, got {origin!r}")
+        raise p.error(
+            "part_origin", f"expected auto or [x, y, z] of finite numbers in mm, got {origin!r}"
+        )
     return PostSettings(
         dialect=p.choice("dialect", DIALECTS, "linuxcnc"),
         tcp=p.boolean("tcp", False),

@@ -147,6 +147,13 @@ CASES = [
     ("bad-normal-policy", _set("surface.normal", "up"), None, ("job.yaml", "surface.normal")),
     ("bad-strategy", _set("strategy", "zigzag"), None, ("job.yaml", "strategy")),
     ("bad-part-origin", _set("post.part_origin", [1, 2]), None, ("job.yaml", "post.part_origin")),
+    (
+        "nan-part-origin",
+        _set("post.part_origin", [float("nan"), 0, 0]),
+        None,
+        ("job.yaml", "post.part_origin"),
+    ),
+    ("infinite-feed", _set("post.feed", float("inf")), None, ("job.yaml", "post.feed")),
     ("theta-bins-too-few", _set("amap.theta_bins", 2), None, ("job.yaml", "amap.theta_bins")),
     ("unknown-machine", _set("machine", "hexapod-9000"), None, ("job.yaml", "machine")),
     (
