@@ -6,6 +6,7 @@ poses sub-stepped with ``substeps(eps = h/10)``. Prints one JSON object:
 blades, poses, seconds, blade-pose tests per second (exact line/cutter
 intersections actually evaluated and, separately, blade-pose pairs covered —
 blades × poses within R + stock of the axis, what a brute force would test),
+wall and CPU seconds with the load average (the machine may be shared),
 plus the worst scallop and the holder-check time.
 
     python benchmarks/bench_verify.py [--cutter ball|fillet] [--h 0.1] [--size 100]
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -77,8 +79,10 @@ def main():
 
     sim.line_cutter_interval = counted
     t0 = time.perf_counter()
+    c0 = time.process_time()
     height = sim.simulate(cutter, blades, tips, axes)
     t_sim = time.perf_counter() - t0
+    c_sim = time.process_time() - c0
     sim.line_cutter_interval = kernel
 
     # pairs covered: each pose's blades within R + stock of its tip (plane, vertical axis)
@@ -111,6 +115,8 @@ def main():
                 "poses": int(tips.shape[0]),
                 "setup_s": round(t_setup, 3),
                 "seconds": round(t_sim, 3),
+                "cpu_seconds": round(c_sim, 3),
+                "load_avg_1min": round(os.getloadavg()[0], 2),
                 "exact_tests": int(n_tests[0]),
                 "exact_tests_per_s": round(n_tests[0] / t_sim),
                 "blade_pose_pairs_covered": int(covered),
