@@ -190,7 +190,8 @@ BAD = [
     ("text.igs", lambda p: p[:32] + ["abc"] + p[33:],
      "entity128[0] (D1).control_points[2]", "expected a number, got 'abc'"),
     ("range.igs", lambda p: p[:-4] + ["-5.0", "25.0"] + p[-2:],
-     "entity128[0] (D1).U0 U1 V0 V1", "is not an increasing range inside the knot domain"),
+     "entity128[0] (D1).U0 U1 V0 V1", "parameter range [-5.0, 25.0] × [-15.0, 15.0] is not "
+     "an increasing range inside the knot domain [-15.0, 15.0] × [-15.0, 15.0]"),
     ("range2.igs", lambda p: p[:-2] + ["5.0", "-5.0"],
      "entity128[0] (D1).U0 U1 V0 V1", "is not an increasing range inside the knot domain"),
     ("degree.igs", lambda p: p[:2] + ["0"] + p[3:], "entity128[0] (D1).M1", "must be >= 1, got 0"),

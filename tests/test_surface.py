@@ -119,6 +119,21 @@ def test_outside_domain_raises_and_slack_clamps():
     assert np.all(np.isfinite(inside))
 
 
+def test_out_of_domain_messages_print_plain_numbers():
+    s = analytic.plane(10.0, 20.0)  # domain [0, 10] × [0, 20]
+    with pytest.raises(ValueError) as e:
+        s.evaluate(10.000001, 0.0)
+    assert str(e.value) == "u = 10.000001 is outside the knot domain [0.0, 10.0]"
+    with pytest.raises(ValueError) as e:
+        s.derivatives(np.array([1.0, 2.0]), np.float64(-0.5))
+    assert str(e.value) == "v = -0.5 is outside the knot domain [0.0, 20.0]"
+    with pytest.raises(ValueError) as e:
+        s.restricted((np.float64(-1.0), 5), (0, 1))
+    assert str(e.value) == (
+        "u range [-1.0, 5.0] is not an increasing range inside the knot domain [0.0, 10.0]"
+    )
+
+
 def test_surface_is_immutable():
     s = analytic.plane(10, 20)
     with pytest.raises(ValueError):

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from sculptcam.errors import InputError
-from sculptcam.geometry.surface import NurbsSurface, SurfaceFieldError
+from sculptcam.geometry.surface import NurbsSurface, SurfaceFieldError, _num
 
 _MM_FLAG = 2
 
@@ -287,8 +287,9 @@ def _surface_128(entry, index, entries, sections, pd, rd, path) -> NurbsSurface:
     tol_v = 1e-9 * max(b1 - b0, abs(b0), abs(b1))
     if not (a0 - tol_u <= u0 < u1 <= a1 + tol_u and b0 - tol_v <= v0 < v1 <= b1 + tol_v):
         raise InputError(
-            f"parameter range [{u0!r}, {u1!r}] × [{v0!r}, {v1!r}] is not an increasing "
-            f"range inside the knot domain [{a0!r}, {a1!r}] × [{b0!r}, {b1!r}]",
+            f"parameter range [{_num(u0)}, {_num(u1)}] × [{_num(v0)}, {_num(v1)}] is not an "
+            f"increasing range inside the knot domain [{_num(a0)}, {_num(a1)}] × "
+            f"[{_num(b0)}, {_num(b1)}]",
             path,
             f"{base}.U0 U1 V0 V1",
         )

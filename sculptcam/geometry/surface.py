@@ -252,9 +252,8 @@ class NurbsSurface:
         if bad.any():
             k = int(np.argwhere(bad)[0][-1])
             got = xi[..., k][bad[..., k]].flat[0]
-            raise ValueError(
-                f"{'uv'[k]} = {got!r} is outside the knot domain [{lo[k]!r}, {hi[k]!r}]"
-            )
+            bounds = f"[{_num(lo[k])}, {_num(hi[k])}]"
+            raise ValueError(f"{'uv'[k]} = {_num(got)} is outside the knot domain {bounds}")
         return np.minimum(np.maximum(xi, lo), hi)
 
     def evaluate(self, u, v) -> np.ndarray:
@@ -365,8 +364,8 @@ def _restrict_axis(knots, degree, ctrl, a, b, name):
     """Knots and control rows (axis 0) of the curve family restricted to [a, b]."""
     lo, hi = float(knots[0]), float(knots[-1])
     if not (lo <= a < b <= hi):
-        raise ValueError(f"{name} range [{a!r}, {b!r}] is not an increasing range inside "
-                         f"the knot domain [{lo!r}, {hi!r}]")  # fmt: skip
+        raise ValueError(f"{name} range [{_num(a)}, {_num(b)}] is not an increasing range "
+                         f"inside the knot domain [{_num(lo)}, {_num(hi)}]")  # fmt: skip
     p = degree
     for x in (a, b):
         if lo < x < hi:
