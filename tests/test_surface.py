@@ -209,6 +209,25 @@ BAD_FILES = [
      "control_points[0][0]", "expected [x, y, z], got 2 numbers"),
     (dict(control_points=[[[0, 0, 0]] * 3, [[0, 0, 0]] * 2, [[0, 0, 0]] * 3]),
      "control_points[1]", "expected 3 entries like control_points[0], got 2"),
+    # ragged points across rows (rows of equal length, points of unequal length)
+    (dict(control_points=[[[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1], [1, 1], [2, 1]],
+                          [[0, 2, 0], [1, 2, 0], [2, 2, 0]]]),
+     "control_points[1][0]", "expected [x, y, z], got 2 numbers"),
+    (dict(control_points=[[[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 0], [1, 1, 0], [2, 1, 0]],
+                          [[0, 2, 0], [1, 2, 0], [2, 2, 0, 7]]]),
+     "control_points[2][2]", "expected [x, y, z], got 4 numbers"),
+    (dict(control_points=[[[0, 0, 0]] * 3, [[0, 0, 0], [0, 0], [0, 0]], [[0, 0, 0]] * 3]),
+     "control_points[1][1]", "expected [x, y, z], got 2 numbers"),
+    (dict(control_points=[[[0, 0, 0]] * 3, [[0, 0, 0]] * 3, [[0, 0, 0], [0, 0, float("inf")],
+                          [0, 0, 0]]]), "control_points[2][1][2]", "must be finite, got inf"),
+    (dict(control_points=[[[0, 0, 0]] * 3, [[0, 0, 0]] * 3, [[0, 0, 0], 5, [0, 0, 0]]]),
+     "control_points[2][1]", "expected a list, got 5"),
+    (dict(weights=[[1, 1, 1], [1, 1], [1, 1, 1]]), "weights[1]",
+     "expected 3 entries like weights[0], got 2"),
+    (dict(weights=[[1, 1, 1], [1, [1], 1], [1, 1, 1]]), "weights[1][1]",
+     "expected a number, got [1]"),
+    (dict(weights=[[1, 1, 1], [1, 1, float("nan")], [1, 1, 1]]), "weights[1][2]",
+     "must be finite, got nan"),
     (dict(weights=[[1, 1], [1, 1], [1, 1]]), "weights", "expected 3 × 3 like control_points"),
     (dict(weights=[[1, 1, 1], [1, "x", 1], [1, 1, 1]]), "weights[1][1]",
      "expected a number, got 'x'"),
@@ -275,6 +294,18 @@ def test_constructor_raises_field_errors():
     with pytest.raises(ValueError, match="control_points"):
         NurbsSurface(1, 1, np.array([0, 0, 1, 1.0]), np.array([0, 0, 1, 1.0]),
                      np.zeros((2, 2, 2)), np.ones((2, 2)))  # fmt: skip
+    # ragged or non-numeric nested lists passed straight to the constructor
+    k = [0, 0, 1, 1]
+    ragged = [[[0, 0, 0], [1, 0, 0]], [[0, 1], [1, 1]]]
+    for args, field in (
+        ((k, k, ragged, None), "control_points"),
+        ((k, k, [[["a", 0, 0]] * 2] * 2, None), "control_points"),
+        ((k, k, np.zeros((2, 2, 3)), [[1, 1], [1]]), "weights"),
+        (([0, [0], 1, 1], k, np.zeros((2, 2, 3)), None), "knots_u"),
+    ):
+        with pytest.raises(SurfaceFieldError) as e:
+            NurbsSurface(1, 1, *args)
+        assert e.value.field == field and "ragged or non-numeric" in e.value.problem
 
 
 def test_analytic_surfaces_lie_on_their_surfaces():

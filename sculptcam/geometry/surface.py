@@ -81,6 +81,16 @@ def _num(x) -> str:
     return repr(float(x))
 
 
+def _float_array(value, name: str, expected: str) -> np.ndarray:
+    """``value`` as a float array, or a SurfaceFieldError for ragged or non-numeric input."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise SurfaceFieldError(
+            name, f"expected {expected}, got a ragged or non-numeric value"
+        ) from None
+
+
 def check_knots(knots, degree: int, name: str) -> np.ndarray:
     """Validate one knot vector; return it as a float array.
 
@@ -89,7 +99,7 @@ def check_knots(knots, degree: int, name: str) -> np.ndarray:
     SurfaceFieldError
         Naming ``name`` with the exact problem.
     """
-    k = np.asarray(knots, dtype=float)
+    k = _float_array(knots, name, "a list of numbers")
     if k.ndim != 1:
         raise SurfaceFieldError(name, f"expected a list of numbers, got shape {k.shape}")
     if not np.all(np.isfinite(k)):
@@ -145,7 +155,7 @@ def check_surface(degree_u, degree_v, knots_u, knots_v, control_points, weights)
     kv = check_knots(knots_v, int(degree_v), "knots_v")
     nu = ku.size - degree_u - 1
     nv = kv.size - degree_v - 1
-    cp = np.asarray(control_points, dtype=float)
+    cp = _float_array(control_points, "control_points", "a nu × nv grid of [x, y, z]")
     expected = (
         f"expected {nu} × {nv} points for degree_u {degree_u}, degree_v {degree_v}, "
         f"{ku.size} knots_u and {kv.size} knots_v (n = knots - degree - 1)"
@@ -162,7 +172,7 @@ def check_surface(degree_u, degree_v, knots_u, knots_v, control_points, weights)
     if weights is None:
         w = np.ones((nu, nv))
     else:
-        w = np.asarray(weights, dtype=float)
+        w = _float_array(weights, "weights", f"{nu} × {nv} numbers like control_points")
         if w.shape != (nu, nv):
             raise SurfaceFieldError(
                 "weights", f"expected {nu} × {nv} like control_points, got shape {w.shape}"
@@ -381,8 +391,12 @@ def _restrict_axis(knots, degree, ctrl, a, b, name):
 # ----------------------------------------------------------------------------- files
 
 
-def _nested_numbers(value, field: str, depth: int):
-    """Check ``value`` is a rectangular nested list of numbers ``depth`` deep."""
+def _nested_numbers(value, field: str, depth: int, points: bool = False):
+    """Check ``value`` is a rectangular nested list of finite numbers ``depth`` deep.
+
+    With ``points``, every innermost list must be a point ``[x, y, z]``; the
+    error then names that point (``control_points[i][j]``), whichever row it is in.
+    """
     if depth == 0:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise SurfaceFieldError(field, f"expected a number, got {value!r}")
@@ -391,7 +405,9 @@ def _nested_numbers(value, field: str, depth: int):
         return float(value)
     if not isinstance(value, list | tuple):
         raise SurfaceFieldError(field, f"expected a list, got {value!r}")
-    rows = [_nested_numbers(x, f"{field}[{i}]", depth - 1) for i, x in enumerate(value)]
+    rows = [_nested_numbers(x, f"{field}[{i}]", depth - 1, points) for i, x in enumerate(value)]
+    if points and depth == 1 and len(rows) != 3:
+        raise SurfaceFieldError(field, f"expected [x, y, z], got {len(rows)} numbers")
     if depth > 1 and rows:
         n0 = len(rows[0])
         for i, r in enumerate(rows):
@@ -427,14 +443,10 @@ def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
             raise SurfaceFieldError("units", f"must be 'mm', got {data['units']!r}")
         ku = _nested_numbers(data["knots_u"], "knots_u", 1)
         kv = _nested_numbers(data["knots_v"], "knots_v", 1)
-        cp = _nested_numbers(data["control_points"], "control_points", 3)
+        cp = _nested_numbers(data["control_points"], "control_points", 3, points=True)
         w = data.get("weights")
         if w is not None:
             w = _nested_numbers(w, "weights", 2)
-        if cp and cp[0] and len(cp[0][0]) != 3:
-            raise SurfaceFieldError(
-                "control_points[0][0]", f"expected [x, y, z], got {len(cp[0][0])} numbers"
-            )
         return NurbsSurface(
             data["degree_u"], data["degree_v"], np.array(ku), np.array(kv),
             np.array(cp, dtype=float).reshape(len(cp), len(cp[0]) if cp else 0, 3),
