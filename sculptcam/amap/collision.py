@@ -3,7 +3,7 @@
 The rotation model
 ------------------
 For λ > 0 the tool of posture (θ, λ) at a contact P is the *upright* tool
-U_θ — axis n, tip at ``P − (R − r_f) m − r_f n`` — turned by λ about the line
+U_θ — axis n, tip at ``P − (R − r_f) m`` — turned by λ about the line
 through the tube centre ``C = P + r_f n`` along ``p = n × m`` (m = the tilt
 direction). Check: the turn keeps C (it is on the line) and takes n to V; the
 tip lands on the CL point of DESIGN.md §3 (tests/test_cutter.py checks it).

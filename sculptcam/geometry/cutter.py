@@ -294,10 +294,12 @@ def silhouette(cutter: Cutter, axis, view, up, n: int = 256) -> np.ndarray:
     the set whose support in a direction e ⟂ view is
     ``max(R|e⊥| + L e_V or r_f e_V,  r_f e_V + (R − r_f)|e⊥| + r_f  if e_V ≤ 0)``
     (e_V = e·V, e⊥ = the part of e ⟂ V): an ellipse offset by r_f below, the
-    projected cylinder above. Each returned vertex is the exact support point
-    for one of ``n`` directions equally spaced in angle, so every vertex lies on
-    the true outline (the polygon is inscribed; between vertices it is short
-    by at most the sagitta of a step, R (1 − cos(π/n))).
+    projected cylinder above. Vertex k is the exact support point for the
+    direction at angle 2πk/n in the (x, y) plane, so every vertex lies on the
+    true outline and the outline lies between this inscribed polygon and the
+    lines through each vertex perpendicular to its direction (the chord error
+    is at most ρ (1 − cos(π/n)) for an outline radius of curvature ρ, e.g.
+    0.0045 mm for n = 256 when the bottom ellipse is seen nearly edge-on).
 
     Parameters
     ----------

@@ -1,0 +1,255 @@
+"""Cutter model: CL formula, rotation model, signed distance, curvatures, silhouette."""
+
+import numpy as np
+import pytest
+
+from sculptcam.amap.gouge import lg_mask
+from sculptcam.geometry.cutter import (
+    Cutter,
+    HolderSegment,
+    axis_from_posture,
+    cl_point,
+    contains,
+    cutter_profile_sd,
+    signed_distance,
+    silhouette,
+    torus_curvatures,
+)
+
+CUTTERS = [
+    Cutter(6.0, 0.5, 35.0, (HolderSegment(10.0, 30.0),)),  # fillet-end
+    Cutter(5.0, 5.0, 30.0),  # ball-end
+    Cutter(4.0, 0.0, 20.0),  # flat-end
+    Cutter(3.0, 1.2, 15.0, (HolderSegment(5.0, 10.0), HolderSegment(8.0, 20.0))),
+]
+
+
+def random_frame(rng):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return q.T  # rows X_L, Y_L, Z_L, right-handed
+
+
+def test_axis_from_posture_convention():
+    F = np.eye(3)
+    lam, theta = np.radians(30.0), np.radians(90.0)
+    v = axis_from_posture(F, lam, theta)
+    np.testing.assert_allclose(v, [0.0, 0.5, np.sqrt(3) / 2], atol=1e-15)
+    frames = np.stack([random_frame(np.random.default_rng(s)) for s in range(4)])
+    grid = axis_from_posture(frames[:, None, None], np.radians([0, 10, 20])[None, None, :],
+                             np.radians([0, 45])[None, :, None])  # fmt: skip
+    assert grid.shape == (4, 2, 3, 3)
+    lam0 = np.broadcast_to(frames[:, None, 2], grid[:, :, 0].shape)
+    np.testing.assert_allclose(grid[:, :, 0], lam0, atol=1e-15)  # λ = 0 → normal
+    np.testing.assert_allclose(np.linalg.norm(grid, axis=-1), 1.0, atol=1e-15)
+
+
+def _sd_gradient(cutter, p, tip, axis, h=1e-6):
+    g = np.zeros(3)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        g[i] = (
+            signed_distance(cutter, p + e, tip, axis) - signed_distance(cutter, p - e, tip, axis)
+        ) / (2 * h)
+    return g
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:3], ids=["fillet", "ball", "flat"])
+def test_cl_point_touches_at_cc_with_matching_normal(cutter):
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        F = random_frame(rng)
+        P = rng.uniform(-50, 50, 3)
+        lam = rng.uniform(0.05, np.pi / 2 - 0.05)
+        theta = rng.uniform(0, 2 * np.pi)
+        V = axis_from_posture(F, lam, theta)
+        tip = cl_point(cutter, P, F[2], V)
+        assert abs(signed_distance(cutter, P, tip, V)) < 1e-9
+        if cutter.corner_radius > 0:  # a flat-end contact is the sharp rim: no unique normal
+            g = _sd_gradient(cutter, P, tip, V)
+            np.testing.assert_allclose(g / np.linalg.norm(g), -F[2], atol=1e-6)
+
+
+def test_cl_point_at_zero_tilt_is_the_flat_bottom():
+    cutter = CUTTERS[0]
+    P, n = np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(cl_point(cutter, P, n, n), P)
+    # Tilting by a hair jumps the tip by R − r_f (the contact moves to the torus).
+    V = axis_from_posture(np.eye(3), 1e-9, 0.0)
+    assert abs(np.linalg.norm(cl_point(cutter, P, n, V) - P) - cutter.torus_radius) < 1e-6
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:2], ids=["fillet", "ball"])
+def test_cl_point_no_local_gouge_exactly_when_lg_test_passes(cutter):
+    """Quadric surfaces through P: the cutter contains none of their points near P
+    when the LG tensor test passes (with margin) and does contain some when it fails."""
+    rng = np.random.default_rng(2)
+    checked = {True: 0, False: 0}
+    for _ in range(300):
+        F = random_frame(rng)
+        P = rng.uniform(-20, 20, 3)
+        k1, k2 = np.sort(rng.uniform(-0.3, 0.35, 2))[::-1]
+        lam = rng.uniform(0.1, 1.4)
+        theta = rng.uniform(0, 2 * np.pi)
+        ok = lg_mask(cutter, [k1], [k2], np.array([lam]), np.array([theta]))[0, 0, 0]
+        # Margin: skip postures near the LG boundary, where third order decides.
+        loose = lg_mask(cutter, [k1], [k2], np.array([lam]), np.array([theta]), 0.02)[0, 0, 0]
+        tight = lg_mask(cutter, [k1], [k2], np.array([lam]), np.array([theta]), -0.02)[0, 0, 0]
+        if loose != tight:
+            continue
+        V = axis_from_posture(F, lam, theta)
+        tip = cl_point(cutter, P, F[2], V)
+        ang = rng.uniform(0, 2 * np.pi, 400)
+        rad = rng.uniform(0, 0.05, 400)
+        x, y = rad * np.cos(ang), rad * np.sin(ang)
+        z = 0.5 * (k1 * x * x + k2 * y * y)
+        pts = P + x[:, None] * F[0] + y[:, None] * F[1] + z[:, None] * F[2]
+        sd = signed_distance(cutter, pts, tip, V)
+        if ok:
+            assert sd.min() > -1e-9
+        else:
+            assert sd.min() < 0
+        checked[bool(ok)] += 1
+    assert checked[True] > 30 and checked[False] > 30
+
+
+def test_tool_is_the_upright_tool_turned_about_the_tube_centre():
+    """The rotation model the A-map uses: tip and axis of every posture."""
+    rng = np.random.default_rng(3)
+    for cutter in CUTTERS:
+        R_, r = cutter.torus_radius, cutter.corner_radius
+        for _ in range(20):
+            F = random_frame(rng)
+            P = rng.uniform(-10, 10, 3)
+            lam, theta = rng.uniform(1e-3, np.pi / 2), rng.uniform(0, 2 * np.pi)
+            n = F[2]
+            m = np.cos(theta) * F[0] + np.sin(theta) * F[1]
+            C = P + r * n
+            tip_up = C - R_ * m - r * n  # = P − (R − r_f) m
+            # Rotate about p = n × m through C by λ (takes n to V).
+            p = np.cross(n, m)
+            d = tip_up - C
+            rot = (
+                d * np.cos(lam)
+                + np.cross(p, d) * np.sin(lam)
+                + p * np.dot(p, d) * (1 - np.cos(lam))
+            )
+            V = axis_from_posture(F, lam, theta)
+            np.testing.assert_allclose(C + rot, cl_point(cutter, P, n, V), atol=1e-12)
+            turned = n * np.cos(lam) + np.cross(p, n) * np.sin(lam)
+            np.testing.assert_allclose(turned, V, atol=1e-12)
+
+
+def _profile_boundary(cutter, count=20000):
+    """Dense points on the cutting part's meridian boundary (ρ ≥ 0)."""
+    R, r, L = cutter.radius, cutter.corner_radius, cutter.length
+    t = np.linspace(0, 1, count)
+    bottom = np.column_stack([t * (R - r), 0 * t])
+    a = np.linspace(-np.pi / 2, 0, count)
+    arc = np.column_stack([R - r + r * np.cos(a), r + r * np.sin(a)])
+    side = np.column_stack([np.full(count, R), r + t * (L - r)])
+    top = np.column_stack([t * R, np.full(count, L)])
+    return np.concatenate([bottom, arc, side, top])
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:3], ids=["fillet", "ball", "flat"])
+def test_profile_signed_distance_against_dense_boundary(cutter):
+    rng = np.random.default_rng(4)
+    rho = rng.uniform(0, 1.5 * cutter.radius, 3000)
+    z = rng.uniform(-2, cutter.length + 2, 3000)
+    sd = cutter_profile_sd(cutter, rho, z)
+    bnd = _profile_boundary(cutter)
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(bnd).query(np.column_stack([rho, z]))
+    # The boundary is sampled every ≤ L/20000 mm: distances agree to that.
+    np.testing.assert_allclose(np.abs(sd), dist, atol=cutter.length / 20000 + 1e-9)
+    R, r = cutter.radius, cutter.corner_radius
+    width = R - r + np.sqrt(np.maximum(r * r - np.clip(r - z, 0, r) ** 2, 0))
+    inside = (z >= 0) & (z <= cutter.length) & (rho <= width)
+    assert np.array_equal(sd < 0, inside & (np.abs(sd) > 0))
+
+
+def test_signed_distance_3d_holder_and_contains():
+    cutter = CUTTERS[3]
+    tip, axis = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    # Holder segments: radius 5 from 15 to 25, radius 8 from 25 to 45.
+    pts = np.array([[4.9, 0, 20], [5.1, 0, 20], [7.9, 0, 30], [0, 0, 44.0], [0, 0, 46.0]])
+    sd = signed_distance(cutter, pts, tip, axis)
+    np.testing.assert_allclose(sd, [-0.1, 0.1, -0.1, -1.0, 1.0], atol=1e-12)
+    assert contains(cutter, pts, tip, axis, tol=0.05).tolist() == [True, False, True, True, False]
+    assert not contains(cutter, pts[:1], tip, axis, holder=False)[0]
+    # Broadcasting over points × poses.
+    axes = np.array([[0, 0, 1.0], [1.0, 0, 0]])
+    out = signed_distance(cutter, pts[:, None], tip, axes[None])
+    assert out.shape == (5, 2)
+
+
+def test_torus_curvatures_match_the_torus_surface():
+    """Fit the normal section of the actual torus at the contact along m and p."""
+    cutter = Cutter(6.0, 0.5, 35.0)
+    F = np.eye(3)
+    for lam in np.radians([5.0, 30.0, 60.0, 89.0]):
+        k_m, k_p = torus_curvatures(cutter, lam)
+        V = axis_from_posture(F, lam, 0.0)
+        tip = cl_point(cutter, np.zeros(3), F[2], V)
+        for direction, expect in ((F[0], k_m), (F[1], k_p)):
+            # Height of the cutter's lower surface above the tangent plane at offset s.
+            s = 1e-3
+            lo, hi = 0.0, 1.0
+            target = s * direction
+            for _ in range(80):
+                mid = 0.5 * (lo + hi)
+                if signed_distance(cutter, target + mid * F[2], tip, V) < 0:
+                    hi = mid
+                else:
+                    lo = mid
+            assert abs(2 * lo / s**2 - expect) < 2e-3 * max(1.0, expect)
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:3], ids=["fillet", "ball", "flat"])
+def test_silhouette_is_the_projection_of_the_solid(cutter):
+    rng = np.random.default_rng(5)
+    from scipy.spatial import ConvexHull
+
+    for _ in range(6):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        view = rng.normal(size=3)
+        view /= np.linalg.norm(view)
+        up = rng.normal(size=3)
+        n = 256
+        out = silhouette(cutter, axis, view, up, n)
+        assert out.shape == (n, 2)
+        # Frame: y along up ⟂ view, x = y × view.
+        y_axis = up - np.dot(up, view) * view
+        y_axis /= np.linalg.norm(y_axis)
+        x_axis = np.cross(y_axis, view)
+        # Dense points of the solid's boundary, projected.
+        bnd = _profile_boundary(cutter, 150)
+        phi = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+        e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        rho, z = bnd[:, 0][:, None], bnd[:, 1][:, None]
+        pts = (
+            rho[..., None] * (np.cos(phi)[None, :, None] * e1 + np.sin(phi)[None, :, None] * e2)
+            + z[..., None] * axis
+        ).reshape(-1, 3)
+        proj = np.column_stack([pts @ x_axis, pts @ y_axis])
+        # Vertex k is the support point in direction 2πk/n: no solid point projects
+        # beyond its support line (the outline lies between the polygon and them).
+        ang = 2 * np.pi * np.arange(n) / n
+        e = np.column_stack([np.cos(ang), np.sin(ang)])
+        support = np.sum(out * e, axis=1)
+        hull = ConvexHull(proj)
+        assert (proj[hull.vertices] @ e.T - support).max() < 1e-9
+        # Every vertex lies on the hull of the projected solid.
+        eq = hull.equations  # a·x + b·y + c ≤ 0 inside
+        dist = (out @ eq[:, :2].T + eq[:, 2]).max(axis=1)
+        assert np.abs(dist).max() < 0.02  # the boundary is sampled every ≤ 0.25 mm
+        # Counter-clockwise.
+        area = 0.5 * np.sum(out[:, 0] * np.roll(out[:, 1], -1) - np.roll(out[:, 0], -1) * out[:, 1])
+        assert area > 0
