@@ -166,3 +166,58 @@ def test_tcp_job_setting_reaches_the_program(tmp_path, job):
     assert "M428" in text and "G10 L2 P1 X1 Y2 Z3 A0 C0" in text
     assert "given by the job" in text
     assert np.isclose(float(text.split("(PART_ORIGIN X")[1].split()[0]), 1.0)
+
+
+def _link_sweep_clearance(text, box):
+    """Least height of the tip above the box's corners over the program's level rapids.
+
+    Every rapid at constant joint Z (the link traverses and reorientations) is
+    followed joint-linearly, 1 sample per 0.25° of A or C, as the control moves it.
+    """
+    from sculptcam.machine import load_machine
+    from sculptcam.postproc.kinematics import joints_from_angles
+    from sculptcam.postproc.reader import read_program
+
+    m = load_machine(Path(__file__).parent.parent / "configs" / "machines" / "xyzac-trt.yaml")
+    moves = read_program(text, m)
+    corners = np.array(
+        [[box[i][0], box[j][1], box[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    )
+    worst = np.inf
+    for i in range(1, len(moves.kind)):
+        q0, q1 = moves.joints[i - 1], moves.joints[i]
+        if moves.kind[i] != 0 or not np.isfinite(q0[2:]).all() or not np.isfinite(q1[2:]).all():
+            continue
+        if abs(q1[2] - q0[2]) > 1e-9:
+            continue
+        n = int(np.degrees(np.abs(q1[3:] - q0[3:]).max()) * 4) + 2
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        a, c = q0[3] + s * (q1[3] - q0[3]), q0[4] + s * (q1[4] - q0[4])
+        z = joints_from_angles(m, corners[None], a, c, moves.part_origin)[..., 2]
+        worst = min(worst, float(q0[2] - z.max()))
+    return worst
+
+
+def test_links_clear_the_whole_surface_and_the_obstacles(tmp_path, job):
+    # only a strip of the surface is machined, and a clamp stands beside the part:
+    # the links must clear both the whole surface and the clamp, not just the strip
+    import trimesh
+
+    clamp = trimesh.creation.box(extents=(8.0, 8.0, 30.0))
+    clamp.apply_translation((36.0, 0.0, 15.0))
+    clamp.export(tmp_path / "clamp.stl")
+    job.write_text(
+        job.read_text()
+        .replace("{file: plane.yaml}", "{file: plane.yaml, domain: {u: [0, 0.2]}}")
+        .replace("post:", "obstacles: [clamp.stl]\npost:")
+    )
+    cl, _ = two_passes()
+    out = tmp_path / "o.ngc"
+    args = ["post", str(write_paths(tmp_path, cl)), "--job", str(job), "-o", str(out)]
+    assert main([*args, "-q"]) == 0
+    clamp_box = [[32.0, -4.0, 0.0], [40.0, 4.0, 30.0]]
+    whole_surface = [[-30.0, -6.0, 4.0], [30.0, 6.0, 10.0]]
+    assert _link_sweep_clearance(out.read_text(), clamp_box) >= 15.0 / 2 - 1e-6
+    assert _link_sweep_clearance(out.read_text(), whole_surface) >= 15.0 / 2 - 1e-6
+    # the setup is the whole surface's box (not the strip's): centred, lowest point z = 4
+    assert "(PART_ORIGIN X0 Y0 Z-4)" in out.read_text()

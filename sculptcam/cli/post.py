@@ -52,7 +52,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     from sculptcam.fileio import write_text
     from sculptcam.job import load_job
     from sculptcam.machine import load_machine
-    from sculptcam.postproc.cldata import read_paths
+    from sculptcam.postproc.cldata import job_boxes, read_paths
     from sculptcam.postproc.dialects import ProgramInfo
     from sculptcam.postproc.post import PostOptions
     from sculptcam.postproc.process import post_process
@@ -61,10 +61,12 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     job = load_job(job_file)
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
-    bbox = part_bbox(job)
+    bbox, clearance_bbox = job_boxes(job)
     info = ProgramInfo.from_job(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
-    result = post_process(machine, cl, PostOptions.from_job(job), bbox, info)
+    result = post_process(
+        machine, cl, PostOptions.from_job(job), bbox, info, clearance_bbox=clearance_bbox
+    )
     program_path = Path(output) if output else job.output / "program.ngc"
     apt_path = Path(apt_file) if apt_file else program_path.parent / "cl.apt"
     write_text(program_path, result.program)
@@ -81,16 +83,9 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
                 "program": str(program_path),
                 "apt": str(apt_path),
                 "part_bbox": np.round(bbox, 4).tolist(),
+                "clearance_bbox": np.round(clearance_bbox, 4).tolist(),
             }
         )
-
-
-def part_bbox(job):
-    """(2, 3) bounding box of the job's surface on a 101 × 101 grid over its domain, mm."""
-    from sculptcam.geometry.surface import load_surface
-    from sculptcam.postproc.cldata import surface_bbox
-
-    return surface_bbox(load_surface(job.surface.file, job.surface.index), job.surface.domain)
 
 
 COMMAND = command

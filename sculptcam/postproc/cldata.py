@@ -163,6 +163,41 @@ def surface_bbox(surface, domain=((0.0, 1.0), (0.0, 1.0)), n: int = 101) -> np.n
     return np.stack([points.min(axis=0), points.max(axis=0)])
 
 
+def job_boxes(job) -> tuple[np.ndarray, np.ndarray]:
+    """The two boxes the post needs from a job: the setup box and the clearance box.
+
+    - setup box: the part's bounding box for ``post.part_origin: auto``. The part is
+      the whole surface (all of its knot domain, 101 × 101 points), not only the
+      ``surface.domain`` sub-rectangle that is machined.
+    - clearance box: what the tool must clear in links (retract, reorient,
+      traverse): the whole surface ∪ the bounds of every obstacle mesh.
+
+    Parameters
+    ----------
+    job : Job (``surface.file``, ``surface.index``, ``obstacles``)
+
+    Returns
+    -------
+    setup_bbox, clearance_bbox : (2, 3) float, mm, part frame: min and max corners
+
+    Raises
+    ------
+    InputError
+        Naming the surface or obstacle file when it cannot be read.
+    """
+    from sculptcam.geometry.scene import load_obstacle
+    from sculptcam.geometry.surface import load_surface
+
+    setup = surface_bbox(load_surface(job.surface.file, job.surface.index))
+    clearance = setup.copy()
+    for path in job.obstacles:
+        bounds = np.asarray(load_obstacle(path).bounds, dtype=float)
+        clearance = np.stack(
+            [np.minimum(clearance[0], bounds[0]), np.maximum(clearance[1], bounds[1])]
+        )
+    return setup, clearance
+
+
 def auto_part_origin(part_bbox, rot_point=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The 'auto' setup: bounding box centred on the C axis, lowest point on the table (z = 0).
 

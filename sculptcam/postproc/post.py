@@ -121,6 +121,7 @@ class Motion:
     part_origin: np.ndarray
     part_bbox: np.ndarray
     options: PostOptions
+    clearance_bbox: np.ndarray | None = None
     summary: dict = field(default_factory=dict)
 
 
@@ -253,7 +254,9 @@ class _Builder:
         self.move("rapid", _with_z(m, np.r_[self.q[:3], 0.0, 0.0], zl))
 
 
-def plan_motion(machine: Machine, cl: ClPath, options: PostOptions, part_bbox) -> Motion:
+def plan_motion(
+    machine: Machine, cl: ClPath, options: PostOptions, part_bbox, clearance_bbox=None
+) -> Motion:
     """Plan the whole program's motion.
 
     Parameters
@@ -261,8 +264,10 @@ def plan_motion(machine: Machine, cl: ClPath, options: PostOptions, part_bbox) -
     machine : Machine
     cl : ClPath, part frame
     options : PostOptions
-    part_bbox : (2, 3) float, mm, part frame: the part's bounding box (setup
-        'auto' and the clearance of reorientations)
+    part_bbox : (2, 3) float, mm, part frame: the part's bounding box (the setup
+        for ``part_origin`` 'auto')
+    clearance_bbox : (2, 3) float, mm, part frame, or None: everything links must
+        clear (the whole part ∪ the obstacles, `cldata.job_boxes`); None: ``part_bbox``
 
     Raises
     ------
@@ -271,11 +276,13 @@ def plan_motion(machine: Machine, cl: ClPath, options: PostOptions, part_bbox) -
         the machine's limits.
     """
     box = np.asarray(part_bbox, dtype=float).reshape(2, 3)
+    clear_box = box if clearance_bbox is None else np.asarray(clearance_bbox, dtype=float)
+    clear_box = clear_box.reshape(2, 3)
     if options.part_origin is None:
         origin = auto_part_origin(box, machine.rot_point)
     else:
         origin = np.asarray(options.part_origin, dtype=float)
-    corners = _corners(box)
+    corners = _corners(clear_box)
     b = _Builder(machine, options, origin, corners)
     n_segments = 0
     cl_points = 0
@@ -313,7 +320,7 @@ def plan_motion(machine: Machine, cl: ClPath, options: PostOptions, part_bbox) -
             b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp))
             b.q = q[-1]
     b.retract_home()
-    motion = Motion(b.steps, origin, box, options)
+    motion = Motion(b.steps, origin, box, options, clear_box)
     motion.summary.update(_summary(machine, motion, cl.passes, n_segments, cl_points))
     return motion
 

@@ -22,7 +22,13 @@ class PostResult:
 
 
 def post_process(
-    machine: Machine, cl: ClPath, options: PostOptions, part_bbox, info: ProgramInfo
+    machine: Machine,
+    cl: ClPath,
+    options: PostOptions,
+    part_bbox,
+    info: ProgramInfo,
+    *,
+    clearance_bbox=None,
 ) -> PostResult:
     """Post-process CL data for one machine.
 
@@ -32,14 +38,18 @@ def post_process(
     cl : ClPath, tool tips and axes in the part frame
     options : PostOptions (`PostOptions.from_job`)
     part_bbox : (2, 3) float, mm, part frame: min and max corner of the part
+        (the setup for ``part_origin: auto``; `cldata.job_boxes`' first box)
     info : ProgramInfo, header words
+    clearance_bbox : (2, 3) float, mm, part frame, keyword, or None: the box links
+        must clear (whole part ∪ obstacles, `cldata.job_boxes`' second box);
+        None uses ``part_bbox``
 
     Raises
     ------
     UnsafeError
         When a pass or a link cannot stay inside the machine's limits (named).
     """
-    motion = plan_motion(machine, cl, options, part_bbox)
+    motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox)
     program = linuxcnc(machine, motion, info)
     apt = apt_text(
         cl, info, options.feed, options.clearance, options.tool, options.spindle, options.coolant
