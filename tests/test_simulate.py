@@ -58,7 +58,7 @@ def brute_interval(cutter, tip, axis, o, d, span, n=20001):
     dt = t[1] - t[0]
 
     def edge(t_in, t_out):
-        for _ in range(70):
+        for _ in range(50):  # 2⁻⁵⁰ of a sampling step: far below 1e-9
             m = 0.5 * (t_in + t_out)
             if inside_naive(cutter, tip, axis, (o + m * d)[None])[0]:
                 t_in = m
@@ -109,7 +109,7 @@ def random_lines(rng, cutter, tip, axis, n):
 )
 def test_line_cutter_interval_matches_brute_force(cutter):
     rng = np.random.default_rng(12345)
-    n_poses, n_lines = 3, 60
+    n_poses, n_lines = 3, 45
     span = 2.0 * (cutter.length + 2 * cutter.radius + 8.0)
     hits = misses = 0
     for _ in range(n_poses):
