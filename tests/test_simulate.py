@@ -376,7 +376,9 @@ def test_tilted_fillet_scallop_on_plane():
     h = simulate(cutter, blades, tips, axes).reshape(41, 3)
     # the swept section across the feed is the ellipse (R', R' sin λ) offset by r
     exact = offset_ellipse_height(rp, rp * np.sin(lam), r, w / 2)
-    ridge = dx**2 / (8 * r)
+    # false ridge between poses: (Δs²/8)·κ with κ the curvature of the tool's
+    # section along the feed, ≤ (1/r)/cos φ, φ the cusp slope (< 0.2 here)
+    ridge = dx**2 / (8 * r * np.cos(0.2))
     assert np.all(h[:, 1] >= exact - 1e-9) and np.all(h[:, 1] <= exact + ridge + 1e-9)
     # the contact lines are cut down to the surface (up to the false ridge)
     assert np.all(np.abs(h[:, [0, 2]]) <= ridge + 1e-12)
