@@ -221,3 +221,38 @@ def test_links_clear_the_whole_surface_and_the_obstacles(tmp_path, job):
     assert _link_sweep_clearance(out.read_text(), whole_surface) >= 15.0 / 2 - 1e-6
     # the setup is the whole surface's box (not the strip's): centred, lowest point z = 4
     assert "(PART_ORIGIN X0 Y0 Z-4)" in out.read_text()
+
+
+def test_the_same_path_for_program_and_apt_is_refused(tmp_path, job, capsys):
+    cl, _ = two_passes()
+    same = tmp_path / "same.apt"
+    code = main(
+        ["post", str(write_paths(tmp_path, cl)), "--job", str(job), "-o", str(same)]
+        + ["--apt", str(tmp_path / "." / "same.apt"), "-q"]
+    )
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sculptcam: --apt: the APT file would overwrite the program")
+    assert not same.exists()
+
+
+@pytest.mark.parametrize("which", ["-o", "--apt"])
+def test_an_unwritable_output_exits_2_naming_it_and_writes_neither(tmp_path, job, capsys, which):
+    cl, _ = two_passes()
+    paths = write_paths(tmp_path, cl)
+    good = {"-o": tmp_path / "p.ngc", "--apt": tmp_path / "p.apt"}
+    good[which] = Path("/proc/nope") / f"x{which.strip('-')}"
+    args = [
+        "post",
+        str(paths),
+        "--job",
+        str(job),
+        "-o",
+        str(good["-o"]),
+        "--apt",
+        str(good["--apt"]),
+    ]
+    assert main([*args, "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"sculptcam: {good[which]}: cannot") and "\n" not in err
+    assert not (tmp_path / "p.ngc").exists() and not (tmp_path / "p.apt").exists()

@@ -49,7 +49,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     """
     import numpy as np
 
-    from sculptcam.fileio import write_text
+    from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.machine import load_machine
     from sculptcam.postproc.cldata import job_boxes, read_paths
@@ -59,6 +59,14 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
 
     progress = Progress(quiet)
     job = load_job(job_file)
+    program_path = Path(output) if output else job.output / "program.ngc"
+    apt_path = Path(apt_file) if apt_file else program_path.parent / "cl.apt"
+    if program_path.resolve() == apt_path.resolve():
+        raise InputError(
+            f"the APT file would overwrite the program ({program_path}); give another path",
+            None,
+            "--apt",
+        )
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
     bbox, clearance_bbox = job_boxes(job)
@@ -67,10 +75,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     result = post_process(
         machine, cl, PostOptions.from_job(job), bbox, info, clearance_bbox=clearance_bbox
     )
-    program_path = Path(output) if output else job.output / "program.ngc"
-    apt_path = Path(apt_file) if apt_file else program_path.parent / "cl.apt"
-    write_text(program_path, result.program)
-    write_text(apt_path, result.apt)
+    _write_both(((program_path, result.program), (apt_path, result.apt)))
     s = result.summary
     progress.stage(
         f"post: {s['blocks']} blocks, A {s['a_range'][0]:g}…{s['a_range'][1]:g}°, "
@@ -86,6 +91,40 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
                 "clearance_bbox": np.round(clearance_bbox, 4).tolist(),
             }
         )
+
+
+def _write_both(outputs) -> None:
+    """Write (path, text) pairs, each atomically, as a set: both or neither (as far as we can).
+
+    Both texts are already rendered. Every folder is created and checked for
+    writing first; if a later write still fails, the files this call created are
+    removed again. An OSError becomes an InputError naming the file.
+    """
+    import os
+
+    from sculptcam.errors import InputError
+    from sculptcam.fileio import write_text
+
+    for path, _ in outputs:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot create its folder: {exc.strerror or exc}", path) from exc
+        if not os.access(path.parent, os.W_OK | os.X_OK) or (
+            path.exists() and (path.is_dir() or not os.access(path, os.W_OK))
+        ):
+            raise InputError("cannot write here (permission denied or not a file)", path)
+    created = []
+    for path, text in outputs:
+        existed = path.exists()
+        try:
+            write_text(path, text)
+        except OSError as exc:
+            for done in created:
+                done.unlink(missing_ok=True)
+            raise InputError(f"cannot write: {exc.strerror or exc}", path) from exc
+        if not existed:
+            created.append(path)
 
 
 COMMAND = command
