@@ -180,7 +180,7 @@ def test_beyond_the_limits_names_pass_and_point():
     with pytest.raises(UnsafeError) as info:
         plan_pass(M, cl.tips[sl], cl.axes[sl], pass_index=1)
     assert str(info.value) == (
-        "pass 1, point 1: A = -105.0° beyond the A limit -100…50 on both branches"
+        "pass 1, point 1: A = -105.000° beyond the A limit -100…50 on both branches"
     )
 
 
@@ -244,4 +244,4 @@ def test_unreachable_for_different_reasons_names_both():
         plan_pass(M, tips, axes, pass_index=4)
     msg = str(info.value)
     assert msg.startswith("pass 4, point 0: Y = ")
-    assert "beyond the Y limit -100…100 on branch N, A = 60.0° beyond the A limit" in msg
+    assert "beyond the Y limit -100…100 on branch N, A = 60.000° beyond the A limit" in msg

@@ -104,7 +104,7 @@ def test_beyond_limits_exits_3_names_the_pass_and_writes_nothing(tmp_path, job):
     )
     assert p.returncode == 3
     assert p.stderr.strip() == (
-        "sculptcam: pass 1, point 1: A = -105.0° beyond the A limit -100…50 on both branches"
+        "sculptcam: pass 1, point 1: A = -105.000° beyond the A limit -100…50 on both branches"
     )
     assert not out.exists() and not (tmp_path / "cl.apt").exists()
 

@@ -111,7 +111,7 @@ def test_split_pass_links_between_branches():
 
 def test_beyond_the_limits_is_unsafe_and_named():
     cl, box = beyond_limits()
-    with pytest.raises(UnsafeError, match=r"^pass 1, point 1: A = -105\.0° beyond the A limit"):
+    with pytest.raises(UnsafeError, match=r"^pass 1, point 1: A = -105\.000° beyond the A limit"):
         post_process(M, cl, PostOptions(), box, INFO)
 
 

@@ -147,15 +147,21 @@ def within_limits(machine: Machine, joints) -> np.ndarray:
 
 
 def limit_violation(machine: Machine, joint: np.ndarray) -> str:
-    """Words for the first axis of one joint vector outside its limits ('' when inside)."""
+    """Words for the first axis of one joint vector outside its limits ('' when inside).
+
+    Values with 3 decimals (mm or degrees), so a violation by a few µm is not shown
+    as the limit itself; a non-finite joint is named as such.
+    """
     lo, hi = machine.lower, machine.upper
     for k, name in enumerate(AXES):
         v = float(joint[k])
+        if not math.isfinite(v):
+            return f"{name} = NaN (not a number)"
         if v < lo[k] - LIMIT_EPS or v > hi[k] + LIMIT_EPS:
             ax = machine.axes[k]
             shown = math.degrees(v) if k >= 3 else v
             unit = "°" if k >= 3 else " mm"
-            return f"{name} = {shown:.1f}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
+            return f"{name} = {shown:.3f}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
     return ""
 
 

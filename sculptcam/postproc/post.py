@@ -17,6 +17,7 @@ from sculptcam.errors import UnsafeError
 from sculptcam.machine import Machine
 from sculptcam.postproc.cldata import ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
+    LIMIT_EPS,
     forward,
     joints_from_angles,
     limit_violation,
@@ -25,8 +26,10 @@ from sculptcam.postproc.kinematics import (
 )
 from sculptcam.postproc.linearize import linearize
 
-#: interior poses checked against the limits in each TCP block
+#: interior poses checked at least in each TCP block
 TCP_CHECKS = 3
+#: mm: most a joint may exceed its limit between the poses checked in a TCP block
+TCP_EPS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -325,19 +328,72 @@ def plan_motion(
     return motion
 
 
+def tcp_samples(machine: Machine, tips, joints, eps: float = TCP_EPS) -> np.ndarray:
+    """How many poses to check inside each TCP block so no joint excess between them hides.
+
+    Under TCP kinematics the control moves the tip straight (part frame) and A, C
+    linearly, so joint XYZ follow ``J(s) = r + d + Rx(A(s))(Rz(C(s))(p(s) − r) − d)``,
+    s ∈ [0, 1]. With α = |ΔA|, γ = |ΔC| (rad), ṗ = |Δp| and R ≥ |Rz(C)(p − r) − d|,
+    each coordinate has |J''| ≤ M = (α + γ)² R + 2 (α + γ) ṗ, so between samples
+    h apart it exceeds the larger sample by at most M h² / 8. n samples (h = 1/(n − 1))
+    with M h² / 8 ≤ eps bound the unseen excess by eps; at least TCP_CHECKS inside,
+    and at least one per degree of A or C.
+
+    Parameters
+    ----------
+    tips : (k + 1, 3) float, mm, part frame; joints : (k + 1, 5) program joints
+    eps : mm
+
+    Returns
+    -------
+    (k,) int, samples per block including both ends
+    """
+    tips = np.asarray(tips, dtype=float)
+    q = np.asarray(joints, dtype=float)
+    r, d = (
+        np.asarray(machine.rot_point, dtype=float),
+        np.array([0.0, machine.y_offset, machine.z_offset]),
+    )
+    turn = np.abs(np.diff(q[:, 3])) + np.abs(np.diff(q[:, 4]))
+    travel = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    reach = np.linalg.norm(tips - r, axis=1)
+    radius = np.maximum(reach[:-1], reach[1:]) + np.linalg.norm(d)
+    bound = turn**2 * radius + 2.0 * turn * travel
+    n = np.ceil(np.sqrt(bound / (8.0 * eps))).astype(int) + 1
+    per_degree = np.ceil(np.degrees(np.maximum(np.abs(np.diff(q[:, 3])), np.abs(np.diff(q[:, 4])))))
+    return np.maximum.reduce([n, per_degree.astype(int) + 1, np.full(len(n), TCP_CHECKS + 2)])
+
+
 def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
-    """TCP blocks: the control moves the tip straight and A, C linearly; check poses between."""
-    s = (np.arange(1, TCP_CHECKS + 1) / (TCP_CHECKS + 1.0))[None, :, None]
-    p = tips[:-1, None, :] + s * (tips[1:] - tips[:-1])[:, None, :]
-    a = joints[:-1, None, 3] + s[..., 0] * (joints[1:, 3] - joints[:-1, 3])[:, None]
-    c = joints[:-1, None, 4] + s[..., 0] * (joints[1:, 4] - joints[:-1, 4])[:, None]
+    """TCP blocks: the control moves the tip straight and A, C linearly; check poses between.
+
+    Sampled densely enough (`tcp_samples`) that a limit excess between samples is
+    below TCP_EPS.
+    """
+    tips = np.asarray(tips, dtype=float)
+    joints = np.asarray(joints, dtype=float)
+    counts = tcp_samples(machine, tips, joints)
+    block = np.repeat(np.arange(len(counts)), counts)
+    first = np.cumsum(counts) - counts
+    s = (np.arange(block.size) - first[block]) / (counts[block] - 1.0)
+    p = tips[block] + s[:, None] * (tips[block + 1] - tips[block])
+    a = joints[block, 3] + s * (joints[block + 1, 3] - joints[block, 3])
+    c = joints[block, 4] + s * (joints[block + 1, 4] - joints[block, 4])
     q = joints_from_angles(machine, p, a, c, origin)
-    ok = within_limits(machine, q).all(axis=1)
+    ok = within_limits(machine, q)
     if not ok.all():
-        i = int(np.argmin(ok))
-        j = int(np.argmin(within_limits(machine, q[i])))
+        bad = np.flatnonzero(~ok)
+        i = int(block[bad[0]])
+        inside = bad[block[bad] == i]
+        # the worst pose of that block for the first axis it breaks
+        for k in range(5):
+            lo, hi = machine.lower[k] - LIMIT_EPS, machine.upper[k] + LIMIT_EPS
+            if np.any((q[inside, k] < lo) | (q[inside, k] > hi)):
+                break
+        over = np.maximum(q[inside, k] - machine.upper[k], machine.lower[k] - q[inside, k])
+        worst = q[inside[int(np.argmax(over))]]
         raise UnsafeError(
-            f"pass {pass_index}, point {int(src[i + 1])}: {limit_violation(machine, q[i, j])} "
+            f"pass {pass_index}, point {int(src[i + 1])}: {limit_violation(machine, worst)} "
             "between CL points (TCP block)"
         )
 

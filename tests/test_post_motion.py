@@ -1,0 +1,83 @@
+"""Motion planning checks: TCP blocks between CL points, limit messages."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sculptcam.errors import UnsafeError
+from sculptcam.postproc.cldata import ClPath
+from sculptcam.postproc.kinematics import (
+    axis_from_angles,
+    joints_from_angles,
+    limit_violation,
+)
+from sculptcam.postproc.post import TCP_EPS, PostOptions, tcp_samples
+from sculptcam.postproc.process import post_process
+
+sys.path.insert(0, str(Path(__file__).parent))
+from rs274.helpers import INFO, machine  # noqa: E402
+
+M = machine()
+
+
+def _tcp_block(rho):
+    a, c0, c1 = math.radians(-10.0), math.radians(30.0), math.radians(120.0)
+    axes = axis_from_angles(M, np.array([a, a]), np.array([c0, c1]))
+    tips = np.array([[rho, 0.0, 5.0], [rho, 0.0, 5.0]])
+    return ClPath.from_passes([(tips, axes)]), np.array([[rho - 1, -1, 0.0], [rho + 1, 1, 5.0]])
+
+
+def test_tcp_block_whose_joint_arc_leaves_a_limit_between_samples_is_refused():
+    # A −10°, C 30° → 120° with the tip 102.6 mm out: joint Y peaks at 100.477 mid-block
+    # (the ends are inside); three interior samples missed it
+    cl, box = _tcp_block(102.6)
+    with pytest.raises(UnsafeError, match=r"^pass 0, point 1: Y = 100\.477 mm beyond the Y limit"):
+        post_process(M, cl, PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0)), box, INFO)
+    cl, box = _tcp_block(102.0)  # peaks at 99.886: fine
+    post_process(M, cl, PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0)), box, INFO)
+
+
+def test_tcp_samples_bound_the_excess_between_them():
+    # naive twin: a dense sampling of each block never exceeds the checked samples by > eps
+    rng = np.random.default_rng(21)
+    for _ in range(40):
+        tips = rng.uniform(-80, 80, (2, 3))
+        q = np.c_[
+            np.zeros((2, 3)),
+            np.radians(rng.uniform(-90, 40, 2)),
+            np.radians(rng.uniform(-400, 400, 2)),
+        ]
+        n = int(tcp_samples(M, tips, q)[0])
+        assert n >= np.degrees(np.abs(np.diff(q[:, 3:], axis=0))).max()
+        dense, coarse = np.linspace(0, 1, 20001), np.linspace(0, 1, n)
+        worst = []
+        for s in (dense, coarse):
+            p = tips[0] + s[:, None] * (tips[1] - tips[0])
+            j = joints_from_angles(
+                M, p, q[0, 3] + s * (q[1, 3] - q[0, 3]), q[0, 4] + s * (q[1, 4] - q[0, 4])
+            )
+            worst.append(np.r_[j[:, :3].max(axis=0), -j[:, :3].min(axis=0)])
+        assert np.all(worst[0] <= worst[1] + TCP_EPS + 1e-12)
+
+
+def test_limit_violation_words():
+    q = np.array([0.0, 100.0004, 0.0, 0.0, 0.0])
+    assert limit_violation(M, q) == "Y = 100.000 mm beyond the Y limit -100…100"
+    q[1] = 100.4771
+    assert limit_violation(M, q) == "Y = 100.477 mm beyond the Y limit -100…100"
+    q[3] = math.radians(-100.25)
+    q[1] = 0.0
+    assert limit_violation(M, q) == "A = -100.250° beyond the A limit -100…50"
+    assert limit_violation(M, np.full(5, np.nan)) == "X = NaN (not a number)"
+    assert limit_violation(M, np.zeros(5)) == ""
+
+
+def test_a_point_without_a_solution_is_named_as_such():
+    tips = np.array([[0.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    axes = np.tile([0.0, 0.0, 1.0], (3, 1))
+    cl = ClPath(tips, axes, np.array([0, 3]))
+    with pytest.raises(UnsafeError, match=r"^pass 0, point 1: X = NaN \(not a number\) on both"):
+        post_process(M, cl, PostOptions(part_origin=(0.0, 0.0, 0.0)), np.zeros((2, 3)), INFO)
