@@ -27,6 +27,7 @@ from rs274.helpers import (  # noqa: E402
     must_split,
     other_branch,
     pole_crossing,
+    tilted,
 )
 
 M = machine()
@@ -245,3 +246,25 @@ def test_unreachable_for_different_reasons_names_both():
     msg = str(info.value)
     assert msg.startswith("pass 4, point 0: Y = ")
     assert "beyond the Y limit -100…100 on branch N, A = 60.000° beyond the A limit" in msg
+
+
+def test_pole_convention_c_zero_on_n_and_pi_on_p():
+    # a vertical axis: A is +0 (never −0) on both, C is 0 on N and π on P (not atan2(−0, −0) = −π)
+    for v in ([0.0, 0.0, 1.0], [-0.0, -0.0, 1.0], [0.0, -0.0, 1.0]):
+        jn, jp = inverse(M, [1.0, 2.0, 3.0], v)
+        assert jn[4] == 0.0 and jp[4] == pytest.approx(math.pi, abs=1e-15)
+        assert math.copysign(1.0, jn[3]) == 1.0 and jn[3] == 0.0 and jp[3] == 0.0
+
+
+def test_vertical_point_reached_only_at_the_held_c_is_not_refused():
+    # tilted points at C = 90° (N) around a vertical one at (0, 105): at C = 0 or 180°
+    # its joint Y would be ±105 (beyond ±100), at the held C = 90° it is X = -105
+    tips = np.array([[-1.0, 105.0, 5.0], [0.0, 105.0, 5.0], [1.0, 105.0, 5.0]])
+    axes = np.r_[tilted(10.0, 180.0)[None], [[0.0, 0.0, 1.0]], tilted(10.0, 180.0)[None]]
+    (seg,) = plan_pass(M, tips, axes)
+    assert np.allclose(np.degrees(seg.joints[:, 4]), 90.0)
+    assert np.allclose(seg.joints[1, :3], [-105.0, 0.0, 5.0])
+    # and a vertical point no held C can reach is still refused, naming it
+    tips[1, 1] = 205.0
+    with pytest.raises(UnsafeError, match=r"^pass 0, point 1: X = -205\.000 mm beyond"):
+        plan_pass(M, tips, axes)

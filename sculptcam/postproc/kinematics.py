@@ -122,16 +122,27 @@ def inverse(machine: Machine, tip, axis, part_origin=(0.0, 0.0, 0.0)):
     -------
     joints_n, joints_p : (..., 5) float, program values; N has the formulas'
         A ≤ 0, P has A ≥ 0; C in (−π, π] before the direction sign. At the pole
-        (vertical axis) C is 0 for N and π for P.
+        (vertical axis, vx = vy = 0) A is +0 and C is 0 for N and π for P
+        (`azimuth`).
     """
     axis = np.asarray(axis, dtype=float)
     tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
-    cn = np.arctan2(-axis[..., 0], -axis[..., 1])
+    cn = azimuth(axis)
     cp = np.where(cn > 0.0, cn - math.pi, cn + math.pi)
     s = machine.directions
-    jn = joints_from_angles(machine, tip, -tilt * s[3], cn * s[4], part_origin)
+    jn = joints_from_angles(machine, tip, (0.0 - tilt) * s[3], cn * s[4], part_origin)
     jp = joints_from_angles(machine, tip, tilt * s[3], cp * s[4], part_origin)
     return jn, jp
+
+
+def azimuth(axis) -> np.ndarray:
+    """Branch N's C (formula value, rad, in (−π, π]) for tool axes: ``atan2(−vx, −vy)``.
+
+    At the pole (vx = vy = 0) it is 0, not atan2(−0, −0) = −π: ``+ 0.0`` turns
+    the negated zeros into +0.
+    """
+    axis = np.asarray(axis, dtype=float)
+    return np.arctan2(0.0 - axis[..., 0], 0.0 - axis[..., 1])
 
 
 def unwind(c, c_ref):
@@ -187,7 +198,7 @@ def solve_near(machine: Machine, tip, axis, reference, part_origin=(0.0, 0.0, 0.
     s = machine.directions
     ak_ref, ck_ref = ref[..., 3] * s[3], ref[..., 4] * s[4]
     tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
-    cn = unwind(np.arctan2(-axis[..., 0], -axis[..., 1]), ck_ref)
+    cn = unwind(azimuth(axis), ck_ref)
     cp = unwind(cn + math.pi, ck_ref)
     cost_n = np.abs(-tilt - ak_ref) + np.abs(cn - ck_ref)
     cost_p = np.abs(tilt - ak_ref) + np.abs(cp - ck_ref)
@@ -299,12 +310,32 @@ def plan_pass(
     n = len(tips)
     s = machine.directions
     tilt = np.arccos(np.clip(axes[:, 2], -1.0, 1.0))
-    phi = np.arctan2(-axes[:, 0], -axes[:, 1])
+    phi = azimuth(axes)
     cone = math.radians(machine.singularity_cone)
 
-    # Points outside the limits on both branches: nothing can machine them.
-    jn, jp = inverse(machine, tips, axes, part_origin)
+    # Points outside the limits on both branches: nothing can machine them. Inside
+    # the cone C is free and `_follow` holds it: at the C of the last tilted point
+    # before (or, leading the pass, the first one after; c_start when none is
+    # tilted), on either branch (C or C + π) and with either sign of A.
+    in_cone = tilt < cone
+    held = phi.copy()
+    if in_cone.any():
+        tilted_idx = np.flatnonzero(~in_cone)
+        if tilted_idx.size == 0:
+            held[:] = c_start * s[4]
+        else:
+            prev = np.maximum.accumulate(np.where(~in_cone, np.arange(n), -1))
+            held = phi[np.where(prev < 0, tilted_idx[0], prev)]
+    jn = joints_from_angles(machine, tips, -tilt * s[3], held * s[4], part_origin)
+    jp = joints_from_angles(machine, tips, tilt * s[3], (held + math.pi) * s[4], part_origin)
     ok_n, ok_p = within_limits(machine, jn), within_limits(machine, jp)
+    if in_cone.any():
+        flip_n = joints_from_angles(machine, tips, tilt * s[3], held * s[4], part_origin)
+        flip_p = joints_from_angles(
+            machine, tips, -tilt * s[3], (held + math.pi) * s[4], part_origin
+        )
+        ok_n |= in_cone & within_limits(machine, flip_n)
+        ok_p |= in_cone & within_limits(machine, flip_p)
     bad = np.flatnonzero(~ok_n & ~ok_p)
     if bad.size:
         i = int(bad[0])
