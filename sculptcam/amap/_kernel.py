@@ -40,12 +40,8 @@ def _rect_cells(s, phi, b, grow, radius, c0, c1, Rp, lam_hi, step, n, out, start
 
     Writes up to 4 (i0, i1) rows into ``out[start:]``; returns the new end.
     """
-    g = grow if grow > 0.0 else 0.0
-    be = abs(b) - g
-    if be < 0.0:
-        be = 0.0
     rad = radius + grow
-    hw2 = rad * rad - be * be
+    hw2 = rad * rad - b * b
     if hw2 < 0.0 or rad <= 0.0:
         return start
     hw = math.sqrt(hw2)
@@ -146,6 +142,28 @@ def _tool_sd(rho, z, R, r, L, holders):
 
 
 @njit(cache=True)
+def _tool_hit(rho, z, R, r, L, holders, grow):
+    """Scalar twin of collision.tool_hit."""
+    if _tool_sd(rho, z, R, r, L, holders) < grow:
+        return True
+    if rho <= R + grow and z >= r - grow and z <= L + grow and R + grow > 0.0:
+        return True
+    for h in range(holders.shape[0]):
+        rad = holders[h, 0]
+        if rho <= rad + grow and z >= holders[h, 1] - grow and z <= holders[h, 2] + grow:
+            if rad + grow > 0.0:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _ball_may_hit(rho, z, R, r, L, holders, radius, grow):
+    """Scalar twin of collision.ball_may_hit."""
+    slack = grow * math.sqrt(2.0) if grow > 0.0 else grow
+    return _tool_sd(rho, z, R, r, L, holders) < radius + slack
+
+
+@njit(cache=True)
 def _local(P, F, q):
     dx = q[0] - P[0]
     dy = q[1] - P[1]
@@ -159,14 +177,10 @@ def _local(P, F, q):
 @njit(cache=True)
 def _half_widths(b, grow, rects, first, hw):
     """Half-widths of the grown rectangles at b (−1 where the section is empty)."""
-    g = grow if grow > 0.0 else 0.0
-    be = abs(b) - g
-    if be < 0.0:
-        be = 0.0
     any_ = False
     for t in range(rects.shape[0]):
         rad = rects[t, 0] + grow
-        hw2 = rad * rad - be * be
+        hw2 = rad * rad - b * b
         if t < first or hw2 < 0.0 or rad <= 0.0:
             hw[t] = -1.0
         else:
@@ -282,7 +296,7 @@ def point_kernel(
         for t in range(near.shape[0]):
             q = near[t]
             x, y, h = _local(P, F, points[q])
-            if _tool_sd(math.hypot(x, y), h, R, r, L, holders) < -shrink[q]:
+            if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -shrink[q]):
                 if not obstacle[q]:
                     hit_rg = True
                 else:
@@ -291,17 +305,17 @@ def point_kernel(
             for t0 in range(nodes0.shape[0]):
                 i0 = nodes0[t0]
                 x, y, h = _local(P, F, c0[i0])
-                if _tool_sd(math.hypot(x, y), h, R, r, L, holders) >= rad0[i0] - sh0[i0]:
+                if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad0[i0], -sh0[i0]):
                     continue
                 for u in range(off0[i0], off0[i0 + 1]):
                     i1 = kids0[u]
                     x, y, h = _local(P, F, c1[i1])
-                    if _tool_sd(math.hypot(x, y), h, R, r, L, holders) >= rad1[i1] - sh1[i1]:
+                    if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad1[i1], -sh1[i1]):
                         continue
                     for w in range(off1[i1], off1[i1 + 1]):
                         q = kids1[w]
                         x, y, h = _local(P, F, points[q])
-                        if _tool_sd(math.hypot(x, y), h, R, r, L, holders) < -shrink[q]:
+                        if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -shrink[q]):
                             d = math.sqrt(x * x + y * y + h * h)
                             if (not obstacle[q]) and d <= r_near:
                                 hit_rg = True

@@ -183,11 +183,14 @@ def make_scene(
 ) -> Scene:
     """The kernel's inputs: grids (radians) and the indexed part + obstacle points."""
     cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, sizes=sizes)
-    theta = np.radians(theta_grid(settings.theta_bins))
-    lam = np.radians(lambda_grid(settings.lambda_step, settings.max_tilt))
+    theta_deg = theta_grid(settings.theta_bins)
+    lam_deg = lambda_grid(settings.lambda_step, settings.max_tilt)
+    theta, lam = np.radians(theta_deg), np.radians(lam_deg)
     if compiled is None:
         compiled = have_compiled()
-    return Scene(cutter, cloud, theta, lam, float(tol), float(margin), bool(compiled))
+    return Scene(
+        cutter, cloud, theta, lam, float(tol), float(margin), bool(compiled), theta_deg, lam_deg
+    )
 
 
 def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
@@ -232,8 +235,7 @@ def _run_chunk(i0: int, i1: int):
         w["tilt_range"],
         w["kappa_tol"],
     )
-    lam_deg = np.degrees(w["scene"].lam)
-    return i0, np.packbits(reason == 0, axis=-1), bounds(reason, lam_deg)
+    return i0, np.packbits(reason == 0, axis=-1), bounds(reason, w["scene"].lam_deg)
 
 
 def compute_amap(
@@ -332,8 +334,8 @@ def compute_amap(
     }
     info.update(meta or {})
     return AccessMap(
-        np.degrees(scene.theta),
-        np.degrees(scene.lam),
+        scene.theta_deg,
+        scene.lam_deg,
         feasible,
         lmin,
         lmax,

@@ -2,11 +2,14 @@
 
 For each sample point and each (θ, λ) cell of the grid (or a denser one), the
 tool is placed by the CL formula (`cutter.cl_point`, not the rotation model
-the fast code uses) and the signed distance of every part and obstacle point
-to the whole cutter + holder is evaluated. ML and LG are the same closed forms
-as the fast map (they are not point tests); RG/GC labels follow the same rule
-(a part point within `collision.near_radius` of the contact is rear gouging).
-Slow on purpose: it is the reference the tests hold the fast map to.
+the fast code uses) and every part and obstacle point is tested against the
+whole cutter + holder: a part point is hit when it is more than ``tol``
+inside; an obstacle point when it is within ``margin`` of the tool or inside
+a tool cylinder grown by ``margin`` (`collision.tool_hit`). ML and LG are the
+same closed forms as the fast map (they are not point tests); RG/GC labels
+follow the same rule (a part point within `collision.near_radius` of the
+contact is rear gouging). Slow on purpose: it is the reference the tests hold
+the fast map to.
 """
 
 from __future__ import annotations
@@ -14,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from sculptcam.amap.amap import GC, LG, ML, RG
-from sculptcam.amap.collision import near_radius
+from sculptcam.amap.collision import near_radius, tool_hit
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import ml_mask
-from sculptcam.geometry.cutter import Cutter, axis_from_posture, cl_point, signed_distance
+from sculptcam.geometry.cutter import Cutter, axial_coordinates, axis_from_posture, cl_point
 
 
 def brute_reasons(
@@ -50,8 +53,8 @@ def brute_reasons(
         for j in range(theta.size):
             axes = axis_from_posture(F, lam, theta[j])  # (n, 3)
             tips = cl_point(cutter, P, n_, axes)
-            sd = signed_distance(cutter, pts[None], tips[:, None], axes[:, None])
-            hit = sd < limit
+            rho, z = axial_coordinates(pts[None], tips[:, None], axes[:, None])
+            hit = tool_hit(cutter, rho, z, limit)
             hit_rg = (hit & rear).any(axis=1)
             hit_gc = (hit & ~rear).any(axis=1)
             free = reason[i, j] == 0

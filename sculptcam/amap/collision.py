@@ -120,16 +120,19 @@ def rect_intervals(s, phi, b, rect: Rect, offset: float, grow, lam_hi: float):
     s, phi : (P,) float, polar coordinates (mm, rad) of (a, c) about the tube centre
     b : (P,) float, mm, coordinate along the turning line p
     rect : Rect; offset : float, R − r_f (the upright axis is at a' = −offset)
-    grow : float or (P,), mm, grow the cylinder by this (negative shrinks)
+    grow : float or (P,), mm, grow the cylinder by this in radius and at both
+        ends (negative shrinks)
     lam_hi : float, radians
 
     Returns
     -------
     lo, hi : (P, 4) float, radians; empty where lo > hi
     """
-    b_eff = np.maximum(np.abs(b) - np.maximum(grow, 0.0), 0.0)
+    # Growing a cylinder by g (radius and both ends) contains every ball of
+    # radius ε ≤ g that meets the cylinder grown by g − ε: one rule serves
+    # points (g = margin or −tol) and cluster balls (g = ε − shrink).
     radius = rect.radius + grow
-    hw2 = radius * radius - b_eff * b_eff
+    hw2 = radius * radius - b * b
     ok = (hw2 >= 0) & (radius > 0)
     hw = np.sqrt(np.maximum(hw2, 0.0))
     xa, xb = -offset - hw, -offset + hw
@@ -309,6 +312,8 @@ class Scene:
     tol: float
     margin: float
     compiled: bool = True
+    theta_deg: np.ndarray | None = None
+    lam_deg: np.ndarray | None = None
 
     @property
     def step(self) -> float:
@@ -415,6 +420,33 @@ def scene_stats(scene) -> np.ndarray:
     return _STATS.setdefault(id(scene.cloud), np.zeros(8, np.int64))
 
 
+def box_inside(cutter: Cutter, rho, z, grow):
+    """Inside a tool cylinder (flank or holder) grown by ``grow`` in radius and at both ends.
+
+    For obstacle points (grow = margin > 0) this box growth is a superset of
+    the rounded offset (``sd < margin``) near the cylinders' rims; the A-map
+    and its brute-force twin both use the union of the two (conservative).
+    For part points (grow = −tol) it is the exact erosion, implied by ``sd < −tol``.
+    """
+    grow = np.asarray(grow, float)
+    spans = [(cutter.radius, cutter.corner_radius, cutter.length)] + holder_spans(cutter)
+    hit = np.zeros(np.broadcast(rho, z, grow).shape, bool)
+    for rad, z0, z1 in spans:
+        hit |= (rho <= rad + grow) & (z >= z0 - grow) & (z <= z1 + grow) & (rad + grow > 0)
+    return hit
+
+
+def tool_hit(cutter: Cutter, rho, z, grow):
+    """A point (axial coordinates) counts as hit: ``sd < grow`` or inside a grown cylinder."""
+    return (tool_profile_sd(cutter, rho, z) < grow) | box_inside(cutter, rho, z, grow)
+
+
+def ball_may_hit(cutter: Cutter, rho, z, radius, grow):
+    """A ball (centre in axial coordinates) may contain a hit point (`tool_hit`): conservative."""
+    slack = np.where(grow > 0, grow * np.sqrt(2.0), grow)
+    return tool_profile_sd(cutter, rho, z) < radius + slack
+
+
 def have_compiled() -> bool:
     """True when the numba kernel (`_kernel`) is importable."""
     try:
@@ -448,8 +480,9 @@ def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
 def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
     """(rg, gc) booleans for the λ = 0 pose (tip at P, axis n)."""
     cutter, cloud = scene.cutter, scene.cloud
-    sd = tool_profile_sd(cutter, np.hypot(loc_near[:, 0], loc_near[:, 1]), loc_near[:, 2])
-    hit = sd < -cloud.shrink[near]
+    hit = tool_hit(
+        cutter, np.hypot(loc_near[:, 0], loc_near[:, 1]), loc_near[:, 2], -cloud.shrink[near]
+    )
     is_rg = _label(cloud, near[hit], dist_near[hit], r_near)
     hit_rg, hit_gc = bool(is_rg.any()), bool((~is_rg).any())
     if hit_gc and hit_rg:
@@ -463,13 +496,12 @@ def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
         if nodes.size == 0:
             break
         loc = (lv.centres[nodes] - P) @ F.T
-        sd_c = tool_profile_sd(cutter, np.hypot(loc[:, 0], loc[:, 1]), loc[:, 2])
-        nodes = nodes[sd_c < lv.radii[nodes] - lv.shrink[nodes]]
+        rho = np.hypot(loc[:, 0], loc[:, 1])
+        nodes = nodes[ball_may_hit(cutter, rho, loc[:, 2], lv.radii[nodes], -lv.shrink[nodes])]
         nodes = _children(lv, nodes)
         if li == len(levels) - 1 and nodes.size:
             lm = (cloud.points[nodes] - P) @ F.T
-            sd_m = tool_profile_sd(cutter, np.hypot(lm[:, 0], lm[:, 1]), lm[:, 2])
-            hit = sd_m < -cloud.shrink[nodes]
+            hit = tool_hit(cutter, np.hypot(lm[:, 0], lm[:, 1]), lm[:, 2], -cloud.shrink[nodes])
             is_rg = _label(cloud, nodes[hit], np.linalg.norm(lm[hit], axis=1), r_near)
             hit_rg |= bool(is_rg.any())
             hit_gc |= bool((~is_rg).any())

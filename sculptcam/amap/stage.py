@@ -267,8 +267,7 @@ def amap_at(job, u: float, v: float, out_dir=None) -> tuple[dict, dict]:
         geo.k_min[0],
         inputs["tilt_range_deg"],
     )
-    theta_deg = np.degrees(scene.theta)
-    lambda_deg = np.degrees(scene.lam)
+    theta_deg, lambda_deg = scene.theta_deg, scene.lam_deg
     lmin, lmax, bmin, bmax = bounds(detail["reason"][None], lambda_deg)
 
     def num(x):
