@@ -82,7 +82,7 @@ def write_iges(
     lines += d_lines + p_lines
     ng = (len(gtext) + 71) // 72
     lines.append(f"{f'S{1:7d}G{ng:7d}D{len(d_lines):7d}P{len(p_lines):7d}':<72}T{1:7d}")
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n", encoding="latin-1")  # the reader's encoding
     return path
 
 
@@ -195,6 +195,29 @@ BAD = [
     ("range2.igs", lambda p: p[:-2] + ["5.0", "-5.0"],
      "entity128[0] (D1).U0 U1 V0 V1", "is not an increasing range inside the knot domain"),
     ("degree.igs", lambda p: p[:2] + ["0"] + p[3:], "entity128[0] (D1).M1", "must be >= 1, got 0"),
+    # integer fields that are not finite integers (int(inf) / int(nan) used to escape)
+    ("k1_huge.igs", lambda p: ["1.0D999"] + p[1:],
+     "entity128[0] (D1).K1", "expected an integer, got '1.0D999'"),
+    ("k2_inf.igs", lambda p: p[:1] + ["INF"] + p[2:],
+     "entity128[0] (D1).K2", "expected an integer, got 'INF'"),
+    ("m1_nan.igs", lambda p: p[:2] + ["NAN"] + p[3:],
+     "entity128[0] (D1).M1", "expected an integer, got 'NAN'"),
+    ("m2_frac.igs", lambda p: p[:3] + ["2.5"] + p[4:],
+     "entity128[0] (D1).M2", "expected an integer, got '2.5'"),
+    # real fields: overflow, INF/NAN and Python-only spellings are not IGES numbers
+    ("knot_huge.igs", lambda p: p[:12] + ["1.0D999"] + p[13:],
+     "entity128[0] (D1).knots_u[3]", "expected a finite number, got '1.0D999'"),
+    ("w_nan.igs", lambda p: p[:21] + ["NAN"] + p[22:],
+     "entity128[0] (D1).weights[0]", "expected a number, got 'NAN'"),
+    ("cp_inf.igs", lambda p: p[:31] + ["-Infinity"] + p[32:],
+     "entity128[0] (D1).control_points[1]", "expected a number, got '-Infinity'"),
+    ("underscore.igs", lambda p: p[:30] + ["1_0"] + p[31:],
+     "entity128[0] (D1).control_points[0]", "expected a number, got '1_0'"),
+    ("hollerith_digit.igs", lambda p: p[:30] + ["1²Hx"] + p[31:],
+     "entity128[0] (D1).control_points[0]", "expected a number, got '1²Hx'"),
+    # finite weight and point whose product w·P overflows (evaluation would give NaN)
+    ("wp_overflow.igs", lambda p: p[:21] + ["4.0"] + p[22:30] + ["1.0E308"] + p[31:],
+     "entity128[0] (D1).control_points[0][0]", "w·P overflows"),
 ]  # fmt: skip
 
 
@@ -207,6 +230,44 @@ def test_malformed_entity_data(tmp_path, name, edit, field, fragment):
     assert e.value.file == str(path) and e.value.field == field
     assert fragment in e.value.problem
     assert str(e.value).startswith(f"{path}: {field}: ")
+
+
+def test_non_finite_transformation_and_global_and_directory_fields(tmp_path):
+    s = analytic.saddle(0.02, 30.0)
+    eye = ["1.0", "0.0", "0.0", "0.0", "0.0", "1.0", "0.0", "0.0", "0.0", "0.0", "1.0", "0.0"]
+    for params, field, fragment in (
+        (["INF", *eye[1:]], "D3 transformation: parameter 1", "expected a number, got 'INF'"),
+        ([*eye[:3], "1.0D400", *eye[4:]], "D3 transformation: parameter 4",
+         "expected a finite number, got '1.0D400'"),
+        (["1.0D308", *eye[1:]], "D3 transformation", "overflow"),  # 1e308 × 15 mm → inf
+    ):  # fmt: skip
+        path = write_iges(tmp_path / "t.igs", [(128, entity_128(s), 3), (124, params, 0)])
+        with pytest.raises(InputError) as e:
+            load_surface(path)
+        assert e.value.field == field and fragment in e.value.problem, str(e.value)
+    path = _malformed(tmp_path, "flag.igs", units_flag="1.0D999")
+    with pytest.raises(InputError) as e:
+        load_surface(path)
+    assert e.value.field == "global.units_flag (field 14)"
+    assert e.value.problem == "expected an integer, got '1.0D999'"
+    good = _malformed(tmp_path, "good.igs").read_text().splitlines()
+    for text, fragment in (("NAN", "'NAN'"), ("1.0D999", "'1.0D999'"), ("9" * 5, None)):
+        lines = [f"{text:>8}" + ln[8:] if ln[72] == "D" and int(ln[73:]) == 1 else ln
+                 for ln in good]  # fmt: skip
+        (tmp_path / "dir.igs").write_text("\n".join(lines) + "\n")
+        if fragment is None:  # a finite integer type: just not a surface
+            assert count_iges_surfaces(tmp_path / "dir.igs") == 0
+            continue
+        with pytest.raises(InputError) as e:
+            load_surface(tmp_path / "dir.igs")
+        assert e.value.field.endswith(": entity type")
+        assert e.value.problem == f"expected an integer, got {fragment}"
+    # a Hollerith count of 5000 digits (int() refuses more than 4300) over many Global lines
+    big = [_h(","), _h(";"), "9" * 5000 + "Hx"]
+    path = write_iges(tmp_path / "holl.igs", [LINE_110], global_fields=big)
+    with pytest.raises(InputError) as e:
+        load_surface(path)
+    assert e.value.field == "global" and "Hollerith string 999" in e.value.problem
 
 
 def test_garbage_and_file_level_errors(tmp_path):
@@ -243,3 +304,69 @@ def test_garbage_and_file_level_errors(tmp_path):
         load_surface(tmp_path / "nord.igs")
     with pytest.raises(InputError, match=r"nothere\.igs: \(file\): cannot read"):
         load_surface(tmp_path / "nothere.igs")
+
+
+HOSTILE = ["1.0D999", "INF", "NAN", "-Infinity", "1.0E308", "-1", "0", "99999999", "1.5", "",
+           "1_0", "0x10", "2H", "3Hab", "1²Hx", "9" * 400, "1e-320", "-0", ";", ","]  # fmt: skip
+
+
+def _mutate(lines, rng):
+    """One or two random edits of a fixed-format IGES file (list of 80-column lines).
+
+    Mostly a parameter or directory field replaced by a hostile token (where
+    the reader's conversions live), else a character, a duplicated, deleted
+    or truncated line.
+    """
+    lines = list(lines)
+    for _ in range(int(rng.integers(1, 3))):
+        i = int(rng.integers(len(lines)))
+        ln = lines[i]
+        letter = ln[72] if len(ln) > 72 else ""
+        kind = int(rng.integers(8))
+        token = HOSTILE[int(rng.integers(len(HOSTILE)))]
+        if kind < 5 and letter in ("G", "P"):  # a parameter token
+            width = 64 if letter == "P" else 72
+            toks = ln[:width].split(",")
+            toks[int(rng.integers(len(toks)))] = token
+            lines[i] = ",".join(toks)[:width].ljust(width) + ln[width:]
+        elif kind < 5 and letter == "D":  # a directory field
+            j = 8 * int(rng.integers(9))
+            lines[i] = ln[:j] + f"{token[:8]:>8}" + ln[j + 8 :]
+        elif kind == 5:  # one character of the data columns
+            j = int(rng.integers(72))
+            lines[i] = ln[:j] + ",;H0123456789.-+ED ²é\x00"[int(rng.integers(22))] + ln[j + 1 :]
+        elif kind == 6 and rng.integers(2):
+            lines.insert(i, ln)
+        elif kind == 6:
+            del lines[i]
+        else:
+            lines[i] = ln[: int(rng.integers(80))]
+    return lines
+
+
+def test_fuzzed_files_give_a_surface_or_an_input_error(tmp_path):
+    """Seeded mutations of a valid file (sub-range, transformation): never another exception."""
+    s = random_rational(np.random.default_rng(6))
+    c, si = np.cos(0.3), np.sin(0.3)
+    xform = [_num(x) for x in np.c_[[[c, -si, 0], [si, c, 0], [0, 0, 1]], [1, 2, 3]].ravel()]
+    sub = ((-1.3, 2.0), (100.1, 101.0))
+    good = write_iges(tmp_path / "good.igs", [LINE_110, (128, entity_128(s, sub), 5),
+                                              (124, xform, 0)])  # fmt: skip
+    lines = good.read_text(encoding="latin-1").splitlines()
+    assert load_surface(good).domain == sub
+    rng = np.random.default_rng(20261214)
+    outcomes = {"surface": 0, "InputError": 0}
+    path = tmp_path / "fuzz.igs"
+    for _ in range(400):
+        path.write_text("\n".join(_mutate(lines, rng)) + "\n", encoding="latin-1")
+        try:
+            got = load_surface(path)
+        except InputError as exc:
+            assert exc.file == str(path) and exc.field and exc.problem
+            outcomes["InputError"] += 1
+            continue
+        U, V = np.meshgrid(*(np.linspace(a, b, 3) for a, b in got.domain), indexing="ij")
+        with np.errstate(all="raise"):
+            assert np.all(np.isfinite(got.evaluate(U, V)))
+        outcomes["surface"] += 1
+    assert min(outcomes.values()) >= 20, outcomes  # both outcomes really exercised

@@ -229,6 +229,9 @@ BAD_FILES = [
     (dict(weights=[[1, 1, 1], [1, 1, float("nan")], [1, 1, 1]]), "weights[1][2]",
      "must be finite, got nan"),
     (dict(weights=[[1, 1], [1, 1], [1, 1]]), "weights", "expected 3 × 3 like control_points"),
+    (dict(control_points=[[[i, j, 0] for j in range(3)] for i in range(2)]
+          + [[[2, 0, 0], [2, 1, 1e308], [2, 2, 0]]], weights=[[1, 1, 1], [1, 1, 1], [1, 4, 1]]),
+     "control_points[2][1]", "w·P overflows (weight 4.0 × point [2.0, 1.0, 1e+308])"),
     (dict(weights=[[1, 1, 1], [1, "x", 1], [1, 1, 1]]), "weights[1][1]",
      "expected a number, got 'x'"),
     (dict(knots_u=None), "knots_u", "missing"),

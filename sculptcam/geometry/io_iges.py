@@ -26,12 +26,20 @@ What is read
   restricted to it exactly by knot insertion (`NurbsSurface.restricted`), so
   the returned knot domain is always the IGES parameter range.
 
+Numbers are read in IGES syntax only (ASCII digits, optional ``E``/``D``
+exponent) and must be finite: ``INF``, ``NAN``, ``1.0D999`` or Python-only
+spellings (``1_0``) are errors, and an integer field takes a real only when
+it is integral (``2.0``). A transformation or a ``weight · point`` product
+that overflows is an error too.
+
 Every problem is an `InputError` naming the file and the field, for entity
 data ``entity128[i] (D<seq>).<field>``.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +48,10 @@ from sculptcam.errors import InputError
 from sculptcam.geometry.surface import NurbsSurface, SurfaceFieldError, _num
 
 _MM_FLAG = 2
+# IGES numbers, ASCII only: Python's int()/float() also take "1_0", "inf", "nan", "²"
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_REAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([EeDd][+-]?[0-9]+)?")
+_MAX_DIGITS = 300  # longer integers (int() refuses > 4300 digits) are no IGES count
 
 
 class _Hollerith(str):
@@ -60,11 +72,17 @@ def _split_params(text: str, pd: str, rd: str, where: str, file) -> list[str]:
             if c == rd:
                 return out
             continue
-        if c in "Hh" and field.strip().isdigit() and not isinstance(field, _Hollerith):
-            k = int(field.strip())
+        count = field.strip()
+        if c in "Hh" and not isinstance(field, _Hollerith) and _INTEGER.fullmatch(count):
+            if count[0] in "+-" or len(count) > _MAX_DIGITS or int(count) > n - i - 1:
+                raise InputError(
+                    f"Hollerith string {count[:20]}{'...' if len(count) > 20 else ''}H "
+                    "runs past the end",
+                    file,
+                    where,
+                )
+            k = int(count)
             field = _Hollerith(text[i + 1 : i + 1 + k])
-            if len(field) < k:
-                raise InputError(f"Hollerith string {k}H runs past the end", file, where)
             i += 1 + k
             continue
         if isinstance(field, _Hollerith):
@@ -127,31 +145,32 @@ def _records(path: Path):
 
 
 def _int(token: str, file, where: str, default: int | None = None) -> int:
+    """An integer parameter; a real with an integral value (``2.0``, ``2.0D0``) is accepted."""
     t = token.strip()
     if not t:
         if default is not None:
             return default
         raise InputError("missing (empty parameter)", file, where)
-    try:
+    if _INTEGER.fullmatch(t) and len(t) <= _MAX_DIGITS:
         return int(t)
-    except ValueError:
-        try:
-            f = float(t.replace("D", "E").replace("d", "e"))
-        except ValueError:
-            raise InputError(f"expected an integer, got {t!r}", file, where) from None
-        if f != int(f):
-            raise InputError(f"expected an integer, got {t!r}", file, where) from None
-        return int(f)
+    if _REAL.fullmatch(t):
+        f = float(t.replace("D", "E").replace("d", "e"))
+        if math.isfinite(f) and f.is_integer():
+            return int(f)
+    raise InputError(f"expected an integer, got {t!r}", file, where)
 
 
 def _float(token: str, file, where: str) -> float:
+    """A real parameter: finite, IGES syntax (``D`` exponents allowed)."""
     t = token.strip()
     if not t:
         raise InputError("missing (empty parameter)", file, where)
-    try:
-        return float(t.replace("D", "E").replace("d", "e"))
-    except ValueError:
-        raise InputError(f"expected a number, got {t!r}", file, where) from None
+    if not _REAL.fullmatch(t):
+        raise InputError(f"expected a number, got {t!r}", file, where)
+    f = float(t.replace("D", "E").replace("d", "e"))
+    if not math.isfinite(f):
+        raise InputError(f"expected a finite number, got {t!r}", file, where)
+    return f
 
 
 def _check_units(globals_: list[str], file):
@@ -235,7 +254,10 @@ def _transform(entries, seq, sections, pd, rd, path):
         m = np.array([_float(x, path, f"{where}: parameter {i + 1}") for i, x in
                       enumerate(t[1:13])]).reshape(3, 4)  # fmt: skip
         # inner transform first, then this one: x ↦ m_R (R x + T) + m_T
-        R, T = m[:, :3] @ R, m[:, :3] @ T + m[:, 3]
+        with np.errstate(over="ignore", invalid="ignore"):
+            R, T = m[:, :3] @ R, m[:, :3] @ T + m[:, 3]
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(T))):
+            raise InputError("the composed transformation overflows", path, where)
         seq = e["transform"]
     return R, T
 
@@ -277,7 +299,14 @@ def _surface_128(entry, index, entries, sections, pd, rd, path) -> NurbsSurface:
     u0, u1, v0, v1 = floats(pos, 4, "U0 U1 V0 V1")
     if entry["transform"]:
         R, T = _transform(entries, entry["transform"], sections, pd, rd, path)
-        cp = cp @ R.T + T
+        with np.errstate(over="ignore", invalid="ignore"):
+            cp = cp @ R.T + T
+        if not np.all(np.isfinite(cp)):
+            raise InputError(
+                "the transformed control points overflow",
+                path,
+                f"D{entry['transform']} transformation",
+            )
     try:
         surface = NurbsSurface(M1, M2, ku, kv, cp, w)
     except SurfaceFieldError as exc:
@@ -296,7 +325,14 @@ def _surface_128(entry, index, entries, sections, pd, rd, path) -> NurbsSurface:
     u0, u1 = (a0 if abs(u0 - a0) <= tol_u else u0), (a1 if abs(u1 - a1) <= tol_u else u1)
     v0, v1 = (b0 if abs(v0 - b0) <= tol_v else v0), (b1 if abs(v1 - b1) <= tol_v else v1)
     if (u0, u1, v0, v1) != (a0, a1, b0, b1):
-        surface = surface.restricted((u0, u1), (v0, v1))
+        try:
+            surface = surface.restricted((u0, u1), (v0, v1))
+        except ValueError as exc:  # SurfaceFieldError too: the restricted net is invalid
+            raise InputError(
+                f"cannot restrict the surface to the parameter range: {exc}",
+                path,
+                f"{base}.U0 U1 V0 V1",
+            ) from exc
     return surface
 
 

@@ -17,7 +17,8 @@ as `InputError` naming the file and the field): degrees ≥ 1; knot vectors
 finite, non-decreasing, clamped (the first and the last ``degree + 1`` knots
 equal, ``u0 < u1``), interior multiplicity at most ``degree`` (so the surface
 is continuous); ``len(knots) = n_ctrl + degree + 1``; control points finite,
-``(nu, nv, 3)``; weights finite, > 0, ``(nu, nv)``.
+``(nu, nv, 3)``; weights finite, > 0, ``(nu, nv)``; ``weight · point`` finite (the
+homogeneous coordinates that are evaluated).
 
 Surface files
 -------------
@@ -183,6 +184,15 @@ def check_surface(degree_u, degree_v, knots_u, knots_v, control_points, weights)
             got = w[i, j]
             got_s = str(int(got)) if np.isfinite(got) and got == int(got) else repr(float(got))
             raise SurfaceFieldError(f"weights[{i}][{j}]", f"must be > 0, got {got_s}")
+    with np.errstate(over="ignore"):
+        finite = np.isfinite(cp * w[..., None]).all(axis=-1)
+    if not finite.all():  # the homogeneous coordinates are what gets evaluated
+        i, j = (int(x) for x in np.argwhere(~finite)[0])
+        raise SurfaceFieldError(
+            f"control_points[{i}][{j}]",
+            f"w·P overflows (weight {_num(w[i, j])} × point "
+            f"[{', '.join(_num(c) for c in cp[i, j])}])",
+        )
     return int(degree_u), int(degree_v), ku, kv, cp, w
 
 
