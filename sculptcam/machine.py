@@ -13,7 +13,7 @@ Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
       X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
       ...
     preferred_a_sign: negative      # negative | positive (solution at pass start)
-    singularity_cone: 0.005         # deg around A = 0 where C is held; default 0.005
+    singularity_cone: 0.005         # deg around A = 0 where C is held; default and max 0.005
     controller:                     # optional
       tcp_on: M428                  # M-code switching to tool-centre-point kinematics
       tcp_off: M429                 # M-code switching to identity (joint) kinematics
@@ -37,6 +37,11 @@ import yaml
 from sculptcam.errors import InputError
 
 AXES = ("X", "Y", "Z", "A", "C")
+#: degrees: most a programmed tool axis may differ from the CL axis
+AXIS_TOL_DEG = 0.01
+#: degrees: widest singularity cone. Inside it any axis is within the cone of the
+#: vertical, so two of them are at most 2 × cone apart (held C: √2 × cone)
+MAX_SINGULARITY_CONE = AXIS_TOL_DEG / 2.0
 KINEMATICS = ("xyzac-trt",)
 A_SIGNS = ("negative", "positive")
 
@@ -267,8 +272,13 @@ def load_machine(path) -> Machine:
             f"expected one of {', '.join(A_SIGNS)}, got {sign!r}", path, "preferred_a_sign"
         )
     cone = _number(data, "singularity_cone", "", path, default=0.005, positive=True)
-    if cone >= 5.0:
-        raise InputError(f"must be < 5 degrees, got {cone:g}", path, "singularity_cone")
+    if cone > MAX_SINGULARITY_CONE:
+        raise InputError(
+            f"must be ≤ {MAX_SINGULARITY_CONE:g} degrees (inside the cone C is held, so the "
+            f"tool axis may be off by up to 2 × cone; at most {AXIS_TOL_DEG:g}°), got {cone:g}",
+            path,
+            "singularity_cone",
+        )
 
     ctrl = _mapping(data.get("controller", {}) or {}, path, "controller")
     _reject_unknown(

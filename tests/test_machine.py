@@ -121,3 +121,13 @@ def test_machine_file_mirrors_the_linuxcnc_sample_ini():
     for axis in "xyz":
         assert f"setp xyzac-trt-kins.{axis}-rot-point 0" in text
     assert "REMAP = M428" in text and "REMAP = M429" in text
+
+
+@pytest.mark.parametrize("cone", [0.0051, 2.0, 4.9])
+def test_a_singularity_cone_wider_than_the_axis_tolerance_allows_is_refused(tmp_path, cone):
+    data = _sample()
+    data["singularity_cone"] = cone
+    with pytest.raises(InputError, match=r"m\.yaml: singularity_cone: must be ≤ 0\.005 degrees"):
+        load_machine(_write(tmp_path, data))
+    data["singularity_cone"] = 0.005
+    assert load_machine(_write(tmp_path, data)).singularity_cone == 0.005

@@ -1,11 +1,13 @@
 """Linearisation: the joint-interpolated tip stays within tolerance of the CL segment."""
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from sculptcam.errors import UnsafeError
 from sculptcam.postproc.kinematics import forward, plan_pass
 from sculptcam.postproc.linearize import block_deviation, linearize, point_segment_distance
 
@@ -86,3 +88,34 @@ def test_pure_reorientation_is_subdivided():
     p, _, q, src = linearize(M, tips, axes, seg.joints, 0.01)
     assert len(p) > 8
     assert dense_deviation(q, tips, src) <= 0.0105
+
+
+def _cone_pass(cone_deg, tilt_deg, n=11):
+    """A cut whose axis stays tilt_deg off vertical while its azimuth turns 180°."""
+    m = dataclasses.replace(M, singularity_cone=cone_deg)
+    tips = np.c_[np.linspace(-10, 10, n), np.zeros(n), np.full(n, 5.0)]
+    return m, tips, tilted(np.full(n, tilt_deg), np.linspace(0, 180, n))
+
+
+@pytest.mark.parametrize("cone, tilt", [(4.0, 3.0), (0.005, 0.003)])
+def test_a_sign_flip_inside_the_cone_terminates_within_tolerance(cone, tilt):
+    # C is held and A flips sign where the azimuth passes C ± 90°: the joints jump,
+    # and bisecting on the CL segment alone never shrinks that block's deviation
+    m, tips, axes = _cone_pass(cone, tilt)
+    (seg,) = plan_pass(m, tips, axes)
+    a = np.degrees(seg.joints[:, 3])
+    assert (a < 0).any() and (a > 0).any() and np.ptp(seg.joints[:, 4]) == 0.0
+    p, _, q, src = linearize(m, tips, axes, seg.joints, 0.01)
+    owner = np.minimum(np.floor(src[:-1]).astype(int), len(tips) - 2)
+    assert block_deviation(m, q[:-1], q[1:], tips[owner], tips[owner + 1]).max() <= 0.01
+    assert len(p) < 20 * len(tips)
+
+
+def test_non_convergence_is_a_clear_error(monkeypatch):
+    import sculptcam.postproc.linearize as lin
+
+    monkeypatch.setattr(lin, "MAX_PIECES", 2)
+    tips, axes = random_pass(1)
+    (seg,) = plan_pass(M, tips, axes)
+    with pytest.raises(UnsafeError, match=r"^pass 3, CL segment \d+-\d+: linearisation within"):
+        lin.linearize(M, tips, axes, seg.joints, 0.002, pass_index=3)

@@ -1,5 +1,6 @@
 """Motion planning checks: TCP blocks between CL points, limit messages."""
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ from sculptcam.postproc.post import TCP_EPS, PostOptions, tcp_samples
 from sculptcam.postproc.process import post_process
 
 sys.path.insert(0, str(Path(__file__).parent))
-from rs274.helpers import INFO, machine  # noqa: E402
+from rs274.helpers import INFO, machine, tilted  # noqa: E402
 
 M = machine()
 
@@ -81,3 +82,20 @@ def test_a_point_without_a_solution_is_named_as_such():
     cl = ClPath(tips, axes, np.array([0, 3]))
     with pytest.raises(UnsafeError, match=r"^pass 0, point 1: X = NaN \(not a number\) on both"):
         post_process(M, cl, PostOptions(part_origin=(0.0, 0.0, 0.0)), np.zeros((2, 3)), INFO)
+
+
+def test_a_wide_singularity_cone_cannot_write_an_axis_far_off_the_cl_axis():
+    # the reviewer's case: cone 2° (a machine built past the file validator), tilt 1.5°
+    # with the azimuth turning: held C gave axes 2.121° off, written silently
+    m = dataclasses.replace(M, singularity_cone=2.0)
+    x, az = np.linspace(-10, 10, 11), np.linspace(0, 80, 11)
+    cl = ClPath.from_passes(
+        [(np.c_[x, np.zeros(11), np.full(11, 5.0)], tilted(np.full(11, 1.5), az))]
+    )
+    box = np.array([[-10, -5, 0], [10, 5, 5.0]])
+    options = PostOptions(part_origin=(0, 0, 0), linearize_tol=0.05)
+    with pytest.raises(
+        UnsafeError, match=r"^pass 0, point \d+: the tool axis is 2\.\d+° off the CL axis"
+    ):
+        post_process(m, cl, options, box, INFO)
+    post_process(M, cl, options, box, INFO)  # the shipped cone: fine

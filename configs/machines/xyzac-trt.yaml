@@ -18,7 +18,7 @@ axes:
   A: {min: -100, max: 50, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
   C: {min: -36000, max: 36000, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
 preferred_a_sign: negative   # N (A <= 0) reaches 100 deg of tilt, P only 50
-singularity_cone: 0.005      # deg: inside it C is held (axis error <= 1.5 x cone)
+singularity_cone: 0.005      # deg, also the most allowed: inside it C is held (axis error <= 2 x cone = 0.01 deg)
 controller:
   tcp_on: M428               # remapped in the sample INI (switchkins type 1)
   tcp_off: M429              # identity kinematics, the startup mode

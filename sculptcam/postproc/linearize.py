@@ -9,16 +9,20 @@ stays within the tolerance of the straight CL segment.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.machine import Machine
-from sculptcam.postproc.kinematics import forward, solve_near
+from sculptcam.postproc.kinematics import forward, joints_from_angles, solve_near
 
 #: interior check points per block
 CHECKS = 7
-#: bisection rounds before giving up (2**30 pieces per CL segment)
+#: bisection rounds before giving up
 MAX_ROUNDS = 30
+#: most blocks one CL segment may be split into before giving up
+MAX_PIECES = 4096
 
 
 def point_segment_distance(points, a, b) -> np.ndarray:
@@ -58,14 +62,32 @@ def block_deviation(machine: Machine, q0, q1, a, b, part_origin=(0.0, 0.0, 0.0))
     return point_segment_distance(tip, a[:, None, :], b[:, None, :]).max(axis=1)
 
 
-def linearize(machine: Machine, tips, axes, joints, tol: float, part_origin=(0.0, 0.0, 0.0)):
+def linearize(
+    machine: Machine,
+    tips,
+    axes,
+    joints,
+    tol: float,
+    part_origin=(0.0, 0.0, 0.0),
+    *,
+    pass_index: int = 0,
+    first_index: int = 0,
+):
     """Subdivide a run of CL points until linear joint motion follows every segment within tol.
+
+    A block is bisected where its sampled tip deviation exceeds tol: the new point
+    is on the CL segment (tip lerp, axis slerp), its joints solved nearest to the
+    lerped joints. Inside the singularity cone, where C is held and the sign of A
+    may flip between neighbours (the joints jump by 2|A| for a tiny axis change),
+    the new point is the joint-space midpoint (A lerped, C held) at the lerped
+    tip instead, so the deviation of such a block shrinks with every round.
 
     Parameters
     ----------
     tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
     joints : (m, 5) float, program joints at those points (one branch)
     tol : float, mm
+    pass_index, first_index : int, for messages: the pass and the CL index of row 0
 
     Returns
     -------
@@ -76,8 +98,9 @@ def linearize(machine: Machine, tips, axes, joints, tol: float, part_origin=(0.0
     Raises
     ------
     UnsafeError
-        When bisection does not converge (cannot happen for finite joint moves;
-        kept as a guard).
+        Naming the pass and CL segment when bisection does not converge within
+        MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment (a guard: finite
+        joint moves converge).
     """
     tips = np.asarray(tips, dtype=float)
     axes = np.asarray(axes, dtype=float)
@@ -85,7 +108,9 @@ def linearize(machine: Machine, tips, axes, joints, tol: float, part_origin=(0.0
     m = len(tips)
     src = np.arange(m, dtype=float)
     seg_a, seg_b = tips[:-1], tips[1:]
-    for _ in range(MAX_ROUNDS):
+    cone = math.radians(machine.singularity_cone)
+    s = machine.directions
+    for _ in range(MAX_ROUNDS + 1):
         owner = np.minimum(np.floor(src[:-1]).astype(int), m - 2)
         dev = block_deviation(
             machine, joints[:-1], joints[1:], seg_a[owner], seg_b[owner], part_origin
@@ -93,17 +118,30 @@ def linearize(machine: Machine, tips, axes, joints, tol: float, part_origin=(0.0
         bad = np.flatnonzero(dev > tol)
         if bad.size == 0:
             return tips, axes, joints, src
+        pieces = np.bincount(owner, minlength=m - 1)
+        worst = int(np.argmax(pieces[owner[bad]]))
+        if pieces[owner[bad[worst]]] * 2 > MAX_PIECES or _ == MAX_ROUNDS:
+            i = int(owner[bad[worst]])
+            raise UnsafeError(
+                f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
+                f"linearisation within {tol:g} mm did not converge ({pieces[i]} blocks, "
+                f"{dev[bad[worst]]:.4f} mm off)"
+            )
         p_mid = 0.5 * (tips[bad] + tips[bad + 1])
         v_mid = axes[bad] + axes[bad + 1]
         v_mid /= np.linalg.norm(v_mid, axis=1, keepdims=True)
-        q_mid = solve_near(
-            machine, p_mid, v_mid, 0.5 * (joints[bad] + joints[bad + 1]), part_origin
-        )
+        q_lerp = 0.5 * (joints[bad] + joints[bad + 1])
+        q_mid = solve_near(machine, p_mid, v_mid, q_lerp, part_origin)
+        a0, a1 = joints[bad, 3] * s[3], joints[bad + 1, 3] * s[3]
+        held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (joints[bad, 4] == joints[bad + 1, 4])
+        if held.any():
+            q_mid[held] = joints_from_angles(
+                machine, p_mid[held], q_lerp[held, 3], q_lerp[held, 4], part_origin
+            )
         s_mid = 0.5 * (src[bad] + src[bad + 1])
         order = np.argsort(np.concatenate([src, s_mid]), kind="stable")
         tips = np.concatenate([tips, p_mid])[order]
         axes = np.concatenate([axes, v_mid])[order]
         joints = np.concatenate([joints, q_mid])[order]
         src = np.concatenate([src, s_mid])[order]
-    i = int(np.floor(src[int(bad[0])]))
-    raise UnsafeError(f"CL segment {i}: linearisation within {tol:g} mm did not converge")
+    raise AssertionError("unreachable")  # the loop returns or raises

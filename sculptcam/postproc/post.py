@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.machine import Machine
+from sculptcam.machine import AXIS_TOL_DEG, Machine
 from sculptcam.postproc.cldata import ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
     LIMIT_EPS,
@@ -303,8 +303,12 @@ def plan_motion(
                 src = np.arange(st, sp + 1, dtype=float)
                 _check_tcp(machine, p, q, origin, k, src)
             else:
-                p, v, q, src = linearize(machine, p, v, q, options.linearize_tol, origin)
+                p, v, q, src = linearize(
+                    machine, p, v, q, options.linearize_tol, origin, pass_index=k, first_index=st
+                )
                 src = src + st
+            _check_axes(machine, q, v, k, src)
+            if not options.tcp:
                 ok = within_limits(machine, q)
                 if not ok.all():
                     i = int(np.argmin(ok))
@@ -362,6 +366,22 @@ def tcp_samples(machine: Machine, tips, joints, eps: float = TCP_EPS) -> np.ndar
     n = np.ceil(np.sqrt(bound / (8.0 * eps))).astype(int) + 1
     per_degree = np.ceil(np.degrees(np.maximum(np.abs(np.diff(q[:, 3])), np.abs(np.diff(q[:, 4])))))
     return np.maximum.reduce([n, per_degree.astype(int) + 1, np.full(len(n), TCP_CHECKS + 2)])
+
+
+def _check_axes(machine, joints, axes, pass_index, src) -> None:
+    """Every pose's tool axis within AXIS_TOL_DEG of the wanted one (held C in the cone)."""
+    _, got = forward(machine, joints)
+    cos = np.clip(np.einsum("ij,ij->i", got, axes), -1.0, 1.0)
+    err = np.degrees(np.arccos(cos))
+    if err.max() > AXIS_TOL_DEG:
+        i = int(np.argmax(err))
+        where = (
+            f"point {src[i]:g}" if src[i] == int(src[i]) else f"between CL points near {src[i]:.2f}"
+        )
+        raise UnsafeError(
+            f"pass {pass_index}, {where}: the tool axis is {err[i]:.3f}° off the CL axis "
+            f"(at most {AXIS_TOL_DEG:g}°; singularity cone {machine.singularity_cone:g}°)"
+        )
 
 
 def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
