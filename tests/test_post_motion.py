@@ -99,3 +99,17 @@ def test_a_wide_singularity_cone_cannot_write_an_axis_far_off_the_cl_axis():
     ):
         post_process(m, cl, options, box, INFO)
     post_process(M, cl, options, box, INFO)  # the shipped cone: fine
+
+
+def test_every_g93_block_is_checked_against_the_rate_clamp():
+    # a tip feed below the interpreter's minimum rate (0.1 mm/min) cannot be
+    # programmed in G93: the post refuses instead of writing blocks that run faster
+    cl = ClPath.from_passes(
+        [(np.c_[np.linspace(0, 1, 3), np.zeros(3), np.zeros(3)], tilted(np.full(3, 10.0), 0.0))]
+    )
+    box = np.array([[0.0, -1.0, -1.0], [1.0, 1.0, 0.0]])
+    with pytest.raises(
+        UnsafeError, match=r"^program line \d+: the G93 block G1 .* minimum rate 0\.1"
+    ):
+        post_process(M, cl, PostOptions(feed=0.05, part_origin=(0.0, 0.0, 0.0)), box, INFO)
+    post_process(M, cl, PostOptions(feed=0.5, part_origin=(0.0, 0.0, 0.0)), box, INFO)

@@ -114,3 +114,25 @@ def test_rotary_blocks_near_the_c_axis_are_not_sped_up_by_the_rate_clamp(tmp_pat
     check_program(path, result.program, M, cl, 0.01, False)
     rotary = [line for line in result.program.splitlines() if line.startswith("G1 C")]
     assert len(rotary) >= 20  # only C (and F) words: XYZ changes snapped
+
+
+@pytest.mark.parametrize("rho, step", [(2e-3, 20.0), (3e-3, 30.0), (1.5e-3, 45.0), (2e-2, 20.0)])
+def test_rotary_blocks_just_beyond_the_snap_window_are_not_sped_up(tmp_path, rho, step):
+    # the reviewer's case: tip 2 µm off the C axis, tilt 20°, C in steps of 20°: each
+    # block's joint XYZ change (~0.7 µm) is above the old snap window but L × F < 0.1,
+    # so rs274 would run it at 0.1 mm/min of XYZ and the rotaries far too fast
+    az = np.arange(0.0, 181.0, step)
+    n = len(az)
+    tips = np.tile([rho, 0.0, 5.0], (n, 1))
+    t = np.radians(20.0)
+    axes = np.c_[
+        np.sin(t) * np.cos(np.radians(az)),
+        np.sin(t) * np.sin(np.radians(az)),
+        np.full(n, np.cos(t)),
+    ]
+    cl = ClPath.from_passes([(tips, axes)])
+    box = np.array([[-5.0, -5.0, 0.0], [5.0, 5.0, 5.0]])
+    result = post_process(M, cl, PostOptions(part_origin=(0.0, 0.0, 0.0)), box, INFO)
+    path = tmp_path / "rotary.ngc"
+    path.write_text(result.program)
+    check_program(path, result.program, M, cl, 0.01, False)  # asserts: no clamped G93 block

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sculptcam.errors import UnsafeError
 from sculptcam.machine import Machine
 from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop, Switch
 
@@ -72,7 +73,26 @@ def _cutter_words(info: ProgramInfo) -> str:
 
 
 class _Writer:
-    """Formats moves with modal words, snapping sub-resolution XYZ changes."""
+    """Formats moves with modal words; keeps G93 rotary blocks clear of the rate clamp.
+
+    Under G93 this build's interpreter runs a block at ``max(0.1, length × F)``
+    with ``length`` the XYZ length if XYZ move at all (else the ABC length), so
+    a rotary block with a small XYZ change (``0 < L × F < 0.1``) would finish in
+    ``L / 0.1`` minutes: its rotaries far too fast. Such a block is
+
+    - snapped (its XYZ change dropped) when ``L ≤ snap_max`` = √3 output steps
+      (``√3 · 10^-linear_decimals``): the tip is then off by at most that much,
+      the same order as the rounding of every coordinate, and the next block
+      starts from the written position, so the error does not build up;
+    - otherwise split into k = ⌈L / snap_max⌉ pairs: a rotary-only block (A, C
+      advanced by 1/k, XYZ held, its share of the G93 time, so its ABC rate is
+      the programmed one) then an XYZ-only block (XYZ advanced by 1/k, at the
+      programmed tip feed). Between the pairs the tip is off the joint-linear
+      path by at most L / k + rounding ≤ 1.5 snap_max.
+
+    Every G1 written under G93 is checked against the clamp (`_line`): one that
+    would still be clamped raises UnsafeError.
+    """
 
     def __init__(self, machine: Machine, motion: Motion):
         self.m = machine
@@ -81,7 +101,7 @@ class _Writer:
         self.lin = machine.linear_decimals
         self.ang = machine.angular_decimals
         self.res = 10.0 ** (-self.lin)
-        self.snap_max = min(0.5 * motion.options.linearize_tol, 5e-4)
+        self.snap_max = math.sqrt(3.0) * self.res
         # G54 offset: W in TCP programs (program = part frame), zero for identity output
         self.offset = motion.part_origin if self.tcp_program else np.zeros(3)
         self.last = [None] * 5  # last emitted values (rounded), current mode's coordinates
@@ -99,12 +119,10 @@ class _Writer:
         ac = np.degrees(np.asarray(joints[3:], dtype=float))
         return np.r_[xyz, ac]
 
-    def emit(self, code: str, values, minutes: float | None, force: bool = False) -> bool:
-        """One motion line; ``minutes`` gives the G93 F word. False if nothing moved."""
-        names = "XYZAC"
+    def _texts(self, values, force: bool):
+        """Rounded words of a target: (texts, values), unchanged axes keep the last ones."""
         out_vals = list(self.last)
         texts = list(self.last_text)
-        parts = []
         for k in range(5):
             v = float(values[k])
             if not math.isfinite(v):
@@ -119,30 +137,74 @@ class _Writer:
                 continue
             texts[k] = text
             out_vals[k] = float(text)
-        if minutes is not None and self.g93:
-            # the interpreter's clamp: a tiny XYZ change on a rotary block runs it too fast
-            d = [
-                out_vals[k] - self.last[k]
-                for k in range(3)
-                if self.last[k] is not None and texts[k] != self.last_text[k]
-            ]
-            length = math.sqrt(sum(x * x for x in d))
-            if 0.0 < length < self.snap_max and length / minutes < RATE_FLOOR:
-                for k in range(3):
-                    texts[k], out_vals[k] = self.last_text[k], self.last[k]
-        for k in range(5):
-            if texts[k] is not None and (texts[k] != self.last_text[k] or force):
-                parts.append(f"{names[k]}{texts[k]}")
-        if not parts:
+        return texts, out_vals
+
+    def _changed(self, texts, force: bool) -> list[int]:
+        return [
+            k for k in range(5) if texts[k] is not None and (texts[k] != self.last_text[k] or force)
+        ]
+
+    def _xyz_length(self, vals) -> float:
+        d = [vals[k] - self.last[k] for k in range(3) if self.last[k] is not None]
+        return math.sqrt(sum(x * x for x in d))
+
+    def _line(self, code: str, texts, vals, minutes: float | None, force: bool) -> bool:
+        """Write one block to ``texts``; check a G93 G1 against the rate clamp."""
+        names = "XYZAC"
+        changed = self._changed(texts, force)
+        if not changed:
             return False
+        parts = [f"{names[k]}{texts[k]}" for k in changed]
         if minutes is not None:
             if self.g93:
-                parts.append(f"F{fmt_feed(1.0 / max(minutes, 1e-9))}")
+                f_text = fmt_feed(1.0 / max(minutes, 1e-9))
+                parts.append(f"F{f_text}")
+                if all(x is not None for x in self.last):
+                    length = self._xyz_length(vals)
+                    if length <= 1e-7:  # the interpreter then uses the ABC length
+                        length = math.sqrt(sum((vals[k] - self.last[k]) ** 2 for k in (3, 4)))
+                    if 0.0 < length and length * float(f_text) < RATE_FLOOR:
+                        raise UnsafeError(
+                            f"program line {len(self.lines) + 1}: the G93 block "
+                            f"{' '.join([code, *parts])} would be run at the interpreter's minimum "
+                            f"rate {RATE_FLOOR:g} (length × F = {length * float(f_text):.3g})"
+                        )
             elif not self.feed_set:
                 parts.append(f"F{fmt_feed(self.motion.options.feed)}")
                 self.feed_set = True
         self.lines.append(" ".join([code, *parts]))
-        self.last, self.last_text = out_vals, texts
+        self.last, self.last_text = list(vals), list(texts)
+        return True
+
+    def emit(self, code: str, values, minutes: float | None, force: bool = False) -> bool:
+        """One motion (one block, or more under G93, see the class); False if nothing moved."""
+        texts, vals = self._texts(values, force)
+        changed = self._changed(texts, force)
+        known = all(x is not None for x in self.last)
+        if minutes is None or not self.g93 or not known or force:
+            return self._line(code, texts, vals, minutes, force)
+        length = self._xyz_length(vals)
+        rotary = any(k >= 3 for k in changed)
+        if not (rotary and length > 0.0 and length / max(minutes, 1e-9) < RATE_FLOOR * 1.001):
+            return self._line(code, texts, vals, minutes, force)
+        if length <= self.snap_max:
+            texts[:3], vals[:3] = self.last_text[:3], self.last[:3]
+            return self._line(code, texts, vals, minutes, force)
+        pieces = math.ceil(length / self.snap_max)
+        start = list(self.last)
+        target = np.asarray(values, dtype=float)
+        target = np.where(np.isfinite(target), target, np.asarray(start, dtype=float))
+        for i in range(1, pieces + 1):
+            f = i / pieces
+            mid = np.asarray(start) + f * (target - np.asarray(start)) if i < pieces else target
+            t, v = self._texts(mid, False)
+            t[:3], v[:3] = self.last_text[:3], self.last[:3]  # rotary only
+            self._line(code, t, v, minutes / pieces, False)
+            t, v = self._texts(mid, False)
+            t[3:], v[3:] = self.last_text[3:], self.last[3:]  # then XYZ only
+            step = self._xyz_length(v)
+            if step > 0.0:
+                self._line(code, t, v, step / self.motion.options.feed, False)
         return True
 
 
