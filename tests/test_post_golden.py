@@ -4,6 +4,7 @@ Regenerate after an intended change with SCULPTCAM_UPDATE_GOLDEN=1 (the run then
 fails once, so a regeneration is never mistaken for a pass); review the diff.
 """
 
+import math
 import os
 import sys
 from pathlib import Path
@@ -125,3 +126,41 @@ def test_tcp_program_is_in_the_part_frame():
     text = result.program
     assert "M428" in text and "G93" not in text
     assert "G10 L2 P1 X0 Y0 Z-4 A0 C0" in text
+
+
+def _apt_moves(text):
+    """(rapid flags (k,), poses (k, 6)) of an APT file's GOTOs."""
+    rapid, poses, pending = [], [], False
+    for line in text.splitlines():
+        if line == "RAPID":
+            pending = True
+        elif line.startswith("GOTO/"):
+            poses.append([float(x) for x in line[5:].split(",")])
+            rapid.append(pending)
+            pending = False
+    return np.array(rapid), np.array(poses)
+
+
+@pytest.mark.parametrize("name", ["two_passes", "must_split", "c_wrap"])
+@pytest.mark.parametrize("tcp", [False, True], ids=["identity", "tcp"])
+def test_apt_links_are_the_programs_links(name, tcp):
+    # a verifier reading the APT must see the program's air moves (retract, clearance
+    # height, reorientation, approach), not rapids straight from pass to pass
+    result, cl = make(name, tcp)
+    rapid, poses = _apt_moves(result.apt)
+    moves = read_program(result.program, M)
+    known = (moves.kind == 0) & np.isfinite(moves.tips).all(axis=1)
+    want = np.c_[moves.tips[known], moves.axes[known]]
+    got = poses[rapid]
+    j = 0  # every program rapid is an APT rapid, in order
+    for w in want:
+        while j < len(got) and np.abs(got[j] - w).max() > 2e-4:
+            j += 1
+        assert j < len(got), f"program rapid to {np.round(w, 3)} missing from the APT"
+    # reorientations are written every ≤ 5° of A or C, and the feed GOTOs are the CL path
+    both = rapid[1:] & rapid[:-1]
+    cos = np.einsum("ij,ij->i", poses[1:, 3:], poses[:-1, 3:])[both]
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() <= 5.0 * math.sqrt(2) + 1e-6
+    feed = poses[~rapid]
+    d = np.linalg.norm(cl.tips[:, None, :] - feed[None, :, :3], axis=2).min(axis=1)
+    assert d.max() < 1e-4

@@ -51,9 +51,7 @@ def post_process(
     """
     motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox)
     program = linuxcnc(machine, motion, info)
-    apt = apt_text(
-        cl, info, options.feed, options.clearance, options.tool, options.spindle, options.coolant
-    )
+    apt = apt_text(machine, motion, info)
     summary = dict(motion.summary)
     summary["lines"] = program.count("\n")
     summary["blocks"] = sum(1 for line in program.splitlines() if line.startswith(("G0 ", "G1 ")))
