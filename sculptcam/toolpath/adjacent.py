@@ -39,6 +39,7 @@ from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
 
 FIXED_POINT = 4
+FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 MAX_PASSES = 2000
 MIN_RUN = 2
 
@@ -87,7 +88,7 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int) -> np.ndar
 
 def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candidates:
     """Maximum step-over candidates from the stations ``uv`` (N, 2) toward ``side`` (±1)."""
-    geo = pass_geometry(ctx, uv)
+    geo = pass_geometry(ctx, uv, reach=FEED_REACH)
     pts, nrm = geo["cc"], geo["normal"]
     f = geo["feed"] if feeds is None else feeds
     w_side = strip_at(ctx, uv, pts, nrm, f, side)

@@ -13,7 +13,10 @@ and at the ΔW_m point give angular deviations α₀, α₁ from the directions
 toward the new P_{k+1}; same sign → the one of the two with the smaller PCR,
 otherwise the step-over of Eq. 2,
 ``ΔW = ΔW_m + |α₁| / (|α₀| + |α₁|) (ΔW_k − ΔW_m)``.
-Every corrected step-over stays in [ΔW_m, ΔW_k], so the scallop bound holds.
+Every corrected step-over stays in [ΔW_m, ΔW_k], so the scallop bound holds;
+the step-overs are then averaged over `SMOOTH` stations and clipped back into
+their ranges (`smooth_within`), which removes the zigzag that point-by-point
+choices on estimated S-maps make.
 
 `step_forward` — the final correction: the pass is mapped to (u, v), linked by
 line segments there, and CC points are relocated along that polyline so that
@@ -28,10 +31,11 @@ import numpy as np
 
 from sculptcam.toolpath.plan import PlanContext
 from sculptcam.toolpath.posture import beta_of
-from sculptcam.toolpath.smap import smap_at, wrap
+from sculptcam.toolpath.smap import TIE_FRACTION, TIE_PCR, smap_at, wrap
 from sculptcam.toolpath.surfwalk import Sections, longest_chord
 
 ARC_SAMPLES = 9
+SMOOTH = 5
 SECTION_SAMPLES = 33
 
 
@@ -154,7 +158,9 @@ def rh_lh(
     def point(k: int, s: float) -> np.ndarray:
         return ctx.patch.points(_at_row(sec, k, np.array([s])))[0]
 
-    # RH: k = m+1 … n-1, each from the corrected previous point
+    # RH: k = m+1 … n-1, each from the corrected previous point; near-ties in the
+    # S-map (see smap.SMap.best) go to the current heading
+    p_prev_prev = None
     for k in range(m + 1, n):
         uv_prev = _at_row(sec, k - 1, np.array([s_new[k - 1]]))
         p_prev = ctx.patch.points(uv_prev)[0]
@@ -162,7 +168,11 @@ def rh_lh(
         bc, bp = float(beta_of(pc - p_prev)), float(beta_of(pp - p_prev))
         sm = smap_at(ctx.field, p_prev, normals_at(uv_prev)[0], R)
         arc = bc + np.linspace(0.0, 1.0, ARC_SAMPLES) * float(wrap(bp - bc))
-        beta_o = float(arc[int(np.argmin(sm.along(arc)))])
+        pcr = sm.along(arc)
+        tied = np.flatnonzero(pcr <= pcr.min() + TIE_PCR + TIE_FRACTION * float(np.ptp(pcr)))
+        heading = beta_of(p_prev - p_prev_prev) if p_prev_prev is not None else bc
+        beta_o = float(arc[tied[np.argmin(np.abs(wrap(arc[tied] - heading)))]])
+        p_prev_prev = p_prev
         s_new[k] = _s_toward(ctx, sec, k, lo[k], hi[k], p_prev, beta_o)
     # LH: k = m-1 … 0, each toward the corrected next point
     for k in range(m - 1, -1, -1):
@@ -184,4 +194,22 @@ def rh_lh(
             s_new[k] = hi[k] if pcr_c <= pcr_p else lo[k]
         else:
             s_new[k] = lo[k] + abs(a1) / (abs(a0) + abs(a1)) * (hi[k] - lo[k])
-    return s_new
+    return smooth_within(s_new, lo, hi)
+
+
+def smooth_within(
+    s: np.ndarray, lo: np.ndarray, hi: np.ndarray, window: int = SMOOTH
+) -> np.ndarray:
+    """Moving average of the step-overs (``window`` stations), kept inside [lo, hi].
+
+    The RH/LH choices are made point by point on estimated S-maps; alternating
+    choices at the two ends of [ΔW_m, ΔW_k] would zigzag the pass and every pass
+    offset from it. Averaging the step-over (not the points) keeps each one in
+    its admissible range, so the scallop bound and ΔW_m still hold.
+    """
+    if len(s) < 3 or window < 2:
+        return np.clip(s, lo, hi)
+    half = window // 2
+    pad = np.pad(s, half, mode="edge")
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    return np.clip(np.convolve(pad, kernel, mode="valid"), lo, hi)

@@ -174,7 +174,7 @@ def isoplanar_paths(ctx: PlanContext, beta: float | None = None, progress=None):
             done = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
             done_all &= bool(np.all(done))
             if np.any(free):
-                q = ctx.patch.points(cand.sections.at(cand.dW[free]))
+                q = ctx.patch.points(cand.sections.at(cand.dW))[free]
                 gaps.append(np.min((q - cand.points[free]) @ m))
         if done_all:
             break

@@ -54,25 +54,23 @@ class PlanContext:
         return 0.5 * self.cutter.radius
 
 
-def feeds_of(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """Unit feed directions along a pass: central differences, one-sided at the ends,
-    projected onto the tangent planes. (n, 3)."""
+def feeds_of(points: np.ndarray, normals: np.ndarray, reach: int = 1) -> np.ndarray:
+    """Unit feed directions along a pass: differences ``reach`` points either side
+    (fewer near the ends), projected onto the tangent planes. (n, 3)."""
     n = len(points)
     if n < 2:
         return np.zeros_like(points)
-    d = np.empty_like(points)
-    d[1:-1] = points[2:] - points[:-2]
-    d[0] = points[1] - points[0]
-    d[-1] = points[-1] - points[-2]
+    i = np.arange(n)
+    d = points[np.minimum(i + reach, n - 1)] - points[np.maximum(i - reach, 0)]
     d = d - np.sum(d * normals, axis=1, keepdims=True) * normals
     return unit(d)
 
 
-def pass_geometry(ctx: PlanContext, uv: np.ndarray) -> dict:
+def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1) -> dict:
     """CC points, normals, feeds and axes of a pass given by its parameters (n, 2)."""
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
-    feeds = feeds_of(pts, nrm)
+    feeds = feeds_of(pts, nrm, reach)
     axes = axes_at(ctx.field, pts, feeds)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
 

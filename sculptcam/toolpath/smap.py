@@ -37,6 +37,8 @@ from sculptcam.toolpath.surfwalk import unit
 
 MIN_RING = 8
 MAX_NODES = 160
+TIE_PCR = 1e-7  # 1/mm: PCRs closer than this are equal when picking a direction
+TIE_FRACTION = 0.1  # of the PCR range in the window: near-minimal directions tie
 TWO_PI = 2 * np.pi
 
 
@@ -71,7 +73,11 @@ class SMap:
         """(β, PCR) of the smallest PCR, optionally only within ``center ± half_width``.
 
         The interpolant is piecewise linear, so its minimum over an interval is
-        at a node or at an end of the interval.
+        at a node or at an end of the interval. Near-ties — within `TIE_PCR` plus
+        `TIE_FRACTION` of the PCR range inside the window — go to the direction
+        nearest ``center``: the S-map is an estimate (A-map λ steps, neighbour
+        sampling), and among equally smooth directions the path keeps going
+        straight (exactly straight on a plane) instead of zigzagging on noise.
         """
         return self._extreme(np.argmin, center, half_width)
 
@@ -85,9 +91,13 @@ class SMap:
             return float(self.beta[i]), float(self.pcr[i])
         inside = np.abs(wrap(self.beta - center)) <= half_width
         ends = np.mod(np.array([center - half_width, center + half_width]), TWO_PI)
-        cand_b = np.concatenate([self.beta[inside], ends])
-        cand_p = np.concatenate([self.pcr[inside], self.along(ends)])
-        i = int(pick(cand_p))
+        cand_b = np.concatenate([self.beta[inside], ends, [np.mod(center, TWO_PI)]])
+        cand_p = np.concatenate([self.pcr[inside], self.along(ends), self.along([center])])
+        # near-ties go to the direction nearest the centre: straight on
+        target = cand_p[int(pick(cand_p))]
+        tol = TIE_PCR + TIE_FRACTION * float(np.ptp(cand_p))
+        tied = np.flatnonzero(np.abs(cand_p - target) <= tol)
+        i = int(tied[np.argmin(np.abs(wrap(cand_b[tied] - center)))])
         return float(cand_b[i]), float(cand_p[i])
 
 
