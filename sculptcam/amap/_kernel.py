@@ -267,7 +267,8 @@ def _ball_cells(centre, radius, nshrink, j, P, F, ct, st, r, Rp, rects, r_near, 
 @njit(cache=True)
 def point_kernel(
     P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
-    near, points, shrink, obstacle,
+    near, near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+    points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1,
     settled, rg, gc, stats,
@@ -295,9 +296,9 @@ def point_kernel(
         hit_gc = False
         for t in range(near.shape[0]):
             q = near[t]
-            x, y, h = _local(P, F, points[q])
-            if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -shrink[q]):
-                if not obstacle[q]:
+            x, y, h = _local(P, F, npoints[q])
+            if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
+                if not nobstacle[q]:
                     hit_rg = True
                 else:
                     hit_gc = True
@@ -329,47 +330,72 @@ def point_kernel(
                 elif hit_gc:
                     gc[j, 0] = True
                     settled[j, 0] = True
-    # Near stage: the exact cutting part against points near the contact.
-    brad = R
-    bc0 = -r
-    bc1 = L - r
-    for t in range(near.shape[0]):
-        q = near[t]
-        x, y, h = _local(P, F, points[q])
-        sh = shrink[q]
-        if h <= sh:
-            continue
+    # Near stage: the exact cutting part against points near the contact,
+    # by fine clusters: closed-form candidate cells of the cluster ball, then a
+    # per-cell ball test (sd is 1-Lipschitz), then each member at those cells.
+    cosl = np.cos(lam)
+    sinl = np.sin(lam)
+    cells0 = np.empty(n, np.int64)
+    cells1 = np.empty(n, np.int64)
+    for t in range(near1.shape[0]):
+        i1 = near1[t]
+        x, y, h = _local(P, F, nc1[i1])
+        eps = nrad1[i1]
+        g = eps - nsh1[i1]
+        if h + eps <= nsh1[i1]:
+            continue  # every member lies on or below the tangent plane
         for j in range(k):
             b = -x * st[j] + y * ct[j]
-            if abs(b) >= R - sh:
+            if abs(b) >= R + g:
                 continue
             a = x * ct[j] + y * st[j]
             c = h - r
             s = math.hypot(a, c)
             phi = math.atan2(c, a)
-            m = _rect_cells(s, phi, b, -sh, brad, bc0, bc1, Rp, lam_hi, step, n, buf, 0)
+            m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
+            n0 = 0
             for u in range(m):
                 for i in range(buf[u, 0], buf[u, 1] + 1):
-                    if settled[j, i]:
-                        continue
-                    stats[7] += 1
-                    ang = phi + lam[i]
-                    ap = s * math.cos(ang)
-                    cp = s * math.sin(ang)
-                    if _cutter_sd(math.hypot(ap + Rp, b), cp + r, R, r, L) < -sh:
-                        settled[j, i] = True
-                        if obstacle[q]:
-                            gc[j, i] = True
-                        else:
-                            rg[j, i] = True
+                    if not settled[j, i] and not seen[i]:
+                        seen[i] = True
+                        cells0[n0] = i
+                        n0 += 1
+            for u in range(n0):
+                seen[cells0[u]] = False
+            if n0 == 0:
+                continue
+            # Members: their own closed-form candidates, exact at unsettled cells.
+            for w in range(noff1[i1], off1[i1 + 1]):
+                q = nkids1[w]
+                qx, qy, qh = _local(P, F, npoints[q])
+                sh = nshrink[q]
+                if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+                    continue
+                qb = -qx * st[j] + qy * ct[j]
+                if abs(qb) >= R - sh:
+                    continue
+                qa = qx * ct[j] + qy * st[j]
+                qc = qh - r
+                qs = math.hypot(qa, qc)
+                qphi = math.atan2(qc, qa)
+                mq = _rect_cells(qs, qphi, qb, -sh, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
+                for u in range(mq):
+                    for i in range(buf[u, 0], buf[u, 1] + 1):
+                        if settled[j, i]:
+                            continue
+                        stats[7] += 1
+                        ap = qa * cosl[i] - qc * sinl[i]
+                        cp = qa * sinl[i] + qc * cosl[i]
+                        if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
+                            settled[j, i] = True
+                            if nobstacle[q]:
+                                gc[j, i] = True
+                            else:
+                                rg[j, i] = True
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open.
-    cosl = np.cos(lam)
-    sinl = np.sin(lam)
-    cells0 = np.empty(n, np.int64)
-    cells1 = np.empty(n, np.int64)
     hw = np.empty(rects.shape[0])
     for t0 in range(nodes0.shape[0]):
         i0 = nodes0[t0]

@@ -178,18 +178,37 @@ def make_scene(
     *,
     tol: float,
     margin: float,
+    refine_points=None,
     sizes=(6.0, 1.5),
     compiled: bool | None = None,
 ) -> Scene:
-    """The kernel's inputs: grids (radians) and the indexed part + obstacle points."""
+    """The kernel's inputs: grids (radians) and the indexed part + obstacle points.
+
+    ``refine_points`` (extra part surface points, a finer grid) join the near
+    stage only: they are tested against the cutting part within
+    `collision.near_radius` of the contact, where thin rear gouges hide.
+    """
     cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, sizes=sizes)
+    near_cloud = None
+    if refine_points is not None and len(refine_points):
+        part = np.concatenate([np.asarray(part_points, float), np.asarray(refine_points, float)])
+        near_cloud = build_cloud(part, obstacle_points, tol=tol, margin=margin, sizes=sizes)
     theta_deg = theta_grid(settings.theta_bins)
     lam_deg = lambda_grid(settings.lambda_step, settings.max_tilt)
     theta, lam = np.radians(theta_deg), np.radians(lam_deg)
     if compiled is None:
         compiled = have_compiled()
     return Scene(
-        cutter, cloud, theta, lam, float(tol), float(margin), bool(compiled), theta_deg, lam_deg
+        cutter,
+        cloud,
+        theta,
+        lam,
+        float(tol),
+        float(margin),
+        bool(compiled),
+        theta_deg,
+        lam_deg,
+        near_cloud,
     )
 
 
@@ -264,8 +283,9 @@ def compute_amap(
         the tool axis and part +Z (`Machine.tool_tilt_range_deg`)
     obstacle_points : (q, 3) float or None, mm, samples of obstacle surfaces
         (`scene.sample_mesh`); tested with the tool grown by ``margin``
-    refine : (q, 3) float or None, mm, extra part surface points (a finer grid)
-        tested like the samples, so thin rear gouges between samples are found
+    refine : (q, 3) float or None, mm, extra part surface points (a finer grid),
+        tested against the cutting part near the contact (rear gouging), so
+        thin gouges between samples are found
     tol : float, mm, gouge tolerance: a part point counts as cut when it is
         more than ``tol`` inside the tool; also sets the LG curvature slack
         (`gouge.curvature_tolerance`)
@@ -277,8 +297,10 @@ def compute_amap(
     -------
     AccessMap
     """
-    part = samples.points if refine is None else np.concatenate([samples.points, refine])
-    scene = make_scene(cutter, settings, part, obstacle_points, tol=tol, margin=margin)
+    scene = make_scene(
+        cutter, settings, samples.points, obstacle_points, tol=tol, margin=margin,
+        refine_points=refine,
+    )  # fmt: skip
     kappa_tol = curvature_tolerance(cutter, tol)
     m, k, n = samples.m, scene.theta.size, scene.lam.size
     packed = np.zeros((m, k, (n + 7) // 8), np.uint8)
@@ -328,7 +350,8 @@ def compute_amap(
         "tilt_range_deg": [float(x) for x in tilt_range_deg],
         "tol": float(tol),
         "margin": float(margin),
-        "part_points": int(part.shape[0]),
+        "part_points": int(samples.m),
+        "refine_points": 0 if refine is None else int(len(refine)),
         "obstacle_points": 0 if obstacle_points is None else int(len(obstacle_points)),
         "bound_names": list(BOUND_NAMES),
     }

@@ -20,7 +20,13 @@ from sculptcam.amap.amap import GC, LG, ML, RG
 from sculptcam.amap.collision import near_radius, tool_hit
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import ml_mask
-from sculptcam.geometry.cutter import Cutter, axial_coordinates, axis_from_posture, cl_point
+from sculptcam.geometry.cutter import (
+    Cutter,
+    axial_coordinates,
+    axis_from_posture,
+    cl_point,
+    signed_distance,
+)
 
 
 def brute_reasons(
@@ -34,8 +40,13 @@ def brute_reasons(
     *,
     tol: float = 1e-3,
     margin: float = 0.0,
+    refine_points=None,
 ) -> np.ndarray:
-    """Per-cell reasons (0 feasible, else ML/LG/RG/GC codes), shape (m, k, n)."""
+    """Per-cell reasons (0 feasible, else ML/LG/RG/GC codes), shape (m, k, n).
+
+    ``refine_points`` are tested against the cutting part (no holder) when
+    within `collision.near_radius` of the contact, as rear gouging.
+    """
     theta = np.radians(np.asarray(theta_deg, float))
     lam = np.radians(np.asarray(lambda_deg, float))
     part = np.asarray(part_points, float).reshape(-1, 3)
@@ -47,15 +58,20 @@ def brute_reasons(
     ml = ml_mask(samples.frames, lam, theta, tilt_range_deg)
     lg = lg_mask(cutter, samples.k_max, samples.k_min, lam, theta, curvature_tolerance(cutter, tol))
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
+    extra = np.zeros((0, 3)) if refine_points is None else np.asarray(refine_points, float)
     for i in range(samples.m):
         P, n_, F = samples.points[i], samples.normals[i], samples.frames[i]
         rear = is_part & (np.linalg.norm(pts - P, axis=1) <= r_near)
+        fine = extra[np.linalg.norm(extra - P, axis=1) <= r_near]
         for j in range(theta.size):
             axes = axis_from_posture(F, lam, theta[j])  # (n, 3)
             tips = cl_point(cutter, P, n_, axes)
             rho, z = axial_coordinates(pts[None], tips[:, None], axes[:, None])
             hit = tool_hit(cutter, rho, z, limit)
             hit_rg = (hit & rear).any(axis=1)
+            if len(fine):
+                sd = signed_distance(cutter, fine[None], tips[:, None], axes[:, None], holder=False)
+                hit_rg |= (sd < -tol).any(axis=1)
             hit_gc = (hit & ~rear).any(axis=1)
             free = reason[i, j] == 0
             reason[i, j][free & hit_rg] = RG

@@ -17,7 +17,8 @@ the λ set where a circle meets a rectangle has a closed form: two arcs in
 What is tested where
 --------------------
 - near stage (RG for part points, GC for obstacles): points within
-  `near_radius` of P against the exact cutting part (torus corner, bottom,
+  `near_radius` of P — samples, obstacle points and the RG refinement
+  points (`Scene.near_cloud`) — against the exact cutting part (torus corner, bottom,
   flank), candidates from the bounding cylinder's closed form, then the exact
   signed distance at the candidate grid cells;
 - far stage (GC, RG when the point is a part point within `near_radius`):
@@ -314,6 +315,12 @@ class Scene:
     compiled: bool = True
     theta_deg: np.ndarray | None = None
     lam_deg: np.ndarray | None = None
+    near_cloud: Cloud | None = None
+
+    @property
+    def near(self) -> Cloud:
+        """The cloud of the near stage (samples + refinement + obstacles), else `cloud`."""
+        return self.cloud if self.near_cloud is None else self.near_cloud
 
     @property
     def step(self) -> float:
@@ -365,12 +372,13 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
         gc[j[keep], cells[keep]] = True
         settled[j, cells] = True
 
-    near = np.asarray(cloud.tree.query_ball_point(P, r_near), dtype=np.int64)
+    nc = scene.near
+    near = np.asarray(nc.tree.query_ball_point(P, r_near), dtype=np.int64)
     near.sort()
-    if scene.compiled and len(cloud.levels) == 2:
+    if scene.compiled and len(cloud.levels) == 2 and len(nc.levels) == 2:
         _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st)
         return rg, gc
-    loc_near = (cloud.points[near] - P) @ F.T
+    loc_near = (nc.points[near] - P) @ F.T
     dist_near = np.linalg.norm(loc_near, axis=1)
 
     # --- λ = 0: the tool stands on its flat bottom, tip at P, for every θ.
@@ -382,7 +390,7 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
         settled[:, 0] |= rg[:, 0] | gc[:, 0]
 
     # --- near stage: exact cutting part against points near the contact.
-    shrink = cloud.shrink[near]
+    shrink = nc.shrink[near]
     keep = loc_near[:, 2] > shrink  # the convex cutting part stays above the tangent plane
     idx, loc, shrink = near[keep], loc_near[keep], shrink[keep]
     if idx.size:
@@ -405,7 +413,7 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
             ap, cp = s[pr] * np.cos(ang), s[pr] * np.sin(ang)
             sd = cutter_profile_sd(cutter, np.hypot(ap + Rp, b[pr]), cp + r)
             hit = sd < -shrink[pi[pr]]
-            mark(jj[hit], cells[hit], ~cloud.obstacle[idx[pi[pr[hit]]]])
+            mark(jj[hit], cells[hit], ~nc.obstacle[idx[pi[pr[hit]]]])
 
     # --- far stage: flank and holder cylinders against every point, clustered.
     _far_stage(scene, P, F, r_near, settled, mark, ct, st)
@@ -467,10 +475,16 @@ def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
     radius = reach(cutter) + l0.max_radius + scene.margin
     nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
     nodes0.sort()
+    n1 = scene.near.levels[1]
+    near1 = np.asarray(n1.tree.query_ball_point(P, r_near + n1.max_radius), dtype=np.int64)
+    near1.sort()
+    nc = scene.near
     point_kernel(
         P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
         holders, r_near, lowest_height(cutter, scene.lam_hi), float(rects[:, 0].max()),
-        near, cloud.points, cloud.shrink, cloud.obstacle,
+        near, near1, nc.points, nc.shrink, nc.obstacle,
+        n1.centres, n1.radii, n1.shrink, n1.offsets, n1.children,
+        cloud.points, cloud.shrink, cloud.obstacle,
         nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
         l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
         settled, rg, gc, scene_stats(scene),
@@ -479,11 +493,11 @@ def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
 
 def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
     """(rg, gc) booleans for the λ = 0 pose (tip at P, axis n)."""
-    cutter, cloud = scene.cutter, scene.cloud
+    cutter, cloud, nc = scene.cutter, scene.cloud, scene.near
     hit = tool_hit(
-        cutter, np.hypot(loc_near[:, 0], loc_near[:, 1]), loc_near[:, 2], -cloud.shrink[near]
+        cutter, np.hypot(loc_near[:, 0], loc_near[:, 1]), loc_near[:, 2], -nc.shrink[near]
     )
-    is_rg = _label(cloud, near[hit], dist_near[hit], r_near)
+    is_rg = _label(nc, near[hit], dist_near[hit], r_near)
     hit_rg, hit_gc = bool(is_rg.any()), bool((~is_rg).any())
     if hit_gc and hit_rg:
         return True, True

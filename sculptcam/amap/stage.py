@@ -5,9 +5,10 @@ Choices (the job has no fields for them; they follow from fields it has):
 - gouge tolerance ``tol = tolerances.profile / 100`` (0.001 mm by default): a
   part point more than this inside the tool is cut; it also sets the LG
   curvature slack (`gouge.curvature_tolerance`).
-- rear-gouge refinement: besides the samples, the part is tested at the
-  points of a grid ``REFINE`` times finer in u and v (`refine_points`), so a
-  heel corner (radius r_f) slipping between samples is caught.
+- rear-gouge refinement: near the contact (within `collision.near_radius`)
+  the cutting part is also tested against the points of a grid ``REFINE``
+  times finer in u and v (`refine_points`), so a heel corner (radius r_f)
+  slipping between samples is caught.
 - obstacle meshes are sampled at `scene.obstacle_spacing` (L·Δλ, clipped to
   0.25…R/4 mm) and tested with the tool grown by spacing/√3
   (`scene.sample_margin`): never optimistic.
@@ -250,14 +251,14 @@ def amap_at(job, u: float, v: float, out_dir=None) -> tuple[dict, dict]:
     inputs = job_inputs(job, samples, surface)
     su, sv = surface.from_normalized(np.array([u]), np.array([v]))
     geo = local_geometry(surface, su, sv, normal_sign(surface, job.surface.normal))
-    part = np.concatenate([samples.points, inputs["refine"]])
     scene = make_scene(
         job.cutter,
         job.amap,
-        part,
+        samples.points,
         inputs["obstacle_points"],
         tol=inputs["tol"],
         margin=inputs["margin"],
+        refine_points=inputs["refine"],
     )
     detail = point_detail(
         scene,
