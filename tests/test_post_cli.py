@@ -256,3 +256,13 @@ def test_an_unwritable_output_exits_2_naming_it_and_writes_neither(tmp_path, job
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"sculptcam: {good[which]}: cannot") and "\n" not in err
     assert not (tmp_path / "p.ngc").exists() and not (tmp_path / "p.apt").exists()
+
+
+def test_a_linearize_tol_below_the_resolution_names_the_job_and_field(tmp_path, job, capsys):
+    job.write_text(
+        job.read_text().replace("clearance: 15}", "clearance: 15, linearize_tol: 0.00001}")
+    )
+    cl, _ = two_passes()
+    assert main(["post", str(write_paths(tmp_path, cl)), "--job", str(job), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"sculptcam: {job}: post.linearize_tol: must be > half the output")

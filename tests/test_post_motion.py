@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sculptcam.errors import UnsafeError
+from sculptcam.errors import InputError, UnsafeError
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.kinematics import (
     axis_from_angles,
@@ -113,3 +113,32 @@ def test_every_g93_block_is_checked_against_the_rate_clamp():
     ):
         post_process(M, cl, PostOptions(feed=0.05, part_origin=(0.0, 0.0, 0.0)), box, INFO)
     post_process(M, cl, PostOptions(feed=0.5, part_origin=(0.0, 0.0, 0.0)), box, INFO)
+
+
+def _pole(**kw):
+    from rs274.helpers import pole_crossing
+
+    cl, box = pole_crossing()
+    return post_process(M, cl, PostOptions(**kw), box, INFO)
+
+
+def test_blending_tolerance_shares_the_profile_budget_with_linearisation():
+    for lin, profile, want in [(0.01, 0.1, 0.01), (0.08, 0.1, 0.02), (0.03, 0.05, 0.02)]:
+        text = _pole(linearize_tol=lin, profile_tol=profile).program
+        line = next(x for x in text.splitlines() if x.startswith("G21") and "G64" in x)
+        p = float(line.split("G64 P")[1])
+        assert p == pytest.approx(want) and lin + p <= profile + 1e-12
+        assert f"linearisation {lin:g} mm, blending G64 P{want:g} mm" in text
+
+
+@pytest.mark.parametrize(
+    "lin, profile, message",
+    [
+        (4e-5, 0.1, r"^post\.linearize_tol: must be > half the output resolution \(5e-05 mm"),
+        (0.1, 0.1, r"^post\.linearize_tol: must leave at least one output step"),
+        (0.09995, 0.1, r"^post\.linearize_tol: must leave at least one output step"),
+    ],
+)
+def test_a_linearisation_tolerance_the_output_cannot_honour_is_refused(lin, profile, message):
+    with pytest.raises(InputError, match=message):
+        _pole(linearize_tol=lin, profile_tol=profile)

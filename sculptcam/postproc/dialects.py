@@ -17,7 +17,7 @@ import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.machine import Machine
-from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop, Switch
+from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop, Switch, blend_tolerance
 
 DIALECTS = ("linuxcnc",)
 #: the interpreter's feed clamp: rate = max(RATE_FLOOR, length × F) under G93
@@ -215,6 +215,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
     W = motion.part_origin
     L = w.lines
     tol = o.linearize_tol
+    blend = blend_tolerance(machine, o)
     L.append("%")
     L.append(_comment(f"sculptcam post, dialect linuxcnc: {info.name}"))
     L.append(_comment(f"job: {info.name}"))
@@ -222,7 +223,8 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
     L.append(
         _comment(
             f"tolerances: profile {fmt(info.profile_tol, 4)} mm, scallop "
-            f"{fmt(info.scallop_tol, 4)} mm, linearisation {fmt(tol, 4)} mm"
+            f"{fmt(info.scallop_tol, 4)} mm, linearisation {fmt(tol, 4)} mm, "
+            f"blending G64 P{fmt(blend, machine.linear_decimals)} mm"
         )
     )
     a_ax, c_ax = machine.axis("A"), machine.axis("C")
@@ -256,7 +258,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
         )
     )
     L.append(f"(PART_ORIGIN X{fmt(W[0], 4)} Y{fmt(W[1], 4)} Z{fmt(W[2], 4)})")
-    L.append(f"G21 G17 G40 G49 G80 G90 G94 G64 P{fmt(tol, 4)}")
+    L.append(f"G21 G17 G40 G49 G80 G90 G94 G64 P{fmt(blend, machine.linear_decimals)}")
     L.append(machine.tcp_off)
     off = W if o.tcp else np.zeros(3)
     L.append(f"G10 L2 P1 X{fmt(off[0], 4)} Y{fmt(off[1], 4)} Z{fmt(off[2], 4)} A0 C0")

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sculptcam.errors import UnsafeError
+from sculptcam.errors import InputError, UnsafeError
 from sculptcam.machine import AXIS_TOL_DEG, Machine
 from sculptcam.postproc.cldata import ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
@@ -41,6 +41,8 @@ class PostOptions:
     spindle : rpm; tool : tool number; clearance : mm; coolant : flood|mist|off
     linearize_tol : mm, tip deviation allowed under joint interpolation
     part_origin : None ('auto') or (x, y, z) mm, W in the table frame
+    profile_tol : mm, the job's profile tolerance τ: linearisation plus the
+        controller's blending (G64 P, `blend_tolerance`) stay within it
     """
 
     tcp: bool = False
@@ -51,6 +53,7 @@ class PostOptions:
     coolant: str = "flood"
     linearize_tol: float = 0.01
     part_origin: tuple[float, float, float] | None = None
+    profile_tol: float = 0.1
 
     @classmethod
     def from_job(cls, job) -> PostOptions:
@@ -64,6 +67,7 @@ class PostOptions:
             coolant=p.coolant,
             linearize_tol=job.linearize_tol,
             part_origin=p.part_origin,
+            profile_tol=job.tolerances.profile,
         )
 
 
@@ -126,6 +130,46 @@ class Motion:
     options: PostOptions
     clearance_bbox: np.ndarray | None = None
     summary: dict = field(default_factory=dict)
+
+
+def check_tolerances(machine: Machine, options: PostOptions) -> None:
+    """linearize_tol against the output resolution and the profile tolerance.
+
+    Raises
+    ------
+    InputError
+        Naming ``post.linearize_tol``: not above half the output resolution
+        (rounding alone moves a coordinate that far), or not below
+        ``tolerances.profile`` (no room left for the blending tolerance).
+    """
+    half = 0.5 * 10.0 ** (-machine.linear_decimals)
+    tol = options.linearize_tol
+    if not tol > half:
+        raise InputError(
+            f"must be > half the output resolution ({half:g} mm for "
+            f"{machine.linear_decimals} decimals of machine {machine.name}), got {tol:g}",
+            None,
+            "post.linearize_tol",
+        )
+    if not blend_tolerance(machine, options) > 0.0:
+        raise InputError(
+            f"must leave at least one output step ({2 * half:g} mm) of tolerances.profile "
+            f"({options.profile_tol:g} mm) for the controller's blending (G64 P), got {tol:g}",
+            None,
+            "post.linearize_tol",
+        )
+
+
+def blend_tolerance(machine: Machine, options: PostOptions) -> float:
+    """G64 P, mm: the path blending tolerance.
+
+    The blending's deviation adds to the linearisation's, so the two share the
+    profile tolerance τ: P = min(linearize_tol, τ − linearize_tol), rounded down
+    to the output resolution (0 when nothing is left; P0 would mean no limit).
+    """
+    step = 10.0 ** (-machine.linear_decimals)
+    p = min(options.linearize_tol, options.profile_tol - options.linearize_tol)
+    return max(0.0, math.floor(p / step + 1e-9) * step)
 
 
 def block_time(machine: Machine, q0, q1, length, feed: float | None, rapid: bool = False):
@@ -274,10 +318,14 @@ def plan_motion(
 
     Raises
     ------
+    InputError
+        For a linearize_tol the output resolution or the profile tolerance
+        cannot honour (`check_tolerances`).
     UnsafeError
         Naming the pass and point (or link) when something cannot stay inside
         the machine's limits.
     """
+    check_tolerances(machine, options)
     box = np.asarray(part_bbox, dtype=float).reshape(2, 3)
     clear_box = box if clearance_bbox is None else np.asarray(clearance_bbox, dtype=float)
     clear_box = clear_box.reshape(2, 3)
