@@ -226,3 +226,26 @@ def test_compute_amap_is_independent_of_workers_and_round_trips(tmp_path):
         assert data["feasible"].dtype == np.uint8
         assert data["feasible"].shape == (smp.m, 12, (one.lambda_deg.size + 7) // 8)
         assert data["bound_min"].dtype == np.int8
+
+
+@pytest.mark.parametrize("compiled", KERNELS, ids=lambda c: "compiled" if c else "numpy")
+def test_refinement_points_find_thin_rear_gouges_and_match_the_twin(compiled):
+    """A coarse trough grid misses heel interference that a 3× finer grid finds."""
+    coarse = trough_samples(20.0, 30.0, 100.0, 11, 9)
+    fine = trough_samples(20.0, 30.0, 100.0, 31, 25)
+    settings = AmapSettings(24, 1.0, 30.0)
+    cutter = Cutter(5.0, 0.5, 30.0)
+    index = [5 * 9 + 4, 4 * 9 + 3]
+    kt = curvature_tolerance(cutter, TOL)
+    sub = coarse.subset(index)
+    out = {}
+    for name, refine in (("plain", None), ("refined", fine.points)):
+        scene = make_scene(cutter, settings, coarse.points, None, tol=TOL, margin=0.0,
+                           refine_points=refine, compiled=compiled)  # fmt: skip
+        out[name] = _reasons(scene, sub.points, sub.frames, sub.k_max, sub.k_min, (0, 100), kt)
+        brute = brute_reasons(sub, cutter, scene.theta_deg, scene.lam_deg, (0.0, 100.0),
+                              coarse.points, tol=TOL, refine_points=refine)  # fmt: skip
+        assert compare_with_brute(out[name], brute) == 0
+    more = (out["refined"] == RG) & (out["plain"] == 0)
+    assert more.any()
+    assert not ((out["refined"] == 0) & (out["plain"] != 0)).any()

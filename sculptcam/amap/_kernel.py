@@ -366,7 +366,7 @@ def point_kernel(
             if n0 == 0:
                 continue
             # Members: their own closed-form candidates, exact at unsettled cells.
-            for w in range(noff1[i1], off1[i1 + 1]):
+            for w in range(noff1[i1], noff1[i1 + 1]):
                 q = nkids1[w]
                 qx, qy, qh = _local(P, F, npoints[q])
                 sh = nshrink[q]
