@@ -48,7 +48,7 @@ def remaining_map(path, points, remaining, grid, *, h: float, gouge_tol: float, 
     grid : (nu, nv)
     h : float, mm, scallop tolerance; gouge_tol : float, mm
     """
-    from matplotlib.colors import ListedColormap, TwoSlopeNorm
+    from matplotlib.colors import TwoSlopeNorm
 
     plt, fig = _figure(figsize=(8.0, 6.4))
     ax = fig.add_subplot(1, 1, 1)
@@ -60,9 +60,9 @@ def remaining_map(path, points, remaining, grid, *, h: float, gouge_tol: float, 
     hi = max(1.5 * h, min(float(z.max()), 3.0 * h))
     norm = TwoSlopeNorm(vmin=lo, vcenter=0.0, vmax=hi)
     mesh = ax.pcolormesh(x, y, z, cmap="RdBu_r", norm=norm, shading="gouraud")
-    gouge = np.ma.masked_where(~(z < -gouge_tol), np.ones_like(z))
-    if gouge.count():
-        ax.pcolormesh(x, y, gouge, cmap=ListedColormap(["magenta"]), shading="nearest")
+    gouge = z < -gouge_tol
+    if gouge.any():
+        ax.scatter(x[gouge], y[gouge], s=3, c="magenta", marker="s", linewidths=0)
     if z.max() > h:
         ax.contour(x, y, z, levels=[h], colors="black", linewidths=0.6)
     bar = fig.colorbar(mesh, ax=ax, extend="both", shrink=0.85)

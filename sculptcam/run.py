@@ -1,0 +1,405 @@
+"""The whole run in one process: sample → A-map → paths → CL → post → verify.
+
+``run_job(job)`` drives every stage for one or both strategies and writes,
+into the output folder, ``samples.npz``, ``amap.npz``, ``paths.json``,
+``cl.apt``, ``program.ngc``, ``report.json``, ``report.md`` and the pictures
+(`sculptcam.verify.plots`). A strategy other than the job's own gets its
+name in every file it owns (``paths.isoplanar.json``, ``program.isoplanar.ngc``,
+``report.isoplanar.json``, ``remaining.isoplanar.png``, …), as the paths stage
+already does, so both plans live side by side and ``report.md`` carries the
+Table-1 comparison when both have run.
+
+Safety: the program text is verified in memory before it is written. If the
+verification finds a gouge beyond 0.005 mm, a collision or an axis-limit
+violation, ``program.ngc`` is not written (an older one in the folder is
+removed, so no stale program sits next to a report that says "unsafe"), the
+report says where, and `UnsafeError` (exit 3) is raised after the report is
+written. ``keep_unsafe`` writes the program as ``program.UNSAFE.ngc``.
+
+Reuse: samples, A-map and paths are reused by their stages when current. The
+post always runs (deterministic, about a second) and the verification is
+reused when ``report.json`` records the same ``inputs_key`` — a hash of the
+post stage's key, the program text and the verify settings — and every file
+it lists is present. ``force`` recomputes every stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sculptcam.errors import SculptcamError, UnsafeError
+
+STAGES = ("sample", "amap", "paths", "cl", "post", "verify")
+UNSAFE_TAG = "UNSAFE"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one strategy's run produced.
+
+    strategy : str; report : the report.json mapping; files : names written
+    (in the output folder); safe : bool; reused : {stage: bool}
+    """
+
+    strategy: str
+    report: dict
+    files: list
+    safe: bool
+    reused: dict = field(default_factory=dict)
+
+
+class MissingStageError(SculptcamError):
+    """A stage the run needs is not part of this build (exit 1)."""
+
+
+def _import_stage(name: str, module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingStageError(
+            f"the {name} stage ({module}) is not available in this build: {exc}"
+        ) from exc
+
+
+def names_for(job, strategy: str) -> dict:
+    """File names of one strategy's outputs (the job's own strategy: the plain names)."""
+    tag = "" if strategy == job.strategy else f".{strategy}"
+    return {
+        "program": f"program{tag}.ngc",
+        "unsafe": f"program{tag}.{UNSAFE_TAG}.ngc",
+        "apt": f"cl{tag}.apt",
+        "report": f"report{tag}.json",
+        "report_md": f"report{tag}.md",
+        "remaining": f"remaining{tag}.png",
+        "paths_png": f"paths{tag}.png",
+        "angles": f"angles{tag}.png",
+        "amap_png": "amap.png",
+        "smap_png": "smap.png",
+    }
+
+
+def verify_key(post_key: str, program: str, settings) -> str:
+    """Inputs key of a verification: post key, program text and settings."""
+    from sculptcam.job import digest
+
+    text = hashlib.sha256(program.encode("utf-8")).hexdigest()
+    return digest("verify/1", post_key, text, dataclasses.asdict(settings))
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+class _Clock:
+    def __init__(self, say):
+        self.say = say
+        self.times = {}
+
+    def stage(self, name, fn):
+        t0 = time.perf_counter()
+        value, note = fn()
+        self.times[name] = time.perf_counter() - t0
+        self.say(f"{name}: {note} ({self.times[name]:.1f} s)")
+        return value
+
+
+def _representative(samples) -> int:
+    """The sample nearest the middle of the grid (the A-map / S-map picture's point)."""
+    nu, nv = samples.shape
+    return int((nu // 2) * nv + nv // 2)
+
+
+def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps):
+    """Draw every picture of one strategy; returns the file names."""
+    from sculptcam.verify import plots
+
+    files = []
+    plots.remaining_map(
+        out / names["remaining"],
+        ver.blades.points,
+        ver.remaining,
+        ver.grid,
+        h=settings.scallop,
+        gouge_tol=settings.gouge_tol,
+        title=f"{job.name} ({tp.strategy}): remaining height",
+    )
+    files.append(names["remaining"])
+    plots.paths_picture(
+        out / names["paths_png"],
+        tp.cc,
+        tp.axes,
+        tp.offsets,
+        needle=min(job.cutter.length, 0.06 * float(np.ptp(tp.cc[:, :2], axis=0).max())),
+        title=f"{job.name} ({tp.strategy})",
+    )
+    files.append(names["paths_png"])
+    q = ver.moves.joints
+    plots.angles_picture(
+        out / names["angles"],
+        np.degrees(q[:, 3]),
+        np.degrees(q[:, 4]),
+        ver.moves.kind == 1,
+        a_limits=(machine.axis("A").min, machine.axis("A").max),
+        title=f"{job.name} ({tp.strategy})",
+    )
+    files.append(names["angles"])
+    if write_maps:
+        from sculptcam.amap.stage import amap_at, plot_point
+        from sculptcam.toolpath.posture import posture_field
+        from sculptcam.toolpath.smap import smap_at
+
+        i = _representative(samples)
+        (s0, s1), (t0, t1) = job.surface.domain
+        u, v = 0.5 * (s0 + s1), 0.5 * (t0 + t1)
+        info, detail = amap_at(job, u, v, out)
+        plot_point(info, detail, out / names["amap_png"])
+        files.append(names["amap_png"])
+        pf = context.field if context is not None else posture_field(samples, amap)
+        sm = smap_at(pf, samples.points[i], samples.normals[i], job.cutter.radius)
+        best, _ = sm.best()
+        plots.smap_picture(
+            out / names["smap_png"],
+            sm.beta,
+            sm.pcr,
+            where=f"at sample {i} (u, v = {samples.uv[i][0]:.3f}, {samples.uv[i][1]:.3f})",
+            best=best,
+        )
+        files.append(names["smap_png"])
+    return files
+
+
+def run_job(
+    job,
+    out_dir=None,
+    *,
+    strategies=None,
+    force: bool = False,
+    keep_unsafe: bool = False,
+    progress=None,
+    settings=None,
+) -> list[RunResult]:
+    """Run every stage for the job and write all outputs (module docstring).
+
+    Parameters
+    ----------
+    job : Job
+    out_dir : output folder (default: the job's ``output``)
+    strategies : list of 'amap' | 'isoplanar' (default: the job's own)
+    force : recompute every stage
+    keep_unsafe : write an unsafe program as ``program.UNSAFE.ngc``
+    progress : callable(str), one line per stage
+    settings : VerifySettings, default from the job
+
+    Returns
+    -------
+    list of RunResult, one per strategy
+
+    Raises
+    ------
+    UnsafeError
+        After writing the reports, when a strategy's program is unsafe (or its
+        points are inaccessible).
+    MissingStageError
+        When a stage module is missing from this build.
+    """
+    from sculptcam.fileio import write_text
+    from sculptcam.machine import load_machine
+    from sculptcam.pipeline import is_current, output_dir, samples_for, stage_keys
+    from sculptcam.postproc.cldata import ClPath, surface_bbox
+    from sculptcam.postproc.dialects import ProgramInfo
+    from sculptcam.postproc.post import PostOptions
+    from sculptcam.postproc.process import post_process
+    from sculptcam.sampling import job_surface
+    from sculptcam.verify.report import build_report, write_report
+    from sculptcam.verify.stage import VerifySettings, verify_program
+
+    say = progress or (lambda _m: None)
+    amap_stage = _import_stage("A-map", "sculptcam.amap.stage")
+    tp_stage = _import_stage("paths", "sculptcam.toolpath.stage")
+    strategies = list(strategies or [job.strategy])
+    for s in strategies:
+        if s not in tp_stage.STRATEGIES:
+            raise SculptcamError(
+                f"unknown strategy {s!r} (expected {', '.join(tp_stage.STRATEGIES)})"
+            )
+    out = output_dir(job, out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = settings or VerifySettings.from_job(job)
+    machine = load_machine(job.machine)
+    clock = _Clock(say)
+    reused = {}
+
+    def do_samples():
+        s, r = samples_for(job, out, force=force)
+        reused["sample"] = r
+        return s, f"{'reused' if r else 'wrote'} samples.npz ({s.m} points, grid {s.shape})"
+
+    samples = clock.stage("sample", do_samples)
+
+    def do_amap():
+        a, r = amap_stage.amap_for(job, out, force=force, progress=None)
+        reused["amap"] = r
+        return a, f"{'reused' if r else 'wrote'} amap.npz ({a.m} points)"
+
+    amap = clock.stage("amap", do_amap)
+    amap_stage.require_accessible(amap, samples)
+    base_times = dict(clock.times)
+
+    results = []
+    context = None
+    for n_strategy, strategy in enumerate(strategies):
+        clock.times = dict(base_times)
+        names = names_for(job, strategy)
+        run_reused = {k: v for k, v in reused.items()}
+
+        def do_paths(strategy=strategy, run_reused=run_reused):
+            nonlocal context
+            name, key = tp_stage.artifact(job, strategy)
+            current = not force and is_current(out / name, key)
+            if not current and context is None:
+                context = tp_stage.make_context(
+                    job_surface(job), samples, amap, job.cutter, job.tolerances
+                )
+            tp, r, path = tp_stage.paths_for(
+                job, out, strategy=strategy, force=force, context=context
+            )
+            run_reused["paths"] = r
+            return (tp, path), f"{'reused' if r else 'wrote'} {path.name} ({tp.passes} passes)"
+
+        tp, paths_path = clock.stage("paths", do_paths)
+
+        def do_cl(tp=tp):
+            passes = [
+                (tp.cl[tp.pass_slice(k)], tp.axes[tp.pass_slice(k)]) for k in range(tp.passes)
+            ]
+            cl = ClPath.from_passes(passes)
+            return cl, f"{cl.passes} passes, {len(cl.tips)} CL points"
+
+        cl = clock.stage("cl", do_cl)
+
+        def do_post(cl=cl, names=names):
+            bbox = surface_bbox(job_surface(job), job.surface.domain)
+            res = post_process(
+                machine, cl, PostOptions.from_job(job), bbox, ProgramInfo.from_job(job)
+            )
+            write_text(out / names["apt"], res.apt)
+            s = res.summary
+            return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"
+
+        post = clock.stage("post", do_post)
+        program = post.program
+        keys = stage_keys(dataclasses.replace(job, strategy=strategy))
+        vkey = verify_key(keys["post"], program, settings)
+        old = _read_json(out / names["report"])
+        reuse = (
+            not force
+            and isinstance(old, dict)
+            and old.get("inputs_key") == vkey
+            and all((out / f).is_file() for f in old.get("pictures", []))
+            and (old.get("program") is None or (out / old["program"]).is_file())
+        )
+        if reuse and old.get("program"):
+            reuse = (out / old["program"]).read_text(encoding="utf-8") == program
+        if reuse:
+            clock.stage("verify", lambda n=names: (None, f"reused {n['report']}"))
+            report = old
+            safe = bool(old.get("safe"))
+            files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
+            if old.get("program"):
+                files.append(old["program"])
+            results.append(RunResult(strategy, report, files, safe, {**run_reused, "verify": True}))
+            continue
+
+        def do_verify(program=program):
+            v = verify_program(job, program, settings=settings, machine=machine, progress=None)
+            r = v.report
+            note = (
+                f"{'SAFE' if v.safe else 'UNSAFE'}: scallop max {r['max_scallop_mm']:.4f} mm, "
+                f"gouge max {r['max_gouge_mm']:.4f} mm, {r['collisions']} collisions, "
+                f"{r['axis_limit_violations']} limit violations; {r['blades']} blades, "
+                f"{r['poses']} poses"
+            )
+            return v, note
+
+        ver = clock.stage("verify", do_verify)
+        t0 = time.perf_counter()
+        pictures = _pictures(
+            job, out, names, samples, amap, context, tp, ver, settings, machine, n_strategy == 0
+        )
+        clock.times["pictures"] = time.perf_counter() - t0
+        files = [names["apt"], *pictures]
+        stale = out / names["program"]
+        if ver.safe:
+            write_text(stale, program)
+            (out / names["unsafe"]).unlink(missing_ok=True)
+            written = names["program"]
+        else:
+            stale.unlink(missing_ok=True)
+            written = None
+            if keep_unsafe:
+                write_text(out / names["unsafe"], program)
+                written = names["unsafe"]
+        if written:
+            files.append(written)
+        report = build_report(
+            ver.report,
+            job_name=job.name,
+            strategy=strategy,
+            program=written,
+            path_metrics=tp.metrics(),
+            stage_times=clock.times,
+            inputs_key=vkey,
+            pictures=pictures,
+        )
+        report["paths_file"] = paths_path.name
+        report["paths_key"] = keys["paths"]
+        results.append(
+            RunResult(strategy, report, files, ver.safe, {**run_reused, "verify": False})
+        )
+
+    # reports (with the Table-1 comparison when another strategy's current report exists)
+    for res in results:
+        names = names_for(job, res.strategy)
+        others = {}
+        for other in tp_stage.STRATEGIES:
+            if other == res.strategy:
+                continue
+            found = next((r.report for r in results if r.strategy == other), None)
+            if found is None:
+                cand = _read_json(out / names_for(job, other)["report"])
+                if (
+                    isinstance(cand, dict)
+                    and cand.get("paths_key") == tp_stage.artifact(job, other)[1]
+                ):
+                    found = cand
+            if found is not None:
+                others[other] = found
+        write_report(
+            out, res.report, json_name=names["report"], md_name=names["report_md"], others=others
+        )
+        if names["report"] not in res.files:
+            res.files.extend([names["report"], names["report_md"]])
+    unsafe = [r for r in results if not r.safe]
+    if unsafe:
+        lines = [
+            f"{r.strategy}: program not written"
+            + (f" (kept as {r.report['program']})" if r.report.get("program") else "")
+            + ": "
+            + "; ".join(r.report.get("problems", []))
+            + f" — see {names_for(job, r.strategy)['report_md']}"
+            for r in unsafe
+        ]
+        raise UnsafeError(" | ".join(lines))
+    return results
