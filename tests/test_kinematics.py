@@ -268,3 +268,18 @@ def test_vertical_point_reached_only_at_the_held_c_is_not_refused():
     tips[1, 1] = 205.0
     with pytest.raises(UnsafeError, match=r"^pass 0, point 1: X = -205\.000 mm beyond"):
         plan_pass(M, tips, axes)
+
+
+def test_plan_pass_follows_the_nearest_solution_point_by_point():
+    # the sequential choice along a pass equals solve_near from the previous joints
+    # (both use the one branch helper): through the pole, past ±180° of C, in the cone
+    rng = np.random.default_rng(5)
+    n = 60
+    tilt = np.r_[np.linspace(30, 0, 20), np.full(5, 0.002), np.linspace(0, 40, 35)]
+    az = np.cumsum(rng.uniform(-25, 25, n))
+    tips = np.c_[np.linspace(-20, 20, n), rng.uniform(-2, 2, n), np.full(n, 5.0)]
+    axes = tilted(tilt, az)
+    (seg,) = plan_pass(M, tips, axes)
+    for i in range(1, n):
+        want = solve_near(M, tips[i : i + 1], axes[i : i + 1], seg.joints[i - 1 : i])[0]
+        assert np.array_equal(seg.joints[i], want), i

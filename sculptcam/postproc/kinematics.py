@@ -8,7 +8,9 @@ direction signs applied (program = direction × formula value). ``tip`` and
 origin sits in the table frame at A = C = 0 (``p_table = p_part + W``).
 
 Solutions of the inverse: branch N has the formulas' A ≤ 0
-(``A = −acos(vz)``, ``C = atan2(−vx, −vy)``), branch P has A ≥ 0 and C + 180°.
+(``A = −acos(vz)``, ``C = atan2(−vx, −vy)``, 0 at the pole), branch P has A ≥ 0
+and C + 180°. One helper (`_branch_angles`) writes them, one (`_nearest_angles`)
+the nearest-in-joint-space choice that `solve_near` and `plan_pass` share.
 """
 
 from __future__ import annotations
@@ -127,11 +129,10 @@ def inverse(machine: Machine, tip, axis, part_origin=(0.0, 0.0, 0.0)):
     """
     axis = np.asarray(axis, dtype=float)
     tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
-    cn = azimuth(axis)
-    cp = np.where(cn > 0.0, cn - math.pi, cn + math.pi)
+    (an, cn), (ap, cp) = _branch_angles(tilt, azimuth(axis))
     s = machine.directions
-    jn = joints_from_angles(machine, tip, (0.0 - tilt) * s[3], cn * s[4], part_origin)
-    jp = joints_from_angles(machine, tip, tilt * s[3], cp * s[4], part_origin)
+    jn = joints_from_angles(machine, tip, an * s[3], cn * s[4], part_origin)
+    jp = joints_from_angles(machine, tip, ap * s[3], cp * s[4], part_origin)
     return jn, jp
 
 
@@ -149,6 +150,42 @@ def unwind(c, c_ref):
     """C + 2πk nearest to ``c_ref`` (cumulative C, never a modulo jump). rad, broadcast."""
     c = np.asarray(c, dtype=float)
     return c + TWO_PI * np.round((np.asarray(c_ref, dtype=float) - c) / TWO_PI)
+
+
+def _branch_angles(tilt, phi, c_ref=0.0):
+    """Both inverse solutions' formula angles, C unwound to ``c_ref`` (rad, broadcast).
+
+    KINEMATICS.md: N = (−tilt, φ), P = (+tilt, φ + π), with φ = `azimuth`; C is
+    the 2πk turn nearest ``c_ref`` (0: C in [−π, π]).
+
+    Returns
+    -------
+    (a_n, c_n), (a_p, c_p)
+    """
+    # unwind()'s formula, inline: this also runs once per point on floats (`_follow`)
+    c_n = phi + TWO_PI * np.round((c_ref - phi) / TWO_PI)
+    phi_p = phi + math.pi
+    c_p = phi_p + TWO_PI * np.round((c_ref - phi_p) / TWO_PI)
+    return (0.0 - tilt, c_n), (tilt, c_p)
+
+
+def _nearest_angles(tilt, phi, vx, vy, a_ref, c_ref, cone: float):
+    """Formula (A, C) nearest in joint space to (a_ref, c_ref), floats or arrays.
+
+    Of the two branches the smaller |ΔA| + |ΔC| wins (a tie: N). Inside the
+    singularity cone (tilt < cone, rad) C is held at ``c_ref`` and A = ±tilt with
+    the sign that tilts the axis toward (vx, vy) at that C (a tie: the sign of
+    ``a_ref``).
+    """
+    (an, cn), (ap, cp) = _branch_angles(tilt, phi, c_ref)
+    use_p = np.abs(ap - a_ref) + np.abs(cp - c_ref) < np.abs(an - a_ref) + np.abs(cn - c_ref)
+    a, c = np.where(use_p, ap, an), np.where(use_p, cp, cn)
+    held = tilt < cone
+    if np.any(held):
+        proj = vx * np.sin(c_ref) + vy * np.cos(c_ref)
+        sign = np.where(proj > 0, 1.0, np.where(proj < 0, -1.0, np.where(a_ref < 0, -1.0, 1.0)))
+        a, c = np.where(held, sign * tilt, a), np.where(held, c_ref, c)
+    return a, c
 
 
 def within_limits(machine: Machine, joints) -> np.ndarray:
@@ -198,19 +235,8 @@ def solve_near(machine: Machine, tip, axis, reference, part_origin=(0.0, 0.0, 0.
     s = machine.directions
     ak_ref, ck_ref = ref[..., 3] * s[3], ref[..., 4] * s[4]
     tilt = np.arccos(np.clip(axis[..., 2], -1.0, 1.0))
-    cn = unwind(azimuth(axis), ck_ref)
-    cp = unwind(cn + math.pi, ck_ref)
-    cost_n = np.abs(-tilt - ak_ref) + np.abs(cn - ck_ref)
-    cost_p = np.abs(tilt - ak_ref) + np.abs(cp - ck_ref)
-    use_p = cost_p < cost_n
-    ak = np.where(use_p, tilt, -tilt)
-    ck = np.where(use_p, cp, cn)
-    cone = tilt < math.radians(machine.singularity_cone)
-    if np.any(cone):
-        proj = axis[..., 0] * np.sin(ck_ref) + axis[..., 1] * np.cos(ck_ref)
-        sign = np.where(proj > 0, 1.0, np.where(proj < 0, -1.0, np.where(ak_ref < 0, -1.0, 1.0)))
-        ak = np.where(cone, sign * tilt, ak)
-        ck = np.where(cone, ck_ref, ck)
+    cone = math.radians(machine.singularity_cone)
+    ak, ck = _nearest_angles(tilt, azimuth(axis), axis[..., 0], axis[..., 1], ak_ref, ck_ref, cone)
     return joints_from_angles(machine, tip, ak * s[3], ck * s[4], part_origin)
 
 
@@ -235,8 +261,7 @@ def _follow(tilt, phi, axis, start, branch_p, c_ref, cone):
     """Nearest-in-joint-space joint angles (formula values) from ``start`` to the end.
 
     ``branch_p`` picks the solution at ``start``; its C is unwound to ``c_ref``.
-    Pure Python over floats: the choice is sequential, and this runs a few times
-    per pass only.
+    The choice is sequential: one `_nearest_angles` call per point.
     """
     n = len(tilt)
     a_out = [0.0] * (n - start)
@@ -246,26 +271,12 @@ def _follow(tilt, phi, axis, start, branch_p, c_ref, cone):
     while first < n and tilt[first] < cone:
         first += 1
     base = phi[first] if first < n else c_ref
-    c = base + (math.pi if branch_p else 0.0)
-    c += TWO_PI * round((c_ref - c) / TWO_PI)
-    a = tilt[start] if branch_p else -tilt[start]
+    (a_n, c_n), (a_p, c_p) = _branch_angles(tilt[start], base, c_ref)
+    a, c = (float(a_p), float(c_p)) if branch_p else (float(a_n), float(c_n))
     a_out[0], c_out[0] = a, c
     for i in range(start + 1, n):
-        t = tilt[i]
-        if t < cone:
-            vx, vy = axis[i][0], axis[i][1]
-            proj = vx * math.sin(c) + vy * math.cos(c)
-            a = t if (proj > 0 or (proj == 0 and a >= 0)) else -t
-        else:
-            cn = phi[i] + TWO_PI * round((c - phi[i]) / TWO_PI)
-            cp = phi[i] + math.pi
-            cp += TWO_PI * round((c - cp) / TWO_PI)
-            cost_n = abs(-t - a) + abs(cn - c)
-            cost_p = abs(t - a) + abs(cp - c)
-            if cost_p < cost_n:
-                a, c = t, cp
-            else:
-                a, c = -t, cn
+        a, c = _nearest_angles(tilt[i], phi[i], axis[i][0], axis[i][1], a, c, cone)
+        a, c = float(a), float(c)
         a_out[i - start], c_out[i - start] = a, c
     return np.array(a_out), np.array(c_out)
 
