@@ -142,3 +142,15 @@ def test_blending_tolerance_shares_the_profile_budget_with_linearisation():
 def test_a_linearisation_tolerance_the_output_cannot_honour_is_refused(lin, profile, message):
     with pytest.raises(InputError, match=message):
         _pole(linearize_tol=lin, profile_tol=profile)
+
+
+def test_a_link_move_beyond_a_limit_names_the_commanded_axis():
+    # X not commanded (NaN) and its range excluding 0: only Z (commanded) is beyond
+    from sculptcam.postproc.post import _Builder
+
+    axes = tuple(dataclasses.replace(a, min=10.0) if a.name == "X" else a for a in M.axes)
+    m = dataclasses.replace(M, axes=axes)
+    b = _Builder(m, PostOptions(), np.zeros(3), np.zeros((8, 3)))
+    with pytest.raises(UnsafeError, match=r"^link move: Z = 130\.000 mm beyond the Z limit"):
+        b.move("rapid", [np.nan, np.nan, 130.0, 0.0, 0.0])
+    b.move("rapid", [np.nan, np.nan, 100.0, 0.0, 0.0])  # inside: fine

@@ -247,9 +247,10 @@ class _Builder:
         """Append a move to ``q`` (program joints; NaN = axis not commanded)."""
         q = np.asarray(q, dtype=float)
         known = np.isfinite(q)
-        inside = (q >= self.m.lower - 1e-9) & (q <= self.m.upper + 1e-9)
-        if not np.all(inside | ~known):
-            raise UnsafeError(f"link move: {limit_violation(self.m, np.where(known, q, 0.0))}")
+        # axes not commanded stand in at mid-range, so only the commanded ones are judged
+        judged = np.where(known, q, 0.5 * (self.m.lower + self.m.upper))
+        if not within_limits(self.m, judged):
+            raise UnsafeError(f"link move: {limit_violation(self.m, judged)}")
         tip, axis = forward(self.m, q, self.origin)
         if self.q is None:
             t = 0.0
@@ -467,16 +468,14 @@ def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
 
 
 def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
-    a_all, c_all, t_total, t_cut, blocks = [], [], 0.0, 0.0, 0
+    a_all, c_all, t_total, t_cut = [], [], 0.0, 0.0
     for step in motion.steps:
         if isinstance(step, Cut):
             a_all.append(step.joints[:, 3])
             c_all.append(step.joints[:, 4])
             t_cut += float(step.times.sum())
-            blocks += len(step.joints) - 1
         elif isinstance(step, Move):
             t_total += step.time
-            blocks += 1
             if step.joints is not None and np.isfinite(step.joints[3]):
                 a_all.append(step.joints[3:4])
                 c_all.append(step.joints[4:5])
@@ -487,7 +486,6 @@ def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
         "segments": segments,
         "links": segments - 1,
         "cl_points": cl_points,
-        "blocks": blocks,
         "a_range": [round(float(a.min()), 4), round(float(a.max()), 4)],
         "c_range": [round(float(c.min()), 4), round(float(c.max()), 4)],
         "time_min": round(t_total + t_cut, 4),

@@ -13,7 +13,11 @@ from sculptcam.postproc.post import Motion, PostOptions, plan_motion
 
 @dataclass(frozen=True)
 class PostResult:
-    """program : G-code text; apt : CL file text; summary : JSON-ready dict; motion : the plan."""
+    """program : G-code text; apt : CL file text; summary : JSON-ready dict; motion : the plan.
+
+    summary: `plan_motion`'s (passes, segments, links, cl_points, A/C ranges, times,
+    part_origin, tcp) plus lines, blocks (G0/G1 lines of the program) and machine.
+    """
 
     program: str
     apt: str
@@ -54,6 +58,7 @@ def post_process(
     apt = apt_text(machine, motion, info)
     summary = dict(motion.summary)
     summary["lines"] = program.count("\n")
+    # motion blocks as written (the G93 writer may split a planned block in several)
     summary["blocks"] = sum(1 for line in program.splitlines() if line.startswith(("G0 ", "G1 ")))
     summary["machine"] = machine.name
     return PostResult(program, apt, summary, motion)
