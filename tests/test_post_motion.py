@@ -73,6 +73,7 @@ def test_limit_violation_words():
     q[1] = 0.0
     assert limit_violation(M, q) == "A = -100.250° beyond the A limit -100…50"
     assert limit_violation(M, np.full(5, np.nan)) == "X = NaN (not a number)"
+    assert limit_violation(M, np.r_[-7.8e307, np.zeros(4)]).startswith("X = -7.8e+307 mm beyond")
     assert limit_violation(M, np.zeros(5)) == ""
 
 

@@ -198,7 +198,8 @@ def limit_violation(machine: Machine, joint: np.ndarray) -> str:
     """Words for the first axis of one joint vector outside its limits ('' when inside).
 
     Values with 3 decimals (mm or degrees), so a violation by a few µm is not shown
-    as the limit itself; a non-finite joint is named as such.
+    as the limit itself (absurd magnitudes, ≥ 1e9, in 6 significant digits); a
+    non-finite joint is named as such.
     """
     lo, hi = machine.lower, machine.upper
     for k, name in enumerate(AXES):
@@ -209,7 +210,8 @@ def limit_violation(machine: Machine, joint: np.ndarray) -> str:
             ax = machine.axes[k]
             shown = math.degrees(v) if k >= 3 else v
             unit = "°" if k >= 3 else " mm"
-            return f"{name} = {shown:.3f}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
+            text = f"{shown:.3f}" if abs(shown) < 1e9 else f"{shown:.6g}"
+            return f"{name} = {text}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
     return ""
 
 
