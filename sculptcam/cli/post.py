@@ -72,14 +72,9 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     bbox, clearance_bbox = job_boxes(job)
     info = ProgramInfo.from_job(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
-    try:
-        result = post_process(
-            machine, cl, PostOptions.from_job(job), bbox, info, clearance_bbox=clearance_bbox
-        )
-    except InputError as exc:
-        if exc.file is not None:
-            raise
-        raise InputError(exc.problem, job_file, exc.field) from exc  # a job setting
+    result = post_process(
+        machine, cl, PostOptions.from_job(job), bbox, info, clearance_bbox=clearance_bbox
+    )
     _write_both(((program_path, result.program), (apt_path, result.apt)))
     s = result.summary
     progress.stage(

@@ -43,6 +43,7 @@ class PostOptions:
     part_origin : None ('auto') or (x, y, z) mm, W in the table frame
     profile_tol : mm, the job's profile tolerance τ: linearisation plus the
         controller's blending (G64 P, `blend_tolerance`) stay within it
+    job_file : the job file, named by errors in these settings
     """
 
     tcp: bool = False
@@ -54,6 +55,7 @@ class PostOptions:
     linearize_tol: float = 0.01
     part_origin: tuple[float, float, float] | None = None
     profile_tol: float = 0.1
+    job_file: str | None = None
 
     @classmethod
     def from_job(cls, job) -> PostOptions:
@@ -68,6 +70,7 @@ class PostOptions:
             linearize_tol=job.linearize_tol,
             part_origin=p.part_origin,
             profile_tol=job.tolerances.profile,
+            job_file=str(job.path),
         )
 
 
@@ -147,15 +150,16 @@ def check_tolerances(machine: Machine, options: PostOptions) -> None:
     if not tol > half:
         raise InputError(
             f"must be > half the output resolution ({half:g} mm for "
-            f"{machine.linear_decimals} decimals of machine {machine.name}), got {tol:g}",
-            None,
+            f"{machine.linear_decimals} decimals of machine {machine.name}), got {tol:g} "
+            "(tolerances.profile / 10 when not set)",
+            options.job_file,
             "post.linearize_tol",
         )
     if not blend_tolerance(machine, options) > 0.0:
         raise InputError(
             f"must leave at least one output step ({2 * half:g} mm) of tolerances.profile "
             f"({options.profile_tol:g} mm) for the controller's blending (G64 P), got {tol:g}",
-            None,
+            options.job_file,
             "post.linearize_tol",
         )
 
