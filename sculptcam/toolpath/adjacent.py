@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sculptcam.errors import UnsafeError
 from sculptcam.toolpath.correct import rh_lh, step_forward
@@ -87,7 +88,18 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int) -> np.ndar
 
 
 def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candidates:
-    """Maximum step-over candidates from the stations ``uv`` (N, 2) toward ``side`` (±1)."""
+    """Maximum step-over candidates from the stations ``uv`` (N, 2) toward ``side`` (±1).
+
+    A station on the rectangle's boundary (a pass end) is moved inside by 1e-4 of
+    its segment first: a section started on an edge would run along the edge.
+    """
+    uv = np.array(uv, dtype=float)
+    if len(uv) >= 2:
+        lo, hi = ctx.patch.lo, ctx.patch.hi
+        edge = np.any((uv <= lo + 1e-12) | (uv >= hi - 1e-12), axis=1)
+        for i in np.flatnonzero(edge):
+            j = i + 1 if i + 1 < len(uv) else i - 1
+            uv[i] = ctx.patch.clip(uv[i] + 1e-4 * (uv[j] - uv[i]))
     geo = pass_geometry(ctx, uv, reach=FEED_REACH)
     pts, nrm = geo["cc"], geo["normal"]
     f = geo["feed"] if feeds is None else feeds
@@ -143,13 +155,74 @@ def _extend(ctx: PlanContext, uv_end: np.ndarray, uv_inner: np.ndarray) -> np.nd
     return sec.uv[0][idx]
 
 
-def next_passes(ctx: PlanContext, uv_pass: np.ndarray, side: int) -> list[np.ndarray]:
-    """The adjacent pass(es) of ``uv_pass`` on ``side`` (an empty list when it is done)."""
+class Coverage:
+    """Discs (centre, radius) the accepted passes' strips cover, with their pass ids.
+
+    A pass contributes its stations with radius min(w_left, w_right) there
+    (conservative: the strip is at least that wide on both sides).
+    """
+
+    def __init__(self):
+        self._pts: list[np.ndarray] = []
+        self._r: list[np.ndarray] = []
+        self._id: list[np.ndarray] = []
+        self._tree = None
+        self._all = None
+
+    def add(self, ctx: PlanContext, uv_pass: np.ndarray, pass_id: int) -> None:
+        st = stations(ctx, uv_pass)
+        if len(st) < 2:
+            return
+        geo = pass_geometry(ctx, st, reach=FEED_REACH)
+        wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1)
+        wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1)
+        self._pts.append(geo["cc"])
+        self._r.append(np.minimum(wl, wr))
+        self._id.append(np.full(len(st), pass_id))
+        P = np.concatenate(self._pts)
+        self._all = (P, np.concatenate(self._r), np.concatenate(self._id))
+        self._tree = cKDTree(P)
+
+    def covered(self, points: np.ndarray, exclude: int) -> np.ndarray:
+        """Whether each point lies in a disc of a pass other than ``exclude``."""
+        out = np.zeros(len(points), dtype=bool)
+        if self._tree is None:
+            return out
+        P, r, ids = self._all
+        for i, idx in enumerate(self._tree.query_ball_point(points, float(r.max()))):
+            if idx:
+                idx = np.asarray(idx)
+                ok = (ids[idx] != exclude) & (np.linalg.norm(P[idx] - points[i], axis=1) <= r[idx])
+                out[i] = bool(ok.any())
+        return out
+
+
+def next_passes(
+    ctx: PlanContext,
+    uv_pass: np.ndarray,
+    side: int,
+    coverage: Coverage | None = None,
+    pass_id: int = -1,
+) -> list[np.ndarray]:
+    """The adjacent pass(es) of ``uv_pass`` on ``side`` (an empty list when it is done).
+
+    coverage : Coverage or None, the strips of the passes accepted so far; a station
+        whose next strip is already cut by another pass (just beyond its own strip
+        and at the candidate) is done, so fronts from different passes do not
+        overlap. ``pass_id`` is the current pass's id in it.
+    """
     st = stations(ctx, uv_pass)
     if len(st) < 2:
         return []
     cand = candidates(ctx, st, side)
-    done = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
+    at_edge = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
+    done = at_edge.copy()
+    if coverage is not None:
+        probe = np.minimum(1.05 * cand.w_side, cand.sections.end)
+        hi_all = np.minimum(cand.dW, cand.reach)
+        p1 = ctx.patch.points(cand.sections.at(probe))
+        p2 = ctx.patch.points(cand.sections.at(hi_all))
+        done |= coverage.covered(p1, pass_id) & coverage.covered(p2, pass_id)
     passes = []
     for a, b in _runs(~done):
         if b - a < MIN_RUN:
@@ -184,27 +257,43 @@ def next_passes(ctx: PlanContext, uv_pass: np.ndarray, side: int) -> list[np.nda
         uv_new = uv_new[keep]
         if len(uv_new) < 2:
             continue
-        head = _extend(ctx, uv_new[0], uv_new[1])[::-1]
-        tail = _extend(ctx, uv_new[-1], uv_new[-2])
+        # extend to the boundary only where the run ends next to the boundary
+        head_edge = a == 0 or at_edge[a - 1]
+        tail_edge = b == len(st) or at_edge[b]
+        head = _extend(ctx, uv_new[0], uv_new[1])[::-1] if head_edge else np.empty((0, 2))
+        tail = _extend(ctx, uv_new[-1], uv_new[-2]) if tail_edge else np.empty((0, 2))
         poly = np.concatenate([head, uv_new, tail])
         passes.append(step_forward(ctx, poly))
     return passes
 
 
-def propagate(ctx: PlanContext, uv_initial: np.ndarray, side: int, progress=None):
+def propagate(
+    ctx: PlanContext,
+    uv_initial: np.ndarray,
+    side: int,
+    coverage: Coverage | None = None,
+    initial_id: int = 0,
+    progress=None,
+):
     """All passes on one side of the initial pass, in the order generated.
+
+    coverage : Coverage or None, shared by both sides (updated with every new pass;
+        the initial pass must already be in it under ``initial_id``).
 
     Returns
     -------
     list of (level, uv (n, 2)) with level 1 for the initial pass's neighbours.
     """
     out = []
-    front = [(1, uv_initial)]
+    front = [(1, uv_initial, initial_id)]
     while front:
-        level, uv = front.pop(0)
-        for new in next_passes(ctx, uv, side):
+        level, uv, pid = front.pop(0)
+        for new in next_passes(ctx, uv, side, coverage, pid):
+            new_id = (initial_id + 1 + len(out)) * 2 + (side > 0)
+            if coverage is not None:
+                coverage.add(ctx, new, new_id)
             out.append((level, new))
-            front.append((level + 1, new))
+            front.append((level + 1, new, new_id))
             if progress is not None:
                 progress(len(out))
             if len(out) > MAX_PASSES:

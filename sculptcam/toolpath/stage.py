@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.toolpath.adjacent import propagate
+from sculptcam.toolpath.adjacent import Coverage, propagate
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
@@ -59,10 +59,12 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     uv0, info = initial_path(ctx)
     if progress is not None:
         progress(f"initial path: {len(uv0)} CC points from uv {info['start_uv']}")
-    right = propagate(ctx, uv0, -1)
+    coverage = Coverage()
+    coverage.add(ctx, uv0, 0)
+    right = propagate(ctx, uv0, -1, coverage, 0)
     if progress is not None:
         progress(f"right side: {len(right)} passes")
-    left = propagate(ctx, uv0, +1)
+    left = propagate(ctx, uv0, +1, coverage, 0)
     if progress is not None:
         progress(f"left side: {len(left)} passes")
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]

@@ -1,0 +1,145 @@
+"""Posture along a cutting direction (§4.1): the A-map rule and its interpolation."""
+
+import types
+
+import numpy as np
+import pytest
+
+from sculptcam.geometry import analytic
+from sculptcam.sampling import sample_surface
+from sculptcam.toolpath.posture import (
+    _nearest_feasible_bins,
+    axes_at,
+    beta_of,
+    posture_field,
+    sample_axes,
+    sample_postures,
+    tangent_from_beta,
+)
+
+
+def synthetic_amap(lam_min_deg, lam_step=1.0):
+    """An A-map whose feasible set at each (point, θ) is λ ≥ λ_min (NaN: empty bin)."""
+    lam_min_deg = np.asarray(lam_min_deg, dtype=float)
+    k = lam_min_deg.shape[1]
+    lam = np.arange(0.0, 90.0 + 1e-9, lam_step)
+    with np.errstate(invalid="ignore"):
+        feas = lam[None, None, :] >= lam_min_deg[..., None]
+    return types.SimpleNamespace(
+        theta_deg=np.arange(k) * 360.0 / k,
+        lambda_deg=lam,
+        feasible=feas & np.isfinite(lam_min_deg)[..., None],
+        lambda_min_deg=lam_min_deg,
+        lambda_max_deg=np.where(np.isfinite(lam_min_deg), 90.0, np.nan),
+    )
+
+
+@pytest.fixture(scope="module")
+def plane_samples():
+    surf = analytic.plane(20.0, 10.0)
+    return sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
+
+
+def test_zero_tilt_gives_the_normal(plane_samples):
+    field = posture_field(plane_samples, synthetic_amap(np.zeros((plane_samples.m, 72))))
+    d = np.tile([np.cos(0.3), np.sin(0.3), 0.0], (plane_samples.m, 1))
+    V = sample_axes(field, np.arange(plane_samples.m), d)
+    assert np.allclose(V, plane_samples.normals)
+
+
+def test_tilt_leans_toward_the_cutting_direction(plane_samples):
+    lam = 10.0
+    field = posture_field(plane_samples, synthetic_amap(np.full((plane_samples.m, 72), lam)))
+    for beta in np.radians([0.0, 37.0, 200.0]):
+        d = np.array([[np.cos(beta), np.sin(beta), 0.0]])
+        V = sample_axes(field, np.array([5]), d)[0]
+        l = np.radians(lam)
+        assert np.allclose(V, [np.sin(l) * np.cos(beta), np.sin(l) * np.sin(beta), np.cos(l)])
+
+
+def test_lambda_is_interpolated_between_bins_and_nearest_feasible_bin_used():
+    surf = analytic.plane(4.0, 4.0)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 3, 3)
+    lm = np.full((smp.m, 8), np.nan)  # 45° bins
+    lm[:, 0], lm[:, 1] = 4.0, 8.0  # feasible at θ = 0° and 45° only
+    field = posture_field(smp, synthetic_amap(lm))
+    frames = smp.frames
+    # direction at 22.5° (between the two feasible bins): θ kept, λ = 6°
+    d = np.cos(np.radians(22.5)) * frames[0, 0] + np.sin(np.radians(22.5)) * frames[0, 1]
+    lam, th = sample_postures(field, np.array([0]), d[None])
+    assert np.degrees(lam[0]) == pytest.approx(6.0)
+    assert np.degrees(th[0]) == pytest.approx(22.5)
+    # direction at 120°: nearest feasible bin is 45° (75° away; 0° is 120° away)
+    d = np.cos(np.radians(120)) * frames[0, 0] + np.sin(np.radians(120)) * frames[0, 1]
+    lam, th = sample_postures(field, np.array([0]), d[None])
+    assert np.degrees(th[0]) == pytest.approx(45.0)
+    assert np.degrees(lam[0]) == pytest.approx(8.0)
+
+
+def test_nearest_feasible_bins_against_brute_force():
+    rng = np.random.default_rng(3)
+    ok = rng.random((50, 24)) < 0.2
+    ok[:, 0] |= ~ok.any(axis=1)
+    got = _nearest_feasible_bins(ok)
+    k = ok.shape[1]
+    for i in range(ok.shape[0]):
+        feas = np.flatnonzero(ok[i])
+        for j in range(k):
+            dist = np.minimum((feas - j) % k, (j - feas) % k)
+            assert dist.min() == min((got[i, j] - j) % k, (j - got[i, j]) % k)
+            assert ok[i, got[i, j]]
+
+
+def test_interpolated_axis_is_inverse_distance_blend(plane_samples):
+    """axes_at against a naive loop over the 12 neighbours."""
+    rng = np.random.default_rng(11)
+    lm = rng.uniform(0.0, 12.0, (plane_samples.m, 1)).repeat(72, axis=1)
+    amap = synthetic_amap(lm, lam_step=0.5)
+    amap.feasible[:] = True  # every blend is accessible: no safety fallback here
+    field = posture_field(plane_samples, amap)
+    P = np.array([[1.3, -0.7, 0.0], [-4.2, 2.1, 0.0]])
+    d = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    got = axes_at(field, P, d)
+    for p, dd, g in zip(P, d, got, strict=True):
+        dist = np.linalg.norm(plane_samples.points - p, axis=1)
+        near = np.argsort(dist)[:12]
+        V = sample_axes(field, near, np.tile(dd, (12, 1)))
+        w = 1.0 / dist[near]
+        ref = (w[:, None] * V).sum(axis=0)
+        assert np.allclose(g, ref / np.linalg.norm(ref), atol=1e-12)
+    # at a sample point the interpolation returns that sample's own posture
+    i = 17
+    at = axes_at(field, plane_samples.points[i : i + 1], d[:1])
+    assert np.allclose(at, sample_axes(field, np.array([i]), d[:1]))
+
+
+def test_empty_amap_point_is_refused(plane_samples):
+    from sculptcam.errors import UnsafeError
+
+    lm = np.zeros((plane_samples.m, 72))
+    lm[7] = np.nan
+    with pytest.raises(UnsafeError, match="empty A-map"):
+        posture_field(plane_samples, synthetic_amap(lm))
+
+
+def test_tangent_from_beta_keeps_the_xy_angle():
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(20, 3))
+    n[:, 2] = np.abs(n[:, 2]) + 0.3
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    beta = rng.uniform(0, 2 * np.pi, 20)
+    t = tangent_from_beta(n, beta)
+    assert np.allclose(np.sum(t * n, axis=1), 0.0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(t, axis=1), 1.0)
+    assert np.allclose(np.cos(beta_of(t) - beta), 1.0)
+
+
+def test_blend_outside_the_nearest_amap_falls_back_to_its_posture(plane_samples):
+    lm = np.zeros((plane_samples.m, 72))
+    lm[plane_samples.points[:, 0] > 0.5] = 30.0  # a step in λ_min across x = 0.5
+    field = posture_field(plane_samples, synthetic_amap(lm))
+    P = np.array([[1.2, 0.3, 0.0]])  # nearest sample has λ_min = 30°, blend is lower
+    d = np.array([[0.0, 1.0, 0.0]])
+    V, nearest = axes_at(field, P, d, return_nearest=True)
+    assert np.allclose(V, sample_axes(field, nearest, d))
+    assert np.degrees(np.arccos(V[0, 2])) == pytest.approx(30.0)

@@ -1,0 +1,137 @@
+"""Tool paths on analytic surfaces: closed forms, coverage, boundaries, determinism."""
+
+import numpy as np
+import pytest
+from test_posture import synthetic_amap
+
+from sculptcam.geometry import analytic
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.job import Tolerances
+from sculptcam.sampling import sample_surface
+from sculptcam.toolpath.adjacent import candidates, stations
+from sculptcam.toolpath.correct import smooth_within, step_forward
+from sculptcam.toolpath.initial import trace_initial
+from sculptcam.toolpath.paths import read_paths, round_floats, write_paths
+from sculptcam.toolpath.stage import make_context, plan
+
+
+def context(surface, nu, nv, cutter, tau, h, lam=0.0):
+    smp = sample_surface(surface, ((0, 1), (0, 1)), nu, nv)
+    amap = synthetic_amap(np.full((smp.m, 72), lam))
+    return make_context(surface, smp, amap, cutter, Tolerances(tau, h))
+
+
+@pytest.fixture(scope="module")
+def plane_ctx():
+    return context(analytic.plane(24.0, 12.0), 25, 13, Cutter(2.0, 2.0, 20.0), 0.01, 0.02)
+
+
+@pytest.fixture(scope="module")
+def plane_plans(plane_ctx):
+    return {s: plan(plane_ctx, s) for s in ("amap", "isoplanar")}
+
+
+def test_step_forward_on_a_cylinder_is_the_sagitta_chord():
+    """Around a cylinder of radius ρ every full step is the chord 2√(2ρτ − τ²)."""
+    rho, tau = 30.0, 0.1
+    surf = analytic.cylinder(rho, 40.0, 120.0)
+    ctx = context(surf, 9, 9, Cutter(6.0, 0.5, 30.0), tau, 0.1)
+    (u0, u1), (v0, v1) = surf.domain
+    uv = np.column_stack([np.full(5, 20.0), np.linspace(v0, v1, 5)])
+    out = step_forward(ctx, uv)
+    P = ctx.patch.points(out)
+    chords = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    expected = 2 * np.sqrt(2 * rho * tau - tau * tau)
+    assert len(chords) >= 5
+    assert np.allclose(chords[:-1], expected, rtol=1e-5)
+    assert chords[-1] <= expected * (1 + 1e-9)
+    assert np.allclose(out[[0, -1]], uv[[0, -1]])  # the ends stay
+
+
+def test_initial_path_steps_on_a_cylinder_and_ends_on_the_boundary():
+    """With V = n the smoothest direction is along the rulings (PCR 0); a path started
+    on a circular edge runs straight along X to the far edge in 2R steps."""
+    surf = analytic.cylinder(30.0, 40.0, 120.0)
+    ctx = context(surf, 41, 41, Cutter(3.0, 0.5, 30.0), 0.1, 0.1)
+    (u0, u1), (v0, v1) = surf.domain
+    uv = trace_initial(ctx, np.array([u0, 0.5 * (v0 + v1)]), np.array([1.0, 0.0]))
+    assert uv[-1, 0] == pytest.approx(u1)
+    assert np.allclose(uv[:, 1], 0.5 * (v0 + v1))
+    steps = np.linalg.norm(np.diff(ctx.patch.points(uv), axis=0), axis=1)
+    assert np.allclose(steps[:-1], 6.0, rtol=1e-6)  # max_step = 2R
+    assert steps[-1] == pytest.approx(4.0, rel=1e-6)  # 40 = 6 · 6 + 4
+    assert len(steps) == 7
+
+
+def test_ball_end_step_over_on_a_plane_is_closed_form(plane_ctx):
+    R, h = 2.0, 0.02
+    uv = np.array([[0.0, 6.0], [24.0, 6.0]])
+    st = stations(plane_ctx, uv)
+    for side in (+1, -1):
+        cand = candidates(plane_ctx, st, side)
+        assert np.allclose(cand.dW, 2 * np.sqrt(2 * R * h - h * h), rtol=1e-6)
+
+
+@pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(plane_plans, strategy):
+    tp = plane_plans[strategy]
+    stepover = 2 * np.sqrt(2 * 2.0 * 0.02 - 0.02**2)
+    # coverage: every point of the rectangle is within half a step-over of a pass
+    xs, ys = np.meshgrid(np.linspace(-12, 12, 97), np.linspace(-6, 6, 97))
+    grid = np.column_stack([xs.ravel(), ys.ravel()])
+    seg_a, seg_b = [], []
+    for i in range(tp.passes):
+        P = tp.cc[tp.pass_slice(i), :2]
+        seg_a.append(P[:-1])
+        seg_b.append(P[1:])
+    a, b = np.concatenate(seg_a), np.concatenate(seg_b)
+    ab = b - a
+    t = np.clip(
+        np.einsum("gsd,sd->gs", grid[:, None, :] - a[None], ab) / np.sum(ab * ab, axis=1), 0, 1
+    )
+    d = np.linalg.norm(grid[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
+    assert d.max() <= stepover / 2 * (1 + 1e-3)
+    # passes run along X on the plane, neighbours one step-over apart (the last may be closer)
+    y = np.sort([tp.cc[tp.pass_slice(i), 1].mean() for i in range(tp.passes)])
+    gaps = np.diff(y)
+    assert gaps.max() <= stepover * (1 + 1e-3)
+    assert np.median(gaps) == pytest.approx(stepover, rel=2e-3)
+    assert tp.metrics()["avg_pcr_per_mm"] == 0.0
+
+
+@pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+def test_paths_stay_inside_the_domain_and_end_on_its_boundary(plane_ctx, plane_plans, strategy):
+    tp = plane_plans[strategy]
+    lo, hi = plane_ctx.patch.lo, plane_ctx.patch.hi
+    assert np.all(tp.uv >= lo - 1e-9) and np.all(tp.uv <= hi + 1e-9)
+    for i in range(tp.passes):
+        for end in tp.uv[tp.pass_slice(i)][[0, -1]]:
+            assert np.min(np.abs(np.concatenate([end - lo, end - hi]))) < 1e-6
+
+
+def test_paths_json_is_byte_identical_and_reads_back(tmp_path, plane_ctx, plane_plans):
+    tp = plane_plans["amap"]
+    kw = {"cutter": {"radius": 2.0}, "tolerances": {"profile": 0.01}, "inputs_key": "k"}
+    a = write_paths(tmp_path / "a.json", tp, **kw).read_bytes()
+    again = plan(plane_ctx, "amap")
+    b = write_paths(tmp_path / "b.json", again, **kw).read_bytes()
+    assert a == b
+    back = read_paths(tmp_path / "a.json")
+    assert back.passes == tp.passes and back.initial_pass == tp.initial_pass
+    assert np.allclose(back.cc, tp.cc, atol=1e-6)
+    import json
+
+    data = json.loads(a)
+    assert data["inputs_key"] == "k" and data["units"] == "mm"
+    assert set(data["passes"][0]) == {"cc", "normal", "axis", "cl", "uv"}
+    assert data["metrics"] == round_floats(back.metrics(), 9)
+
+
+def test_smoothed_step_overs_stay_in_their_ranges():
+    rng = np.random.default_rng(4)
+    lo = rng.uniform(1.0, 2.0, 40)
+    hi = lo + rng.uniform(0.0, 1.0, 40)
+    s = np.where(rng.random(40) < 0.5, lo, hi)  # alternating extremes: a zigzag
+    out = smooth_within(s, lo, hi)
+    assert np.all(out >= lo - 1e-12) and np.all(out <= hi + 1e-12)
+    assert np.abs(np.diff(out)).sum() < np.abs(np.diff(s)).sum()
