@@ -39,6 +39,7 @@ entry, so the test never misses it).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +92,7 @@ def reach(cutter: Cutter) -> float:
     return float(max(np.hypot(Rp + rad, max(abs(h), cutter.corner_radius)) for rad, h in far))
 
 
+@functools.lru_cache(maxsize=64)
 def lowest_height(cutter: Cutter, lam_top: float) -> float:
     """Lowest height above the tangent plane any tool point reaches for 0 ≤ λ ≤ λ_top, mm.
 
