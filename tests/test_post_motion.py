@@ -155,3 +155,19 @@ def test_a_link_move_beyond_a_limit_names_the_commanded_axis():
     with pytest.raises(UnsafeError, match=r"^link move: Z = 130\.000 mm beyond the Z limit"):
         b.move("rapid", [np.nan, np.nan, 130.0, 0.0, 0.0])
     b.move("rapid", [np.nan, np.nan, 100.0, 0.0, 0.0])  # inside: fine
+
+
+def test_tcp_check_in_chunks_finds_the_same_block(monkeypatch):
+    # the reviewer's block after a few harmless ones, checked a few poses at a time
+    import sculptcam.postproc.post as post
+
+    a, c = math.radians(-10.0), np.radians([-60.0, -30.0, 0.0, 30.0, 120.0])
+    axes = axis_from_angles(M, np.full(5, a), c)
+    tips = np.tile([102.6, 0.0, 5.0], (5, 1))
+    cl = ClPath.from_passes([(tips, axes)])
+    box = np.array([[101.6, -1, 0.0], [103.6, 1, 5.0]])
+    options = PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0))
+    for chunk in (10, 200_000):
+        monkeypatch.setattr(post, "TCP_CHUNK", chunk)
+        with pytest.raises(UnsafeError, match=r"^pass 0, point 4: Y = 100\.477 mm beyond"):
+            post_process(M, cl, options, box, INFO)

@@ -30,6 +30,8 @@ from sculptcam.postproc.linearize import linearize
 TCP_CHECKS = 3
 #: mm: most a joint may exceed its limit between the poses checked in a TCP block
 TCP_EPS = 1e-6
+#: poses checked at once (memory bound)
+TCP_CHUNK = 200_000
 
 
 @dataclass(frozen=True)
@@ -441,34 +443,47 @@ def _check_tcp(machine, tips, joints, origin, pass_index, src) -> None:
     """TCP blocks: the control moves the tip straight and A, C linearly; check poses between.
 
     Sampled densely enough (`tcp_samples`) that a limit excess between samples is
-    below TCP_EPS.
+    below TCP_EPS; blocks are taken in chunks of at most TCP_CHUNK poses.
     """
     tips = np.asarray(tips, dtype=float)
     joints = np.asarray(joints, dtype=float)
     counts = tcp_samples(machine, tips, joints)
-    block = np.repeat(np.arange(len(counts)), counts)
-    first = np.cumsum(counts) - counts
-    s = (np.arange(block.size) - first[block]) / (counts[block] - 1.0)
+    ends = np.cumsum(counts)
+    b0 = 0
+    while b0 < len(counts):
+        # the blocks b0 … b1 − 1: at least one, at most TCP_CHUNK poses otherwise
+        base = ends[b0] - counts[b0]
+        b1 = max(b0 + 1, int(np.searchsorted(ends, base + TCP_CHUNK, side="right")))
+        _check_tcp_blocks(machine, tips, joints, origin, pass_index, src, counts, b0, b1)
+        b0 = b1
+
+
+def _check_tcp_blocks(machine, tips, joints, origin, pass_index, src, counts, b0, b1) -> None:
+    n = counts[b0:b1]
+    block = np.repeat(np.arange(b0, b1), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    s = (np.arange(block.size) - first) / (counts[block] - 1.0)
     p = tips[block] + s[:, None] * (tips[block + 1] - tips[block])
     a = joints[block, 3] + s * (joints[block + 1, 3] - joints[block, 3])
     c = joints[block, 4] + s * (joints[block + 1, 4] - joints[block, 4])
     q = joints_from_angles(machine, p, a, c, origin)
     ok = within_limits(machine, q)
-    if not ok.all():
-        bad = np.flatnonzero(~ok)
-        i = int(block[bad[0]])
-        inside = bad[block[bad] == i]
-        # the worst pose of that block for the first axis it breaks
-        for k in range(5):
-            lo, hi = machine.lower[k] - LIMIT_EPS, machine.upper[k] + LIMIT_EPS
-            if np.any((q[inside, k] < lo) | (q[inside, k] > hi)):
-                break
-        over = np.maximum(q[inside, k] - machine.upper[k], machine.lower[k] - q[inside, k])
-        worst = q[inside[int(np.argmax(over))]]
-        raise UnsafeError(
-            f"pass {pass_index}, point {int(src[i + 1])}: {limit_violation(machine, worst)} "
-            "between CL points (TCP block)"
-        )
+    if ok.all():
+        return
+    bad = np.flatnonzero(~ok)
+    i = int(block[bad[0]])
+    inside = bad[block[bad] == i]
+    # the worst pose of that block for the first axis it breaks
+    for k in range(5):
+        lo, hi = machine.lower[k] - LIMIT_EPS, machine.upper[k] + LIMIT_EPS
+        if np.any((q[inside, k] < lo) | (q[inside, k] > hi)):
+            break
+    over = np.maximum(q[inside, k] - machine.upper[k], machine.lower[k] - q[inside, k])
+    worst = q[inside[int(np.argmax(over))]]
+    raise UnsafeError(
+        f"pass {pass_index}, point {int(src[i + 1])}: {limit_violation(machine, worst)} "
+        "between CL points (TCP block)"
+    )
 
 
 def _summary(machine, motion: Motion, passes, segments, cl_points) -> dict:
