@@ -1,0 +1,79 @@
+"""`sculptcam compare`: the paper's Table 1 — A-map method against iso-planar."""
+
+from __future__ import annotations
+
+import click
+
+from sculptcam.cli.options import (
+    Progress,
+    echo_json,
+    force_option,
+    job_argument,
+    json_option,
+    output_option,
+    quiet_option,
+)
+
+ROWS = (
+    ("passes", "passes", "{:.0f}"),
+    ("cc_points", "CC points", "{:.0f}"),
+    ("path_length_mm", "path length (mm)", "{:.1f}"),
+    ("link_length_mm", "link length (mm)", "{:.1f}"),
+    ("avg_pcr_per_mm", "average PCR (1/mm)", "{:.4f}"),
+    ("max_pcr_per_mm", "max PCR (1/mm)", "{:.4f}"),
+    ("max_axis_step_deg", "max axis step (deg)", "{:.2f}"),
+)
+
+
+@click.command("compare")
+@job_argument
+@output_option
+@json_option
+@force_option
+@quiet_option
+def command(job_file, output, as_json, force, quiet):
+    """Plan both strategies on the same A-map and print the Table-1 analogue.
+
+    Rows: passes, CC points, path length, link length, average and maximum PCR,
+    largest tool-axis step; columns: amap, isoplanar and their ratio
+    (amap / isoplanar). The plans are the paths stage's files (DIR/paths.json
+    for the job's strategy, DIR/paths.<other>.json for the other), reused when
+    current unless --force. --json prints {"amap": M, "isoplanar": M, "ratio": R}.
+
+    Example: sculptcam compare samples/chair_seat/job.yaml --json
+    """
+    from sculptcam.job import load_job
+    from sculptcam.toolpath.metrics import KEYS, ratios
+    from sculptcam.toolpath.stage import job_context, paths_for
+
+    job = load_job(job_file)
+    progress = Progress(quiet)
+    context = None
+    result = {}
+    for strategy in ("amap", "isoplanar"):
+        from sculptcam.pipeline import is_current, output_dir
+        from sculptcam.toolpath.stage import artifact
+
+        name, key = artifact(job, strategy)
+        if context is None and (force or not is_current(output_dir(job, output) / name, key)):
+            context = job_context(job, output)
+        tp, reused, path = paths_for(
+            job, output, strategy=strategy, force=force, progress=progress.stage, context=context
+        )
+        progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
+        result[strategy] = {k: tp.metrics()[k] for k in KEYS}
+    result["ratio"] = ratios(result["amap"], result["isoplanar"])
+    if as_json:
+        echo_json(result)
+        return
+    click.echo(f"{'':22s}{'amap':>12s}{'isoplanar':>12s}{'ratio':>9s}")
+    for key, label, fmt in ROWS:
+        r = result["ratio"][key]
+        click.echo(
+            f"{label:22s}{fmt.format(result['amap'][key]):>12s}"
+            f"{fmt.format(result['isoplanar'][key]):>12s}"
+            f"{('-' if r is None else f'{r:.3f}'):>9s}"
+        )
+
+
+COMMAND = command

@@ -1,0 +1,84 @@
+"""`sculptcam paths`: the tool-path stage (A-map/S-map method or iso-planar baseline)."""
+
+from __future__ import annotations
+
+import click
+
+from sculptcam.cli.options import (
+    Progress,
+    echo_json,
+    force_option,
+    job_argument,
+    json_option,
+    output_option,
+    quiet_option,
+)
+
+
+@click.command("paths")
+@job_argument
+@output_option
+@click.option(
+    "--strategy",
+    type=click.Choice(["amap", "isoplanar"]),
+    default=None,
+    help="Override the job's strategy (writes DIR/paths.<strategy>.json when it differs).",
+)
+@click.option(
+    "--plot",
+    "plot",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Draw the passes (top and 3-D views, initial path in black, tool axes) to this PNG.",
+)
+@json_option
+@force_option
+@quiet_option
+def command(job_file, output, strategy, plot, as_json, force, quiet):
+    """Five-axis finishing tool paths → DIR/paths.json.
+
+    amap (the paper's §5): an initial path along the minimum-PCR directions
+    from the best boundary start, then adjacent passes at the largest step-over
+    whose scallop stays below h, corrected for smoothness (RH/LH, Eq. 2) and
+    relocated so every step is the longest the profile tolerance τ allows.
+    isoplanar: parallel vertical planes along the direction of least average
+    PCR, spaced per pass for h. Reuses the file when current unless --force;
+    --json prints the metrics (passes, CC points, lengths, PCR, axis steps).
+
+    Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
+    """
+    from sculptcam.job import load_job
+    from sculptcam.toolpath.stage import paths_for
+
+    job = load_job(job_file)
+    progress = Progress(quiet)
+    tp, reused, path = paths_for(
+        job, output, strategy=strategy, force=force, progress=progress.stage
+    )
+    m = tp.metrics()
+    progress.stage(
+        f"paths: {m['passes']} passes, {m['cc_points']} CC points "
+        f"{'reused' if reused else 'written'}: {path}"
+    )
+    if plot:
+        from sculptcam.sampling import job_surface
+        from sculptcam.toolpath.plots import plot_paths
+
+        surface = job_surface(job)
+        grid = _surface_grid(surface, job.surface.domain)
+        plot_paths(plot, tp, grid, title=f"{job.name}: {tp.strategy}, {m['passes']} passes")
+        progress.stage(f"paths: plot written: {plot}")
+    if as_json:
+        echo_json({"file": str(path), "reused": reused, "strategy": tp.strategy, "metrics": m})
+
+
+def _surface_grid(surface, domain, n: int = 41):
+    import numpy as np
+
+    (s0, s1), (t0, t1) = domain
+    s, t = np.meshgrid(np.linspace(s0, s1, n), np.linspace(t0, t1, n), indexing="ij")
+    u, v = surface.from_normalized(s, t)
+    return surface.evaluate(u, v)
+
+
+COMMAND = command
