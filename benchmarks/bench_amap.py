@@ -1,0 +1,157 @@
+"""Benchmark: the chair-seat A-map (201 × 201 samples, 72 θ bins, 1° λ steps, the arch).
+
+Prints JSON: seconds for the whole-surface A-map (processes over chunks of
+points), points per second, the bounds it found, and on a small subset of
+points the speed ratio against the brute-force twin (both on one core) with
+their cell-by-cell agreement.
+
+    python benchmarks/bench_amap.py                    # full run + 2 brute-force points
+    python benchmarks/bench_amap.py --subset 400       # quicker: fast map on 400 points only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    from sculptcam.amap.amap import BOUND_NAMES, _reasons, compute_amap, make_scene
+    from sculptcam.amap.brute import brute_reasons
+    from sculptcam.amap.collision import have_compiled
+    from sculptcam.amap.gouge import curvature_tolerance
+    from sculptcam.amap.stage import job_inputs
+    from sculptcam.job import load_job
+    from sculptcam.pipeline import samples_for
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
+    ap.add_argument("--subset", type=int, default=0, help="fast map on this many points only")
+    ap.add_argument("--brute", type=int, default=2, help="points for the brute-force ratio")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="/tmp/sculptcam-bench-amap")
+    args = ap.parse_args(argv)
+
+    job = load_job(args.job)
+    samples, _ = samples_for(job, args.out)
+    t0 = time.perf_counter()
+    inputs = job_inputs(job, samples)
+    t_inputs = time.perf_counter() - t0
+    rng = np.random.default_rng(2026)
+    run = samples
+    if args.subset:
+        run = samples.subset(np.sort(rng.choice(samples.m, args.subset, replace=False)))
+    t0 = time.perf_counter()
+    amap = compute_amap_whole(samples, run, job, inputs, args.workers, compute_amap, make_scene)
+    t_amap = time.perf_counter() - t0
+    names = list(BOUND_NAMES)
+    feasible_bins = ~np.isnan(amap["lambda_min_deg"])
+    bmin, bmax = amap["bound_min"], amap["bound_max"]
+    gc_points = int(((bmin == 4) | (bmax == 4)).any(axis=1).sum())
+    limits = [0, 1, 2, 5]  # none, ML, LG, max_tilt
+    only_ml_lg = int((np.isin(bmin, limits) & np.isin(bmax, limits)).all(axis=1).sum())
+    result = {
+        "job": args.job,
+        "points": int(run.m),
+        "whole_surface": not args.subset,
+        "theta_bins": int(job.amap.theta_bins),
+        "lambda_count": int(amap["lambda_count"]),
+        "workers": args.workers,
+        "compiled_kernel": have_compiled(),
+        "part_points": int(samples.m),
+        "refine_points": int(len(inputs["refine"])),
+        "obstacle_points": int(len(inputs["obstacle_points"])),
+        "inputs_seconds": round(t_inputs, 2),
+        "amap_seconds": round(t_amap, 2),
+        "points_per_second": round(run.m / t_amap, 1),
+        "inaccessible_points": int((~feasible_bins).all(axis=1).sum()),
+        "bound_min": {names[c]: int((amap["bound_min"] == c).sum()) for c in range(len(names))},
+        "bound_max": {names[c]: int((amap["bound_max"] == c).sum()) for c in range(len(names))},
+        "points_bounded_by_gc": gc_points,
+        "points_bounded_only_by_ml_lg_or_limits": only_ml_lg,
+    }
+    if args.brute:
+        # Brute force against the fast kernel on one core, same points, same grid.
+        scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
+                           tol=inputs["tol"], margin=inputs["margin"],
+                           refine_points=inputs["refine"])  # fmt: skip
+        nu, nv = samples.shape
+        under_arch = int(round(0.5 * (nu - 1))) * nv + int(round(0.75 * (nv - 1)))
+        idx = [under_arch] + list(rng.choice(samples.m, args.brute - 1, replace=False))
+        sub = samples.subset(np.asarray(idx))
+        kt = curvature_tolerance(job.cutter, inputs["tol"])
+        _reasons(
+            scene,
+            sub.points[:1],
+            sub.frames[:1],
+            sub.k_max[:1],
+            sub.k_min[:1],
+            inputs["tilt_range_deg"],
+            kt,
+        )  # fmt: skip  (compile / warm up)
+        t0 = time.perf_counter()
+        fast = _reasons(scene, sub.points, sub.frames, sub.k_max, sub.k_min,
+                        inputs["tilt_range_deg"], kt)  # fmt: skip
+        t_fast = (time.perf_counter() - t0) / sub.m
+        t0 = time.perf_counter()
+        brute = np.concatenate([
+            brute_reasons(sub.subset([i]), job.cutter, scene.theta_deg, scene.lam_deg,
+                          inputs["tilt_range_deg"], samples.points, inputs["obstacle_points"],
+                          tol=inputs["tol"], margin=inputs["margin"],
+                          refine_points=inputs["refine"])
+            for i in range(sub.m)
+        ])  # fmt: skip
+        t_brute = (time.perf_counter() - t0) / sub.m
+        ok_f, ok_b = fast == 0, brute == 0
+        edge = np.zeros_like(ok_b)
+        edge[..., 1:] |= ok_b[..., 1:] != ok_b[..., :-1]
+        edge[..., :-1] |= ok_b[..., 1:] != ok_b[..., :-1]
+        result["brute"] = {
+            "points": int(sub.m),
+            "fast_seconds_per_point_one_core": round(t_fast, 4),
+            "brute_seconds_per_point_one_core": round(t_brute, 2),
+            "speed_ratio": round(t_brute / t_fast, 1),
+            "cells": int(fast.size),
+            "cells_differing": int((ok_f != ok_b).sum()),
+            "fast_allows_rejected": int((ok_f & ~ok_b).sum()),
+            "differing_beyond_one_step": int(((ok_f != ok_b) & ~edge).sum()),
+        }
+    json.dump(result, sys.stdout, indent=2, sort_keys=True)
+    sys.stdout.write("\n")
+    return 0
+
+
+def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_scene):
+    """The A-map of ``run`` points against the whole part (``samples``) — as a dict."""
+    if run is samples:
+        amap = compute_amap(
+            samples, job.cutter, job.amap, inputs["tilt_range_deg"],
+            obstacle_points=inputs["obstacle_points"], refine=inputs["refine"],
+            tol=inputs["tol"], margin=inputs["margin"], workers=workers,
+        )  # fmt: skip
+        arrays = amap.__dict__
+    else:
+        from sculptcam.amap.amap import _reasons, bounds
+        from sculptcam.amap.gouge import curvature_tolerance
+
+        scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
+                           tol=inputs["tol"], margin=inputs["margin"],
+                           refine_points=inputs["refine"])  # fmt: skip
+        kt = curvature_tolerance(job.cutter, inputs["tol"])
+        reason = _reasons(scene, run.points, run.frames, run.k_max, run.k_min,
+                          inputs["tilt_range_deg"], kt)  # fmt: skip
+        lmin, lmax, bmin, bmax = bounds(reason, scene.lam_deg)
+        arrays = {"lambda_min_deg": lmin, "bound_min": bmin, "bound_max": bmax,
+                  "lambda_deg": scene.lam_deg}  # fmt: skip
+    return {**arrays, "lambda_count": len(arrays["lambda_deg"])}
+
+
+if __name__ == "__main__":
+    sys.exit(main())
