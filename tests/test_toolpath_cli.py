@@ -1,0 +1,103 @@
+"""The smap, paths and compare commands on a small flat job (A-map computed for real)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sculptcam.cli import main
+from sculptcam.toolpath.metrics import KEYS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+JOB = """\
+name: flat
+surface: {{file: {surface}}}
+cutter: {{radius: 6.0, corner_radius: 2.0, length: 30.0}}
+tolerances: {{profile: 0.05, scallop: 0.05}}
+sampling: {{u: 15, v: 13}}
+amap: {{theta_bins: 12, lambda_step: 10.0, max_tilt: 30.0}}
+output: out
+"""
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("flatjob")
+    path = folder / "job.yaml"
+    path.write_text(JOB.format(surface=ROOT / "samples/analytic/plane.surface.yaml"))
+    return path
+
+
+def run_json(capsys, *args):
+    capsys.readouterr()
+    assert main(list(args)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_paths_writes_keyed_file_reuses_it_and_reruns_byte_identical(job, capsys):
+    from sculptcam.job import load_job
+    from sculptcam.pipeline import is_current, stage_keys
+
+    out = run_json(capsys, "paths", str(job), "--json", "-q")
+    path = Path(out["file"])
+    assert path.name == "paths.json" and not out["reused"]
+    data = json.loads(path.read_text())
+    key = stage_keys(load_job(job))["paths"]
+    assert data["inputs_key"] == key and is_current(path, key)
+    assert data["strategy"] == "amap" and data["units"] == "mm"
+    assert set(data["metrics"]) == set(KEYS)
+    first = path.read_bytes()
+    again = run_json(capsys, "paths", str(job), "--json", "-q")
+    assert again["reused"]
+    forced = run_json(capsys, "paths", str(job), "--json", "-q", "--force")
+    assert not forced["reused"]
+    assert path.read_bytes() == first
+    # flat plate, flat-bottomed tool untilted: 100 mm passes, 8 mm step-over or so
+    m = out["metrics"]
+    assert m["avg_pcr_per_mm"] == 0.0
+    assert m["path_length_mm"] == pytest.approx(100.0 * m["passes"], rel=1e-3)
+
+
+def test_strategy_override_writes_its_own_file(job, capsys):
+    import dataclasses
+
+    from sculptcam.job import load_job
+    from sculptcam.pipeline import stage_keys
+
+    out = run_json(capsys, "paths", str(job), "--strategy", "isoplanar", "--json", "-q")
+    path = Path(out["file"])
+    assert path.name == "paths.isoplanar.json" and out["strategy"] == "isoplanar"
+    other = dataclasses.replace(load_job(job), strategy="isoplanar")
+    assert json.loads(path.read_text())["inputs_key"] == stage_keys(other)["paths"]
+
+
+def test_compare_json_has_both_strategies_and_ratios(job, capsys):
+    out = run_json(capsys, "compare", str(job), "--json", "-q")
+    assert set(out) == {"amap", "isoplanar", "ratio"}
+    for name in ("amap", "isoplanar"):
+        assert set(out[name]) == set(KEYS)
+    ratio = out["amap"]["passes"] / out["isoplanar"]["passes"]
+    assert out["ratio"]["passes"] == pytest.approx(ratio)
+
+
+def test_smap_json_and_plot(job, capsys, tmp_path):
+    png = tmp_path / "s.png"
+    out = run_json(capsys, "smap", str(job), "--at", "0.5,0.5", "--json", "-q", "--plot", str(png))
+    assert set(out) == {
+        "beta_deg",
+        "pcr_per_mm",
+        "best_beta_deg",
+        "best_pcr_per_mm",
+        "worst_beta_deg",
+        "worst_pcr_per_mm",
+    }
+    assert len(out["beta_deg"]) == 360 and max(out["pcr_per_mm"]) == 0.0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_smap_bad_point_is_one_line_exit_2(job, capsys):
+    capsys.readouterr()
+    assert main(["smap", str(job), "--at", "1.5,0.2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--at" in err
