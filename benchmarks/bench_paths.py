@@ -1,0 +1,106 @@
+"""Benchmark: the paths stage on the chair seat (A-map method and iso-planar baseline).
+
+Prints JSON: seconds per part of the A-map plan (initial path with its start
+candidates, right side, left side, finishing), seconds of the iso-planar plan
+(direction search, passes), the metrics of both and their ratios, next to the
+paper's Table 1. Samples and A-maps are reused from ``--out`` when current
+(computed there otherwise; the A-map takes minutes).
+
+    python benchmarks/bench_paths.py
+    python benchmarks/bench_paths.py --out /tmp/seat --strategy amap
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PAPER = {
+    "amap": {"passes": 57, "cc_points": 1524, "path_length_mm": 3528.2, "avg_pcr_per_mm": 0.0108},
+    "isoplanar": {
+        "passes": 62,
+        "cc_points": 3106,
+        "path_length_mm": 6415.7,
+        "avg_pcr_per_mm": 0.0459,
+    },
+}
+
+
+def main(argv=None) -> int:
+    from sculptcam.job import load_job
+    from sculptcam.toolpath import stage
+    from sculptcam.toolpath.adjacent import Coverage, propagate
+    from sculptcam.toolpath.initial import initial_path
+    from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
+    from sculptcam.toolpath.metrics import KEYS, ratios
+    from sculptcam.toolpath.paths import ToolPaths
+    from sculptcam.toolpath.plan import finish_pass
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
+    ap.add_argument("--out", default="/tmp/sculptcam-bench-paths")
+    ap.add_argument("--strategy", choices=["amap", "isoplanar", "both"], default="both")
+    args = ap.parse_args(argv)
+
+    job = load_job(args.job)
+    t0 = time.perf_counter()
+    ctx = stage.job_context(job, args.out)
+    result = {"job": args.job, "context_seconds": round(time.perf_counter() - t0, 2)}
+    result["samples"] = int(ctx.field.samples.m)
+    metrics = {}
+    if args.strategy in ("amap", "both"):
+        t = {}
+        t0 = time.perf_counter()
+        uv0, info = initial_path(ctx)
+        t["initial_seconds"] = time.perf_counter() - t0
+        cov = Coverage()
+        cov.add(ctx, uv0, 0)
+        t0 = time.perf_counter()
+        right = propagate(ctx, uv0, -1, cov, 0)
+        t["right_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        left = propagate(ctx, uv0, +1, cov, 0)
+        t["left_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+        tp = ToolPaths.from_passes([finish_pass(ctx, uv) for uv in ordered], "amap", len(left))
+        t["finish_seconds"] = time.perf_counter() - t0
+        t["total_seconds"] = sum(t.values())
+        metrics["amap"] = {k: tp.metrics()[k] for k in KEYS}
+        result["amap"] = {
+            **{k: round(v, 2) for k, v in t.items()},
+            "start_uv": info["start_uv"],
+            "start_candidates": info["candidates"],
+            "metrics": metrics["amap"],
+        }
+    if args.strategy in ("isoplanar", "both"):
+        t0 = time.perf_counter()
+        beta, _ = best_direction(ctx)
+        t_dir = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        uvs, info = isoplanar_paths(ctx, beta)
+        tp = ToolPaths.from_passes([finish_pass(ctx, uv) for uv in uvs], "isoplanar")
+        t_pass = time.perf_counter() - t0
+        metrics["isoplanar"] = {k: tp.metrics()[k] for k in KEYS}
+        result["isoplanar"] = {
+            "direction_seconds": round(t_dir, 2),
+            "passes_seconds": round(t_pass, 2),
+            "total_seconds": round(t_dir + t_pass, 2),
+            "beta_deg": info["beta_deg"],
+            "metrics": metrics["isoplanar"],
+        }
+    if len(metrics) == 2:
+        result["ratio"] = ratios(metrics["amap"], metrics["isoplanar"])
+    result["paper_table_1"] = PAPER
+    json.dump(result, sys.stdout, indent=2, sort_keys=True)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
