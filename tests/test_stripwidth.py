@@ -92,3 +92,24 @@ def test_section_helpers():
     assert np.allclose(arclength_to_foot(x, y, k), phi / k)
     assert height_above(0.0, 0.3, k) == pytest.approx(0.3)
     assert height_above(2.0, 0.5, 0.0) == pytest.approx(0.5)
+
+
+def test_widths_agree_with_the_cutter_silhouette_contract():
+    """`geometry.cutter.silhouette` (view = feed, up = normal) through the polygon twin."""
+    from sculptcam.geometry.cutter import cl_point, silhouette
+
+    c = Cutter(6.0, 0.5, 35.0)
+    rng = np.random.default_rng(21)
+    for _ in range(5):
+        V = axis(rng.uniform(1, 20), rng.uniform(0, 360))
+        kappa, h = rng.uniform(-0.02, 0.02), rng.uniform(0.02, 0.1)
+        poly = silhouette(c, V[0], FEED[0], UP[0], n=4096)
+        tip = cl_point(c, np.zeros((1, 3)), UP, V)[0]
+        x_hat, y_hat = np.cross(UP[0], FEED[0]), UP[0]
+        contact = np.array([-tip @ x_hat, -tip @ y_hat])  # the CC point (origin) from the tip
+        wl_p, wr_p = widths_from_polygon(poly, contact, kappa, h)
+        wl, wr = widths(c, UP, FEED, V, kappa, h)
+        assert wl[0] == pytest.approx(wl_p, abs=5e-3)
+        assert wr[0] == pytest.approx(wr_p, abs=5e-3)
+        # and the CL formula of DESIGN.md §3 is the one the strip code uses
+        assert np.allclose(tip, contact_to_tip(c, UP, V)[0], atol=1e-12)

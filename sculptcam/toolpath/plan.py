@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sculptcam.geometry.cutter import Cutter
+from sculptcam.geometry.cutter import Cutter, cl_point
 from sculptcam.toolpath.posture import PostureField, axes_at
-from sculptcam.toolpath.stripwidth import contact_to_tip
 from sculptcam.toolpath.surfwalk import Patch, unit
 
 
@@ -78,5 +77,5 @@ def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1) -> dict:
 def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     """`pass_geometry` plus the CL (tool tip) points."""
     out = pass_geometry(ctx, uv)
-    out["cl"] = out["cc"] + contact_to_tip(ctx.cutter, out["normal"], out["axis"])
+    out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"])
     return out
