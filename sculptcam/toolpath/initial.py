@@ -15,8 +15,9 @@ Start-point rule (ours, documented): candidates on each of the four edges at
 is generated and its postures evaluated (`plan.pass_geometry`); the start is
 the candidate whose path has the smallest average PCR (Σ|ΔV| / Σ|ΔP|) among
 the paths at least half as long as the longest candidate (so a short corner
-cut cannot win by being short); ties go to the longer path, then to the
-candidate order (edges u0, u1, v0, v1).
+cut cannot win by being short) and ending on the boundary (a path that
+circles for 4 bounding-box diagonals is abandoned); ties go to the longer
+path, then to the candidate order (edges u0, u1, v0, v1).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from sculptcam.toolpath.surfwalk import longest_chord, trace_sections, unit
 
 START_PER_EDGE = 5
 START_HALF_WIDTH = np.radians(80.0)
-MAX_POINTS = 5000
+MAX_POINTS = 2000
 
 
 def boundary_starts(ctx: PlanContext, per_edge: int = START_PER_EDGE):
@@ -70,6 +71,9 @@ def trace_initial(ctx: PlanContext, uv_start: np.ndarray, inward_uv: np.ndarray)
     inward3 = unit(g["Su"][0] * inward_uv[0] + g["Sv"][0] * inward_uv[1])
     center, half = float(beta_of(inward3)), START_HALF_WIDTH
     out = [uv]
+    pts = ctx.field.samples.points
+    cap = 4.0 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    travelled = 0.0
     for _ in range(MAX_POINTS):
         g = patch.local(uv[None])
         P, n = g["S"][0], g["n"][0]
@@ -94,7 +98,10 @@ def trace_initial(ctx: PlanContext, uv_start: np.ndarray, inward_uv: np.ndarray)
         moved = patch.points(uv_next[None])[0] - P
         center, half = float(beta_of(moved)), np.pi / 2
         uv = uv_next
+        travelled += float(np.linalg.norm(moved))
         if sec.hit[0] and step >= end - 1e-9:
+            break
+        if travelled > cap:  # circling inside the domain: give up on this start
             break
     return np.array(out)
 
@@ -127,6 +134,8 @@ def initial_path(ctx: PlanContext, per_edge: int = START_PER_EDGE):
         lengths.append(float(np.linalg.norm(np.diff(geom["cc"], axis=0), axis=1).sum()))
         pcrs.append(average_pcr(geom))
     lengths_a, pcrs_a = np.array(lengths), np.array(pcrs)
+    on_edge = np.array([len(p) >= 2 and not ctx.patch.inside(p[-1:], tol=-1e-9)[0] for p in paths])
+    pcrs_a = np.where(on_edge, pcrs_a, np.inf)  # a start whose path never reaches an edge loses
     ok = lengths_a >= 0.5 * lengths_a.max()
     score = np.where(ok, pcrs_a, np.inf)
     best = int(np.lexsort((np.arange(len(score)), -lengths_a, np.round(score, 12)))[0])
