@@ -122,7 +122,12 @@ def _representative(samples) -> int:
 
 
 def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps):
-    """Draw every picture of one strategy; returns the file names."""
+    """Draw every picture of one strategy; returns the file names.
+
+    The A-map and S-map pictures depend on the samples and A-map only: they are
+    drawn when ``write_maps`` (the A-map was recomputed, or a picture is missing)
+    and listed whenever they exist.
+    """
     from sculptcam.verify import plots
 
     files = []
@@ -155,6 +160,8 @@ def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machin
         title=f"{job.name} ({tp.strategy})",
     )
     files.append(names["angles"])
+    if not write_maps:
+        return files + [n for n in (names["amap_png"], names["smap_png"]) if (out / n).is_file()]
     if write_maps:
         from sculptcam.amap.stage import amap_at, plot_point
         from sculptcam.toolpath.posture import posture_field
@@ -256,6 +263,10 @@ def run_job(
     amap = clock.stage("amap", do_amap)
     amap_stage.require_accessible(amap, samples)
     base_times = dict(clock.times)
+    first = names_for(job, job.strategy)
+    maps = not reused["amap"] or not all(
+        (out / first[n]).is_file() for n in ("amap_png", "smap_png")
+    )
 
     results = []
     context = None
@@ -308,14 +319,25 @@ def run_job(
             and isinstance(old, dict)
             and old.get("inputs_key") == vkey
             and all((out / f).is_file() for f in old.get("pictures", []))
-            and (old.get("program") is None or (out / old["program"]).is_file())
         )
-        if reuse and old.get("program"):
-            reuse = (out / old["program"]).read_text(encoding="utf-8") == program
+        if reuse:
+            # the files a fresh run would leave: the program, or only on request its unsafe copy
+            expected = names["program"] if old.get("safe") else None
+            if not old.get("safe") and keep_unsafe:
+                expected = names["unsafe"]
+            reuse = old.get("program") == expected and (
+                expected is None
+                or (
+                    (out / expected).is_file()
+                    and (out / expected).read_text(encoding="utf-8") == program
+                )
+            )
         if reuse:
             clock.stage("verify", lambda n=names: (None, f"reused {n['report']}"))
             report = old
             safe = bool(old.get("safe"))
+            if not safe:
+                (out / names["program"]).unlink(missing_ok=True)
             files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
             if old.get("program"):
                 files.append(old["program"])
@@ -336,7 +358,17 @@ def run_job(
         ver = clock.stage("verify", do_verify)
         t0 = time.perf_counter()
         pictures = _pictures(
-            job, out, names, samples, amap, context, tp, ver, settings, machine, n_strategy == 0
+            job,
+            out,
+            names,
+            samples,
+            amap,
+            context,
+            tp,
+            ver,
+            settings,
+            machine,
+            maps and not n_strategy,
         )
         clock.times["pictures"] = time.perf_counter() - t0
         files = [names["apt"], *pictures]

@@ -25,7 +25,7 @@ from sculptcam.verify.stage import VerifySettings, verify_program
 
 R = 3.0  # ball-end radius
 W = 1.0  # step-over
-SIZE_X, SIZE_Y = 10.0, 6.0
+SIZE_X, SIZE_Y = 6.0, 4.0
 
 PLANE = """type: nurbs
 degree_u: 1
@@ -76,7 +76,7 @@ def program(job, cl):
 
 def exact_settings(job, **kw):
     """Blades every 0.05 mm (a blade row on every cusp line y = W/2 + kW) and pose
-    sub-steps of exactly 0.05 mm on the 5 mm moves, so every blade has a pose
+    sub-steps of exactly 0.05 mm on the 3 mm moves, so every blade has a pose
     right above it: the discrete minimum is the continuous sweep's, exactly."""
     ds = 0.05
     eps = ds * ds / (8.0 * R) * (1.0 + 1e-9)  # simulate.substeps' step for a ball: √(8 eps R)
@@ -190,7 +190,7 @@ def test_verify_cli_writes_the_report_and_exits_3_on_a_gouge(job, tmp_path, caps
     good.write_text(program(job, zigzag()))
     bad.write_text(program(job, zigzag(dip=(2, 0.05))))
     out = tmp_path / "rep"
-    args = ["verify", str(job.path), "-o", str(out), "-q", "--max-blades", "20000"]
+    args = ["verify", str(job.path), "-o", str(out), "-q", "--max-blades", "5000"]
     assert main([*args, "--program", str(good), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["safe"] and report["program"] == "good.ngc"

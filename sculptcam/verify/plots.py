@@ -38,6 +38,35 @@ def _save(plt, fig, path):
     return write_bytes(path, buf.getvalue())
 
 
+def _pooled(x, y, z, grid, limit: int = 400):
+    """The grid reduced to at most ``limit`` cells a side for drawing.
+
+    Blocks of k × k blades become one cell at their mean position whose value
+    is the block's extreme (the larger of max and -min), so a narrow scallop
+    ridge or gouge stays visible.
+    """
+    nu, nv = grid
+    k = max(1, -(-max(nu, nv) // limit))
+    x, y, z = (np.asarray(a, dtype=float).reshape(nu, nv) for a in (x, y, z))
+    if k == 1:
+        return x, y, z
+    mu, mv = -(-nu // k) * k, -(-nv // k) * k
+
+    def pad(a):
+        return np.pad(a, ((0, mu - nu), (0, mv - nv)), mode="edge")
+
+    def blocks(a):
+        return pad(a).reshape(mu // k, k, mv // k, k)
+
+    hi = blocks(z).max(axis=(1, 3))
+    lo = blocks(z).min(axis=(1, 3))
+    return (
+        blocks(x).mean(axis=(1, 3)),
+        blocks(y).mean(axis=(1, 3)),
+        np.where(hi >= -lo, hi, lo),
+    )
+
+
 def remaining_map(path, points, remaining, grid, *, h: float, gouge_tol: float, title: str = ""):
     """Remaining height over the surface (top view, part X–Y).
 
@@ -52,10 +81,7 @@ def remaining_map(path, points, remaining, grid, *, h: float, gouge_tol: float, 
 
     plt, fig = _figure(figsize=(8.0, 6.4))
     ax = fig.add_subplot(1, 1, 1)
-    nu, nv = grid
-    x = points[:, 0].reshape(nu, nv)
-    y = points[:, 1].reshape(nu, nv)
-    z = remaining.reshape(nu, nv)
+    x, y, z = _pooled(points[:, 0], points[:, 1], remaining, grid)
     lo = -max(4.0 * gouge_tol, float(-z.min()) if z.min() < 0 else 0.0)
     hi = max(1.5 * h, min(float(z.max()), 3.0 * h))
     norm = TwoSlopeNorm(vmin=lo, vcenter=0.0, vmax=hi)
@@ -80,10 +106,11 @@ def remaining_map(path, points, remaining, grid, *, h: float, gouge_tol: float, 
     ax.set_aspect("equal")
     ax.set_xlabel("X (mm)")
     ax.set_ylabel("Y (mm)")
-    n_gouge = int(np.count_nonzero(z < -gouge_tol))
+    full = np.asarray(remaining, dtype=float)
+    n_gouge = int(np.count_nonzero(full < -gouge_tol))
     ax.set_title(
         (title + "\n" if title else "")
-        + f"max {z.max():.3f} mm, min {z.min():.4f} mm; black line: h; "
+        + f"max {full.max():.3f} mm, min {full.min():.4f} mm; black line: h; "
         + f"magenta: gouge > {gouge_tol:g} mm ({n_gouge} blades)",
         fontsize=9,
     )
@@ -112,7 +139,8 @@ def paths_picture(
     for p, q in zip(cc[idx], tip, strict=True):
         ax.plot([p[0], q[0]], [p[1], q[1]], [p[2], q[2]], color="tab:red", linewidth=0.5)
     span = np.ptp(np.vstack([cc, tip]), axis=0)
-    ax.set_box_aspect(np.maximum(span, 1e-6))
+    # true proportions, but never flatter than a quarter of the widest side
+    ax.set_box_aspect(np.maximum(span, 0.25 * span.max() + 1e-9))
     ax.set_xlabel("X (mm)")
     ax.set_ylabel("Y (mm)")
     ax.set_zlabel("Z (mm)")
@@ -161,8 +189,10 @@ def smap_picture(path, beta, pcr, *, where: str = "", best: float | None = None)
     p = np.append(pcr, pcr[:1])
     ax.plot(b, p, color="tab:purple")
     ax.fill(b, p, color="tab:purple", alpha=0.2)
+    top = max(1.1 * float(np.max(pcr)), 1e-6)
+    ax.set_rlim(0.0, top)
     if best is not None:
-        ax.plot([best, best], [0, float(np.max(pcr))], color="black", linewidth=1.2)
+        ax.plot([best, best], [0, top], color="black", linewidth=1.2)
     ax.set_title(
         f"S-map {where}\nposture change rate (1/mm) along feed direction β"
         + ("; black: smoothest β" if best is not None else ""),
