@@ -224,7 +224,7 @@ def run_job(
     from sculptcam.fileio import write_text
     from sculptcam.machine import load_machine
     from sculptcam.pipeline import is_current, output_dir, samples_for, stage_keys
-    from sculptcam.postproc.cldata import ClPath, surface_bbox
+    from sculptcam.postproc.cldata import ClPath, job_boxes
     from sculptcam.postproc.dialects import ProgramInfo
     from sculptcam.postproc.post import PostOptions
     from sculptcam.postproc.process import post_process
@@ -247,6 +247,7 @@ def run_job(
     machine = load_machine(job.machine)
     clock = _Clock(say)
     reused = {}
+    boxes = job_boxes(job)
 
     def do_samples():
         s, r = samples_for(job, out, force=force)
@@ -301,9 +302,13 @@ def run_job(
         cl = clock.stage("cl", do_cl)
 
         def do_post(cl=cl, names=names):
-            bbox = surface_bbox(job_surface(job), job.surface.domain)
             res = post_process(
-                machine, cl, PostOptions.from_job(job), bbox, ProgramInfo.from_job(job)
+                machine,
+                cl,
+                PostOptions.from_job(job),
+                boxes[0],
+                ProgramInfo.from_job(job),
+                clearance_bbox=boxes[1],
             )
             write_text(out / names["apt"], res.apt)
             s = res.summary

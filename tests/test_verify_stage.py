@@ -16,11 +16,10 @@ import trimesh
 from sculptcam.cli import main
 from sculptcam.job import load_job
 from sculptcam.machine import load_machine
-from sculptcam.postproc.cldata import ClPath, surface_bbox
+from sculptcam.postproc.cldata import ClPath, job_boxes
 from sculptcam.postproc.dialects import ProgramInfo
 from sculptcam.postproc.post import PostOptions
 from sculptcam.postproc.process import post_process
-from sculptcam.sampling import job_surface
 from sculptcam.verify.stage import VerifySettings, verify_program
 
 R = 3.0  # ball-end radius
@@ -68,9 +67,9 @@ def zigzag(dip=None):
 
 def program(job, cl):
     machine = load_machine(job.machine)
-    bbox = surface_bbox(job_surface(job), job.surface.domain)
+    box, clear = job_boxes(job)
     return post_process(
-        machine, cl, PostOptions.from_job(job), bbox, ProgramInfo.from_job(job)
+        machine, cl, PostOptions.from_job(job), box, ProgramInfo.from_job(job), clearance_bbox=clear
     ).program
 
 

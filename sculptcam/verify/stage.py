@@ -141,11 +141,9 @@ def _setup_origin(job, machine) -> np.ndarray:
     """W of the job's setup (post.part_origin, or 'auto' from the surface box)."""
     if job.post.part_origin is not None:
         return np.asarray(job.post.part_origin, dtype=float)
-    from sculptcam.postproc.cldata import auto_part_origin, surface_bbox
-    from sculptcam.sampling import job_surface
+    from sculptcam.postproc.cldata import auto_part_origin, job_boxes
 
-    box = surface_bbox(job_surface(job), job.surface.domain)
-    return auto_part_origin(box, machine.rot_point)
+    return auto_part_origin(job_boxes(job)[0], machine.rot_point)
 
 
 def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
