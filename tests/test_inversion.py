@@ -201,3 +201,64 @@ def test_section_through_a_corner_ends_exactly_on_it():
     assert np.allclose(np.linalg.norm(np.diff(P, axis=0), axis=1)[:-1], 0.3, atol=1e-12)
     back = intersect_plane(s, [5.0, 5.0], [0, 0, 0], [1, -1, 0], [-1, -1, 0], 0.3)
     assert np.array_equal(back[-1], [0.0, 0.0])
+
+
+def _bisect(f, lo, hi):
+    """The root of f on [lo, hi] (f(lo) > 0 > f(hi)), to rounding."""
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) > 0 else (lo, mid)
+    return lo
+
+
+def test_section_cut_by_a_gap_narrower_than_the_step_ends_on_the_boundary():
+    # The bump's contour z = const is a closed loop; restricting u to just short of
+    # its rightmost point opens it with a gap (0.133 mm) narrower than the step (0.4):
+    # the march round the loop must end on the far side of the gap, on the boundary,
+    # not jump back across the gap (outside the domain) to the start.
+    s = bump()
+    z = s.evaluate(1.5, 1.5)[2] - 2.0
+    u_max = _bisect(lambda u: s.evaluate(u, 1.5)[2] - z, 1.5, 3.0)
+    u1 = u_max - 2e-5
+    r = s.restricted((0.0, u1), (0.0, 3.0))
+    v_exit = _bisect(lambda v: s.evaluate(u1, v)[2] - z, 1.5, 3.0)  # the gap's v > 1.5 end
+    gap = np.linalg.norm(s.evaluate(u1, v_exit) - s.evaluate(u1, 3.0 - v_exit))
+    assert 0.13 < gap < 0.14
+    for step in (0.4, 0.25, 0.15):  # all wider than the gap
+        uv = intersect_plane(r, [u1 - 1e-5, v_exit], [0, 0, z], [0, 0, 1], [-1, 0, 0], step)
+        P = r.evaluate(uv[:, 0], uv[:, 1])
+        assert np.allclose(P[:, 2], z, atol=1e-10)
+        assert uv[-1, 0] == u1, step  # ends exactly on the boundary ...
+        assert np.isclose(uv[-1, 1], 3.0 - v_exit, atol=1e-9), step  # ... across the gap
+        assert not np.array_equal(uv[-1], uv[0])
+        chords = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        assert np.all(chords <= step + 1e-9) and np.allclose(chords[:-1], step, atol=1e-9)
+        # the march went round the loop: all four quadrants, then stopped at the gap
+        c = P - P.mean(axis=0)
+        assert {(a > 0, b > 0) for a, b in c[:, :2]} == {(1, 1), (1, 0), (0, 1), (0, 0)}
+    # the other way round: from the v < 1.5 end of the gap, heading −x, ends at the v > 1.5 end
+    uv = intersect_plane(r, [u1, 3.0 - v_exit], [0, 0, z], [0, 0, 1], [-1, 0, 0], 0.4)
+    assert uv[-1, 0] == u1 and np.isclose(uv[-1, 1], v_exit, atol=1e-9)
+
+
+def test_hairpin_section_passing_its_start_closer_than_the_step_is_not_a_loop():
+    # The end of a ridge: the section is a hairpin whose two legs are 0.29 mm apart.
+    # Coming back along the other leg, the march passes its start closer than the
+    # step (0.4), heading at it, yet the step lands on its own leg, not on the start:
+    # the section is open and ends on the u = 0 edge (x = −30), not "closed".
+    x, y = np.meshgrid(np.linspace(-30, 10, 9), np.linspace(-1.5, 1.5, 7), indexing="ij")
+    z = 5 * (1 - (y / 1.5) ** 2) * np.where(x < -5, 1.0, np.exp(-(((x + 5) / 8) ** 2)))
+    ku = np.r_[[0.0] * 4, 1.0, 2.0, 3.0, 4.0, 5.0, [6.0] * 4]
+    kv = np.r_[[0.0] * 4, 1.0, 2.0, 3.0, [4.0] * 4]
+    s = NurbsSurface(3, 3, ku, kv, np.stack([x, y, z], -1), np.ones((9, 7)))
+    level = s.evaluate(1.0, 2.0)[2] - 0.05  # 0.05 below the crest
+    v_start = _bisect(lambda v: s.evaluate(1.5, v)[2] - level, 2.0, 4.0)
+    uv = intersect_plane(s, [1.5, v_start], [0, 0, level], [0, 0, 1], [1, 0, 0], 0.4)
+    P = s.evaluate(uv[:, 0], uv[:, 1])
+    assert np.allclose(P[:, 2], level, atol=1e-10)
+    start = P[0]
+    assert 0.28 < 2 * start[1] < 0.3  # the legs' separation
+    assert uv[-1, 0] == 0.0 and np.isclose(P[-1, 1], -start[1], atol=1e-9)  # other leg, edge
+    chords = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    assert np.all(chords <= 0.4 + 1e-9)
+    assert P[:, 0].max() > -7.2  # it went round the ridge's end

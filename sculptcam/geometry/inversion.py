@@ -269,12 +269,41 @@ def _exit_within(surface, uv, S, uv_out, h, p0, m, lo, hi, width):
     return None
 
 
+def _chord_step(surface, uv, S, tuv, t3, h, p0, m, lo, hi, width):
+    """One chord step of length ``h`` (halved while it converges backward) along ``t3``.
+
+    Returns ('boundary', uv_b, None, h) when the curve leaves the domain within
+    the step (``uv_b`` exactly on the boundary), else ('ok', uv_new, S_new, h_used).
+    """
+    for _halve in range(30):
+        pred = uv + h * tuv
+        if not _inside(pred, lo, hi, width):
+            boundary = _exit_within(surface, uv, S, pred, h, p0, m, lo, hi, width)
+            if boundary is not None:
+                return "boundary", boundary, None, h
+            pred = np.clip(pred, lo, hi)  # the curve turns back inside: march on
+        status, new = _chord_newton(surface, pred, S, h, p0, m, lo, hi, width)
+        if status == "ok":
+            S_new = surface.evaluate(new[0], new[1])
+            if _dot(S_new - S, t3) > 0:
+                return "ok", new, S_new, h
+            # converged backward: the step is too long for the curvature
+        elif status == "out":
+            boundary = _exit_within(surface, uv, S, new, h, p0, m, lo, hi, width)
+            if boundary is not None:
+                return "boundary", boundary, None, h
+            # a Newton overshoot, not a real exit: retry shorter
+        h *= 0.5
+    raise ValueError(f"plane section marching failed near uv {uv.tolist()}")
+
+
 def _march(surface, uv_start, p0, m, direction, step, max_length, stop_chord=None):
     lo, hi, width = _bounds(surface)
     if not step > 0:
         raise ValueError(f"step must be > 0, got {step}")
     uv = _onto_plane(surface, uv_start, p0, m, lo, hi)
     S0 = surface.evaluate(uv[0], uv[1])
+    close_tol = 1e3 * _REL * max(1.0, np.linalg.norm(S0))  # "back at the start", mm
     tuv, t3 = _curve_tangent(surface, uv, m)
     if _dot(t3, direction) < 0:
         tuv, t3 = -tuv, -t3
@@ -285,39 +314,27 @@ def _march(surface, uv_start, p0, m, direction, step, max_length, stop_chord=Non
         h = min(step, max_length - total)
         if h <= 0:
             break
-        boundary = None
-        for _halve in range(30):
-            pred = uv + h * tuv
-            if not _inside(pred, lo, hi, width):
-                boundary = _exit_within(surface, uv, S, pred, h, p0, m, lo, hi, width)
-                if boundary is not None:
-                    break
-                pred = np.clip(pred, lo, hi)  # the curve turns back inside: march on
-            status, new = _chord_newton(surface, pred, S, h, p0, m, lo, hi, width)
-            if status == "ok":
-                S_new = surface.evaluate(new[0], new[1])
-                if _dot(S_new - S, t3) > 0:
-                    break
-                # converged backward: the step is too long for the curvature
-            elif status == "out":
-                boundary = _exit_within(surface, uv, S, new, h, p0, m, lo, hi, width)
-                if boundary is not None:
-                    break
-                # a Newton overshoot, not a real exit: retry shorter
-            h *= 0.5
-        else:
-            raise ValueError(f"plane section marching failed near uv {uv.tolist()}")
-        if boundary is not None:
-            if np.any(np.abs(boundary - uv) > _UV_STOP * width):
-                pts.append(boundary)
+        if stop_chord is None and total > 2.5 * step:
+            # Near the start after going round: aim the step exactly at it, if the curve
+            # heads there. It is an ordinary step, so it finds a boundary exit on the
+            # way (a gap in the loop narrower than the step), and closure is declared
+            # only when it really lands on the start.
+            to_start = S0 - S
+            chord = np.linalg.norm(to_start)
+            if close_tol < chord < step and chord <= h and _dot(t3, to_start) > 0:
+                h = chord
+        status, new, S_new, h = _chord_step(surface, uv, S, tuv, t3, h, p0, m, lo, hi, width)
+        if status == "boundary":
+            if np.any(np.abs(new - uv) > _UV_STOP * width):
+                pts.append(new)
             break
-        pts.append(new)
         total += h
         chord_start = np.linalg.norm(S_new - S0)
-        if stop_chord is not None and chord_start >= stop_chord:
+        if stop_chord is None and total > 2.5 * step and chord_start <= close_tol:
+            pts.append(pts[0].copy())  # closed section loop: back at the start, exactly
             break
-        if total > 2.5 * step and chord_start < step and stop_chord is None:
-            pts.append(pts[0].copy())  # closed section loop: back at the start
+        pts.append(new)
+        if stop_chord is not None and chord_start >= stop_chord:
             break
         t_prev = t3
         tuv, t3 = _curve_tangent(surface, new, m)
@@ -359,7 +376,10 @@ def intersect_plane(
     uv : (k, 2) float, knot domain; ``uv[0]`` is the start. The march ends on
         the domain boundary (last point exactly on it, and on the plane), at
         ``max_length``, or — for a closed section loop inside the domain — by
-        repeating the start point.
+        repeating the start point. Closure is declared only when, after going
+        round, a chord step aimed at the start (checked for a boundary exit like
+        every step) lands exactly on it; a gap in the loop narrower than the step
+        therefore ends the march on the boundary at the gap's far side.
 
     Raises
     ------
