@@ -199,3 +199,21 @@ def test_verify_cli_writes_the_report_and_exits_3_on_a_gouge(job, tmp_path, caps
     err = capsys.readouterr().err
     assert "gouge" in err and "unsafe" in err
     assert json.loads((out / "bad.report.json").read_text())["max_gouge_mm"] > 0.04
+
+
+def test_rs274_parser_reads_the_same_motion(job, tmp_path):
+    """LinuxCNC's interpreter as the G-code reader: the same poses, the same heights.
+
+    rs274 must be installed (as for the post-processor's tests): a missing rs274
+    fails here instead of skipping."""
+    path = tmp_path / "p.ngc"
+    path.write_text(program(job, zigzag(dip=(1, 0.02))))
+    settings = VerifySettings.from_job(job, max_blades=5_000)
+    own = verify_program(job, path.read_text(), settings=settings, path=path)
+    ref = verify_program(job, path.read_text(), settings=settings, path=path, parser="rs274")
+    # rs274 starts from all axes at 0, our reader from "unknown" until each is named
+    known = np.all(np.isfinite(own.moves.joints), axis=1)
+    assert np.allclose(ref.moves.joints[known], own.moves.joints[known], atol=1e-9)
+    assert np.allclose(ref.remaining, own.remaining, atol=1e-9)
+    assert ref.report["max_gouge_mm"] == pytest.approx(0.02, abs=1e-3)
+    assert ref.report["parser"] == "rs274"

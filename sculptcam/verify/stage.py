@@ -157,6 +157,8 @@ def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
     path : the program file, for messages (and for rs274)
 
     A program without a ``(PART_ORIGIN …)`` line is read with the job's setup.
+    With rs274, the interpreter starts from all axes at 0 (ours: unknown until
+    named) and a report's ``line`` is rs274's canonical-call number.
     Arcs, canned cycles and probing moves are refused (InputError naming the
     line): their motion is not simulated.
     """
