@@ -134,6 +134,25 @@ def test_out_of_domain_messages_print_plain_numbers():
     )
 
 
+def test_in_domain_agrees_with_what_evaluation_accepts():
+    s = random_surface(np.random.default_rng(8))  # domain (-3, 5.5) × (10, 12.5)
+    (u0, u1), (v0, v1) = s.domain
+    su, sv = 1e-12 * 8.5, 1e-12 * 12.5  # DOMAIN_SLACK × max(width, |lo|, |hi|)
+    u = np.array([u0 - 2 * su, u0 - 0.5 * su, u0, 1.0, u1, u1 + 0.5 * su, u1 + 2 * su, np.nan])
+    v = np.array([v0 - 2 * sv, v0 - 0.5 * sv, v0, 11.0, v1, v1 + 0.5 * sv, v1 + 2 * sv, 11.0])
+    U, V = np.meshgrid(u, v, indexing="ij")
+    inside = s.in_domain(U, V)
+    assert inside.shape == U.shape and inside.dtype == bool
+    for a, b, ok in zip(U.ravel(), V.ravel(), inside.ravel(), strict=True):
+        try:
+            s.evaluate(a, b)
+            accepted = True
+        except ValueError:
+            accepted = False
+        assert accepted == ok, (a, b)
+    assert inside.sum() == 5 * 6 and s.in_domain(1.0, 11.0) and not s.in_domain(u1 + 1e-9, 11.0)
+
+
 def test_surface_is_immutable():
     s = analytic.plane(10, 20)
     with pytest.raises(ValueError):

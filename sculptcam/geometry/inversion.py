@@ -150,17 +150,16 @@ def _project_newton(surface, P, uv, lo, hi, max_iter):
 # ----------------------------------------------------------------------------- plane sections
 
 
-def _unit(a):
+def _unit_or_raise(a):
+    """``a / |a|`` for one vector; ValueError for a zero (or NaN) vector.
+
+    (Not `frames._unit`, which maps zero vectors to zero, row-wise.)
+    """
     a = np.asarray(a, dtype=float)
     n = np.linalg.norm(a)
     if not n > 0:
         raise ValueError(f"zero vector {a.tolist()}")
     return a / n
-
-
-def _inside(uv, lo, hi, width):
-    slack = _REL * np.maximum(width, np.maximum(np.abs(lo), np.abs(hi)))
-    return bool(np.all(uv >= lo - slack) and np.all(uv <= hi + slack))
 
 
 def _curve_tangent(surface, uv, m):
@@ -199,7 +198,7 @@ def _chord_newton(surface, uv, centre, h, p0, m, lo, hi, width):
     """
     uv = np.array(uv, dtype=float)
     for _ in range(40):
-        if not _inside(uv, lo, hi, width):
+        if not surface.in_domain(*uv):
             return "out", uv
         S, Su, Sv = surface.first_derivatives(*np.clip(uv, lo, hi))
         r = S - centre
@@ -214,7 +213,7 @@ def _chord_newton(surface, uv, centre, h, p0, m, lo, hi, width):
             return "fail", uv
         uv = uv + delta
         if np.all(np.abs(delta) <= _UV_STOP * width):
-            return ("ok", np.clip(uv, lo, hi)) if _inside(uv, lo, hi, width) else ("out", uv)
+            return ("ok", np.clip(uv, lo, hi)) if surface.in_domain(*uv) else ("out", uv)
     return "fail", uv
 
 
@@ -277,7 +276,7 @@ def _chord_step(surface, uv, S, tuv, t3, h, p0, m, lo, hi, width):
     """
     for _halve in range(30):
         pred = uv + h * tuv
-        if not _inside(pred, lo, hi, width):
+        if not surface.in_domain(*pred):
             boundary = _exit_within(surface, uv, S, pred, h, p0, m, lo, hi, width)
             if boundary is not None:
                 return "boundary", boundary, None, h
@@ -388,7 +387,7 @@ def intersect_plane(
         direction, or ``step`` is not positive.
     """
     p0 = np.asarray(plane_point, dtype=float)
-    m = _unit(plane_normal)
+    m = _unit_or_raise(plane_normal)
     return _march(surface, uv_start, p0, m, np.asarray(direction, float), step, max_length)
 
 
@@ -429,7 +428,7 @@ def point_on_plane_curve(
     if not (isinstance(substeps, int) and substeps >= 1):
         raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
     p0 = np.asarray(plane_point, dtype=float)
-    m = _unit(plane_normal)
+    m = _unit_or_raise(plane_normal)
     lo, hi, width = _bounds(surface)
     pts = _march(
         surface, uv_start, p0, m, np.asarray(direction, float), distance / substeps, np.inf,

@@ -260,15 +260,32 @@ class NurbsSurface:
             (float(self.knots_v[0]), float(self.knots_v[-1])),
         )
 
+    @staticmethod
+    def _stack(u, v) -> np.ndarray:
+        if np.ndim(u) == 0 and np.ndim(v) == 0:  # fast path for scalar marching loops
+            return np.array([u, v], dtype=float)
+        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+        return np.stack([u, v], axis=-1)
+
+    def _outside(self, xi) -> np.ndarray:
+        lo, hi, slack = self._box
+        return ~((xi >= lo - slack) & (xi <= hi + slack))  # also catches NaN
+
+    def in_domain(self, u, v):
+        """Whether ``(u, v)`` is accepted by evaluation: inside the knot domain up to
+        the relative slack `DOMAIN_SLACK` (which evaluation clamps away).
+
+        Returns
+        -------
+        inside : bool or (...,) bool array, the broadcast shape of u, v
+        """
+        return ~np.any(self._outside(self._stack(u, v)), axis=-1)
+
     def _clamp(self, u, v) -> np.ndarray:
         """Broadcast, check against the domain (with slack) and clamp; return (..., 2)."""
-        lo, hi, slack = self._box
-        if np.ndim(u) == 0 and np.ndim(v) == 0:  # fast path for scalar marching loops
-            xi = np.array([u, v], dtype=float)
-        else:
-            u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
-            xi = np.stack([u, v], axis=-1)
-        bad = ~((xi >= lo - slack) & (xi <= hi + slack))  # also catches NaN
+        lo, hi, _ = self._box
+        xi = self._stack(u, v)
+        bad = self._outside(xi)
         if bad.any():
             k = int(np.argwhere(bad)[0][-1])
             got = xi[..., k][bad[..., k]].flat[0]
