@@ -72,6 +72,32 @@ def test_derivatives_match_geomdl_on_random_rational_surfaces():
         assert np.allclose(s.evaluate(uu, vv), d.S, rtol=0, atol=1e-12)
 
 
+def test_derivatives_exactly_at_repeated_interior_knots_are_right_sided_like_geomdl():
+    # u: degree 2, knot 0.4 twice (C0: Su jumps); v: degree 3, knot 2.5 twice (C1: Svv jumps)
+    rng = np.random.default_rng(9)
+    ku = np.r_[[0.0] * 3, 0.4, 0.4, 0.7, [1.0] * 3]
+    kv = np.r_[[2.0] * 4, 2.5, 2.5, [3.0] * 4]
+    s = NurbsSurface(2, 3, ku, kv, rng.uniform(-10, 10, (6, 6, 3)), rng.uniform(0.5, 2, (6, 6)))
+    g = to_geomdl(s)
+    for u, v in ((0.4, 2.5), (0.4, 2.8), (0.15, 2.5)):
+        d = s.derivatives(u, v)
+        skl = np.array(g.derivatives(u, v, order=2), dtype=float)
+        for (i, j), arr in {(0, 0): d.S, (1, 0): d.Su, (0, 1): d.Sv, (2, 0): d.Suu,
+                            (1, 1): d.Suv, (0, 2): d.Svv}.items():  # fmt: skip
+            assert np.abs(arr - skl[i, j]).max() <= 1e-12 * max(1.0, np.abs(skl[i, j]).max())
+    # and that side is the limit from above (larger parameter), not from below
+    h = 1e-7
+    d, S = s.derivatives(0.4, 2.5), s.evaluate(0.4, 2.5)
+    right_u = (s.evaluate(0.4 + h, 2.5) - S) / h
+    left_u = (S - s.evaluate(0.4 - h, 2.5)) / h
+    right_vv = (s.derivatives(0.4, 2.5 + h).Sv - d.Sv) / h
+    left_vv = (d.Sv - s.derivatives(0.4, 2.5 - h).Sv) / h
+    for ours, right, left in ((d.Su, right_u, left_u), (d.Svv, right_vv, left_vv)):
+        scale = np.abs(ours).max()
+        assert np.abs(ours - right).max() <= 1e-5 * scale
+        assert np.abs(ours - left).max() > 0.1 * scale  # the jump is real
+
+
 def test_polynomial_surface_matches_geomdl_bspline():
     from geomdl import BSpline
 

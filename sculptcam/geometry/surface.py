@@ -12,6 +12,11 @@ the domain by more than a relative slack of 1e-12 of the domain's scale
 (``max(u1 - u0, |u0|, |u1|)``) raises ValueError; inside that slack it is
 clamped. Nothing is extrapolated.
 
+At an interior knot of multiplicity m the surface is only C^(degree − m) there;
+derivatives of higher order are the one-sided limits from above (the knot
+span that starts at the knot), as in geomdl and scipy; at the domain's upper
+end they are the limits from below.
+
 Validity (checked by the constructor; `load_surface` reports the same checks
 as `InputError` naming the file and the field): degrees ≥ 1; knot vectors
 finite, non-decreasing, clamped (the first and the last ``degree + 1`` knots
