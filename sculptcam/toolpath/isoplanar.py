@@ -12,9 +12,11 @@ Spacing, adapted per pass: from the stations of pass k, the maximum
 step-over candidates toward the next side (`adjacent.candidates`: strip widths
 of the tilted cutter, scallop h) give plane offsets
 ``Δc_j = m · (P_j^{k+1} − P_j^k)`` (m the planes' unit normal); the next plane
-is at ``c_k + min_j Δc_j`` over stations whose section does not reach the
-boundary first — the largest spacing that keeps every scallop of the pass
-below h. The first plane is at ``c_min + w₀`` (w₀ the smallest strip
+is at ``c_k + min_j Δc_j`` over the stations whose own strip does not already
+reach the boundary (a section that meets the boundary before ΔW_j counts with
+its offset extrapolated linearly to ΔW_j) — the largest spacing that keeps
+every scallop of the pass below h, the boundary strips included. The first
+plane is at ``c_min + w₀`` (w₀ the smallest strip
 half-width, projected on m, over the samples within 2R of the ``c_min`` side),
 the last one is placed where its strip reaches the far side (at most
 ``c_max``). CC points along each pass: the same step-forward rule as the A-map
@@ -170,12 +172,15 @@ def isoplanar_paths(ctx: PlanContext, beta: float | None = None, progress=None):
         for uv in level:
             st = stations(ctx, uv)
             cand = candidates(ctx, st, +1)
-            free = ~np.isfinite(cand.reach) | (cand.reach > cand.dW)
             done = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
             done_all &= bool(np.all(done))
-            if np.any(free):
-                q = ctx.patch.points(cand.sections.at(cand.dW))[free]
-                gaps.append(np.min((q - cand.points[free]) @ m))
+            use = ~done
+            if np.any(use):
+                s = np.minimum(cand.dW, cand.reach)
+                q = ctx.patch.points(cand.sections.at(s))
+                # a section that meets the boundary before ΔW: extrapolate its offset
+                scale = np.where(s > 1e-9, cand.dW / np.maximum(s, 1e-9), 1.0)
+                gaps.append(np.min(((q - cand.points) @ m * scale)[use]))
         if done_all:
             break
         dc = min(gaps) if gaps else c_max - c
