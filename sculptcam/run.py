@@ -270,6 +270,7 @@ def run_job(
     )
 
     results = []
+    failures = []
     context = None
     for n_strategy, strategy in enumerate(strategies):
         clock.times = dict(base_times)
@@ -314,7 +315,14 @@ def run_job(
             s = res.summary
             return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"
 
-        post = clock.stage("post", do_post)
+        try:
+            post = clock.stage("post", do_post)
+        except UnsafeError as exc:
+            # the post refuses (limits): no program to verify; go on with the next plan
+            say(f"post: {strategy}: refused: {exc}")
+            (out / names["program"]).unlink(missing_ok=True)  # never leave a stale one
+            failures.append(f"{strategy}: post-processor refused: {exc}")
+            continue
         program = post.program
         keys = stage_keys(dataclasses.replace(job, strategy=strategy))
         vkey = verify_key(keys["post"], program, settings)
@@ -429,7 +437,7 @@ def run_job(
         if names["report"] not in res.files:
             res.files.extend([names["report"], names["report_md"]])
     unsafe = [r for r in results if not r.safe]
-    if unsafe:
+    if unsafe or failures:
         lines = [
             f"{r.strategy}: program not written"
             + (f" (kept as {r.report['program']})" if r.report.get("program") else "")
@@ -438,5 +446,5 @@ def run_job(
             + f" — see {names_for(job, r.strategy)['report_md']}"
             for r in unsafe
         ]
-        raise UnsafeError(" | ".join(lines))
+        raise UnsafeError(" | ".join(failures + lines))
     return results

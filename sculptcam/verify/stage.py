@@ -41,7 +41,13 @@ Choices (documented here and in the report's ``settings``):
   sampled with ``collision_tol`` (`collide.segment_collisions`), and any
   sample within ``collision_tol`` of touching counts (the holder is never
   allowed to touch). ``collisions`` counts distinct (block, tool part, object)
-  triples.
+  triples. The collision poses are interpolated like the machine with at most
+  ``COLLISION_STEP`` of tool-point motion between them (the check samples finer
+  itself), and each object is checked only along runs of moves that can reach
+  its bounding box.
+* **Pose culling.** The cut simulation gets only the poses whose tip lies
+  within ``hypot(L, R)`` plus the blade length of the blades' bounding box:
+  the others cannot touch a blade (high rapids, retracts).
 """
 
 from __future__ import annotations
@@ -69,6 +75,10 @@ GOUGE_TOL = 0.005
 MAX_BLADES = 300_000
 #: fine points per patch side at most (a patch spans two coarse cells)
 MAX_PATCH = 41
+#: largest motion of any tool point between the poses handed to the collision
+#: check (mm); it samples finer itself (``collision_tol``), the machine's joint
+#: interpolation between such poses differs from their lerp/slerp by < 0.01 mm
+COLLISION_STEP = 1.0
 #: G-codes a program may use; other motion (arcs, canned cycles) is refused
 _UNSUPPORTED = re.compile(r"\bG0*(2|3|5|5\.1|5\.2|12|13|33|38\.\d|73|76|8[1-9])(?![0-9.])")
 
@@ -323,8 +333,41 @@ def refine_patches(surface, sign, blades, grid, centres, spacing_req, settings):
 # collisions
 
 
+def _box_distance(points, lo, hi) -> np.ndarray:
+    """Distance from points (n, 3) to the axis-aligned box [lo, hi] (0 inside)."""
+    return np.linalg.norm(points - np.clip(points, lo, hi), axis=1)
+
+
+def _near_runs(tips, lo, hi, radius):
+    """(start, stop) pose ranges whose moves can come within ``radius`` of the box.
+
+    A move counts when one of its end poses does; callers pass poses no farther
+    apart than the slack already included in ``radius``.
+    """
+    near = _box_distance(tips, lo, hi) <= radius
+    if tips.shape[0] < 2:
+        return []
+    moves = near[:-1] | near[1:]
+    edges = np.diff(np.concatenate([[0], moves.astype(np.int8), [0]]))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1)
+    return [(int(a), int(b) + 1) for a, b in zip(starts, stops, strict=True)]
+
+
+def tool_reach(cutter, clearance: float = 0.0) -> float:
+    """Farthest point of the tool (cutter and holder) from the tip, mm."""
+    top = cutter.total_length + clearance
+    rad = max([cutter.radius] + [h.radius for h in cutter.holder]) + clearance
+    return math.hypot(top, rad)
+
+
 def _collisions(job, cutter, poses, part_points, settings, progress):
-    """Collision records (sorted by block) and the obstacle point count."""
+    """Collision records (sorted by block) and the obstacle point count.
+
+    ``poses`` are interpolated like the machine with steps of at most
+    ``COLLISION_STEP`` for every tool point; each object is checked only along
+    the runs of moves that can reach its bounding box.
+    """
     from sculptcam.geometry.scene import load_obstacle
 
     objects = [("part", part_points, None)]
@@ -333,6 +376,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
         objects.append(
             (f"obstacle {Path(p).name}", mesh_surface_points(mesh, settings.obstacle_spacing), 0.0)
         )
+    radius = tool_reach(cutter, settings.collision_tol) + COLLISION_STEP
     found = {}
     n_obstacle = 0
     for name, points, shank_from in objects:
@@ -341,34 +385,35 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
         if name != "part":
             n_obstacle += points.shape[0]
         tree = cKDTree(points)
+        lo, hi = points.min(axis=0), points.max(axis=0)
         for k in range(poses.chains.size - 1):
             sl = poses.chain(k)
-            tips, axes = poses.tips[sl], poses.axes[sl]
-            if tips.shape[0] < 2:
-                continue
-            hits = segment_collisions(
-                cutter,
-                tips,
-                axes,
-                points,
-                tol=settings.collision_tol,
-                shank_from=shank_from,
-                tree=tree,
-            )
-            for h in hits:
-                pose = sl.start + h["move"] + 1
-                block = int(poses.block[pose])
-                what = "tool body" if h["segment"] == SHANK else f"holder segment {h['segment']}"
-                key = (block, what, name)
-                if key not in found or h["depth"] > found[key]["depth_mm"]:
-                    found[key] = {
-                        "block": block,
-                        "tool": what,
-                        "object": name,
-                        "point": [round(float(x), 4) for x in points[h["point"]]],
-                        "depth_mm": float(h["depth"]),
-                        "points_inside": int(h["count"]),
-                    }
+            for a, b in _near_runs(poses.tips[sl], lo, hi, radius):
+                hits = segment_collisions(
+                    cutter,
+                    poses.tips[sl][a:b],
+                    poses.axes[sl][a:b],
+                    points,
+                    tol=settings.collision_tol,
+                    shank_from=shank_from,
+                    tree=tree,
+                )
+                for h in hits:
+                    pose = sl.start + a + h["move"] + 1
+                    block = int(poses.block[pose])
+                    what = (
+                        "tool body" if h["segment"] == SHANK else f"holder segment {h['segment']}"
+                    )
+                    key = (block, what, name)
+                    if key not in found or h["depth"] > found[key]["depth_mm"]:
+                        found[key] = {
+                            "block": block,
+                            "tool": what,
+                            "object": name,
+                            "point": [round(float(x), 4) for x in points[h["point"]]],
+                            "depth_mm": float(h["depth"]),
+                            "points_inside": int(h["count"]),
+                        }
         if progress is not None:
             progress(f"collisions: {name} checked ({points.shape[0]} points)")
     return [found[k] for k in sorted(found)], n_obstacle
@@ -474,7 +519,13 @@ def verify_program(
     )
 
     t0 = time.perf_counter()
-    height = sim.simulate(cutter, blades, poses.tips, poses.axes)
+    # only poses whose tool can reach a blade: tip within hypot(L, R) + blade length
+    # of the blades' box (the others cannot cut, so dropping them changes nothing)
+    lo, hi = blades.points.min(axis=0), blades.points.max(axis=0)
+    cut_reach = reach + max(blades.below, blades.above)
+    live = _box_distance(poses.tips, lo, hi) <= cut_reach
+    sim_tips, sim_axes = poses.tips[live], poses.axes[live]
+    height = sim.simulate(cutter, blades, sim_tips, sim_axes)
     times["simulate_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -487,14 +538,17 @@ def verify_program(
     fine_h = np.zeros(0)
     if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
         fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
-        fine_h = sim.simulate(cutter, fine, poses.tips, poses.axes)
+        fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes)
         fine_pts = fine.points
     else:
         centres = centres[:0]
     times["refine_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    collisions, n_obstacle = _collisions(job, cutter, poses, blades.points, settings, say)
+    far = tool_reach(cutter, settings.collision_tol)
+    c_counts = np.ceil(check.move_reach(machine, moves, far) / COLLISION_STEP - 1e-12)
+    c_poses = check.interpolate(machine, moves, np.maximum(1, c_counts).astype(np.int64))
+    collisions, n_obstacle = _collisions(job, cutter, c_poses, blades.points, settings, say)
     times["collide_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -530,6 +584,8 @@ def verify_program(
         "fine_blades": int(fine_h.size),
         "refined_patches": int(centres.size),
         "poses": poses.count,
+        "cutting_poses": int(live.sum()),
+        "collision_poses": c_poses.count,
         "substep_mm": ds,
         "obstacle_points": n_obstacle,
         "kappa_max_per_mm": kappa,
