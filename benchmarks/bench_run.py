@@ -3,11 +3,12 @@
 Wall-clock seconds and this process's CPU seconds (on a shared machine the
 wall clock includes waiting for the CPU). Two measurements:
 
-* ``verify`` — a planner-independent program for the chair seat: iso-parametric
+* ``verify`` — (without the job's obstacles, see `bench_verify`) a
+  planner-independent program for the chair seat: one-way iso-parametric
   passes along v at a step-over from the scallop rule for the job's cutter
-  (tool axis tilted 10° from the normal toward the feed direction, CL points from the exact
-  contact formula), posted by the real post-processor and verified with the
-  default settings. Reports blades, poses and the verify stage times.
+  (10° lead toward the feed, CL points from the exact contact formula), posted
+  in TCP mode by the real post-processor and verified with the default
+  settings. Reports blades, poses and the verify stage times.
 * ``run`` — ``sculptcam.run.run_job`` on the job (default the chair seat) into
   a fresh folder, for the job's strategy or both; reports the stage times and
   the report numbers. Skipped with ``--verify-only``.
@@ -79,7 +80,15 @@ def raster_program(job):
 
 
 def bench_verify(job):
+    """Verify the raster for the job without its obstacles: the raster's links are
+    not planned around them (the post cannot clear the arch on this machine), and
+    a program that runs its holder through an obstacle for hundreds of blocks
+    measures the collision kernel's many-hits path (minutes), not a normal check."""
+    import dataclasses
+
     from sculptcam.verify.stage import verify_program
+
+    job = dataclasses.replace(job, obstacles=())
 
     t0 = time.perf_counter()
     program, n_pass, w = raster_program(job)
@@ -100,6 +109,8 @@ def bench_verify(job):
         "blade_spacing_required_mm": round(r["blade_spacing_required_mm"], 4),
         "fine_blades": r["fine_blades"],
         "poses": r["poses"],
+        "cutting_poses": r["cutting_poses"],
+        "collision_poses": r["collision_poses"],
         "substep_mm": round(r["substep_mm"], 4),
         "obstacle_points": r["obstacle_points"],
         "max_scallop_mm": round(r["max_scallop_mm"], 4),

@@ -36,7 +36,7 @@ from sculptcam.cli.options import (
     "--max-blades",
     type=click.IntRange(min=1000),
     default=None,
-    help="Cap of the coarse blade grid (default 300000).",
+    help="Cap of the coarse blade grid (default 120000).",
 )
 @output_option
 @json_option

@@ -15,7 +15,7 @@ Choices (documented here and in the report's ``settings``):
 * **Blade spacing.** `simulate.grid_spacing(cutter, h)` is the spacing that
   reads a cusp of height h to within h/10 (with the sharpest profile, r_f).
   On a whole part that is often millions of blades (chair seat: 0.027 mm,
-  31 M), so the coarse grid is capped at ``max_blades``: its spacing is
+  31 M), so the coarse grid is capped at ``max_blades`` (120 000): its spacing is
   ``max(grid_spacing, √(area / max_blades))`` along the surface (u and v
   counts from the arc lengths of the parameter lines). The coarse grid gives
   the map, the 99th percentile and the uncut area. Then *refinement*: around
@@ -71,8 +71,9 @@ from sculptcam.verify.collide import SHANK, mesh_surface_points, segment_collisi
 
 #: gouge depth beyond which a program is unsafe (mm), the issue's 0.005 mm
 GOUGE_TOL = 0.005
-#: blade cap of the coarse grid; ~10 s of simulation on the chair seat
-MAX_BLADES = 300_000
+#: blade cap of the coarse grid: ~15 s of simulation on a chair-seat raster
+#: (0.43 mm spacing there; 100 k blades measured 12.9 s with 92 k cutting poses)
+MAX_BLADES = 120_000
 #: fine points per patch side at most (a patch spans two coarse cells)
 MAX_PATCH = 41
 #: largest motion of any tool point between the poses handed to the collision
