@@ -224,7 +224,7 @@ def run_job(
     from sculptcam.fileio import write_text
     from sculptcam.machine import load_machine
     from sculptcam.pipeline import is_current, output_dir, samples_for, stage_keys
-    from sculptcam.postproc.cldata import ClPath, job_boxes
+    from sculptcam.postproc.cldata import ClPath, job_boxes, job_clearance_points
     from sculptcam.postproc.dialects import ProgramInfo
     from sculptcam.postproc.post import PostOptions
     from sculptcam.postproc.process import post_process
@@ -310,6 +310,7 @@ def run_job(
                 boxes[0],
                 ProgramInfo.from_job(job),
                 clearance_bbox=boxes[1],
+                clearance_points=job_clearance_points(job),
             )
             write_text(out / names["apt"], res.apt)
             s = res.summary

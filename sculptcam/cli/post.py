@@ -52,7 +52,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.machine import load_machine
-    from sculptcam.postproc.cldata import job_boxes, read_paths
+    from sculptcam.postproc.cldata import job_boxes, job_clearance_points, read_paths
     from sculptcam.postproc.dialects import ProgramInfo
     from sculptcam.postproc.post import PostOptions
     from sculptcam.postproc.process import post_process
@@ -73,7 +73,13 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     info = ProgramInfo.from_job(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
     result = post_process(
-        machine, cl, PostOptions.from_job(job), bbox, info, clearance_bbox=clearance_bbox
+        machine,
+        cl,
+        PostOptions.from_job(job),
+        bbox,
+        info,
+        clearance_bbox=clearance_bbox,
+        clearance_points=job_clearance_points(job),
     )
     _write_both(((program_path, result.program), (apt_path, result.apt)))
     s = result.summary

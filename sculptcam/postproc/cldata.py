@@ -198,6 +198,75 @@ def job_boxes(job) -> tuple[np.ndarray, np.ndarray]:
     return setup, clearance
 
 
+@dataclass(frozen=True)
+class ClearancePoints:
+    """Scene samples for footprint-aware link heights (`post.plan_motion`).
+
+    Attributes
+    ----------
+    points : (n, 3) float, mm, part frame: samples of the whole surface and of
+        every obstacle mesh
+    radius : float, mm, ρ: the tool's largest radius (cutter and holder)
+    spacing : float, mm: every scene point is within ``spacing`` of a sample
+    """
+
+    points: np.ndarray
+    radius: float
+    spacing: float
+
+    def __post_init__(self):
+        pts = np.asarray(self.points, dtype=float).reshape(-1, 3)
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("clearance points must be finite")
+        if not (self.radius > 0 and self.spacing >= 0):
+            raise ValueError(f"need radius > 0 and spacing ≥ 0, got {self.radius}, {self.spacing}")
+        object.__setattr__(self, "points", pts)
+
+
+#: mm, obstacle mesh sample spacing for `job_clearance_points`
+CLEARANCE_MESH_SPACING = 2.0
+#: surface grid (n × n over the whole knot domain) for `job_clearance_points`
+CLEARANCE_SURFACE_GRID = 201
+
+
+def job_clearance_points(
+    job, mesh_spacing: float = CLEARANCE_MESH_SPACING, n: int = CLEARANCE_SURFACE_GRID
+) -> ClearancePoints:
+    """What links must clear, as points: the whole surface and every obstacle mesh.
+
+    The surface is sampled on an n × n grid over its whole knot domain; a point of
+    a grid cell is within the cell's longer diagonal of a corner (up to the sag
+    between samples, as for `job_boxes`). Obstacle meshes are subdivided to edges
+    ≤ ``mesh_spacing`` (`scene.sample_mesh`): every mesh point is within
+    ``mesh_spacing`` / √3 of a sample. ``spacing`` is the larger of the two;
+    ``radius`` is the largest of the cutter's and the holder segments' radii.
+
+    Raises
+    ------
+    InputError
+        Naming the surface or obstacle file when it cannot be read.
+    """
+    from sculptcam.geometry.scene import obstacle_points, sample_margin
+    from sculptcam.geometry.surface import load_surface
+
+    surface = load_surface(job.surface.file, job.surface.index)
+    s, t = np.meshgrid(np.linspace(0.0, 1.0, n), np.linspace(0.0, 1.0, n), indexing="ij")
+    u, v = surface.from_normalized(s, t)
+    grid = np.asarray(surface.evaluate(u, v), dtype=float).reshape(n, n, 3)
+    diag = max(
+        float(np.linalg.norm(grid[1:, 1:] - grid[:-1, :-1], axis=-1).max()),
+        float(np.linalg.norm(grid[1:, :-1] - grid[:-1, 1:], axis=-1).max()),
+    )
+    parts = [grid.reshape(-1, 3)]
+    spacing = diag
+    if job.obstacles:
+        parts.append(obstacle_points(job.obstacles, mesh_spacing))
+        spacing = max(spacing, sample_margin(mesh_spacing))
+    cutter = job.cutter
+    radius = max([cutter.radius, *(h.radius for h in cutter.holder)])
+    return ClearancePoints(np.concatenate(parts), float(radius), float(spacing))
+
+
 def auto_part_origin(part_bbox, rot_point=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The 'auto' setup: bounding box centred on the C axis, lowest point on the table (z = 0).
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from sculptcam.errors import InputError, UnsafeError
 from sculptcam.machine import AXIS_TOL_DEG, Machine
-from sculptcam.postproc.cldata import ClPath, auto_part_origin
+from sculptcam.postproc.cldata import ClearancePoints, ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
     LIMIT_EPS,
     forward,
@@ -203,15 +203,127 @@ def _zk(machine: Machine, joints) -> np.ndarray:
     return np.asarray(joints)[..., 2] * machine.directions[2]
 
 
-def _link_height(machine, corners, origin, q_from, q_to, clearance, where) -> float:
-    """Formula Z at which the tip is above the part throughout the reorientation from → to."""
+#: rad, largest rotary step between the poses `_footprint_sweep` samples (≤ 1°)
+LINK_STEP = math.radians(0.5)
+#: point-poses transformed at once in `_footprint_sweep` (memory bound)
+LINK_CHUNK = 2_000_000
+
+
+def _box_sweep(machine, corners, origin, q_from, q_to) -> float:
+    """Formula Z of the highest clearance-box corner swept through the reorientation."""
     span = max(abs(q_to[3] - q_from[3]), abs(q_to[4] - q_from[4]))
     steps = int(math.ceil(math.degrees(span))) + 1
     s = np.linspace(0.0, 1.0, steps + 1)[:, None]
     a = q_from[3] + s * (q_to[3] - q_from[3])
     c = q_from[4] + s * (q_to[4] - q_from[4])
     j = joints_from_angles(machine, corners[None, :, :], a, c, origin)
-    sweep = float(max(_zk(machine, j).max(), _zk(machine, q_from), _zk(machine, q_to)))
+    return float(_zk(machine, j).max())
+
+
+def _segment_distance(xy, p0, p1) -> np.ndarray:
+    """XY distance of points (..., 2) from the segment p0 → p1."""
+    d = p1 - p0
+    dd = float(d @ d)
+    if dd <= 0.0:
+        return np.linalg.norm(xy - p0, axis=-1)
+    t = np.clip(((xy - p0) @ d) / dd, 0.0, 1.0)
+    return np.linalg.norm(xy - (p0 + t[..., None] * d), axis=-1)
+
+
+def _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse) -> float:
+    """Formula Z of the highest scene point that can reach the tool during a link.
+
+    During a link the tool (cutter and holder, largest radius ρ = ``scene.radius``)
+    is vertical in the machine frame. The rotaries turn joint-linearly from
+    ``q_from`` to ``q_to`` with the tool's XY held at ``q_from``'s, then (with
+    ``traverse``) the tool moves in XY to ``q_to``'s at the link height. Only
+    scene points whose machine-frame XY distance from the tool axis gets below ρ
+    can hit it; the answer is the highest machine z of those (the tip at or above
+    it clears them; the descent at ``q_to`` and the retract at ``q_from`` are in
+    the same columns).
+
+    Bound. The rotation is sampled at n + 1 poses, δa = |ΔA|/n, δc = |ΔC|/n ≤
+    LINK_STEP (0.5°). A table point p moves at speed ≤ |Ȧ| |Rz(C)(p − r) − d| +
+    |Ċ| |p − r| ≤ (|Ȧ| + |Ċ|) ρ_p with ρ_p = |p + W − r| + |d| (r the C centre,
+    d the A offset), so between two samples it stays within μ_p = (δa + δc) ρ_p of
+    both (at 0.5° steps μ_p < 0.0175 ρ_p: 2.6 mm at 150 mm). Every scene point lies within σ =
+    ``scene.spacing`` of a sample. A sample counts when its XY distance from the
+    tool axis (rotation) or from the traverse segment (at ``q_to``, no motion) is
+    below ρ + σ + μ_p (resp. ρ + σ), and then with its z + σ + μ_p (resp. + σ):
+    any scene point that comes within ρ of the axis at any time is then counted
+    at least as high as it ever is there.
+
+    Without ``known_xy`` (the program's first link: XY unknown at the start)
+    every sample counts during the rotation.
+    """
+    pts = scene.points
+    sigma, rho = float(scene.spacing), float(scene.radius)
+    da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
+    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    rel = pts + np.asarray(origin, dtype=float) - r  # table frame, from the C centre
+    reach = np.linalg.norm(rel, axis=1) + float(np.linalg.norm(d))
+    mu = (abs(da) + abs(dc)) / n * reach  # (points,): most a point moves between samples
+    s = np.linspace(0.0, 1.0, n + 1)
+    sign = np.asarray(machine.directions, dtype=float)
+    tool = np.asarray(q_from[:2], dtype=float) * sign[:2]  # formula XY of the tool axis
+    best = -np.inf
+    per = max(1, LINK_CHUNK // max(1, len(pts)))
+    for i0 in range(0, n + 1, per):
+        si = s[i0 : i0 + per]
+        # formula angles; machine point = Rx(a) Rz(c) rel + r + d − Rx(a) d
+        a = (q_from[3] + si * da) * sign[3]
+        c = (q_from[4] + si * dc) * sign[4]
+        ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
+        rot = np.zeros((len(si), 3, 3))
+        rot[:, 0, 0], rot[:, 0, 1] = cc, -sc
+        rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = ca * sc, ca * cc, -sa
+        rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = sa * sc, sa * cc, ca
+        shift = (
+            r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
+        )
+        z = rel @ rot[:, 2, :].T + shift[:, 2]  # (points, poses)
+        if known_xy:
+            x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
+            y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
+            z = np.where(x * x + y * y < ((rho + sigma + mu) ** 2)[:, None], z, -np.inf)
+        best = max(best, float((z + (sigma + mu)[:, None]).max()))
+    if traverse:
+        j = joints_from_angles(machine, pts, q_to[3], q_to[4], origin)
+        dist = _segment_distance(j[:, :2], tool, np.asarray(q_to[:2], dtype=float))
+        z = _zk(machine, j)[dist < rho + sigma]
+        if z.size:
+            best = max(best, float(z.max()) + sigma)
+    return best
+
+
+def _link_height(
+    machine,
+    corners,
+    origin,
+    q_from,
+    q_to,
+    clearance,
+    where,
+    scene=None,
+    known_xy=True,
+    traverse=False,
+) -> float:
+    """Formula Z at which the tool clears the part throughout the link from → to.
+
+    Without ``scene`` (`cldata.ClearancePoints`): the highest corner of the
+    clearance box swept through the reorientation. With it: the highest scene
+    point under the tool's footprint during the reorientation and the traverse
+    (`_footprint_sweep`). Plus ``clearance``; down to half of it below the Z limit.
+    """
+    if scene is None:
+        sweep = _box_sweep(machine, corners, origin, q_from, q_to)
+        what = "part"
+    else:
+        sweep = _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse)
+        what = "scene under the tool"
+    sweep = float(max(sweep, _zk(machine, q_from), _zk(machine, q_to)))
     z_axis = machine.axis("Z")
     top = z_axis.max if machine.directions[2] > 0 else -z_axis.min
     want = sweep + clearance
@@ -221,7 +333,7 @@ def _link_height(machine, corners, origin, q_from, q_to, clearance, where) -> fl
         return top
     raise UnsafeError(
         f"{where}: reorienting needs the tip at Z ≥ {sweep + 0.5 * clearance:.1f} "
-        f"(part swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
+        f"({what} swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
         f"{z_axis.min:g}…{z_axis.max:g}"
     )
 
@@ -235,11 +347,12 @@ def _with_z(machine, q, zk) -> np.ndarray:
 class _Builder:
     """Accumulates steps; tracks the current joints and kinematics mode."""
 
-    def __init__(self, machine: Machine, options: PostOptions, origin, corners):
+    def __init__(self, machine: Machine, options: PostOptions, origin, corners, scene=None):
         self.m = machine
         self.o = options
         self.origin = origin
         self.corners = corners
+        self.scene = scene
         self.steps: list = []
         self.q = None  # current joints (unknown at program start)
         self.tcp = False
@@ -276,7 +389,22 @@ class _Builder:
     def link(self, q_start, where: str, first: bool) -> None:
         """Retract, reorient when clear, rapid at the clearance height, approach."""
         m, clear = self.m, self.o.clearance
-        if first:
+        if first and self.scene is not None:
+            # XY unknown at the start: Z up over everything at A0 C0, X and Y over the
+            # start (still A0 C0), then orient there (footprint sweep at a known XY)
+            home = np.zeros(5)
+            z_all = _link_height(
+                m, self.corners, self.origin, home, home, clear, where, self.scene, known_xy=False
+            )
+            here = np.r_[q_start[:3], 0.0, 0.0]
+            z_turn = _link_height(
+                m, self.corners, self.origin, here, q_start, clear, where, self.scene
+            )
+            zl = max(z_all, z_turn)
+            self.steps.append(Note("safe start from A0 C0: Z up, then X and Y, then A and C"))
+            self.move("rapid", _with_z(m, np.full(5, np.nan), zl))
+            self.move("rapid", _with_z(m, here, zl))
+        elif first:
             # from A0 C0 (the program's assumed start): Z to the height that clears the
             # part's sweep to the first orientation, then orient, then over the start
             zl = _link_height(m, self.corners, self.origin, np.zeros(5), q_start, clear, where)
@@ -285,7 +413,17 @@ class _Builder:
             self.move("rapid", _with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
         else:
             q_end = self.q
-            zl = _link_height(m, self.corners, self.origin, q_end, q_start, clear, where)
+            zl = _link_height(
+                m,
+                self.corners,
+                self.origin,
+                q_end,
+                q_start,
+                clear,
+                where,
+                self.scene,
+                traverse=True,
+            )
             self.move("rapid", _with_z(m, q_end, zl))  # retract along the tool axis
             self.switch(False)
             self.move("rapid", _with_z(m, np.r_[q_end[:3], q_start[3:]], zl))  # reorient
@@ -301,7 +439,9 @@ class _Builder:
         """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound)."""
         m = self.m
         home = np.zeros(5)
-        zl = _link_height(m, self.corners, self.origin, self.q, home, self.o.clearance, "end")
+        zl = _link_height(
+            m, self.corners, self.origin, self.q, home, self.o.clearance, "end", self.scene
+        )
         self.move("rapid", _with_z(m, self.q, zl))
         self.switch(False)
         self.steps.append(Stop())
@@ -309,7 +449,12 @@ class _Builder:
 
 
 def plan_motion(
-    machine: Machine, cl: ClPath, options: PostOptions, part_bbox, clearance_bbox=None
+    machine: Machine,
+    cl: ClPath,
+    options: PostOptions,
+    part_bbox,
+    clearance_bbox=None,
+    clearance_points: ClearancePoints | None = None,
 ) -> Motion:
     """Plan the whole program's motion.
 
@@ -322,6 +467,10 @@ def plan_motion(
         for ``part_origin`` 'auto')
     clearance_bbox : (2, 3) float, mm, part frame, or None: everything links must
         clear (the whole part ∪ the obstacles, `cldata.job_boxes`); None: ``part_bbox``
+    clearance_points : `cldata.ClearancePoints` or None: samples (part frame) of the
+        whole part and the obstacles with the tool's radius; when given, link heights
+        count only the points under the tool's footprint (`_footprint_sweep`) instead
+        of the clearance box's corners
 
     Raises
     ------
@@ -341,7 +490,7 @@ def plan_motion(
     else:
         origin = np.asarray(options.part_origin, dtype=float)
     corners = _corners(clear_box)
-    b = _Builder(machine, options, origin, corners)
+    b = _Builder(machine, options, origin, corners, clearance_points)
     n_segments = 0
     cl_points = 0
     for k in range(cl.passes):

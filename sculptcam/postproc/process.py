@@ -33,6 +33,7 @@ def post_process(
     info: ProgramInfo,
     *,
     clearance_bbox=None,
+    clearance_points=None,
 ) -> PostResult:
     """Post-process CL data for one machine.
 
@@ -47,13 +48,16 @@ def post_process(
     clearance_bbox : (2, 3) float, mm, part frame, keyword, or None: the box links
         must clear (whole part ∪ obstacles, `cldata.job_boxes`' second box);
         None uses ``part_bbox``
+    clearance_points : `cldata.ClearancePoints`, keyword, or None: samples of the
+        whole part and the obstacles (`cldata.job_clearance_points`); when given,
+        link heights count only the points under the tool's footprint
 
     Raises
     ------
     UnsafeError
         When a pass or a link cannot stay inside the machine's limits (named).
     """
-    motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox)
+    motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox, clearance_points)
     program = linuxcnc(machine, motion, info)
     apt = apt_text(machine, motion, info)
     summary = dict(motion.summary)

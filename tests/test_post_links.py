@@ -1,0 +1,165 @@
+"""Footprint-aware link heights: only scene points under the tool during a link count."""
+
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sculptcam.errors import UnsafeError
+from sculptcam.postproc.cldata import ClearancePoints, ClPath
+from sculptcam.postproc.kinematics import forward, joints_from_angles
+from sculptcam.postproc.post import PostOptions, _footprint_sweep
+from sculptcam.postproc.process import post_process
+from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
+
+sys.path.insert(0, str(Path(__file__).parent))
+from rs274.helpers import INFO, INI, check_program, machine, tilted  # noqa: E402
+
+M = machine()
+RHO = 10.0
+OPT = PostOptions(profile_tol=0.1, linearize_tol=0.01)
+
+
+def _case():
+    """Two passes on a small plate; the link turns the axis from azimuth 0° to 90°."""
+    x = np.linspace(-15.0, 15.0, 7)
+    p0 = np.c_[x, np.full(7, -5.0), np.full(7, 5.0)]
+    p1 = np.c_[x[::-1], np.full(7, 5.0), np.full(7, 5.0)]
+    cl = ClPath.from_passes(
+        [(p0, tilted(np.full(7, 30.0), 0.0)), (p1, tilted(np.full(7, 30.0), 90.0))]
+    )
+    g = np.linspace(-20.0, 20.0, 21)
+    gx, gy = np.meshgrid(g, g)
+    plate = np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, 5.0)]
+    box = np.array([[-20.0, -20.0, 0.0], [20.0, 20.0, 5.0]])
+    return cl, plate, box
+
+
+def _wall():
+    """A wide wall far from the plate (y 70…80, up to z 60), all along X."""
+    x, y, z = np.meshgrid(
+        np.arange(-150.0, 150.1, 5.0), np.arange(70.0, 80.1, 2.5), np.arange(0.0, 60.1, 2.5)
+    )
+    return np.c_[x.ravel(), y.ravel(), z.ravel()]
+
+
+def _scene(points):
+    return ClearancePoints(np.asarray(points, dtype=float), RHO, 1.0)
+
+
+def _air_pairs(joints, kind):
+    """Consecutive rapids at one Z with known XY: the link's reorientation and traverse."""
+    for i in range(1, len(joints)):
+        a, b = joints[i - 1], joints[i]
+        if kind[i] == 0 and np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and a[2] == b[2]:
+            yield a, b
+
+
+def _brute_force_clear(joints, kind, points, origin, rho=RHO, step_deg=0.1):
+    """Every rapid at the link height: joint-linear, checked every ≤ 0.1° and ≤ 0.2 mm."""
+    checked = 0
+    for a, b in _air_pairs(joints, kind):
+        span = max(abs(b[3] - a[3]), abs(b[4] - a[4]))
+        n = max(
+            2, math.ceil(math.degrees(span) / step_deg), math.ceil(np.hypot(*(b[:2] - a[:2])) / 0.2)
+        )
+        for chunk in np.array_split(np.linspace(0.0, 1.0, n + 1), max(1, n // 50)):
+            q = a + chunk[:, None] * (b - a)
+            j = joints_from_angles(M, points[None], q[:, 3:4], q[:, 4:5], origin)
+            under = np.hypot(j[..., 0] - q[:, :1], j[..., 1] - q[:, 1:2]) < rho
+            z_tip = q[:, 2:3] * M.directions[2]
+            over = (j[..., 2] * M.directions[2] >= z_tip) & under
+            assert not over.any(), (a, b, np.argwhere(over)[:3])
+        checked += 1
+    return checked
+
+
+def _post(cl, box, scene=None, bbox=None, tmp=None):
+    res = post_process(M, cl, OPT, box, INFO, clearance_bbox=bbox, clearance_points=scene)
+    own = read_program(res.program, M)
+    if tmp is not None and shutil.which("rs274"):
+        path = tmp / "prog.ngc"
+        path.write_text(res.program)
+        check_program(path, res.program, M, cl, OPT.linearize_tol, False)
+        moves = parse_rs274(run_rs274(path, M, INI), M, own.part_origin)
+        return res, moves.joints, moves.kind, own.part_origin
+    return res, own.joints, own.kind, own.part_origin
+
+
+def _link_z(joints, kind):
+    """Formula Z of the rapids between the two passes (the second air run)."""
+    return [a[2] * M.directions[2] for a, _ in _air_pairs(joints, kind)]
+
+
+def test_a_wide_obstacle_far_from_the_footprint_no_longer_raises_the_link(tmp_path):
+    cl, plate, box = _case()
+    wall = _wall()
+    bbox = np.stack([np.minimum(box[0], wall.min(0)), np.maximum(box[1], wall.max(0))])
+    # the box rule: the wall's corners swept through the tilt ask for more than Z allows
+    with pytest.raises(UnsafeError, match="reorienting needs the tip"):
+        post_process(M, cl, OPT, box, INFO, clearance_bbox=bbox)
+    scene = _scene(np.r_[plate, wall])
+    res, joints, kind, origin = _post(cl, box, scene, bbox, tmp_path)
+    plain, pj, pk, _ = _post(cl, box, _scene(plate))
+    # the link between the passes (and the end) are as low as without the wall
+    zs, zp = _link_z(joints, kind), _link_z(pj, pk)
+    # the last three: retract → reorient → traverse between the passes, then home
+    assert len(zs) >= 4 and len(zp) >= 4
+    assert zs[-3:] == pytest.approx(zp[-3:])
+    top = float((joints_from_angles(M, wall, 0.0, 0.0, origin)[:, 2] * M.directions[2]).max())
+    assert max(zs[-3:]) < top  # below the wall's top: the wall only counts where it is
+    assert _brute_force_clear(joints, kind, np.r_[plate, wall], origin) >= 3
+
+
+def test_an_obstacle_under_the_footprint_during_the_reorientation_still_raises_it(tmp_path):
+    cl, plate, box = _case()
+    _, joints, kind, origin = _post(cl, box, _scene(plate))
+    pairs = list(_air_pairs(joints, kind))
+    # the reorientation between the passes: same XY, A and C turning
+    a, b = next(
+        (p, q) for p, q in pairs[1:] if np.allclose(p[:2], q[:2]) and abs(q[4] - p[4]) > 0.5
+    )
+    z0 = a[2] * M.directions[2]
+    # a pillar right under the tool half way through the turn, 15 mm above the old link
+    mid = 0.5 * (a + b)
+    mid[2] = (z0 + 15.0) * M.directions[2]
+    tip, _ = forward(M, mid, origin)
+    ring = (
+        tip
+        + np.c_[
+            np.cos(np.linspace(0, 2 * np.pi, 9)), np.sin(np.linspace(0, 2 * np.pi, 9)), np.zeros(9)
+        ]
+    )
+    pillar = np.r_[tip[None], ring, tip[None] - [0.0, 0.0, 10.0]]
+    # at both ends of the turn the pillar is far from the tool: only the sweep finds it
+    for q in (a, b):
+        j = joints_from_angles(M, tip, q[3], q[4], origin)
+        assert np.hypot(j[0] - q[0], j[1] - q[1]) > 2 * RHO
+    pts = np.r_[plate, pillar]
+    with pytest.raises(AssertionError):
+        _brute_force_clear(joints, kind, pts, origin)  # the old link would hit it
+    _, j2, k2, o2 = _post(cl, box, _scene(pts), tmp=tmp_path)
+    assert _link_z(j2, k2)[-3] > z0 + 15.0 + OPT.clearance
+    assert _brute_force_clear(j2, k2, pts, o2) >= 3
+
+
+def test_footprint_sweep_bounds_a_point_between_rotation_samples():
+    """A point passing under the tool between two 0.5° samples is still counted."""
+    origin = np.zeros(3)
+    q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0])
+    q1 = np.array([0.0, 0.0, 0.0, 0.0, math.radians(90.0)])
+    # a far point whose path crosses the tool's column between samples: (R, 0) turning
+    # through 90° about the C axis; the tool sits on its path at 0.25° + k·0.5°
+    r = 150.0
+    ang = math.radians(0.25 + 40 * 0.5) * M.directions[4]
+    tool = joints_from_angles(M, np.array([r, 0.0, 30.0]), 0.0, ang, origin)
+    q0[:2] = q1[:2] = tool[:2]
+    scene = ClearancePoints(np.array([[r, 0.0, 30.0]]), 0.05, 0.0)
+    z = _footprint_sweep(M, scene, origin, q0, q1, True, False)
+    assert z >= tool[2] * M.directions[2]
+    # and a point that never comes near is not counted
+    scene = ClearancePoints(np.array([[0.0, 0.0, 30.0]]), 1.0, 0.0)
+    assert _footprint_sweep(M, scene, origin, q0, q1, True, False) == -np.inf
