@@ -8,9 +8,12 @@ import pytest
 from sculptcam.geometry import analytic
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath.posture import (
+    _feasible_at,
     _nearest_feasible_bins,
     axes_at,
     beta_of,
+    continuous_axes,
+    feasible_cell_axes,
     posture_field,
     sample_axes,
     sample_postures,
@@ -143,3 +146,73 @@ def test_blend_outside_the_nearest_amap_falls_back_to_its_posture(plane_samples)
     V, nearest = axes_at(field, P, d, return_nearest=True)
     assert np.allclose(V, sample_axes(field, nearest, d))
     assert np.degrees(np.arccos(V[0, 2])) == pytest.approx(30.0)
+
+
+def _two_window_field(plane_samples):
+    """Feasible θ windows, λ ≥ 30°: A = 50°…130° everywhere; B = 300°…340° only for x > 0.
+
+    Feeding along +X (θ = 0) the nearest feasible bin is 50° (A) for x < 0 and
+    340° (B) beyond; between the two the band through θ = 0 is blocked (and no
+    λ < 30° is feasible), so the rule's axis flips across it by ~45°.
+    """
+    th = np.arange(72) * 5.0
+    lm = np.full((plane_samples.m, 72), np.nan)
+    lm[:, (th >= 50) & (th <= 130)] = 30.0
+    right = plane_samples.points[:, 0] > 0.0
+    lm[np.ix_(right, (th >= 300) & (th <= 340))] = 30.0
+    return posture_field(plane_samples, synthetic_amap(lm))
+
+
+def _steps_deg(V):
+    return np.degrees(np.arccos(np.clip(np.sum(V[1:] * V[:-1], axis=1), -1.0, 1.0)))
+
+
+def test_rule_flips_across_a_blocked_band_but_the_pass_stays_continuous(plane_samples):
+    field = _two_window_field(plane_samples)
+    x = np.linspace(-9.0, 9.0, 37)
+    P = np.column_stack([x, np.full_like(x, 0.3), np.zeros_like(x)])
+    d = np.tile([1.0, 0.0, 0.0], (len(x), 1))
+    rule, nearest = axes_at(field, P, d, return_nearest=True)
+    assert _steps_deg(rule).max() > 30.0  # the rule alone jumps across the band
+    V = continuous_axes(field, nearest, rule)
+    assert _steps_deg(V).max() < 5.0 + 1e-6
+    assert np.allclose(np.linalg.norm(V, axis=1), 1.0)
+    assert _feasible_at(field, nearest, V).all()
+    # every replaced axis is an exact feasible cell of its nearest sample's A-map
+    changed = np.flatnonzero(np.any(np.abs(V - rule) > 1e-12, axis=1))
+    assert changed.size > 0
+    for i in changed:
+        cells = feasible_cell_axes(field, int(nearest[i]))
+        assert np.min(np.linalg.norm(cells - V[i], axis=1)) < 1e-12
+    # where the rule does not jump it is kept
+    assert np.allclose(V[: np.flatnonzero(x > 0)[0]], rule[: np.flatnonzero(x > 0)[0]])
+
+
+def test_continuity_keeps_a_smooth_rule_unchanged(plane_samples):
+    field = posture_field(plane_samples, synthetic_amap(np.full((plane_samples.m, 72), 10.0)))
+    t = np.linspace(0.0, 1.5, 30)
+    P = np.column_stack([6 * np.cos(t) - 3, 3 * np.sin(t) - 1.5, np.zeros_like(t)])
+    d = np.column_stack([-np.sin(t), np.cos(t), np.zeros_like(t)])
+    rule, nearest = axes_at(field, P, d, return_nearest=True)
+    assert np.array_equal(continuous_axes(field, nearest, rule), rule)
+
+
+def test_pass_geometry_axes_are_continuous(plane_samples):
+    from sculptcam.geometry.cutter import Cutter
+    from sculptcam.toolpath.plan import PlanContext, pass_geometry
+    from sculptcam.toolpath.surfwalk import Patch
+
+    field = _two_window_field(plane_samples)
+    surf = analytic.plane(20.0, 10.0)
+    ctx = PlanContext(
+        patch=Patch(surf, np.array([[0.0, 20.0], [0.0, 10.0]]), 1.0),
+        field=field,
+        cutter=Cutter(radius=3.0, corner_radius=1.0, length=30.0),
+        tau=0.01,
+        scallop=0.01,
+    )
+    uv = np.column_stack([np.linspace(1.0, 19.0, 37), np.full(37, 5.3)])
+    g = pass_geometry(ctx, uv)
+    assert _steps_deg(g["axis"]).max() < 5.0 + 1e-6
+    _, nearest = field.tree.query(g["cc"])
+    assert _feasible_at(field, nearest, g["axis"]).all()

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.geometry.cutter import Cutter, cl_point
-from sculptcam.toolpath.posture import PostureField, axes_at
+from sculptcam.toolpath.posture import PostureField, axes_at, continuous_axes
 from sculptcam.toolpath.surfwalk import Patch, unit
 
 
@@ -66,11 +66,17 @@ def feeds_of(points: np.ndarray, normals: np.ndarray, reach: int = 1) -> np.ndar
 
 
 def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1) -> dict:
-    """CC points, normals, feeds and axes of a pass given by its parameters (n, 2)."""
+    """CC points, normals, feeds and axes of a pass given by its parameters (n, 2).
+
+    Axes: the §4.1 rule at each point (`posture.axes_at`), made continuous
+    along the pass (`posture.continuous_axes`: no step of the rule larger than
+    5° where a feasible posture nearer the previous axis exists).
+    """
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
     feeds = feeds_of(pts, nrm, reach)
-    axes = axes_at(ctx.field, pts, feeds)
+    axes, nearest = axes_at(ctx.field, pts, feeds, return_nearest=True)
+    axes = continuous_axes(ctx.field, nearest, axes)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
 
 

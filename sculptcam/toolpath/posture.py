@@ -17,6 +17,21 @@ normalised). Safety: when the combined axis is not feasible in the A-map of the
 nearest sample point (checked on its (θ, λ) grid), that sample's own posture is
 used instead, so the interpolation never leaves the accessible space.
 
+Continuity along a pass (ours, documented; `continuous_axes`): walking the
+pass's CC points in order, when the rule's axis at a point turns more than
+`CONTINUITY_STEP` (5°) from the previous point's axis (the nearest feasible θ
+bin switched, e.g. across a band the A-map blocks), the axis is instead a
+feasible cell of the nearest sample's A-map (its exact (θ_j, λ_i) grid
+postures, so never an infeasible one): among the cells within
+`CONTINUITY_STEP` of the previous axis the one nearest the rule's axis (the
+axis steers back toward the rule at a bounded rate), or, when no cell is that
+close, the cell nearest the previous axis. Points where the rule stays within
+the step keep the rule's axis. A step the forward sweep cannot avoid (the side
+it kept closes) is then spread backward: from the pass's end, a point whose
+step to the next exceeds the limit takes, if one exists, its feasible cell
+within the limit of the next axis that is nearest its own; the backward result
+is kept only if it lowers the pass's largest step.
+
 Directions: a cutting direction is a 3-D vector; at each sample it is projected
 onto the sample's tangent plane. `tangent_from_beta` gives the tangent with a
 given angle β in the part X–Y plane (DESIGN.md §3).
@@ -34,6 +49,7 @@ from sculptcam.samples import Samples
 from sculptcam.toolpath.surfwalk import unit
 
 NEIGHBOURS = 12
+CONTINUITY_STEP = np.radians(5.0)
 
 
 def tangent_from_beta(normals: np.ndarray, beta: np.ndarray) -> np.ndarray:
@@ -260,3 +276,75 @@ def combine_neighbours(field: PostureField, dist, idx, directions):
     if bad.any():
         axes[bad] = V[bad, 0]
     return axes, nearest
+
+
+def feasible_cell_axes(field: PostureField, i: int) -> np.ndarray:
+    """Part-frame unit axes (M, 3) of the feasible (θ, λ) cells of sample ``i``'s A-map."""
+    tb, lb = np.nonzero(field.feasible[i])
+    return axes_from_local(field.samples.frames[i], field.lam_grid[lb], field.theta[tb])
+
+
+def continuous_axes(
+    field: PostureField,
+    nearest: np.ndarray,
+    axes: np.ndarray,
+    max_step: float = CONTINUITY_STEP,
+) -> np.ndarray:
+    """The rule's ``axes`` (n, 3) along a pass, made continuous (see the module docstring).
+
+    Parameters
+    ----------
+    nearest : (n,) int, the nearest sample of each CC point (whose A-map is checked)
+    axes : (n, 3) float, unit, the §4.1 rule's axes in pass order
+    max_step : float, radians, the largest step the rule may take before it is replaced
+
+    Returns
+    -------
+    (n, 3) float, unit; the first axis is the rule's.
+    """
+    out = np.array(axes, dtype=float, copy=True)
+    cos_step = float(np.cos(max_step))
+    cells: dict[int, np.ndarray] = {}
+
+    def cells_of(i):
+        s = int(nearest[i])
+        if s not in cells:
+            cells[s] = feasible_cell_axes(field, s)
+        return cells[s]
+
+    for i in range(1, len(out)):
+        prev = out[i - 1]
+        if float(out[i] @ prev) >= cos_step:
+            continue
+        cand = cells_of(i)
+        if cand.shape[0] == 0:
+            continue
+        to_prev = cand @ prev
+        close = to_prev >= cos_step
+        if close.any():
+            j = int(np.flatnonzero(close)[np.argmax(cand[close] @ axes[i])])
+        else:
+            j = int(np.argmax(to_prev))
+        out[i] = cand[j]
+    # a step the forward sweep could not avoid (the previous side closes): spread
+    # it backward over the points before it where a close feasible cell exists
+    back = out.copy()
+    for i in range(len(back) - 2, -1, -1):
+        nxt = back[i + 1]
+        if float(back[i] @ nxt) >= cos_step:
+            continue
+        cand = cells_of(i)
+        close = cand @ nxt >= cos_step if cand.shape[0] else np.zeros(0, dtype=bool)
+        if not close.any():
+            continue
+        back[i] = cand[int(np.flatnonzero(close)[np.argmax(cand[close] @ back[i])])]
+    if _max_turn(back) < _max_turn(out):
+        out = back
+    return out
+
+
+def _max_turn(axes: np.ndarray) -> float:
+    """Smallest cosine between neighbouring axes, negated (larger = a bigger step)."""
+    if len(axes) < 2:
+        return -1.0
+    return -float(np.min(np.sum(axes[1:] * axes[:-1], axis=1)))
