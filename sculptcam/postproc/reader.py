@@ -98,13 +98,30 @@ def _assemble(machine, kind, tcp, words, offsets, feed, inv, line, origin) -> Pr
     )
 
 
+class _Blocks:
+    """Motion blocks as a reader meets them; `assemble` makes the ProgramMoves."""
+
+    FIELDS = ("kind", "tcp", "words", "off", "feed", "inv", "line")
+
+    def __init__(self):
+        self.columns = {k: [] for k in self.FIELDS}
+
+    def add(self, kind, tcp, words, offset, feed, inverse_time, line) -> None:
+        row = (kind, tcp, list(words), list(offset), feed, inverse_time, line)
+        for name, value in zip(self.FIELDS, row, strict=True):
+            self.columns[name].append(value)
+
+    def assemble(self, machine: Machine, part_origin) -> ProgramMoves:
+        return _assemble(machine, *(self.columns[k] for k in self.FIELDS), part_origin)
+
+
 def read_program(text: str, machine: Machine) -> ProgramMoves:
     """Parse a program written by the linuxcnc dialect (modal XYZAC, G93/G94, TCP switch)."""
     origin = part_origin_of(text)
     pos = [math.nan] * 5
     offset = [0.0, 0.0, 0.0]
     motion, tcp, inv, f = None, False, False, math.nan
-    out = {k: [] for k in ("kind", "tcp", "words", "off", "feed", "inv", "line")}
+    out = _Blocks()
     on, off = machine.tcp_on, machine.tcp_off
     for number, raw in enumerate(text.splitlines(), start=1):
         body = re.sub(r"\([^)]*\)", "", raw).strip().upper()
@@ -137,24 +154,8 @@ def read_program(text: str, machine: Machine) -> ProgramMoves:
         for k, a in enumerate("XYZAC"):
             if a in values:
                 pos[k] = values[a] if k < 3 else math.radians(values[a])
-        out["kind"].append(motion)
-        out["tcp"].append(tcp)
-        out["words"].append(list(pos))
-        out["off"].append(list(offset))
-        out["feed"].append(f if motion == 1 else math.nan)
-        out["inv"].append(inv)
-        out["line"].append(number)
-    return _assemble(
-        machine,
-        out["kind"],
-        out["tcp"],
-        out["words"],
-        out["off"],
-        out["feed"],
-        out["inv"],
-        out["line"],
-        origin,
-    )
+        out.add(motion, tcp, pos, offset, f if motion == 1 else math.nan, inv, number)
+    return out.assemble(machine, origin)
 
 
 class Rs274Error(Exception):
@@ -224,7 +225,7 @@ def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
     """Motion blocks from rs274's canonical calls (angles printed in degrees)."""
     offset = [0.0, 0.0, 0.0]
     tcp, inv, rate = False, False, math.nan
-    out = {k: [] for k in ("kind", "tcp", "words", "off", "feed", "inv", "line")}
+    out = _Blocks()
     for raw in output.splitlines():
         m = _CALL.match(raw)
         if m is None:
@@ -247,23 +248,8 @@ def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
             rate = float(args)
         elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED"):
             x, y, z, a, _b, c = (float(t) for t in args.split(",")[:6])
-            out["kind"].append(0 if name == "STRAIGHT_TRAVERSE" else 1)
-            out["tcp"].append(tcp)
-            out["words"].append([x, y, z, math.radians(a), math.radians(c)])
-            out["off"].append([0.0, 0.0, 0.0])
-            out["feed"].append(rate if name == "STRAIGHT_FEED" else math.nan)
-            out["inv"].append(inv)
-            out["line"].append(number)
+            feed = name == "STRAIGHT_FEED"
             # rs274 prints program coordinates; keep the offset for the joints
-            out["off"][-1] = list(offset)
-    return _assemble(
-        machine,
-        out["kind"],
-        out["tcp"],
-        out["words"],
-        out["off"],
-        out["feed"],
-        out["inv"],
-        out["line"],
-        part_origin,
-    )
+            words = [x, y, z, math.radians(a), math.radians(c)]
+            out.add(int(feed), tcp, words, offset, rate if feed else math.nan, inv, number)
+    return out.assemble(machine, part_origin)
