@@ -10,6 +10,7 @@ from sculptcam.verify.collide import (
     SHANK,
     holder_collisions,
     mesh_surface_points,
+    point_tree,
     segment_collisions,
 )
 
@@ -206,3 +207,97 @@ def test_no_holder_no_hits_and_validation():
         segment_collisions(CUTTER, tips, axes, np.zeros((1, 3)), tol=0.0)
     with pytest.raises(ValueError, match="spacing"):
         mesh_surface_points(trimesh.creation.box(), 0.0)
+
+
+def random_scene(rng, n_poses):
+    """Surface samples of random boxes and spheres plus clutter, and wandering poses."""
+    parts = []
+    for _ in range(3):
+        box = trimesh.creation.box(extents=rng.uniform(5.0, 40.0, 3))
+        box.apply_translation(rng.uniform(-20.0, 20.0, 3) + [0.0, 0.0, 40.0])
+        parts.append(mesh_surface_points(box, rng.uniform(0.4, 1.2)))
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=rng.uniform(5.0, 15.0))
+    ball.apply_translation(rng.uniform(-10.0, 10.0, 3) + [0.0, 0.0, 50.0])
+    parts.append(mesh_surface_points(ball, 0.8))
+    parts.append(rng.uniform([-40, -40, 0], [40, 40, 100], (3000, 3)))
+    pts = np.vstack(parts)
+    tips = np.cumsum(rng.normal(scale=1.5, size=(n_poses, 3)), axis=0) + [0.0, 0.0, 10.0]
+    axes = rng.normal(size=(n_poses, 3)) * 0.4 + [0.0, 0.0, 1.0]
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    return pts, tips, axes
+
+
+def assert_same_records(got, want, pts, keys):
+    """Equal records; the deepest point may differ only between coincident samples
+    (shared mesh edges repeat a point up to rounding, which then decides the tie)."""
+    assert [tuple(h[k] for k in keys) for h in got] == [tuple(h[k] for k in keys) for h in want]
+    np.testing.assert_allclose(
+        [h["depth"] for h in got], [h["depth"] for h in want], rtol=0, atol=1e-12
+    )
+    for g, w in zip(got, want, strict=True):
+        assert np.linalg.norm(pts[g["point"]] - pts[w["point"]]) < 1e-9
+
+
+CUTTERS = [
+    CUTTER,
+    Cutter(3.0, 0.0, 15.0, holder=(HolderSegment(5.0, 10.0),)),  # flat end, one segment
+    Cutter(
+        4.0,
+        1.0,
+        25.0,
+        holder=(HolderSegment(6.0, 8.0), HolderSegment(4.0, 5.0), HolderSegment(12.0, 30.0)),
+    ),  # a neck narrower than the segment below it: step faces both ways
+]
+
+
+@pytest.mark.parametrize("shank_from", [None, 0.0, 8.0])
+@pytest.mark.parametrize("cutter", CUTTERS, ids=["two", "flat", "neck"])
+def test_compiled_holder_check_equals_numpy(cutter, shank_from):
+    # the tree walk decides whole nodes at once; the per-point reference tests
+    # every point: same records (pose, segment, count, deepest point and depth)
+    rng = np.random.default_rng(31)
+    pts, tips, axes = random_scene(rng, 150)
+    for clearance in (0.0, 0.3):
+        kw = {"clearance": clearance, "shank_from": shank_from}
+        got = holder_collisions(cutter, tips, axes, pts, **kw)
+        want = holder_collisions(cutter, tips, axes, pts, kernel="numpy", **kw)
+        assert_same_records(got, want, pts, ("pose", "segment", "count"))
+        assert len(want) > 20 and max(h["count"] for h in want) > 100  # many hits, deep ones
+        # a prebuilt tree gives the same records
+        tree = point_tree(pts)
+        assert holder_collisions(cutter, tips, axes, pts, tree=tree, **kw) == got
+
+
+def test_buried_holder_counts_every_point():
+    # a holder deep inside a dense box at every pose: counts are the plain
+    # per-pose test of every point (naive_depths), however many points are inside
+    box = trimesh.creation.box(extents=(80.0, 80.0, 30.0))
+    box.apply_translation([0.0, 0.0, 45.0])  # z 30…60: holder segment 0 buried
+    pts = mesh_surface_points(box, 0.5)
+    pts = np.vstack(
+        [pts, np.random.default_rng(4).uniform([-40, -40, 30], [40, 40, 60], (8000, 3))]
+    )
+    tips, axes = vertical_pass(-20.0, 20.0, 5)
+    axes[::2] = [np.sin(0.2), 0.0, np.cos(0.2)]
+    hits = holder_collisions(CUTTER, tips, axes, pts)
+    for i in range(tips.shape[0]):
+        nd = naive_depths(CUTTER, tips[i], axes[i], pts)
+        for seg in (0, 1):
+            inside = [d for d, s in nd if d >= 0 and s == seg]
+            rec = [h for h in hits if h["pose"] == i and h["segment"] == seg]
+            assert len(rec) == (1 if inside else 0)
+            if inside:
+                assert rec[0]["count"] == len(inside) and len(inside) > 500
+                assert rec[0]["depth"] == pytest.approx(max(inside), abs=1e-12)
+
+
+def test_compiled_segment_check_equals_numpy():
+    rng = np.random.default_rng(17)
+    pts, tips, axes = random_scene(rng, 25)
+    for cutter in CUTTERS[:2]:
+        got = segment_collisions(cutter, tips, axes, pts, tol=0.3, shank_from=0.0)
+        want = segment_collisions(cutter, tips, axes, pts, tol=0.3, shank_from=0.0, kernel="numpy")
+        assert_same_records(got, want, pts, ("move", "segment", "count", "s"))
+        assert len(want) > 10
+    with pytest.raises(ValueError, match="kernel"):
+        holder_collisions(CUTTER, tips, axes, pts, kernel="fast")

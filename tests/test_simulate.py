@@ -5,6 +5,7 @@ import pytest
 from scipy.optimize import brentq
 
 from sculptcam.geometry.cutter import Cutter
+from sculptcam.verify import _kernels
 from sculptcam.verify.simulate import (
     blade_grid,
     densify,
@@ -234,8 +235,9 @@ def naive_simulate(cutter, blades, tips, axes):
     return h
 
 
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
 @pytest.mark.parametrize("cutter", [BALL, FILLET, FLAT], ids=["ball", "fillet", "flat"])
-def test_simulate_equals_unculled_minimum(cutter):
+def test_simulate_equals_unculled_minimum(cutter, kernel):
     rng = np.random.default_rng(7)
     # a wavy surface z = 0.4 sin(x/3) cos(y/4) with exact normals
     x, y = np.meshgrid(np.linspace(-12, 12, 61), np.linspace(-12, 12, 61), indexing="ij")
@@ -255,18 +257,94 @@ def test_simulate_equals_unculled_minimum(cutter):
     ax = np.vstack([ax, [[1.0, 1.0, 0.02]]])
     axes = ax / np.linalg.norm(ax, axis=1)[:, None]
     calls = []
+    # the compiled kernel reports progress per chunk of 4096 poses: one call here
     got = simulate(
-        cutter, blades, tips, axes, batch_span=1.5, progress=lambda d, t: calls.append(d)
+        cutter,
+        blades,
+        tips,
+        axes,
+        batch_span=1.5,
+        progress=lambda d, t: calls.append(d),
+        kernel=kernel,
     )
     want = naive_simulate(cutter, blades, tips, axes)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)  # the documented screen bound
-    assert calls[-1] == tips.shape[0] and len(calls) > 3
+    assert calls[-1] == tips.shape[0] and len(calls) >= (1 if kernel == "compiled" else 4)
     # all three outcomes occur: untouched, cut, gouged through to -below
     assert (want == blades.above).any() and (np.abs(want) < 0.5).any() and (want < 0).any()
     # the flank pose alone cuts blades farther than R from its tip
     flank = naive_simulate(cutter, blades, tips[-1:], axes[-1:])
     far = np.linalg.norm(blades.points - tips[-1], axis=1) > cutter.radius + 1.0
     assert (flank[far] < blades.above).any()
+
+
+def test_compiled_simulation_equals_numpy_on_random_scenes():
+    # seeded random blade clouds (random normals, a few duplicates) and wandering
+    # poses: the compiled kernel and the numpy reference agree to the screen bound
+    rng = np.random.default_rng(2024)
+    for cutter in (BALL, FILLET, FLAT, FAT_FILLET):
+        pts = rng.uniform(-8.0, 8.0, (1500, 3)) * [1.0, 1.0, 0.2]
+        pts[-20:] = pts[:20]  # coincident blades with their own normals
+        nrm = random_unit(rng, pts.shape[0]) * [0.5, 0.5, 1.0] + [0.0, 0.0, 1.0]
+        blades = blade_grid(pts, nrm, below=rng.uniform(0.2, 1.5), above=rng.uniform(0.1, 0.8))
+        n = 200
+        tips = np.cumsum(rng.normal(scale=0.4, size=(n, 3)), axis=0) * [1.0, 1.0, 0.3]
+        axes = random_unit(rng, n) * 0.6 + [0.0, 0.0, 1.0]
+        axes /= np.linalg.norm(axes, axis=1)[:, None]
+        got = simulate(cutter, blades, tips, axes)
+        ref = simulate(cutter, blades, tips, axes, kernel="numpy")
+        np.testing.assert_allclose(got, ref, rtol=0, atol=2e-9)
+        assert (ref < blades.above).sum() > 100  # really cut
+    with pytest.raises(ValueError, match="kernel"):
+        simulate(BALL, blades, tips, axes, kernel="fast")
+
+
+@pytest.mark.parametrize(
+    "cutter",
+    [BALL, FLAT, FILLET, FAT_FILLET, SHORT_BALL],
+    ids=lambda c: f"R{c.radius}r{c.corner_radius}L{c.length}",
+)
+def test_compiled_line_interval_equals_numpy(cutter):
+    rng = np.random.default_rng(99)
+    for _ in range(4):
+        tip = rng.uniform(-20.0, 20.0, 3)
+        axis = random_unit(rng, 1)[0]
+        o, d = random_lines(rng, cutter, tip, axis, 200)
+        want = line_cutter_interval(cutter, tip, axis, o, d)
+        got = _kernels.line_intervals(
+            np.tile(tip, (200, 1)),
+            np.tile(axis, (200, 1)),
+            o,
+            d,
+            cutter.radius,
+            cutter.corner_radius,
+            cutter.torus_radius,
+            cutter.length,
+        )
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(np.isnan(g), np.isnan(w))
+            np.testing.assert_allclose(g[~np.isnan(w)], w[~np.isnan(w)], rtol=0, atol=1e-11)
+        assert np.isnan(want[0]).sum() > 10 and (~np.isnan(want[0])).sum() > 100
+
+
+def test_point_tree_balls_hold_their_points():
+    rng = np.random.default_rng(8)
+    for n in (1, 7, 9, 1000, 4099):
+        pts = rng.normal(size=(n, 3)) * [10.0, 3.0, 0.1]
+        pts[n // 2 :] = pts[: n - n // 2]  # duplicates
+        work, perm, lo, hi, centre, radius, first = _kernels.build_tree(pts, _kernels.LEAF)
+        np.testing.assert_array_equal(np.sort(perm), np.arange(n))
+        np.testing.assert_array_equal(work, pts[perm])
+        assert np.all(hi[first:] - lo[first:] <= _kernels.LEAF)
+        for k in range(lo.size):
+            if hi[k] > lo[k]:
+                d = np.linalg.norm(work[lo[k] : hi[k]] - centre[k], axis=1)
+                assert d.max() <= radius[k]
+                if k < first:  # children partition the parent's range
+                    assert lo[2 * k + 1] == lo[k] and hi[2 * k + 2] == hi[k]
+                    assert hi[2 * k + 1] == lo[2 * k + 2]
+            else:
+                assert radius[k] < 0
 
 
 def test_untouched_blades_report_the_stock():

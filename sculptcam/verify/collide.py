@@ -22,6 +22,8 @@ exposed (a step face between segments of radii a < b is exposed for a < ρ ≤ b
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -112,8 +114,96 @@ def _deepest(group_a, group_b, depth, pt, count):
     return group_a[rows], group_b[rows], pt[rows], depth[rows], counts, rows
 
 
-def _hits(cutter, tips, axes, points, tree, clearance, shank_from, chunk=128):
-    """Per (pose, segment) with points inside: pose, segment, deepest point, depth, count."""
+@dataclass(frozen=True)
+class PointTree:
+    """Points in the compiled kernel's kd-tree (`sculptcam.verify._kernels.build_tree`).
+
+    Build once with :func:`point_tree` and pass as ``tree`` to reuse it
+    between calls on the same points.
+    """
+
+    points: np.ndarray
+    ordered: np.ndarray
+    perm: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    first_leaf: int
+
+
+def point_tree(points) -> PointTree:
+    """A :class:`PointTree` over points (n, 3) float, mm."""
+    from sculptcam.verify import _kernels as kn
+
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    ordered, perm, lo, hi, centre, radius, first = kn.build_tree(points, kn.LEAF)
+    return PointTree(points, ordered, perm, lo, hi, centre, radius, int(first))
+
+
+def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel):
+    """Per (pose, segment) with points inside: pose, segment, deepest point, depth, count.
+
+    ``kernel`` 'compiled' walks a :class:`PointTree` (built here unless
+    ``tree`` is one); 'numpy' is the per-point reference (`_hits_numpy`) over
+    a cKDTree. Both give the same rows (ties in depth: the lowest point index).
+    """
+    if kernel == "numpy":
+        if not isinstance(tree, cKDTree):
+            tree = cKDTree(points)
+        return _hits_numpy(cutter, tips, axes, points, tree, clearance, shank_from)
+    if kernel != "compiled":
+        raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
+    from sculptcam.verify import _kernels as kn
+
+    rad, z0, z1 = _stack(cutter, clearance)
+    i64 = np.zeros(0, np.int64)
+    if (rad.size == 0 and shank_from is None) or tips.shape[0] == 0 or points.shape[0] == 0:
+        return i64, i64, i64, np.zeros(0), i64
+    index = None
+    if not isinstance(tree, PointTree) or tree.points.shape != points.shape:
+        # only the points the stack can reach from these tips: the tree is
+        # then built over the neighbourhood of the poses, not the whole object
+        top = max(z1.max(initial=0.0), cutter.length + clearance)
+        far = np.hypot(top, max(rad.max(initial=0.0), cutter.radius + clearance)) + 1e-6
+        lo, hi = tips.min(axis=0) - far, tips.max(axis=0) + far
+        index = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+        if index.size == 0:
+            return i64, i64, i64, np.zeros(0), i64
+        tree = point_tree(points[index])
+    shank = shank_from is not None
+    s_lo = (shank_from if shank_from > 0.0 else -clearance) if shank else 0.0
+    r = float(cutter.corner_radius)
+    flat = shank and shank_from <= 0.0 and r == 0.0
+    pose, seg, pt, depth, count = kn.holder_hits(
+        np.ascontiguousarray(tips),
+        np.ascontiguousarray(axes),
+        tree.ordered,
+        tree.perm,
+        tree.lo,
+        tree.hi,
+        tree.centre,
+        tree.radius,
+        tree.first_leaf,
+        np.ascontiguousarray(rad),
+        np.ascontiguousarray(z0),
+        np.ascontiguousarray(z1),
+        shank,
+        float(cutter.radius + clearance),
+        float(s_lo),
+        float(cutter.length),
+        r,
+        float(cutter.torus_radius),
+        float(clearance),
+        flat,
+    )
+    if index is not None:
+        pt = index[pt]
+    return pose, seg, pt, depth, count
+
+
+def _hits_numpy(cutter, tips, axes, points, tree, clearance, shank_from, chunk=128):
+    """`_hits` per point: every point in balls covering the stack, tested one by one."""
     rad, z0, z1 = _stack(cutter, clearance)
     pieces = [(r_, a, b) for r_, a, b in zip(rad, z0, z1, strict=True)]
     if shank_from is not None:
@@ -187,7 +277,8 @@ def holder_collisions(
     *,
     clearance: float = 0.0,
     shank_from: float | None = None,
-    tree: cKDTree | None = None,
+    tree: cKDTree | PointTree | None = None,
+    kernel: str = "compiled",
 ) -> list[dict]:
     """Poses where a holder cylinder (or the tool body) contains a surface point.
 
@@ -204,8 +295,13 @@ def holder_collisions(
         Also check the tool body (the cutter solid) from this height above
         the tip up to L, e.g. the non-cutting shank above the flutes; 0
         checks the whole cutter, for obstacles that must not even be cut.
-    tree : cKDTree, optional
-        A tree over ``points`` to reuse between calls.
+    tree : PointTree or cKDTree, optional
+        A tree over ``points`` to reuse between calls (:func:`point_tree` for
+        the compiled kernel, a cKDTree for the numpy one; the other kind is
+        rebuilt).
+    kernel : 'compiled' | 'numpy'
+        The numba tree walk (default) or the per-point numpy reference; the
+        same records.
 
     Returns
     -------
@@ -218,9 +314,8 @@ def holder_collisions(
     tips = np.asarray(tips, dtype=float).reshape(-1, 3)
     axes = np.asarray(axes, dtype=float).reshape(-1, 3)
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    if tree is None:
-        tree = cKDTree(points)
-    return _report(*_hits(cutter, tips, axes, points, tree, float(clearance), shank_from))
+    hits = _hits(cutter, tips, axes, points, tree, float(clearance), shank_from, kernel)
+    return _report(*hits)
 
 
 def segment_collisions(
@@ -232,7 +327,8 @@ def segment_collisions(
     tol: float,
     clearance: float = 0.0,
     shank_from: float | None = None,
-    tree: cKDTree | None = None,
+    tree: cKDTree | PointTree | None = None,
+    kernel: str = "compiled",
 ) -> list[dict]:
     """Collisions along the straight moves between consecutive poses.
 
@@ -250,7 +346,7 @@ def segment_collisions(
 
     Parameters
     ----------
-    cutter, tips, axes, points, clearance, shank_from, tree
+    cutter, tips, axes, points, clearance, shank_from, tree, kernel
         As in :func:`holder_collisions`.
     tol : float, mm
         Sampling tolerance (> 0).
@@ -272,8 +368,6 @@ def segment_collisions(
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     if tips.shape[0] < 2:
         return []
-    if tree is None:
-        tree = cKDTree(points)
     c = float(clearance)
     rad, _, z1 = _stack(cutter, c)
     top = z1[-1] if z1.size else cutter.length + c
@@ -285,7 +379,7 @@ def segment_collisions(
     mv = np.append(np.repeat(np.arange(counts.size), counts), counts.size - 1)
     start = np.cumsum(counts) - counts
     frac = np.append((np.arange(st.shape[0] - 1) - start[mv[:-1]]) / counts[mv[:-1]], 1.0)
-    pose, seg, pt, depth, count = _hits(cutter, st, sa, points, tree, c + tol, shank_from)
+    pose, seg, pt, depth, count = _hits(cutter, st, sa, points, tree, c + tol, shank_from, kernel)
     if pose.size == 0:
         return []
     mv_, seg_, pt_, depth_, count_, rows = _deepest(mv[pose], seg, depth - tol, pt, count)

@@ -658,6 +658,7 @@ def simulate(
     *,
     progress: Callable[[int, int], None] | None = None,
     batch_span: float | None = None,
+    kernel: str = "compiled",
 ) -> np.ndarray:
     """Remaining height per blade after every pose of the program.
 
@@ -672,7 +673,12 @@ def simulate(
     progress : callable(done, total), optional
         Called after each batch of poses.
     batch_span : float, optional
-        Motion (mm) covered by one batch of poses; default R.
+        Motion (mm) covered by one batch of poses; default R (numpy kernel).
+    kernel : 'compiled' | 'numpy'
+        'compiled' (default): the numba loops of `sculptcam.verify._kernels`,
+        one pose at a time over a tree of the blade points; 'numpy': the
+        vectorised reference described below. Both give the unculled
+        minimum to 1e-9 mm.
 
     Returns
     -------
@@ -703,6 +709,10 @@ def simulate(
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
     if axes.shape != tips.shape:
         raise ValueError(f"tips and axes must have the same shape, got {tips.shape}, {axes.shape}")
+    if kernel == "compiled":
+        return _simulate_compiled(cutter, blades, tips, axes, progress)[0]
+    if kernel != "numpy":
+        raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
     pts = blades.points
     below, above = blades.below, blades.above
     height = np.full(pts.shape[0], above)
@@ -729,3 +739,50 @@ def simulate(
         if progress is not None:
             progress(done, p)
     return height
+
+
+def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
+    """`simulate` with the compiled kernel; also returns the number of exact tests made.
+
+    The same screen and exact interval as the numpy path, but one pose at a
+    time against the heights all earlier poses left, over a kd-tree of the
+    blade points: a node is skipped when the distance from its centre to the
+    cutter solid exceeds its radius plus ``max(below, above)`` (no blade
+    segment of the node can then meet the solid).
+    """
+    from sculptcam.verify import _kernels as kn
+
+    pts = blades.points
+    height = np.full(pts.shape[0], blades.above)
+    p = tips.shape[0]
+    if p == 0 or pts.shape[0] == 0:
+        return height, 0
+    tp, perm, lo, hi, centre, radius, first_leaf = kn.build_tree(pts, kn.LEAF)
+    tn = np.ascontiguousarray(blades.normals[perm])
+    th = height[perm]
+    n_exact = 0
+    for c0 in range(0, p, chunk):
+        c1 = min(c0 + chunk, p)
+        n_exact += kn.cut(
+            tips[c0:c1],
+            axes[c0:c1],
+            tp,
+            tn,
+            th,
+            lo,
+            hi,
+            centre,
+            radius,
+            first_leaf,
+            blades.below,
+            blades.above,
+            float(cutter.radius),
+            float(cutter.corner_radius),
+            float(cutter.torus_radius),
+            float(cutter.length),
+            _HEIGHT_TOL,
+        )
+        if progress is not None:
+            progress(c1, p)
+    height[perm] = th
+    return height, int(n_exact)

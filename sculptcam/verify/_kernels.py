@@ -1,0 +1,555 @@
+"""Compiled (numba) twins of the cut simulation and the holder check — same math, in loops.
+
+Why: on a chair-seat program (~170 k poses, ~120 k blades) the numpy
+simulation spends its time in ~20 000 small vectorised calls (screens and
+Newton iterations over a few hundred pairs each), and the numpy holder check
+lists every point inside the holder through Python lists (a holder buried in
+an obstacle holds ~8 000 samples at each of ~30 000 poses: minutes). Here
+each pose walks a point tree (:func:`build_tree`) and tests only the nodes
+that can matter:
+
+* cut simulation: a node is skipped when the distance from its centre to the
+  cutter solid exceeds its radius plus the blade length (the distance is
+  1-Lipschitz, so no blade segment of the node can meet the solid); the
+  blades of the other leaves get the same remaining-segment screen and exact
+  line/cutter interval as :func:`sculptcam.verify.simulate.simulate`, one pose
+  at a time against the heights left by all earlier poses.
+* holder check: a node whose bounding ball lies outside every grown holder
+  piece is skipped; one that lies inside exactly one piece (and outside the
+  others) adds all its points to that piece's count at once, and is opened
+  only while its depth bound can still beat the deepest point found so far.
+  Counts, deepest depths and deepest points are those of the per-point
+  definition (``collide._hits_numpy``); ties go to the lowest point index.
+
+The numpy implementations stay as the references the tests compare these to.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: points per leaf of the point tree
+LEAF = 8
+#: margin (mm) of the whole-node inside/outside decisions of the holder check,
+#: far above the rounding of the per-point test, far below any sampling step
+_NODE_EPS = 1e-9
+_STACK = 256
+
+
+# --------------------------------------------------------------------------
+# point tree
+
+
+@njit(cache=True)
+def _nth(work, perm, axis, lo, hi, k):
+    """Reorder rows lo:hi of ``work`` (and ``perm``) so row k holds the k-th coordinate
+    along ``axis``, smaller ones before it and larger ones after (Hoare selection)."""
+    left = lo
+    right = hi - 1
+    while right > left:
+        piv = work[(left + right) // 2, axis]
+        i = left
+        j = right
+        while i <= j:
+            while work[i, axis] < piv:
+                i += 1
+            while work[j, axis] > piv:
+                j -= 1
+            if i <= j:
+                for d in range(3):
+                    t = work[i, d]
+                    work[i, d] = work[j, d]
+                    work[j, d] = t
+                t2 = perm[i]
+                perm[i] = perm[j]
+                perm[j] = t2
+                i += 1
+                j -= 1
+        if k <= j:
+            right = j
+        elif k >= i:
+            left = i
+        else:
+            break
+
+
+@njit(cache=True)
+def build_tree(points, leaf):
+    """Balanced kd-tree in implicit layout (node k has children 2k + 1, 2k + 2).
+
+    Returns the points in tree order, ``perm`` (tree order → point index),
+    node ranges ``lo, hi`` into them, node ball ``centre`` (bounding-box
+    centre) and ``radius`` (a hair more than the largest distance of a node
+    point from it; -1 for an empty node), and the index of the first leaf.
+    """
+    n = points.shape[0]
+    depth = 0
+    while (n + (1 << depth) - 1) >> depth > leaf:
+        depth += 1
+    n_nodes = (1 << (depth + 1)) - 1
+    first_leaf = (1 << depth) - 1
+    work = points.copy()
+    perm = np.arange(n)
+    lo = np.zeros(n_nodes, np.int64)
+    hi = np.zeros(n_nodes, np.int64)
+    centre = np.zeros((n_nodes, 3))
+    radius = np.full(n_nodes, -1.0)
+    mn = np.empty(3)
+    mx = np.empty(3)
+    hi[0] = n
+    for k in range(n_nodes):
+        a = lo[k]
+        b = hi[k]
+        if b > a:
+            for d in range(3):
+                mn[d] = np.inf
+                mx[d] = -np.inf
+            for i in range(a, b):
+                for d in range(3):
+                    x = work[i, d]
+                    mn[d] = min(mn[d], x)
+                    mx[d] = max(mx[d], x)
+            for d in range(3):
+                centre[k, d] = 0.5 * (mn[d] + mx[d])
+            r2 = 0.0
+            for i in range(a, b):
+                s = 0.0
+                for d in range(3):
+                    e = work[i, d] - centre[k, d]
+                    s += e * e
+                r2 = max(r2, s)
+            radius[k] = math.sqrt(r2) * (1.0 + 1e-12) + 1e-12
+        if k < first_leaf:
+            m = (a + b) // 2
+            if b - a > 1:
+                axis = 0
+                for d in range(1, 3):
+                    if mx[d] - mn[d] > mx[axis] - mn[axis]:
+                        axis = d
+                _nth(work, perm, axis, a, b, m)
+            lo[2 * k + 1] = a
+            hi[2 * k + 1] = m
+            lo[2 * k + 2] = m
+            hi[2 * k + 2] = b
+    return work, perm, lo, hi, centre, radius, first_leaf
+
+
+# --------------------------------------------------------------------------
+# exact line / cutter intersection (scalar twins of simulate.py)
+
+
+@njit(cache=True)
+def _cyl(z0, dz, a, b, c, radius, z_lo, z_hi):
+    lo = -np.inf
+    hi = np.inf
+    cc = c - radius * radius
+    if a <= 1e-300:
+        if cc > 0.0:
+            return np.nan, np.nan
+    else:
+        disc = b * b - a * cc
+        if disc < 0.0:
+            return np.nan, np.nan
+        sq = math.sqrt(disc)
+        q = -(b + math.copysign(sq, b))
+        r1 = q / a
+        r2 = r1 if q == 0.0 else cc / q
+        lo = min(r1, r2)
+        hi = max(r1, r2)
+    if dz == 0.0:
+        if z0 < z_lo or z0 > z_hi:
+            return np.nan, np.nan
+    else:
+        s1 = (z_lo - z0) / dz
+        s2 = (z_hi - z0) / dz
+        lo = max(lo, min(s1, s2))
+        hi = min(hi, max(s1, s2))
+    if lo > hi:
+        return np.nan, np.nan
+    return lo, hi
+
+
+@njit(cache=True)
+def _ball(z0, dz, a, b, c, r):
+    zc = z0 - r
+    bb = b + zc * dz
+    cc = c + zc * zc - r * r
+    disc = bb * bb - cc
+    if disc < 0.0:
+        return np.nan, np.nan
+    sq = math.sqrt(disc)
+    q = -(bb + math.copysign(sq, bb))
+    r2 = 0.0 if q == 0.0 else cc / q
+    lo = min(q, r2)
+    hi = max(q, r2)
+    if dz > 0.0:
+        hi = min(hi, (r - z0) / dz)
+    elif dz < 0.0:
+        lo = max(lo, (r - z0) / dz)
+    elif z0 > r:
+        return np.nan, np.nan
+    if lo > hi:
+        return np.nan, np.nan
+    return lo, hi
+
+
+@njit(cache=True)
+def _puck_entry(s, s_end, z0c, dz, a, b, c, rp, r):
+    for _ in range(200):
+        zc = z0c + s * dz
+        rho = math.sqrt(max(a * s * s + 2.0 * b * s + c, 0.0))
+        e = max(rho - rp, 0.0)
+        dist = math.hypot(zc, e)
+        f = dist - r
+        if f <= 0.0:
+            return s
+        drho = (a * s + b) / rho if e > 0.0 else 0.0
+        df = (zc * dz + e * drho) / dist
+        if df >= 0.0:
+            return np.nan
+        step = -f / df
+        s_new = s + step
+        if s_new > s_end:
+            return np.nan
+        if abs(step) <= 1e-13 * (1.0 + abs(s)):
+            return s_new
+        s = s_new
+    return np.nan
+
+
+@njit(cache=True)
+def _torus(z0, dz, a, b, c, rp, r, radius):
+    lo, hi = _cyl(z0, dz, a, b, c, radius, 0.0, r)
+    if math.isnan(lo):
+        return np.nan, np.nan
+    rho2_lo = a * lo * lo + 2.0 * b * lo + c
+    rho2_hi = a * hi * hi + 2.0 * b * hi + c
+    if rho2_lo <= rp * rp and rho2_hi <= rp * rp:
+        return lo, hi
+    z0c = z0 - r
+    ent = _puck_entry(lo, hi, z0c, dz, a, b, c, rp, r)
+    ext = -_puck_entry(-hi, -lo, z0c, -dz, a, -b, c, rp, r)
+    if math.isnan(ent) or math.isnan(ext):
+        return np.nan, np.nan
+    return ent, ext
+
+
+@njit(cache=True)
+def line_interval(tip, axis, o, d, big_r, r, rp, length):
+    """Entry and exit of the line ``o + t d`` through the cutter solid (NaN: miss)."""
+    w0 = o[0] - tip[0]
+    w1 = o[1] - tip[1]
+    w2 = o[2] - tip[2]
+    t0 = -(w0 * d[0] + w1 * d[1] + w2 * d[2])
+    w0 += t0 * d[0]
+    w1 += t0 * d[1]
+    w2 += t0 * d[2]
+    z0 = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
+    dz = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2]
+    u0 = w0 - z0 * axis[0]
+    u1 = w1 - z0 * axis[1]
+    u2 = w2 - z0 * axis[2]
+    v0 = d[0] - dz * axis[0]
+    v1 = d[1] - dz * axis[1]
+    v2 = d[2] - dz * axis[2]
+    a = v0 * v0 + v1 * v1 + v2 * v2
+    b = u0 * v0 + u1 * v1 + u2 * v2
+    c = u0 * u0 + u1 * u1 + u2 * u2
+    lo, hi = _cyl(z0, dz, a, b, c, big_r, r, length)
+    if r > 0.0:
+        if rp == 0.0:
+            lo2, hi2 = _ball(z0, dz, a, b, c, r)
+        else:
+            lo2, hi2 = _torus(z0, dz, a, b, c, rp, r, big_r)
+        if math.isnan(lo):
+            lo = lo2
+        elif not math.isnan(lo2):
+            lo = min(lo, lo2)
+        if math.isnan(hi):
+            hi = hi2
+        elif not math.isnan(hi2):
+            hi = max(hi, hi2)
+    return lo + t0, hi + t0
+
+
+@njit(cache=True)
+def line_intervals(tips, axes, origins, dirs, big_r, r, rp, length):
+    """:func:`line_interval` over rows (for the tests)."""
+    n = origins.shape[0]
+    t_in = np.empty(n)
+    t_out = np.empty(n)
+    for i in range(n):
+        t_in[i], t_out[i] = line_interval(
+            tips[i], axes[i], origins[i], dirs[i], big_r, r, rp, length
+        )
+    return t_in, t_out
+
+
+@njit(cache=True)
+def _frame(x0, x1, x2, tip, axis):
+    """(ρ, z) of a point in the tool frame (radial vector itself, as numpy's)."""
+    w0 = x0 - tip[0]
+    w1 = x1 - tip[1]
+    w2 = x2 - tip[2]
+    z = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
+    w0 -= z * axis[0]
+    w1 -= z * axis[1]
+    w2 -= z * axis[2]
+    return math.sqrt(w0 * w0 + w1 * w1 + w2 * w2), z
+
+
+@njit(cache=True)
+def _outside_distance(z, rho, big_r, r, rp, length):
+    if z >= r:
+        return math.hypot(max(rho - big_r, 0.0), max(z - length, 0.0))
+    return max(math.hypot(max(rho - rp, 0.0), z - r) - r, 0.0)
+
+
+# --------------------------------------------------------------------------
+# cut simulation
+
+
+@njit(cache=True)
+def cut(
+    tips,
+    axes,
+    pts,
+    nrm,
+    height,
+    lo,
+    hi,
+    centre,
+    radius,
+    first_leaf,
+    below,
+    above,
+    big_r,
+    r,
+    rp,
+    length,
+    height_tol,
+):
+    """Lower ``height`` (tree order) by every pose in turn; returns the exact tests made."""
+    reach = max(below, above)
+    stack = np.empty(_STACK, np.int64)
+    mid = np.empty(3)
+    n_exact = 0
+    for p in range(tips.shape[0]):
+        tip = tips[p]
+        axis = axes[p]
+        top_s = 0
+        stack[0] = 0
+        top_s = 1
+        while top_s > 0:
+            top_s -= 1
+            k = stack[top_s]
+            if radius[k] < 0.0:
+                continue
+            rho, z = _frame(centre[k, 0], centre[k, 1], centre[k, 2], tip, axis)
+            if _outside_distance(z, rho, big_r, r, rp, length) > radius[k] + reach:
+                continue
+            if k < first_leaf:
+                stack[top_s] = 2 * k + 1
+                stack[top_s + 1] = 2 * k + 2
+                top_s += 2
+                continue
+            for j in range(lo[k], hi[k]):
+                top = height[j] - height_tol
+                if top <= -below:
+                    continue
+                half = 0.5 * (top + below)
+                off = 0.5 * (top - below)
+                for d in range(3):
+                    mid[d] = pts[j, d] + off * nrm[j, d]
+                rho, z = _frame(mid[0], mid[1], mid[2], tip, axis)
+                if _outside_distance(z, rho, big_r, r, rp, length) > half + 1e-10:
+                    continue
+                n_exact += 1
+                t_in, t_out = line_interval(tip, axis, pts[j], nrm[j], big_r, r, rp, length)
+                if t_in <= above and t_out >= -below:
+                    v = max(t_in, -below)
+                    if v < height[j]:
+                        height[j] = v
+    return n_exact
+
+
+# --------------------------------------------------------------------------
+# holder check
+
+
+@njit(cache=True)
+def _point_depth(rho, z, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, flat):
+    """Depth and piece of one point, as collide._holder_depth and _shank_depth."""
+    best = -np.inf
+    seg = -2
+    k = hrad.size
+    for i in range(k):
+        if rho <= hrad[i] and z >= hz0[i] and z <= hz1[i]:
+            d = hrad[i] - rho
+            bottom = z - hz0[i]
+            top = hz1[i] - z
+            if i == 0 or rho > hrad[i - 1]:
+                d = min(d, bottom)
+            if i == k - 1 or rho > hrad[i + 1]:
+                d = min(d, top)
+            if d > best:
+                best = d
+                seg = i
+    if shank:
+        if z >= s_lo and z <= s_len:
+            if z >= r or r <= 0.0:
+                ds = s_rad - rho
+            else:
+                ds = r + c - math.hypot(max(rho - rp, 0.0), z - r)
+            if flat:
+                ds = min(ds, z + c)
+            if ds > best:
+                best = ds
+                seg = -1
+    return best, seg
+
+
+@njit(cache=True)
+def holder_hits(
+    tips,
+    axes,
+    pts,
+    perm,
+    lo,
+    hi,
+    centre,
+    radius,
+    first_leaf,
+    hrad,
+    hz0,
+    hz1,
+    shank,
+    s_rad,
+    s_lo,
+    s_len,
+    r,
+    rp,
+    c,
+    flat,
+):
+    """Per (pose, piece) with points inside: pose, piece, deepest point, depth, count.
+
+    Pieces: holder segments 0…k-1 (grown ``hrad, hz0, hz1``) and, with
+    ``shank``, the tool body (piece -1). Rows sorted by pose, then piece
+    (-1 first), as ``collide._hits_numpy``.
+    """
+    k = hrad.size
+    n_piece = k + (1 if shank else 0)
+    # piece q: holder segment q for q < k, the body for q == k
+    p_rad = np.empty(n_piece)
+    p_lo = np.empty(n_piece)
+    p_hi = np.empty(n_piece)
+    in_lo = np.empty(n_piece)  # lower end of the slab where a ball inside is wholly inside
+    for q in range(k):
+        p_rad[q] = hrad[q]
+        p_lo[q] = hz0[q]
+        p_hi[q] = hz1[q]
+        in_lo[q] = hz0[q]
+    if shank:
+        p_rad[k] = s_rad
+        p_lo[k] = s_lo
+        p_hi[k] = s_len
+        in_lo[k] = max(s_lo, r)  # the rounded bottom is never decided whole
+    n_pose = tips.shape[0]
+    out_pose = np.empty(n_pose * n_piece, np.int64)
+    out_seg = np.empty(n_pose * n_piece, np.int64)
+    out_pt = np.empty(n_pose * n_piece, np.int64)
+    out_depth = np.empty(n_pose * n_piece)
+    out_count = np.empty(n_pose * n_piece, np.int64)
+    n_out = 0
+    best = np.empty(n_piece)
+    best_j = np.empty(n_piece, np.int64)
+    count = np.zeros(n_piece, np.int64)
+    stack = np.empty(_STACK, np.int64)
+    eps = _NODE_EPS
+    for p in range(n_pose):
+        tip = tips[p]
+        axis = axes[p]
+        for q in range(n_piece):
+            best[q] = -np.inf
+            best_j[q] = -1
+            count[q] = 0
+        stack[0] = 0
+        top_s = 1
+        while top_s > 0:
+            top_s -= 1
+            nd = stack[top_s]
+            h = radius[nd]
+            if h < 0.0:
+                continue
+            rho, z = _frame(centre[nd, 0], centre[nd, 1], centre[nd, 2], tip, axis)
+            n_touch = 0
+            inside = -1
+            for q in range(n_piece):
+                if rho - h > p_rad[q] + eps or z + h < p_lo[q] - eps or z - h > p_hi[q] + eps:
+                    continue
+                n_touch += 1
+                if rho + h < p_rad[q] - eps and z - h > in_lo[q] + eps and z + h < p_hi[q] - eps:
+                    inside = q
+            if n_touch == 0:
+                continue
+            if n_touch == 1 and inside >= 0:
+                q = inside
+                # depth bound over the ball: the side wall, and the faces always exposed
+                ub = p_rad[q] - rho + h
+                if q < k:
+                    if q == 0:
+                        ub = min(ub, z + h - p_lo[q])
+                    if q == k - 1:
+                        ub = min(ub, p_hi[q] - z + h)
+                if ub < best[q]:
+                    count[q] += hi[nd] - lo[nd]
+                    continue
+            if nd < first_leaf:
+                # open the child nearer the axis first: deeper points raise the bound early
+                c1 = 2 * nd + 1
+                c2 = 2 * nd + 2
+                r1, _ = _frame(centre[c1, 0], centre[c1, 1], centre[c1, 2], tip, axis)
+                r2, _ = _frame(centre[c2, 0], centre[c2, 1], centre[c2, 2], tip, axis)
+                if r1 < r2:
+                    stack[top_s] = c2
+                    stack[top_s + 1] = c1
+                else:
+                    stack[top_s] = c1
+                    stack[top_s + 1] = c2
+                top_s += 2
+                continue
+            for i in range(lo[nd], hi[nd]):
+                rr, zz = _frame(pts[i, 0], pts[i, 1], pts[i, 2], tip, axis)
+                d, seg = _point_depth(
+                    rr, zz, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, flat
+                )
+                if not d >= 0.0:
+                    continue
+                q = k if seg == -1 else seg
+                count[q] += 1
+                j = perm[i]
+                if d > best[q] or (d == best[q] and j < best_j[q]):
+                    best[q] = d
+                    best_j[q] = j
+        # rows: body first (piece -1), then the holder segments
+        for t in range(n_piece):
+            q = k if (shank and t == 0) else (t - 1 if shank else t)
+            if count[q] == 0:
+                continue
+            out_pose[n_out] = p
+            out_seg[n_out] = -1 if q == k else q
+            out_pt[n_out] = best_j[q]
+            out_depth[n_out] = best[q]
+            out_count[n_out] = count[q]
+            n_out += 1
+    return (
+        out_pose[:n_out],
+        out_seg[:n_out],
+        out_pt[:n_out],
+        out_depth[:n_out],
+        out_count[:n_out],
+    )
