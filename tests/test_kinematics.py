@@ -283,3 +283,68 @@ def test_plan_pass_follows_the_nearest_solution_point_by_point():
     for i in range(1, n):
         want = solve_near(M, tips[i : i + 1], axes[i : i + 1], seg.joints[i - 1 : i])[0]
         assert np.array_equal(seg.joints[i], want), i
+
+
+def test_arc_min_tilt_matches_a_dense_slerp():
+    from sculptcam.postproc.kinematics import arc_min_tilt
+
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(200, 3))
+    b = a + rng.normal(scale=0.4, size=(200, 3))
+    a[:, 2], b[:, 2] = np.abs(a[:, 2]), np.abs(b[:, 2])
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    got = arc_min_tilt(a, b)
+    omega = np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1, 1))[:, None]
+    t = np.linspace(0.0, 1.0, 20001)[None, :]
+    w0, w1 = np.sin((1 - t) * omega) / np.sin(omega), np.sin(t * omega) / np.sin(omega)
+    z = w0 * a[:, 2:3] + w1 * b[:, 2:3]
+    dense = np.arccos(np.clip(z.max(axis=1), -1, 1))
+    assert np.allclose(got, dense, atol=1e-6)
+    # an arc through the pole, and one that is a single point
+    x = tilted([10.0, 10.0], [0.0, 180.0])
+    assert arc_min_tilt(x[0], x[1]) == pytest.approx(0.0, abs=1e-12)
+    assert arc_min_tilt(x[0], x[0]) == pytest.approx(math.radians(10.0))
+
+
+def near_pole_pass(miss_deg=0.5, n=4):
+    """A straight cut whose axes lie on a great circle passing miss_deg from the pole.
+
+    With 4 points the azimuth turns 152° between the middle two.
+    """
+    x = np.linspace(-20.0, 20.0, n)
+    tips = np.c_[x, np.full(n, 5.0), np.full(n, 5.0)]
+    t = np.radians(np.linspace(-6.0, 6.0, n))
+    axes = np.c_[np.sin(t), np.full(n, math.sin(math.radians(miss_deg))), np.cos(t)]
+    return tips, axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
+def test_near_the_pole_outside_the_cone_the_branch_is_kept():
+    # nearest-in-joint-space would flip A's sign half way (C + 180° is nearer than the
+    # azimuth's turn), and joint motion between the two branches passes through the
+    # vertical axis, 1° away from every CL axis: the branch is kept, C turns instead
+    tips, axes = near_pole_pass()
+    (seg,) = plan_pass(M, tips, axes)
+    a, c = np.degrees(seg.joints[:, 3]), np.degrees(seg.joints[:, 4])
+    assert np.all(a < 0)
+    assert np.all(np.diff(c) * np.sign(c[-1] - c[0]) > 0) and abs(c[-1] - c[0]) > 90.0
+    _, got = forward(M, seg.joints)
+    assert np.abs(got - axes).max() < 1e-12
+
+
+def test_near_the_pole_linearisation_converges_on_one_branch():
+    from sculptcam.postproc.linearize import block_deviation, linearize
+
+    tips, axes = near_pole_pass()
+    (seg,) = plan_pass(M, tips, axes)
+    p, v, q, src = linearize(M, tips, axes, seg.joints, 0.01)
+    owner = np.minimum(np.floor(src[:-1]).astype(int), len(tips) - 2)
+    assert block_deviation(M, q[:-1], q[1:], tips[owner], tips[owner + 1]).max() <= 0.01
+    assert np.all(q[:, 3] < 0)  # no point on the other branch
+    t, got = forward(M, q)
+    assert np.abs(t - p).max() < 1e-9 and np.abs(got - v).max() < 1e-9
+    # joint interpolation between the blocks stays near the CL axis arc (no pole detour)
+    s = np.linspace(0, 1, 33)[None, :, None]
+    _, mid = forward(M, q[:-1, None, :] + s * (q[1:] - q[:-1])[:, None, :])
+    tilt = np.degrees(np.arccos(np.clip(mid[..., 2], -1, 1)))
+    assert tilt.min() > 0.4

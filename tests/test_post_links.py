@@ -163,3 +163,48 @@ def test_footprint_sweep_bounds_a_point_between_rotation_samples():
     # and a point that never comes near is not counted
     scene = ClearancePoints(np.array([[0.0, 0.0, 30.0]]), 1.0, 0.0)
     assert _footprint_sweep(M, scene, origin, q0, q1, True, False) == -np.inf
+
+
+def _pillar(tip, height):
+    """A thin pillar (points) of radius 1 around a part-frame point, down ``height`` from it."""
+    ring = np.c_[np.cos(np.linspace(0, 2 * np.pi, 9)), np.sin(np.linspace(0, 2 * np.pi, 9))]
+    zs = tip[2] - np.linspace(0.0, height, 11)
+    return np.array([[tip[0] + dx, tip[1] + dy, z] for z in zs for dx, dy in [(0, 0), *ring]])
+
+
+def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
+    """Pillars that sweep under the tool mid-turn over the end and over the start."""
+    cl, plate, box = _case()
+    _, joints, kind, origin = _post(cl, box, _scene(plate))
+    pairs = list(_air_pairs(joints, kind))
+    a, b = next(
+        (p, q) for p, q in pairs[1:] if np.allclose(p[:2], q[:2]) and abs(q[4] - p[4]) > 0.5
+    )
+    start = next(q for p, q in pairs if np.allclose(q[3:], b[3:]) and not np.allclose(q[:2], a[:2]))
+    top = M.axis("Z").max
+    pillars = []
+    for xy in (a[:2], start[:2]):
+        # the table point under the tool half way through the turn, near the Z limit
+        mid = np.r_[xy, top - 5.0, 0.5 * (a[3:] + b[3:])]
+        tip, _ = forward(M, mid, origin)
+        pillars.append(_pillar(tip, 30.0))
+    pts = np.r_[plate, *pillars]
+    # turning over either pass would need the tip above the Z limit
+    with pytest.raises(UnsafeError):
+        from sculptcam.postproc.post import _link_height
+
+        scene = _scene(pts)
+        _link_height(M, None, origin, a, b, OPT.clearance, "test", scene, traverse=True)
+    res, j2, k2, o2 = _post(cl, box, _scene(pts), tmp=tmp_path)
+    assert "reorient clear of the scene" in res.program
+    assert _brute_force_clear(j2, k2, pts, o2) >= 4
+    # the turn happened away from both passes, at an X or Y travel limit
+    turns = [(p, q) for p, q in _air_pairs(j2, k2) if abs(q[4] - p[4]) > 0.5 and p[2] == q[2]]
+    lo, hi = M.lower, M.upper
+    assert any(
+        np.isclose(p[0], lo[0])
+        or np.isclose(p[0], hi[0])
+        or np.isclose(p[1], lo[1])
+        or np.isclose(p[1], hi[1])
+        for p, _ in turns
+    )

@@ -208,6 +208,9 @@ class ClearancePoints:
         every obstacle mesh
     radius : float, mm, ρ: the tool's largest radius (cutter and holder)
     spacing : float, mm: every scene point is within ``spacing`` of a sample
+
+    The tool is a ρ-column unbounded upward: the spindle continues the holder's
+    top (the A-map's model, docs/amap.md), so nothing is ever above the tool.
     """
 
     points: np.ndarray
@@ -239,7 +242,8 @@ def job_clearance_points(
     between samples, as for `job_boxes`). Obstacle meshes are subdivided to edges
     ≤ ``mesh_spacing`` (`scene.sample_mesh`): every mesh point is within
     ``mesh_spacing`` / √3 of a sample. ``spacing`` is the larger of the two;
-    ``radius`` is the largest of the cutter's and the holder segments' radii.
+    ``radius`` is the largest of the cutter's and the holder segments' radii;
+    ``length`` is infinite (the spindle above the holder, docs/amap.md).
 
     Raises
     ------

@@ -188,6 +188,43 @@ def _nearest_angles(tilt, phi, vx, vy, a_ref, c_ref, cone: float):
     return a, c
 
 
+def arc_min_tilt(a, b) -> np.ndarray:
+    """Smallest tilt from +Z along the great-circle arcs a → b (the axis slerp), rad.
+
+    Parameters
+    ----------
+    a, b : (..., 3) float, unit axes (the arc is the shorter one; a = b: a point)
+
+    Returns
+    -------
+    (...,) float, rad: the angle between +Z and the arc's nearest point, which is
+    the foot of +Z on the arc's great circle when that lies between a and b,
+    else the nearer end.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ends = np.minimum(
+        np.arccos(np.clip(a[..., 2], -1.0, 1.0)), np.arccos(np.clip(b[..., 2], -1.0, 1.0))
+    )
+    n = np.cross(a, b)
+    nn = np.linalg.norm(n, axis=-1)
+    ok = nn > 1e-15
+    n = n / np.where(ok, nn, 1.0)[..., None]
+    # foot of +Z on the great circle: z − (z·n) n, normalised
+    foot = np.zeros(np.broadcast_shapes(a.shape, b.shape))
+    foot[..., 2] = 1.0
+    foot = foot - n[..., 2:3] * n
+    fl = np.linalg.norm(foot, axis=-1)
+    inside = ok & (fl > 1e-15)
+    foot = foot / np.where(inside, fl, 1.0)[..., None]
+    # between a and b: a × foot and foot × b both turn the way a × b does
+    inside &= (np.einsum("...i,...i->...", np.cross(a, foot), n) >= 0.0) & (
+        np.einsum("...i,...i->...", np.cross(foot, b), n) >= 0.0
+    )
+    mid = np.arccos(np.clip(foot[..., 2], -1.0, 1.0))
+    return np.where(inside, np.minimum(mid, ends), ends)
+
+
 def within_limits(machine: Machine, joints) -> np.ndarray:
     """(...,) bool: every axis inside its limits (program values, with 1e-9 slack)."""
     q = np.asarray(joints, dtype=float)
@@ -259,11 +296,17 @@ class Segment:
     joints: np.ndarray
 
 
-def _follow(tilt, phi, axis, start, branch_p, c_ref, cone):
-    """Nearest-in-joint-space joint angles (formula values) from ``start`` to the end.
+def _follow(tilt, phi, axis, start, branch_p, c_ref, cone, pole):
+    """Joint angles (formula values) from ``start`` to the end, branch-continuous.
 
     ``branch_p`` picks the solution at ``start``; its C is unwound to ``c_ref``.
-    The choice is sequential: one `_nearest_angles` call per point.
+    The choice is sequential. From a point outside the singularity cone to the
+    next one, where the CL axis arc between them (``pole[i - 1]``, `arc_min_tilt`)
+    stays outside the cone too, the branch is kept (the sign of A: joint motion
+    between two axes on different branches would take the tool through the
+    vertical, away from the CL's axes), C the azimuth unwound to the last C;
+    elsewhere (through or in the cone) the nearest in joint space
+    (`_nearest_angles`), which prefers the A-sign flip through the pole.
     """
     n = len(tilt)
     a_out = [0.0] * (n - start)
@@ -277,8 +320,15 @@ def _follow(tilt, phi, axis, start, branch_p, c_ref, cone):
     a, c = (float(a_p), float(c_p)) if branch_p else (float(a_n), float(c_n))
     a_out[0], c_out[0] = a, c
     for i in range(start + 1, n):
-        a, c = _nearest_angles(tilt[i], phi[i], axis[i][0], axis[i][1], a, c, cone)
-        a, c = float(a), float(c)
+        if tilt[i] >= cone and tilt[i - 1] >= cone and pole[i - 1] >= cone:
+            if a < 0.0:
+                a, c = -tilt[i], phi[i] + TWO_PI * round((c - phi[i]) / TWO_PI)
+            else:
+                phi_p = phi[i] + math.pi
+                a, c = tilt[i], phi_p + TWO_PI * round((c - phi_p) / TWO_PI)
+        else:
+            a, c = _nearest_angles(tilt[i], phi[i], axis[i][0], axis[i][1], a, c, cone)
+            a, c = float(a), float(c)
         a_out[i - start], c_out[i - start] = a, c
     return np.array(a_out), np.array(c_out)
 
@@ -360,6 +410,7 @@ def plan_pass(
         raise UnsafeError(f"pass {pass_index}, point {i}: {why}")
 
     tilt_l, phi_l, axes_l = tilt.tolist(), phi.tolist(), axes.tolist()
+    pole_l = arc_min_tilt(axes[:-1], axes[1:]).tolist()
     prefer_p = (machine.preferred_a_sign == "positive") == (s[3] > 0)
     order = (True, False) if prefer_p else (False, True)
     segments: list[Segment] = []
@@ -374,7 +425,7 @@ def plan_pass(
             if turns and not c_limited:
                 break
             c0 = c_ref + TWO_PI * turns
-            ak, ck = _follow(tilt_l, phi_l, axes_l, start, branch_p, c0, cone)
+            ak, ck = _follow(tilt_l, phi_l, axes_l, start, branch_p, c0, cone, pole_l)
             joints = joints_from_angles(machine, tips[start:], ak * s[3], ck * s[4], part_origin)
             ok = within_limits(machine, joints)
             reach = len(ok) if ok.all() else int(np.argmin(ok))  # points inside, from start

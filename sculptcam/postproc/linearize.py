@@ -15,7 +15,13 @@ import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.machine import Machine
-from sculptcam.postproc.kinematics import forward, joints_from_angles, solve_near
+from sculptcam.postproc.kinematics import (
+    azimuth,
+    forward,
+    joints_from_angles,
+    solve_near,
+    unwind,
+)
 
 #: interior check points per block
 CHECKS = 7
@@ -133,6 +139,18 @@ def linearize(
         q_lerp = 0.5 * (joints[bad] + joints[bad + 1])
         q_mid = solve_near(machine, p_mid, v_mid, q_lerp, part_origin)
         a0, a1 = joints[bad, 3] * s[3], joints[bad + 1, 3] * s[3]
+        # both ends on one branch outside the cone: the new point on that branch too
+        # (nearest-in-joint-space could take the other one where C turns fast)
+        tilt = np.arccos(np.clip(v_mid[:, 2], -1.0, 1.0))
+        same = (np.abs(a0) >= cone) & (np.abs(a1) >= cone) & (tilt >= cone)
+        same &= np.sign(a0) == np.sign(a1)
+        if same.any():
+            sign = np.sign(a0[same])
+            phi = azimuth(v_mid[same]) + np.where(sign > 0, math.pi, 0.0)
+            c = unwind(phi, q_lerp[same, 4] * s[4])
+            q_mid[same] = joints_from_angles(
+                machine, p_mid[same], sign * tilt[same] * s[3], c * s[4], part_origin
+            )
         held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (joints[bad, 4] == joints[bad + 1, 4])
         if held.any():
             q_mid[held] = joints_from_angles(

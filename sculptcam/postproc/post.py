@@ -233,28 +233,37 @@ def _segment_distance(xy, p0, p1) -> np.ndarray:
 def _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse) -> float:
     """Formula Z of the highest scene point that can reach the tool during a link.
 
+    The rotaries turn from ``q_from`` to ``q_to`` with the tool's XY held at
+    ``q_from``'s (`_rotation_sweep`), then (with ``traverse``) the tool moves in
+    XY to ``q_to``'s at ``q_to``'s angles (`_traverse_sweep`).
+    """
+    best = _rotation_sweep(machine, scene, origin, q_from[:2], q_from, q_to, known_xy)
+    if traverse:
+        best = max(best, _traverse_sweep(machine, scene, origin, q_to, q_from[:2], q_to[:2]))
+    return best
+
+
+def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> float:
+    """Formula Z of the highest scene point that can reach the tool while A, C turn.
+
     During a link the tool (cutter and holder, largest radius ρ = ``scene.radius``)
-    is vertical in the machine frame. The rotaries turn joint-linearly from
-    ``q_from`` to ``q_to`` with the tool's XY held at ``q_from``'s, then (with
-    ``traverse``) the tool moves in XY to ``q_to``'s at the link height. Only
-    scene points whose machine-frame XY distance from the tool axis gets below ρ
-    can hit it; the answer is the highest machine z of those (the tip at or above
-    it clears them; the descent at ``q_to`` and the retract at ``q_from`` are in
-    the same columns).
+    is vertical in the machine frame, its axis at program ``xy``. The rotaries turn
+    joint-linearly from ``q_from``'s A, C to ``q_to``'s. Only scene points whose
+    machine-frame XY distance from the tool axis gets below ρ can hit it; the
+    answer is the highest machine z of those (the tip at or above it clears them).
 
     Bound. The rotation is sampled at n + 1 poses, δa = |ΔA|/n, δc = |ΔC|/n ≤
     LINK_STEP (0.5°). A table point p moves at speed ≤ |Ȧ| |Rz(C)(p − r) − d| +
     |Ċ| |p − r| ≤ (|Ȧ| + |Ċ|) ρ_p with ρ_p = |p + W − r| + |d| (r the C centre,
     d the A offset), so between two samples it stays within μ_p = (δa + δc) ρ_p of
-    both (at 0.5° steps μ_p < 0.0175 ρ_p: 2.6 mm at 150 mm). Every scene point lies within σ =
-    ``scene.spacing`` of a sample. A sample counts when its XY distance from the
-    tool axis (rotation) or from the traverse segment (at ``q_to``, no motion) is
-    below ρ + σ + μ_p (resp. ρ + σ), and then with its z + σ + μ_p (resp. + σ):
-    any scene point that comes within ρ of the axis at any time is then counted
-    at least as high as it ever is there.
+    both (at 0.5° steps μ_p < 0.0175 ρ_p: 2.6 mm at 150 mm). Every scene point lies
+    within σ = ``scene.spacing`` of a sample. A sample counts when its XY distance
+    from the tool axis is below ρ + σ + μ_p, and then with its z + σ + μ_p: any
+    scene point that comes within ρ of the axis at any time is then counted at
+    least as high as it ever is there.
 
     Without ``known_xy`` (the program's first link: XY unknown at the start)
-    every sample counts during the rotation.
+    every sample counts.
     """
     pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
@@ -267,7 +276,7 @@ def _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse) -
     mu = (abs(da) + abs(dc)) / n * reach  # (points,): most a point moves between samples
     s = np.linspace(0.0, 1.0, n + 1)
     sign = np.asarray(machine.directions, dtype=float)
-    tool = np.asarray(q_from[:2], dtype=float) * sign[:2]  # formula XY of the tool axis
+    tool = np.asarray(xy, dtype=float) * sign[:2]  # formula XY of the tool axis
     best = -np.inf
     per = max(1, LINK_CHUNK // max(1, len(pts)))
     for i0 in range(0, n + 1, per):
@@ -289,13 +298,52 @@ def _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse) -
             y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
             z = np.where(x * x + y * y < ((rho + sigma + mu) ** 2)[:, None], z, -np.inf)
         best = max(best, float((z + (sigma + mu)[:, None]).max()))
-    if traverse:
-        j = joints_from_angles(machine, pts, q_to[3], q_to[4], origin)
-        dist = _segment_distance(j[:, :2], tool, np.asarray(q_to[:2], dtype=float))
-        z = _zk(machine, j)[dist < rho + sigma]
-        if z.size:
-            best = max(best, float(z.max()) + sigma)
     return best
+
+
+def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
+    """Formula Z of the highest scene point under the tool moving from ``xy0`` to ``xy1``.
+
+    A and C stay at ``q``'s; a sample counts when its machine XY distance from the
+    segment is below ρ + σ, with its z + σ (`_rotation_sweep`'s notation).
+    """
+    pts = scene.points
+    sigma, rho = float(scene.spacing), float(scene.radius)
+    sign = np.asarray(machine.directions, dtype=float)
+    j = joints_from_angles(machine, pts, q[3], q[4], origin)
+    p0 = np.asarray(xy0, dtype=float) * sign[:2]
+    p1 = np.asarray(xy1, dtype=float) * sign[:2]
+    dist = _segment_distance(j[:, :2] * sign[:2], p0, p1)
+    z = _zk(machine, j)[dist < rho + sigma]
+    return float(z.max()) + sigma if z.size else -np.inf
+
+
+def _top(machine) -> float:
+    """Formula Z of the highest tip position the Z axis reaches."""
+    z_axis = machine.axis("Z")
+    return z_axis.max if machine.directions[2] > 0 else -z_axis.min
+
+
+def _fit_height(machine, sweep, clearance):
+    """Link height for a swept scene top: + clearance, down to half of it below the limit.
+
+    Returns None when even half the clearance is beyond the Z limit.
+    """
+    top = _top(machine)
+    if sweep + clearance <= top:
+        return sweep + clearance
+    if top >= sweep + 0.5 * clearance:
+        return top
+    return None
+
+
+def _height_error(machine, where, sweep, what, clearance) -> UnsafeError:
+    z_axis = machine.axis("Z")
+    return UnsafeError(
+        f"{where}: reorienting needs the tip at Z ≥ {sweep + 0.5 * clearance:.1f} "
+        f"({what} swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
+        f"{z_axis.min:g}…{z_axis.max:g}"
+    )
 
 
 def _link_height(
@@ -324,18 +372,98 @@ def _link_height(
         sweep = _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse)
         what = "scene under the tool"
     sweep = float(max(sweep, _zk(machine, q_from), _zk(machine, q_to)))
-    z_axis = machine.axis("Z")
-    top = z_axis.max if machine.directions[2] > 0 else -z_axis.min
-    want = sweep + clearance
-    if want <= top:
-        return want
-    if top >= sweep + 0.5 * clearance:
-        return top
-    raise UnsafeError(
-        f"{where}: reorienting needs the tip at Z ≥ {sweep + 0.5 * clearance:.1f} "
-        f"({what} swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
-        f"{z_axis.min:g}…{z_axis.max:g}"
-    )
+    z = _fit_height(machine, sweep, clearance)
+    if z is None:
+        raise _height_error(machine, where, sweep, what, clearance)
+    return z
+
+
+def _routes(machine, q_from, q_to, final_traverse: bool):
+    """Candidate XY routes for a reorientation from ``q_from`` to ``q_to``, best first.
+
+    Each is a list of waypoints (program XY, angles from q_from or q_to) the tool
+    visits at the link height after its retract at q_from's XY: turn here, then go
+    over q_to ('here'); go over q_to, then turn ('there'); or go to a parking
+    place at an X or Y travel limit, turn there, then go over q_to ('park'),
+    nearest parking first. Without ``final_traverse`` (going home) the route ends
+    where the turn ends.
+    """
+    xy0, xy1 = np.asarray(q_from[:2], dtype=float), np.asarray(q_to[:2], dtype=float)
+    a0, a1 = np.asarray(q_from[3:], dtype=float), np.asarray(q_to[3:], dtype=float)
+    tail = [(xy1, a1)] if final_traverse else []
+    routes = [[(xy0, a1), *tail]]
+    if final_traverse and not np.allclose(xy0, xy1):
+        routes.append([(xy1, a0), (xy1, a1)])
+    parks = []
+    lo, hi = machine.lower, machine.upper
+    for k in (0, 1):
+        for edge in (lo[k], hi[k]):
+            p = xy0.copy()
+            p[k] = edge
+            cost = float(np.linalg.norm(p - xy0) + (np.linalg.norm(xy1 - p) if tail else 0.0))
+            parks.append((cost, k, edge, p))
+    for _, _, _, p in sorted(parks, key=lambda t: (t[0], t[1], t[2])):
+        routes.append([(p, a0), (p, a1), *tail])
+    return routes
+
+
+def _route_sweep(machine, scene, origin, q_from, route) -> float:
+    """Formula Z of the highest scene point under the tool along a route (`_routes`)."""
+    best = -np.inf
+    xy, ang = np.asarray(q_from[:2], dtype=float), np.asarray(q_from[3:], dtype=float)
+    for nxy, nang in route:
+        q0 = np.r_[xy, 0.0, ang]
+        q1 = np.r_[nxy, 0.0, nang]
+        if not np.array_equal(nang, ang):
+            best = max(best, _rotation_sweep(machine, scene, origin, xy, q0, q1))
+        if not np.array_equal(nxy, xy):
+            best = max(best, _traverse_sweep(machine, scene, origin, q1, xy, nxy))
+        xy, ang = nxy, nang
+    return best
+
+
+def _plan_link(machine, corners, origin, q_from, q_to, clearance, where, scene, final_traverse):
+    """How a link goes from q_from to q_to (program joints).
+
+    With ``scene`` the high routes of `_routes` are tried in order: retract along
+    the tool axis to the link height, turn and traverse there, approach along the
+    new axis. The first whose swept scene clears with the whole ``clearance``
+    below the Z limit wins, else the lowest one if it clears with half the
+    clearance. Retracting along the tool axis is always free at a feasible
+    posture: the spindle continues the tool upward (`cldata.ClearancePoints`).
+    Without ``scene``: the box rule, turning over q_from (`_link_height`).
+
+    Returns
+    -------
+    zl : float, formula Z of the link height
+    waypoints : list of program joints at zl after the retract (the last one over q_to)
+
+    Raises
+    ------
+    UnsafeError
+        When no route clears the scene within the Z limit (named by ``where``).
+    """
+    ends = float(max(_zk(machine, q_from), _zk(machine, q_to)))
+    if scene is None:
+        route = _routes(machine, q_from, q_to, final_traverse)[0]
+        zl = _link_height(machine, corners, origin, q_from, q_to, clearance, where)
+        return zl, _at(machine, route, zl)
+    top = _top(machine)
+    best = None
+    for route in _routes(machine, q_from, q_to, final_traverse):
+        sweep = max(ends, _route_sweep(machine, scene, origin, q_from, route))
+        if sweep + clearance <= top:
+            return sweep + clearance, _at(machine, route, sweep + clearance)
+        if best is None or sweep < best[0]:
+            best = (sweep, route)
+    zl = _fit_height(machine, best[0], clearance)
+    if zl is None:
+        raise _height_error(machine, where, best[0], "scene under the tool", clearance)
+    return zl, _at(machine, best[1], zl)
+
+
+def _at(machine, route, zl):
+    return [_with_z(machine, np.r_[xy, 0.0, ang], zl) for xy, ang in route]
 
 
 def _with_z(machine, q, zk) -> np.ndarray:
@@ -391,19 +519,21 @@ class _Builder:
         m, clear = self.m, self.o.clearance
         if first and self.scene is not None:
             # XY unknown at the start: Z up over everything at A0 C0, X and Y over the
-            # start (still A0 C0), then orient there (footprint sweep at a known XY)
+            # start (still A0 C0), then orient there or where it is clear (`_plan_link`)
             home = np.zeros(5)
             z_all = _link_height(
                 m, self.corners, self.origin, home, home, clear, where, self.scene, known_xy=False
             )
             here = np.r_[q_start[:3], 0.0, 0.0]
-            z_turn = _link_height(
-                m, self.corners, self.origin, here, q_start, clear, where, self.scene
+            z_turn, route = _plan_link(
+                m, self.corners, self.origin, here, q_start, clear, where, self.scene, True
             )
             zl = max(z_all, z_turn)
             self.steps.append(Note("safe start from A0 C0: Z up, then X and Y, then A and C"))
             self.move("rapid", _with_z(m, np.full(5, np.nan), zl))
             self.move("rapid", _with_z(m, here, zl))
+            for q in route[:-1]:  # the last waypoint: over the start, below
+                self.move("rapid", _with_z(m, q, zl))
         elif first:
             # from A0 C0 (the program's assumed start): Z to the height that clears the
             # part's sweep to the first orientation, then orient, then over the start
@@ -413,20 +543,15 @@ class _Builder:
             self.move("rapid", _with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
         else:
             q_end = self.q
-            zl = _link_height(
-                m,
-                self.corners,
-                self.origin,
-                q_end,
-                q_start,
-                clear,
-                where,
-                self.scene,
-                traverse=True,
+            zl, route = _plan_link(
+                m, self.corners, self.origin, q_end, q_start, clear, where, self.scene, True
             )
             self.move("rapid", _with_z(m, q_end, zl))  # retract along the tool axis
             self.switch(False)
-            self.move("rapid", _with_z(m, np.r_[q_end[:3], q_start[3:]], zl))  # reorient
+            if len(route) > 2 or not np.allclose(route[0][:2], q_end[:2]):
+                self.steps.append(Note(f"{where}: reorient clear of the scene"))
+            for q in route[:-1]:  # reorient (the last waypoint: over the start, below)
+                self.move("rapid", q)
         self.move("rapid", _with_z(m, q_start, zl))  # over the start at the clearance height
         self.switch(self.o.tcp)
         z0 = _zk(m, q_start)
@@ -436,16 +561,23 @@ class _Builder:
         self.move("feed", q_start, feed_length=length)
 
     def retract_home(self) -> None:
-        """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound)."""
+        """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound).
+
+        The rotaries turn over the last point, or at a parking place when the
+        scene swept there is too high (`_plan_link`).
+        """
         m = self.m
-        home = np.zeros(5)
-        zl = _link_height(
-            m, self.corners, self.origin, self.q, home, self.o.clearance, "end", self.scene
+        home = np.r_[self.q[:3], 0.0, 0.0]
+        zl, route = _plan_link(
+            m, self.corners, self.origin, self.q, home, self.o.clearance, "end", self.scene, False
         )
         self.move("rapid", _with_z(m, self.q, zl))
         self.switch(False)
         self.steps.append(Stop())
-        self.move("rapid", _with_z(m, np.r_[self.q[:3], 0.0, 0.0], zl))
+        if len(route) > 1:
+            self.steps.append(Note("end: rotaries home clear of the scene"))
+        for q in route:
+            self.move("rapid", q)
 
 
 def plan_motion(
