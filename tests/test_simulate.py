@@ -409,6 +409,33 @@ def test_scallop_with_chosen_spacing_and_substeps():
     assert h_exact - h_exact / 10 <= hgt[interior].max() <= h_exact + h_exact / 10
 
 
+def test_substeps_with_the_tolerance_bound_the_ridge_on_cusp_flanks():
+    # ball R = 0.5 on a plane, passes w = 0.6 apart: the cusp line y = w/2 has
+    # height exactly h = 0.1 for the continuous sweep; between discrete poses the
+    # ball's section there (radius R - h = 0.4) leaves ridges. Sub-steps for
+    # eps = h/10 with the tolerance keep them below eps; without it they reach
+    # 0.4 - √(0.16 - 0.01) = 0.0127 > eps.
+    cutter = Cutter(radius=0.5, corner_radius=0.5, length=5.0)
+    h, w = 0.1, 0.6
+    eps = h / 10
+    ends = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [4.0, w, 0.0], [0.0, w, 0.0]])
+    axes0 = np.tile([0.0, 0.0, 1.0], (4, 1))
+    worst = {}
+    for tol in (None, h):
+        k = substeps(cutter, ends, axes0, 0.0, eps, scallop_h=tol)
+        tips, axes = subdivide(ends, axes0, k)
+        ds = 4.0 / k[0]
+        # blades at the midpoints between poses (the ridge crests) and on the poses
+        xs = np.arange(2 * k[0] + 1) * (ds / 2)
+        blades = plane_blades(xs[(xs > 1.0) & (xs < 3.0)], np.array([w / 2]), above=0.5)
+        worst[tol] = simulate(cutter, blades, tips, axes).max() - h
+        # the exact ridge of the section circle at the step used
+        ridge = (0.5 - h) - np.sqrt((0.5 - h) ** 2 - (ds / 2) ** 2)
+        assert worst[tol] == pytest.approx(ridge, abs=1e-9)
+    assert 0.95 * eps < worst[h] <= eps
+    assert worst[None] > 1.2 * eps
+
+
 def test_fillet_flat_on_plane_leaves_zero_under_the_bottom():
     cutter = FILLET  # R = 4, r = 1, R' = 3
     dx = 0.05

@@ -382,12 +382,50 @@ def grid_spacing(cutter: Cutter, scallop_h: float) -> float:
     h = float(scallop_h)
     if not h > 0.0:
         raise ValueError(f"scallop_h must be > 0, got {scallop_h}")
-    rho = cutter.corner_radius if cutter.corner_radius > 0.0 else cutter.radius
-    if h >= rho:
+    m = _cusp_slope(cutter, h)
+    if m is None:
         # the cusp is steeper than 45°; fall back to the height itself
         return h / 5.0
-    m = np.sqrt(2.0 * h * rho - h * h) / (rho - h)
     return float(h / (5.0 * m))
+
+
+def _cusp_slope(cutter: Cutter, h: float) -> float | None:
+    """Flank slope of the sharpest cusp of height h (see `grid_spacing`); None: steeper than 45°."""
+    rho = cutter.corner_radius if cutter.corner_radius > 0.0 else cutter.radius
+    if h >= rho:
+        return None
+    return float(np.sqrt(2.0 * h * rho - h * h) / (rho - h))
+
+
+def substep_length(cutter: Cutter, kappa_surface_max, eps, scallop_h=None) -> float:
+    """Largest motion Δs of any tool point between poses for a false ridge ≤ eps (mm).
+
+    ``√(8 ε / (1/r_f + κ_max))``, or ``2 ε`` for a flat end; see `substeps`.
+    With ``scallop_h`` the bound also holds on the flanks of cusps: the ridge
+    is measured along the blade (the design-surface normal), and where the
+    tool surface is tilted by φ across the feed its section along the feed has
+    curvature up to ``1 / (r_f cos φ)`` (Meusnier's theorem). Where the
+    remaining height is at most h, the tilt is at most that of the sharpest
+    cusp of `grid_spacing`, ``cos φ = (r_f - h) / r_f``, so the tool section
+    radius is ``ρ_T = r_f - h`` (``r_f / √2`` for ``h ≥ (1 - 1/√2) r_f``,
+    i.e. flanks up to 45°: steeper ones, higher than such an h, read higher
+    still, never lower). The step is then the exact chord rule of a circle of
+    curvature ``κ = 1/ρ_T + κ_max``: ``Δs = 2 √(ε (2/κ - ε))`` (exact for
+    the tool over a plane; the second-order rule above is 1 % short there).
+    """
+    if not eps > 0.0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+    ks = abs(float(kappa_surface_max))
+    r = cutter.corner_radius
+    if r <= 0.0:
+        return 2.0 * float(eps)
+    if scallop_h is None:
+        return float(np.sqrt(8.0 * eps / (1.0 / r + ks)))
+    rho_t = max(r - float(scallop_h), r / np.sqrt(2.0))
+    rho = 1.0 / (1.0 / rho_t + ks)
+    if eps >= rho:
+        return float(rho)  # a ridge that tall: no useful chord bound; one radius
+    return float(2.0 * np.sqrt(eps * (2.0 * rho - eps)))
 
 
 def _axis_angles(axes):
@@ -397,7 +435,7 @@ def _axis_angles(axes):
     return 2.0 * np.arctan2(np.linalg.norm(a1 - a0, axis=1), np.linalg.norm(a1 + a0, axis=1))
 
 
-def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps):
+def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps, scallop_h=None):
     """Sub-steps per program segment so discrete poses stay within eps.
 
     Between tool instances Δs apart the false ridge is
@@ -423,6 +461,10 @@ def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps):
         Largest |κ| of the surface under the segments (≥ 0).
     eps : float, mm
         Allowed discretisation error (h/10 for a scallop tolerance h).
+    scallop_h : float, optional, mm
+        The scallop tolerance h: the bound then also holds on the flanks of
+        cusps up to height h (`substep_length`); without it, where the tool
+        surface faces the blade (cusp centres, flat floors).
 
     Returns
     -------
@@ -432,13 +474,7 @@ def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps):
     """
     tips = np.asarray(tips, dtype=float)
     axes = np.asarray(axes, dtype=float)
-    if not eps > 0.0:
-        raise ValueError(f"eps must be > 0, got {eps}")
-    ks = abs(float(kappa_surface_max))
-    if cutter.corner_radius > 0.0:
-        ds = np.sqrt(8.0 * eps / (1.0 / cutter.corner_radius + ks))
-    else:
-        ds = 2.0 * eps
+    ds = substep_length(cutter, kappa_surface_max, eps, scallop_h)
     reach = np.hypot(cutter.length, cutter.radius)
     move = np.linalg.norm(np.diff(tips, axis=0), axis=1) + _axis_angles(axes) * reach
     return np.maximum(1, np.ceil(move / ds - 1e-12)).astype(np.int64)
