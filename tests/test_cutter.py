@@ -253,3 +253,16 @@ def test_silhouette_is_the_projection_of_the_solid(cutter):
         # Counter-clockwise.
         area = 0.5 * np.sum(out[:, 0] * np.roll(out[:, 1], -1) - np.roll(out[:, 0], -1) * out[:, 1])
         assert area > 0
+
+
+def test_with_spindle_continues_the_top_segment():
+    from sculptcam.geometry.cutter import Cutter, HolderSegment
+
+    c = Cutter(6.0, 0.5, 35.0, (HolderSegment(10.0, 30.0), HolderSegment(8.0, 5.0)))
+    s = c.with_spindle(200.0)
+    assert s.holder[:2] == c.holder and s.holder[2] == HolderSegment(8.0, 200.0)
+    assert s.total_length == pytest.approx(270.0)
+    bare = Cutter(3.0, 3.0, 20.0).with_spindle(50.0)
+    assert bare.holder == (HolderSegment(3.0, 50.0),)
+    with pytest.raises(ValueError):
+        c.with_spindle(0.0)

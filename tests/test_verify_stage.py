@@ -141,6 +141,19 @@ def test_holder_through_an_obstacle_is_found(tmp_path):
     assert r["max_gouge_mm"] < 1e-6
 
 
+def test_an_obstacle_over_the_holder_hits_the_spindle(tmp_path):
+    # a bar over pass 3 at 55…57 mm, above the holder's top (50 mm): the job's tool
+    # misses it, the spindle above the holder (sculptcam.tool) does not
+    name = box_stl(tmp_path, "roof.stl", [4.0, 2.5, 55.0], [6.0, 3.5, 57.0])
+    job = write_job(tmp_path, [name])
+    text = program(job, zigzag())
+    settings = VerifySettings.from_job(job, max_blades=20_000, obstacle_spacing=1.0)
+    r = verify_program(job, text, settings=settings).report
+    spindle = [c for c in r["collision_examples"] if c["tool"] == "spindle"]
+    assert spindle and all(55.0 - 1e-9 <= c["point"][2] <= 57.0 + 1e-9 for c in spindle)
+    assert any(text.splitlines()[c["line"] - 1].startswith("G1 ") for c in spindle)
+
+
 def test_obstacle_out_of_reach_is_no_collision(tmp_path):
     name = box_stl(tmp_path, "far.stl", [60.0, 60.0, 0.0], [70.0, 70.0, 10.0])
     job = write_job(tmp_path, [name])

@@ -64,6 +64,25 @@ class Cutter:
         """Tip to the top of the last holder segment, mm."""
         return self.length + sum(h.length for h in self.holder)
 
+    def with_spindle(self, reach: float) -> Cutter:
+        """This tool with the spindle above it: the top continued upward by ``reach`` mm.
+
+        The spindle is taken as wide as the holder's top segment (the cutter,
+        without a holder). Nothing may be there, so a ``reach`` at least the
+        size of the scene (every part and obstacle point within ``reach`` of
+        every tool tip) makes the column effectively unbounded: retracting
+        along the tool axis from any feasible posture is then free.
+        """
+        if not reach > 0:
+            raise ValueError(f"spindle reach must be > 0, got {reach}")
+        top = self.holder[-1].radius if self.holder else self.radius
+        return Cutter(
+            self.radius,
+            self.corner_radius,
+            self.length,
+            (*self.holder, HolderSegment(top, float(reach))),
+        )
+
     def as_dict(self) -> dict:
         """The job-file form (`cutter:`), mm."""
         return {

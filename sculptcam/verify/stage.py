@@ -33,10 +33,12 @@ Choices (documented here and in the report's ``settings``):
   (reach ``hypot(L, R)``) and ``Δs`` the step of `simulate.substeps` for an
   error ``eps = h / 10`` (``√(8 eps / (1/r_f + κ_max))``, ``2 eps`` for a flat
   end), κ_max the largest |κ| of the surface on the blade grid.
-* **Collisions.** Part: the holder (there is no separate non-cutting shank:
+* **Collisions.** The tool is `tool.job_tool`'s: the holder continued upward
+  by the spindle (as wide as the holder's top, reaching across the scene).
+  Part: the holder and spindle (there is no separate non-cutting shank:
   the whole 0…L counts as cutting, and a flank that touches the part is a
   gouge in the simulation) against the coarse blade points. Obstacles: the
-  cutter body from the tip and the holder against points of the obstacle
+  cutter body from the tip, the holder and the spindle against points of the obstacle
   meshes (`collide.mesh_surface_points`, ``obstacle_spacing``). Each move is
   sampled with ``collision_tol`` (`collide.segment_collisions`), and any
   sample within ``collision_tol`` of touching counts (the holder is never
@@ -65,6 +67,7 @@ from scipy.spatial import cKDTree
 from sculptcam.errors import InputError
 from sculptcam.geometry.frames import local_geometry, normal_sign
 from sculptcam.machine import load_machine
+from sculptcam.tool import job_tool, part_name
 from sculptcam.verify import check
 from sculptcam.verify import simulate as sim
 from sculptcam.verify.collide import SHANK, mesh_surface_points, segment_collisions
@@ -403,7 +406,9 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
                     pose = sl.start + a + h["move"] + 1
                     block = int(poses.block[pose])
                     what = (
-                        "tool body" if h["segment"] == SHANK else f"holder segment {h['segment']}"
+                        "tool body"
+                        if h["segment"] == SHANK
+                        else part_name(cutter, h["segment"], job.cutter)
                     )
                     key = (block, what, name)
                     if key not in found or h["depth"] > found[key]["depth_mm"]:
@@ -546,10 +551,11 @@ def verify_program(
     times["refine_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    far = tool_reach(cutter, settings.collision_tol)
+    tool = job_tool(job)  # the holder plus the spindle above it (sculptcam.tool)
+    far = tool_reach(tool, settings.collision_tol)
     c_counts = np.ceil(check.move_reach(machine, moves, far) / COLLISION_STEP - 1e-12)
     c_poses = check.interpolate(machine, moves, np.maximum(1, c_counts).astype(np.int64))
-    collisions, n_obstacle = _collisions(job, cutter, c_poses, blades.points, settings, say)
+    collisions, n_obstacle = _collisions(job, tool, c_poses, blades.points, settings, say)
     times["collide_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
