@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sculptcam.geometry.cutter import axis_from_posture
@@ -46,3 +48,54 @@ def lambda_grid(lambda_step_deg: float, max_tilt_deg: float) -> np.ndarray:
 def theta_grid(bins: int) -> np.ndarray:
     """θ_j = 360° · j / k, degrees."""
     return 360.0 * np.arange(bins) / bins
+
+
+@dataclass(frozen=True)
+class MachineReach:
+    """The machine's linear and rotary travel for one part setup (the ML check's second half).
+
+    machine : `sculptcam.machine.Machine`
+    part_origin : (3,) float, mm: the part frame's origin in the table frame
+        (`post.part_origin`, or the automatic setup: `postproc.cldata.auto_part_origin`)
+    """
+
+    machine: object
+    part_origin: tuple[float, float, float]
+
+    def reachable(self, tips, axes) -> np.ndarray:
+        """(...,) bool: some inverse solution of (tip, axis) lies inside every axis limit.
+
+        tips, axes : (..., 3) float, part frame (tool tip = CL point, unit tool axis)
+        """
+        from sculptcam.postproc.kinematics import inverse, within_limits
+
+        jn, jp = inverse(self.machine, tips, axes, self.part_origin)
+        return within_limits(self.machine, jn) | within_limits(self.machine, jp)
+
+
+def travel_mask(reach: MachineReach, cutter, points, frames, lam, theta) -> np.ndarray:
+    """Postures whose CL point and axis the machine reaches within all its axis limits.
+
+    The tilt range alone (`ml_mask`) says an axis direction is reachable for
+    some C; a point far from the C axis tilted far may still need X, Y or Z
+    beyond their travel on both A branches (the post-processor would refuse it).
+
+    Parameters
+    ----------
+    reach : MachineReach
+    cutter : `geometry.cutter.Cutter`
+    points : (m, 3) float, contact points; frames : (m, 3, 3) float, rows X_L, Y_L, Z_L
+    lam : (n,) float, radians; theta : (k,) float, radians
+
+    Returns
+    -------
+    ok : (m, k, n) bool
+    """
+    from sculptcam.geometry.cutter import cl_point
+
+    frames = np.asarray(frames, dtype=float)
+    axes = axis_from_posture(frames[:, None, None], lam[None, None, :], theta[None, :, None])
+    cc = np.broadcast_to(np.asarray(points, dtype=float)[:, None, None, :], axes.shape)
+    normals = np.broadcast_to(frames[:, None, None, 2, :], axes.shape)
+    tips = cl_point(cutter, cc, normals, axes)
+    return reach.reachable(tips, axes)
