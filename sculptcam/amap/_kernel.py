@@ -191,17 +191,110 @@ def _half_widths(b, grow, rects, first, hw):
 
 @njit(cache=True)
 def _inside(a, c, grow, cl, sl, rects, hw, Rp):
-    """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?"""
+    """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?
+
+    Branch-free (``hw[t] < 0`` marks an empty section): the outcome is hard
+    to predict, and mispredicted branches cost more than the arithmetic.
+    """
     ap = a * cl - c * sl
     cp = a * sl + c * cl
+    x = abs(ap + Rp)
+    hit = False
     for t in range(rects.shape[0]):
-        if hw[t] < 0.0:
+        hit |= (cp >= rects[t, 1] - grow) & (cp <= rects[t, 2] + grow) & (x <= hw[t])
+    return hit
+
+
+@njit(cache=True)
+def _arc_box(a, c, ilo, ihi, sag_f, cosl, sinl, Rp):
+    """Box around the arc a point (a, c) sweeps for λ from cell ilo to ihi.
+
+    Returns (x_lo, x_hi, c_lo, c_hi) with x = a' + R' (the distance from the
+    upright axis in the meridian plane). The arc lies between its chord and
+    the chord pushed out by the sagitta s·(1 − cos(Δλ/2)) = s·``sag_f``, so
+    the endpoints' box grown by that contains it (Δλ < π).
+    """
+    ap1 = a * cosl[ilo] - c * sinl[ilo]
+    cp1 = a * sinl[ilo] + c * cosl[ilo]
+    ap2 = a * cosl[ihi] - c * sinl[ihi]
+    cp2 = a * sinl[ihi] + c * cosl[ihi]
+    g = math.sqrt(a * a + c * c) * sag_f + 1e-9
+    return min(ap1, ap2) + Rp - g, max(ap1, ap2) + Rp + g, min(cp1, cp2) - g, max(cp1, cp2) + g
+
+
+@njit(cache=True)
+def _collect(buf, m, settled, j, seen, cells):
+    """The unsettled cells of the ranges ``buf[:m]`` in θ bin j, sorted, without repeats."""
+    lo = settled.shape[1]
+    hi = -1
+    for u in range(m):
+        for i in range(buf[u, 0], buf[u, 1] + 1):
+            if not settled[j, i]:
+                seen[i] = True
+                lo = min(lo, i)
+                hi = max(hi, i)
+    n0 = 0
+    for i in range(lo, hi + 1):
+        if seen[i]:
+            seen[i] = False
+            cells[n0] = i
+            n0 += 1
+    return n0
+
+
+@njit(cache=True)
+def _sweep(a, c, hw, clo, chi, cells, ncell, settled, j, cosl, sinl, sagtab, Rp, out, stack):
+    """Cells of the sorted list where the point (a, c) turned by λ is inside a box.
+
+    Box t: ``clo[t] ≤ c' ≤ chi[t]`` and ``|a' + R'| ≤ hw[t]`` (hw < 0: empty).
+    Ranges of the list whose arc box (`_arc_box`) misses every box are
+    dropped whole, the rest halved down to a few cells, which are tested one
+    by one (settled cells skipped). Returns the count written to ``out``.
+    """
+    T = hw.shape[0]
+    m = 0
+    top = 0
+    stack[0, 0] = 0
+    stack[0, 1] = ncell
+    top = 1
+    while top > 0:
+        top -= 1
+        u0 = stack[top, 0]
+        u1 = stack[top, 1]
+        ilo = cells[u0]
+        ihi = cells[u1 - 1]
+        x_lo, x_hi, y_lo, y_hi = _arc_box(a, c, ilo, ihi, sagtab[ihi - ilo], cosl, sinl, Rp)
+        maybe = False
+        for t in range(T):
+            maybe |= (x_lo <= hw[t]) & (x_hi >= -hw[t]) & (y_lo <= chi[t]) & (y_hi >= clo[t])
+        if not maybe:
             continue
-        if cp < rects[t, 1] - grow or cp > rects[t, 2] + grow:
-            continue
-        if abs(ap + Rp) <= hw[t]:
-            return True
-    return False
+        if u1 - u0 <= 4:
+            for u in range(u0, u1):
+                i = cells[u]
+                if settled[j, i]:
+                    continue
+                cl = cosl[i]
+                sl = sinl[i]
+                ap = a * cl - c * sl
+                cp = a * sl + c * cl
+                x = abs(ap + Rp)
+                hit = False
+                for t in range(T):
+                    hit |= (cp >= clo[t]) & (cp <= chi[t]) & (x <= hw[t])
+                if hit:
+                    out[m] = i
+                    m += 1
+        else:
+            mid = (u0 + u1) // 2
+            # Upper half first on the stack, so the lower half is tested first
+            # and ``out`` stays sorted.
+            stack[top, 0] = mid
+            stack[top, 1] = u1
+            stack[top + 1, 0] = u0
+            stack[top + 1, 1] = mid
+            top += 2
+    return m
 
 
 @njit(cache=True)
@@ -250,6 +343,45 @@ def _ball_cells(centre, radius, nshrink, j, P, F, ct, st, r, Rp, rects, r_near, 
     x, y, h = _local(P, F, centre)
     grow = radius - nshrink
     near_part = nshrink >= 0.0 and math.sqrt(x * x + y * y + h * h) + radius <= r_near
+    b = -x * st[j] + y * ct[j]
+    if not _half_widths(b, grow, rects, 1 if near_part else 0, hw):
+        return 0
+    a = x * ct[j] + y * st[j]
+    c = h - r
+    m = 0
+    for u in range(ncell):
+        i = cells[u]
+        if _inside(a, c, grow, cosl[i], sinl[i], rects, hw, Rp):
+            out[m] = i
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _test_local(x, y, h, g, is_rg, j, ct, st, r, Rp, rects, cosl, sinl, cells, ncell, settled,
+                rg, gc, hw):  # fmt: skip
+    """`_test_cells` for a point given in local coordinates (grow g = −shrink)."""
+    b = -x * st[j] + y * ct[j]
+    if not _half_widths(b, g, rects, 1 if is_rg else 0, hw):
+        return
+    a = x * ct[j] + y * st[j]
+    c = h - r
+    for u in range(ncell):
+        i = cells[u]
+        if settled[j, i]:
+            continue
+        if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
+            settled[j, i] = True
+            if is_rg:
+                rg[j, i] = True
+            else:
+                gc[j, i] = True
+
+
+@njit(cache=True)
+def _ball_local(x, y, h, grow, near_part, j, ct, st, r, Rp, rects, cosl, sinl, cells, ncell, out,
+                hw):  # fmt: skip
+    """`_ball_cells` for a cluster ball given in local coordinates (grow = ε − shrink)."""
     b = -x * st[j] + y * ct[j]
     if not _half_widths(b, grow, rects, 1 if near_part else 0, hw):
         return 0
@@ -335,8 +467,23 @@ def point_kernel(
     # per-cell ball test (sd is 1-Lipschitz), then each member at those cells.
     cosl = np.cos(lam)
     sinl = np.sin(lam)
+    # sagtab[d]: 1 − cos(Δλ/2) for an arc over d cells (padded: never too small).
+    sagtab = np.empty(n)
+    for d in range(n):
+        sagtab[d] = 1.0 - math.cos(0.5 * (lam[d] - lam[0])) + 1e-12
+    stack = np.empty((64, 2), np.int64)
     cells0 = np.empty(n, np.int64)
     cells1 = np.empty(n, np.int64)
+    box_hw = np.empty(1)
+    box_lo = np.empty(1)
+    box_hi = np.empty(1)
+    max_near = 1
+    for t in range(near1.shape[0]):
+        i1 = near1[t]
+        max_near = max(max_near, noff1[i1 + 1] - noff1[i1])
+    mem = np.empty((max_near, 3))  # local x, y, h of a cluster's members (near, above the plane)
+    mem_sh = np.empty(max_near)
+    mem_q = np.empty(max_near, np.int64)
     for t in range(near1.shape[0]):
         i1 = near1[t]
         x, y, h = _local(P, F, nc1[i1])
@@ -344,6 +491,7 @@ def point_kernel(
         g = eps - nsh1[i1]
         if h + eps <= nsh1[i1]:
             continue  # every member lies on or below the tangent plane
+        nm = -1  # members not gathered yet
         for j in range(k):
             b = -x * st[j] + y * ct[j]
             if abs(b) >= R + g:
@@ -354,49 +502,88 @@ def point_kernel(
             phi = math.atan2(c, a)
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
-            n0 = 0
-            for u in range(m):
-                for i in range(buf[u, 0], buf[u, 1] + 1):
-                    if not settled[j, i] and not seen[i]:
-                        seen[i] = True
-                        cells0[n0] = i
-                        n0 += 1
-            for u in range(n0):
-                seen[cells0[u]] = False
+            n0 = _collect(buf, m, settled, j, seen, cells0)
             if n0 == 0:
                 continue
-            # Members: their own closed-form candidates, exact at unsettled cells.
-            for w in range(noff1[i1], noff1[i1 + 1]):
-                q = nkids1[w]
-                qx, qy, qh = _local(P, F, npoints[q])
-                sh = nshrink[q]
-                if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
-                    continue
+            if nm < 0:
+                # Members near the contact and above the tangent plane (the
+                # convex cutting part never reaches below it), in local coordinates.
+                nm = 0
+                for w in range(noff1[i1], noff1[i1 + 1]):
+                    q = nkids1[w]
+                    qx, qy, qh = _local(P, F, npoints[q])
+                    sh = nshrink[q]
+                    if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+                        continue
+                    mem[nm, 0] = qx
+                    mem[nm, 1] = qy
+                    mem[nm, 2] = qh
+                    mem_sh[nm] = sh
+                    mem_q[nm] = q
+                    nm += 1
+            for w in range(nm):
+                qx = mem[w, 0]
+                qy = mem[w, 1]
+                sh = mem_sh[w]
                 qb = -qx * st[j] + qy * ct[j]
                 if abs(qb) >= R - sh:
                     continue
                 qa = qx * ct[j] + qy * st[j]
-                qc = qh - r
-                qs = math.hypot(qa, qc)
-                qphi = math.atan2(qc, qa)
-                mq = _rect_cells(qs, qphi, qb, -sh, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
-                for u in range(mq):
-                    for i in range(buf[u, 0], buf[u, 1] + 1):
-                        if settled[j, i]:
-                            continue
-                        stats[7] += 1
-                        ap = qa * cosl[i] - qc * sinl[i]
-                        cp = qa * sinl[i] + qc * cosl[i]
-                        if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
-                            settled[j, i] = True
-                            if nobstacle[q]:
-                                gc[j, i] = True
-                            else:
-                                rg[j, i] = True
+                qc = mem[w, 2] - r
+                # The member can only be inside the cutting part (sd < −sh) at
+                # cells where it is inside the bounding cylinder shrunk by sh;
+                # those lie among the cluster's candidate cells (its ball grown
+                # by ε contains the member's). Find them (`_sweep`), then the
+                # exact distance there.
+                box_hw[0] = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
+                box_lo[0] = -r + sh - 1e-9
+                box_hi[0] = L - r - sh + 1e-9
+                n1 = _sweep(qa, qc, box_hw, box_lo, box_hi, cells0, n0, settled, j, cosl, sinl,
+                            sagtab, Rp, cells1, stack)  # fmt: skip
+                for u in range(n1):
+                    i = cells1[u]
+                    if settled[j, i]:
+                        continue
+                    stats[7] += 1
+                    ap = qa * cosl[i] - qc * sinl[i]
+                    cp = qa * sinl[i] + qc * cosl[i]
+                    if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
+                        settled[j, i] = True
+                        if nobstacle[mem_q[w]]:
+                            gc[j, i] = True
+                        else:
+                            rg[j, i] = True
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
-    # children and points are tested only at the cells still open.
+    # children and points are tested only at the cells still open. The local
+    # coordinates of a cluster's children and points are computed once, the
+    # first time one of its θ bins has open candidate cells.
     hw = np.empty(rects.shape[0])
+    max_kids = 0
+    max_pts = 0
+    for t0 in range(nodes0.shape[0]):
+        i0 = nodes0[t0]
+        max_kids = max(max_kids, off0[i0 + 1] - off0[i0])
+        cnt = 0
+        for u in range(off0[i0], off0[i0 + 1]):
+            i1 = kids0[u]
+            cnt += off1[i1 + 1] - off1[i1]
+        max_pts = max(max_pts, cnt)
+    kid_loc = np.empty((max_kids, 4))  # x, y, h, grow
+    kid_near = np.empty(max_kids, np.bool_)
+    kid_first = np.empty(max_kids + 1, np.int64)
+    pt_loc = np.empty((max_pts, 4))  # x, y, h, −shrink
+    pt_rg = np.empty(max_pts, np.bool_)
+    # Pass 1: every level-0 cluster's candidate ranges per θ bin, and its
+    # representative point tested there (a sure hit settles cells early, so
+    # pass 2 opens fewer clusters for cells that are blocked anyway).
+    T = rects.shape[0]
+    pair_c = np.empty(nodes0.shape[0] * k, np.int64)  # index into nodes0
+    pair_j = np.empty(nodes0.shape[0] * k, np.int64)
+    pair_r = np.empty(nodes0.shape[0] * k + 1, np.int64)  # ranges pair_r[p]:pair_r[p + 1]
+    ranges = np.empty((nodes0.shape[0] * k * 4 * T, 2), np.int64)
+    npair = 0
+    nrange = 0
     for t0 in range(nodes0.shape[0]):
         i0 = nodes0[t0]
         x, y, h = _local(P, F, c0[i0])
@@ -414,20 +601,12 @@ def point_kernel(
             s = math.hypot(a, c)
             phi = math.atan2(c, a)
             m = 0
-            for t in range(first0, rects.shape[0]):
+            for t in range(first0, T):
                 m = _rect_cells(
                     s, phi, b, grow0, rects[t, 0], rects[t, 1], rects[t, 2], Rp, lam_hi, step, n,
                     buf, m,
                 )  # fmt: skip
-            n0 = 0
-            for u in range(m):
-                for i in range(buf[u, 0], buf[u, 1] + 1):
-                    if not settled[j, i] and not seen[i]:
-                        seen[i] = True
-                        cells0[n0] = i
-                        n0 += 1
-            for u in range(n0):
-                seen[cells0[u]] = False
+            n0 = _collect(buf, m, settled, j, seen, cells0)
             if n0 == 0:
                 continue
             stats[0] += 1
@@ -436,32 +615,71 @@ def point_kernel(
                 rep0[i0], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink, obstacle,
                 r_near, cells0, n0, settled, rg, gc, hw,
             )  # fmt: skip
-            n0 = _compact(cells0, n0, settled, j)
+            pair_c[npair] = t0
+            pair_j[npair] = j
+            pair_r[npair] = nrange
+            for u in range(m):
+                ranges[nrange, 0] = buf[u, 0]
+                ranges[nrange, 1] = buf[u, 1]
+                nrange += 1
+            npair += 1
+    pair_r[npair] = nrange
+    # Pass 2: open the clusters where cells are still open.
+    last = -1
+    for p in range(npair):
+        t0 = pair_c[p]
+        i0 = nodes0[t0]
+        j = pair_j[p]
+        n0 = _collect(ranges[pair_r[p] :], pair_r[p + 1] - pair_r[p], settled, j, seen, cells0)
+        if n0 == 0:
+            continue
+        if last != t0:
+            last = t0
+            nk = 0
+            npt = 0
             for u in range(off0[i0], off0[i0 + 1]):
-                if n0 == 0:
-                    break
                 i1 = kids0[u]
-                stats[2] += 1
-                stats[3] += n0
-                n1 = _ball_cells(
-                    c1[i1], rad1[i1], sh1[i1], j, P, F, ct, st, r, Rp, rects, r_near, cosl,
-                    sinl, cells0, n0, cells1, hw,
-                )  # fmt: skip
+                kx, ky, kh = _local(P, F, c1[i1])
+                kid_loc[nk, 0] = kx
+                kid_loc[nk, 1] = ky
+                kid_loc[nk, 2] = kh
+                kid_loc[nk, 3] = rad1[i1] - sh1[i1]
+                kid_near[nk] = (
+                    sh1[i1] >= 0.0 and math.sqrt(kx * kx + ky * ky + kh * kh) + rad1[i1] <= r_near
+                )
+                kid_first[nk] = npt
+                for w in range(off1[i1], off1[i1 + 1]):
+                    q = kids1[w]
+                    px, py, ph = _local(P, F, points[q])
+                    pt_loc[npt, 0] = px
+                    pt_loc[npt, 1] = py
+                    pt_loc[npt, 2] = ph
+                    pt_loc[npt, 3] = -shrink[q]
+                    pt_rg[npt] = (not obstacle[q]) and math.sqrt(
+                        px * px + py * py + ph * ph
+                    ) <= r_near
+                    npt += 1
+                nk += 1
+            kid_first[nk] = npt
+        for u in range(off0[i0 + 1] - off0[i0]):
+            if n0 == 0:
+                break
+            stats[2] += 1
+            stats[3] += n0
+            n1 = _ball_local(
+                kid_loc[u, 0], kid_loc[u, 1], kid_loc[u, 2], kid_loc[u, 3], kid_near[u], j,
+                ct, st, r, Rp, rects, cosl, sinl, cells0, n0, cells1, hw,
+            )  # fmt: skip
+            if n1 == 0:
+                continue
+            for w in range(kid_first[u], kid_first[u + 1]):
                 if n1 == 0:
-                    continue
-                _test_cells(
-                    rep1[i1], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink,
-                    obstacle, r_near, cells1, n1, settled, rg, gc, hw,
+                    break
+                stats[4] += 1
+                stats[5] += n1
+                _test_local(
+                    pt_loc[w, 0], pt_loc[w, 1], pt_loc[w, 2], pt_loc[w, 3], pt_rg[w], j,
+                    ct, st, r, Rp, rects, cosl, sinl, cells1, n1, settled, rg, gc, hw,
                 )  # fmt: skip
                 n1 = _compact(cells1, n1, settled, j)
-                for w in range(off1[i1], off1[i1 + 1]):
-                    if n1 == 0:
-                        break
-                    stats[4] += 1
-                    stats[5] += n1
-                    _test_cells(
-                        kids1[w], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink,
-                        obstacle, r_near, cells1, n1, settled, rg, gc, hw,
-                    )  # fmt: skip
-                    n1 = _compact(cells1, n1, settled, j)
-                n0 = _compact(cells0, n0, settled, j)
+            n0 = _compact(cells0, n0, settled, j)

@@ -263,17 +263,28 @@ def build_cloud(part, obstacles=None, *, tol: float, margin: float, sizes=(6.0, 
     obst = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     points = np.concatenate([part, obst])
     obstacle = np.concatenate([np.zeros(len(part), bool), np.ones(len(obst), bool)])
-    shrink = np.where(obstacle, -margin, tol)
     n = points.shape[0]
     lo = points.min(axis=0) - 1e-6 if n else np.zeros(3)
+    if n:
+        # Store the points cluster by cluster (coarsest voxel, then finer ones):
+        # the kernel walks a cluster's members, children and centres in memory
+        # order instead of jumping about the cloud.
+        order = [_voxel_keys(points, obstacle, lo, size) for size in sorted(sizes, reverse=True)]
+        cols = [c[:, d] for c in reversed(order) for d in (3, 2, 1, 0)]
+        perm = np.lexsort(cols)
+        points, obstacle = points[perm], obstacle[perm]
+    shrink = np.where(obstacle, -margin, tol)
     levels = []
     # Finest first: points → voxels, then voxels → coarser voxels.
     child_of = None
     for size in sorted(sizes):
         keys = _voxel_keys(points, obstacle, lo, size)
-        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        inverse = inverse.ravel()
-        nc = uniq.shape[0]
+        # The points are sorted voxel by voxel at every level: number the
+        # voxels in that order (a coarse voxel's children get consecutive ids).
+        change = np.ones(n, bool)
+        change[1:] = (keys[1:] != keys[:-1]).any(axis=1)
+        inverse = np.cumsum(change) - 1
+        nc = int(change.sum())
         counts = np.bincount(inverse, minlength=nc)
         centres = np.zeros((nc, 3))
         np.add.at(centres, inverse, points)
