@@ -80,10 +80,17 @@ def _nth(work, perm, axis, lo, hi, k):
 def build_tree(points, leaf):
     """Balanced kd-tree in implicit layout (node k has children 2k + 1, 2k + 2).
 
+    Top-down, each node's range is split at its median along the longest side
+    of a box known to contain it (the parent's box cut at the parent's split
+    value: no pass over the points); bottom-up, each node gets its exact
+    bounding box and a ball around the box centre: at a leaf the largest
+    point distance, above it the smaller of the box half-diagonal and the
+    children's balls grown by their centre offsets. Radii are padded by a
+    relative 1e-12 so rounding never leaves a point outside.
+
     Returns the points in tree order, ``perm`` (tree order → point index),
-    node ranges ``lo, hi`` into them, node ball ``centre`` (bounding-box
-    centre) and ``radius`` (a hair more than the largest distance of a node
-    point from it; -1 for an empty node), and the index of the first leaf.
+    node ranges ``lo, hi`` into them, node ball ``centre`` and ``radius``
+    (-1 for an empty node), and the index of the first leaf.
     """
     n = points.shape[0]
     depth = 0
@@ -95,25 +102,69 @@ def build_tree(points, leaf):
     perm = np.arange(n)
     lo = np.zeros(n_nodes, np.int64)
     hi = np.zeros(n_nodes, np.int64)
+    box_lo = np.empty((n_nodes, 3))
+    box_hi = np.empty((n_nodes, 3))
     centre = np.zeros((n_nodes, 3))
     radius = np.full(n_nodes, -1.0)
-    mn = np.empty(3)
-    mx = np.empty(3)
     hi[0] = n
-    for k in range(n_nodes):
+    for d in range(3):
+        box_lo[0, d] = np.inf
+        box_hi[0, d] = -np.inf
+    for i in range(n):
+        for d in range(3):
+            box_lo[0, d] = min(box_lo[0, d], work[i, d])
+            box_hi[0, d] = max(box_hi[0, d], work[i, d])
+    for k in range(first_leaf):
         a = lo[k]
         b = hi[k]
-        if b > a:
+        m = (a + b) // 2
+        axis = 0
+        for d in range(1, 3):
+            if box_hi[k, d] - box_lo[k, d] > box_hi[k, axis] - box_lo[k, axis]:
+                axis = d
+        split = box_lo[k, axis]
+        if b - a > 1:
+            _nth(work, perm, axis, a, b, m)
+            split = work[m, axis]
+        for c in (2 * k + 1, 2 * k + 2):
             for d in range(3):
-                mn[d] = np.inf
-                mx[d] = -np.inf
+                box_lo[c, d] = box_lo[k, d]
+                box_hi[c, d] = box_hi[k, d]
+        box_hi[2 * k + 1, axis] = split
+        box_lo[2 * k + 2, axis] = split
+        lo[2 * k + 1] = a
+        hi[2 * k + 1] = m
+        lo[2 * k + 2] = m
+        hi[2 * k + 2] = b
+    for k in range(n_nodes - 1, -1, -1):
+        a = lo[k]
+        b = hi[k]
+        if b <= a:
+            continue
+        if k >= first_leaf:
+            for d in range(3):
+                box_lo[k, d] = np.inf
+                box_hi[k, d] = -np.inf
             for i in range(a, b):
                 for d in range(3):
-                    x = work[i, d]
-                    mn[d] = min(mn[d], x)
-                    mx[d] = max(mx[d], x)
+                    box_lo[k, d] = min(box_lo[k, d], work[i, d])
+                    box_hi[k, d] = max(box_hi[k, d], work[i, d])
+        else:
             for d in range(3):
-                centre[k, d] = 0.5 * (mn[d] + mx[d])
+                box_lo[k, d] = np.inf
+                box_hi[k, d] = -np.inf
+            for c in (2 * k + 1, 2 * k + 2):
+                if hi[c] > lo[c]:
+                    for d in range(3):
+                        box_lo[k, d] = min(box_lo[k, d], box_lo[c, d])
+                        box_hi[k, d] = max(box_hi[k, d], box_hi[c, d])
+        diag = 0.0
+        for d in range(3):
+            centre[k, d] = 0.5 * (box_lo[k, d] + box_hi[k, d])
+            e = 0.5 * (box_hi[k, d] - box_lo[k, d])
+            diag += e * e
+        rad = math.sqrt(diag)
+        if k >= first_leaf:
             r2 = 0.0
             for i in range(a, b):
                 s = 0.0
@@ -121,19 +172,18 @@ def build_tree(points, leaf):
                     e = work[i, d] - centre[k, d]
                     s += e * e
                 r2 = max(r2, s)
-            radius[k] = math.sqrt(r2) * (1.0 + 1e-12) + 1e-12
-        if k < first_leaf:
-            m = (a + b) // 2
-            if b - a > 1:
-                axis = 0
-                for d in range(1, 3):
-                    if mx[d] - mn[d] > mx[axis] - mn[axis]:
-                        axis = d
-                _nth(work, perm, axis, a, b, m)
-            lo[2 * k + 1] = a
-            hi[2 * k + 1] = m
-            lo[2 * k + 2] = m
-            hi[2 * k + 2] = b
+            rad = math.sqrt(r2)
+        else:
+            grown = 0.0
+            for c in (2 * k + 1, 2 * k + 2):
+                if radius[c] >= 0.0:
+                    s = 0.0
+                    for d in range(3):
+                        e = centre[c, d] - centre[k, d]
+                        s += e * e
+                    grown = max(grown, math.sqrt(s) + radius[c])
+            rad = min(rad, grown)
+        radius[k] = rad * (1.0 + 1e-12) + 1e-12
     return work, perm, lo, hi, centre, radius, first_leaf
 
 
