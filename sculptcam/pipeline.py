@@ -45,13 +45,16 @@ def stage_keys(job: Job) -> dict[str, str]:
         surface.domain,
         asdict(job.sampling),
     )
+    # amap/2: the spindle above the holder (sculptcam.tool) and ML's axis travel,
+    # which depends on the part setup (post.part_origin)
     amap = digest(
-        "amap/1",
+        "amap/2",
         samples,
         job.cutter.as_dict(),
         asdict(job.amap),
         [file_digest(p) for p in job.obstacles],
         file_digest(job.machine),
+        job.post.part_origin,
     )
     paths = digest("paths/1", amap, asdict(job.tolerances), job.strategy)
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))

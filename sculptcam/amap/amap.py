@@ -30,7 +30,7 @@ import numpy as np
 
 from sculptcam.amap.collision import Scene, build_cloud, have_compiled, point_blocked
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
-from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid
+from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid, travel_mask
 from sculptcam.errors import InputError
 from sculptcam.geometry.cutter import Cutter
 
@@ -212,9 +212,15 @@ def make_scene(
     )
 
 
-def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
-    """(c, k, n) int8 reasons for a chunk of sample points."""
+def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None):
+    """(c, k, n) int8 reasons for a chunk of sample points.
+
+    ML is the tilt range and, with ``reach`` (`limits.MachineReach`), the axis
+    travel at the posture's CL point (`limits.travel_mask`).
+    """
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
+    if reach is not None:
+        ml &= travel_mask(reach, scene.cutter, points, frames, scene.lam, scene.theta)
     lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
     for i in range(points.shape[0]):
@@ -230,7 +236,7 @@ def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
 _WORKER: dict = {}
 
 
-def _init_worker(scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
+def _init_worker(scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None):
     # Process-local: each worker receives the scene once, not per chunk.
     _WORKER.update(
         scene=scene,
@@ -240,6 +246,7 @@ def _init_worker(scene, points, frames, k_max, k_min, tilt_range, kappa_tol):
         k_min=k_min,
         tilt_range=tilt_range,
         kappa_tol=kappa_tol,
+        reach=reach,
     )
 
 
@@ -253,6 +260,7 @@ def _run_chunk(i0: int, i1: int):
         w["k_min"][i0:i1],
         w["tilt_range"],
         w["kappa_tol"],
+        w["reach"],
     )
     return i0, np.packbits(reason == 0, axis=-1), bounds(reason, w["scene"].lam_deg)
 
@@ -271,6 +279,7 @@ def compute_amap(
     progress=None,
     chunk: int = 128,
     meta: dict | None = None,
+    reach=None,
 ) -> AccessMap:
     """A-maps at every sample point.
 
@@ -290,6 +299,8 @@ def compute_amap(
         more than ``tol`` inside the tool; also sets the LG curvature slack
         (`gouge.curvature_tolerance`)
     margin : float, mm, obstacle sampling margin (`scene.sample_mesh`)
+    reach : `limits.MachineReach` or None: also require the machine's axis
+        travel at every posture's CL point (ML)
     workers : int, processes (chunks of points; results do not depend on it)
     progress : callable (done, total) or None
 
@@ -316,6 +327,7 @@ def compute_amap(
         samples.k_min,
         tuple(tilt_range_deg),
         kappa_tol,
+        reach,
     )
     starts = list(range(0, m, chunk))
     done = 0
@@ -348,6 +360,7 @@ def compute_amap(
         "lambda_step": float(settings.lambda_step),
         "max_tilt": float(settings.max_tilt),
         "tilt_range_deg": [float(x) for x in tilt_range_deg],
+        "travel": None if reach is None else [float(x) for x in reach.part_origin],
         "tol": float(tol),
         "margin": float(margin),
         "part_points": int(samples.m),
@@ -369,7 +382,7 @@ def compute_amap(
     )
 
 
-def point_detail(scene: Scene, point, frame, k_max, k_min, tilt_range_deg) -> dict:
+def point_detail(scene: Scene, point, frame, k_max, k_min, tilt_range_deg, reach=None) -> dict:
     """Every constraint's mask at one point (for plots and `amap --at`).
 
     Returns
@@ -381,6 +394,10 @@ def point_detail(scene: Scene, point, frame, k_max, k_min, tilt_range_deg) -> di
     frames = np.asarray(frame, float)[None]
     kappa_tol = curvature_tolerance(scene.cutter, scene.tol)
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range_deg)[0]
+    if reach is not None:
+        ml &= travel_mask(
+            reach, scene.cutter, np.asarray(point, float)[None], frames, scene.lam, scene.theta
+        )[0]
     lg = lg_mask(scene.cutter, [k_max], [k_min], scene.lam, scene.theta, kappa_tol)[0]
     rg, gc = point_blocked(scene, point, frame, None)
     reason = np.where(~ml, ML, np.where(~lg, LG, np.where(rg, RG, np.where(gc, GC, 0))))

@@ -58,17 +58,32 @@ def refine_points(surface, domain, nu: int, nv: int, factor: int = REFINE) -> np
 
 
 def job_inputs(job, samples, surface=None) -> dict:
-    """Everything `compute_amap` needs from a job besides its samples."""
+    """Everything `compute_amap` needs from a job besides its samples.
+
+    ``cutter`` is the job's tool with the spindle above it (`tool.job_tool`);
+    ``reach`` the machine's travel for the job's part setup (`limits.MachineReach`:
+    ``post.part_origin``, or the automatic one the post-processor uses).
+    """
+    from sculptcam.amap.limits import MachineReach
     from sculptcam.geometry.scene import obstacle_points, obstacle_spacing, sample_margin
     from sculptcam.machine import load_machine
+    from sculptcam.postproc.cldata import auto_part_origin, job_boxes
     from sculptcam.sampling import job_surface
+    from sculptcam.tool import job_tool
 
     cutter = job.cutter
     spacing = obstacle_spacing(cutter.radius, cutter.length, job.amap.lambda_step)
     surface = job_surface(job) if surface is None else surface
     nu, nv = job.sampling.u, job.sampling.v
+    machine = load_machine(job.machine)
+    if job.post.part_origin is None:
+        origin = auto_part_origin(job_boxes(job)[0], machine.rot_point)
+    else:
+        origin = job.post.part_origin
     return {
-        "tilt_range_deg": load_machine(job.machine).tool_tilt_range_deg(),
+        "cutter": job_tool(job),
+        "reach": MachineReach(machine, tuple(float(x) for x in origin)),
+        "tilt_range_deg": machine.tool_tilt_range_deg(),
         "obstacle_points": obstacle_points(job.obstacles, spacing),
         "margin": sample_margin(spacing) if job.obstacles else 0.0,
         "refine": refine_points(surface, job.surface.domain, nu, nv),
@@ -96,13 +111,14 @@ def amap_for(job, out_dir=None, *, force: bool = False, progress=None, workers: 
     inputs = job_inputs(job, samples)
     amap = compute_amap(
         samples,
-        job.cutter,
+        inputs["cutter"],
         job.amap,
         inputs["tilt_range_deg"],
         obstacle_points=inputs["obstacle_points"],
         refine=inputs["refine"],
         tol=inputs["tol"],
         margin=inputs["margin"],
+        reach=inputs["reach"],
         workers=workers,
         progress=progress,
         meta={
@@ -252,7 +268,7 @@ def amap_at(job, u: float, v: float, out_dir=None) -> tuple[dict, dict]:
     su, sv = surface.from_normalized(np.array([u]), np.array([v]))
     geo = local_geometry(surface, su, sv, normal_sign(surface, job.surface.normal))
     scene = make_scene(
-        job.cutter,
+        inputs["cutter"],
         job.amap,
         samples.points,
         inputs["obstacle_points"],
@@ -267,6 +283,7 @@ def amap_at(job, u: float, v: float, out_dir=None) -> tuple[dict, dict]:
         geo.k_max[0],
         geo.k_min[0],
         inputs["tilt_range_deg"],
+        reach=inputs["reach"],
     )
     theta_deg, lambda_deg = scene.theta_deg, scene.lam_deg
     lmin, lmax, bmin, bmax = bounds(detail["reason"][None], lambda_deg)
