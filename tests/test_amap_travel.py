@@ -46,3 +46,39 @@ def test_reachable_postures_have_a_solution_that_reproduces_them():
     assert np.array_equal(ok, inside)
     # and the tilt beyond A's reach on both branches (> 100°) never counts
     assert not travel_mask(reach, CUTTER, points[:3], frames[:3], np.radians([120.0]), theta).any()
+
+
+def _random_frames(rng, m):
+    q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    q[:, 2] *= np.sign(q[:, 2, 2])[:, None]  # normals facing up
+    q[:, 1] = np.cross(q[:, 2], q[:, 0])  # right-handed rows X_L, Y_L, Z_L
+    return q
+
+
+def test_compiled_travel_mask_equals_the_numpy_reference():
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    m = 60
+    points = np.c_[rng.uniform(-130, 130, m), rng.uniform(-130, 130, m), rng.uniform(-30, 60, m)]
+    frames = _random_frames(rng, m)
+    lam, theta = np.radians(np.arange(0, 91, 7.0)), np.radians(np.arange(0, 360, 20.0))
+    short_c = dataclasses.replace(
+        M,
+        axes=tuple(
+            dataclasses.replace(a, min=-30.0, max=200.0) if a.name == "C" else a for a in M.axes
+        ),
+    )
+    for machine_ in (M, short_c):
+        reach = MachineReach(machine_, (3.0, -4.0, 12.0))
+        ref = travel_mask(reach, CUTTER, points, frames, lam, theta, compiled=False)
+        fast = travel_mask(reach, CUTTER, points, frames, lam, theta, compiled=True)
+        assert ref.any() and not ref.all()
+        assert np.array_equal(ref, fast)
+        where = rng.random(ref.shape) < 0.5
+        got = travel_mask(reach, CUTTER, points, frames, lam, theta, where, compiled=True)
+        assert np.array_equal(got, ref & where)
+    # the short C travel (−30…200°) rejects azimuths the full one allows
+    a = travel_mask(MachineReach(M, (0, 0, 0)), CUTTER, points, frames, lam, theta)
+    b = travel_mask(MachineReach(short_c, (0, 0, 0)), CUTTER, points, frames, lam, theta)
+    assert (a & ~b).any() and not (b & ~a).any()

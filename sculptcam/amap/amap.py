@@ -220,7 +220,7 @@ def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol, 
     """
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
     if reach is not None:
-        ml &= travel_mask(reach, scene.cutter, points, frames, scene.lam, scene.theta)
+        ml = travel_mask(reach, scene.cutter, points, frames, scene.lam, scene.theta, where=ml)
     lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
     for i in range(points.shape[0]):

@@ -67,13 +67,24 @@ class MachineReach:
 
         tips, axes : (..., 3) float, part frame (tool tip = CL point, unit tool axis)
         """
-        from sculptcam.postproc.kinematics import inverse, within_limits
+        from sculptcam.postproc.kinematics import LIMIT_EPS, inverse
 
-        jn, jp = inverse(self.machine, tips, axes, self.part_origin)
-        return within_limits(self.machine, jn) | within_limits(self.machine, jp)
+        lo, hi = self.machine.lower, self.machine.upper
+        ok = []
+        for j in inverse(self.machine, tips, axes, self.part_origin):
+            inside = np.all(
+                (j[..., :4] >= lo[:4] - LIMIT_EPS) & (j[..., :4] <= hi[:4] + LIMIT_EPS), -1
+            )
+            # C: some turn C + 2πk inside its limits (the post-processor unwinds C)
+            c = j[..., 4]
+            first = c + 2.0 * np.pi * np.ceil((lo[4] - LIMIT_EPS - c) / (2.0 * np.pi))
+            ok.append(inside & (first <= hi[4] + LIMIT_EPS))
+        return ok[0] | ok[1]
 
 
-def travel_mask(reach: MachineReach, cutter, points, frames, lam, theta) -> np.ndarray:
+def travel_mask(
+    reach: MachineReach, cutter, points, frames, lam, theta, where=None, compiled=None
+) -> np.ndarray:
     """Postures whose CL point and axis the machine reaches within all its axis limits.
 
     The tilt range alone (`ml_mask`) says an axis direction is reachable for
@@ -86,6 +97,9 @@ def travel_mask(reach: MachineReach, cutter, points, frames, lam, theta) -> np.n
     cutter : `geometry.cutter.Cutter`
     points : (m, 3) float, contact points; frames : (m, 3, 3) float, rows X_L, Y_L, Z_L
     lam : (n,) float, radians; theta : (k,) float, radians
+    where : (m, k, n) bool or None: only these postures are tested (the others
+        come back False)
+    compiled : bool or None: the numba twin (`_travel`); None: when available
 
     Returns
     -------
@@ -93,9 +107,22 @@ def travel_mask(reach: MachineReach, cutter, points, frames, lam, theta) -> np.n
     """
     from sculptcam.geometry.cutter import cl_point
 
+    if compiled is None:
+        try:
+            import sculptcam.amap._travel  # noqa: F401
+
+            compiled = True
+        except ImportError:
+            compiled = False
+    if compiled:
+        from sculptcam.amap._travel import travel_compiled
+
+        return travel_compiled(reach, cutter, points, frames, lam, theta, where)
+
     frames = np.asarray(frames, dtype=float)
     axes = axis_from_posture(frames[:, None, None], lam[None, None, :], theta[None, :, None])
     cc = np.broadcast_to(np.asarray(points, dtype=float)[:, None, None, :], axes.shape)
     normals = np.broadcast_to(frames[:, None, None, 2, :], axes.shape)
     tips = cl_point(cutter, cc, normals, axes)
-    return reach.reachable(tips, axes)
+    ok = reach.reachable(tips, axes)
+    return ok if where is None else ok & np.asarray(where, dtype=bool)
