@@ -13,15 +13,16 @@ numpy reference kernels on the same input.
 Chair seat (unless ``--no-job``): ``verify_program`` on a program for the job
 (default the chair seat *with* its arch): ``--program FILE.ngc``, or by
 default the planner-free one-way v-raster of ``bench_run.raster_program``,
-whose links run the holder through the arch for ~1 600 blocks (the many-hits
-case of the collision check). Prints the verify stage times (``read``,
+whose links run the tool through the arch for thousands of blocks (the
+many-hits case of the collision check; ``--no-obstacles`` verifies without
+the arch). Prints the verify stage times (``read``,
 ``blades``, ``interpolate`` = the poses, ``simulate``, ``refine``,
 ``collide``, ``machine``), wall and CPU seconds, and the counts behind them.
 The compiled kernels are warmed up first (numba caches them on disk; a
 fresh install compiles once, ``compile_s``).
 
     python benchmarks/bench_verify.py [--cutter ball|fillet] [--h 0.1] [--size 100]
-        [--numpy] [--job JOB] [--program FILE.ngc] [--no-job]
+        [--numpy] [--job JOB] [--program FILE.ngc] [--no-obstacles] [--no-job]
 """
 
 from __future__ import annotations
@@ -100,11 +101,12 @@ def synthetic(args):
     # pairs covered: each pose's blades within R + stock of its tip (plane, vertical axis)
     per_pose = np.pi * (cutter.radius + 0.5) ** 2 / s**2
     covered = per_pose * tips.shape[0]
+    edge = min(10.0, args.size / 4)  # away from the raster's ends and sides
     inner = (
-        (pts[:, 0] > 10)
-        & (pts[:, 0] < args.size - 10)
-        & (pts[:, 1] > 10)
-        & (pts[:, 1] < args.size - 10)
+        (pts[:, 0] > edge)
+        & (pts[:, 0] < args.size - edge)
+        & (pts[:, 1] > edge)
+        & (pts[:, 1] < args.size - edge)
     )
 
     # holder checks against the part's own surface points (clear: holder is 30 mm up)
@@ -149,11 +151,15 @@ def synthetic(args):
     return out
 
 
-def chair_seat(job_path, program):
+def chair_seat(job_path, program, obstacles=True):
+    import dataclasses
+
     from sculptcam.job import load_job
     from sculptcam.verify.stage import verify_program
 
     job = load_job(job_path)
+    if not obstacles:
+        job = dataclasses.replace(job, obstacles=())
     if program is None:
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from bench_run import raster_program
@@ -197,12 +203,15 @@ def main():
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
     ap.add_argument("--program", default=None, help="program to verify (default: a raster)")
     ap.add_argument("--no-job", action="store_true", help="synthetic benchmark only")
+    ap.add_argument(
+        "--no-obstacles", action="store_true", help="verify the job without its obstacles"
+    )
     args = ap.parse_args()
 
     out = {"compile_s": round(warm_up(), 3), "load_avg_1min": round(os.getloadavg()[0], 2)}
     out["synthetic"] = synthetic(args)
     if not args.no_job:
-        out["chair_seat"] = chair_seat(args.job, args.program)
+        out["chair_seat"] = chair_seat(args.job, args.program, not args.no_obstacles)
     print(json.dumps(out, indent=2))
 
 
