@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 from sculptcam.geometry.cutter import Cutter, HolderSegment
 from sculptcam.verify.collide import (
     SHANK,
+    _hits,
     holder_collisions,
     mesh_surface_points,
     point_tree,
@@ -301,3 +302,13 @@ def test_compiled_segment_check_equals_numpy():
         assert len(want) > 10
     with pytest.raises(ValueError, match="kernel"):
         holder_collisions(CUTTER, tips, axes, pts, kernel="fast")
+
+
+def test_compiled_holder_check_in_chunks_of_poses():
+    rng = np.random.default_rng(3)
+    pts, tips, axes = random_scene(rng, 60)
+    whole = _hits(CUTTER, tips, axes, pts, None, 0.1, 0.0, "compiled")
+    parts = _hits(CUTTER, tips, axes, pts, None, 0.1, 0.0, "compiled", chunk=7)
+    assert whole[0].size > 20
+    for a, b in zip(whole, parts, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -141,7 +141,7 @@ def point_tree(points) -> PointTree:
     return PointTree(points, ordered, perm, lo, hi, centre, radius, int(first))
 
 
-def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel):
+def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk=1 << 16):
     """Per (pose, segment) with points inside: pose, segment, deepest point, depth, count.
 
     ``kernel`` 'compiled' walks a :class:`PointTree` (built here unless
@@ -175,9 +175,7 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel):
     s_lo = (shank_from if shank_from > 0.0 else -clearance) if shank else 0.0
     r = float(cutter.corner_radius)
     flat = shank and shank_from <= 0.0 and r == 0.0
-    pose, seg, pt, depth, count = kn.holder_hits(
-        np.ascontiguousarray(tips),
-        np.ascontiguousarray(axes),
+    args = (
         tree.ordered,
         tree.perm,
         tree.lo,
@@ -197,6 +195,14 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel):
         float(clearance),
         flat,
     )
+    tips = np.ascontiguousarray(tips)
+    axes = np.ascontiguousarray(axes)
+    # chunks of poses bound the kernel's output buffers (one row per pose and piece)
+    parts = []
+    for c0 in range(0, tips.shape[0], chunk):
+        g = kn.holder_hits(tips[c0 : c0 + chunk], axes[c0 : c0 + chunk], *args)
+        parts.append((g[0] + c0, *g[1:]))
+    pose, seg, pt, depth, count = (np.concatenate(x) for x in zip(*parts, strict=True))
     if index is not None:
         pt = index[pt]
     return pose, seg, pt, depth, count
