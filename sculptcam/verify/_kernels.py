@@ -326,6 +326,82 @@ def line_interval(tip, axis, o, d, big_r, r, rp, length):
 
 
 @njit(cache=True)
+def _cut_to(tip, axis, o, d, big_r, r, rp, length, below, above):
+    """Height a blade ``o + t d``, ``t ∈ [-below, above]``, is cut to by one pose; NaN: not cut.
+
+    :func:`line_interval`'s entry, ``max(t_in, -below)`` where the solid
+    overlaps the blade. The exit is only needed when the entry lies below the
+    blade (``t_in < -below``: does the solid still reach ``-below``?), so the
+    torus exit is solved only then.
+    """
+    w0 = o[0] - tip[0]
+    w1 = o[1] - tip[1]
+    w2 = o[2] - tip[2]
+    t0 = -(w0 * d[0] + w1 * d[1] + w2 * d[2])
+    w0 += t0 * d[0]
+    w1 += t0 * d[1]
+    w2 += t0 * d[2]
+    z0 = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
+    dz = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2]
+    u0 = w0 - z0 * axis[0]
+    u1 = w1 - z0 * axis[1]
+    u2 = w2 - z0 * axis[2]
+    v0 = d[0] - dz * axis[0]
+    v1 = d[1] - dz * axis[1]
+    v2 = d[2] - dz * axis[2]
+    a = v0 * v0 + v1 * v1 + v2 * v2
+    b = u0 * v0 + u1 * v1 + u2 * v2
+    c = u0 * u0 + u1 * u1 + u2 * u2
+    lo, hi = _cyl(z0, dz, a, b, c, big_r, r, length)
+    if r > 0.0 and rp > 0.0:
+        # torus: the entry by Newton from the slab chord's start; the exit only if needed
+        slo, shi = _cyl(z0, dz, a, b, c, big_r, 0.0, r)
+        ent = np.nan
+        inner = False
+        if not math.isnan(slo):
+            rho2_lo = a * slo * slo + 2.0 * b * slo + c
+            rho2_hi = a * shi * shi + 2.0 * b * shi + c
+            inner = rho2_lo <= rp * rp and rho2_hi <= rp * rp
+            if inner:
+                ent = slo
+            else:
+                ent = _puck_entry(slo, shi, z0 - r, dz, a, b, c, rp, r)
+        t_in = lo if math.isnan(ent) else (ent if math.isnan(lo) else min(lo, ent))
+        if math.isnan(t_in):
+            return np.nan
+        t_in += t0
+        if t_in > above:
+            return np.nan
+        if t_in >= -below:
+            return t_in
+        ext = np.nan
+        if not math.isnan(ent):
+            if inner:
+                ext = shi
+            else:
+                ext = -_puck_entry(-shi, -slo, z0 - r, -dz, a, -b, c, rp, r)
+        t_out = hi if math.isnan(ext) else (ext if math.isnan(hi) else max(hi, ext))
+        if math.isnan(t_out) or t_out + t0 < -below:
+            return np.nan
+        return -below
+    if r > 0.0:
+        lo2, hi2 = _ball(z0, dz, a, b, c, r)
+        if math.isnan(lo):
+            lo = lo2
+        elif not math.isnan(lo2):
+            lo = min(lo, lo2)
+        if math.isnan(hi):
+            hi = hi2
+        elif not math.isnan(hi2):
+            hi = max(hi, hi2)
+    t_in = lo + t0
+    t_out = hi + t0
+    if t_in <= above and t_out >= -below:
+        return max(t_in, -below)
+    return np.nan
+
+
+@njit(cache=True)
 def line_intervals(tips, axes, origins, dirs, big_r, r, rp, length):
     """:func:`line_interval` over rows (for the tests)."""
     n = origins.shape[0]
@@ -363,6 +439,35 @@ def _outside_distance(z, rho, big_r, r, rp, length):
 
 
 @njit(cache=True)
+def leaf_normals(nrm, lo, hi, first_leaf):
+    """Per leaf: the unit mean normal n̄ (0 if they cancel) and σ = max |n_j - n̄|."""
+    n_leaf = lo.size - first_leaf
+    nbar = np.zeros((n_leaf, 3))
+    sigma = np.zeros(n_leaf)
+    for li in range(n_leaf):
+        k = first_leaf + li
+        if hi[k] <= lo[k]:
+            continue
+        m = np.zeros(3)
+        for j in range(lo[k], hi[k]):
+            for d in range(3):
+                m[d] += nrm[j, d]
+        norm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+        if norm > 1e-6 * (hi[k] - lo[k]):
+            for d in range(3):
+                nbar[li, d] = m[d] / norm
+        s2 = 0.0
+        for j in range(lo[k], hi[k]):
+            e = 0.0
+            for d in range(3):
+                x = nrm[j, d] - nbar[li, d]
+                e += x * x
+            s2 = max(s2, e)
+        sigma[li] = math.sqrt(s2) * (1.0 + 1e-12) + 1e-12
+    return nbar, sigma
+
+
+@njit(cache=True)
 def cut(
     tips,
     axes,
@@ -374,6 +479,9 @@ def cut(
     centre,
     radius,
     first_leaf,
+    nbar,
+    sigma,
+    leaf_top,
     below,
     above,
     big_r,
@@ -382,7 +490,15 @@ def cut(
     length,
     height_tol,
 ):
-    """Lower ``height`` (tree order) by every pose in turn; returns the exact tests made."""
+    """Lower ``height`` (tree order) by every pose in turn; returns the exact tests made.
+
+    ``leaf_top`` (per leaf, updated here): an upper bound of ``height - height_tol``
+    over the leaf's blades. A leaf's remaining blade segments ``p_j + t n_j``,
+    ``t ∈ [-below, top]``, lie in the ball around ``c + n̄ (top - below) / 2``
+    of radius ``ρ + (top + below) / 2 + σ max(below, |top|)`` (ρ the leaf's
+    ball, n̄ and σ from `leaf_normals`); a leaf whose ball the solid misses is
+    skipped whole, as every blade in it would fail the screen.
+    """
     reach = max(below, above)
     stack = np.empty(_STACK, np.int64)
     mid = np.empty(3)
@@ -390,7 +506,6 @@ def cut(
     for p in range(tips.shape[0]):
         tip = tips[p]
         axis = axes[p]
-        top_s = 0
         stack[0] = 0
         top_s = 1
         while top_s > 0:
@@ -398,14 +513,30 @@ def cut(
             k = stack[top_s]
             if radius[k] < 0.0:
                 continue
-            rho, z = _frame(centre[k, 0], centre[k, 1], centre[k, 2], tip, axis)
-            if _outside_distance(z, rho, big_r, r, rp, length) > radius[k] + reach:
-                continue
             if k < first_leaf:
+                rho, z = _frame(centre[k, 0], centre[k, 1], centre[k, 2], tip, axis)
+                if _outside_distance(z, rho, big_r, r, rp, length) > radius[k] + reach:
+                    continue
                 stack[top_s] = 2 * k + 1
                 stack[top_s + 1] = 2 * k + 2
                 top_s += 2
                 continue
+            li = k - first_leaf
+            lt = leaf_top[li]
+            if lt <= -below:
+                continue
+            off = 0.5 * (lt - below)
+            rho, z = _frame(
+                centre[k, 0] + off * nbar[li, 0],
+                centre[k, 1] + off * nbar[li, 1],
+                centre[k, 2] + off * nbar[li, 2],
+                tip,
+                axis,
+            )
+            ball = radius[k] + 0.5 * (lt + below) + sigma[li] * max(below, abs(lt))
+            if _outside_distance(z, rho, big_r, r, rp, length) > ball + 1e-10:
+                continue
+            changed = False
             for j in range(lo[k], hi[k]):
                 top = height[j] - height_tol
                 if top <= -below:
@@ -418,11 +549,15 @@ def cut(
                 if _outside_distance(z, rho, big_r, r, rp, length) > half + 1e-10:
                     continue
                 n_exact += 1
-                t_in, t_out = line_interval(tip, axis, pts[j], nrm[j], big_r, r, rp, length)
-                if t_in <= above and t_out >= -below:
-                    v = max(t_in, -below)
-                    if v < height[j]:
-                        height[j] = v
+                v = _cut_to(tip, axis, pts[j], nrm[j], big_r, r, rp, length, below, above)
+                if v < height[j]:  # False for NaN: not cut
+                    height[j] = v
+                    changed = True
+            if changed:
+                lt = -np.inf
+                for j in range(lo[k], hi[k]):
+                    lt = max(lt, height[j] - height_tol)
+                leaf_top[li] = lt
     return n_exact
 
 

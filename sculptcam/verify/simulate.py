@@ -784,7 +784,8 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     time against the heights all earlier poses left, over a kd-tree of the
     blade points: a node is skipped when the distance from its centre to the
     cutter solid exceeds its radius plus ``max(below, above)`` (no blade
-    segment of the node can then meet the solid).
+    segment of the node can then meet the solid), a leaf when the solid
+    misses a ball around its blades' *remaining* segments (`_kernels.cut`).
     """
     from sculptcam.verify import _kernels as kn
 
@@ -796,6 +797,8 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     tp, perm, lo, hi, centre, radius, first_leaf = kn.build_tree(pts, kn.LEAF)
     tn = np.ascontiguousarray(blades.normals[perm])
     th = height[perm]
+    nbar, sigma = kn.leaf_normals(tn, lo, hi, first_leaf)
+    leaf_top = np.full(nbar.shape[0], blades.above - _HEIGHT_TOL)
     n_exact = 0
     for c0 in range(0, p, chunk):
         c1 = min(c0 + chunk, p)
@@ -810,6 +813,9 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
             centre,
             radius,
             first_leaf,
+            nbar,
+            sigma,
+            leaf_top,
             blades.below,
             blades.above,
             float(cutter.radius),
