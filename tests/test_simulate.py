@@ -327,6 +327,33 @@ def test_compiled_line_interval_equals_numpy(cutter):
         assert np.isnan(want[0]).sum() > 10 and (~np.isnan(want[0])).sum() > 100
 
 
+@pytest.mark.parametrize("cutter", [BALL, FLAT, FILLET, FAT_FILLET], ids=str)
+def test_compiled_cut_height_follows_the_interval(cutter):
+    # the simulation's per-blade cut (entry first, exit only when needed) against
+    # the full interval: max(t_in, -below) where [t_in, t_out] meets [-below, above]
+    rng = np.random.default_rng(41)
+    kinds = {"miss": 0, "entry": 0, "bottom": 0}
+    for _ in range(6):
+        tip = rng.uniform(-5.0, 5.0, 3)
+        axis = random_unit(rng, 1)[0]
+        o, d = random_lines(rng, cutter, tip, axis, 150)
+        o = o + rng.uniform(2.0, 9.0, (150, 1)) * d  # blade origins near and inside the solid
+        below, above = rng.uniform(0.05, 1.0, 2) * cutter.radius
+        t_in, t_out = line_cutter_interval(cutter, tip, axis, o, d)
+        for i in range(o.shape[0]):
+            got = _kernels._cut_to(
+                tip, axis, o[i], d[i], cutter.radius, cutter.corner_radius,
+                cutter.torus_radius, cutter.length, below, above,
+            )  # fmt: skip
+            if np.isnan(t_in[i]) or t_in[i] > above or t_out[i] < -below:
+                assert np.isnan(got)
+                kinds["miss"] += 1
+            else:
+                assert got == pytest.approx(max(t_in[i], -below), abs=1e-11)
+                kinds["bottom" if t_in[i] < -below else "entry"] += 1
+    assert min(kinds.values()) > 20
+
+
 def test_point_tree_balls_hold_their_points():
     rng = np.random.default_rng(8)
     for n in (1, 7, 9, 1000, 4099):
