@@ -8,6 +8,18 @@ tested depth-first, a cluster's representative marks its cells at once, and a
 cluster is opened only while its grown intervals still reach unsettled
 cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
+
+Where the time goes (chair seat, per point, about 8 ms): the near stage's
+members against their cluster's candidate cells, and the far stage's child
+balls and points at the open cells of a level-0 cluster. Three things keep
+that small without changing a single result:
+
+- every level-0 representative is tested before any cluster is opened (a
+  sure hit settles a blocked cell early, so fewer clusters are opened for it);
+- a near member is swept over its cluster's sorted candidate cells by
+  halving, dropping a run of cells whose arc box misses the cylinder;
+- the hot loops are written inline: a numba call that takes a dozen arrays
+  costs ~100–200 ns, more than the test it makes.
 """
 
 from __future__ import annotations
@@ -175,21 +187,6 @@ def _local(P, F, q):
 
 
 @njit(cache=True)
-def _half_widths(b, grow, rects, first, hw):
-    """Half-widths of the grown rectangles at b (−1 where the section is empty)."""
-    any_ = False
-    for t in range(rects.shape[0]):
-        rad = rects[t, 0] + grow
-        hw2 = rad * rad - b * b
-        if t < first or hw2 < 0.0 or rad <= 0.0:
-            hw[t] = -1.0
-        else:
-            hw[t] = math.sqrt(hw2)
-            any_ = True
-    return any_
-
-
-@njit(cache=True)
 def _inside(a, c, grow, cl, sl, rects, hw, Rp):
     """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?
 
@@ -206,192 +203,12 @@ def _inside(a, c, grow, cl, sl, rects, hw, Rp):
 
 
 @njit(cache=True)
-def _arc_box(a, c, ilo, ihi, sag_f, cosl, sinl, Rp):
-    """Box around the arc a point (a, c) sweeps for λ from cell ilo to ihi.
-
-    Returns (x_lo, x_hi, c_lo, c_hi) with x = a' + R' (the distance from the
-    upright axis in the meridian plane). The arc lies between its chord and
-    the chord pushed out by the sagitta s·(1 − cos(Δλ/2)) = s·``sag_f``, so
-    the endpoints' box grown by that contains it (Δλ < π).
-    """
-    ap1 = a * cosl[ilo] - c * sinl[ilo]
-    cp1 = a * sinl[ilo] + c * cosl[ilo]
-    ap2 = a * cosl[ihi] - c * sinl[ihi]
-    cp2 = a * sinl[ihi] + c * cosl[ihi]
-    g = math.sqrt(a * a + c * c) * sag_f + 1e-9
-    return min(ap1, ap2) + Rp - g, max(ap1, ap2) + Rp + g, min(cp1, cp2) - g, max(cp1, cp2) + g
-
-
-@njit(cache=True)
-def _collect(buf, m, settled, j, seen, cells):
-    """The unsettled cells of the ranges ``buf[:m]`` in θ bin j, sorted, without repeats."""
-    lo = settled.shape[1]
-    hi = -1
-    for u in range(m):
-        for i in range(buf[u, 0], buf[u, 1] + 1):
-            if not settled[j, i]:
-                seen[i] = True
-                lo = min(lo, i)
-                hi = max(hi, i)
-    n0 = 0
-    for i in range(lo, hi + 1):
-        if seen[i]:
-            seen[i] = False
-            cells[n0] = i
-            n0 += 1
-    return n0
-
-
-@njit(cache=True)
-def _sweep(a, c, hw, clo, chi, cells, ncell, settled, j, cosl, sinl, sagtab, Rp, out, stack):
-    """Cells of the sorted list where the point (a, c) turned by λ is inside a box.
-
-    Box t: ``clo[t] ≤ c' ≤ chi[t]`` and ``|a' + R'| ≤ hw[t]`` (hw < 0: empty).
-    Ranges of the list whose arc box (`_arc_box`) misses every box are
-    dropped whole, the rest halved down to a few cells, which are tested one
-    by one (settled cells skipped). Returns the count written to ``out``.
-    """
-    T = hw.shape[0]
-    m = 0
-    top = 0
-    stack[0, 0] = 0
-    stack[0, 1] = ncell
-    top = 1
-    while top > 0:
-        top -= 1
-        u0 = stack[top, 0]
-        u1 = stack[top, 1]
-        ilo = cells[u0]
-        ihi = cells[u1 - 1]
-        x_lo, x_hi, y_lo, y_hi = _arc_box(a, c, ilo, ihi, sagtab[ihi - ilo], cosl, sinl, Rp)
-        maybe = False
-        for t in range(T):
-            maybe |= (x_lo <= hw[t]) & (x_hi >= -hw[t]) & (y_lo <= chi[t]) & (y_hi >= clo[t])
-        if not maybe:
-            continue
-        if u1 - u0 <= 4:
-            for u in range(u0, u1):
-                i = cells[u]
-                if settled[j, i]:
-                    continue
-                cl = cosl[i]
-                sl = sinl[i]
-                ap = a * cl - c * sl
-                cp = a * sl + c * cl
-                x = abs(ap + Rp)
-                hit = False
-                for t in range(T):
-                    hit |= (cp >= clo[t]) & (cp <= chi[t]) & (x <= hw[t])
-                if hit:
-                    out[m] = i
-                    m += 1
-        else:
-            mid = (u0 + u1) // 2
-            # Upper half first on the stack, so the lower half is tested first
-            # and ``out`` stays sorted.
-            stack[top, 0] = mid
-            stack[top, 1] = u1
-            stack[top + 1, 0] = u0
-            stack[top + 1, 1] = mid
-            top += 2
-    return m
-
-
-@njit(cache=True)
-def _test_cells(
-    q, j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink, obstacle, r_near,
-    cells, ncell, settled, rg, gc, hw,
-):  # fmt: skip
-    """Exact flank/holder test of cloud point q at the listed cells of θ bin j; marks hits."""
-    x, y, h = _local(P, F, points[q])
-    is_rg = (not obstacle[q]) and math.sqrt(x * x + y * y + h * h) <= r_near
-    # A part point near the contact met the whole cutting part in the near
-    # stage already; here it only needs the holder.
-    b = -x * st[j] + y * ct[j]
-    g = -shrink[q]
-    if not _half_widths(b, g, rects, 1 if is_rg else 0, hw):
-        return
-    a = x * ct[j] + y * st[j]
-    c = h - r
-    for u in range(ncell):
-        i = cells[u]
-        if settled[j, i]:
-            continue
-        if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
-            settled[j, i] = True
-            if is_rg:
-                rg[j, i] = True
-            else:
-                gc[j, i] = True
-
-
-@njit(cache=True)
 def _compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
     m = 0
     for u in range(ncell):
         if not settled[j, cells[u]]:
             cells[m] = cells[u]
-            m += 1
-    return m
-
-
-@njit(cache=True)
-def _ball_cells(centre, radius, nshrink, j, P, F, ct, st, r, Rp, rects, r_near, cosl, sinl,
-                cells, ncell, out, hw):  # fmt: skip
-    """Cells of the list where a cluster ball may reach into the grown cylinders."""
-    x, y, h = _local(P, F, centre)
-    grow = radius - nshrink
-    near_part = nshrink >= 0.0 and math.sqrt(x * x + y * y + h * h) + radius <= r_near
-    b = -x * st[j] + y * ct[j]
-    if not _half_widths(b, grow, rects, 1 if near_part else 0, hw):
-        return 0
-    a = x * ct[j] + y * st[j]
-    c = h - r
-    m = 0
-    for u in range(ncell):
-        i = cells[u]
-        if _inside(a, c, grow, cosl[i], sinl[i], rects, hw, Rp):
-            out[m] = i
-            m += 1
-    return m
-
-
-@njit(cache=True)
-def _test_local(x, y, h, g, is_rg, j, ct, st, r, Rp, rects, cosl, sinl, cells, ncell, settled,
-                rg, gc, hw):  # fmt: skip
-    """`_test_cells` for a point given in local coordinates (grow g = −shrink)."""
-    b = -x * st[j] + y * ct[j]
-    if not _half_widths(b, g, rects, 1 if is_rg else 0, hw):
-        return
-    a = x * ct[j] + y * st[j]
-    c = h - r
-    for u in range(ncell):
-        i = cells[u]
-        if settled[j, i]:
-            continue
-        if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
-            settled[j, i] = True
-            if is_rg:
-                rg[j, i] = True
-            else:
-                gc[j, i] = True
-
-
-@njit(cache=True)
-def _ball_local(x, y, h, grow, near_part, j, ct, st, r, Rp, rects, cosl, sinl, cells, ncell, out,
-                hw):  # fmt: skip
-    """`_ball_cells` for a cluster ball given in local coordinates (grow = ε − shrink)."""
-    b = -x * st[j] + y * ct[j]
-    if not _half_widths(b, grow, rects, 1 if near_part else 0, hw):
-        return 0
-    a = x * ct[j] + y * st[j]
-    c = h - r
-    m = 0
-    for u in range(ncell):
-        i = cells[u]
-        if _inside(a, c, grow, cosl[i], sinl[i], rects, hw, Rp):
-            out[m] = i
             m += 1
     return m
 
@@ -463,8 +280,8 @@ def point_kernel(
                     gc[j, 0] = True
                     settled[j, 0] = True
     # Near stage: the exact cutting part against points near the contact,
-    # by fine clusters: closed-form candidate cells of the cluster ball, then a
-    # per-cell ball test (sd is 1-Lipschitz), then each member at those cells.
+    # by fine clusters: closed-form candidate cells of the cluster ball, then
+    # each member at those cells (box first, then the exact distance).
     cosl = np.cos(lam)
     sinl = np.sin(lam)
     # sagtab[d]: 1 − cos(Δλ/2) for an arc over d cells (padded: never too small).
@@ -474,9 +291,6 @@ def point_kernel(
     stack = np.empty((64, 2), np.int64)
     cells0 = np.empty(n, np.int64)
     cells1 = np.empty(n, np.int64)
-    box_hw = np.empty(1)
-    box_lo = np.empty(1)
-    box_hi = np.empty(1)
     max_near = 1
     for t in range(near1.shape[0]):
         i1 = near1[t]
@@ -502,7 +316,21 @@ def point_kernel(
             phi = math.atan2(c, a)
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
-            n0 = _collect(buf, m, settled, j, seen, cells0)
+            # The unsettled cells of the ranges, sorted, without repeats.
+            lo_c = n
+            hi_c = -1
+            for u in range(m):
+                for i in range(buf[u, 0], buf[u, 1] + 1):
+                    if not settled[j, i]:
+                        seen[i] = True
+                        lo_c = min(lo_c, i)
+                        hi_c = max(hi_c, i)
+            n0 = 0
+            for i in range(lo_c, hi_c + 1):
+                if seen[i]:
+                    seen[i] = False
+                    cells0[n0] = i
+                    n0 += 1
             if n0 == 0:
                 continue
             if nm < 0:
@@ -533,26 +361,61 @@ def point_kernel(
                 # The member can only be inside the cutting part (sd < −sh) at
                 # cells where it is inside the bounding cylinder shrunk by sh;
                 # those lie among the cluster's candidate cells (its ball grown
-                # by ε contains the member's). Find them (`_sweep`), then the
+                # by ε contains the member's). Find them by halving the sorted
+                # list where the box around the member's arc (endpoints grown by
+                # the sagitta s·(1 − cos(Δλ/2))) misses the cylinder, then the
                 # exact distance there.
-                box_hw[0] = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
-                box_lo[0] = -r + sh - 1e-9
-                box_hi[0] = L - r - sh + 1e-9
-                n1 = _sweep(qa, qc, box_hw, box_lo, box_hi, cells0, n0, settled, j, cosl, sinl,
-                            sagtab, Rp, cells1, stack)  # fmt: skip
-                for u in range(n1):
-                    i = cells1[u]
-                    if settled[j, i]:
+                # Inline (a call with this many arrays costs more than the work).
+                hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
+                clo = -r + sh - 1e-9
+                chi = L - r - sh + 1e-9
+                qs = math.sqrt(qa * qa + qc * qc)
+                obst = nobstacle[mem_q[w]]
+                stack[0, 0] = 0
+                stack[0, 1] = n0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    u0 = stack[top, 0]
+                    u1 = stack[top, 1]
+                    ilo = cells0[u0]
+                    ihi = cells0[u1 - 1]
+                    # Box around the arc of the turned member over cells ilo..ihi
+                    # (endpoints' box grown by the sagitta; Δλ < π).
+                    ap1 = qa * cosl[ilo] - qc * sinl[ilo]
+                    cp1 = qa * sinl[ilo] + qc * cosl[ilo]
+                    ap2 = qa * cosl[ihi] - qc * sinl[ihi]
+                    cp2 = qa * sinl[ihi] + qc * cosl[ihi]
+                    gq = qs * sagtab[ihi - ilo] + 1e-9
+                    if min(ap1, ap2) + Rp - gq > hwq or max(ap1, ap2) + Rp + gq < -hwq:
                         continue
-                    stats[7] += 1
-                    ap = qa * cosl[i] - qc * sinl[i]
-                    cp = qa * sinl[i] + qc * cosl[i]
-                    if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
-                        settled[j, i] = True
-                        if nobstacle[mem_q[w]]:
-                            gc[j, i] = True
-                        else:
-                            rg[j, i] = True
+                    if min(cp1, cp2) - gq > chi or max(cp1, cp2) + gq < clo:
+                        continue
+                    if u1 - u0 > 4:
+                        mid = (u0 + u1) // 2
+                        stack[top, 0] = mid
+                        stack[top, 1] = u1
+                        stack[top + 1, 0] = u0
+                        stack[top + 1, 1] = mid
+                        top += 2
+                        continue
+                    for u in range(u0, u1):
+                        i = cells0[u]
+                        if settled[j, i]:
+                            continue
+                        cp = qa * sinl[i] + qc * cosl[i]
+                        if cp < clo or cp > chi:
+                            continue
+                        ap = qa * cosl[i] - qc * sinl[i]
+                        if abs(ap + Rp) > hwq:
+                            continue
+                        stats[7] += 1
+                        if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
+                            settled[j, i] = True
+                            if obst:
+                                gc[j, i] = True
+                            else:
+                                rg[j, i] = True
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open. The local
@@ -606,15 +469,53 @@ def point_kernel(
                     s, phi, b, grow0, rects[t, 0], rects[t, 1], rects[t, 2], Rp, lam_hi, step, n,
                     buf, m,
                 )  # fmt: skip
-            n0 = _collect(buf, m, settled, j, seen, cells0)
+            # The unsettled cells of the ranges, sorted, without repeats.
+            lo_c = n
+            hi_c = -1
+            for u in range(m):
+                for i in range(buf[u, 0], buf[u, 1] + 1):
+                    if not settled[j, i]:
+                        seen[i] = True
+                        lo_c = min(lo_c, i)
+                        hi_c = max(hi_c, i)
+            n0 = 0
+            for i in range(lo_c, hi_c + 1):
+                if seen[i]:
+                    seen[i] = False
+                    cells0[n0] = i
+                    n0 += 1
             if n0 == 0:
                 continue
             stats[0] += 1
             stats[1] += n0
-            _test_cells(
-                rep0[i0], j, P, F, ct, st, r, Rp, rects, cosl, sinl, points, shrink, obstacle,
-                r_near, cells0, n0, settled, rg, gc, hw,
-            )  # fmt: skip
+            # The representative, exact. A part point near the contact met the
+            # whole cutting part in the near stage already: here only the holder.
+            q = rep0[i0]
+            qx, qy, qh = _local(P, F, points[q])
+            is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
+            qb = -qx * st[j] + qy * ct[j]
+            g = -shrink[q]
+            first = 1 if is_rg else 0
+            any_ = False
+            for t in range(T):
+                rad = rects[t, 0] + g
+                hw2 = rad * rad - qb * qb
+                if t < first or hw2 < 0.0 or rad <= 0.0:
+                    hw[t] = -1.0
+                else:
+                    hw[t] = math.sqrt(hw2)
+                    any_ = True
+            if any_:
+                qa = qx * ct[j] + qy * st[j]
+                qc = qh - r
+                for v in range(n0):
+                    i = cells0[v]
+                    if _inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
+                        settled[j, i] = True
+                        if is_rg:
+                            rg[j, i] = True
+                        else:
+                            gc[j, i] = True
             pair_c[npair] = t0
             pair_j[npair] = j
             pair_r[npair] = nrange
@@ -630,7 +531,22 @@ def point_kernel(
         t0 = pair_c[p]
         i0 = nodes0[t0]
         j = pair_j[p]
-        n0 = _collect(ranges[pair_r[p] :], pair_r[p + 1] - pair_r[p], settled, j, seen, cells0)
+        r0 = pair_r[p]
+        # The unsettled cells of the ranges, sorted, without repeats.
+        lo_c = n
+        hi_c = -1
+        for u in range(pair_r[p + 1] - r0):
+            for i in range(ranges[r0 + u, 0], ranges[r0 + u, 1] + 1):
+                if not settled[j, i]:
+                    seen[i] = True
+                    lo_c = min(lo_c, i)
+                    hi_c = max(hi_c, i)
+        n0 = 0
+        for i in range(lo_c, hi_c + 1):
+            if seen[i]:
+                seen[i] = False
+                cells0[n0] = i
+                n0 += 1
         if n0 == 0:
             continue
         if last != t0:
@@ -661,15 +577,39 @@ def point_kernel(
                     npt += 1
                 nk += 1
             kid_first[nk] = npt
+        sj = st[j]
+        cj = ct[j]
         for u in range(off0[i0 + 1] - off0[i0]):
             if n0 == 0:
                 break
             stats[2] += 1
             stats[3] += n0
-            n1 = _ball_local(
-                kid_loc[u, 0], kid_loc[u, 1], kid_loc[u, 2], kid_loc[u, 3], kid_near[u], j,
-                ct, st, r, Rp, rects, cosl, sinl, cells0, n0, cells1, hw,
-            )  # fmt: skip
+            # The child ball at the open cells (inline: numba calls
+            # with many arrays cost more than this work).
+            kx = kid_loc[u, 0]
+            ky = kid_loc[u, 1]
+            grow = kid_loc[u, 3]
+            b = -kx * sj + ky * cj
+            first = 1 if kid_near[u] else 0
+            any_ = False
+            for t in range(T):
+                rad = rects[t, 0] + grow
+                hw2 = rad * rad - b * b
+                if t < first or hw2 < 0.0 or rad <= 0.0:
+                    hw[t] = -1.0
+                else:
+                    hw[t] = math.sqrt(hw2)
+                    any_ = True
+            if not any_:
+                continue
+            a = kx * cj + ky * sj
+            c = kid_loc[u, 2] - r
+            n1 = 0
+            for v in range(n0):
+                i = cells0[v]
+                if _inside(a, c, grow, cosl[i], sinl[i], rects, hw, Rp):
+                    cells1[n1] = i
+                    n1 += 1
             if n1 == 0:
                 continue
             for w in range(kid_first[u], kid_first[u + 1]):
@@ -677,9 +617,37 @@ def point_kernel(
                     break
                 stats[4] += 1
                 stats[5] += n1
-                _test_local(
-                    pt_loc[w, 0], pt_loc[w, 1], pt_loc[w, 2], pt_loc[w, 3], pt_rg[w], j,
-                    ct, st, r, Rp, rects, cosl, sinl, cells1, n1, settled, rg, gc, hw,
-                )  # fmt: skip
-                n1 = _compact(cells1, n1, settled, j)
+                # The point, exact.
+                px = pt_loc[w, 0]
+                py = pt_loc[w, 1]
+                g = pt_loc[w, 3]
+                is_rg = pt_rg[w]
+                b = -px * sj + py * cj
+                first = 1 if is_rg else 0
+                any_ = False
+                for t in range(T):
+                    rad = rects[t, 0] + g
+                    hw2 = rad * rad - b * b
+                    if t < first or hw2 < 0.0 or rad <= 0.0:
+                        hw[t] = -1.0
+                    else:
+                        hw[t] = math.sqrt(hw2)
+                        any_ = True
+                if not any_:
+                    continue
+                a = px * cj + py * sj
+                c = pt_loc[w, 2] - r
+                m1 = 0
+                for v in range(n1):
+                    i = cells1[v]
+                    if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
+                        settled[j, i] = True
+                        if is_rg:
+                            rg[j, i] = True
+                        else:
+                            gc[j, i] = True
+                    else:
+                        cells1[m1] = i
+                        m1 += 1
+                n1 = m1
             n0 = _compact(cells0, n0, settled, j)
