@@ -301,11 +301,31 @@ def point_kernel(
     for t in range(near1.shape[0]):
         i1 = near1[t]
         x, y, h = _local(P, F, nc1[i1])
-        eps = nrad1[i1]
-        g = eps - nsh1[i1]
-        if h + eps <= nsh1[i1]:
+        if h + nrad1[i1] <= nsh1[i1]:
             continue  # every member lies on or below the tangent plane
-        nm = -1  # members not gathered yet
+        # Members near the contact and above the tangent plane (the convex
+        # cutting part never reaches below it), in local coordinates; the
+        # cluster ball shrinks to the ones kept (ε = their largest distance
+        # from the centre), and a cluster with none is skipped.
+        nm = 0
+        eps = 0.0
+        for w in range(noff1[i1], noff1[i1 + 1]):
+            q = nkids1[w]
+            qx, qy, qh = _local(P, F, npoints[q])
+            sh = nshrink[q]
+            if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+                continue
+            mem[nm, 0] = qx
+            mem[nm, 1] = qy
+            mem[nm, 2] = qh
+            mem_sh[nm] = sh
+            mem_q[nm] = q
+            nm += 1
+            eps = max(eps, math.sqrt((qx - x) ** 2 + (qy - y) ** 2 + (qh - h) ** 2))
+        if nm == 0:
+            continue
+        eps = min(eps + 1e-9, nrad1[i1])
+        g = eps - nsh1[i1]
         for j in range(k):
             b = -x * st[j] + y * ct[j]
             if abs(b) >= R + g:
@@ -333,22 +353,6 @@ def point_kernel(
                     n0 += 1
             if n0 == 0:
                 continue
-            if nm < 0:
-                # Members near the contact and above the tangent plane (the
-                # convex cutting part never reaches below it), in local coordinates.
-                nm = 0
-                for w in range(noff1[i1], noff1[i1 + 1]):
-                    q = nkids1[w]
-                    qx, qy, qh = _local(P, F, npoints[q])
-                    sh = nshrink[q]
-                    if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
-                        continue
-                    mem[nm, 0] = qx
-                    mem[nm, 1] = qy
-                    mem[nm, 2] = qh
-                    mem_sh[nm] = sh
-                    mem_q[nm] = q
-                    nm += 1
             for w in range(nm):
                 qx = mem[w, 0]
                 qy = mem[w, 1]

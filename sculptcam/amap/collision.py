@@ -64,11 +64,29 @@ class Rect:
     c1: float
 
 
+def merged_spans(cutter: Cutter) -> list[tuple[float, float, float]]:
+    """`holder_spans` with consecutive segments of one radius joined into one cylinder.
+
+    The tool is the union of its segments; a holder and the spindle of the
+    same radius (`Cutter.with_spindle`) are one cylinder. Joined, the test is
+    one cylinder fewer, and a point on the seam inside the radius counts as
+    inside (two separate boxes shrunk by the gouge tolerance leave a slab of
+    twice the tolerance between them there).
+    """
+    spans: list[tuple[float, float, float]] = []
+    for rad, z0, z1 in holder_spans(cutter):
+        if spans and spans[-1][0] == rad and spans[-1][2] == z0:
+            spans[-1] = (rad, spans[-1][1], z1)
+        else:
+            spans.append((rad, z0, z1))
+    return spans
+
+
 def tool_rects(cutter: Cutter) -> tuple[Rect, ...]:
     """The flank cylinder and the holder cylinders (heights from the tube centre)."""
     r = cutter.corner_radius
     rects = [Rect(cutter.radius, 0.0, cutter.length - r)]
-    rects += [Rect(rad, z0 - r, z1 - r) for rad, z0, z1 in holder_spans(cutter)]
+    rects += [Rect(rad, z0 - r, z1 - r) for rad, z0, z1 in merged_spans(cutter)]
     return tuple(rects)
 
 
@@ -447,10 +465,11 @@ def box_inside(cutter: Cutter, rho, z, grow):
     For obstacle points (grow = margin > 0) this box growth is a superset of
     the rounded offset (``sd < margin``) near the cylinders' rims; the A-map
     and its brute-force twin both use the union of the two (conservative).
-    For part points (grow = −tol) it is the exact erosion, implied by ``sd < −tol``.
+    For part points (grow = −tol) it is the exact erosion, implied by ``sd < −tol``
+    (holder segments of one radius joined: `merged_spans`).
     """
     grow = np.asarray(grow, float)
-    spans = [(cutter.radius, cutter.corner_radius, cutter.length)] + holder_spans(cutter)
+    spans = [(cutter.radius, cutter.corner_radius, cutter.length)] + merged_spans(cutter)
     hit = np.zeros(np.broadcast(rho, z, grow).shape, bool)
     for rad, z0, z1 in spans:
         hit |= (rho <= rad + grow) & (z >= z0 - grow) & (z <= z1 + grow) & (rad + grow > 0)
@@ -482,7 +501,7 @@ def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
 
     cutter, cloud = scene.cutter, scene.cloud
     rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
-    holders = np.array(holder_spans(cutter), float).reshape(-1, 3)
+    holders = np.array(merged_spans(cutter), float).reshape(-1, 3)
     l0, l1 = cloud.levels
     C = P + cutter.corner_radius * F[2]
     radius = reach(cutter) + l0.max_radius + scene.margin
