@@ -216,7 +216,7 @@ def _compact(cells, ncell, settled, j):
 @njit(cache=True)
 def point_kernel(
     P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
-    near, near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+    near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1,
@@ -243,14 +243,19 @@ def point_kernel(
     if free0:
         hit_rg = False
         hit_gc = False
-        for t in range(near.shape[0]):
-            q = near[t]
-            x, y, h = _local(P, F, npoints[q])
-            if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
-                if not nobstacle[q]:
-                    hit_rg = True
-                else:
-                    hit_gc = True
+        # Points within r_near of P: members of the near clusters.
+        for t in range(near1.shape[0]):
+            i1 = near1[t]
+            for w in range(noff1[i1], noff1[i1 + 1]):
+                q = nkids1[w]
+                x, y, h = _local(P, F, npoints[q])
+                if math.sqrt(x * x + y * y + h * h) > r_near:
+                    continue
+                if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
+                    if not nobstacle[q]:
+                        hit_rg = True
+                    else:
+                        hit_gc = True
         if not (hit_rg and hit_gc):
             for t0 in range(nodes0.shape[0]):
                 i0 = nodes0[t0]

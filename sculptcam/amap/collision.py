@@ -404,11 +404,11 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
         settled[j, cells] = True
 
     nc = scene.near
+    if scene.compiled and len(cloud.levels) == 2 and len(nc.levels) == 2:
+        _compiled(scene, P, F, r_near, settled, rg, gc, ct, st)
+        return rg, gc
     near = np.asarray(nc.tree.query_ball_point(P, r_near), dtype=np.int64)
     near.sort()
-    if scene.compiled and len(cloud.levels) == 2 and len(nc.levels) == 2:
-        _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st)
-        return rg, gc
     loc_near = (nc.points[near] - P) @ F.T
     dist_near = np.linalg.norm(loc_near, axis=1)
 
@@ -496,15 +496,22 @@ def have_compiled() -> bool:
     return True
 
 
-def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
+@functools.lru_cache(maxsize=64)
+def _kernel_tool(cutter: Cutter, lam_top: float):
+    """The kernel's tool arrays (rects, holders), reach and lowest height, once per cutter."""
+    rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
+    holders = np.array(merged_spans(cutter), float).reshape(-1, 3)
+    return rects, holders, reach(cutter), lowest_height(cutter, lam_top)
+
+
+def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st):
     from sculptcam.amap._kernel import point_kernel
 
     cutter, cloud = scene.cutter, scene.cloud
-    rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
-    holders = np.array(merged_spans(cutter), float).reshape(-1, 3)
+    rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
     l0, l1 = cloud.levels
     C = P + cutter.corner_radius * F[2]
-    radius = reach(cutter) + l0.max_radius + scene.margin
+    radius = tool_reach + l0.max_radius + scene.margin
     nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
     nodes0.sort()
     n1 = scene.near.levels[1]
@@ -513,8 +520,8 @@ def _compiled(scene, P, F, near, r_near, settled, rg, gc, ct, st):
     nc = scene.near
     point_kernel(
         P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
-        holders, r_near, lowest_height(cutter, scene.lam_hi), float(rects[:, 0].max()),
-        near, near1, nc.points, nc.shrink, nc.obstacle,
+        holders, r_near, h_low, float(rects[:, 0].max()),
+        near1, nc.points, nc.shrink, nc.obstacle,
         n1.centres, n1.radii, n1.shrink, n1.offsets, n1.children,
         cloud.points, cloud.shrink, cloud.obstacle,
         nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
