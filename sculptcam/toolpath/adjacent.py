@@ -9,20 +9,34 @@ points, subdivided to ≤ ``ctx.station``), the instantaneous plane is the
 plane through P_k ⟂ f_k (it holds Z_L and Z_L × f); the section of the surface
 in it is marched toward the side. The candidate P_k^{i+1} is at the arclength
 ``ΔW_k = w_side(P_k) + w_back(P_k^{i+1})`` — the strip widths of
-`stripwidth.widths` (the posture at the candidate is the §4.1 rule along the
-transported feed), solved by fixed-point iteration (`FIXED_POINT` rounds;
-it converges in 2–3).
+`stripwidth.widths`, solved by fixed-point iteration (`FIXED_POINT` rounds;
+it converges in 2–3). Postures (ours, documented): w_side uses the axes the
+pass is cut with (`plan.pass_geometry`, made continuous); w_back the narrower
+of the §4.1 rule's posture at the candidate along the transported feed and
+the current pass's axis carried over (the next pass is made continuous too and
+its axes stay near this one's; with the rule's posture alone the strips were
+over-estimated by up to 10× under the arch on the chair seat).
 
 Boundary handling (ours, documented): a section that reaches the rectangle's
 boundary before ΔW_k clips the candidate to the boundary point (so boundary
 strips are cut, with the CC point on the edge); a station whose own strip
-already reaches the boundary (section end ≤ w_side) is *done* and drops out.
-The remaining stations form runs of consecutive indices; each run is
-corrected (RH/LH, `correct.rh_lh`), points that would move backward along
-the feed are dropped, both ends are extended along the pass to the boundary
-(normal-plane march), and the result is relocated by the step-forward
-correction (`correct.step_forward`). Each run becomes a pass and a front for
-the next one; a side is finished when every station is done.
+already reaches the boundary (section end ≤ w_side) is *done* and drops out,
+and so is one whose next strip another pass already cuts (`Coverage`). The
+remaining stations form runs of consecutive indices; each run is corrected
+(RH/LH, `correct.rh_lh`), points that would move backward along the feed are
+dropped, run ends next to the boundary are extended along the pass
+(normal-plane march, `_extend`) until the boundary or until ground another
+pass covers, and the result is relocated by the step-forward correction
+(`correct.step_forward`). Each run becomes a pass and a front for the next
+one; a side is finished when every station is done. (The extension used to be
+capped at 4R: a pass meeting an edge at a shallow angle needs ΔW / sin φ more
+each level, so the ends receded level by level and left a 40 × 80 mm corner of
+the chair seat uncut.)
+
+Edge passes (`edge_passes`, both strategies): passes that meet an edge
+obliquely leave the ground between their ends on that edge uncut (wedges at
+shallow crossings, notches at steep ones); the uncovered stretches of the edges
+become passes along the edges, cut after the others.
 """
 
 from __future__ import annotations
@@ -78,10 +92,11 @@ class Candidates:
     sections: Sections
 
 
-def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int) -> np.ndarray:
+def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int, axes=None) -> np.ndarray:
     """Strip half-width on ``side`` (+1 left, −1 right) at points of a pass moving along
-    ``feeds`` (posture by the §4.1 rule), mm."""
-    axes = axes_at(ctx.field, points, feeds)
+    ``feeds`` with tool ``axes`` (default: the §4.1 rule's posture), mm."""
+    if axes is None:
+        axes = axes_at(ctx.field, points, feeds)
     b = unit(np.cross(normals, feeds))
     kb = ctx.patch.normal_curvature(uv, b)
     return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]
@@ -103,7 +118,8 @@ def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candi
     geo = pass_geometry(ctx, uv, reach=FEED_REACH)
     pts, nrm = geo["cc"], geo["normal"]
     f = geo["feed"] if feeds is None else feeds
-    w_side = strip_at(ctx, uv, pts, nrm, f, side)
+    # the pass is cut with its continuous axes (plan.pass_geometry), not the bare rule's
+    w_side = strip_at(ctx, uv, pts, nrm, f, side, geo["axis"])
     b = unit(np.cross(nrm, f))
     length = 2.2 * ctx.cutter.radius + 1.0
     sec = trace_sections(ctx.patch, uv, f, side * b, length, ctx.trace_step)
@@ -114,7 +130,12 @@ def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candi
         uvq = sec.at(s)
         gq = ctx.patch.local(uvq)
         fq = unit(f - np.sum(f * gq["n"], axis=1, keepdims=True) * gq["n"])
-        dW = w_side + strip_at(ctx, uvq, gq["S"], gq["n"], fq, -side)
+        # the next pass's axes are made continuous too, and stay near this pass's
+        # (neighbouring passes see similar A-maps): its strip is the narrower of the
+        # rule's posture and this pass's axis carried over
+        w_rule = strip_at(ctx, uvq, gq["S"], gq["n"], fq, -side)
+        w_kept = strip_at(ctx, uvq, gq["S"], gq["n"], fq, -side, geo["axis"])
+        dW = w_side + np.minimum(w_rule, w_kept)
         s = np.minimum(dW, sec.end)
     return Candidates(uv, pts, nrm, f, w_side, dW, reach, sec)
 
@@ -131,28 +152,6 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     if start is not None:
         out.append((start, len(mask)))
     return out
-
-
-def _extend(ctx: PlanContext, uv_end: np.ndarray, uv_inner: np.ndarray) -> np.ndarray:
-    """Points from ``uv_end`` onward (away from ``uv_inner``) to the boundary, excluding
-    ``uv_end``; empty if it is already on the boundary or the march does not get there."""
-    if not ctx.patch.inside(uv_end[None], tol=-1e-12)[0]:
-        return np.empty((0, 2))
-    g = ctx.patch.local(np.vstack([uv_end, uv_inner]))
-    n0 = g["n"][0]
-    d = g["S"][0] - g["S"][1]
-    d = unit(d - (d @ n0) * n0)
-    plane_n = unit(np.cross(n0, d))
-    sec = trace_sections(
-        ctx.patch, uv_end[None], plane_n[None], d[None], 4.0 * ctx.cutter.radius, ctx.trace_step
-    )
-    if not sec.hit[0]:
-        return np.empty((0, 2))
-    s = sec.s[0]
-    k_end = int(np.searchsorted(s, sec.end[0] - 1e-12))
-    every = max(1, int(round(1.0 / ctx.trace_step)))
-    idx = list(range(every, k_end, every)) + [k_end]
-    return sec.uv[0][idx]
 
 
 class Coverage:
@@ -174,8 +173,8 @@ class Coverage:
         if len(st) < 2:
             return
         geo = pass_geometry(ctx, st, reach=FEED_REACH)
-        wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1)
-        wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1)
+        wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1, geo["axis"])
+        wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1, geo["axis"])
         self._pts.append(geo["cc"])
         self._r.append(np.minimum(wl, wr))
         self._id.append(np.full(len(st), pass_id))
@@ -195,6 +194,47 @@ class Coverage:
                 ok = (ids[idx] != exclude) & (np.linalg.norm(P[idx] - points[i], axis=1) <= r[idx])
                 out[i] = bool(ok.any())
         return out
+
+
+def _extend(
+    ctx: PlanContext,
+    uv_end: np.ndarray,
+    uv_inner: np.ndarray,
+    coverage: Coverage | None = None,
+    exclude: int = -1,
+) -> np.ndarray:
+    """Points from ``uv_end`` onward (away from ``uv_inner``) to the boundary, excluding
+    ``uv_end``; empty if it is already on the boundary.
+
+    The normal-plane march continues until the boundary (at most the samples'
+    bounding-box diagonal): a pass that meets an edge at a shallow angle needs
+    an extension of ΔW / sin(angle), which grows from pass to pass. It stops
+    earlier where it enters ground another pass already covers (``coverage``,
+    ignoring pass ``exclude``), and where it would turn back against the pass's
+    end direction; the points up to there are kept.
+    """
+    if not ctx.patch.inside(uv_end[None], tol=-1e-12)[0]:
+        return np.empty((0, 2))
+    g = ctx.patch.local(np.vstack([uv_end, uv_inner]))
+    n0 = g["n"][0]
+    d = g["S"][0] - g["S"][1]
+    d = unit(d - (d @ n0) * n0)
+    plane_n = unit(np.cross(n0, d))
+    pts = ctx.field.samples.points
+    span = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    sec = trace_sections(ctx.patch, uv_end[None], plane_n[None], d[None], span, ctx.trace_step)
+    s = sec.s[0]
+    k_end = int(np.searchsorted(s, sec.end[0] - 1e-12))
+    every = max(1, int(round(1.0 / ctx.trace_step)))
+    idx = list(range(every, k_end, every)) + [k_end]
+    if k_end < 1:
+        return np.empty((0, 2))
+    uv = sec.uv[0][idx]
+    if coverage is not None and len(uv):
+        cov = coverage.covered(ctx.patch.points(uv), exclude)
+        if cov.any():
+            uv = uv[: int(np.argmax(cov)) + 1]
+    return uv
 
 
 def next_passes(
@@ -260,11 +300,157 @@ def next_passes(
         # extend to the boundary only where the run ends next to the boundary
         head_edge = a == 0 or at_edge[a - 1]
         tail_edge = b == len(st) or at_edge[b]
-        head = _extend(ctx, uv_new[0], uv_new[1])[::-1] if head_edge else np.empty((0, 2))
-        tail = _extend(ctx, uv_new[-1], uv_new[-2]) if tail_edge else np.empty((0, 2))
+        empty = np.empty((0, 2))
+        head = _extend(ctx, uv_new[0], uv_new[1], coverage, pass_id)[::-1] if head_edge else empty
+        tail = _extend(ctx, uv_new[-1], uv_new[-2], coverage, pass_id) if tail_edge else empty
         poly = np.concatenate([head, uv_new, tail])
         passes.append(step_forward(ctx, poly))
     return passes
+
+
+def _edge_walk(
+    ctx: PlanContext, uv_end, feed, sense: float, coverage: Coverage, exclude: int, own: float
+):
+    """The stretch of the rectangle edge through ``uv_end`` (not a corner) that another
+    pass's strip does not cover, walking the way whose surface tangent has
+    ``sense · (tangent · feed) ≥ 0`` from ``uv_end`` to the first covered point (or the
+    corner).
+
+    The stretch begins where the pass's own cut around its end stops reaching
+    (``own`` mm from it, `end_reach`); None when no point before the first
+    covered one is bare.
+
+    Returns
+    -------
+    None, or (edge, a, b): edge (fixed coordinate index, its value) and the free
+    coordinate's interval [a, b] (a ≤ b).
+    """
+    lo, hi = ctx.patch.lo, ctx.patch.hi
+    scale = 1e-9 * np.maximum(1.0, np.abs(ctx.patch.bounds).max(axis=1))
+    on = [(j, float(lo[j])) for j in (0, 1) if uv_end[j] <= lo[j] + scale[j]]
+    on += [(j, float(hi[j])) for j in (0, 1) if uv_end[j] >= hi[j] - scale[j]]
+    if len(on) != 1:  # inside, or a corner
+        return None
+    fixed, value = on[0]
+    free = 1 - fixed
+    g = ctx.patch.local(uv_end[None])
+    tangent = g["Sv"][0] if free == 1 else g["Su"][0]
+    direction = 1.0 if sense * float(tangent @ feed) >= 0 else -1.0
+    stop = hi[free] if direction > 0 else lo[free]
+    length = float(np.linalg.norm(tangent)) * abs(stop - uv_end[free])
+    if length < ctx.trace_step:
+        return None
+    g0 = ctx.patch.points(uv_end[None])[0]
+
+    def walk(span_uv: float, step: float):
+        """Samples t (k,) of the free coordinate from uv_end over span_uv, ~step mm apart;
+        index of the first one another pass covers (or k); which before it are bare."""
+        k = max(2, int(np.ceil(float(np.linalg.norm(tangent)) * abs(span_uv) / step)))
+        t = uv_end[free] + span_uv * np.arange(1, k + 1) / k
+        uv = np.empty((k, 2))
+        uv[:, fixed] = value
+        uv[:, free] = t
+        pts = ctx.patch.points(uv)
+        others = coverage.covered(pts, exclude)
+        stop_at = int(np.argmax(others)) if others.any() else k
+        # bare: beyond the pass's own cut around its end, before another pass's strip
+        bare = np.linalg.norm(pts[:stop_at] - g0, axis=1) > own * (1 + 1e-9) + 1e-9
+        return t, stop_at, bare
+
+    t, stop_at, bare = walk(stop - uv_end[free], 0.5 * ctx.trace_step)
+    if not bare.any() and 0 < stop_at < len(t):
+        # a gap shorter than the samples hides between them: look again, finely, up to
+        # the first covered sample
+        t, stop_at, bare = walk(t[stop_at] - uv_end[free], 0.01)
+    if not bare.any():
+        return None
+    first = int(np.argmax(bare))
+    # the stretch overlaps the covered ground at both ends by one sample
+    t = t[max(first - 1, 0) : min(stop_at + 1, len(t))]
+    start = uv_end[free] if first == 0 else t[0]
+    a, b = sorted((float(start), float(t[-1])))
+    if b - a <= 0:
+        return None
+    return (fixed, value), a, b
+
+
+def end_reach(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
+    """How far the cut reaches along the feed beyond a pass's first and last CC point, mm (2,).
+
+    The cutter at an end, seen across the feed (view along n × f), cuts within h
+    of the surface over the strip half-widths of `stripwidth.widths` with the
+    roles of feed and cross-feed exchanged; the smaller of the two (ahead,
+    behind) is taken. Exact for a ball end (√(2Rh − h²)) and an untilted flat or
+    fillet end; for a tilted cutter it is the short reach of its corner ahead.
+    """
+    geo = pass_geometry(ctx, uv)
+    idx = [0, -1]
+    n, f, V = geo["normal"][idx], geo["feed"][idx], geo["axis"][idx]
+    b = unit(np.cross(n, f))
+    kf = ctx.patch.normal_curvature(geo["uv"][idx], f)
+    wl, wr = widths(ctx.cutter, n, b, V, kf, ctx.scallop)
+    return np.minimum(wl, wr)
+
+
+def edge_passes(ctx: PlanContext, passes: list[np.ndarray], sense=None) -> list[np.ndarray]:
+    """Passes along the rectangle's edges that cut the boundary strips the other passes
+    leave between their ends (see the module docstring).
+
+    A pass that meets an edge at an angle φ leaves, between its end and the next
+    pass's end on that edge, ground that neither strip reaches: a wedge up to
+    ΔW wide and ΔW / tan φ long at a shallow crossing, a notch at a steep one.
+    From every pass end on an edge, the edge is walked in the feed's sense
+    (backward from a start, forward from an end) up to the first point another
+    pass's strip covers (`Coverage`, its conservative discs); those stretches,
+    merged per edge where they overlap or lie within R of each other, become
+    passes along the edge (CC points on the edge, relocated by `step_forward`),
+    cut after the others. Every point of such a stretch lies between the edge
+    and a pass whose ends enclose it, at most that pass's spacing away.
+
+    sense : (3,) or None, the direction the edge passes should run along (the
+        plan's main feed); default: the direction of increasing parameter.
+    """
+    coverage = Coverage()
+    for i, uv in enumerate(passes):
+        coverage.add(ctx, uv, i)
+    stretches: dict[tuple[int, float], list[tuple[float, float]]] = {}
+    for i, uv in enumerate(passes):
+        if len(uv) < 2:
+            continue
+        P = ctx.patch.points(uv[[0, 1, -2, -1]])
+        own = end_reach(ctx, uv)
+        for j, (end, feed, s) in enumerate(
+            ((uv[0], P[1] - P[0], -1.0), (uv[-1], P[3] - P[2], +1.0))
+        ):
+            found = _edge_walk(ctx, end, feed, s, coverage, i, float(own[j]))
+            if found is not None:
+                stretches.setdefault(found[0], []).append(found[1:])
+    out = []
+    for (fixed, value), pieces in sorted(stretches.items()):
+        free = 1 - fixed
+        pieces.sort()
+        merged = [list(pieces[0])]
+        for a, b in pieces[1:]:
+            probe = np.zeros((1, 2))
+            probe[0, fixed], probe[0, free] = value, merged[-1][1]
+            g = ctx.patch.local(probe)
+            speed = float(np.linalg.norm(g["Sv"][0] if free == 1 else g["Su"][0]))
+            if (a - merged[-1][1]) * speed <= ctx.cutter.radius:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        for a, b in merged:
+            uv = np.zeros((2, 2))
+            uv[:, fixed] = value
+            uv[:, free] = (a, b)
+            if sense is not None:
+                P = ctx.patch.points(uv)
+                if float((P[1] - P[0]) @ sense) < 0:
+                    uv = uv[::-1]
+            n = max(2, int(np.ceil(abs(b - a) * 4)))  # straight in uv: a few nodes suffice
+            uv = uv[0] + (uv[1] - uv[0]) * np.linspace(0, 1, n)[:, None]
+            out.append(step_forward(ctx, uv))
+    return out
 
 
 def propagate(

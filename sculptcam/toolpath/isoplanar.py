@@ -19,8 +19,12 @@ every scallop of the pass below h, the boundary strips included. The first
 plane is at ``c_min + w₀`` (w₀ the smallest strip
 half-width, projected on m, over the samples within 2R of the ``c_min`` side),
 the last one is placed where its strip reaches the far side (at most
-``c_max``). CC points along each pass: the same step-forward rule as the A-map
-plan (τ, cap 2R); postures: the same §4.1 rule.
+``c_max``; planes continue until that one even when every station's strip
+already reaches the boundary, since a corner between stations can stay
+uncut). The stretches of the edges between pass ends that no strip reaches
+are cut by edge passes (`adjacent.edge_passes`, run in the +β* sense). CC
+points along each pass: the same step-forward rule as the A-map plan (τ, cap
+2R); postures: the same §4.1 rule.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.toolpath.adjacent import candidates, stations
+from sculptcam.toolpath.adjacent import candidates, edge_passes, stations
 from sculptcam.toolpath.correct import step_forward
 from sculptcam.toolpath.plan import PlanContext
 from sculptcam.toolpath.posture import sample_axes, tangent_from_beta
@@ -181,7 +185,10 @@ def isoplanar_paths(ctx: PlanContext, beta: float | None = None, progress=None):
                 # a section that meets the boundary before ΔW: extrapolate its offset
                 scale = np.where(s > 1e-9, cand.dW / np.maximum(s, 1e-9), 1.0)
                 gaps.append(np.min(((q - cand.points) @ m * scale)[use]))
-        if done_all:
+        # every station's strip reaching the boundary is not enough: stations are up to
+        # R/2 apart and a corner between them stays uncut, so the last plane is the one
+        # one edge strip inside the far extreme
+        if done_all and c >= c_max - w1 - 1e-9:
             break
         dc = min(gaps) if gaps else c_max - c
         if dc <= 1e-6:
@@ -192,5 +199,7 @@ def isoplanar_paths(ctx: PlanContext, beta: float | None = None, progress=None):
         if c_next <= c + 1e-6:
             break
         c = c_next
-    info = {"beta_deg": round(float(np.degrees(beta)) % 360.0, 6)}
+    edges = edge_passes(ctx, passes, sense=d)
+    passes = passes + edges
+    info = {"beta_deg": round(float(np.degrees(beta)) % 360.0, 6), "edge_passes": len(edges)}
     return passes, info

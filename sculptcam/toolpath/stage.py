@@ -11,7 +11,9 @@ Cutting order and links (ours, documented): every pass is cut in the sense of
 the pass it was grown from (one-way; the initial path's sense for the A-map
 plan, +β* for iso-planar). A-map order: the left-side passes from the farthest
 in, the initial path, the right-side passes outward (so neighbouring passes
-follow each other); iso-planar order: by plane offset. A link joins the CL
+follow each other); iso-planar order: by plane offset. Both then cut their
+edge passes (`adjacent.edge_passes`: the boundary stretches between pass ends
+that no strip reaches), edge by edge. A link joins the CL
 point ending one pass to the CL point starting the next (its length is
 ``link_length_mm``; the post-processor adds the retract).
 
@@ -29,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.toolpath.adjacent import Coverage, propagate
+from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
@@ -68,8 +70,10 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     if progress is not None:
         progress(f"left side: {len(left)} passes")
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+    edges = edge_passes(ctx, ordered)
+    ordered = ordered + edges
     passes = [finish_pass(ctx, uv) for uv in ordered]
-    info = {**info, "left_passes": len(left), "right_passes": len(right)}
+    info = {**info, "left_passes": len(left), "right_passes": len(right), "edge_passes": len(edges)}
     return ToolPaths.from_passes(passes, "amap", initial_pass=len(left), info=info)
 
 
