@@ -135,3 +135,82 @@ def test_smoothed_step_overs_stay_in_their_ranges():
     out = smooth_within(s, lo, hi)
     assert np.all(out >= lo - 1e-12) and np.all(out <= hi + 1e-12)
     assert np.abs(np.diff(out)).sum() < np.abs(np.diff(s)).sum()
+
+
+def _distance_to_passes(points: np.ndarray, passes: list[np.ndarray]) -> np.ndarray:
+    """Smallest distance (mm) from each point (g, 2) to any pass polyline (k_i, 2)."""
+    a = np.concatenate([p[:-1] for p in passes])
+    b = np.concatenate([p[1:] for p in passes])
+    ab = b - a
+    L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    t = np.clip(np.einsum("gsd,sd->gs", points[:, None, :] - a[None], ab) / L2, 0, 1)
+    foot = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(points[:, None, :] - foot, axis=2).min(axis=1)
+
+
+def _plane_grid(n: int = 121) -> np.ndarray:
+    """Points of the 24 × 12 plane, its edges and corners included (XY, mm)."""
+    xs, ys = np.meshgrid(np.linspace(-12, 12, 2 * n - 1), np.linspace(-6, 6, n))
+    return np.column_stack([xs.ravel(), ys.ravel()])
+
+
+BALL_REACH = np.sqrt(2 * 2.0 * 0.02 - 0.02**2)  # R = 2, h = 0.02: half the step-over
+
+
+@pytest.mark.parametrize("beta_deg", [25.0, 160.0])
+def test_oblique_isoplanar_passes_leave_no_boundary_gap(plane_ctx, beta_deg):
+    """Coverage with the exact criterion of a ball end on a plane: the material within
+    h of the plane is removed exactly within √(2Rh − h²) of the contact path, so every
+    point of the domain (edges and corners included) must be that close to a pass.
+    Planes at 25° meet the edges obliquely; without the edge passes the wedges between
+    pass ends on the edges stay uncut (the test fails then too)."""
+    from sculptcam.toolpath.isoplanar import isoplanar_paths
+
+    uvs, info = isoplanar_paths(plane_ctx, beta=np.radians(beta_deg))
+    xy = [plane_ctx.patch.points(uv)[:, :2] for uv in uvs if len(uv) >= 2]
+    grid = _plane_grid()
+    d = _distance_to_passes(grid, xy)
+    assert d.max() <= BALL_REACH * (1 + 1e-3)
+    k = info["edge_passes"]
+    assert k >= 1
+    without = _distance_to_passes(grid, xy[: len(xy) - k])
+    assert without.max() > 1.2 * BALL_REACH  # the gap the edge passes close
+    # edge passes lie on the rectangle's boundary
+    lo, hi = plane_ctx.patch.lo, plane_ctx.patch.hi
+    for uv in uvs[len(uvs) - k :]:
+        on = np.isclose(uv, lo, atol=1e-9) | np.isclose(uv, hi, atol=1e-9)
+        assert np.all(on[:, 0]) or np.all(on[:, 1])
+
+
+def test_edge_passes_close_the_wedges_of_oblique_passes(plane_ctx):
+    """Straight passes at 20° to the X edges, one step-over apart, from edge to edge:
+    the ground between their ends on the edges is cut only by the edge passes."""
+    from sculptcam.toolpath.adjacent import edge_passes
+
+    stepover = 2 * BALL_REACH
+    beta = np.radians(20.0)
+    d, m = np.array([np.cos(beta), np.sin(beta)]), np.array([-np.sin(beta), np.cos(beta)])
+    corners = np.array([[-12, -6], [12, -6], [12, 6], [-12, 6]], dtype=float)
+    c_lo, c_hi = (corners @ m).min(), (corners @ m).max()
+    passes = []
+    for c in np.arange(c_lo + BALL_REACH, c_hi, stepover):
+        # the chord of the line m·x = c inside the rectangle (plane: uv = xy + (12, 6))
+        lo, hi = np.array([-12.0, -6.0]), np.array([12.0, 6.0])
+        t0, t1 = (lo - c * m) / d, (hi - c * m) / d
+        s0, s1 = np.minimum(t0, t1).max(), np.maximum(t0, t1).min()
+        if s1 - s0 < 1e-6:
+            continue
+        uv = c * m + np.array([s0, s1])[:, None] * d + [12.0, 6.0]
+        for row, j in (
+            (0, int(np.argmax(np.minimum(t0, t1)))),
+            (1, int(np.argmin(np.maximum(t0, t1)))),
+        ):
+            uv[row, j] = 0.0 if abs(uv[row, j]) < abs(uv[row, j] - (24, 12)[j]) else (24, 12)[j]
+        passes.append(uv)
+    grid = _plane_grid()
+    before = _distance_to_passes(grid, [p - [12.0, 6.0] for p in passes])
+    assert before.max() > 1.2 * BALL_REACH
+    edges = edge_passes(plane_ctx, passes)
+    allp = [p - [12.0, 6.0] for p in passes] + [plane_ctx.patch.points(e)[:, :2] for e in edges]
+    after = _distance_to_passes(grid, allp)
+    assert after.max() <= BALL_REACH * (1 + 2e-3)
