@@ -18,6 +18,13 @@ Penetration depth of a point inside the grown stack: the distance to the
 nearest boundary face of the stack measured perpendicular to that face — the
 side wall of its segment, or a bottom, top or step face where that face is
 exposed (a step face between segments of radii a < b is exposed for a < ρ ≤ b).
+
+Two kernels give the same records: ``compiled`` (default) walks a kd-tree of
+the points per pose (`sculptcam.verify._kernels.holder_hits`: nodes outside
+every piece skipped, nodes inside one piece counted whole), so a holder
+buried in an obstacle costs about its boundary, not the thousands of points
+inside it; ``numpy`` (`_hits_numpy`) tests every point near the stack and is
+the reference the tests compare to.
 """
 
 from __future__ import annotations
