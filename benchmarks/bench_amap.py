@@ -3,10 +3,15 @@
 Prints JSON: seconds for the whole-surface A-map (processes over chunks of
 points), points per second, the bounds it found, and on a small subset of
 points the speed ratio against the brute-force twin (both on one core) with
-their cell-by-cell agreement.
+their cell-by-cell agreement. ``--compare REF.npz`` counts the cells where the
+whole map differs from an earlier ``amap.npz`` (same job, same tool).
+``--gc-source N`` tells, on N random points, which GC bounds of λ_max the part
+itself makes (they stay when the obstacles are removed) and which the
+obstacles make.
 
     python benchmarks/bench_amap.py                    # full run + 2 brute-force points
     python benchmarks/bench_amap.py --subset 400       # quicker: fast map on 400 points only
+    python benchmarks/bench_amap.py --brute 1 --compare /tmp/amap_ref/amap.npz
 """
 
 from __future__ import annotations
@@ -37,9 +42,21 @@ def main(argv=None) -> int:
     ap.add_argument("--brute", type=int, default=2, help="points for the brute-force ratio")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="/tmp/sculptcam-bench-amap")
+    ap.add_argument("--compare", help="an earlier amap.npz of the same job: count differing cells")
+    ap.add_argument("--save", help="write the whole-surface map here (amap.npz layout)")
+    ap.add_argument("--gc-source", type=int, default=200, help="points for the GC-source split")
+    ap.add_argument(
+        "--spindle", action="store_true", help="the tool with its spindle (`tool.job_tool`)"
+    )
     args = ap.parse_args(argv)
 
     job = load_job(args.job)
+    if args.spindle:
+        import dataclasses
+
+        from sculptcam.tool import job_tool
+
+        job = dataclasses.replace(job, cutter=job_tool(job))
     samples, _ = samples_for(job, args.out)
     t0 = time.perf_counter()
     inputs = job_inputs(job, samples)
@@ -77,6 +94,30 @@ def main(argv=None) -> int:
         "points_bounded_by_gc": gc_points,
         "points_bounded_only_by_ml_lg_or_limits": only_ml_lg,
     }
+    if args.compare and not args.subset:
+        from sculptcam.amap.amap import load_amap
+
+        ref = load_amap(args.compare)
+        mine = amap["feasible"]
+        ok_r = ref.feasible
+        edge = np.zeros_like(ok_r)
+        edge[..., 1:] |= ok_r[..., 1:] != ok_r[..., :-1]
+        edge[..., :-1] |= ok_r[..., 1:] != ok_r[..., :-1]
+        result["compare"] = {
+            "reference": args.compare,
+            "cells": int(ok_r.size),
+            "cells_differing": int((mine != ok_r).sum()),
+            "allows_reference_rejected": int((mine & ~ok_r).sum()),
+            "differing_beyond_one_step": int(((mine != ok_r) & ~edge).sum()),
+            "bound_min_differing": int((amap["bound_min"] != ref.bound_min).sum()),
+            "bound_max_differing": int((amap["bound_max"] != ref.bound_max).sum()),
+        }
+    if args.save and not args.subset:
+        from sculptcam.amap.amap import save_amap
+
+        save_amap(args.save, amap["_map"])
+    if args.gc_source:
+        result["gc_source"] = gc_source(job, samples, inputs, args.gc_source, rng)
     if args.brute:
         # Brute force against the fast kernel on one core, same points, same grid.
         scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
@@ -136,7 +177,7 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
             obstacle_points=inputs["obstacle_points"], refine=inputs["refine"],
             tol=inputs["tol"], margin=inputs["margin"], workers=workers,
         )  # fmt: skip
-        arrays = amap.__dict__
+        arrays = {**amap.__dict__, "_map": amap}
     else:
         from sculptcam.amap.amap import _reasons, bounds
         from sculptcam.amap.gouge import curvature_tolerance
@@ -151,6 +192,50 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
         arrays = {"lambda_min_deg": lmin, "bound_min": bmin, "bound_max": bmax,
                   "lambda_deg": scene.lam_deg}  # fmt: skip
     return {**arrays, "lambda_count": len(arrays["lambda_deg"])}
+
+
+def gc_source(job, samples, inputs, count, rng):
+    """Which λ_max bounds GC are the part's own, on ``count`` random points.
+
+    The map is computed with and without the obstacles: a bin whose λ_max is
+    bounded by GC and lower with the obstacles than without is bounded by an
+    obstacle (the arch); one with the same λ_max without them is bounded by
+    the part itself (the flank or holder meets the seat).
+    """
+    from sculptcam.amap.amap import GC, _reasons, bounds, make_scene
+    from sculptcam.amap.gouge import curvature_tolerance
+
+    idx = np.sort(rng.choice(samples.m, min(count, samples.m), replace=False))
+    sub = samples.subset(idx)
+    kt = curvature_tolerance(job.cutter, inputs["tol"])
+    out = {}
+    for name, obst, margin in (("with", inputs["obstacle_points"], inputs["margin"]),
+                               ("without", None, 0.0)):  # fmt: skip
+        scene = make_scene(job.cutter, job.amap, samples.points, obst, tol=inputs["tol"],
+                           margin=margin, refine_points=inputs["refine"])  # fmt: skip
+        reason = _reasons(scene, sub.points, sub.frames, sub.k_max, sub.k_min,
+                          inputs["tilt_range_deg"], kt)  # fmt: skip
+        out[name] = bounds(reason, scene.lam_deg)
+    gc_max = out["with"][3] == GC
+    by_obstacle = gc_max & (out["with"][1] < out["without"][1])
+    by_part = gc_max & ~by_obstacle
+    uv = sub.uv if sub.uv is not None else np.zeros((sub.m, 2))
+    span = np.maximum(samples.uv.max(axis=0) - samples.uv.min(axis=0), 1e-300)
+    uvn = (uv - samples.uv.min(axis=0)) / span
+    hit = by_obstacle.any(axis=1)
+    return {
+        "points": int(sub.m),
+        "bins": int(gc_max.size),
+        "bins_lambda_max_gc": int(gc_max.sum()),
+        "bins_lambda_max_gc_by_part": int(by_part.sum()),
+        "bins_lambda_max_gc_by_obstacle": int(by_obstacle.sum()),
+        "points_with_obstacle_gc": int(hit.sum()),
+        "points_with_only_part_gc_or_none": int((~hit).sum()),
+        "obstacle_gc_points_uv_box": None if not hit.any() else [
+            [round(float(uvn[hit, 0].min()), 3), round(float(uvn[hit, 0].max()), 3)],
+            [round(float(uvn[hit, 1].min()), 3), round(float(uvn[hit, 1].max()), 3)],
+        ],
+    }  # fmt: skip
 
 
 if __name__ == "__main__":

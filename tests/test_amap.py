@@ -249,3 +249,71 @@ def test_refinement_points_find_thin_rear_gouges_and_match_the_twin(compiled):
     more = (out["refined"] == RG) & (out["plain"] == 0)
     assert more.any()
     assert not ((out["refined"] == 0) & (out["plain"] != 0)).any()
+
+
+def test_merged_spans_join_a_holder_and_spindle_of_one_radius():
+    from sculptcam.amap.collision import box_inside, merged_spans, tool_rects
+
+    tool = Cutter(6.0, 0.5, 35.0, (HolderSegment(10.0, 30.0), HolderSegment(12.0, 5.0)))
+    tool = tool.with_spindle(200.0)  # radius 12, on top of the 12 mm segment
+    assert merged_spans(tool) == [(10.0, 35.0, 65.0), (12.0, 65.0, 270.0)]
+    assert [(rc.radius, rc.c0, rc.c1) for rc in tool_rects(tool)] == [
+        (6.0, 0.0, 34.5), (10.0, 34.5, 64.5), (12.0, 64.5, 269.5)
+    ]  # fmt: skip
+    # A point on the seam, well inside the radius, is inside the solid tool even
+    # when the cylinders are shrunk by a gouge tolerance.
+    assert box_inside(tool, np.array([11.0]), np.array([70.0]), -1e-3).all()
+    seam = 35.0 + 30.0 + 5.0
+    assert box_inside(tool, np.array([11.0]), np.array([seam]), -1e-3).all()
+    assert not box_inside(tool, np.array([11.0]), np.array([seam + 300.0]), -1e-3).any()
+
+
+@pytest.mark.parametrize("compiled", KERNELS, ids=lambda c: "compiled" if c else "numpy")
+@pytest.mark.parametrize("seed", [3, 4])
+def test_tool_with_spindle_agrees_with_brute_force(seed, compiled):
+    """A holder and a spindle of one radius (one cylinder in the kernel) against the twin."""
+    smp, cutter, obst, margin = random_scene(seed)
+    cutter = cutter.with_spindle(80.0)
+    settings = AmapSettings(24, 3.0, 90.0)
+    rng = np.random.default_rng(200 + seed)
+    index = rng.choice(smp.m, 3, replace=False)
+    scene, fast = reasons(smp, index, cutter, settings, obstacles=obst, margin=margin,
+                          compiled=compiled)  # fmt: skip
+    brute = brute_reasons(
+        smp.subset(index), cutter, scene.theta_deg, scene.lam_deg, (0.0, 100.0),
+        smp.points, obst, tol=TOL, margin=margin,
+    )  # fmt: skip
+    assert compare_with_brute(fast, brute) == 0
+    assert (brute == GC).any()
+
+
+def test_cloud_is_stored_cluster_by_cluster_and_order_does_not_matter():
+    from sculptcam.amap.collision import build_cloud
+
+    smp, cutter, obst, margin = random_scene(5)
+    cloud = build_cloud(smp.points, obst, tol=TOL, margin=margin)
+    # The points are a permutation of the input, each kind kept.
+    assert cloud.points.shape[0] == smp.m + len(obst)
+    assert cloud.obstacle.sum() == len(obst)
+    got = np.sort(cloud.points[~cloud.obstacle].view("f8,f8,f8"), axis=0)
+    want = np.sort(np.ascontiguousarray(smp.points).view("f8,f8,f8"), axis=0)
+    np.testing.assert_array_equal(got, want)
+    coarse, fine = cloud.levels
+    # Members of a fine cluster and the children of a coarse one are consecutive.
+    np.testing.assert_array_equal(fine.children, np.arange(cloud.points.shape[0]))
+    np.testing.assert_array_equal(coarse.children, np.arange(fine.centres.shape[0]))
+    for lv, below in ((fine, cloud.points), (coarse, fine.centres)):
+        for c in range(lv.centres.shape[0]):
+            kids = below[lv.children[lv.offsets[c] : lv.offsets[c + 1]]]
+            assert np.linalg.norm(kids - lv.centres[c], axis=1).max() <= lv.radii[c] + 1e-9
+    # The maps do not depend on the order the points come in.
+    settings = AmapSettings(24, 3.0, 90.0)
+    index = np.random.default_rng(5).choice(smp.m, 3, replace=False)
+    perm = np.random.default_rng(6).permutation(smp.m)
+    shuffled = dataclasses.replace(smp, points=smp.points[perm])
+    _, a = reasons(smp, index, cutter, settings, obstacles=obst, margin=margin)
+    sub = smp.subset(index)
+    scene = make_scene(cutter, settings, shuffled.points, obst[::-1], tol=TOL, margin=margin)
+    b = _reasons(scene, sub.points, sub.frames, sub.k_max, sub.k_min, (0.0, 100.0),
+                 curvature_tolerance(cutter, TOL))  # fmt: skip
+    np.testing.assert_array_equal(a, b)

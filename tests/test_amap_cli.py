@@ -162,7 +162,7 @@ def seat():
 
 
 def test_chair_seat_against_the_twin_gc_under_the_arch(seat):
-    from sculptcam.amap.amap import BOUND_NAMES, _reasons, bounds
+    from sculptcam.amap.amap import BOUND_NAMES, _reasons, bounds, make_scene
     from sculptcam.amap.brute import brute_reasons
     from sculptcam.amap.gouge import curvature_tolerance
 
@@ -181,7 +181,21 @@ def test_chair_seat_against_the_twin_gc_under_the_arch(seat):
     assert (fast != brute).sum() <= 0.01 * fast.size
     _, _, bmin, bmax = bounds(fast, scene.lam_deg)
     under = {BOUND_NAMES[c] for c in np.concatenate([bmin[0], bmax[0]])}
-    front = {BOUND_NAMES[c] for c in np.concatenate([bmin[1], bmax[1]])}
     assert "GC" in under
     assert (fast[0] == 4).sum() > (fast[1] == 4).sum()
-    assert front <= {"none", "ML", "LG", "RG", "GC", "max_tilt"}
+    # Without the arch: under it, λ_max rises in some bins (the arch bounded
+    # them); at the front nothing changes, though GC bounds λ_max there too:
+    # the seat's own (tilted far, the flank or holder meets the seat).
+    bare = make_scene(job.cutter, job.amap, samples.points, None, tol=inputs["tol"],
+                      margin=0.0, refine_points=inputs["refine"])  # fmt: skip
+    alone = _reasons(bare, sub.points, sub.frames, sub.k_max, sub.k_min,
+                     inputs["tilt_range_deg"], kt)  # fmt: skip
+    _, lmax, _, _ = bounds(fast, scene.lam_deg)
+    _, lmax_alone, _, bmax_alone = bounds(alone, scene.lam_deg)
+    arch_made = (bmax == 4) & (lmax < lmax_alone)
+    assert arch_made[0].any()
+    assert not arch_made[1].any() and (bmax[1] == 4).any()
+    np.testing.assert_array_equal(fast[1], alone[1])
+    np.testing.assert_array_equal(bmax[1], bmax_alone[1])
+    # The arch only ever removes postures.
+    assert not ((fast == 0) & (alone != 0)).any()
