@@ -354,6 +354,16 @@ def test_compiled_cut_height_follows_the_interval(cutter):
     assert min(kinds.values()) > 20
 
 
+def test_coarse_to_fine_order_is_a_permutation():
+    from sculptcam.verify.simulate import _coarse_to_fine
+
+    for n in (1, 5, 16, 17, 4096, 1000):
+        for levels in (0, 1, 4):
+            o = _coarse_to_fine(n, levels)
+            np.testing.assert_array_equal(np.sort(o), np.arange(n))
+            assert o[0] == 0 and (n <= 1 << levels or o[1] == 1 << levels)
+
+
 def test_point_tree_balls_hold_their_points():
     rng = np.random.default_rng(8)
     for n in (1, 7, 9, 1000, 4099):

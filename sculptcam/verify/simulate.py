@@ -50,6 +50,8 @@ _PAIR_CHUNK = 1 << 20
 _POSE_CHUNK = 4
 # a pose that would lower a blade by less than this (mm) may be skipped
 _HEIGHT_TOL = 1e-9
+# the compiled simulation takes each chunk's poses coarse to fine (every 16th first)
+_ORDER_LEVELS = 4
 
 
 # --------------------------------------------------------------------------
@@ -777,6 +779,23 @@ def simulate(
     return height
 
 
+def _coarse_to_fine(n, levels):
+    """Indices 0…n-1, every 2^levels-th first, then the midpoints between them, and so on.
+
+    The cut heights are a minimum over poses, so any order gives the same
+    result; this one lets the sparse poses cut each blade close to its final
+    height first, so the dense ones in between fail the screen instead of
+    each lowering it a little (measured: 2.5-3× fewer exact tests on the
+    chair seat).
+    """
+    idx = np.arange(n)
+    parts = [idx[:: 1 << levels]]
+    for level in range(levels, 0, -1):
+        step = 1 << level
+        parts.append(idx[step // 2 :: step])
+    return np.concatenate(parts)
+
+
 def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     """`simulate` with the compiled kernel; also returns the number of exact tests made.
 
@@ -786,6 +805,7 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     cutter solid exceeds its radius plus ``max(below, above)`` (no blade
     segment of the node can then meet the solid), a leaf when the solid
     misses a ball around its blades' *remaining* segments (`_kernels.cut`).
+    Each chunk of poses is taken coarse to fine (`_coarse_to_fine`).
     """
     from sculptcam.verify import _kernels as kn
 
@@ -802,9 +822,10 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     n_exact = 0
     for c0 in range(0, p, chunk):
         c1 = min(c0 + chunk, p)
+        order = c0 + _coarse_to_fine(c1 - c0, _ORDER_LEVELS)
         n_exact += kn.cut(
-            tips[c0:c1],
-            axes[c0:c1],
+            tips[order],
+            axes[order],
             tp,
             tn,
             th,
