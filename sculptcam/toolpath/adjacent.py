@@ -48,27 +48,25 @@ from scipy.spatial import cKDTree
 
 from sculptcam.errors import UnsafeError
 from sculptcam.toolpath.correct import rh_lh, step_forward
-from sculptcam.toolpath.plan import PlanContext, pass_geometry
+from sculptcam.toolpath.plan import (
+    FEED_REACH,
+    PlanContext,
+    finish_pass,
+    pass_geometry,
+    station_index,
+)
 from sculptcam.toolpath.posture import axes_at
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
 
 FIXED_POINT = 4
-FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 MAX_PASSES = 2000
 MIN_RUN = 2
 
 
 def stations(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     """The pass's CC points plus uv-linear subdivisions so that no gap exceeds ``ctx.station``."""
-    pts = ctx.patch.points(uv)
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    pieces = np.maximum(1, np.ceil(seg / ctx.station).astype(int))
-    parts = [uv[:1]]
-    for i, k in enumerate(pieces):
-        t = (np.arange(1, k + 1) / k)[:, None]
-        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
-    return np.concatenate(parts)
+    return station_index(ctx, uv)[0]
 
 
 @dataclass(frozen=True)
@@ -102,7 +100,9 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int, axes=None)
     return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]
 
 
-def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candidates:
+def candidates(
+    ctx: PlanContext, uv: np.ndarray, side: int, feeds=None, max_step=None
+) -> Candidates:
     """Maximum step-over candidates from the stations ``uv`` (N, 2) toward ``side`` (±1).
 
     A station on the rectangle's boundary (a pass end) is moved inside by 1e-4 of
@@ -115,7 +115,7 @@ def candidates(ctx: PlanContext, uv: np.ndarray, side: int, feeds=None) -> Candi
         for i in np.flatnonzero(edge):
             j = i + 1 if i + 1 < len(uv) else i - 1
             uv[i] = ctx.patch.clip(uv[i] + 1e-4 * (uv[j] - uv[i]))
-    geo = pass_geometry(ctx, uv, reach=FEED_REACH)
+    geo = pass_geometry(ctx, uv, reach=FEED_REACH, max_step=max_step)
     pts, nrm = geo["cc"], geo["normal"]
     f = geo["feed"] if feeds is None else feeds
     # the pass is cut with its continuous axes (plan.pass_geometry), not the bare rule's
@@ -169,10 +169,10 @@ class Coverage:
         self._all = None
 
     def add(self, ctx: PlanContext, uv_pass: np.ndarray, pass_id: int) -> None:
-        st = stations(ctx, uv_pass)
+        st, _, limit = station_index(ctx, uv_pass)
         if len(st) < 2:
             return
-        geo = pass_geometry(ctx, st, reach=FEED_REACH)
+        geo = pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit)
         wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1, geo["axis"])
         wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1, geo["axis"])
         self._pts.append(geo["cc"])
@@ -251,10 +251,10 @@ def next_passes(
         and at the candidate) is done, so fronts from different passes do not
         overlap. ``pass_id`` is the current pass's id in it.
     """
-    st = stations(ctx, uv_pass)
+    st, _, limit = station_index(ctx, uv_pass)
     if len(st) < 2:
         return []
-    cand = candidates(ctx, st, side)
+    cand = candidates(ctx, st, side, max_step=limit)
     at_edge = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
     done = at_edge.copy()
     if coverage is not None:
@@ -383,7 +383,7 @@ def end_reach(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     behind) is taken. Exact for a ball end (√(2Rh − h²)) and an untilted flat or
     fillet end; for a tilted cutter it is the short reach of its corner ahead.
     """
-    geo = pass_geometry(ctx, uv)
+    geo = finish_pass(ctx, uv)
     idx = [0, -1]
     n, f, V = geo["normal"][idx], geo["feed"][idx], geo["axis"][idx]
     b = unit(np.cross(n, f))

@@ -12,7 +12,7 @@ exactly on it.
 
 Start-point rule (ours, documented): candidates on each of the four edges at
 ``(i + ½) / START_PER_EDGE`` of its length; from each, the whole initial path
-is generated and its postures evaluated (`plan.pass_geometry`); the start is
+is generated and its postures evaluated (`plan.finish_pass`); the start is
 the candidate whose path has the smallest average PCR (Σ|ΔV| / Σ|ΔP|) among
 the paths at least half as long as the longest candidate (so a short corner
 cut cannot win by being short) and ending on the boundary (a path that
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sculptcam.toolpath.plan import PlanContext, pass_geometry
+from sculptcam.toolpath.plan import PlanContext, finish_pass
 from sculptcam.toolpath.posture import beta_of, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at
 from sculptcam.toolpath.surfwalk import longest_chord, trace_sections, unit
@@ -125,7 +125,7 @@ def initial_path(ctx: PlanContext, per_edge: int = START_PER_EDGE):
     paths, lengths, pcrs = [], [], []
     for uv0, inw in zip(starts, inward, strict=True):
         uv = trace_initial(ctx, uv0, inw[None])
-        geom = pass_geometry(ctx, uv) if len(uv) >= 2 else None
+        geom = finish_pass(ctx, uv) if len(uv) >= 2 else None
         paths.append(uv)
         if geom is None:
             lengths.append(0.0)

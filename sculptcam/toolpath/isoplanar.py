@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.toolpath.adjacent import candidates, edge_passes, stations
+from sculptcam.toolpath.adjacent import candidates, edge_passes
 from sculptcam.toolpath.correct import step_forward
-from sculptcam.toolpath.plan import PlanContext
+from sculptcam.toolpath.plan import PlanContext, station_index
 from sculptcam.toolpath.posture import sample_axes, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at
 from sculptcam.toolpath.stripwidth import widths
@@ -174,8 +174,8 @@ def isoplanar_paths(ctx: PlanContext, beta: float | None = None, progress=None):
         gaps = []
         done_all = True
         for uv in level:
-            st = stations(ctx, uv)
-            cand = candidates(ctx, st, +1)
+            st, _, limit = station_index(ctx, uv)
+            cand = candidates(ctx, st, +1, max_step=limit)
             done = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
             done_all &= bool(np.all(done))
             use = ~done

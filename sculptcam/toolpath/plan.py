@@ -22,8 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.geometry.cutter import Cutter, cl_point
-from sculptcam.toolpath.posture import PostureField, axes_at, continuous_axes
+from sculptcam.toolpath.posture import CONTINUITY_STEP, PostureField, axes_at, continuous_axes
 from sculptcam.toolpath.surfwalk import Patch, unit
+
+FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ def feeds_of(points: np.ndarray, normals: np.ndarray, reach: int = 1) -> np.ndar
     return unit(d)
 
 
-def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1) -> dict:
+def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=None) -> dict:
     """CC points, normals, feeds and axes of a pass given by its parameters (n, 2).
 
     Axes: the §4.1 rule at each point (`posture.axes_at`), made continuous
@@ -76,12 +78,61 @@ def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1) -> dict:
     pts, nrm = g["S"], g["n"]
     feeds = feeds_of(pts, nrm, reach)
     axes, nearest = axes_at(ctx.field, pts, feeds, return_nearest=True)
-    axes = continuous_axes(ctx.field, nearest, axes)
+    if max_step is None:
+        axes = continuous_axes(ctx.field, nearest, axes)
+    else:
+        axes = continuous_axes(ctx.field, nearest, axes, max_step)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
 
 
+def station_index(ctx: PlanContext, uv: np.ndarray):
+    """A pass's stations: its CC points plus uv-linear subdivisions so that no gap
+    exceeds ``ctx.station``; the row of each CC point among them; and the continuity
+    limit per station (`CONTINUITY_STEP` at every station. Dividing it among the
+    stations of a CC step, so that neighbouring CC points stay within 5°, was
+    measured on the chair seat: the A-map's 1° × 5° cells rarely hold a posture
+    that close, the fallback steps add up to 16–20° anyway, and the A-map plan
+    grew from 105 to 186 passes with more ground uncut).
+
+    Returns
+    -------
+    stations (N, 2), rows (n,) int, max_step (N,) radians
+    """
+    uv = np.asarray(uv, dtype=float)
+    pts = ctx.patch.points(uv)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    pieces = np.maximum(1, np.ceil(seg / ctx.station).astype(int))
+    parts = [uv[:1]]
+    for i, k in enumerate(pieces):
+        t = (np.arange(1, k + 1) / k)[:, None]
+        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
+    rows = np.concatenate([[0], np.cumsum(pieces)]).astype(int)
+    limit = np.full(int(rows[-1]) + 1, CONTINUITY_STEP)
+    return np.concatenate(parts), rows, limit
+
+
+def station_geometry(ctx: PlanContext, uv: np.ndarray):
+    """`pass_geometry` over a pass's stations (feeds from `FEED_REACH` stations either
+    side, continuity limits of `station_index`): the postures the pass is cut with.
+
+    Returns (stations geometry dict, rows of the CC points)."""
+    st, rows, limit = station_index(ctx, uv)
+    return pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit), rows
+
+
 def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
-    """`pass_geometry` plus the CL (tool tip) points."""
-    out = pass_geometry(ctx, uv)
+    """The written pass: CC points, normals, feeds, axes and CL (tool tip) points.
+
+    Postures come from `pass_geometry` over the pass's *stations* (its CC points
+    with subdivisions ≤ ``ctx.station``, feeds from two stations either side),
+    read at the CC points: exactly the axes the strip widths were computed with
+    when the next pass was placed (`adjacent.candidates`, `adjacent.Coverage`),
+    so the scallop the plan promised is the one it cuts. (Over the CC points
+    alone, up to 2R apart, the continuity rule's 5° steps and the feeds differ.)
+    """
+    geo, at = station_geometry(ctx, uv)
+    out = {key: value[at] for key, value in geo.items()}
+    out["uv"] = np.asarray(uv, dtype=float)
+    out["cc"] = ctx.patch.points(out["uv"])
     out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"])
     return out

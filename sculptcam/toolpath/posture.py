@@ -296,14 +296,15 @@ def continuous_axes(
     ----------
     nearest : (n,) int, the nearest sample of each CC point (whose A-map is checked)
     axes : (n, 3) float, unit, the §4.1 rule's axes in pass order
-    max_step : float, radians, the largest step the rule may take before it is replaced
+    max_step : float or (n,) float, radians, the largest step the rule may take before
+        it is replaced (per point: entry i bounds the step from point i − 1 to i)
 
     Returns
     -------
     (n, 3) float, unit; the first axis is the rule's.
     """
     out = np.array(axes, dtype=float, copy=True)
-    cos_step = float(np.cos(max_step))
+    cos_steps = np.broadcast_to(np.cos(np.asarray(max_step, dtype=float)), (len(out),))
     cells: dict[int, np.ndarray] = {}
 
     def cells_of(i):
@@ -314,6 +315,7 @@ def continuous_axes(
 
     for i in range(1, len(out)):
         prev = out[i - 1]
+        cos_step = float(cos_steps[i])
         if float(out[i] @ prev) >= cos_step:
             continue
         cand = cells_of(i)
@@ -331,6 +333,7 @@ def continuous_axes(
     back = out.copy()
     for i in range(len(back) - 2, -1, -1):
         nxt = back[i + 1]
+        cos_step = float(cos_steps[i + 1])
         if float(back[i] @ nxt) >= cos_step:
             continue
         cand = cells_of(i)
