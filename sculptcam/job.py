@@ -61,11 +61,14 @@ class Sampling:
 
 @dataclass(frozen=True)
 class AmapSettings:
-    """theta_bins : k; lambda_step : degrees; max_tilt : degrees from the normal."""
+    """theta_bins : k; lambda_step : degrees; max_tilt : degrees from the normal;
+    holder_clearance : mm, the gap global collision (GC) keeps between the holder
+    (and the spindle above it) and everything else."""
 
     theta_bins: int = 72
     lambda_step: float = 1.0
     max_tilt: float = 90.0
+    holder_clearance: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -385,11 +388,12 @@ def load_job(path) -> Job:
     sampling = Sampling(s.integer("u", 201, minimum=3), s.integer("v", 201, minimum=3))
 
     a = r.sub("amap")
-    a.reject_unknown(("theta_bins", "lambda_step", "max_tilt"))
+    a.reject_unknown(("theta_bins", "lambda_step", "max_tilt", "holder_clearance"))
     amap = AmapSettings(
         theta_bins=a.integer("theta_bins", 72, minimum=4),
         lambda_step=a.number("lambda_step", 1.0, positive=True),
         max_tilt=a.number("max_tilt", 90.0, positive=True),
+        holder_clearance=a.number("holder_clearance", 1.0, minimum=0.0),
     )
     if amap.max_tilt > 180.0:
         raise a.error("max_tilt", f"must be ≤ 180 degrees, got {amap.max_tilt:g}")

@@ -11,6 +11,8 @@ feasible posture is then always free.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from sculptcam.geometry.cutter import Cutter
@@ -27,6 +29,21 @@ def spindle_reach(job) -> float:
 def job_tool(job) -> Cutter:
     """The job's cutter and holder plus the spindle (`spindle_reach` long)."""
     return job.cutter.with_spindle(spindle_reach(job))
+
+
+def gc_tool(job) -> Cutter:
+    """`job_tool` with the holder and spindle grown by ``amap.holder_clearance``.
+
+    The A-map's global collision uses it, so every feasible posture keeps the
+    real holder and spindle at least that far from the part and the obstacles
+    (the cutter itself, 0…L, is unchanged: it cuts). `verify` checks the real
+    tool (`job_tool`).
+    """
+    tool = job_tool(job)
+    grow = float(job.amap.holder_clearance)
+    if grow <= 0.0:
+        return tool
+    return replace(tool, holder=tuple(replace(h, radius=h.radius + grow) for h in tool.holder))
 
 
 def part_name(cutter: Cutter, segment: int, job_cutter: Cutter) -> str:

@@ -208,3 +208,80 @@ def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
         or np.isclose(p[1], hi[1])
         for p, _ in turns
     )
+
+
+def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
+    """Dense joint-linear poses (≤ 0.02 mm of point motion apart), the exact profile."""
+    from sculptcam.postproc.post import _zk
+
+    sign = np.asarray(machine.directions, dtype=float)
+    span = np.linalg.norm(qb[:3] - qa[:3]) + (abs(qb[3] - qa[3]) + abs(qb[4] - qa[4])) * 300.0
+    n = max(2, int(math.ceil(span / step)))
+    tops = [z for z, _ in profile[1:]] + [math.inf]
+    for s in np.linspace(0.0, 1.0, n + 1):
+        q = qa + s * (qb - qa)
+        j = joints_from_angles(machine, points, q[3], q[4], origin) * sign
+        d = np.hypot(j[:, 0] - q[0] * sign[0], j[:, 1] - q[1] * sign[1])
+        dz = j[:, 2] - _zk(machine, q)
+        for (z0, r), z1 in zip(profile, tops, strict=True):
+            if np.any((dz >= z0) & (dz < z1) & (d < r)):
+                return False
+    return True
+
+
+def test_low_link_check_is_never_optimistic_against_a_dense_brute_force():
+    from sculptcam.postproc.post import _low_link_clear
+
+    rng = np.random.default_rng(21)
+    profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))
+    origin = np.zeros(3)
+    agree = clear = 0
+    for _ in range(40):
+        tip = np.r_[rng.uniform(-20, 20, 2), 0.0]
+        qa = np.r_[tip, math.radians(rng.uniform(-2, 0)), math.radians(rng.uniform(-60, 60))]
+        qb = qa + np.r_[rng.uniform(-3, 3, 3), np.radians(rng.uniform(-2, 2, 2))]
+        # a floor under the tip and posts around it at 8.5…16 mm, up to 60 mm high
+        g = np.linspace(-30, 30, 31)
+        floor = np.c_[np.repeat(g, 31), np.tile(g, 31), np.full(961, -1.0)]
+        ang, rad = rng.uniform(0, 2 * np.pi, 12), rng.uniform(8.5, 16.0, 12)
+        posts = np.concatenate(
+            [
+                np.c_[
+                    np.full(13, r * np.cos(t)), np.full(13, r * np.sin(t)), np.linspace(0, 60, 13)
+                ]
+                for r, t in zip(rad, ang, strict=True)
+            ]
+        )
+        pts = np.r_[floor, posts]
+        tip_part, _ = forward(M, qa, origin)
+        pts = pts + [tip_part[0], tip_part[1], tip_part[2]]
+        scene = ClearancePoints(pts, 8.0, 0.0, None, profile)
+        fast = _low_link_clear(M, scene, origin, qa, qb, 5.0)
+        up = np.r_[0, 0, 5.0 * M.directions[2], 0, 0]
+        brute = _brute_low_clear(M, pts, origin, qa + up, qb + up, profile)
+        assert not (fast and not brute)
+        agree += fast == brute
+        clear += brute
+    assert clear >= 5 and agree >= 0.7 * 40  # conservative, but not blind
+
+
+def test_a_link_no_high_route_clears_goes_low(tmp_path, monkeypatch):
+    import sculptcam.postproc.post as post
+
+    cl, plate, box = _case()
+    sweep = post._route_sweep
+
+    def blocked(machine, scene, origin, q_from, route):
+        # between the passes no high route clears (the first link and going home do)
+        if np.any(route[-1][1] != 0.0) and np.any(np.asarray(q_from[3:]) != 0.0):
+            return 1e6
+        return sweep(machine, scene, origin, q_from, route)
+
+    monkeypatch.setattr(post, "_route_sweep", blocked)
+    res, joints, kind, origin = _post(cl, box, _scene(plate), tmp=tmp_path)
+    assert "low link, 20 mm along the tool axis" in res.program
+    assert _brute_force_clear(joints, kind, plate, origin) >= 1
+    # the link between the passes: retract, one joint move, approach (no rapid at a height)
+    lines = res.program.splitlines()
+    i = next(k for k, t in enumerate(lines) if "low link" in t)
+    assert lines[i + 1].startswith("G0") and lines[i + 2].startswith("G0")

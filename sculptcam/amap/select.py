@@ -107,7 +107,7 @@ def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
     from sculptcam.amap.amap import compute_amap
     from sculptcam.amap.stage import inaccessible_report, job_inputs
     from sculptcam.pipeline import samples_for
-    from sculptcam.tool import job_tool
+    from sculptcam.tool import gc_tool
 
     samples, _ = samples_for(job, None)
     order = sorted(tools, key=lambda nt: size_key(nt[1]))
@@ -120,7 +120,7 @@ def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
         inputs = job_inputs(replace(job, cutter=cutter), samples) if job.obstacles else base
         amap = compute_amap(
             samples,
-            job_tool(replace(job, cutter=cutter)),
+            gc_tool(replace(job, cutter=cutter)),
             job.amap,
             inputs["tilt_range_deg"],
             obstacle_points=inputs["obstacle_points"],

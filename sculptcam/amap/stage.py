@@ -60,7 +60,8 @@ def refine_points(surface, domain, nu: int, nv: int, factor: int = REFINE) -> np
 def job_inputs(job, samples, surface=None) -> dict:
     """Everything `compute_amap` needs from a job besides its samples.
 
-    ``cutter`` is the job's tool with the spindle above it (`tool.job_tool`);
+    ``cutter`` is the job's tool with the spindle above it, holder and spindle
+    grown by ``amap.holder_clearance`` (`tool.gc_tool`);
     ``reach`` the machine's travel for the job's part setup (`limits.MachineReach`:
     ``post.part_origin``, or the automatic one the post-processor uses).
     """
@@ -69,7 +70,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     from sculptcam.machine import load_machine
     from sculptcam.postproc.cldata import auto_part_origin, job_boxes
     from sculptcam.sampling import job_surface
-    from sculptcam.tool import job_tool
+    from sculptcam.tool import gc_tool
 
     cutter = job.cutter
     spacing = obstacle_spacing(cutter.radius, cutter.length, job.amap.lambda_step)
@@ -81,7 +82,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     else:
         origin = job.post.part_origin
     return {
-        "cutter": job_tool(job),
+        "cutter": gc_tool(job),
         "reach": MachineReach(machine, tuple(float(x) for x in origin)),
         "tilt_range_deg": machine.tool_tilt_range_deg(),
         "obstacle_points": obstacle_points(job.obstacles, spacing),

@@ -209,6 +209,12 @@ class ClearancePoints:
     radius : float, mm, ρ: the tool's largest radius (cutter and holder)
     spacing : float, mm: every scene point is within ``spacing`` of a sample
 
+    fine : ClearancePoints or None: a denser sampling of the same scene, for the
+        low links' close-range test (`post._low_link_clear`)
+    profile : ((z0, radius), ...) or None: the tool's radius from height z0 (mm
+        along the axis from the tip) up to the next entry; the last one goes on
+        without end (the spindle). None: ρ = ``radius`` all the way up.
+
     The tool is a ρ-column unbounded upward: the spindle continues the holder's
     top (the A-map's model, docs/amap.md), so nothing is ever above the tool.
     """
@@ -216,6 +222,8 @@ class ClearancePoints:
     points: np.ndarray
     radius: float
     spacing: float
+    fine: ClearancePoints | None = None
+    profile: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=float).reshape(-1, 3)
@@ -233,7 +241,10 @@ CLEARANCE_SURFACE_GRID = 201
 
 
 def job_clearance_points(
-    job, mesh_spacing: float = CLEARANCE_MESH_SPACING, n: int = CLEARANCE_SURFACE_GRID
+    job,
+    mesh_spacing: float = CLEARANCE_MESH_SPACING,
+    n: int = CLEARANCE_SURFACE_GRID,
+    fine: bool = True,
 ) -> ClearancePoints:
     """What links must clear, as points: the whole surface and every obstacle mesh.
 
@@ -242,8 +253,9 @@ def job_clearance_points(
     between samples, as for `job_boxes`). Obstacle meshes are subdivided to edges
     ≤ ``mesh_spacing`` (`scene.sample_mesh`): every mesh point is within
     ``mesh_spacing`` / √3 of a sample. ``spacing`` is the larger of the two;
-    ``radius`` is the largest of the cutter's and the holder segments' radii;
-    ``length`` is infinite (the spindle above the holder, docs/amap.md).
+    ``radius`` is the largest of the cutter's and the holder segments' radii.
+    With ``fine``, ``.fine`` is the same at half the spacings (grid 2n − 1, mesh
+    edges ``mesh_spacing``/2), for the low links' close-range test.
 
     Raises
     ------
@@ -268,7 +280,15 @@ def job_clearance_points(
         spacing = max(spacing, sample_margin(mesh_spacing))
     cutter = job.cutter
     radius = max([cutter.radius, *(h.radius for h in cutter.holder)])
-    return ClearancePoints(np.concatenate(parts), float(radius), float(spacing))
+    dense = job_clearance_points(job, mesh_spacing / 2.0, 2 * n - 1, False) if fine else None
+    profile = [(0.0, float(cutter.radius))]
+    z = float(cutter.length)
+    for h in cutter.holder:
+        profile.append((z, float(h.radius)))
+        z += float(h.length)
+    return ClearancePoints(
+        np.concatenate(parts), float(radius), float(spacing), dense, tuple(profile)
+    )
 
 
 def auto_part_origin(part_bbox, rot_point=(0.0, 0.0, 0.0)) -> np.ndarray:

@@ -422,21 +422,92 @@ def _route_sweep(machine, scene, origin, q_from, route) -> float:
     return best
 
 
-def _plan_link(machine, corners, origin, q_from, q_to, clearance, where, scene, final_traverse):
+#: mm, most a scene point moves relative to the tool between the poses `_low_link_clear` checks
+LOW_LINK_STEP = 0.25
+
+
+def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
+    """The tool clears the scene on a low link.
+
+    The low link: retract along the tool axis by ``clearance`` over q_from, one
+    joint-linear move to ``clearance`` over q_to, approach along the axis. The
+    tool is the ρ-column from the tip upward (`cldata.ClearancePoints`): the
+    retract and the approach stay in the columns of the cutting postures, free
+    at a feasible posture. The move is sampled at poses between which no scene
+    point moves more than LOW_LINK_STEP relative to the tool (tool travel +
+    (|ΔA| + |ΔC|) × the point's distance from the rotary centres, as in
+    `_rotation_sweep`); each pose tests the tool — its radius profile
+    (``scene.profile``, the spindle going on above the holder) grown by that
+    motion and the sample spacing, the largest radius within that distance along
+    the axis — against the scene's dense samples (``scene.fine``), culled to
+    those that can come that near at all.
+    """
+    profile = scene.profile or ((0.0, float(scene.radius)),)
+    scene = scene.fine if scene.fine is not None else scene
+    sign = np.asarray(machine.directions, dtype=float)
+    a = np.array(q_from, dtype=float)
+    b = np.array(q_to, dtype=float)
+    a[2] += clearance * sign[2]
+    b[2] += clearance * sign[2]
+    sigma, rho = float(scene.spacing), float(scene.radius)
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    travel = float(np.linalg.norm(b[:3] - a[:3]))
+    turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
+    pts = scene.points
+    reach = np.linalg.norm(pts + np.asarray(origin, dtype=float) - r, axis=1)
+    reach += float(np.linalg.norm(d))
+    # cull: a point farther than its whole motion (+ ρ + σ) from the column at the start
+    j0 = joints_from_angles(machine, pts, a[3], a[4], origin)[:, :3] * sign[:3]
+    t0 = a[:3] * sign[:3]
+    motion = travel + turn * reach
+    near = np.hypot(j0[:, 0] - t0[0], j0[:, 1] - t0[1]) < rho + sigma + motion
+    near &= j0[:, 2] - t0[2] >= -(sigma + motion)
+    if not near.any():
+        return True
+    pts, reach = pts[near], reach[near]
+    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
+    mu = (travel + turn * reach) / n  # (points,)
+    s = np.linspace(0.0, 1.0, n + 1)
+    per = max(1, LINK_CHUNK // max(1, len(pts)))
+    for i0 in range(0, n + 1, per):
+        q = a + s[i0 : i0 + per, None] * (b - a)  # (poses, 5) program joints
+        j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], origin)
+        j = j[..., :3] * sign[:3]  # (poses, points, 3) formula machine coordinates
+        tool = q[:, :3] * sign[:3]
+        dx, dy = j[..., 0] - tool[:, :1], j[..., 1] - tool[:, 1:2]
+        dz = j[..., 2] - tool[:, 2:3]
+        pad = sigma + mu
+        rad = np.zeros(dz.shape)
+        tops = [z for z, _ in profile[1:]] + [math.inf]
+        for (z0, radius), z1 in zip(profile, tops, strict=True):
+            over = (dz + pad >= z0) & (dz - pad < z1)
+            rad = np.where(over, np.maximum(rad, radius), rad)
+        if np.any((dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)):
+            return False
+    return True
+
+
+def _plan_link(
+    machine, corners, origin, q_from, q_to, clearance, where, scene, final_traverse, low=True
+):
     """How a link goes from q_from to q_to (program joints).
 
     With ``scene`` the high routes of `_routes` are tried in order: retract along
     the tool axis to the link height, turn and traverse there, approach along the
     new axis. The first whose swept scene clears with the whole ``clearance``
-    below the Z limit wins, else the lowest one if it clears with half the
+    below the Z limit wins; next the low link (`_low_link_clear`: ``clearance``
+    along the tool axis, one joint move, ``clearance`` back along the new axis),
+    where ``low``; else the lowest high route if it clears with half the
     clearance. Retracting along the tool axis is always free at a feasible
     posture: the spindle continues the tool upward (`cldata.ClearancePoints`).
     Without ``scene``: the box rule, turning over q_from (`_link_height`).
 
     Returns
     -------
-    zl : float, formula Z of the link height
-    waypoints : list of program joints at zl after the retract (the last one over q_to)
+    zl : float, formula Z of the link height (nan for the low link)
+    waypoints : list of program joints: at zl after the retract (the last one
+        over q_to); for the low link q_from and q_to each ``clearance`` up
 
     Raises
     ------
@@ -456,6 +527,11 @@ def _plan_link(machine, corners, origin, q_from, q_to, clearance, where, scene, 
             return sweep + clearance, _at(machine, route, sweep + clearance)
         if best is None or sweep < best[0]:
             best = (sweep, route)
+    if low and final_traverse and _low_link_clear(machine, scene, origin, q_from, q_to, clearance):
+        up = np.r_[0.0, 0.0, clearance * machine.directions[2], 0.0, 0.0]
+        return math.nan, [np.asarray(q_from, dtype=float) + up, np.asarray(q_to, dtype=float) + up]
+    if best is None:
+        raise UnsafeError(f"{where}: no route for the link")
     zl = _fit_height(machine, best[0], clearance)
     if zl is None:
         raise _height_error(machine, where, best[0], "scene under the tool", clearance)
@@ -526,7 +602,7 @@ class _Builder:
             )
             here = np.r_[q_start[:3], 0.0, 0.0]
             z_turn, route = _plan_link(
-                m, self.corners, self.origin, here, q_start, clear, where, self.scene, True
+                m, self.corners, self.origin, here, q_start, clear, where, self.scene, True, False
             )
             zl = max(z_all, z_turn)
             self.steps.append(Note("safe start from A0 C0: Z up, then X and Y, then A and C"))
@@ -546,6 +622,15 @@ class _Builder:
             zl, route = _plan_link(
                 m, self.corners, self.origin, q_end, q_start, clear, where, self.scene, True
             )
+            if not math.isfinite(zl):
+                # the low link: along the axis, one joint move, along the new axis
+                self.steps.append(Note(f"{where}: low link, {clear:g} mm along the tool axis"))
+                self.move("rapid", route[0])
+                self.switch(False)
+                self.move("rapid", route[1])
+                self.switch(self.o.tcp)
+                self.move("feed", q_start, feed_length=clear)
+                return
             self.move("rapid", _with_z(m, q_end, zl))  # retract along the tool axis
             self.switch(False)
             if len(route) > 2 or not np.allclose(route[0][:2], q_end[:2]):
@@ -570,7 +655,7 @@ class _Builder:
         home = np.r_[self.q[:3], 0.0, 0.0]
         zl, route = _plan_link(
             m, self.corners, self.origin, self.q, home, self.o.clearance, "end", self.scene, False
-        )
+        )  # no low link: final_traverse False
         self.move("rapid", _with_z(m, self.q, zl))
         self.switch(False)
         self.steps.append(Stop())
