@@ -8,6 +8,10 @@ paper's Table 1. Samples and A-maps are reused from ``--out`` when current
 
     python benchmarks/bench_paths.py
     python benchmarks/bench_paths.py --out /tmp/seat --strategy amap
+    python benchmarks/bench_paths.py --out /tmp/paths_work --any-amap
+
+``--any-amap`` plans on ``DIR/amap.npz`` even when its key is not the job's
+(another A-map version; the output names the key used).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ PAPER = {
 def main(argv=None) -> int:
     from sculptcam.job import load_job
     from sculptcam.toolpath import stage
-    from sculptcam.toolpath.adjacent import Coverage, propagate
+    from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
@@ -45,12 +49,32 @@ def main(argv=None) -> int:
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
     ap.add_argument("--out", default="/tmp/sculptcam-bench-paths")
     ap.add_argument("--strategy", choices=["amap", "isoplanar", "both"], default="both")
+    ap.add_argument(
+        "--any-amap",
+        action="store_true",
+        help="use OUT/amap.npz (and OUT/samples.npz) even when not current for the job",
+    )
     args = ap.parse_args(argv)
 
     job = load_job(args.job)
     t0 = time.perf_counter()
-    ctx = stage.job_context(job, args.out)
+    amap_key = None
+    if args.any_amap:
+        from sculptcam.amap.amap import load_amap
+        from sculptcam.amap.stage import require_accessible
+        from sculptcam.pipeline import samples_for
+        from sculptcam.sampling import job_surface
+
+        samples, _ = samples_for(job, args.out)
+        amap = load_amap(Path(args.out) / "amap.npz")
+        require_accessible(amap, samples)
+        amap_key = amap.meta.get("key")
+        ctx = stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+    else:
+        ctx = stage.job_context(job, args.out)
     result = {"job": args.job, "context_seconds": round(time.perf_counter() - t0, 2)}
+    if amap_key is not None:
+        result["amap_key"] = amap_key
     result["samples"] = int(ctx.field.samples.m)
     metrics = {}
     if args.strategy in ("amap", "both"):
@@ -68,6 +92,10 @@ def main(argv=None) -> int:
         t["left_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+        edges = edge_passes(ctx, ordered)
+        t["edges_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ordered = ordered + edges
         tp = ToolPaths.from_passes([finish_pass(ctx, uv) for uv in ordered], "amap", len(left))
         t["finish_seconds"] = time.perf_counter() - t0
         t["total_seconds"] = sum(t.values())
@@ -76,6 +104,7 @@ def main(argv=None) -> int:
             **{k: round(v, 2) for k, v in t.items()},
             "start_uv": info["start_uv"],
             "start_candidates": info["candidates"],
+            "edge_passes": len(edges),
             "metrics": metrics["amap"],
         }
     if args.strategy in ("isoplanar", "both"):
@@ -92,6 +121,7 @@ def main(argv=None) -> int:
             "passes_seconds": round(t_pass, 2),
             "total_seconds": round(t_dir + t_pass, 2),
             "beta_deg": info["beta_deg"],
+            "edge_passes": info["edge_passes"],
             "metrics": metrics["isoplanar"],
         }
     if len(metrics) == 2:
