@@ -181,7 +181,8 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk
     shank = shank_from is not None
     s_lo = (shank_from if shank_from > 0.0 else -clearance) if shank else 0.0
     r = float(cutter.corner_radius)
-    flat = shank and shank_from <= 0.0 and r == 0.0
+    # plain Python scalars: numpy ones would compile another specialisation
+    flat = bool(shank and shank_from <= 0.0 and r == 0.0)
     args = (
         tree.ordered,
         tree.perm,
@@ -189,10 +190,10 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk
         tree.hi,
         tree.centre,
         tree.radius,
-        tree.first_leaf,
-        np.ascontiguousarray(rad),
-        np.ascontiguousarray(z0),
-        np.ascontiguousarray(z1),
+        int(tree.first_leaf),
+        np.ascontiguousarray(rad, dtype=float),
+        np.ascontiguousarray(z0, dtype=float),
+        np.ascontiguousarray(z1, dtype=float),
         shank,
         float(cutter.radius + clearance),
         float(s_lo),
