@@ -62,6 +62,7 @@ from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
 FIXED_POINT = 4
 MAX_PASSES = 2000
 MIN_RUN = 2
+PROBES = 6  # points between a strip's edge and the candidate tested for coverage
 
 
 def stations(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
@@ -258,11 +259,15 @@ def next_passes(
     at_edge = cand.reach <= cand.w_side * (1 + 1e-9) + 1e-9
     done = at_edge.copy()
     if coverage is not None:
-        probe = np.minimum(1.05 * cand.w_side, cand.sections.end)
-        hi_all = np.minimum(cand.dW, cand.reach)
-        p1 = ctx.patch.points(cand.sections.at(probe))
-        p2 = ctx.patch.points(cand.sections.at(hi_all))
-        done |= coverage.covered(p1, pass_id) & coverage.covered(p2, pass_id)
+        # the next strip is cut already when every probe between just beyond this
+        # strip and the candidate is (two probes missed pockets where fronts meet)
+        lo_p = np.minimum(1.05 * cand.w_side, cand.sections.end)
+        hi_p = np.maximum(np.minimum(cand.dW, cand.reach), lo_p)
+        covered = np.ones(len(st), dtype=bool)
+        for f in np.linspace(0.0, 1.0, PROBES):
+            q = ctx.patch.points(cand.sections.at(lo_p + f * (hi_p - lo_p)))
+            covered &= coverage.covered(q, pass_id)
+        done |= covered
     passes = []
     for a, b in _runs(~done):
         if b - a < MIN_RUN:
