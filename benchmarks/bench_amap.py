@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -66,8 +68,10 @@ def main(argv=None) -> int:
     if args.subset:
         run = samples.subset(np.sort(rng.choice(samples.m, args.subset, replace=False)))
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds()
     amap = compute_amap_whole(samples, run, job, inputs, args.workers, compute_amap, make_scene)
     t_amap = time.perf_counter() - t0
+    cpu_amap = _cpu_seconds() - cpu0
     names = list(BOUND_NAMES)
     feasible_bins = ~np.isnan(amap["lambda_min_deg"])
     bmin, bmax = amap["bound_min"], amap["bound_max"]
@@ -87,6 +91,10 @@ def main(argv=None) -> int:
         "obstacle_points": int(len(inputs["obstacle_points"])),
         "inputs_seconds": round(t_inputs, 2),
         "amap_seconds": round(t_amap, 2),
+        # CPU of this process and its (finished) worker processes: on a busy
+        # machine the wall time says little, CPU / workers is what an idle one takes.
+        "amap_cpu_seconds": round(cpu_amap, 2),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "points_per_second": round(run.m / t_amap, 1),
         "inaccessible_points": int((~feasible_bins).all(axis=1).sum()),
         "bound_min": {names[c]: int((amap["bound_min"] == c).sum()) for c in range(len(names))},
@@ -167,6 +175,15 @@ def main(argv=None) -> int:
     json.dump(result, sys.stdout, indent=2, sort_keys=True)
     sys.stdout.write("\n")
     return 0
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and its waited-for children."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        use = resource.getrusage(who)
+        total += use.ru_utime + use.ru_stime
+    return total
 
 
 def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_scene):
