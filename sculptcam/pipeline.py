@@ -46,7 +46,8 @@ def stage_keys(job: Job) -> dict[str, str]:
         asdict(job.sampling),
     )
     # amap/2: the spindle above the holder (sculptcam.tool) and ML's axis travel,
-    # which depends on the part setup (post.part_origin)
+    # which depends on the part setup (post.part_origin) and leaves room to
+    # retract (post.clearance)
     amap = digest(
         "amap/2",
         samples,
@@ -55,6 +56,7 @@ def stage_keys(job: Job) -> dict[str, str]:
         [file_digest(p) for p in job.obstacles],
         file_digest(job.machine),
         job.post.part_origin,
+        job.post.clearance,
     )
     paths = digest("paths/1", amap, asdict(job.tolerances), job.strategy)
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))

@@ -82,3 +82,20 @@ def test_compiled_travel_mask_equals_the_numpy_reference():
     a = travel_mask(MachineReach(M, (0, 0, 0)), CUTTER, points, frames, lam, theta)
     b = travel_mask(MachineReach(short_c, (0, 0, 0)), CUTTER, points, frames, lam, theta)
     assert (a & ~b).any() and not (b & ~a).any()
+
+
+def test_z_room_keeps_the_tip_below_the_top_of_the_travel():
+    # upright at table height z: the joints are the table position, Z = z (limit 120)
+    points = np.array([[0.0, 0.0, 105.0], [0.0, 0.0, 115.0]])
+    frames = np.repeat(FLAT, 2, 0)
+    for compiled in (False, True):
+        plain = travel_mask(
+            MachineReach(M, (0.0, 0.0, 0.0)), CUTTER, points, frames, np.zeros(1), np.zeros(1),
+            compiled=compiled,
+        )  # fmt: skip
+        room = travel_mask(
+            MachineReach(M, (0.0, 0.0, 0.0), 10.0), CUTTER, points, frames, np.zeros(1),
+            np.zeros(1), compiled=compiled,
+        )  # fmt: skip
+        assert plain[:, 0, 0].tolist() == [True, True]
+        assert room[:, 0, 0].tolist() == [True, False]

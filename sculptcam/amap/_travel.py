@@ -87,6 +87,7 @@ def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, h
 def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np.ndarray:
     """(m, k, n) bool: `limits.travel_mask` by the compiled kernel, only inside ``where``."""
     m = reach.machine
+    lo, hi = reach.limits()
     points = np.ascontiguousarray(points, dtype=float)
     frames = np.ascontiguousarray(frames, dtype=float)
     shape = (points.shape[0], theta.size, lam.size)
@@ -102,8 +103,8 @@ def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np
         np.array([0.0, m.y_offset, m.z_offset]),
         np.asarray(reach.part_origin, dtype=float),
         np.asarray(m.directions, dtype=float),
-        np.asarray(m.lower, dtype=float),
-        np.asarray(m.upper, dtype=float),
+        lo,
+        hi,
         1e-9,
         out,
     )

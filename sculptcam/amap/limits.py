@@ -57,10 +57,26 @@ class MachineReach:
     machine : `sculptcam.machine.Machine`
     part_origin : (3,) float, mm: the part frame's origin in the table frame
         (`post.part_origin`, or the automatic setup: `postproc.cldata.auto_part_origin`)
+    z_room : float, mm: the tip must stay this far below the top of the Z travel,
+        so the post-processor can retract along the tool axis (half of
+        `post.clearance`, the least it retracts)
     """
 
     machine: object
     part_origin: tuple[float, float, float]
+    z_room: float = 0.0
+
+    def limits(self):
+        """(lower, upper) program limits with the Z room taken off the top of the travel."""
+        lo, hi = (
+            np.array(self.machine.lower, dtype=float),
+            np.array(self.machine.upper, dtype=float),
+        )
+        if self.machine.directions[2] > 0:
+            hi[2] -= self.z_room
+        else:
+            lo[2] += self.z_room
+        return lo, hi
 
     def reachable(self, tips, axes) -> np.ndarray:
         """(...,) bool: some inverse solution of (tip, axis) lies inside every axis limit.
@@ -69,7 +85,7 @@ class MachineReach:
         """
         from sculptcam.postproc.kinematics import LIMIT_EPS, inverse
 
-        lo, hi = self.machine.lower, self.machine.upper
+        lo, hi = self.limits()
         ok = []
         for j in inverse(self.machine, tips, axes, self.part_origin):
             inside = np.all(

@@ -63,7 +63,8 @@ def job_inputs(job, samples, surface=None) -> dict:
     ``cutter`` is the job's tool with the spindle above it, holder and spindle
     grown by ``amap.holder_clearance`` (`tool.gc_tool`);
     ``reach`` the machine's travel for the job's part setup (`limits.MachineReach`:
-    ``post.part_origin``, or the automatic one the post-processor uses).
+    ``post.part_origin``, or the automatic one the post-processor uses), with
+    room for half of ``post.clearance`` above the tip.
     """
     from sculptcam.amap.limits import MachineReach
     from sculptcam.geometry.scene import obstacle_points, obstacle_spacing, sample_margin
@@ -83,7 +84,9 @@ def job_inputs(job, samples, surface=None) -> dict:
         origin = job.post.part_origin
     return {
         "cutter": gc_tool(job),
-        "reach": MachineReach(machine, tuple(float(x) for x in origin)),
+        "reach": MachineReach(
+            machine, tuple(float(x) for x in origin), 0.5 * float(job.post.clearance)
+        ),
         "tilt_range_deg": machine.tool_tilt_range_deg(),
         "obstacle_points": obstacle_points(job.obstacles, spacing),
         "margin": sample_margin(spacing) if job.obstacles else 0.0,

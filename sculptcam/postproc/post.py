@@ -498,7 +498,8 @@ def _plan_link(
     new axis. The first whose swept scene clears with the whole ``clearance``
     below the Z limit wins; next the low link (`_low_link_clear`: ``clearance``
     along the tool axis, one joint move, ``clearance`` back along the new axis),
-    where ``low``; else the lowest high route if it clears with half the
+    where ``low`` (lifting less where the Z travel ends, but at least half the
+    clearance); else the lowest high route if it clears with half the
     clearance. Retracting along the tool axis is always free at a feasible
     posture: the spindle continues the tool upward (`cldata.ClearancePoints`).
     Without ``scene``: the box rule, turning over q_from (`_link_height`).
@@ -527,8 +528,15 @@ def _plan_link(
             return sweep + clearance, _at(machine, route, sweep + clearance)
         if best is None or sweep < best[0]:
             best = (sweep, route)
-    if low and final_traverse and _low_link_clear(machine, scene, origin, q_from, q_to, clearance):
-        up = np.r_[0.0, 0.0, clearance * machine.directions[2], 0.0, 0.0]
+    # the low link lifts by the clearance, or as much as the Z travel leaves (≥ half)
+    lift = min(clearance, top - float(_zk(machine, q_from)), top - float(_zk(machine, q_to)))
+    if (
+        low
+        and final_traverse
+        and lift >= 0.5 * clearance
+        and _low_link_clear(machine, scene, origin, q_from, q_to, lift)
+    ):
+        up = np.r_[0.0, 0.0, lift * machine.directions[2], 0.0, 0.0]
         return math.nan, [np.asarray(q_from, dtype=float) + up, np.asarray(q_to, dtype=float) + up]
     if best is None:
         raise UnsafeError(f"{where}: no route for the link")
@@ -624,12 +632,13 @@ class _Builder:
             )
             if not math.isfinite(zl):
                 # the low link: along the axis, one joint move, along the new axis
-                self.steps.append(Note(f"{where}: low link, {clear:g} mm along the tool axis"))
+                lift = float(_zk(m, route[1]) - _zk(m, q_start))
+                self.steps.append(Note(f"{where}: low link, {lift:.4g} mm along the tool axis"))
                 self.move("rapid", route[0])
                 self.switch(False)
                 self.move("rapid", route[1])
                 self.switch(self.o.tcp)
-                self.move("feed", q_start, feed_length=clear)
+                self.move("feed", q_start, feed_length=lift)
                 return
             self.move("rapid", _with_z(m, q_end, zl))  # retract along the tool axis
             self.switch(False)
