@@ -214,3 +214,35 @@ def test_edge_passes_close_the_wedges_of_oblique_passes(plane_ctx):
     allp = [p - [12.0, 6.0] for p in passes] + [plane_ctx.patch.points(e)[:, :2] for e in edges]
     after = _distance_to_passes(grid, allp)
     assert after.max() <= BALL_REACH * (1 + 2e-3)
+
+
+@pytest.fixture(scope="module")
+def ramp_plan():
+    """A plane whose smallest allowed tilt rises from 2° to 20° along the direction 30°:
+    the smoothest direction (PCR 0) runs along the iso-λ lines, at 120°, so the A-map
+    plan's passes meet every edge obliquely."""
+    surf = analytic.plane(24.0, 12.0)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 49, 25)
+    s = smp.points[:, 0] * np.cos(np.radians(30)) + smp.points[:, 1] * np.sin(np.radians(30))
+    lam = 2.0 + 18.0 * (s - s.min()) / np.ptp(s)
+    amap = synthetic_amap(np.repeat(lam[:, None], 72, axis=1))
+    ctx = make_context(surf, smp, amap, Cutter(2.0, 2.0, 20.0), Tolerances(0.01, 0.02))
+    return plan(ctx, "amap")
+
+
+def test_oblique_amap_plan_covers_the_domain(ramp_plan):
+    """Exact ball-end-on-a-plane criterion as above. The one allowance: in a corner
+    beyond the outermost pass, the triangle it leaves with the two edge passes has an
+    in-radius up to ~1.1 × √(2Rh − h²) (its scallop 0.024 mm for h = 0.02); every other
+    point is within the reach."""
+    tp = ramp_plan
+    P = tp.cc[tp.pass_slice(tp.initial_pass)]
+    heading = np.degrees(np.arctan2(P[-1, 1] - P[0, 1], P[-1, 0] - P[0, 0])) % 180.0
+    assert abs(heading - 120.0) < 10.0  # along the iso-λ lines: oblique to every edge
+    assert tp.info["edge_passes"] >= 2
+    grid = _plane_grid()
+    d = _distance_to_passes(grid, [tp.cc[tp.pass_slice(i), :2] for i in range(tp.passes)])
+    assert d.max() <= 1.1 * BALL_REACH
+    far = grid[d > BALL_REACH * (1 + 1e-3)]
+    corners = np.array([[-12, -6], [12, -6], [12, 6], [-12, 6]], dtype=float)
+    assert np.all(np.min(np.linalg.norm(far[:, None] - corners[None], axis=2), axis=1) < 1.5)

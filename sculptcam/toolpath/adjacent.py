@@ -404,9 +404,8 @@ def edge_passes(ctx: PlanContext, passes: list[np.ndarray], sense=None) -> list[
     A pass that meets an edge at an angle φ leaves, between its end and the next
     pass's end on that edge, ground that neither strip reaches: a wedge up to
     ΔW wide and ΔW / tan φ long at a shallow crossing, a notch at a steep one.
-    From every pass end on an edge, the edge is walked in the feed's sense
-    (backward from a start, forward from an end) up to the first point another
-    pass's strip covers (`Coverage`, its conservative discs); those stretches,
+    From every pass end on an edge, the edge is walked both ways up to the
+    first point another pass's strip covers (`Coverage`, its conservative discs); those stretches,
     merged per edge where they overlap or lie within R of each other, become
     passes along the edge (CC points on the edge, relocated by `step_forward`),
     cut after the others. Every point of such a stretch lies between the edge
@@ -424,12 +423,14 @@ def edge_passes(ctx: PlanContext, passes: list[np.ndarray], sense=None) -> list[
             continue
         P = ctx.patch.points(uv[[0, 1, -2, -1]])
         own = end_reach(ctx, uv)
-        for j, (end, feed, s) in enumerate(
-            ((uv[0], P[1] - P[0], -1.0), (uv[-1], P[3] - P[2], +1.0))
-        ):
-            found = _edge_walk(ctx, end, feed, s, coverage, i, float(own[j]))
-            if found is not None:
-                stretches.setdefault(found[0], []).append(found[1:])
+        for j, (end, feed) in enumerate(((uv[0], P[1] - P[0]), (uv[-1], P[3] - P[2]))):
+            # both ways along the edge: the feed's sense finds the wedges, the other
+            # way a corner beyond the outermost pass (where no bare point exists,
+            # the neighbour's strip meets this end's reach and nothing is added)
+            for s in (-1.0, +1.0):
+                found = _edge_walk(ctx, end, feed, s, coverage, i, float(own[j]))
+                if found is not None:
+                    stretches.setdefault(found[0], []).append(found[1:])
     out = []
     for (fixed, value), pieces in sorted(stretches.items()):
         free = 1 - fixed
