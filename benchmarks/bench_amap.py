@@ -17,6 +17,7 @@ obstacles make.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import resource
@@ -48,21 +49,25 @@ def main(argv=None) -> int:
     ap.add_argument("--save", help="write the whole-surface map here (amap.npz layout)")
     ap.add_argument("--gc-source", type=int, default=200, help="points for the GC-source split")
     ap.add_argument(
-        "--spindle", action="store_true", help="the tool with its spindle (`tool.job_tool`)"
+        "--as-before",
+        action="store_true",
+        help="the job's cutter and holder only, ML without axis travel (the A-map before "
+        "the spindle, holder clearance and travel joined it: to --compare with old maps)",
     )
     args = ap.parse_args(argv)
 
     job = load_job(args.job)
-    if args.spindle:
-        import dataclasses
-
-        from sculptcam.tool import job_tool
-
-        job = dataclasses.replace(job, cutter=job_tool(job))
     samples, _ = samples_for(job, args.out)
     t0 = time.perf_counter()
     inputs = job_inputs(job, samples)
     t_inputs = time.perf_counter() - t0
+    # The stage's tool (spindle, holder clearance: `tool.gc_tool`) and travel
+    # (`limits.MachineReach`), or the job's cutter alone with --as-before.
+    if args.as_before:
+        inputs = {**inputs, "cutter": job.cutter, "reach": None}
+    else:
+        inputs = {"cutter": job.cutter, "reach": None, **inputs}
+    job = dataclasses.replace(job, cutter=inputs["cutter"])
     rng = np.random.default_rng(2026)
     run = samples
     if args.subset:
@@ -85,6 +90,8 @@ def main(argv=None) -> int:
         "theta_bins": int(job.amap.theta_bins),
         "lambda_count": int(amap["lambda_count"]),
         "workers": args.workers,
+        "tool": job.cutter.as_dict(),
+        "ml_axis_travel": inputs["reach"] is not None,
         "compiled_kernel": have_compiled(),
         "part_points": int(samples.m),
         "refine_points": int(len(inputs["refine"])),
@@ -127,7 +134,9 @@ def main(argv=None) -> int:
     if args.gc_source:
         result["gc_source"] = gc_source(job, samples, inputs, args.gc_source, rng)
     if args.brute:
-        # Brute force against the fast kernel on one core, same points, same grid.
+        # Brute force against the fast kernel on one core, same points, same grid
+        # (ML by the tilt range on both sides: the twin has no axis-travel test,
+        # a closed form shared by both anyway).
         scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
                            tol=inputs["tol"], margin=inputs["margin"],
                            refine_points=inputs["refine"])  # fmt: skip
@@ -192,7 +201,7 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
         amap = compute_amap(
             samples, job.cutter, job.amap, inputs["tilt_range_deg"],
             obstacle_points=inputs["obstacle_points"], refine=inputs["refine"],
-            tol=inputs["tol"], margin=inputs["margin"], workers=workers,
+            tol=inputs["tol"], margin=inputs["margin"], workers=workers, reach=inputs["reach"],
         )  # fmt: skip
         arrays = {**amap.__dict__, "_map": amap}
     else:
@@ -204,7 +213,7 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
                            refine_points=inputs["refine"])  # fmt: skip
         kt = curvature_tolerance(job.cutter, inputs["tol"])
         reason = _reasons(scene, run.points, run.frames, run.k_max, run.k_min,
-                          inputs["tilt_range_deg"], kt)  # fmt: skip
+                          inputs["tilt_range_deg"], kt, inputs["reach"])  # fmt: skip
         lmin, lmax, bmin, bmax = bounds(reason, scene.lam_deg)
         arrays = {"lambda_min_deg": lmin, "bound_min": bmin, "bound_max": bmax,
                   "lambda_deg": scene.lam_deg}  # fmt: skip
@@ -231,7 +240,7 @@ def gc_source(job, samples, inputs, count, rng):
         scene = make_scene(job.cutter, job.amap, samples.points, obst, tol=inputs["tol"],
                            margin=margin, refine_points=inputs["refine"])  # fmt: skip
         reason = _reasons(scene, sub.points, sub.frames, sub.k_max, sub.k_min,
-                          inputs["tilt_range_deg"], kt)  # fmt: skip
+                          inputs["tilt_range_deg"], kt, inputs["reach"])  # fmt: skip
         out[name] = bounds(reason, scene.lam_deg)
     gc_max = out["with"][3] == GC
     by_obstacle = gc_max & (out["with"][1] < out["without"][1])
