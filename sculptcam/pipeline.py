@@ -45,11 +45,11 @@ def stage_keys(job: Job) -> dict[str, str]:
         surface.domain,
         asdict(job.sampling),
     )
-    # amap/2: the spindle above the holder (sculptcam.tool) and ML's axis travel,
+    # amap/4: the spindle above the holder (sculptcam.tool) and ML's axis travel,
     # which depends on the part setup (post.part_origin) and leaves room to
     # retract (post.clearance)
     amap = digest(
-        "amap/2",
+        "amap/4",
         samples,
         job.cutter.as_dict(),
         asdict(job.amap),

@@ -285,3 +285,59 @@ def test_a_link_no_high_route_clears_goes_low(tmp_path, monkeypatch):
     lines = res.program.splitlines()
     i = next(k for k, t in enumerate(lines) if "low link" in t)
     assert lines[i + 1].startswith("G0") and lines[i + 2].startswith("G0")
+
+
+def _brute_needed(machine, points, origin, q0, q1, xy, profile, samples=2001):
+    """Lowest tip height clearing the tool (exact profile) along a rotation over ``xy``,
+    or along a traverse q0 → q1 at q1's angles when the angles are equal."""
+    sign = np.asarray(machine.directions, dtype=float)
+    need = -np.inf
+    for s in np.linspace(0.0, 1.0, samples):
+        q = q0 + s * (q1 - q0)
+        j = joints_from_angles(machine, points, q[3], q[4], origin) * sign
+        tool = (xy if xy is not None else q[:2]) * sign[:2]
+        d = np.hypot(j[:, 0] - tool[0], j[:, 1] - tool[1])
+        for z0, r in profile:
+            hit = d < r
+            if hit.any():
+                need = max(need, float((j[hit, 2] - z0).max()))
+    return need
+
+
+def test_profile_aware_sweeps_are_never_below_a_dense_brute_force():
+    from sculptcam.postproc.post import _rotation_sweep, _traverse_sweep
+
+    rng = np.random.default_rng(33)
+    profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))
+    origin = np.zeros(3)
+    lower = 0
+    for _ in range(12):
+        pts = np.c_[rng.uniform(-40, 40, 400), rng.uniform(-40, 40, 400), rng.uniform(0, 60, 400)]
+        scene = ClearancePoints(pts, 8.0, 0.0, None, profile)
+        q0 = np.r_[rng.uniform(-20, 20, 2), 80.0, np.radians(rng.uniform(-30, 0, 2))]
+        q1 = q0 + np.r_[0, 0, 0, np.radians(rng.uniform(-10, 10, 2))]
+        fast = _rotation_sweep(M, scene, origin, q0[:2], q0, q1)
+        brute = _brute_needed(M, pts, origin, q0, q1, q0[:2], profile)
+        assert fast >= brute - 1e-9
+        plain = ClearancePoints(pts, 8.0, 0.0)  # no profile: ρ from the tip
+        lower += fast < _rotation_sweep(M, plain, origin, q0[:2], q0, q1)
+        # a traverse at q1's angles
+        q2 = q1 + np.r_[rng.uniform(-30, 30, 2), 0, 0, 0]
+        fast_t = _traverse_sweep(M, scene, origin, q1, q1[:2], q2[:2])
+        assert fast_t >= _brute_needed(M, pts, origin, q1, q2, None, profile) - 1e-9
+    assert lower >= 6  # the profile lets the tip pass lower than the ρ-column would
+
+
+def test_routes_end_with_levelling_the_table_and_home_has_none():
+    from sculptcam.postproc.post import _routes
+
+    q0 = np.array([10.0, -20.0, 50.0, math.radians(-60.0), math.radians(30.0)])
+    q1 = np.array([-5.0, 40.0, 10.0, math.radians(-70.0), math.radians(80.0)])
+    routes = _routes(M, q0, q1, True)
+    assert len(routes) == 2 + 4 + 1 + 4
+    for r in routes:  # every route ends over q1 at its angles
+        assert np.allclose(r[-1][0], q1[:2]) and np.allclose(r[-1][1], q1[3:])
+    for r in routes[6:]:  # levelled: A = 0 with q0's C, before anything else
+        assert np.allclose(r[0][1], [0.0, q0[4]]) and np.allclose(r[0][0], q0[:2])
+    home = _routes(M, q0, np.r_[q0[:3], 0.0, 0.0], False)
+    assert len(home) == 1 + 4 and all(np.allclose(r[-1][1], 0.0) for r in home)

@@ -58,20 +58,22 @@ class MachineReach:
     part_origin : (3,) float, mm: the part frame's origin in the table frame
         (`post.part_origin`, or the automatic setup: `postproc.cldata.auto_part_origin`)
     z_room : float, mm: the tip must stay this far below the top of the Z travel,
-        so the post-processor can retract along the tool axis (half of
-        `post.clearance`, the least it retracts)
+        so the post-processor can retract along the tool axis (`post.clearance`)
+    margin : float, mm: X, Y and Z must also stay this far inside their travel,
+        so that postures interpolated between sample points (paths) stay inside
     """
 
     machine: object
     part_origin: tuple[float, float, float]
     z_room: float = 0.0
+    margin: float = 0.0
 
     def limits(self):
-        """(lower, upper) program limits with the Z room taken off the top of the travel."""
-        lo, hi = (
-            np.array(self.machine.lower, dtype=float),
-            np.array(self.machine.upper, dtype=float),
-        )
+        """(lower, upper) program limits less the margin, the Z room off the top of Z."""
+        lo = np.array(self.machine.lower, dtype=float)
+        hi = np.array(self.machine.upper, dtype=float)
+        lo[:3] += self.margin
+        hi[:3] -= self.margin
         if self.machine.directions[2] > 0:
             hi[2] -= self.z_room
         else:

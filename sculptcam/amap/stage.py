@@ -57,6 +57,10 @@ def refine_points(surface, domain, nu: int, nv: int, factor: int = REFINE) -> np
     return surface.evaluate(uv[:, 0], uv[:, 1])
 
 
+#: mm, X/Y/Z kept inside their travel by the A-map's ML (`limits.MachineReach.margin`)
+TRAVEL_MARGIN = 5.0
+
+
 def job_inputs(job, samples, surface=None) -> dict:
     """Everything `compute_amap` needs from a job besides its samples.
 
@@ -64,7 +68,8 @@ def job_inputs(job, samples, surface=None) -> dict:
     grown by ``amap.holder_clearance`` (`tool.gc_tool`);
     ``reach`` the machine's travel for the job's part setup (`limits.MachineReach`:
     ``post.part_origin``, or the automatic one the post-processor uses), with
-    room for half of ``post.clearance`` above the tip.
+    room for ``post.clearance`` above the tip and X, Y, Z TRAVEL_MARGIN inside
+    their travel.
     """
     from sculptcam.amap.limits import MachineReach
     from sculptcam.geometry.scene import obstacle_points, obstacle_spacing, sample_margin
@@ -85,7 +90,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     return {
         "cutter": gc_tool(job),
         "reach": MachineReach(
-            machine, tuple(float(x) for x in origin), 0.5 * float(job.post.clearance)
+            machine, tuple(float(x) for x in origin), float(job.post.clearance), TRAVEL_MARGIN
         ),
         "tilt_range_deg": machine.tool_tilt_range_deg(),
         "obstacle_points": obstacle_points(job.obstacles, spacing),

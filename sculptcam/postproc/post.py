@@ -262,11 +262,16 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     scene point that comes within ρ of the axis at any time is then counted at
     least as high as it ever is there.
 
+    With a radius profile (``scene.profile``) a sample at distance d counts only
+    against the parts of the tool wider than d − σ − μ_p, the lowest of which
+    starts h(d) above the tip: the tip must pass above z + σ + μ_p − h(d).
+
     Without ``known_xy`` (the program's first link: XY unknown at the start)
     every sample counts.
     """
+    profile = scene.profile or ((0.0, float(scene.radius)),)
     pts = scene.points
-    sigma, rho = float(scene.spacing), float(scene.radius)
+    sigma = float(scene.spacing)
     da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
     n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
     r = np.asarray(machine.rot_point, dtype=float)
@@ -293,20 +298,35 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
             r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
         )
         z = rel @ rot[:, 2, :].T + shift[:, 2]  # (points, poses)
+        pad = (sigma + mu)[:, None]
         if known_xy:
             x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
             y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
-            z = np.where(x * x + y * y < ((rho + sigma + mu) ** 2)[:, None], z, -np.inf)
-        best = max(best, float((z + (sigma + mu)[:, None]).max()))
+            dist = np.sqrt(x * x + y * y)
+            # only the parts of the tool wider than dist − pad reach the point; the
+            # lowest of them starts h above the tip (`_traverse_sweep`)
+            h = np.full(z.shape, np.inf)
+            for z0, radius in profile:
+                h = np.where(radius > dist - pad, np.minimum(h, z0), h)
+            z = z - h
+        best = max(best, float((z + pad).max()))
     return best
 
 
 def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
-    """Formula Z of the highest scene point under the tool moving from ``xy0`` to ``xy1``.
+    """Formula Z the tip must be above for the tool to move from ``xy0`` to ``xy1``.
 
-    A and C stay at ``q``'s; a sample counts when its machine XY distance from the
-    segment is below ρ + σ, with its z + σ (`_rotation_sweep`'s notation).
+    A and C stay at ``q``'s. A sample at machine XY distance d from the segment
+    is touched by the parts of the tool wider than d − σ, the lowest of which
+    starts h(d) above the tip (``scene.profile``: 0 for the cutter, L for the
+    holder, …; without a profile the tool is ρ wide from the tip): the tip must
+    pass above z + σ − h(d). The scene's dense samples (``scene.fine``) are used
+    when there are: one pose is cheap, and a small σ keeps a wall that stands
+    next to the holder (at the holder clearance) from counting when the tool
+    moves away from it.
     """
+    profile = scene.profile or ((0.0, float(scene.radius)),)
+    scene = scene.fine if scene.fine is not None else scene
     pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
     sign = np.asarray(machine.directions, dtype=float)
@@ -314,8 +334,15 @@ def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
     p0 = np.asarray(xy0, dtype=float) * sign[:2]
     p1 = np.asarray(xy1, dtype=float) * sign[:2]
     dist = _segment_distance(j[:, :2] * sign[:2], p0, p1)
-    z = _zk(machine, j)[dist < rho + sigma]
-    return float(z.max()) + sigma if z.size else -np.inf
+    near = dist < rho + sigma
+    if not near.any():
+        return -np.inf
+    z, dist = _zk(machine, j)[near], dist[near]
+    h = np.full(z.shape, np.inf)
+    for z0, radius in profile:
+        h = np.where(radius > dist - sigma, np.minimum(h, z0), h)
+    need = z + sigma - h
+    return float(need.max())
 
 
 def _top(machine) -> float:
@@ -385,8 +412,10 @@ def _routes(machine, q_from, q_to, final_traverse: bool):
     visits at the link height after its retract at q_from's XY: turn here, then go
     over q_to ('here'); go over q_to, then turn ('there'); or go to a parking
     place at an X or Y travel limit, turn there, then go over q_to ('park'),
-    nearest parking first. Without ``final_traverse`` (going home) the route ends
-    where the turn ends.
+    nearest parking first. Last, the same through the level table (A = 0, C
+    kept), where a steeply tilted part stands high: level it here, go over q_to
+    (or to a parking place), turn to q_to's angles there. Without
+    ``final_traverse`` (going home) the route ends where the turn ends.
     """
     xy0, xy1 = np.asarray(q_from[:2], dtype=float), np.asarray(q_to[:2], dtype=float)
     a0, a1 = np.asarray(q_from[3:], dtype=float), np.asarray(q_to[3:], dtype=float)
@@ -402,8 +431,14 @@ def _routes(machine, q_from, q_to, final_traverse: bool):
             p[k] = edge
             cost = float(np.linalg.norm(p - xy0) + (np.linalg.norm(xy1 - p) if tail else 0.0))
             parks.append((cost, k, edge, p))
-    for _, _, _, p in sorted(parks, key=lambda t: (t[0], t[1], t[2])):
+    parks = [p for _, _, _, p in sorted(parks, key=lambda t: (t[0], t[1], t[2]))]
+    for p in parks:
         routes.append([(p, a0), (p, a1), *tail])
+    if final_traverse:
+        level = np.array([0.0, a0[1]])
+        routes.append([(xy0, level), (xy1, level), (xy1, a1)])
+        for p in parks:
+            routes.append([(xy0, level), (p, level), (p, a1), (xy1, a1)])
     return routes
 
 
