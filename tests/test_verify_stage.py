@@ -78,7 +78,10 @@ def exact_settings(job, **kw):
     sub-steps of exactly 0.05 mm on the 3 mm moves, so every blade has a pose
     right above it: the discrete minimum is the continuous sweep's, exactly."""
     ds = 0.05
-    eps = ds * ds / (8.0 * R) * (1.0 + 1e-9)  # simulate.substeps' step for a ball: √(8 eps R)
+    # simulate.substep_length for a ball over a plane with the cusp-flank rule:
+    # Δs = 2 √(ε (2ρ − ε)), ρ = R − h (h = the job's scallop, 0.05)
+    rho = R - 0.05
+    eps = (rho - math.sqrt(rho * rho - ds * ds / 4.0)) * (1.0 + 1e-9)
     return VerifySettings.from_job(job, spacing=0.05, substep_eps=eps, **kw)
 
 

@@ -271,7 +271,7 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
     pts = scene.points
-    sigma = float(scene.spacing)
+    sigma, rho = float(scene.spacing), float(scene.radius)
     da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
     n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
     r = np.asarray(machine.rot_point, dtype=float)
@@ -298,18 +298,23 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
             r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
         )
         z = rel @ rot[:, 2, :].T + shift[:, 2]  # (points, poses)
-        pad = (sigma + mu)[:, None]
-        if known_xy:
-            x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
-            y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
-            dist = np.sqrt(x * x + y * y)
-            # only the parts of the tool wider than dist − pad reach the point; the
-            # lowest of them starts h above the tip (`_traverse_sweep`)
-            h = np.full(z.shape, np.inf)
-            for z0, radius in profile:
-                h = np.where(radius > dist - pad, np.minimum(h, z0), h)
-            z = z - h
-        best = max(best, float((z + pad).max()))
+        pad = np.broadcast_to((sigma + mu)[:, None], z.shape)
+        if not known_xy:
+            best = max(best, float((z + pad).max()))
+            continue
+        x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
+        y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
+        near = x * x + y * y < (rho + pad) ** 2
+        if not near.any():
+            continue
+        # only the parts of the tool wider than dist − pad reach the point; the
+        # lowest of them starts h above the tip (`_traverse_sweep`)
+        zn, pn = z[near], pad[near]
+        dist = np.sqrt(x[near] ** 2 + y[near] ** 2)
+        h = np.full(zn.shape, np.inf)
+        for z0, radius in profile:
+            h = np.where(radius > dist - pn, np.minimum(h, z0), h)
+        best = max(best, float((zn + pn - h).max()))
     return best
 
 

@@ -30,9 +30,9 @@ Choices (documented here and in the report's ``settings``):
   the stock allowance ``stock`` above it (height of an uncut blade).
 * **Sub-steps.** Every move is cut into ``ceil(D / Δs)`` sub-steps, with D
   `check.move_reach`'s bound on how far any point of the cutting part moves
-  (reach ``hypot(L, R)``) and ``Δs`` the step of `simulate.substeps` for an
-  error ``eps = h / 10`` (``√(8 eps / (1/r_f + κ_max))``, ``2 eps`` for a flat
-  end), κ_max the largest |κ| of the surface on the blade grid.
+  (reach ``hypot(L, R)``) and ``Δs`` = `simulate.substep_length` for an
+  error ``eps = h / 10`` with the cusp-flank rule (tool section r_f − h; ``2 eps``
+  for a flat end), κ_max the largest |κ| of the surface on the blade grid.
 * **Collisions.** The tool is `tool.job_tool`'s: the holder continued upward
   by the spindle (as wide as the holder's top, reaching across the scene).
   Part: the holder and spindle (there is no separate non-cutting shank:
@@ -70,7 +70,7 @@ from sculptcam.machine import load_machine
 from sculptcam.tool import job_tool, part_name
 from sculptcam.verify import check
 from sculptcam.verify import simulate as sim
-from sculptcam.verify.collide import SHANK, mesh_surface_points, segment_collisions
+from sculptcam.verify.collide import SHANK, mesh_surface_points, point_tree, segment_collisions
 
 #: gouge depth beyond which a program is unsafe (mm), the issue's 0.005 mm
 GOUGE_TOL = 0.005
@@ -388,7 +388,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
             continue
         if name != "part":
             n_obstacle += points.shape[0]
-        tree = cKDTree(points)
+        tree = point_tree(points)
         lo, hi = points.min(axis=0), points.max(axis=0)
         for k in range(poses.chains.size - 1):
             sl = poses.chain(k)
@@ -511,10 +511,8 @@ def verify_program(
     times["blades_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    if cutter.corner_radius > 0.0:
-        ds = math.sqrt(8.0 * settings.eps / (1.0 / cutter.corner_radius + kappa))
-    else:
-        ds = 2.0 * settings.eps
+    # the chord rule that also holds on cusp flanks (`simulate.substep_length`)
+    ds = sim.substep_length(cutter, kappa, settings.eps, settings.scallop)
     reach = math.hypot(cutter.length, cutter.radius)
     counts = np.maximum(1, np.ceil(check.move_reach(machine, moves, reach) / ds - 1e-12))
     poses = check.interpolate(machine, moves, counts.astype(np.int64))
