@@ -356,15 +356,20 @@ def _top(machine) -> float:
     return z_axis.max if machine.directions[2] > 0 else -z_axis.min
 
 
-def _fit_height(machine, sweep, clearance):
-    """Link height for a swept scene top: + clearance, down to half of it below the limit.
+#: the least fraction of ``post.clearance`` a link keeps where the Z travel ends
+MIN_CLEARANCE = 0.5
 
-    Returns None when even half the clearance is beyond the Z limit.
+
+def _fit_height(machine, sweep, clearance):
+    """Link height for a swept scene top: + clearance, down to MIN_CLEARANCE of it
+    where the Z travel ends.
+
+    Returns None when even that is beyond the Z limit.
     """
     top = _top(machine)
     if sweep + clearance <= top:
         return sweep + clearance
-    if top >= sweep + 0.5 * clearance:
+    if top >= sweep + MIN_CLEARANCE * clearance:
         return top
     return None
 
@@ -372,9 +377,9 @@ def _fit_height(machine, sweep, clearance):
 def _height_error(machine, where, sweep, what, clearance) -> UnsafeError:
     z_axis = machine.axis("Z")
     return UnsafeError(
-        f"{where}: reorienting needs the tip at Z ≥ {sweep + 0.5 * clearance:.1f} "
-        f"({what} swept to {sweep:.1f} plus half the clearance), beyond the Z limit "
-        f"{z_axis.min:g}…{z_axis.max:g}"
+        f"{where}: reorienting needs the tip at Z ≥ {sweep + MIN_CLEARANCE * clearance:.1f} "
+        f"({what} swept to {sweep:.1f} plus {MIN_CLEARANCE:g} of the clearance), "
+        f"beyond the Z limit {z_axis.min:g}…{z_axis.max:g}"
     )
 
 
@@ -395,7 +400,7 @@ def _link_height(
     Without ``scene`` (`cldata.ClearancePoints`): the highest corner of the
     clearance box swept through the reorientation. With it: the highest scene
     point under the tool's footprint during the reorientation and the traverse
-    (`_footprint_sweep`). Plus ``clearance``; down to half of it below the Z limit.
+    (`_footprint_sweep`). Plus ``clearance``; down to MIN_CLEARANCE of it near the Z limit.
     """
     if scene is None:
         sweep = _box_sweep(machine, corners, origin, q_from, q_to)
@@ -538,8 +543,8 @@ def _plan_link(
     new axis. The first whose swept scene clears with the whole ``clearance``
     below the Z limit wins; next the low link (`_low_link_clear`: ``clearance``
     along the tool axis, one joint move, ``clearance`` back along the new axis),
-    where ``low`` (lifting less where the Z travel ends, but at least half the
-    clearance); else the lowest high route if it clears with half the
+    where ``low`` (lifting less where the Z travel ends, but at least
+    MIN_CLEARANCE of it); else the lowest high route if it clears with MIN_CLEARANCE of the
     clearance. Retracting along the tool axis is always free at a feasible
     posture: the spindle continues the tool upward (`cldata.ClearancePoints`).
     Without ``scene``: the box rule, turning over q_from (`_link_height`).
@@ -568,12 +573,12 @@ def _plan_link(
             return sweep + clearance, _at(machine, route, sweep + clearance)
         if best is None or sweep < best[0]:
             best = (sweep, route)
-    # the low link lifts by the clearance, or as much as the Z travel leaves (≥ half)
+    # the low link lifts by the clearance, or as much as the Z travel leaves (≥ MIN_CLEARANCE)
     lift = min(clearance, top - float(_zk(machine, q_from)), top - float(_zk(machine, q_to)))
     if (
         low
         and final_traverse
-        and lift >= 0.5 * clearance
+        and lift >= MIN_CLEARANCE * clearance
         and _low_link_clear(machine, scene, origin, q_from, q_to, lift)
     ):
         up = np.r_[0.0, 0.0, lift * machine.directions[2], 0.0, 0.0]
