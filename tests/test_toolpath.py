@@ -246,3 +246,38 @@ def test_oblique_amap_plan_covers_the_domain(ramp_plan):
     far = grid[d > BALL_REACH * (1 + 1e-3)]
     corners = np.array([[-12, -6], [12, -6], [12, 6], [-12, 6]], dtype=float)
     assert np.all(np.min(np.linalg.norm(far[:, None] - corners[None], axis=2), axis=1) < 1.5)
+
+
+def test_nearest_end_order_keeps_every_pose_and_shortens_the_links():
+    from sculptcam.toolpath.metrics import metrics
+    from sculptcam.toolpath.paths import ToolPaths
+    from sculptcam.toolpath.stage import nearest_end_order
+
+    rng = np.random.default_rng(8)
+    passes = []
+    for k in range(9):  # one-way rasters: every pass starts at x = 0
+        n = int(rng.integers(3, 7))
+        cc = np.c_[np.linspace(0.0, 50.0, n), np.full(n, 4.0 * k), rng.uniform(0, 1, n)]
+        axis = rng.normal(size=(n, 3)) * 0.1 + [0, 0, 1]
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        passes.append(
+            {"cc": cc, "normal": np.tile([0.0, 0.0, 1.0], (n, 1)), "axis": axis,
+             "cl": cc + 0.5 * axis, "uv": cc[:, :2] / 50.0}
+        )  # fmt: skip
+    out, order = nearest_end_order(passes)
+    assert sorted(order) == list(range(9)) and order[0] == 0
+    before = ToolPaths.from_passes(passes, "amap")
+    after = ToolPaths.from_passes(out, "amap")
+    # the same poses (cl, axis rows), only their order and sense
+    key = lambda t: np.lexsort(np.c_[t.cl, t.axes].T)  # noqa: E731
+    assert np.array_equal(
+        np.c_[before.cl, before.axes][key(before)], np.c_[after.cl, after.axes][key(after)]
+    )
+    m0, m1 = metrics(before.cc, before.axes, before.cl, before.offsets), after.metrics()
+    assert m1["path_length_mm"] == pytest.approx(m0["path_length_mm"])
+    assert m1["avg_pcr_per_mm"] == pytest.approx(m0["avg_pcr_per_mm"])
+    assert m1["link_length_mm"] < 0.5 * m0["link_length_mm"]  # zig-zag instead of one-way
+    for p, k in zip(out, order, strict=True):  # each pass as planned or reversed, whole
+        same = np.array_equal(p["cl"], passes[k]["cl"])
+        assert same or np.array_equal(p["cl"], passes[k]["cl"][::-1])
+        assert np.array_equal(p["uv"], passes[k]["uv"] if same else passes[k]["uv"][::-1])

@@ -7,13 +7,15 @@ Strategies:
   `correct`), until the domain is covered.
 - ``isoplanar`` — the baseline of ref. [25] (`isoplanar`).
 
-Cutting order and links (ours, documented): every pass is cut in the sense of
-the pass it was grown from (one-way; the initial path's sense for the A-map
-plan, +β* for iso-planar). A-map order: the left-side passes from the farthest
-in, the initial path, the right-side passes outward (so neighbouring passes
-follow each other); iso-planar order: by plane offset. Both then cut their
-edge passes (`adjacent.edge_passes`: the boundary stretches between pass ends
-that no strip reaches), edge by edge. A link joins the CL
+Cutting order and links (ours, documented): every pass is planned in the sense
+of the pass it was grown from (the initial path's sense for the A-map plan,
++β* for iso-planar; A-map order: the left-side passes from the farthest in, the
+initial path, the right-side passes outward; iso-planar order: by plane offset;
+then the edge passes, `adjacent.edge_passes`). The written order is then
+nearest-end first (`nearest_end_order`: from the first pass, each next one is
+the pass whose start or end is nearest, cut backwards if its end is), which
+keeps the tool poses, and so the coverage, path length and PCR, and makes the
+links short. A link joins the CL
 point ending one pass to the CL point starting the next (its length is
 ``link_length_mm``; the post-processor adds the retract).
 
@@ -56,6 +58,50 @@ def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
     )
 
 
+#: keys of a written pass whose rows follow the cutting order (`plan.finish_pass`)
+PASS_ROWS = ("cc", "normal", "axis", "cl", "uv")
+
+
+def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], list[int]]:
+    """Cut the passes nearest-end first: each next pass is the one whose start or
+    end CL point is nearest the end of the last (reversed when its end is).
+
+    Coverage does not change (the same tool poses, only their order and sense),
+    nor do path length and PCR (symmetric); links get short, so that the
+    post-processor can link neighbouring ends low instead of crossing the part
+    (on a steeply tilted table the part's rim may stand at the top of the Z
+    travel). Ties go to the earlier pass, then to its own sense.
+
+    Returns
+    -------
+    (passes, order): the reordered passes and, for each, its index in the input
+    """
+    if not passes:
+        return [], []
+    left = list(range(len(passes)))
+    left.remove(first)
+    out, order = [passes[first]], [first]
+    end = np.asarray(passes[first]["cl"], dtype=float)[-1]
+    while left:
+        best = None
+        for k in left:
+            cl = np.asarray(passes[k]["cl"], dtype=float)
+            for flip, there in ((False, cl[0]), (True, cl[-1])):
+                d = float(np.linalg.norm(there - end))
+                if best is None or d < best[0] - 1e-9:
+                    best = (d, k, flip)
+        _, k, flip = best
+        left.remove(k)
+        p = dict(passes[k])
+        if flip:
+            for key in PASS_ROWS:
+                p[key] = np.asarray(p[key])[::-1].copy()
+        out.append(p)
+        order.append(k)
+        end = np.asarray(p["cl"], dtype=float)[-1]
+    return out, order
+
+
 def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     """The A-map / S-map plan (§5): initial path, right side, left side."""
     uv0, info = initial_path(ctx)
@@ -73,8 +119,9 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
     passes = [finish_pass(ctx, uv) for uv in ordered]
+    passes, order = nearest_end_order(passes)
     info = {**info, "left_passes": len(left), "right_passes": len(right), "edge_passes": len(edges)}
-    return ToolPaths.from_passes(passes, "amap", initial_pass=len(left), info=info)
+    return ToolPaths.from_passes(passes, "amap", initial_pass=order.index(len(left)), info=info)
 
 
 def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
@@ -83,6 +130,7 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
     passes = [finish_pass(ctx, uv) for uv in uvs]
+    passes, _ = nearest_end_order(passes)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
 
 
