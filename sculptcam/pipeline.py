@@ -58,7 +58,7 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.post.part_origin,
         job.post.clearance,
     )
-    paths = digest("paths/1", amap, asdict(job.tolerances), job.strategy)
+    paths = digest("paths/2", amap, asdict(job.tolerances), job.strategy)  # 2: nearest-end order
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}
 
