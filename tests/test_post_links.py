@@ -11,7 +11,7 @@ import pytest
 from sculptcam.errors import UnsafeError
 from sculptcam.postproc.cldata import ClearancePoints, ClPath
 from sculptcam.postproc.kinematics import forward, joints_from_angles
-from sculptcam.postproc.post import PostOptions, _footprint_sweep
+from sculptcam.postproc.post import PostOptions, _rotation_sweep
 from sculptcam.postproc.process import post_process
 from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
 
@@ -158,11 +158,11 @@ def test_footprint_sweep_bounds_a_point_between_rotation_samples():
     tool = joints_from_angles(M, np.array([r, 0.0, 30.0]), 0.0, ang, origin)
     q0[:2] = q1[:2] = tool[:2]
     scene = ClearancePoints(np.array([[r, 0.0, 30.0]]), 0.05, 0.0)
-    z = _footprint_sweep(M, scene, origin, q0, q1, True, False)
+    z = _rotation_sweep(M, scene, origin, q0[:2], q0, q1)
     assert z >= tool[2] * M.directions[2]
     # and a point that never comes near is not counted
     scene = ClearancePoints(np.array([[0.0, 0.0, 30.0]]), 1.0, 0.0)
-    assert _footprint_sweep(M, scene, origin, q0, q1, True, False) == -np.inf
+    assert _rotation_sweep(M, scene, origin, q0[:2], q0, q1) == -np.inf
 
 
 def _pillar(tip, height):
@@ -190,11 +190,11 @@ def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
         pillars.append(_pillar(tip, 30.0))
     pts = np.r_[plate, *pillars]
     # turning over either pass would need the tip above the Z limit
-    with pytest.raises(UnsafeError):
-        from sculptcam.postproc.post import _link_height
+    from sculptcam.postproc.post import _fit_height, _route_sweep, _routes
 
-        scene = _scene(pts)
-        _link_height(M, None, origin, a, b, OPT.clearance, "test", scene, traverse=True)
+    here = _routes(M, a, b, True)[0]  # turn over the end, then go over the start
+    sweep = max(a[2], b[2], _route_sweep(M, _scene(pts), origin, a, here))
+    assert _fit_height(M, sweep, OPT.clearance) is None
     res, j2, k2, o2 = _post(cl, box, _scene(pts), tmp=tmp_path)
     assert "reorient clear of the scene" in res.program
     assert _brute_force_clear(j2, k2, pts, o2) >= 4

@@ -203,9 +203,9 @@ def _zk(machine: Machine, joints) -> np.ndarray:
     return np.asarray(joints)[..., 2] * machine.directions[2]
 
 
-#: rad, largest rotary step between the poses `_footprint_sweep` samples (≤ 1°)
+#: rad, largest rotary step between the poses `_rotation_sweep` samples (≤ 1°)
 LINK_STEP = math.radians(0.5)
-#: point-poses transformed at once in `_footprint_sweep` (memory bound)
+#: point-poses transformed at once in the link sweeps (memory bound)
 LINK_CHUNK = 2_000_000
 
 
@@ -230,17 +230,16 @@ def _segment_distance(xy, p0, p1) -> np.ndarray:
     return np.linalg.norm(xy - (p0 + t[..., None] * d), axis=-1)
 
 
-def _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse) -> float:
-    """Formula Z of the highest scene point that can reach the tool during a link.
+def _profile_height(profile, dist, pad) -> np.ndarray:
+    """h(d): how far above the tip the lowest part of the tool wider than d − pad starts.
 
-    The rotaries turn from ``q_from`` to ``q_to`` with the tool's XY held at
-    ``q_from``'s (`_rotation_sweep`), then (with ``traverse``) the tool moves in
-    XY to ``q_to``'s at ``q_to``'s angles (`_traverse_sweep`).
+    ``profile`` is ((z0, radius), ...) from the tip up (`cldata.ClearancePoints`);
+    inf where no part is that wide.
     """
-    best = _rotation_sweep(machine, scene, origin, q_from[:2], q_from, q_to, known_xy)
-    if traverse:
-        best = max(best, _traverse_sweep(machine, scene, origin, q_to, q_from[:2], q_to[:2]))
-    return best
+    h = np.full(np.shape(dist), np.inf)
+    for z0, radius in profile:
+        h = np.where(radius > dist - pad, np.minimum(h, z0), h)
+    return h
 
 
 def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> float:
@@ -310,10 +309,7 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
         # only the parts of the tool wider than dist − pad reach the point; the
         # lowest of them starts h above the tip (`_traverse_sweep`)
         zn, pn = z[near], pad[near]
-        dist = np.sqrt(x[near] ** 2 + y[near] ** 2)
-        h = np.full(zn.shape, np.inf)
-        for z0, radius in profile:
-            h = np.where(radius > dist - pn, np.minimum(h, z0), h)
+        h = _profile_height(profile, np.sqrt(x[near] ** 2 + y[near] ** 2), pn)
         best = max(best, float((zn + pn - h).max()))
     return best
 
@@ -342,12 +338,8 @@ def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
     near = dist < rho + sigma
     if not near.any():
         return -np.inf
-    z, dist = _zk(machine, j)[near], dist[near]
-    h = np.full(z.shape, np.inf)
-    for z0, radius in profile:
-        h = np.where(radius > dist - sigma, np.minimum(h, z0), h)
-    need = z + sigma - h
-    return float(need.max())
+    z = _zk(machine, j)[near]
+    return float((z + sigma - _profile_height(profile, dist[near], sigma)).max())
 
 
 def _top(machine) -> float:
@@ -393,20 +385,20 @@ def _link_height(
     where,
     scene=None,
     known_xy=True,
-    traverse=False,
 ) -> float:
-    """Formula Z at which the tool clears the part throughout the link from → to.
+    """Formula Z at which the tool clears the part while it turns over q_from.
 
     Without ``scene`` (`cldata.ClearancePoints`): the highest corner of the
     clearance box swept through the reorientation. With it: the highest scene
-    point under the tool's footprint during the reorientation and the traverse
-    (`_footprint_sweep`). Plus ``clearance``; down to MIN_CLEARANCE of it near the Z limit.
+    point under the tool's footprint during the reorientation (`_rotation_sweep`;
+    routes with traverses are `_plan_link`'s). Plus ``clearance``; down to
+    MIN_CLEARANCE of it near the Z limit.
     """
     if scene is None:
         sweep = _box_sweep(machine, corners, origin, q_from, q_to)
         what = "part"
     else:
-        sweep = _footprint_sweep(machine, scene, origin, q_from, q_to, known_xy, traverse)
+        sweep = _rotation_sweep(machine, scene, origin, q_from[:2], q_from, q_to, known_xy)
         what = "scene under the tool"
     sweep = float(max(sweep, _zk(machine, q_from), _zk(machine, q_to)))
     z = _fit_height(machine, sweep, clearance)
@@ -515,6 +507,7 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     mu = (travel + turn * reach) / n  # (points,)
     s = np.linspace(0.0, 1.0, n + 1)
     per = max(1, LINK_CHUNK // max(1, len(pts)))
+    tops = [z for z, _ in profile[1:]] + [math.inf]
     for i0 in range(0, n + 1, per):
         q = a + s[i0 : i0 + per, None] * (b - a)  # (poses, 5) program joints
         j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], origin)
@@ -524,7 +517,6 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
         dz = j[..., 2] - tool[:, 2:3]
         pad = sigma + mu
         rad = np.zeros(dz.shape)
-        tops = [z for z, _ in profile[1:]] + [math.inf]
         for (z0, radius), z1 in zip(profile, tops, strict=True):
             over = (dz + pad >= z0) & (dz - pad < z1)
             rad = np.where(over, np.maximum(rad, radius), rad)
@@ -740,7 +732,7 @@ def plan_motion(
         clear (the whole part ∪ the obstacles, `cldata.job_boxes`); None: ``part_bbox``
     clearance_points : `cldata.ClearancePoints` or None: samples (part frame) of the
         whole part and the obstacles with the tool's radius; when given, link heights
-        count only the points under the tool's footprint (`_footprint_sweep`) instead
+        count only the points under the tool's footprint (`_plan_link`) instead
         of the clearance box's corners
 
     Raises
