@@ -18,20 +18,26 @@ import numpy as np
 from sculptcam.geometry.cutter import Cutter
 
 
-def spindle_reach(job) -> float:
-    """mm: the diagonal of the box around the whole part and every obstacle."""
-    from sculptcam.postproc.cldata import job_boxes
+def spindle_reach(job, clearance_box=None) -> float:
+    """mm: the diagonal of the box around the whole part and every obstacle.
 
-    _, box = job_boxes(job)
+    ``clearance_box``: that box (`postproc.cldata.job_boxes`' second) if the caller
+    has it already.
+    """
+    if clearance_box is None:
+        from sculptcam.postproc.cldata import job_boxes
+
+        _, clearance_box = job_boxes(job)
+    box = np.asarray(clearance_box, dtype=float)
     return float(np.linalg.norm(box[1] - box[0]))
 
 
-def job_tool(job) -> Cutter:
+def job_tool(job, clearance_box=None) -> Cutter:
     """The job's cutter and holder plus the spindle (`spindle_reach` long)."""
-    return job.cutter.with_spindle(spindle_reach(job))
+    return job.cutter.with_spindle(spindle_reach(job, clearance_box))
 
 
-def gc_tool(job) -> Cutter:
+def gc_tool(job, clearance_box=None) -> Cutter:
     """`job_tool` with the holder and spindle grown by ``amap.holder_clearance``.
 
     The A-map's global collision uses it, so every feasible posture keeps the
@@ -39,7 +45,7 @@ def gc_tool(job) -> Cutter:
     (the cutter itself, 0…L, is unchanged: it cuts). `verify` checks the real
     tool (`job_tool`).
     """
-    tool = job_tool(job)
+    tool = job_tool(job, clearance_box)
     grow = float(job.amap.holder_clearance)
     if grow <= 0.0:
         return tool

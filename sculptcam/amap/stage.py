@@ -83,12 +83,13 @@ def job_inputs(job, samples, surface=None) -> dict:
     surface = job_surface(job) if surface is None else surface
     nu, nv = job.sampling.u, job.sampling.v
     machine = load_machine(job.machine)
+    part_box, clearance_box = job_boxes(job)  # surface and obstacles read once
     if job.post.part_origin is None:
-        origin = auto_part_origin(job_boxes(job)[0], machine.rot_point)
+        origin = auto_part_origin(part_box, machine.rot_point)
     else:
         origin = job.post.part_origin
     return {
-        "cutter": gc_tool(job),
+        "cutter": gc_tool(job, clearance_box),
         "reach": MachineReach(
             machine, tuple(float(x) for x in origin), float(job.post.clearance), TRAVEL_MARGIN
         ),

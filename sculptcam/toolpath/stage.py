@@ -78,15 +78,16 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
     """
     if not passes:
         return [], []
+    starts = np.array([np.asarray(p["cl"], dtype=float)[0] for p in passes])
+    ends = np.array([np.asarray(p["cl"], dtype=float)[-1] for p in passes])
     left = list(range(len(passes)))
     left.remove(first)
     out, order = [passes[first]], [first]
-    end = np.asarray(passes[first]["cl"], dtype=float)[-1]
+    end = ends[first]
     while left:
         best = None
         for k in left:
-            cl = np.asarray(passes[k]["cl"], dtype=float)
-            for flip, there in ((False, cl[0]), (True, cl[-1])):
+            for flip, there in ((False, starts[k]), (True, ends[k])):
                 d = float(np.linalg.norm(there - end))
                 if best is None or d < best[0] - 1e-9:
                     best = (d, k, flip)
