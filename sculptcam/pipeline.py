@@ -58,7 +58,9 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.post.part_origin,
         job.post.clearance,
     )
-    paths = digest("paths/2", amap, asdict(job.tolerances), job.strategy)  # 2: nearest-end order
+    paths = digest(
+        "paths/3", amap, asdict(job.tolerances), job.strategy
+    )  # 3: tilt-vector blend, λ > 0
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}
 

@@ -81,6 +81,24 @@ def test_cl_point_at_zero_tilt_is_the_flat_bottom():
     assert abs(np.linalg.norm(cl_point(cutter, P, n, V) - P) - cutter.torus_radius) < 1e-6
 
 
+def test_cl_point_lean_is_the_limit_of_a_small_tilt_toward_it():
+    """Upright with ``lean``: the tip a tilt of 1e-9 toward lean would give, for
+    several lean directions (not in the tangent plane: the normal part is dropped);
+    1e-7 rad: closer, the formula's unit(n − (n·V)V) loses digits to round-off."""
+    cutter = CUTTERS[0]
+    rng = np.random.default_rng(4)
+    F = np.linalg.qr(rng.normal(size=(3, 3)))[0].T  # rows X_L, Y_L, Z_L
+    P, n = rng.normal(size=3), F[2]
+    for theta in np.radians([0.0, 77.0, 200.0]):
+        lean = np.cos(theta) * F[0] + np.sin(theta) * F[1] + 0.3 * n
+        V = axis_from_posture(F, 1e-7, theta)  # the tilt moves the tip by ~R·λ
+        np.testing.assert_allclose(cl_point(cutter, P, n, n, lean=lean),
+                                   cl_point(cutter, P, n, V), atol=1e-6)  # fmt: skip
+        # a tilted axis ignores lean
+        V = axis_from_posture(F, 0.2, theta)
+        np.testing.assert_allclose(cl_point(cutter, P, n, V, lean=-lean), cl_point(cutter, P, n, V))
+
+
 @pytest.mark.parametrize("cutter", CUTTERS[:2], ids=["fillet", "ball"])
 def test_cl_point_no_local_gouge_exactly_when_lg_test_passes(cutter):
     """Quadric surfaces through P: the cutter contains none of their points near P

@@ -50,6 +50,39 @@ def test_zero_tilt_gives_the_normal(plane_samples):
     assert np.allclose(V, plane_samples.normals)
 
 
+def test_small_tilts_keep_their_side_on_a_curved_surface():
+    """On a sphere, neighbours' normals differ by ~1° while λ_min is 0° or 1°: the
+    blend (tilt vectors in the point's own frame) keeps every tilt toward the cutting
+    direction, so the tip (CL, upright points leaning toward the feed) moves smoothly
+    along a pass (it jumps R − r_f to the other side wherever the tilt flips)."""
+    from sculptcam.geometry.cutter import Cutter, cl_point
+
+    surf = analytic.sphere_cap(60.0, 60.0)
+    (u0, u1), (v0, v1) = surf.domain
+    dom = ((u0 + 0.3 * (u1 - u0), u0 + 0.9 * (u1 - u0)), (v0, v0 + 0.1 * (v1 - v0)))
+    smp = sample_surface(surf, dom, 41, 41)
+    lm = np.where(np.random.default_rng(2).random((smp.m, 72)) < 0.5, 0.0, 1.0)
+    field = posture_field(smp, synthetic_amap(lm))
+    # the pass: a line of a finer grid, off the coarse samples
+    fine = sample_surface(surf, (dom[0], (dom[1][0] + 0.013, dom[1][1] - 0.011)), 197, 3)
+    pick = np.arange(1, fine.m, 3)  # u-major: the middle v of each u
+    P, n = fine.points[pick], fine.normals[pick]
+    feed = np.gradient(P, axis=0)
+    feed = unit_rows(feed - np.sum(feed * n, axis=1, keepdims=True) * n)
+    V = axes_at(field, P, feed, normals=n)
+    lam = np.degrees(np.arccos(np.clip(np.sum(V * n, axis=1), -1, 1)))
+    assert lam.min() > 0.0 and lam.max() < 1.0 + 1e-9
+    side = V - np.sum(V * n, axis=1, keepdims=True) * n
+    assert np.all(np.sum(side * feed, axis=1) > 0.99 * np.linalg.norm(side, axis=1))
+    tips = cl_point(Cutter(6.0, 0.5, 35.0), P, n, V, lean=feed)
+    step_cc = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    assert np.max(np.linalg.norm(np.diff(tips, axis=0), axis=1) - step_cc) < 0.2
+
+
+def unit_rows(a):
+    return a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
 def test_tilt_leans_toward_the_cutting_direction(plane_samples):
     lam = 10.0
     field = posture_field(plane_samples, synthetic_amap(np.full((plane_samples.m, 72), lam)))
@@ -108,8 +141,14 @@ def test_interpolated_axis_is_inverse_distance_blend(plane_samples):
         near = np.argsort(dist)[:12]
         V = sample_axes(field, near, np.tile(dd, (12, 1)))
         w = 1.0 / dist[near]
-        ref = (w[:, None] * V).sum(axis=0)
-        assert np.allclose(g, ref / np.linalg.norm(ref), atol=1e-12)
+        # on a plane every frame is the same: the tilt vector is V's (x, y) scaled
+        # by λ / sin λ, and the blend is their weighted mean
+        lam = np.arccos(V[:, 2])
+        tilt = V[:, :2] * (lam / np.sin(lam))[:, None]
+        t = (w[:, None] * tilt).sum(axis=0) / w.sum()
+        lb = np.linalg.norm(t)
+        ref = np.array([np.sin(lb) * t[0] / lb, np.sin(lb) * t[1] / lb, np.cos(lb)])
+        assert np.allclose(g, ref, atol=1e-12)
     # at a sample point the interpolation returns that sample's own posture
     i = 17
     at = axes_at(field, plane_samples.points[i : i + 1], d[:1])

@@ -41,8 +41,23 @@ def test_fillet_end_untilted_on_plane():
     c = Cutter(6.0, 0.5, 30.0)
     wl, wr = widths(c, UP, FEED, UP, 0.0, 0.1)
     expected = 5.5 + np.sqrt(2 * 0.5 * 0.1 - 0.01)
-    assert wl[0] == pytest.approx(expected, rel=1e-9)
-    assert wr[0] == pytest.approx(expected, rel=1e-9)
+    # upright is traced at a 1e-6 rad lean (stripwidth.UPRIGHT_TILT): ~R·1e-6 off
+    assert wl[0] == pytest.approx(expected, rel=1e-5)
+    assert wr[0] == pytest.approx(expected, rel=1e-5)
+
+
+@pytest.mark.parametrize("rho", [20.0, 40.0, 400.0])
+def test_fillet_end_upright_on_a_convex_cylinder_closed_form(rho):
+    """Flat bottom on a convex section of radius ρ: the bottom line meets the offset
+    circle at x = √(2ρh + h²), arclength ρ·atan(x/ρ) to its foot, while that is on the
+    bottom (x ≤ R − r_f); and upright is the limit of a tiny lead toward the feed."""
+    c, h = Cutter(6.0, 0.5, 30.0), 0.1
+    wl, wr = widths(c, UP, FEED, UP, -1.0 / rho, h)
+    x = np.sqrt(2 * rho * h + h * h)
+    if x <= 5.5:
+        assert wl[0] == pytest.approx(rho * np.arctan(x / rho), rel=1e-5)
+    lead = widths(c, UP, FEED, axis(1e-3), -1.0 / rho, h)
+    assert wl[0] == pytest.approx(lead[0][0], rel=1e-4) and wr[0] == pytest.approx(wl[0])
 
 
 @pytest.mark.parametrize("lam", [5.0, 10.0, 20.0])

@@ -96,7 +96,7 @@ def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(plane_pla
     gaps = np.diff(y)
     assert gaps.max() <= stepover * (1 + 1e-3)
     assert np.median(gaps) == pytest.approx(stepover, rel=2e-3)
-    assert tp.metrics()["avg_pcr_per_mm"] == 0.0
+    assert tp.metrics()["avg_pcr_per_mm"] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])

@@ -124,17 +124,22 @@ def axis_from_posture(frames, lam, theta) -> np.ndarray:
     return np.einsum("...i,...ij->...j", local, np.asarray(frames, dtype=float))
 
 
-def cl_point(cutter: Cutter, cc, normals, axes) -> np.ndarray:
+def cl_point(cutter: Cutter, cc, normals, axes, lean=None) -> np.ndarray:
     """Tool tip (CL point) for contact points, surface normals and tool axes.
 
-    ``O = P + r_f (n − V) + (R − r_f) · unit(n − (n·V) V)``, and
-    ``O = P + r_f (n − V)`` where n ∥ V (DESIGN.md §3).
+    ``O = P + r_f (n − V) + (R − r_f) · unit(n − (n·V) V)``; where n ∥ V,
+    ``O = P + r_f (n − V)`` (DESIGN.md §3), or, given ``lean``, the λ → 0⁺
+    limit toward it: ``O = P − (R − r_f) · unit(lean ⟂ n)``, the flat bottom in
+    the tangent plane with its rim on P (the tip then moves continuously as the
+    tool starts to tilt toward ``lean``; `toolpath.posture`).
 
     Parameters
     ----------
     cc : (..., 3) float, mm, contact points
     normals : (..., 3) float, unit, toward the tool
     axes : (..., 3) float, unit, tip → spindle
+    lean : (..., 3) float, optional, the direction the tool would tilt toward
+        where n ∥ V (a pass uses its feed)
 
     Returns
     -------
@@ -145,8 +150,16 @@ def cl_point(cutter: Cutter, cc, normals, axes) -> np.ndarray:
     )
     perp = n - np.sum(n * v, axis=-1, keepdims=True) * v
     norm = np.linalg.norm(perp, axis=-1, keepdims=True)
-    # n ∥ V: the contact is the centre of the flat bottom (or the ball's pole).
-    radial = np.divide(perp, norm, out=np.zeros_like(perp), where=norm > 1e-12)
+    upright = norm <= 1e-12
+    # n ∥ V: the contact is the centre of the flat bottom (or the ball's pole) ...
+    radial = np.divide(perp, norm, out=np.zeros_like(perp), where=~upright)
+    if lean is not None and upright.any():
+        # ... or the rim toward −lean: the limit of unit(n − (n·V)V) as V tilts to lean
+        t = np.broadcast_to(np.asarray(lean, float), n.shape)
+        t = t - np.sum(t * n, axis=-1, keepdims=True) * n
+        tn = np.linalg.norm(t, axis=-1, keepdims=True)
+        rim = -np.divide(t, tn, out=np.zeros_like(t), where=tn > 1e-12)
+        radial = np.where(upright, rim, radial)
     return cc + cutter.corner_radius * (n - v) + cutter.torus_radius * radial
 
 

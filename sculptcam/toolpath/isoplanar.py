@@ -55,7 +55,8 @@ def thinned(shape, limit: int = DIRECTION_SAMPLES) -> np.ndarray:
 
 
 def best_direction(ctx: PlanContext, limit: int = DIRECTION_SAMPLES):
-    """β* (radians) minimising the average PCR over the (thinned) sample points.
+    """β* (radians) minimising the average PCR over the (thinned) sample points
+    (the smallest β among ties).
 
     Returns
     -------
@@ -69,7 +70,10 @@ def best_direction(ctx: PlanContext, limit: int = DIRECTION_SAMPLES):
         sm = smap_at(ctx.field, smp.points[i], smp.normals[i], ctx.cutter.radius)
         total += sm.along(grid)
     curve = total / max(1, idx.size)
-    return float(grid[int(np.argmin(curve))]), curve
+    # ties (within round-off, 1e-12 /mm: a plane's PCR is 0 in every direction) go
+    # to the smallest β
+    best = int(np.flatnonzero(curve <= curve.min() + 1e-12)[0])
+    return float(grid[best]), curve
 
 
 def _boundary_loop(ctx: PlanContext, n: int = BOUNDARY_SAMPLES) -> np.ndarray:

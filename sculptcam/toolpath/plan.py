@@ -77,11 +77,10 @@ def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=Non
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
     feeds = feeds_of(pts, nrm, reach)
-    axes, nearest = axes_at(ctx.field, pts, feeds, return_nearest=True)
+    axes, nearest = axes_at(ctx.field, pts, feeds, normals=nrm, return_nearest=True)
     if max_step is None:
-        axes = continuous_axes(ctx.field, nearest, axes)
-    else:
-        axes = continuous_axes(ctx.field, nearest, axes, max_step)
+        max_step = CONTINUITY_STEP
+    axes = continuous_axes(ctx.field, nearest, axes, max_step, normals=nrm)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
 
 
@@ -129,10 +128,12 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     when the next pass was placed (`adjacent.candidates`, `adjacent.Coverage`),
     so the scallop the plan promised is the one it cuts. (Over the CC points
     alone, up to 2R apart, the continuity rule's 5° steps and the feeds differ.)
+    Upright points (λ = 0) are placed at the λ → 0⁺ limit toward the feed
+    (`cutter.cl_point`'s ``lean``), so the tip never jumps by R − r_f.
     """
     geo, at = station_geometry(ctx, uv)
     out = {key: value[at] for key, value in geo.items()}
     out["uv"] = np.asarray(uv, dtype=float)
     out["cc"] = ctx.patch.points(out["uv"])
-    out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"])
+    out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"], lean=out["feed"])
     return out

@@ -10,19 +10,39 @@ has no feasible λ, the nearest feasible bin (circular distance) is used with
 its own θ and λ_min. The axis is ``V_local = (sin λ cos θ, sin λ sin θ, cos λ)``
 in the rows X_L, Y_L, Z_L of the frame.
 
+At λ = 0 (ours, documented): a fillet-end cutter's tip is not a continuous
+function of the posture there. Upright on its flat bottom with the contact at
+the centre, it jumps by R − r_f toward the tilt as soon as λ > 0. A pass that
+mixes λ = 0 and small-λ points would move its tip up to 2(R − r_f) between
+neighbouring CC points and gouge in between (measured on the chair seat: 53
+tilt-side flips in 1127 steps, tip jumps up to 18 mm, 0.4 mm gouges). So a
+pass places its λ = 0 points at the λ → 0⁺ limit toward the cutting direction
+(`plan.finish_pass` passes the feed as ``lean`` to `cutter.cl_point`): the
+flat bottom still lies in the tangent plane, its rim touching the CC point.
+
 At an arbitrary surface point: the postures of its ``neighbours`` (default 12,
 within the paper's 10–15) nearest sample points along the same direction are
-combined by inverse-distance weights (linear in the axis vectors, then
-normalised). Safety: when the combined axis is not feasible in the A-map of the
-nearest sample point (checked on its (θ, λ) grid), that sample's own posture is
-used instead, so the interpolation never leaves the accessible space.
+combined by inverse-distance weights as *tilt vectors*: each neighbour's
+posture is λ_j toward the angle δ_j from the cutting direction (in its own
+local frame), carried to the point's own frame (its exact normal, X_L of the
+nearest sample projected on its tangent plane) as λ_j (cos(θ_d + δ_j),
+sin(θ_d + δ_j)), θ_d being the direction's angle there; the weighted mean
+vector gives λ (its length) and θ. Blending the axis vectors themselves, as
+before, mixed in the neighbours' normals, which differ by about the sample
+spacing times the curvature (≈ 1° on the chair seat): at small λ that noise
+turned the tilt to random sides. Safety: when the blended posture is not
+feasible in the A-map of the nearest sample point (checked on its (θ, λ) grid,
+the posture read in the carried frame), that sample's own posture (carried the
+same way) is used instead, so the interpolation never leaves the accessible
+space.
 
 Continuity along a pass (ours, documented; `continuous_axes`): walking the
 pass's CC points in order, when the rule's axis at a point turns more than
 `CONTINUITY_STEP` (5°) from the previous point's axis (the nearest feasible θ
 bin switched, e.g. across a band the A-map blocks), the axis is instead a
 feasible cell of the nearest sample's A-map (its exact (θ_j, λ_i) grid
-postures, so never an infeasible one): among the cells within
+postures, carried to the point's frame like the blend, so never an infeasible
+one): among the cells within
 `CONTINUITY_STEP` of the previous axis the one nearest the rule's axis (the
 axis steers back toward the rule at a bounded rate), or, when no cell is that
 close, the cell nearest the previous axis. Points where the rule stays within
@@ -206,13 +226,25 @@ def sample_axes(field: PostureField, idx: np.ndarray, directions: np.ndarray) ->
     return axes_from_local(field.samples.frames[idx], lam, theta)
 
 
-def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray) -> np.ndarray:
+def carried_frames(field: PostureField, nearest: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Local frames (N, 3, 3) at surface points: Z_L their unit ``normals``, X_L the
+    nearest sample's X_L projected on the tangent plane, Y_L = Z_L × X_L (rows)."""
+    n = np.asarray(normals, dtype=float)
+    xs = field.samples.frames[nearest, 0]
+    x = unit(xs - np.sum(xs * n, axis=-1, keepdims=True) * n)
+    return np.stack([x, np.cross(n, x), n], axis=-2)
+
+
+def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None):
     """Whether each axis is inside the A-map of sample ``idx``, to one grid cell.
 
     The A-map is itself sampled on its (θ, λ) grid, so an axis counts as
     accessible when any of the 3 × 3 cells around its nearest cell is feasible.
+    The posture is read in ``frames`` (default: the samples' own; the planners
+    pass `carried_frames` at their CC points).
     """
-    frames = field.samples.frames[idx]
+    if frames is None:
+        frames = field.samples.frames[idx]
     z = np.clip(np.sum(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
     lam = np.arccos(z)
     th = local_angles(frames, axes)
@@ -235,6 +267,7 @@ def axes_at(
     points: np.ndarray,
     directions: np.ndarray,
     *,
+    normals: np.ndarray | None = None,
     return_nearest: bool = False,
 ):
     """Tool axes at arbitrary surface points along cutting directions (§4.1).
@@ -243,6 +276,8 @@ def axes_at(
     ----------
     points : (N, 3) float, mm, on the surface
     directions : (N, 3) float, cutting directions, part frame
+    normals : (N, 3) float, unit, the surface normals at ``points`` (default: the
+        nearest samples'; pass the exact ones: the postures are built on them)
 
     Returns
     -------
@@ -253,35 +288,54 @@ def axes_at(
     directions = np.atleast_2d(directions)
     dist, idx = field.tree.query(points, k=field.neighbours)
     axes, nearest = combine_neighbours(
-        field, dist.reshape(len(points), -1), idx.reshape(len(points), -1), directions
+        field,
+        dist.reshape(len(points), -1),
+        idx.reshape(len(points), -1),
+        directions,
+        normals=None if normals is None else np.atleast_2d(normals),
     )
     if return_nearest:
         return axes, nearest
     return axes
 
 
-def combine_neighbours(field: PostureField, dist, idx, directions):
-    """Inverse-distance combination of the neighbours' axes (the core of `axes_at`).
+def combine_neighbours(field: PostureField, dist, idx, directions, normals=None):
+    """Inverse-distance blend of the neighbours' postures as tilt vectors (the core of
+    `axes_at`; module docstring).
 
-    dist, idx : (N, k) from ``field.tree.query``; directions : (N, 3).
+    dist, idx : (N, k) from ``field.tree.query``; directions : (N, 3); normals :
+    (N, 3) unit normals at the points (default: the nearest samples').
     Returns (axes (N, 3), nearest sample index (N,)).
     """
+    nearest = idx[:, 0]
+    if normals is None:
+        normals = field.samples.normals[nearest]
+    frames = carried_frames(field, nearest, normals)
     dirs = np.broadcast_to(directions[:, None, :], idx.shape + (3,))
-    V = sample_axes(field, idx, dirs)
+    lam, theta = sample_postures(field, idx, dirs)
+    delta = theta - local_angles(field.samples.frames[idx], dirs)
+    ang = local_angles(frames, directions)[:, None] + delta
+    tilt = lam[..., None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
     exact = dist[:, :1] < 1e-9
     w = np.where(exact, (dist < 1e-9).astype(float), 1.0 / np.maximum(dist, 1e-9))
-    axes = unit(np.einsum("nk,nkj->nj", w, V))
-    nearest = idx[:, 0]
-    bad = ~_feasible_at(field, nearest, axes)
+    mean = np.einsum("nk,nkj->nj", w, tilt) / np.sum(w, axis=1, keepdims=True)
+    axes = axes_from_local(
+        frames, np.hypot(mean[:, 0], mean[:, 1]), np.arctan2(mean[:, 1], mean[:, 0])
+    )
+    bad = ~_feasible_at(field, nearest, axes, frames)
     if bad.any():
-        axes[bad] = V[bad, 0]
+        own = axes_from_local(frames, lam[:, 0], ang[:, 0])
+        axes[bad] = own[bad]
     return axes, nearest
 
 
-def feasible_cell_axes(field: PostureField, i: int) -> np.ndarray:
-    """Part-frame unit axes (M, 3) of the feasible (θ, λ) cells of sample ``i``'s A-map."""
+def feasible_cell_axes(field: PostureField, i: int, frame=None) -> np.ndarray:
+    """Part-frame unit axes (M, 3) of the feasible (θ, λ) cells of sample ``i``'s A-map,
+    built in ``frame`` (3, 3) (default: the sample's own local frame)."""
     tb, lb = np.nonzero(field.feasible[i])
-    return axes_from_local(field.samples.frames[i], field.lam_grid[lb], field.theta[tb])
+    if frame is None:
+        frame = field.samples.frames[i]
+    return axes_from_local(frame, field.lam_grid[lb], field.theta[tb])
 
 
 def continuous_axes(
@@ -289,6 +343,7 @@ def continuous_axes(
     nearest: np.ndarray,
     axes: np.ndarray,
     max_step: float = CONTINUITY_STEP,
+    normals: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rule's ``axes`` (n, 3) along a pass, made continuous (see the module docstring).
 
@@ -305,13 +360,16 @@ def continuous_axes(
     """
     out = np.array(axes, dtype=float, copy=True)
     cos_steps = np.broadcast_to(np.cos(np.asarray(max_step, dtype=float)), (len(out),))
+    nearest = np.asarray(nearest, dtype=int)
+    if normals is None:
+        normals = field.samples.normals[nearest]
+    frames = carried_frames(field, nearest, normals)
     cells: dict[int, np.ndarray] = {}
 
     def cells_of(i):
-        s = int(nearest[i])
-        if s not in cells:
-            cells[s] = feasible_cell_axes(field, s)
-        return cells[s]
+        if i not in cells:
+            cells[i] = feasible_cell_axes(field, int(nearest[i]), frames[i])
+        return cells[i]
 
     for i in range(1, len(out)):
         prev = out[i - 1]

@@ -144,7 +144,7 @@ def smap_at(
     nd, ni = field.tree.query(point, k=field.neighbours)
     nd = np.broadcast_to(np.atleast_1d(nd), (beta.size, np.size(nd)))
     ni = np.broadcast_to(np.atleast_1d(ni), (beta.size, np.size(ni)))
-    V0, _ = combine_neighbours(field, nd, ni, dirs)
+    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=np.broadcast_to(normal, dirs.shape))
     # neighbour j moves along the same global direction, on its own tangent plane
     nj = samples.normals[idx]
     dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)

@@ -35,6 +35,7 @@ from sculptcam.toolpath.surfwalk import unit
 
 COARSE = 96  # outline samples over the half-turn from the contact, before the bisection
 BISECT = 24
+UPRIGHT_TILT = 1e-6  # rad: an upright tool is traced at this lean toward the feed
 
 
 def height_above(x, y, kappa):
@@ -103,6 +104,13 @@ def widths(cutter, normals, feeds, axes, kappa_b, scallop, sides=(+1, -1)):
     n_pts = normals.shape[0]
     feeds = unit(np.atleast_2d(feeds) - np.sum(feeds * normals, axis=-1, keepdims=True) * normals)
     axes = np.atleast_2d(axes)
+    # upright (n ∥ V): the λ → 0⁺ limit toward the feed, the placement passes use
+    # (`cutter.cl_point`'s lean). The tracer needs it: at λ = 0 exactly the support
+    # point jumps from the bottom's centre to its rim, and the crossing found on
+    # that jump is not where the flat bottom meets the offset surface.
+    upright = np.linalg.norm(axes - np.sum(axes * normals, -1, keepdims=True) * normals, axis=-1)
+    upright = (upright < UPRIGHT_TILT)[:, None]
+    axes = np.where(upright, unit(normals + UPRIGHT_TILT * feeds), axes)
     kappa_b = np.broadcast_to(np.asarray(kappa_b, dtype=float), (n_pts,))
     xh = unit(np.cross(normals, feeds))
     yh = normals
