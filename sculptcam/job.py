@@ -45,10 +45,13 @@ class SurfaceSpec:
 
 @dataclass(frozen=True)
 class Tolerances:
-    """profile : τ, chord (step-forward) deviation, mm; scallop : h, mm."""
+    """profile : τ, chord (step-forward) deviation outward (material left), mm;
+    inward : how far a chord may pass below the surface (convex stretches), mm;
+    scallop : h, mm."""
 
     profile: float = 0.1
     scallop: float = 0.1
+    inward: float = 0.002
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ class PostSettings:
     part_origin : None for 'auto' (centre the part's bounding box on the C axis,
         lowest point on the table), else (x, y, z) of the part origin in the
         table frame at A = C = 0, mm.
-    linearize_tol : mm; None means tolerances.profile / 10.
+    linearize_tol : mm; None means min(tolerances.profile / 10, tolerances.inward).
     """
 
     dialect: str = "linuxcnc"
@@ -115,7 +118,8 @@ class Job:
         """The effective linearisation tolerance, mm."""
         if self.post.linearize_tol is not None:
             return self.post.linearize_tol
-        return self.tolerances.profile / 10.0
+        # a joint move may stray to either side: no further than the inward tolerance
+        return min(self.tolerances.profile / 10.0, self.tolerances.inward)
 
 
 # ---------------------------------------------------------------------------
@@ -378,9 +382,11 @@ def load_job(path) -> Job:
     cutter = _read_cutter(r)
 
     t = r.sub("tolerances")
-    t.reject_unknown(("profile", "scallop"))
+    t.reject_unknown(("profile", "scallop", "inward"))
     tolerances = Tolerances(
-        t.number("profile", 0.1, positive=True), t.number("scallop", 0.1, positive=True)
+        t.number("profile", 0.1, positive=True),
+        t.number("scallop", 0.1, positive=True),
+        t.number("inward", 0.002, positive=True),
     )
 
     s = r.sub("sampling")

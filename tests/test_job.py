@@ -32,12 +32,13 @@ def test_defaults(tmp_path):
     assert job.surface.index == 0 and job.surface.normal == "auto"
     assert job.surface.domain == ((0.0, 1.0), (0.0, 1.0))
     assert job.tolerances.profile == 0.1 and job.tolerances.scallop == 0.1
+    assert job.tolerances.inward == 0.002
     assert (job.sampling.u, job.sampling.v) == (201, 201)
     assert (job.amap.theta_bins, job.amap.lambda_step, job.amap.max_tilt) == (72, 1.0, 90.0)
     assert job.strategy == "amap"
     assert job.machine.name == "xyzac-trt.yaml" and job.machine.is_file()
     assert job.post.part_origin is None and job.post.tcp is False
-    assert job.linearize_tol == pytest.approx(0.01)
+    assert job.linearize_tol == pytest.approx(0.002)  # min(τ/10, inward)
     assert job.output == (tmp_path / "out" / "job").resolve()
     assert job.obstacles == () and job.cutter.holder == ()
 

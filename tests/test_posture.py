@@ -43,11 +43,20 @@ def plane_samples():
     return sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
 
 
-def test_zero_tilt_gives_the_normal(plane_samples):
-    field = posture_field(plane_samples, synthetic_amap(np.zeros((plane_samples.m, 72))))
-    d = np.tile([np.cos(0.3), np.sin(0.3), 0.0], (plane_samples.m, 1))
+def test_upright_only_where_no_tilt_is_feasible(plane_samples):
+    """λ = 0 feasible everywhere: the rule leans the first λ step (1°) toward the
+    cutting direction, except where λ = 0 is the only feasible posture."""
+    amap = synthetic_amap(np.zeros((plane_samples.m, 72)))
+    amap.feasible[3, :, 1:] = False  # sample 3: upright only
+    field = posture_field(plane_samples, amap)
+    beta = 0.3
+    d = np.tile([np.cos(beta), np.sin(beta), 0.0], (plane_samples.m, 1))
     V = sample_axes(field, np.arange(plane_samples.m), d)
-    assert np.allclose(V, plane_samples.normals)
+    l = np.radians(1.0)
+    lean = [np.sin(l) * np.cos(beta), np.sin(l) * np.sin(beta), np.cos(l)]
+    assert np.allclose(np.delete(V, 3, axis=0), lean)
+    assert np.allclose(V[3], plane_samples.normals[3])
+    assert not field.usable[0, :, 0].any() and field.usable[3, :, 0].all()
 
 
 def test_small_tilts_keep_their_side_on_a_curved_surface():
@@ -255,3 +264,15 @@ def test_pass_geometry_axes_are_continuous(plane_samples):
     assert _steps_deg(g["axis"]).max() < 5.0 + 1e-6
     _, nearest = field.tree.query(g["cc"])
     assert _feasible_at(field, nearest, g["axis"]).all()
+
+
+def test_feasible_at_needs_both_lambda_cells_either_side(plane_samples):
+    """λ_min = 1° (λ = 0 blocked): 0.2° is not accessible although it is within a cell
+    of a feasible one; 1.5° (between the feasible 1° and 2° cells) is; so is 1° itself."""
+    field = posture_field(plane_samples, synthetic_amap(np.ones((plane_samples.m, 72))))
+    F = plane_samples.frames[:1]
+    idx = np.zeros(4, dtype=int)
+    lam = np.radians([0.2, 1.0, 1.5, 0.0])
+    th = np.radians([12.5, 12.5, 12.5, 0.0])
+    V = np.column_stack([np.sin(lam) * np.cos(th), np.sin(lam) * np.sin(th), np.cos(lam)]) @ F[0]
+    assert _feasible_at(field, idx, V).tolist() == [False, True, True, False]

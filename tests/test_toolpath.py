@@ -281,3 +281,28 @@ def test_nearest_end_order_keeps_every_pose_and_shortens_the_links():
         same = np.array_equal(p["cl"], passes[k]["cl"])
         assert same or np.array_equal(p["cl"], passes[k]["cl"][::-1])
         assert np.array_equal(p["uv"], passes[k]["uv"] if same else passes[k]["uv"][::-1])
+
+
+@pytest.mark.parametrize("convex", [True, False])
+def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
+    """An arc of radius ρ sampled densely: the chord of a circle lies inside it, so on a
+    convex arc (normals outward) it passes below the surface and the longest step is
+    the sagitta chord of tau_in; on a concave one (normals inward) that of τ."""
+    from sculptcam.toolpath.surfwalk import longest_chord
+
+    rho, tau, tau_in = 30.0, 0.1, 0.002
+    s = np.linspace(0.0, 20.0, 801)
+    P = np.column_stack([rho * np.sin(s / rho), rho * np.cos(s / rho), np.zeros_like(s)])
+    n = P / rho if convex else -P / rho
+
+    def endpoint(x):
+        return np.array([rho * np.sin(x / rho), rho * np.cos(x / rho), 0.0])
+
+    got = longest_chord(P, s, endpoint, tau, 20.0, normals=n, tau_in=tau_in)
+    tol = tau_in if convex else tau
+    chord = 2 * np.sqrt(2 * rho * tol - tol * tol)
+    assert 2 * rho * np.sin(got / (2 * rho)) == pytest.approx(chord, rel=2e-3)
+    # without normals: the symmetric rule, τ on both sides
+    sym = longest_chord(P, s, endpoint, tau, 20.0)
+    chord = 2 * np.sqrt(2 * rho * tau - tau * tau)
+    assert 2 * rho * np.sin(sym / (2 * rho)) == pytest.approx(chord, rel=2e-3)

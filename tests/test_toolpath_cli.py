@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sculptcam.cli import main
@@ -53,10 +54,21 @@ def test_paths_writes_keyed_file_reuses_it_and_reruns_byte_identical(job, capsys
     forced = run_json(capsys, "paths", str(job), "--json", "-q", "--force")
     assert not forced["reused"]
     assert path.read_bytes() == first
-    # flat plate, flat-bottomed tool untilted: 100 mm passes, 8 mm step-over or so
+    # flat plate, tool led by one λ step (10°) along X: 100 mm passes along X; the
+    # strips of a tilted tool do not reach the pass ends' corners, so at most two
+    # edge passes run along the X = ±50 edges
     m = out["metrics"]
     assert m["avg_pcr_per_mm"] == 0.0
-    assert m["path_length_mm"] == pytest.approx(100.0 * m["passes"], rel=1e-3)
+    lengths, edges = [], 0
+    for p in data["passes"]:
+        cc = np.asarray(p["cc"])
+        if np.ptp(cc[:, 0]) < 1e-6:
+            edges += 1
+            assert abs(abs(cc[0, 0]) - 50.0) < 1e-6
+        else:
+            assert np.ptp(cc[:, 1]) < 1e-6
+            lengths.append(np.linalg.norm(np.diff(cc, axis=0), axis=1).sum())
+    assert edges <= 2 and np.allclose(lengths, 100.0, rtol=1e-5)
 
 
 def test_strategy_override_writes_its_own_file(job, capsys):

@@ -55,7 +55,8 @@ def _densify(ctx: PlanContext, uv: np.ndarray):
 
 
 def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
-    """Relocate CC points along the (u, v) polyline ``uv`` (n, 2): longest τ steps.
+    """Relocate CC points along the (u, v) polyline ``uv`` (n, 2): longest τ steps
+    (with ``ctx.tau_in``, the chord's part below the surface is held to that instead).
 
     Returns
     -------
@@ -67,6 +68,7 @@ def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     if len(uv) < 2:
         return uv
     uvd, P, s = _densify(ctx, uv)
+    N = ctx.patch.local(uvd)["n"] if ctx.tau_in is not None else None
     total = float(s[-1])
 
     def uv_at(x: float) -> np.ndarray:
@@ -84,11 +86,14 @@ def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
         start = ctx.patch.points(uv_at(a))
         dense = np.vstack([start, P[i0:i1]])
         s_loc = np.concatenate([[0.0], s[i0:i1] - a])
+        normals = None if N is None else np.vstack([N[i0 : i0 + 1], N[i0:i1]])
 
         def endpoint(x, a=a):
             return ctx.patch.points(uv_at(a + x))
 
-        step = longest_chord(dense, s_loc, endpoint, ctx.tau, s_cap - a)
+        step = longest_chord(
+            dense, s_loc, endpoint, ctx.tau, s_cap - a, normals=normals, tau_in=ctx.tau_in
+        )
         step = max(step, min(ctx.trace_step, s_cap - a))  # always progress
         a = a + step
         out.append(uv[-1] if total - a <= 1e-9 else uv_at(a))

@@ -91,7 +91,10 @@ def trace_initial(ctx: PlanContext, uv_start: np.ndarray, inward_uv: np.ndarray)
         def endpoint(x, sec=sec):
             return patch.points(sec.at(np.array([x])))[0]
 
-        step = longest_chord(row_p[keep], row_s[keep], endpoint, ctx.tau, end)
+        row_n = patch.local(sec.uv[0][keep])["n"] if ctx.tau_in is not None else None
+        step = longest_chord(
+            row_p[keep], row_s[keep], endpoint, ctx.tau, end, normals=row_n, tau_in=ctx.tau_in
+        )
         step = max(step, min(ctx.trace_step, end))
         uv_next = sec.at(np.array([step]))[0]
         out.append(uv_next)

@@ -35,8 +35,10 @@ class PlanContext:
     patch : Patch (machining rectangle, knot domain; normal sign)
     field : PostureField (samples + A-map)
     cutter : Cutter (geometry.cutter)
-    tau : float, profile tolerance τ (chord deviation), mm
+    tau : float, profile tolerance τ (chord deviation above the surface), mm
     scallop : float, scallop tolerance h, mm
+    tau_in : float, the chord's tolerance below the surface (into the material:
+        the convex stretches), mm; None means τ (the paper's symmetric rule)
     """
 
     patch: Patch
@@ -44,6 +46,7 @@ class PlanContext:
     cutter: Cutter
     tau: float
     scallop: float
+    tau_in: float | None = None
     trace_step: float = 0.25
 
     @property

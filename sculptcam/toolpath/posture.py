@@ -10,15 +10,22 @@ has no feasible λ, the nearest feasible bin (circular distance) is used with
 its own θ and λ_min. The axis is ``V_local = (sin λ cos θ, sin λ sin θ, cos λ)``
 in the rows X_L, Y_L, Z_L of the frame.
 
-At λ = 0 (ours, documented): a fillet-end cutter's tip is not a continuous
-function of the posture there. Upright on its flat bottom with the contact at
-the centre, it jumps by R − r_f toward the tilt as soon as λ > 0. A pass that
-mixes λ = 0 and small-λ points would move its tip up to 2(R − r_f) between
-neighbouring CC points and gouge in between (measured on the chair seat: 53
-tilt-side flips in 1127 steps, tip jumps up to 18 mm, 0.4 mm gouges). So a
-pass places its λ = 0 points at the λ → 0⁺ limit toward the cutting direction
-(`plan.finish_pass` passes the feed as ``lean`` to `cutter.cl_point`): the
-flat bottom still lies in the tangent plane, its rim touching the CC point.
+Smallest λ above 0 (ours, documented): a fillet-end cutter's tip is not a
+continuous function of the posture at λ = 0. Upright on its flat bottom the
+contact is the bottom's centre; tilted by any λ > 0 it is on the torus and the
+tip has jumped by R − r_f toward the tilt. A pass that mixes λ = 0 and small-λ
+points moves its tip by up to 2(R − r_f) between neighbouring CC points and
+gouges in between (chair seat: 53 tilt-side flips in 1127 steps, tip jumps up
+to 18 mm, 0.4 mm gouges). Placing the upright points at the λ → 0⁺ limit
+instead keeps the tip continuous but moves the flat bottom R − r_f ahead of
+where the A-map checked it (on the seat's dish a 0.125 mm gouge 11 mm ahead of
+the contact). So the rule's "smallest allowed λ" is the smallest allowed λ of
+the A-map's grid *above 0* — a lead of at least one ``lambda_step`` toward the
+cutting direction, the usual minimum lead of a bull-nose finishing cut — and
+the λ = 0 cells are used only at sample points where no λ > 0 cell is feasible
+at any θ (``PostureField.usable``). Those points are placed at the λ → 0⁺
+limit toward the feed (`plan.finish_pass` passes the feed as ``lean`` to
+`cutter.cl_point`), so even there the tip does not jump.
 
 At an arbitrary surface point: the postures of its ``neighbours`` (default 12,
 within the paper's 10–15) nearest sample points along the same direction are
@@ -42,7 +49,7 @@ pass's CC points in order, when the rule's axis at a point turns more than
 bin switched, e.g. across a band the A-map blocks), the axis is instead a
 feasible cell of the nearest sample's A-map (its exact (θ_j, λ_i) grid
 postures, carried to the point's frame like the blend, so never an infeasible
-one): among the cells within
+one; only ``usable`` cells): among the cells within
 `CONTINUITY_STEP` of the previous axis the one nearest the rule's axis (the
 axis steers back toward the rule at a bounded rate), or, when no cell is that
 close, the cell nearest the previous axis. Points where the rule stays within
@@ -112,6 +119,8 @@ class PostureField:
     nearest_bin : (m, k) int, nearest bin with a feasible λ (circular)
     feasible : (m, k, n) bool, the A-map
     lam_grid : (n,) float, radians, the A-map λ values
+    usable : (m, k, n) bool, the cells the rule picks from: ``feasible`` without
+        the λ = 0 column at points that have a feasible λ > 0 cell
     neighbours : int
     """
 
@@ -122,6 +131,7 @@ class PostureField:
     nearest_bin: np.ndarray
     feasible: np.ndarray
     lam_grid: np.ndarray
+    usable: np.ndarray
     neighbours: int = NEIGHBOURS
 
 
@@ -149,12 +159,14 @@ def posture_field(samples: Samples, amap, neighbours: int = NEIGHBOURS) -> Postu
         If a sample point has no feasible posture at all (call
         `amap.stage.require_accessible` first for a message naming the region).
     """
-    lam_min = np.radians(np.asarray(amap.lambda_min_deg, dtype=float))
-    if lam_min.shape[0] != samples.m:
+    feasible = np.asarray(amap.feasible, dtype=bool)
+    lam_grid = np.radians(np.asarray(amap.lambda_deg, dtype=float))
+    if feasible.shape[0] != samples.m:
         raise ValueError(
-            f"A-map has {lam_min.shape[0]} points, samples have {samples.m}: not the same grid"
+            f"A-map has {feasible.shape[0]} points, samples have {samples.m}: not the same grid"
         )
-    ok = np.isfinite(lam_min)
+    usable = usable_cells(feasible, lam_grid)
+    ok = usable.any(axis=2)
     empty = ~ok.any(axis=1)
     if empty.any():
         i = int(np.flatnonzero(empty)[0])
@@ -163,16 +175,33 @@ def posture_field(samples: Samples, amap, neighbours: int = NEIGHBOURS) -> Postu
             f"{int(empty.sum())} sample points have an empty A-map (first at u={u:.6g}, "
             f"v={v:.6g}); no tool path can reach them"
         )
+    # the A-map's own λ_min where it is above 0 (the grid value for our A-maps, a
+    # continuous one for analytic test maps), else the first usable λ cell
+    given = np.radians(np.asarray(amap.lambda_min_deg, dtype=float))
+    first = lam_grid[np.argmax(usable, axis=2)]
+    with np.errstate(invalid="ignore"):
+        lam_min = np.where(ok, np.where(given > 0, given, first), np.nan)
     return PostureField(
         samples=samples,
         tree=cKDTree(samples.points),
         theta=np.radians(np.asarray(amap.theta_deg, dtype=float)),
         lam_min=lam_min,
         nearest_bin=_nearest_feasible_bins(ok),
-        feasible=np.asarray(amap.feasible, dtype=bool),
-        lam_grid=np.radians(np.asarray(amap.lambda_deg, dtype=float)),
+        feasible=feasible,
+        lam_grid=lam_grid,
+        usable=usable,
         neighbours=min(int(neighbours), samples.m),
     )
+
+
+def usable_cells(feasible: np.ndarray, lam_grid: np.ndarray) -> np.ndarray:
+    """The A-map cells the rule picks from: ``feasible`` (m, k, n) without its λ = 0
+    column at the points that have any feasible λ > 0 cell (module docstring)."""
+    usable = np.array(feasible, dtype=bool, copy=True)
+    if lam_grid.size > 1 and lam_grid[0] == 0.0:
+        tilted = usable[:, :, 1:].any(axis=(1, 2))
+        usable[tilted, :, 0] = False
+    return usable
 
 
 def local_angles(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -236,10 +265,15 @@ def carried_frames(field: PostureField, nearest: np.ndarray, normals: np.ndarray
 
 
 def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None):
-    """Whether each axis is inside the A-map of sample ``idx``, to one grid cell.
+    """Whether each axis lies between usable cells of sample ``idx``'s A-map.
 
-    The A-map is itself sampled on its (θ, λ) grid, so an axis counts as
-    accessible when any of the 3 × 3 cells around its nearest cell is feasible.
+    The A-map is sampled on its (θ, λ) grid; an axis counts as accessible when, at
+    one of the two θ bins either side of its θ, both λ cells either side of its λ
+    are feasible (one cell when λ is on the grid). A λ below the first feasible
+    cell is not accessible however close: at λ = 0 the cutter's flat bottom
+    reaches R − r_f further than at any λ > 0 (the tip jumps), so "within a cell
+    of a feasible one" let blends tilted 0.2° sit where only 1° clears the part
+    (measured on the chair seat: a 0.125 mm gouge 11 mm ahead of the contact).
     The posture is read in ``frames`` (default: the samples' own; the planners
     pass `carried_frames` at their CC points).
     """
@@ -249,17 +283,18 @@ def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=
     lam = np.arccos(z)
     th = local_angles(frames, axes)
     k = field.theta.size
-    tb = np.rint((th - field.theta[0]) / (2 * np.pi / k)).astype(int) % k
+    x = (th - field.theta[0]) / (2 * np.pi / k)
+    t0 = np.floor(x).astype(int) % k
     grid = field.lam_grid
     n = grid.size
-    lb = np.clip(np.searchsorted(grid, lam), 0, n - 1)
-    lb_prev = np.clip(lb - 1, 0, n - 1)
-    lb = np.where(np.abs(grid[lb_prev] - lam) < np.abs(grid[lb] - lam), lb_prev, lb)
+    l0 = np.clip(np.searchsorted(grid, lam + 1e-9, side="right") - 1, 0, n - 1)
+    on_grid = np.abs(grid[l0] - lam) <= 1e-9
+    l1 = np.where(on_grid, l0, np.minimum(l0 + 1, n - 1))
+    inside = lam <= grid[-1] + 1e-9
     ok = np.zeros(len(idx), dtype=bool)
-    for dt in (-1, 0, 1):
-        for dl in (-1, 0, 1):
-            ok |= field.feasible[idx, (tb + dt) % k, np.clip(lb + dl, 0, n - 1)]
-    return ok
+    for t in (t0, (t0 + 1) % k):
+        ok |= field.usable[idx, t, l0] & field.usable[idx, t, l1]
+    return ok & inside
 
 
 def axes_at(
@@ -330,9 +365,9 @@ def combine_neighbours(field: PostureField, dist, idx, directions, normals=None)
 
 
 def feasible_cell_axes(field: PostureField, i: int, frame=None) -> np.ndarray:
-    """Part-frame unit axes (M, 3) of the feasible (θ, λ) cells of sample ``i``'s A-map,
+    """Part-frame unit axes (M, 3) of the usable (θ, λ) cells of sample ``i``'s A-map,
     built in ``frame`` (3, 3) (default: the sample's own local frame)."""
-    tb, lb = np.nonzero(field.feasible[i])
+    tb, lb = np.nonzero(field.usable[i])
     if frame is None:
         frame = field.samples.frames[i]
     return axes_from_local(frame, field.lam_grid[lb], field.theta[tb])

@@ -46,7 +46,8 @@ STRATEGIES = ("amap", "isoplanar")
 
 def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
     """The planning context from a surface, its samples (grid over the machining
-    rectangle) and their A-map. ``tolerances`` has ``profile`` (τ) and ``scallop`` (h)."""
+    rectangle) and their A-map. ``tolerances`` has ``profile`` (τ), ``scallop`` (h) and,
+    optionally, ``inward`` (the chord's tolerance below the surface; default τ)."""
     bounds = np.column_stack([samples.uv.min(axis=0), samples.uv.max(axis=0)])
     sign = float(samples.meta.get("normal_sign", 1.0))
     return PlanContext(
@@ -55,6 +56,7 @@ def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
         cutter=cutter,
         tau=float(tolerances.profile),
         scallop=float(tolerances.scallop),
+        tau_in=float(getattr(tolerances, "inward", tolerances.profile)),
     )
 
 

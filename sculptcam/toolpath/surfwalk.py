@@ -303,6 +303,29 @@ def chord_deviation(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return best
 
 
+def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
+    """Largest deviation of ``points`` (k, 3) from the segment ``a``–``b`` as a fraction
+    of its tolerance: ``tau`` where the chord passes above the curve (along the
+    ``normals`` (k, 3), material left), ``tau_in`` where it passes below (into the
+    material). Parabolic refinement of the maximum as in `chord_deviation`."""
+    if len(points) == 0:
+        return 0.0
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = np.clip((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
+    gap = (a + t[:, None] * ab) - points
+    d = np.linalg.norm(gap, axis=1)
+    r = d / np.where(np.sum(gap * normals, axis=1) < 0.0, tau_in, tau)
+    i = int(np.argmax(r))
+    best = float(r[i])
+    if 0 < i < len(r) - 1:
+        y0, y1, y2 = r[i - 1], r[i], r[i + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            best = max(best, float(y1 - (y0 - y2) ** 2 / (8 * den)))
+    return best
+
+
 def longest_chord(
     dense: np.ndarray,
     s_dense: np.ndarray,
@@ -310,6 +333,8 @@ def longest_chord(
     tau: float,
     s_max: float,
     *,
+    normals: np.ndarray | None = None,
+    tau_in: float | None = None,
     iterations: int = 40,
 ) -> float:
     """The largest arclength ``s ≤ s_max`` whose chord from ``dense[0]`` to ``endpoint(s)``
@@ -321,28 +346,43 @@ def longest_chord(
     endpoint : callable ``s -> (3,)`` exact curve point at arclength ``s``
     tau : float, profile tolerance, mm
     s_max : float, largest admissible step (the curve's end or a cap), mm
+    normals, tau_in : (K, 3) unit surface normals at ``dense`` and the tolerance
+        below the surface (mm): with them, ``tau`` bounds the chord only where it
+        passes above the curve and ``tau_in`` where it passes below (`chord_ratio`)
     """
     a = dense[0]
+    signed = normals is not None and tau_in is not None
+    if signed:
+        normals = np.asarray(normals, dtype=float)
 
     def dev(s: float) -> float:
-        inner = dense[(s_dense > 1e-12) & (s_dense < s - 1e-12)]
-        return chord_deviation(inner, a, endpoint(s))
+        inner = (s_dense > 1e-12) & (s_dense < s - 1e-12)
+        if signed:
+            return chord_ratio(dense[inner], normals[inner], a, endpoint(s), tau, tau_in)
+        return chord_deviation(dense[inner], a, endpoint(s)) / tau
 
-    if dev(s_max) <= tau:
+    if dev(s_max) <= 1.0:
         return float(s_max)
-    # first dense node whose chord exceeds tau (all nodes at once), then bisect the bracket
+    # first dense node whose chord exceeds its tolerance (all nodes at once), then
+    # bisect the bracket
     sel = (s_dense > 1e-12) & (s_dense < s_max)
     nodes, pts = s_dense[sel], dense[sel]
     lo, hi = 0.0, float(s_max)
     if nodes.size:
         ab = pts - a  # chord to node k
         L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-        rel = pts[None, :, :] - a  # point j
-        t = np.clip(np.einsum("jd,kd->kj", rel[0], ab) / L2[:, None], 0.0, 1.0)
-        d = np.linalg.norm(rel[0][None, :, :] - t[..., None] * ab[:, None, :], axis=2)
+        rel = pts - a  # point j
+        t = np.clip(np.einsum("jd,kd->kj", rel, ab) / L2[:, None], 0.0, 1.0)
+        gap = t[..., None] * ab[:, None, :] - rel[None, :, :]
+        d = np.linalg.norm(gap, axis=2)
+        if signed:
+            below = np.einsum("kjd,jd->kj", gap, normals[sel]) < 0.0
+            d = d / np.where(below, tau_in, tau)
+        else:
+            d = d / tau
         before = np.arange(nodes.size)[None, :] < np.arange(nodes.size)[:, None]
         dev_nodes = np.where(before, d, 0.0).max(axis=1)
-        over = np.flatnonzero(dev_nodes > tau)
+        over = np.flatnonzero(dev_nodes > 1.0)
         if over.size:
             hi = float(nodes[over[0]])
             lo = float(nodes[over[0] - 1]) if over[0] > 0 else 0.0
@@ -350,7 +390,7 @@ def longest_chord(
             lo = float(nodes[-1])
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        if dev(mid) <= tau:
+        if dev(mid) <= 1.0:
             lo = mid
         else:
             hi = mid
