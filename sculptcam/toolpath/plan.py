@@ -133,10 +133,118 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     alone, up to 2R apart, the continuity rule's 5° steps and the feeds differ.)
     Upright points (λ = 0) are placed at the λ → 0⁺ limit toward the feed
     (`cutter.cl_point`'s ``lean``), so the tip never jumps by R − r_f.
+
+    Between two written points the machine turns the axis from one posture to the
+    other; where that passes a station at a posture outside the station's A-map
+    (its λ has to rise and fall between two CC points, for instance), the station
+    is written too (`posture_rows`): the chord rule spaces CC points for the
+    surface, not for the postures the tool needs on the way.
     """
     geo, at = station_geometry(ctx, uv)
-    out = {key: value[at] for key, value in geo.items()}
-    out["uv"] = np.asarray(uv, dtype=float)
+    rows = posture_rows(ctx, geo, at)
+    out = {key: value[rows] for key, value in geo.items()}
     out["cc"] = ctx.patch.points(out["uv"])
     out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"], lean=out["feed"])
-    return out
+    return refine_tips(ctx, out)
+
+
+#: shortest CC step `refine_tips` halves, mm
+MIN_TIP_STEP = 0.05
+
+
+def refine_tips(ctx: PlanContext, out: dict) -> dict:
+    """Midpoints where the machine's straight tip move would leave the surface.
+
+    Between two written points the tip moves on the straight CL segment while the
+    axis turns (slerp). At the CC midpoint (uv halfway along the pass) the tool
+    with the halfway axis touches the surface with its tip at ``cl_mid``; the
+    machine's tip is at the CL midpoint instead. Their difference along the
+    normal is how far the tool passes into (below ``−tau_in``) or off (above τ)
+    the surface there: the chord rule measures the CC curve, this measures the
+    tool, whose tip path bends where the axis turns (on the chair seat a 3 mm step
+    with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
+    gap is split at its midpoint, recursively, down to `MIN_TIP_STEP`.
+    """
+    tau_in = ctx.tau if ctx.tau_in is None else ctx.tau_in
+    rows = [{key: out[key][i] for key in out} for i in range(len(out["cc"]))]
+    result = [rows[0]]
+    pending = rows[1:]
+    while pending:
+        stack = [(result[-1], pending[0])]
+        done = []
+        while stack:
+            p, q = stack.pop()
+            mid = None
+            if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
+                mid = _midpoint(ctx, p, q)
+                dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
+                if -tau_in <= dev <= ctx.tau:
+                    mid = None
+            if mid is None:
+                done.append(q)
+            else:
+                stack.append((mid, q))
+                stack.append((p, mid))
+        # ``done`` holds the points in pass order (left halves are popped first)
+        result.extend(done)
+        pending = pending[1:]
+    return {key: np.array([r[key] for r in result]) for key in out}
+
+
+def _midpoint(ctx, p, q) -> dict:
+    """The pass point halfway (in uv) between written points ``p`` and ``q``: its CC
+    point, normal, feed, the slerped axis (the one the machine passes there anyway;
+    `posture_rows` has already written the stations where that leaves the A-map)
+    and the CL point that puts the tool on the CC point with it."""
+    uv = 0.5 * (p["uv"] + q["uv"])
+    g = ctx.patch.local(uv[None])
+    cc, n = g["S"][0], g["n"][0]
+    f = p["feed"] + q["feed"]
+    f = unit((f - (f @ n) * n)[None])[0]
+    V = slerp_rows(p["axis"], q["axis"], np.array([0.5]))[0]
+    cl = cl_point(ctx.cutter, cc[None], n[None], V[None], lean=f[None])[0]
+    return {"uv": uv, "cc": cc, "normal": n, "feed": f, "axis": V, "cl": cl}
+
+
+def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Unit vectors along the great circle from unit ``a`` (3,) to ``b`` (3,) at
+    fractions ``t`` (k,); (k, 3)."""
+    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+    t = np.asarray(t, dtype=float)[:, None]
+    if omega < 1e-9:
+        return unit(a * (1 - t) + b * t)
+    return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)
+
+
+def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 64):
+    """Station rows to write: the CC rows ``at``, plus every station where the axis
+    slerped between the written neighbours (by arclength) leaves the station's A-map
+    (`posture._feasible_at` at its nearest sample, in its own frame), added one at a
+    time (the worst-placed: farthest from both ends of its gap) until none is left.
+    """
+    from sculptcam.toolpath.posture import _feasible_at, carried_frames
+
+    pts, axes, nrm = geo["cc"], geo["axis"], geo["normal"]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    _, nearest = ctx.field.tree.query(pts)
+    frames = carried_frames(ctx.field, nearest, nrm)
+    rows = sorted(int(r) for r in at)
+    for _ in range(max_rounds * len(rows)):
+        added = False
+        for a, b in zip(rows[:-1], rows[1:], strict=True):
+            if b - a < 2:
+                continue
+            mid = np.arange(a + 1, b)
+            span = max(s[b] - s[a], 1e-12)
+            t = (s[mid] - s[a]) / span
+            V = slerp_rows(axes[a], axes[b], t)
+            bad = ~_feasible_at(ctx.field, nearest[mid], V, frames[mid])
+            if bad.any():
+                cand = mid[bad]
+                tc = t[bad]
+                rows.append(int(cand[np.argmax(np.minimum(tc, 1 - tc))]))
+                added = True
+        if not added:
+            break
+        rows.sort()
+    return np.array(rows, dtype=int)
