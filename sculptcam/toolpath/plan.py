@@ -148,6 +148,9 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     return refine_tips(ctx, out)
 
 
+#: relative narrowing of a station's strip (slerped axis vs planned) that writes it
+STRIP_SHRINK = 0.01
+
 #: shortest CC step `refine_tips` halves, mm
 MIN_TIP_STEP = 0.05
 
@@ -219,12 +222,19 @@ def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 64):
     """Station rows to write: the CC rows ``at``, plus every station where the axis
     slerped between the written neighbours (by arclength) leaves the station's A-map
-    (`posture._feasible_at` at its nearest sample, in its own frame), added one at a
-    time (the worst-placed: farthest from both ends of its gap) until none is left.
+    (`posture._feasible_at` at its nearest sample, in its own frame) or narrows the
+    station's strip on either side by more than `STRIP_SHRINK` of the width the
+    next pass was placed with (the plan's scallop holds only for the planned
+    postures: on the chair seat, lens-shaped scallops up to 0.19 mm sat halfway
+    along 12 mm steps). Added one at a time (the worst-placed: farthest from both
+    ends of its gap) until none is left.
     """
     from sculptcam.toolpath.posture import _feasible_at, carried_frames
+    from sculptcam.toolpath.stripwidth import widths
 
-    pts, axes, nrm = geo["cc"], geo["axis"], geo["normal"]
+    pts, axes, nrm, feeds = geo["cc"], geo["axis"], geo["normal"], geo["feed"]
+    kb = ctx.patch.normal_curvature(geo["uv"], unit(np.cross(nrm, feeds)))
+    planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.scallop))
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     _, nearest = ctx.field.tree.query(pts)
     frames = carried_frames(ctx.field, nearest, nrm)
@@ -239,6 +249,8 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 
             t = (s[mid] - s[a]) / span
             V = slerp_rows(axes[a], axes[b], t)
             bad = ~_feasible_at(ctx.field, nearest[mid], V, frames[mid])
+            w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.scallop))
+            bad |= np.any(w < (1.0 - STRIP_SHRINK) * planned[:, mid], axis=0)
             if bad.any():
                 cand = mid[bad]
                 tc = t[bad]
