@@ -9,6 +9,7 @@ from sculptcam.geometry import analytic
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath.posture import (
     _feasible_at,
+    _feasible_one,
     _nearest_feasible_bins,
     axes_at,
     beta_of,
@@ -276,3 +277,21 @@ def test_feasible_at_needs_both_lambda_cells_either_side(plane_samples):
     th = np.radians([12.5, 12.5, 12.5, 0.0])
     V = np.column_stack([np.sin(lam) * np.cos(th), np.sin(lam) * np.sin(th), np.cos(lam)]) @ F[0]
     assert _feasible_at(field, idx, V).tolist() == [False, True, True, False]
+
+
+def test_feasible_at_needs_both_theta_bins_either_side(plane_samples):
+    """Bin 20 (100°) feasible, bin 21 (105°) not: held to both θ bins, 104° is not
+    accessible (under the chair seat's arch such a posture sat 0.8 mm inside the
+    arch), 100° is."""
+    lm = np.full((plane_samples.m, 72), np.nan)
+    lm[:, 20] = 30.0
+    field = posture_field(plane_samples, synthetic_amap(lm))
+    F = plane_samples.frames[0]
+    lam, th = np.radians([40.0, 40.0, 40.0]), np.radians([104.0, 100.0, 97.0])
+    V = np.column_stack([np.sin(lam) * np.cos(th), np.sin(lam) * np.sin(th), np.cos(lam)]) @ F
+    idx = np.zeros(3, dtype=int)
+    assert _feasible_one(field, idx, V, strict_theta=True).tolist() == [False, True, False]
+    # the planners' check (one sample) takes either bin; the written postures' (the
+    # samples around, here twice the same) both
+    assert _feasible_at(field, idx, V).tolist() == [True, True, True]
+    assert _feasible_at(field, np.c_[idx, idx], V).tolist() == [False, True, False]

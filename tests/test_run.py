@@ -128,7 +128,8 @@ def test_unsafe_program_is_withheld_and_kept_only_on_request(first, folder, tmp_
     job, _, _ = first
     out = seeded(folder, tmp_path / "unsafe")
     gouging_post(monkeypatch)
-    with pytest.raises(UnsafeError, match="program not written.*gouge 0.05"):
+    # the tool leans 1° (one λ step): the 0.05 mm Z plunge reads 0.0498–0.05 deep
+    with pytest.raises(UnsafeError, match=r"program not written.*gouge 0\.0(49|50)"):
         run_job(job, out, settings=small(job))
     assert not (out / "program.ngc").exists()
     report = json.loads((out / "report.json").read_text())

@@ -333,6 +333,103 @@ def _follow(tilt, phi, axis, start, branch_p, c_ref, cone, pole):
     return np.array(a_out), np.array(c_out)
 
 
+def _branch_reach(machine: Machine, tips, tilt, phi, part_origin, c_start):
+    """Which CL points are inside the limits on branch N (A = −tilt) and P
+    (A = +tilt, C + π): (ok_n, ok_p, joints_n, joints_p)."""
+    s = machine.directions
+    n = len(tips)
+    cone = math.radians(machine.singularity_cone)
+    # Points outside the limits on both branches: nothing can machine them. Inside
+    # the cone C is free and `_follow` holds it: at the C of the last tilted point
+    # before (or, leading the pass, the first one after; c_start when none is
+    # tilted), on either branch (C or C + π) and with either sign of A.
+    in_cone = tilt < cone
+    held = phi.copy()
+    if in_cone.any():
+        tilted_idx = np.flatnonzero(~in_cone)
+        if tilted_idx.size == 0:
+            held[:] = c_start * s[4]
+        else:
+            prev = np.maximum.accumulate(np.where(~in_cone, np.arange(n), -1))
+            held = phi[np.where(prev < 0, tilted_idx[0], prev)]
+    jn = joints_from_angles(machine, tips, -tilt * s[3], held * s[4], part_origin)
+    jp = joints_from_angles(machine, tips, tilt * s[3], (held + math.pi) * s[4], part_origin)
+    ok_n, ok_p = within_limits(machine, jn), within_limits(machine, jp)
+    if in_cone.any():
+        flip_n = joints_from_angles(machine, tips, tilt * s[3], held * s[4], part_origin)
+        flip_p = joints_from_angles(
+            machine, tips, -tilt * s[3], (held + math.pi) * s[4], part_origin
+        )
+        ok_n |= in_cone & within_limits(machine, flip_n)
+        ok_p |= in_cone & within_limits(machine, flip_p)
+    return ok_n, ok_p, jn, jp
+
+
+def branch_reach(machine: Machine, tips, axes, part_origin=(0.0, 0.0, 0.0), c_start=0.0):
+    """(ok_n, ok_p): whether each CL point (tips, axes (n, 3), part frame) is inside
+    the machine's limits on branch N and on branch P."""
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    tilt = np.arccos(np.clip(axes[:, 2], -1.0, 1.0))
+    ok_n, ok_p, _, _ = _branch_reach(machine, tips, tilt, azimuth(axes), part_origin, c_start)
+    return ok_n, ok_p
+
+
+def bridge_branches(machine: Machine, tips, axes, part_origin=(0.0, 0.0, 0.0), depth=12):
+    """Insert CL points (tip lerp, axis slerp: on the CL segment itself) where two
+    neighbouring points share no branch inside the limits, so that `plan_pass` can
+    split the pass at a point both branches reach.
+
+    Between a point reachable only on branch N and one reachable only on P there
+    is no way to cut the segment on one branch; its points are bisected (up to
+    ``depth`` times) for one reachable on both. Segments where none is found are
+    left as they are (`plan_pass` then names them).
+
+    Returns
+    -------
+    tips, axes : (m, 3), m ≥ n; source : (m,) float, the fractional index of each
+        row in the input (integers for the input's own rows)
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    ok_n, ok_p = branch_reach(machine, tips, axes, part_origin)
+    out_t, out_a, out_s = [tips[0]], [axes[0]], [0.0]
+    for i in range(len(tips) - 1):
+        if not ((ok_n[i] and ok_n[i + 1]) or (ok_p[i] and ok_p[i + 1])):
+            lo, hi = 0.0, 1.0
+            lo_set = (ok_n[i], ok_p[i])
+            for _ in range(depth):
+                t = 0.5 * (lo + hi)
+                tip = tips[i] * (1 - t) + tips[i + 1] * t
+                ax = _slerp(axes[i], axes[i + 1], t)
+                mn, mp = branch_reach(machine, tip[None], ax[None], part_origin)
+                m_set = (bool(mn[0]), bool(mp[0]))
+                if (m_set[0] and m_set[1]) or not any(m_set):
+                    if m_set[0] and m_set[1]:
+                        out_t.append(tip)
+                        out_a.append(ax)
+                        out_s.append(i + t)
+                    break
+                # keep the half whose ends still share no branch
+                if (m_set[0] and lo_set[0]) or (m_set[1] and lo_set[1]):
+                    lo, lo_set = t, m_set
+                else:
+                    hi = t
+        out_t.append(tips[i + 1])
+        out_a.append(axes[i + 1])
+        out_s.append(float(i + 1))
+    return np.array(out_t), np.array(out_a), np.array(out_s)
+
+
+def _slerp(a, b, t):
+    omega = math.acos(max(-1.0, min(1.0, float(a @ b))))
+    if omega < 1e-12:
+        v = a * (1 - t) + b * t
+    else:
+        v = (math.sin((1 - t) * omega) * a + math.sin(t * omega) * b) / math.sin(omega)
+    return v / np.linalg.norm(v)
+
+
 def plan_pass(
     machine: Machine,
     tips,
@@ -376,29 +473,7 @@ def plan_pass(
     phi = azimuth(axes)
     cone = math.radians(machine.singularity_cone)
 
-    # Points outside the limits on both branches: nothing can machine them. Inside
-    # the cone C is free and `_follow` holds it: at the C of the last tilted point
-    # before (or, leading the pass, the first one after; c_start when none is
-    # tilted), on either branch (C or C + π) and with either sign of A.
-    in_cone = tilt < cone
-    held = phi.copy()
-    if in_cone.any():
-        tilted_idx = np.flatnonzero(~in_cone)
-        if tilted_idx.size == 0:
-            held[:] = c_start * s[4]
-        else:
-            prev = np.maximum.accumulate(np.where(~in_cone, np.arange(n), -1))
-            held = phi[np.where(prev < 0, tilted_idx[0], prev)]
-    jn = joints_from_angles(machine, tips, -tilt * s[3], held * s[4], part_origin)
-    jp = joints_from_angles(machine, tips, tilt * s[3], (held + math.pi) * s[4], part_origin)
-    ok_n, ok_p = within_limits(machine, jn), within_limits(machine, jp)
-    if in_cone.any():
-        flip_n = joints_from_angles(machine, tips, tilt * s[3], held * s[4], part_origin)
-        flip_p = joints_from_angles(
-            machine, tips, -tilt * s[3], (held + math.pi) * s[4], part_origin
-        )
-        ok_n |= in_cone & within_limits(machine, flip_n)
-        ok_p |= in_cone & within_limits(machine, flip_p)
+    ok_n, ok_p, jn, jp = _branch_reach(machine, tips, tilt, phi, part_origin, c_start)
     bad = np.flatnonzero(~ok_n & ~ok_p)
     if bad.size:
         i = int(bad[0])

@@ -18,6 +18,7 @@ from sculptcam.machine import AXIS_TOL_DEG, Machine
 from sculptcam.postproc.cldata import ClearancePoints, ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
     LIMIT_EPS,
+    bridge_branches,
     forward,
     joints_from_angles,
     limit_violation,
@@ -351,6 +352,13 @@ def _top(machine) -> float:
 #: the least fraction of ``post.clearance`` a link keeps where the Z travel ends
 MIN_CLEARANCE = 0.5
 
+#: the least lift (mm) of a low link where the Z travel leaves less than
+#: MIN_CLEARANCE of the clearance: with the table tilted far, neighbouring passes
+#: under an overhang end near the top of Z; a short joint move between them, lifted
+#: this much and checked against the dense scene with the tool's radius profile,
+#: is still a safe link (chair seat, A-map plan: pass 32 → 33, 4 mm and 12° apart)
+SHORT_LIFT = 2.0
+
 
 def _fit_height(machine, sweep, clearance):
     """Link height for a swept scene top: + clearance, down to MIN_CLEARANCE of it
@@ -536,7 +544,8 @@ def _plan_link(
     below the Z limit wins; next the low link (`_low_link_clear`: ``clearance``
     along the tool axis, one joint move, ``clearance`` back along the new axis),
     where ``low`` (lifting less where the Z travel ends, but at least
-    MIN_CLEARANCE of it); else the lowest high route if it clears with MIN_CLEARANCE of the
+    MIN_CLEARANCE of it, or SHORT_LIFT mm when that is less; lower lifts
+    too); else the lowest high route if it clears with MIN_CLEARANCE of the
     clearance. Retracting along the tool axis is always free at a feasible
     posture: the spindle continues the tool upward (`cldata.ClearancePoints`).
     Without ``scene``: the box rule, turning over q_from (`_link_height`).
@@ -566,15 +575,16 @@ def _plan_link(
         if best is None or sweep < best[0]:
             best = (sweep, route)
     # the low link lifts by the clearance, or as much as the Z travel leaves (≥ MIN_CLEARANCE)
+    # (under an overhang a full lift can put the spindle where the turn swings the
+    # overhang into it: lower lifts, down to SHORT_LIFT, are tried next)
     lift = min(clearance, top - float(_zk(machine, q_from)), top - float(_zk(machine, q_to)))
-    if (
-        low
-        and final_traverse
-        and lift >= MIN_CLEARANCE * clearance
-        and _low_link_clear(machine, scene, origin, q_from, q_to, lift)
-    ):
-        up = np.r_[0.0, 0.0, lift * machine.directions[2], 0.0, 0.0]
-        return math.nan, [np.asarray(q_from, dtype=float) + up, np.asarray(q_to, dtype=float) + up]
+    if low and final_traverse:
+        least = min(MIN_CLEARANCE * clearance, SHORT_LIFT)
+        for h in (lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT):
+            if least <= h <= lift and _low_link_clear(machine, scene, origin, q_from, q_to, h):
+                up = np.r_[0.0, 0.0, h * machine.directions[2], 0.0, 0.0]
+                q0, q1 = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+                return math.nan, [q0 + up, q1 + up]
     if best is None:
         raise UnsafeError(f"{where}: no route for the link")
     zl = _fit_height(machine, best[0], clearance)
@@ -761,6 +771,8 @@ def plan_motion(
         tips, axes = cl.tips[sl], cl.axes[sl]
         cl_points += len(tips)
         c_now = 0.0 if b.q is None else float(b.q[4])
+        # points where the pass can change A branch, if it has to (kinematics)
+        tips, axes, source = bridge_branches(machine, tips, axes, origin)
         segments = plan_pass(machine, tips, axes, origin, c_now, k)
         for si, seg in enumerate(segments):
             n_segments += 1
@@ -774,6 +786,8 @@ def plan_motion(
                     machine, p, v, q, options.linearize_tol, origin, pass_index=k, first_index=st
                 )
                 src = src + st
+            # back to the pass's own CL point numbering (bridging points are fractional)
+            src = np.interp(src, np.arange(len(source), dtype=float), source)
             _check_axes(machine, q, v, k, src)
             if not options.tcp:
                 ok = within_limits(machine, q)
@@ -785,9 +799,10 @@ def plan_motion(
                     )
             where = f"link to pass {k}" + (f" (segment {si})" if si else "")
             if si == 0:
-                b.steps.append(Note(f"pass {k}: CL points 0-{len(tips) - 1}"))
+                b.steps.append(Note(f"pass {k}: CL points 0-{int(source[-1])}"))
             else:
-                b.steps.append(Note(f"pass {k} split at CL point {st}: other A branch"))
+                at = f"{source[st]:g}"
+                b.steps.append(Note(f"pass {k} split at CL point {at}: other A branch"))
             b.link(q[0], where, first=b.q is None)
             length = np.r_[0.0, np.linalg.norm(np.diff(p, axis=0), axis=1)]
             times = np.r_[0.0, block_time(machine, q[:-1], q[1:], length[1:], options.feed)]

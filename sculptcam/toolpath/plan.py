@@ -22,7 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.geometry.cutter import Cutter, cl_point
-from sculptcam.toolpath.posture import CONTINUITY_STEP, PostureField, axes_at, continuous_axes
+from sculptcam.toolpath.posture import (
+    AROUND,
+    CONTINUITY_STEP,
+    PostureField,
+    axes_at,
+    continuous_axes,
+)
 from sculptcam.toolpath.surfwalk import Patch, unit
 
 FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
@@ -70,20 +76,26 @@ def feeds_of(points: np.ndarray, normals: np.ndarray, reach: int = 1) -> np.ndar
     return unit(d)
 
 
-def pass_geometry(ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=None) -> dict:
+def pass_geometry(
+    ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=None, around: int = 1
+) -> dict:
     """CC points, normals, feeds and axes of a pass given by its parameters (n, 2).
 
     Axes: the §4.1 rule at each point (`posture.axes_at`), made continuous
     along the pass (`posture.continuous_axes`: no step of the rule larger than
-    5° where a feasible posture nearer the previous axis exists).
+    5° where a feasible posture nearer the previous axis exists). ``around``: how
+    many of the nearest samples' A-maps must accept each posture (1 while
+    planning; `posture.AROUND` for the written pass, `finish_pass`).
     """
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
     feeds = feeds_of(pts, nrm, reach)
-    axes, nearest = axes_at(ctx.field, pts, feeds, normals=nrm, return_nearest=True)
+    axes = axes_at(ctx.field, pts, feeds, normals=nrm, around=around)
     if max_step is None:
         max_step = CONTINUITY_STEP
-    axes = continuous_axes(ctx.field, nearest, axes, max_step, normals=nrm)
+    _, near = ctx.field.tree.query(pts, k=min(max(1, around), ctx.field.samples.m))
+    near = np.asarray(near).reshape(len(pts), -1)
+    axes = continuous_axes(ctx.field, near, axes, max_step, normals=nrm)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
 
 
@@ -113,13 +125,13 @@ def station_index(ctx: PlanContext, uv: np.ndarray):
     return np.concatenate(parts), rows, limit
 
 
-def station_geometry(ctx: PlanContext, uv: np.ndarray):
+def station_geometry(ctx: PlanContext, uv: np.ndarray, around: int = 1):
     """`pass_geometry` over a pass's stations (feeds from `FEED_REACH` stations either
     side, continuity limits of `station_index`): the postures the pass is cut with.
 
     Returns (stations geometry dict, rows of the CC points)."""
     st, rows, limit = station_index(ctx, uv)
-    return pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit), rows
+    return pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit, around=around), rows
 
 
 def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
@@ -131,6 +143,10 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     when the next pass was placed (`adjacent.candidates`, `adjacent.Coverage`),
     so the scallop the plan promised is the one it cuts. (Over the CC points
     alone, up to 2R apart, the continuity rule's 5° steps and the feeds differ.)
+    The written postures must be accepted by the A-maps of all `posture.AROUND`
+    samples around each station (planning asks only the nearest one: asking all
+    four there steps λ and perturbs the S-map's directions; on the chair seat a
+    posture the nearest sample alone accepted gouged by 0.023 mm).
     Upright points (λ = 0) are placed at the λ → 0⁺ limit toward the feed
     (`cutter.cl_point`'s ``lean``), so the tip never jumps by R − r_f.
 
@@ -140,7 +156,7 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     is written too (`posture_rows`): the chord rule spaces CC points for the
     surface, not for the postures the tool needs on the way.
     """
-    geo, at = station_geometry(ctx, uv)
+    geo, at = station_geometry(ctx, uv, around=AROUND)
     rows = posture_rows(ctx, geo, at)
     out = {key: value[rows] for key, value in geo.items()}
     out["cc"] = ctx.patch.points(out["uv"])
@@ -236,8 +252,9 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 
     kb = ctx.patch.normal_curvature(geo["uv"], unit(np.cross(nrm, feeds)))
     planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.scallop))
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    _, nearest = ctx.field.tree.query(pts)
-    frames = carried_frames(ctx.field, nearest, nrm)
+    _, around = ctx.field.tree.query(pts, k=min(AROUND, ctx.field.samples.m))
+    around = np.asarray(around).reshape(len(pts), -1)
+    frames = carried_frames(ctx.field, around[:, 0], nrm)
     rows = sorted(int(r) for r in at)
     for _ in range(max_rounds * len(rows)):
         added = False
@@ -248,7 +265,7 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 
             span = max(s[b] - s[a], 1e-12)
             t = (s[mid] - s[a]) / span
             V = slerp_rows(axes[a], axes[b], t)
-            bad = ~_feasible_at(ctx.field, nearest[mid], V, frames[mid])
+            bad = ~_feasible_at(ctx.field, around[mid], V, frames[mid])
             w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.scallop))
             bad |= np.any(w < (1.0 - STRIP_SHRINK) * planned[:, mid], axis=0)
             if bad.any():

@@ -76,6 +76,9 @@ from sculptcam.samples import Samples
 from sculptcam.toolpath.surfwalk import unit
 
 NEIGHBOURS = 12
+#: sample points whose A-maps must all accept a posture at a CC point (the corners
+#: of the sample-grid cell it lies in; ours, see `_feasible_at`)
+AROUND = 4
 CONTINUITY_STEP = np.radians(5.0)
 
 
@@ -265,17 +268,45 @@ def carried_frames(field: PostureField, nearest: np.ndarray, normals: np.ndarray
 
 
 def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None):
-    """Whether each axis lies between usable cells of sample ``idx``'s A-map.
+    """`_feasible_one` at every column of ``idx`` (N,) or (N, A): a posture at a CC
+    point between samples counts as accessible only when each of the samples
+    around it (`AROUND`, the grid cell's corners) accepts it, read in the CC
+    point's frame. The nearest sample alone is not enough: the A-map boundary
+    moves between samples (on the chair seat a posture the nearest sample,
+    0.5 mm away, accepted gouged the CC point by 0.023 mm). With one column (the
+    planners' check) the θ rule is the lenient one (see `_feasible_one`)."""
+    idx = np.asarray(idx, dtype=int)
+    if idx.ndim == 1:
+        return _feasible_one(field, idx, axes, frames, strict_theta=False)
+    if frames is None:
+        frames = field.samples.frames[idx[:, 0]]
+    strict = idx.shape[1] > 1
+    ok = np.ones(idx.shape[0], dtype=bool)
+    for j in range(idx.shape[1]):
+        ok &= _feasible_one(field, idx[:, j], axes, frames, strict_theta=strict)
+    return ok
 
-    The A-map is sampled on its (θ, λ) grid; an axis counts as accessible when, at
-    one of the two θ bins either side of its θ, both λ cells either side of its λ
-    are feasible (one cell when λ is on the grid). A λ below the first feasible
-    cell is not accessible however close: at λ = 0 the cutter's flat bottom
-    reaches R − r_f further than at any λ > 0 (the tip jumps), so "within a cell
-    of a feasible one" let blends tilted 0.2° sit where only 1° clears the part
-    (measured on the chair seat: a 0.125 mm gouge 11 mm ahead of the contact).
+
+def _feasible_one(
+    field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None, strict_theta=True
+):
+    """Whether each axis lies inside a grid cell of sample ``idx``'s A-map whose
+    corners are all usable.
+
+    The A-map is sampled on its (θ, λ) grid; an axis counts as accessible when
+    the cells at the two θ bins either side of its θ and the two λ steps either
+    side of its λ are all feasible (fewer where θ or λ is on the grid). "Within
+    a cell of a feasible one" is not enough on either axis: at λ = 0 the flat
+    bottom reaches R − r_f further than at any λ > 0 (a blend tilted 0.2° sat
+    where only 1° clears the dish: 0.125 mm gouge), and the global-collision
+    boundary can be steep in θ (under the chair seat's arch the tool at
+    θ = 100° clears the arch by 1.8 mm and at 105° is 1.9 mm inside it, so a
+    posture at 104° sat 0.8 mm inside).
     The posture is read in ``frames`` (default: the samples' own; the planners
-    pass `carried_frames` at their CC points).
+    pass `carried_frames` at their CC points). With ``strict_theta`` false one of
+    the two θ bins suffices (the planners' check: requiring both steps the
+    postures along θ boundaries, and on the chair seat doubled the A-map plan's
+    passes; the written postures are held to both, `plan.finish_pass`).
     """
     if frames is None:
         frames = field.samples.frames[idx]
@@ -284,17 +315,29 @@ def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=
     th = local_angles(frames, axes)
     k = field.theta.size
     x = (th - field.theta[0]) / (2 * np.pi / k)
-    t0 = np.floor(x).astype(int) % k
+    x0 = np.floor(x + 1e-9)
+    t0 = x0.astype(int) % k
+    t1 = np.where(np.abs(x - x0) <= 1e-9, t0, (t0 + 1) % k)
     grid = field.lam_grid
     n = grid.size
     l0 = np.clip(np.searchsorted(grid, lam + 1e-9, side="right") - 1, 0, n - 1)
     on_grid = np.abs(grid[l0] - lam) <= 1e-9
     l1 = np.where(on_grid, l0, np.minimum(l0 + 1, n - 1))
     inside = lam <= grid[-1] + 1e-9
-    ok = np.zeros(len(idx), dtype=bool)
-    for t in (t0, (t0 + 1) % k):
-        ok |= field.usable[idx, t, l0] & field.usable[idx, t, l1]
-    return ok & inside
+    ok = np.ones(len(idx), dtype=bool)
+    either = np.zeros(len(idx), dtype=bool)
+    for t in (t0, t1):
+        cells = field.usable[idx, t]  # (N, n)
+        first = np.argmax(cells, axis=1)
+        # below the first usable cell, but not below the map's own λ_min there
+        # (analytic test maps state a λ_min between grid values)
+        with np.errstate(invalid="ignore"):
+            low_ok = (l1 == first) & (lam >= field.lam_min[idx, t] - 1e-12)
+        rows = np.arange(len(idx))
+        this = (cells[rows, l0] | low_ok) & cells[rows, l1]
+        ok &= this
+        either |= this
+    return (ok if strict_theta else either) & inside
 
 
 def axes_at(
@@ -304,6 +347,7 @@ def axes_at(
     *,
     normals: np.ndarray | None = None,
     return_nearest: bool = False,
+    around: int = 1,
 ):
     """Tool axes at arbitrary surface points along cutting directions (§4.1).
 
@@ -313,6 +357,8 @@ def axes_at(
     directions : (N, 3) float, cutting directions, part frame
     normals : (N, 3) float, unit, the surface normals at ``points`` (default: the
         nearest samples'; pass the exact ones: the postures are built on them)
+    around : int, how many of the nearest samples must accept the blend (1 while
+        planning; `AROUND` for the written postures, `plan.finish_pass`)
 
     Returns
     -------
@@ -328,18 +374,20 @@ def axes_at(
         idx.reshape(len(points), -1),
         directions,
         normals=None if normals is None else np.atleast_2d(normals),
+        around=around,
     )
     if return_nearest:
         return axes, nearest
     return axes
 
 
-def combine_neighbours(field: PostureField, dist, idx, directions, normals=None):
+def combine_neighbours(field: PostureField, dist, idx, directions, normals=None, around=1):
     """Inverse-distance blend of the neighbours' postures as tilt vectors (the core of
     `axes_at`; module docstring).
 
     dist, idx : (N, k) from ``field.tree.query``; directions : (N, 3); normals :
-    (N, 3) unit normals at the points (default: the nearest samples').
+    (N, 3) unit normals at the points (default: the nearest samples'); around: how
+    many of the nearest samples must accept the blend (`_feasible_at`).
     Returns (axes (N, 3), nearest sample index (N,)).
     """
     nearest = idx[:, 0]
@@ -357,17 +405,32 @@ def combine_neighbours(field: PostureField, dist, idx, directions, normals=None)
     axes = axes_from_local(
         frames, np.hypot(mean[:, 0], mean[:, 1]), np.arctan2(mean[:, 1], mean[:, 0])
     )
-    bad = ~_feasible_at(field, nearest, axes, frames)
+    around = idx[:, : max(1, int(around))]
+    bad = ~_feasible_at(field, around, axes, frames)
     if bad.any():
         own = axes_from_local(frames, lam[:, 0], ang[:, 0])
         axes[bad] = own[bad]
+        # the sample's own rule can sit between cells too (or outside a corner's
+        # map): then the usable cell of the nearest sample, accepted by the
+        # others around, nearest to that axis (an exact grid posture)
+        for i in np.flatnonzero(bad & ~_feasible_at(field, around, axes, frames)):
+            cells = feasible_cell_axes(field, int(nearest[i]), frames[i], also=around[i, 1:])
+            axes[i] = cells[int(np.argmax(cells @ own[i]))]
     return axes, nearest
 
 
-def feasible_cell_axes(field: PostureField, i: int, frame=None) -> np.ndarray:
+def feasible_cell_axes(field: PostureField, i: int, frame=None, also=()) -> np.ndarray:
     """Part-frame unit axes (M, 3) of the usable (θ, λ) cells of sample ``i``'s A-map,
-    built in ``frame`` (3, 3) (default: the sample's own local frame)."""
-    tb, lb = np.nonzero(field.usable[i])
+    built in ``frame`` (3, 3) (default: the sample's own local frame); with ``also``
+    (sample indices), only the cells usable in those samples' A-maps too (all of
+    ``i``'s cells when none is)."""
+    mask = field.usable[i]
+    also = np.asarray(also, dtype=int).ravel()
+    if also.size:
+        both = mask & np.all(field.usable[also], axis=0)
+        if both.any():
+            mask = both
+    tb, lb = np.nonzero(mask)
     if frame is None:
         frame = field.samples.frames[i]
     return axes_from_local(frame, field.lam_grid[lb], field.theta[tb])
@@ -384,7 +447,9 @@ def continuous_axes(
 
     Parameters
     ----------
-    nearest : (n,) int, the nearest sample of each CC point (whose A-map is checked)
+    nearest : (n,) or (n, A) int, the nearest sample of each CC point (whose A-map's
+        cells are the candidates), or the samples around it, nearest first (the
+        candidates must be accepted by all of them where some are)
     axes : (n, 3) float, unit, the §4.1 rule's axes in pass order
     max_step : float or (n,) float, radians, the largest step the rule may take before
         it is replaced (per point: entry i bounds the step from point i − 1 to i)
@@ -395,7 +460,10 @@ def continuous_axes(
     """
     out = np.array(axes, dtype=float, copy=True)
     cos_steps = np.broadcast_to(np.cos(np.asarray(max_step, dtype=float)), (len(out),))
-    nearest = np.asarray(nearest, dtype=int)
+    around = np.asarray(nearest, dtype=int)
+    if around.ndim == 1:
+        around = around[:, None]
+    nearest = around[:, 0]
     if normals is None:
         normals = field.samples.normals[nearest]
     frames = carried_frames(field, nearest, normals)
@@ -403,7 +471,7 @@ def continuous_axes(
 
     def cells_of(i):
         if i not in cells:
-            cells[i] = feasible_cell_axes(field, int(nearest[i]), frames[i])
+            cells[i] = feasible_cell_axes(field, int(nearest[i]), frames[i], also=around[i, 1:])
         return cells[i]
 
     for i in range(1, len(out)):
