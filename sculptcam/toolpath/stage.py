@@ -29,6 +29,7 @@ exactly when current, and ``paths.json`` always means the job's own plan).
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -60,13 +61,20 @@ def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
     )
 
 
+#: mm of link distance one degree of axis turn counts as in `nearest_end_order`
+LINK_TURN_MM = 1.0
+
 #: keys of a written pass whose rows follow the cutting order (`plan.finish_pass`)
 PASS_ROWS = ("cc", "normal", "axis", "cl", "uv")
 
 
 def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], list[int]]:
     """Cut the passes nearest-end first: each next pass is the one whose start or
-    end CL point is nearest the end of the last (reversed when its end is).
+    end CL point is nearest the end of the last (reversed when its end is), the
+    distance counting `LINK_TURN_MM` per degree the tool axis turns in the link
+    (under the chair seat's arch a link that turns the axis 60° between two ends
+    4 mm apart has no room to do it; a pass with a similar posture is linked
+    there instead, and the big turns happen where the tool is in the open).
 
     Coverage does not change (the same tool poses, only their order and sense),
     nor do path length and PCR (symmetric); links get short, so that the
@@ -82,15 +90,18 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
         return [], []
     starts = np.array([np.asarray(p["cl"], dtype=float)[0] for p in passes])
     ends = np.array([np.asarray(p["cl"], dtype=float)[-1] for p in passes])
+    a_start = np.array([np.asarray(p["axis"], dtype=float)[0] for p in passes])
+    a_end = np.array([np.asarray(p["axis"], dtype=float)[-1] for p in passes])
     left = list(range(len(passes)))
     left.remove(first)
     out, order = [passes[first]], [first]
-    end = ends[first]
+    end, axis = ends[first], a_end[first]
     while left:
         best = None
         for k in left:
-            for flip, there in ((False, starts[k]), (True, ends[k])):
-                d = float(np.linalg.norm(there - end))
+            for flip, there, ax in ((False, starts[k], a_start[k]), (True, ends[k], a_end[k])):
+                turn = math.degrees(math.acos(max(-1.0, min(1.0, float(ax @ axis)))))
+                d = float(np.linalg.norm(there - end)) + LINK_TURN_MM * turn
                 if best is None or d < best[0] - 1e-9:
                     best = (d, k, flip)
         _, k, flip = best
@@ -101,7 +112,7 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
                 p[key] = np.asarray(p[key])[::-1].copy()
         out.append(p)
         order.append(k)
-        end = np.asarray(p["cl"], dtype=float)[-1]
+        end, axis = np.asarray(p["cl"], dtype=float)[-1], np.asarray(p["axis"], dtype=float)[-1]
     return out, order
 
 
