@@ -184,8 +184,13 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
     gap is split at its midpoint, recursively, down to `MIN_TIP_STEP`.
     """
+    from sculptcam.toolpath.posture import _feasible_at, carried_frames
+
     tau_in = ctx.tau if ctx.tau_in is None else ctx.tau_in
+    k_around = min(AROUND, ctx.field.samples.m)
     rows = [{key: out[key][i] for key in out} for i in range(len(out["cc"]))]
+    for r in rows:
+        r["break"] = False
     result = [rows[0]]
     pending = rows[1:]
     while pending:
@@ -196,6 +201,16 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
             mid = None
             if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
                 mid = _midpoint(ctx, p, q)
+                if float(p["axis"] @ q["axis"]) < np.cos(CONTINUITY_STEP):
+                    _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
+                    near = np.asarray(near).reshape(1, -1)
+                    frame = carried_frames(ctx.field, near[:, 0], mid["normal"][None])
+                    if not _feasible_at(ctx.field, near, mid["axis"][None], frame)[0]:
+                        # the turn passes postures the A-maps refuse: no cut here
+                        q = dict(q, **{"break": True})
+                        mid = None
+                        done.append(q)
+                        continue
                 dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
                 if -tau_in <= dev <= ctx.tau:
                     mid = None
@@ -207,7 +222,25 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
         # ``done`` holds the points in pass order (left halves are popped first)
         result.extend(done)
         pending = pending[1:]
-    return {key: np.array([r[key] for r in result]) for key in out}
+    return {key: np.array([r[key] for r in result]) for key in [*out, "break"]}
+
+
+def split_at_breaks(out: dict) -> list[dict]:
+    """A written pass (`finish_pass`) cut apart where `refine_tips` found that the
+    axis turn between two points passes postures the A-maps refuse (the feasible
+    postures there fall apart, e.g. under the chair seat's arch the tool leans
+    −Y on one side of a point and +Y on the other): the post-processor links the
+    pieces (retract, reorient, approach) instead of swinging the tool through the
+    obstacle. Pieces of one point are dropped (there is no move to cut). The
+    ``break`` key is removed."""
+    brk = np.asarray(out.get("break", np.zeros(len(out["cc"]), dtype=bool)), dtype=bool)
+    keys = [k for k in out if k != "break"]
+    starts = [0, *np.flatnonzero(brk).tolist(), len(brk)]
+    pieces = []
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
+        if b - a >= 2:
+            pieces.append({k: np.asarray(out[k])[a:b] for k in keys})
+    return pieces
 
 
 def _midpoint(ctx, p, q) -> dict:
@@ -222,7 +255,7 @@ def _midpoint(ctx, p, q) -> dict:
     f = unit((f - (f @ n) * n)[None])[0]
     V = slerp_rows(p["axis"], q["axis"], np.array([0.5]))[0]
     cl = cl_point(ctx.cutter, cc[None], n[None], V[None], lean=f[None])[0]
-    return {"uv": uv, "cc": cc, "normal": n, "feed": f, "axis": V, "cl": cl}
+    return {"uv": uv, "cc": cc, "normal": n, "feed": f, "axis": V, "cl": cl, "break": False}
 
 
 def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
-from sculptcam.toolpath.plan import PlanContext, finish_pass
+from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 from sculptcam.toolpath.posture import posture_field
 from sculptcam.toolpath.surfwalk import Patch
 
@@ -132,7 +132,7 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
-    passes = [finish_pass(ctx, uv) for uv in ordered]
+    passes = [piece for uv in ordered for piece in split_at_breaks(finish_pass(ctx, uv))]
     passes, order = nearest_end_order(passes)
     info = {**info, "left_passes": len(left), "right_passes": len(right), "edge_passes": len(edges)}
     return ToolPaths.from_passes(passes, "amap", initial_pass=order.index(len(left)), info=info)
@@ -143,7 +143,7 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     uvs, info = isoplanar_paths(ctx)
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
-    passes = [finish_pass(ctx, uv) for uv in uvs]
+    passes = [piece for uv in uvs for piece in split_at_breaks(finish_pass(ctx, uv))]
     passes, _ = nearest_end_order(passes)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
 
