@@ -167,6 +167,10 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
 #: relative narrowing of a station's strip (slerped axis vs planned) that writes it
 STRIP_SHRINK = 0.01
 
+#: axis turn between two written points above which `refine_tips` checks the
+#: halfway posture against the A-maps (rad)
+CHECK_TURN = np.radians(2.0)
+
 #: shortest CC step `refine_tips` halves, mm
 MIN_TIP_STEP = 0.05
 
@@ -183,6 +187,14 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     tool, whose tip path bends where the axis turns (on the chair seat a 3 mm step
     with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
     gap is split at its midpoint, recursively, down to `MIN_TIP_STEP`.
+
+    Where the axis turns more than `CHECK_TURN` and the halfway axis is outside
+    the A-maps around the midpoint (where a
+    pass turns sharply its lean turns with the feed, and the slerp between two
+    leans 3° apart passed λ = 1.9° where 3° was needed: 0.047 mm gouge), the
+    midpoint is written with the rule's own posture if that is accepted and
+    within `CONTINUITY_STEP` of both ends; else, if the ends are more than that
+    apart, the gap is marked ``break`` (`split_at_breaks`).
     """
     from sculptcam.toolpath.posture import _feasible_at, carried_frames
 
@@ -201,15 +213,30 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
             mid = None
             if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
                 mid = _midpoint(ctx, p, q)
-                if float(p["axis"] @ q["axis"]) < np.cos(CONTINUITY_STEP):
-                    _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
-                    near = np.asarray(near).reshape(1, -1)
-                    frame = carried_frames(ctx.field, near[:, 0], mid["normal"][None])
-                    if not _feasible_at(ctx.field, near, mid["axis"][None], frame)[0]:
-                        # the turn passes postures the A-maps refuse: no cut here
-                        q = dict(q, **{"break": True})
-                        mid = None
-                        done.append(q)
+                _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
+                near = np.asarray(near).reshape(1, -1)
+                frame = carried_frames(ctx.field, near[:, 0], mid["normal"][None])
+                turned = float(p["axis"] @ q["axis"]) < np.cos(CHECK_TURN)
+                if turned and not _feasible_at(ctx.field, near, mid["axis"][None], frame)[0]:
+                    # the turn passes a posture the A-maps refuse: write the rule's
+                    # posture there if it is accepted and within the continuity
+                    # step of both ends, else (a big turn) cut no further here
+                    rule = axes_at(
+                        ctx.field, mid["cc"][None], mid["feed"][None],
+                        normals=mid["normal"][None], around=k_around,
+                    )[0]  # fmt: skip
+                    cos_step = np.cos(CONTINUITY_STEP)
+                    if (
+                        _feasible_at(ctx.field, near, rule[None], frame)[0]
+                        and float(rule @ p["axis"]) >= cos_step
+                        and float(rule @ q["axis"]) >= cos_step
+                    ):
+                        mid = _with_axis(ctx, mid, rule)
+                        stack.append((mid, q))
+                        stack.append((p, mid))
+                        continue
+                    if float(p["axis"] @ q["axis"]) < cos_step:
+                        done.append(dict(q, **{"break": True}))
                         continue
                 dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
                 if -tau_in <= dev <= ctx.tau:
@@ -241,6 +268,14 @@ def split_at_breaks(out: dict) -> list[dict]:
         if b - a >= 2:
             pieces.append({k: np.asarray(out[k])[a:b] for k in keys})
     return pieces
+
+
+def _with_axis(ctx, point: dict, axis: np.ndarray) -> dict:
+    """``point`` (a `_midpoint` dict) with another tool axis and its CL point."""
+    cl = cl_point(
+        ctx.cutter, point["cc"][None], point["normal"][None], axis[None], lean=point["feed"][None]
+    )[0]
+    return dict(point, axis=axis, cl=cl)
 
 
 def _midpoint(ctx, p, q) -> dict:
