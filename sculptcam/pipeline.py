@@ -49,7 +49,7 @@ def stage_keys(job: Job) -> dict[str, str]:
     # which depends on the part setup (post.part_origin) and leaves room to
     # retract (post.clearance)
     amap = digest(
-        "amap/5",  # 5: its gouge tolerance (tolerances.profile / 100) in the key
+        "amap/5",  # 5: its gouge tolerance (tolerances.inward / 2) in the key
         samples,
         job.cutter.as_dict(),
         asdict(job.amap),
@@ -57,7 +57,7 @@ def stage_keys(job: Job) -> dict[str, str]:
         file_digest(job.machine),
         job.post.part_origin,
         job.post.clearance,
-        job.tolerances.profile,
+        job.tolerances.inward,
     )
     paths = digest(
         "paths/3", amap, asdict(job.tolerances), job.strategy

@@ -2,7 +2,10 @@
 
 Choices (the job has no fields for them; they follow from fields it has):
 
-- gouge tolerance ``tol = tolerances.profile / 100`` (0.001 mm by default): a
+- gouge tolerance ``tol = tolerances.inward / 2`` (0.001 mm by default; it was
+  τ/100, the same number for τ = 0.1, but a posture the A-map accepts is a
+  contact the written chords and joint moves may then pass below by
+  ``inward``, so the tolerance follows that, not τ): a
   part point more than this inside the tool is cut; it also sets the LG
   curvature slack (`gouge.curvature_tolerance`).
 - rear-gouge refinement: near the contact (within `collision.near_radius`)
@@ -30,12 +33,12 @@ from sculptcam.amap.amap import (
 from sculptcam.errors import InputError, UnsafeError
 
 REFINE = 2
-TOL_FRACTION = 0.01
+TOL_FRACTION = 0.5
 
 
 def gouge_tolerance(job) -> float:
-    """The gouge tolerance of a job, mm (``tolerances.profile / 100``)."""
-    return job.tolerances.profile * TOL_FRACTION
+    """The gouge tolerance of a job, mm (``tolerances.inward / 2``)."""
+    return job.tolerances.inward * TOL_FRACTION
 
 
 def refine_points(surface, domain, nu: int, nv: int, factor: int = REFINE) -> np.ndarray:

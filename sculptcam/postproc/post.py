@@ -580,7 +580,8 @@ def _plan_link(
     lift = min(clearance, top - float(_zk(machine, q_from)), top - float(_zk(machine, q_to)))
     if low and final_traverse:
         least = min(MIN_CLEARANCE * clearance, SHORT_LIFT)
-        for h in (lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT):
+        lifts = sorted({lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT}, reverse=True)
+        for h in lifts:
             if least <= h <= lift and _low_link_clear(machine, scene, origin, q_from, q_to, h):
                 up = np.r_[0.0, 0.0, h * machine.directions[2], 0.0, 0.0]
                 q0, q1 = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
