@@ -51,11 +51,11 @@ from sculptcam.toolpath.correct import rh_lh, step_forward
 from sculptcam.toolpath.plan import (
     FEED_REACH,
     PlanContext,
-    finish_pass,
     pass_geometry,
+    station_geometry,
     station_index,
 )
-from sculptcam.toolpath.posture import axes_at
+from sculptcam.toolpath.posture import AROUND, axes_at
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
 
@@ -388,7 +388,8 @@ def end_reach(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     behind) is taken. Exact for a ball end (√(2Rh − h²)) and an untilted flat or
     fillet end; for a tilted cutter it is the short reach of its corner ahead.
     """
-    geo = finish_pass(ctx, uv)
+    # the written pass's end postures: `finish_pass` only inserts rows between them
+    geo, _ = station_geometry(ctx, uv, around=AROUND)
     idx = [0, -1]
     n, f, V = geo["normal"][idx], geo["feed"][idx], geo["axis"][idx]
     b = unit(np.cross(n, f))

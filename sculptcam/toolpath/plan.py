@@ -26,9 +26,12 @@ from sculptcam.toolpath.posture import (
     AROUND,
     CONTINUITY_STEP,
     PostureField,
+    _feasible_at,
     axes_at,
+    carried_frames,
     continuous_axes,
 )
+from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Patch, unit
 
 FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
@@ -196,8 +199,6 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     within `CONTINUITY_STEP` of both ends; else, if the ends are more than that
     apart, the gap is marked ``break`` (`split_at_breaks`).
     """
-    from sculptcam.toolpath.posture import _feasible_at, carried_frames
-
     tau_in = ctx.tau if ctx.tau_in is None else ctx.tau_in
     k_around = min(AROUND, ctx.field.samples.m)
     rows = [{key: out[key][i] for key in out} for i in range(len(out["cc"]))]
@@ -303,19 +304,17 @@ def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)
 
 
-def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 64):
+def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
     """Station rows to write: the CC rows ``at``, plus every station where the axis
     slerped between the written neighbours (by arclength) leaves the station's A-map
     (`posture._feasible_at` at its nearest sample, in its own frame) or narrows the
     station's strip on either side by more than `STRIP_SHRINK` of the width the
     next pass was placed with (the plan's scallop holds only for the planned
     postures: on the chair seat, lens-shaped scallops up to 0.19 mm sat halfway
-    along 12 mm steps). Added one at a time (the worst-placed: farthest from both
-    ends of its gap) until none is left.
+    along 12 mm steps). A gap with such a station is split at the worst-placed one
+    (farthest from both ends), and its two halves are checked in turn; each gap is
+    checked once.
     """
-    from sculptcam.toolpath.posture import _feasible_at, carried_frames
-    from sculptcam.toolpath.stripwidth import widths
-
     pts, axes, nrm, feeds = geo["cc"], geo["axis"], geo["normal"], geo["feed"]
     kb = ctx.patch.normal_curvature(geo["uv"], unit(np.cross(nrm, feeds)))
     planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.scallop))
@@ -323,25 +322,22 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, max_rounds: int = 
     _, around = ctx.field.tree.query(pts, k=min(AROUND, ctx.field.samples.m))
     around = np.asarray(around).reshape(len(pts), -1)
     frames = carried_frames(ctx.field, around[:, 0], nrm)
-    rows = sorted(int(r) for r in at)
-    for _ in range(max_rounds * len(rows)):
-        added = False
-        for a, b in zip(rows[:-1], rows[1:], strict=True):
-            if b - a < 2:
-                continue
-            mid = np.arange(a + 1, b)
-            span = max(s[b] - s[a], 1e-12)
-            t = (s[mid] - s[a]) / span
-            V = slerp_rows(axes[a], axes[b], t)
-            bad = ~_feasible_at(ctx.field, around[mid], V, frames[mid])
-            w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.scallop))
-            bad |= np.any(w < (1.0 - STRIP_SHRINK) * planned[:, mid], axis=0)
-            if bad.any():
-                cand = mid[bad]
-                tc = t[bad]
-                rows.append(int(cand[np.argmax(np.minimum(tc, 1 - tc))]))
-                added = True
-        if not added:
-            break
-        rows.sort()
-    return np.array(rows, dtype=int)
+    first = sorted({int(r) for r in at})
+    rows = set(first)
+    gaps = list(zip(first[:-1], first[1:], strict=True))
+    while gaps:
+        a, b = gaps.pop()
+        if b - a < 2:
+            continue
+        mid = np.arange(a + 1, b)
+        t = (s[mid] - s[a]) / max(s[b] - s[a], 1e-12)
+        V = slerp_rows(axes[a], axes[b], t)
+        bad = ~_feasible_at(ctx.field, around[mid], V, frames[mid])
+        w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.scallop))
+        bad |= np.any(w < (1.0 - STRIP_SHRINK) * planned[:, mid], axis=0)
+        if bad.any():
+            tc = t[bad]
+            c = int(mid[bad][np.argmax(np.minimum(tc, 1 - tc))])
+            rows.add(c)
+            gaps += [(a, c), (c, b)]
+    return np.array(sorted(rows), dtype=int)
