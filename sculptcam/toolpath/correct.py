@@ -32,7 +32,7 @@ import numpy as np
 from sculptcam.toolpath.plan import PlanContext
 from sculptcam.toolpath.posture import beta_of
 from sculptcam.toolpath.smap import TIE_FRACTION, TIE_PCR, smap_at, wrap
-from sculptcam.toolpath.surfwalk import Sections, longest_chord
+from sculptcam.toolpath.surfwalk import Sections, longest_chord, subdivide
 
 ARC_SAMPLES = 9
 SMOOTH = 5
@@ -41,14 +41,7 @@ SECTION_SAMPLES = 33
 
 def _densify(ctx: PlanContext, uv: np.ndarray):
     """Points every ≤ trace_step along S(polyline in uv): (uv_dense, points, s)."""
-    pts = ctx.patch.points(uv)
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    pieces = np.maximum(1, np.ceil(seg / ctx.trace_step).astype(int))
-    parts = [uv[:1]]
-    for i, k in enumerate(pieces):
-        t = (np.arange(1, k + 1) / k)[:, None]
-        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
-    uvd = np.concatenate(parts)
+    uvd, _ = subdivide(ctx.patch, uv, ctx.trace_step)
     P = ctx.patch.points(uvd)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     return uvd, P, s

@@ -32,7 +32,7 @@ from sculptcam.toolpath.posture import (
     continuous_axes,
 )
 from sculptcam.toolpath.stripwidth import widths
-from sculptcam.toolpath.surfwalk import Patch, unit
+from sculptcam.toolpath.surfwalk import Patch, subdivide, unit
 
 FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 
@@ -115,17 +115,8 @@ def station_index(ctx: PlanContext, uv: np.ndarray):
     -------
     stations (N, 2), rows (n,) int, max_step (N,) radians
     """
-    uv = np.asarray(uv, dtype=float)
-    pts = ctx.patch.points(uv)
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    pieces = np.maximum(1, np.ceil(seg / ctx.station).astype(int))
-    parts = [uv[:1]]
-    for i, k in enumerate(pieces):
-        t = (np.arange(1, k + 1) / k)[:, None]
-        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
-    rows = np.concatenate([[0], np.cumsum(pieces)]).astype(int)
-    limit = np.full(int(rows[-1]) + 1, CONTINUITY_STEP)
-    return np.concatenate(parts), rows, limit
+    stations, rows = subdivide(ctx.patch, np.asarray(uv, dtype=float), ctx.station)
+    return stations, rows, np.full(len(stations), CONTINUITY_STEP)
 
 
 def station_geometry(ctx: PlanContext, uv: np.ndarray, around: int = 1):

@@ -281,6 +281,20 @@ def trace_sections(
     return Sections(S_all, UV, P, s.copy(), hit)
 
 
+def subdivide(patch: Patch, uv: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """A uv polyline (n, 2) with each segment split uv-linearly into pieces no longer
+    than ``step`` on the surface (measured by the chord of its ends).
+
+    Returns (uv_dense (N, 2), rows (n,) int: where each input row lands)."""
+    seg = np.linalg.norm(np.diff(patch.points(uv), axis=0), axis=1)
+    pieces = np.maximum(1, np.ceil(seg / step).astype(int))
+    parts = [uv[:1]]
+    for i, k in enumerate(pieces):
+        t = (np.arange(1, k + 1) / k)[:, None]
+        parts.append(uv[i] * (1 - t) + uv[i + 1] * t)
+    return np.concatenate(parts), np.concatenate([[0], np.cumsum(pieces)]).astype(int)
+
+
 def chord_deviation(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     """Largest distance from ``points`` (k, 3) to the segment ``a``–``b``, with a parabolic
     refinement of the maximum between samples (exact for circular arcs sampled evenly)."""
@@ -293,6 +307,13 @@ def chord_deviation(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     else:
         t = np.clip((points - a) @ ab / L2, 0.0, 1.0)
         d = np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+    return _refined_max(d)
+
+
+def _refined_max(d: np.ndarray) -> float:
+    """The largest of samples ``d`` (k,), raised to the vertex of the parabola through
+    it and its neighbours where that is higher (exact for circular arcs sampled
+    evenly)."""
     i = int(np.argmax(d))
     best = float(d[i])
     if 0 < i < len(d) - 1:
@@ -315,15 +336,7 @@ def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
     t = np.clip((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
     gap = (a + t[:, None] * ab) - points
     d = np.linalg.norm(gap, axis=1)
-    r = d / np.where(np.sum(gap * normals, axis=1) < 0.0, tau_in, tau)
-    i = int(np.argmax(r))
-    best = float(r[i])
-    if 0 < i < len(r) - 1:
-        y0, y1, y2 = r[i - 1], r[i], r[i + 1]
-        den = y0 - 2 * y1 + y2
-        if den < 0:
-            best = max(best, float(y1 - (y0 - y2) ** 2 / (8 * den)))
-    return best
+    return _refined_max(d / np.where(np.sum(gap * normals, axis=1) < 0.0, tau_in, tau))
 
 
 def longest_chord(
