@@ -214,17 +214,21 @@ def local_angles(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return np.mod(np.arctan2(y, x), 2 * np.pi)
 
 
-def sample_postures(field: PostureField, idx: np.ndarray, directions: np.ndarray):
+def sample_postures(
+    field: PostureField, idx: np.ndarray, directions: np.ndarray, with_direction: bool = False
+):
     """Posture (λ, θ) at sample points ``idx`` along ``directions`` (§4.1).
 
     Parameters
     ----------
     idx : (...,) int, sample indices
     directions : (..., 3) float, cutting directions, part frame (projected here)
+    with_direction : also return the directions' own angles in the local frames
 
     Returns
     -------
-    lam, theta : (...,) float, radians, local frames of the samples
+    lam, theta : (...,) float, radians, local frames of the samples (and the
+    directions' angles there with ``with_direction``)
     """
     frames = field.samples.frames[idx]
     th = local_angles(frames, directions)
@@ -242,6 +246,8 @@ def sample_postures(field: PostureField, idx: np.ndarray, directions: np.ndarray
     lam = np.where(both, (1 - frac) * np.where(both, l0, 0) + frac * np.where(both, l1, 0), 0.0)
     lam = np.where(both, lam, field.lam_min[idx, nb])
     theta = np.where(both, th, field.theta[nb])
+    if with_direction:
+        return lam, theta, th
     return lam, theta
 
 
@@ -395,8 +401,8 @@ def combine_neighbours(field: PostureField, dist, idx, directions, normals=None,
         normals = field.samples.normals[nearest]
     frames = carried_frames(field, nearest, normals)
     dirs = np.broadcast_to(directions[:, None, :], idx.shape + (3,))
-    lam, theta = sample_postures(field, idx, dirs)
-    delta = theta - local_angles(field.samples.frames[idx], dirs)
+    lam, theta, th = sample_postures(field, idx, dirs, with_direction=True)
+    delta = theta - th
     ang = local_angles(frames, directions)[:, None] + delta
     tilt = lam[..., None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
     exact = dist[:, :1] < 1e-9
