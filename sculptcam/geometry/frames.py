@@ -288,3 +288,14 @@ def align_frames(frames, reference):
     frames[..., 0, :] = np.where(flip[..., None], -frames[..., 0, :], frames[..., 0, :])
     frames[..., 1, :] = np.where(flip[..., None], -frames[..., 1, :], frames[..., 1, :])
     return frames
+
+
+def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Unit vectors along the great circle from unit ``a`` (3,) to ``b`` (3,) at
+    fractions ``t`` (k,); (k, 3)."""
+    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+    t = np.asarray(t, dtype=float)[:, None]
+    if omega < 1e-9:
+        v = a * (1 - t) + b * t
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+    return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.errors import UnsafeError
+from sculptcam.geometry.frames import slerp_rows
 from sculptcam.machine import AXES, Machine
 
 TWO_PI = 2.0 * math.pi
@@ -401,7 +402,7 @@ def bridge_branches(machine: Machine, tips, axes, part_origin=(0.0, 0.0, 0.0), d
             for _ in range(depth):
                 t = 0.5 * (lo + hi)
                 tip = tips[i] * (1 - t) + tips[i + 1] * t
-                ax = _slerp(axes[i], axes[i + 1], t)
+                ax = slerp_rows(axes[i], axes[i + 1], np.array([t]))[0]
                 mn, mp = branch_reach(machine, tip[None], ax[None], part_origin)
                 m_set = (bool(mn[0]), bool(mp[0]))
                 if (m_set[0] and m_set[1]) or not any(m_set):
@@ -419,15 +420,6 @@ def bridge_branches(machine: Machine, tips, axes, part_origin=(0.0, 0.0, 0.0), d
         out_a.append(axes[i + 1])
         out_s.append(float(i + 1))
     return np.array(out_t), np.array(out_a), np.array(out_s)
-
-
-def _slerp(a, b, t):
-    omega = math.acos(max(-1.0, min(1.0, float(a @ b))))
-    if omega < 1e-12:
-        v = a * (1 - t) + b * t
-    else:
-        v = (math.sin((1 - t) * omega) * a + math.sin(t * omega) * b) / math.sin(omega)
-    return v / np.linalg.norm(v)
 
 
 def plan_pass(

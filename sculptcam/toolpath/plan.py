@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.geometry.cutter import Cutter, cl_point
+from sculptcam.geometry.frames import slerp_rows
 from sculptcam.toolpath.posture import (
     AROUND,
     CONTINUITY_STEP,
@@ -283,16 +284,6 @@ def _midpoint(ctx, p, q) -> dict:
     V = slerp_rows(p["axis"], q["axis"], np.array([0.5]))[0]
     cl = cl_point(ctx.cutter, cc[None], n[None], V[None], lean=f[None])[0]
     return {"uv": uv, "cc": cc, "normal": n, "feed": f, "axis": V, "cl": cl, "break": False}
-
-
-def slerp_rows(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Unit vectors along the great circle from unit ``a`` (3,) to ``b`` (3,) at
-    fractions ``t`` (k,); (k, 3)."""
-    omega = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
-    t = np.asarray(t, dtype=float)[:, None]
-    if omega < 1e-9:
-        return unit(a * (1 - t) + b * t)
-    return (np.sin((1 - t) * omega) * a + np.sin(t * omega) * b) / np.sin(omega)
 
 
 def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
