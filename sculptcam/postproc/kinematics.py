@@ -394,9 +394,12 @@ def bridge_branches(machine: Machine, tips, axes, part_origin=(0.0, 0.0, 0.0), d
     tips = np.asarray(tips, dtype=float)
     axes = np.asarray(axes, dtype=float)
     ok_n, ok_p = branch_reach(machine, tips, axes, part_origin)
+    shared = (ok_n[:-1] & ok_n[1:]) | (ok_p[:-1] & ok_p[1:])
+    if shared.all():  # the usual case: nothing to bridge
+        return tips, axes, np.arange(len(tips), dtype=float)
     out_t, out_a, out_s = [tips[0]], [axes[0]], [0.0]
     for i in range(len(tips) - 1):
-        if not ((ok_n[i] and ok_n[i + 1]) or (ok_p[i] and ok_p[i + 1])):
+        if not shared[i]:
             lo, hi = 0.0, 1.0
             lo_set = (ok_n[i], ok_p[i])
             for _ in range(depth):
