@@ -197,19 +197,19 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     for r in rows:
         r["break"] = False
     result = [rows[0]]
-    pending = rows[1:]
-    while pending:
-        stack = [(result[-1], pending[0])]
+    for target in rows[1:]:
+        stack = [(result[-1], target)]
         done = []
         while stack:
             p, q = stack.pop()
             mid = None
             if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
                 mid = _midpoint(ctx, p, q)
-                _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
-                near = np.asarray(near).reshape(1, -1)
-                frame = carried_frames(ctx.field, near[:, 0], mid["normal"][None])
                 turned = float(p["axis"] @ q["axis"]) < np.cos(CHECK_TURN)
+                if turned:
+                    _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
+                    near = np.asarray(near).reshape(1, -1)
+                    frame = carried_frames(ctx.field, near[:, 0], mid["normal"][None])
                 if turned and not _feasible_at(ctx.field, near, mid["axis"][None], frame)[0]:
                     # the turn passes a posture the A-maps refuse: write the rule's
                     # posture there if it is accepted and within the continuity
@@ -241,7 +241,6 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                 stack.append((p, mid))
         # ``done`` holds the points in pass order (left halves are popped first)
         result.extend(done)
-        pending = pending[1:]
     return {key: np.array([r[key] for r in result]) for key in [*out, "break"]}
 
 
