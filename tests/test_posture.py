@@ -237,6 +237,43 @@ def test_rule_flips_across_a_blocked_band_but_the_pass_stays_continuous(plane_sa
     assert np.allclose(V[: np.flatnonzero(x > 0)[0]], rule[: np.flatnonzero(x > 0)[0]])
 
 
+def _island_field(plane_samples, gap: bool):
+    """λ ≥ 40° feasible for x < 0; beyond, λ ≥ 2° (with ``gap``: only 2…6° and ≥ 40°)."""
+    lam = np.arange(0.0, 90.0 + 1e-9, 1.0)
+    right = plane_samples.points[:, 0] > 0.0
+    lm = np.where(right, 2.0, 40.0)[:, None] * np.ones((1, 72))
+    amap = synthetic_amap(lm)
+    if gap:
+        amap.feasible[np.ix_(right, np.arange(72), np.flatnonzero((lam > 6) & (lam < 40)))] = False
+    return posture_field(plane_samples, amap)
+
+
+def _tilts_deg(V):
+    return np.degrees(np.arccos(np.clip(V[:, 2], -1.0, 1.0)))  # plane: normal +Z
+
+
+@pytest.mark.parametrize("gap", [False, True])
+def test_a_lean_the_rule_has_left_ramps_down_or_jumps_back(plane_samples, gap):
+    """Leaving ground where only steep leans are feasible: with a feasible ramp the
+    axis comes down at most 5° per point; where the leans between are blocked it does
+    not stay 38° steeper than the rule (narrow strips) but jumps back to the rule."""
+    field = _island_field(plane_samples, gap)
+    x = np.linspace(-9.0, 9.0, 37)
+    P = np.column_stack([x, np.full_like(x, 0.3), np.zeros_like(x)])
+    d = np.tile([1.0, 0.0, 0.0], (len(x), 1))
+    rule, nearest = axes_at(field, P, d, return_nearest=True)
+    V = continuous_axes(field, nearest, rule)
+    assert _feasible_at(field, nearest, V).all()
+    tilt, far = _tilts_deg(V), x > 2.0
+    assert np.all(tilt[x < -1.0] >= 40.0 - 1e-9)
+    if gap:
+        assert np.all(tilt[far] <= 6.0 + 1e-9)  # back on the rule's side
+        assert np.count_nonzero(_steps_deg(V) > 5.0 + 1e-6) == 1  # one jump
+    else:
+        assert _steps_deg(V).max() < 5.0 + 1e-6
+        assert np.allclose(V[-5:], rule[-5:])  # down on the rule by the end
+
+
 def test_continuity_keeps_a_smooth_rule_unchanged(plane_samples):
     field = posture_field(plane_samples, synthetic_amap(np.full((plane_samples.m, 72), 10.0)))
     t = np.linspace(0.0, 1.5, 30)

@@ -81,15 +81,16 @@ def feeds_of(points: np.ndarray, normals: np.ndarray, reach: int = 1) -> np.ndar
 
 
 def pass_geometry(
-    ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=None, around: int = 1
+    ctx: PlanContext, uv: np.ndarray, reach: int = 1, max_step=None, around: int = AROUND
 ) -> dict:
     """CC points, normals, feeds and axes of a pass given by its parameters (n, 2).
 
     Axes: the §4.1 rule at each point (`posture.axes_at`), made continuous
     along the pass (`posture.continuous_axes`: no step of the rule larger than
     5° where a feasible posture nearer the previous axis exists). ``around``: how
-    many of the nearest samples' A-maps must accept each posture (1 while
-    planning; `posture.AROUND` for the written pass, `finish_pass`).
+    many of the nearest samples' A-maps must accept each posture (default
+    `posture.AROUND`, the written pass's rule: planning and `finish_pass` see the
+    same postures).
     """
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
@@ -120,7 +121,7 @@ def station_index(ctx: PlanContext, uv: np.ndarray):
     return stations, rows, np.full(len(stations), CONTINUITY_STEP)
 
 
-def station_geometry(ctx: PlanContext, uv: np.ndarray, around: int = 1):
+def station_geometry(ctx: PlanContext, uv: np.ndarray, around: int = AROUND):
     """`pass_geometry` over a pass's stations (feeds from `FEED_REACH` stations either
     side, continuity limits of `station_index`): the postures the pass is cut with.
 
@@ -138,10 +139,11 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     when the next pass was placed (`adjacent.candidates`, `adjacent.Coverage`),
     so the scallop the plan promised is the one it cuts. (Over the CC points
     alone, up to 2R apart, the continuity rule's 5° steps and the feeds differ.)
-    The written postures must be accepted by the A-maps of all `posture.AROUND`
-    samples around each station (planning asks only the nearest one: asking all
-    four there steps λ and perturbs the S-map's directions; on the chair seat a
-    posture the nearest sample alone accepted gouged by 0.023 mm).
+    The postures must be accepted by the A-maps of all `posture.AROUND` samples
+    around each station, while planning too (on the chair seat a posture the
+    nearest sample alone accepted gouged by 0.023 mm; planning with the nearest
+    sample alone placed the next pass for strips up to 5× wider than the written
+    postures cut, and left a 3 mm uncut crescent where two fronts met).
     Upright points (λ = 0) are placed at the λ → 0⁺ limit toward the feed
     (`cutter.cl_point`'s ``lean``), so the tip never jumps by R − r_f.
 

@@ -59,6 +59,15 @@ step to the next exceeds the limit takes, if one exists, its feasible cell
 within the limit of the next axis that is nearest its own; the backward result
 is kept only if it lowers the pass's largest step.
 
+Continuity does not hold a lean the rule has left (`STUCK_LIMIT`): where the kept
+axis leans more than 20° beyond the rule's and no cell within the step brings it
+a quarter step nearer the rule (the leans in between are blocked: an island of
+steep leans), the point takes the rule's axis, a jump that `plan.refine_tips`
+turns into a break of the written pass. On the chair seat a pass leaving the
+arch kept its 37–51° lean for 75 mm where the rule leans 3° (the low leans'
+cells were refused by one of the four samples around): its strips narrowed from
+5 to 1 mm and left a 3 mm wide uncut crescent beside the next pass.
+
 Directions: a cutting direction is a 3-D vector; at each sample it is projected
 onto the sample's tangent plane. `tangent_from_beta` gives the tangent with a
 given angle β in the part X–Y plane (DESIGN.md §3).
@@ -80,6 +89,11 @@ NEIGHBOURS = 12
 #: of the sample-grid cell it lies in; ours, see `_feasible_at`)
 AROUND = 4
 CONTINUITY_STEP = np.radians(5.0)
+#: how much more than the rule's the kept axis may lean where no cell within the
+#: step brings it nearer (`continuous_axes`: beyond it, the axis jumps to the rule)
+STUCK_LIMIT = np.radians(20.0)
+#: the least fraction of the step a kept axis must gain toward the rule's per point
+STUCK_GAIN = 0.25
 
 
 def tangent_from_beta(normals: np.ndarray, beta: np.ndarray) -> np.ndarray:
@@ -492,6 +506,14 @@ def continuous_axes(
         close = to_prev >= cos_step
         if close.any():
             j = int(np.flatnonzero(close)[np.argmax(cand[close] @ axes[i])])
+            excess = _angle(float(prev @ normals[i])) - _angle(float(axes[i] @ normals[i]))
+            if excess > STUCK_LIMIT:
+                gain = _angle(float(axes[i] @ prev)) - _angle(float(cand[j] @ axes[i]))
+                if gain < STUCK_GAIN * float(np.arccos(cos_step)):
+                    # stuck leaning far more than the rule (no cell within the step
+                    # leads back down): jump to the rule's axis rather than cut with
+                    # the narrow strips of a steep lean
+                    continue
         else:
             j = int(np.argmax(to_prev))
         out[i] = cand[j]
@@ -511,6 +533,10 @@ def continuous_axes(
     if _max_turn(back) < _max_turn(out):
         out = back
     return out
+
+
+def _angle(cos: float) -> float:
+    return float(np.arccos(min(1.0, max(-1.0, cos))))
 
 
 def _max_turn(axes: np.ndarray) -> float:
