@@ -360,3 +360,48 @@ def test_link_order_a_much_nearer_end_beats_a_small_turn():
     assert order[:2] == [0, 2]
     # the turn counts: 1 mm + 3° costs more than the bare 1 mm
     assert link_cost(first["cl"][-1], z, near["cl"][0], near["axis"][0]) > 1.0 + 1e-6
+
+
+# ---------------------------------------------------------------------------
+# a break leaves no ground uncut
+
+
+def _two_sides_context():
+    """A plane whose A-maps allow λ ≥ 30° only in the θ windows 80…100° (lean +Y) and
+    260…280° (lean −Y): a pass along +X cannot turn from one side to the other."""
+    surf = analytic.plane(20.0, 10.0)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
+    th = np.arange(72) * 5.0
+    lm = np.full((smp.m, 72), np.nan)
+    lm[:, ((th >= 80) & (th <= 100)) | ((th >= 260) & (th <= 280))] = 30.0
+    return stage.make_context(surf, smp, synthetic_amap(lm), Cutter(3.0, 1.0, 30.0),
+                              Tolerances(TAU, 0.05, TAU_IN))  # fmt: skip
+
+
+def test_a_break_splits_the_gap_so_the_pieces_meet():
+    ctx = _two_sides_context()
+    x = np.array([-6.0, -2.0, 2.0])
+    uv = np.column_stack([(x + 10.0) / 20.0, np.full(3, 0.5)])
+    g = ctx.patch.local(uv)
+    cc, n = g["S"], g["n"]
+    feed = np.tile([1.0, 0.0, 0.0], (3, 1))
+    s = math.sin(math.radians(30.0))
+    c = math.cos(math.radians(30.0))
+    axis = np.array([[0.0, s, c], [0.0, s, c], [0.0, -s, c]])  # +Y, +Y, then −Y
+    src = {"uv": uv, "cc": cc, "normal": n, "feed": feed, "axis": axis,
+           "cl": cl_point(ctx.cutter, cc, n, axis, lean=feed)}  # fmt: skip
+    out = P.refine_tips(ctx, src)
+    assert out["break"].sum() == 1
+    first, second = P.split_at_breaks(out)
+    # the pieces meet: the first ends where the second starts (the gap's midpoint)
+    assert np.allclose(first["cc"][-1], second["cc"][0], atol=1e-12)
+    assert np.allclose(first["cc"][-1], 0.5 * (cc[1] + cc[2]), atol=1e-9)
+    # each piece keeps its side's posture up to there, with its own CL point
+    assert np.allclose(first["axis"], axis[0], atol=1e-12)
+    assert np.allclose(second["axis"], axis[2], atol=1e-12)
+    for piece in (first, second):
+        tips = cl_point(ctx.cutter, piece["cc"], piece["normal"], piece["axis"],
+                        lean=piece["feed"])  # fmt: skip
+        assert np.allclose(piece["cl"], tips, atol=1e-9)
+    # together they cover the pass from its first CC point to its last
+    assert np.allclose(first["cc"][0], cc[0]) and np.allclose(second["cc"][-1], cc[-1])

@@ -31,6 +31,7 @@ from sculptcam.toolpath.posture import (
     axes_at,
     carried_frames,
     continuous_axes,
+    feasible_cell_axes,
 )
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Patch, subdivide, unit
@@ -204,6 +205,9 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
         done = []
         while stack:
             p, q = stack.pop()
+            if p is None:  # a break's first point: written as it is
+                done.append(q)
+                continue
             mid = None
             if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
                 mid = _midpoint(ctx, p, q)
@@ -231,7 +235,17 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                         stack.append((p, mid))
                         continue
                     if float(p["axis"] @ q["axis"]) < cos_step:
-                        done.append(dict(q, **{"break": True}))
+                        # the pass breaks between p and q: the piece before ends at
+                        # the midpoint with (nearly) p's posture, the piece after
+                        # starts there with q's, so no ground between them is left
+                        # uncut; both halves are refined again (they may break
+                        # nearer p or q), down to MIN_TIP_STEP
+                        left = _posture_near(ctx, mid, p["axis"], near, frame)
+                        right = dict(_posture_near(ctx, mid, q["axis"], near, frame))
+                        right["break"] = True
+                        stack.append((right, q))
+                        stack.append((None, right))
+                        stack.append((p, left))
                         continue
                 dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
                 if -tau_in <= dev <= ctx.tau:
@@ -262,6 +276,17 @@ def split_at_breaks(out: dict) -> list[dict]:
         if b - a >= 2:
             pieces.append({k: np.asarray(out[k])[a:b] for k in keys})
     return pieces
+
+
+def _posture_near(ctx, point: dict, axis, near, frame) -> dict:
+    """``point`` with ``axis`` if the A-maps around it (``near`` (1, A), carried
+    ``frame``) accept it there, else with their usable cell nearest ``axis``."""
+    if _feasible_at(ctx.field, near, axis[None], frame)[0]:
+        return _with_axis(ctx, point, axis)
+    cells = feasible_cell_axes(ctx.field, int(near[0, 0]), frame[0], also=near[0, 1:])
+    if cells.shape[0] == 0:
+        return _with_axis(ctx, point, axis)
+    return _with_axis(ctx, point, cells[int(np.argmax(cells @ axis))])
 
 
 def _with_axis(ctx, point: dict, axis: np.ndarray) -> dict:
