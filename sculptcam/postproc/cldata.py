@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from sculptcam.errors import InputError
+from sculptcam.postproc.cells import Cells
 
 #: how far from 1 an axis length may be before it is an error
 UNIT_TOL = 1e-6
@@ -217,6 +218,9 @@ class ClearancePoints:
 
     The tool is a ρ-column unbounded upward: the spindle continues the holder's
     top (the A-map's model, docs/amap.md), so nothing is ever above the tool.
+
+    cells : `cells.Cells` of ``points`` (made here): the link sweeps skip the
+        cells that cannot come near the tool
     """
 
     points: np.ndarray
@@ -224,6 +228,7 @@ class ClearancePoints:
     spacing: float
     fine: ClearancePoints | None = None
     profile: tuple[tuple[float, float], ...] | None = None
+    cells: Cells = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=float).reshape(-1, 3)
@@ -232,6 +237,7 @@ class ClearancePoints:
         if not (self.radius > 0 and self.spacing >= 0):
             raise ValueError(f"need radius > 0 and spacing ≥ 0, got {self.radius}, {self.spacing}")
         object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "cells", Cells.of(pts))
 
 
 #: mm, obstacle mesh sample spacing for `job_clearance_points`
