@@ -243,6 +243,62 @@ def _profile_height(profile, dist, pad) -> np.ndarray:
     return h
 
 
+#: mm, slack on the cell bounds of the link sweeps (`cells.Cells`): far above the
+#: rounding of the coordinates compared, far below anything a link height notices
+CULL_EPS = 1e-6
+#: poses whose points `_rotation_sweep` computes together (at least 2, see there)
+SWEEP_GROUP = 8
+
+
+def _rotation_poses(machine, q_from, da, dc, s):
+    """Formula rotations and shifts of the table at poses ``s`` ∈ [0, 1] of a turn.
+
+    A table point at ``rel`` from the C centre is at machine ``rot @ rel + shift``
+    (formula coordinates): Rx(a) Rz(c) rel + r + d − Rx(a) d, with A and C moving
+    joint-linearly from ``q_from``'s by ``da``, ``dc`` (program radians).
+
+    Returns
+    -------
+    rot : (poses, 3, 3) float; shift : (poses, 3) float, mm
+    """
+    sign = np.asarray(machine.directions, dtype=float)
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    a = (q_from[3] + s * da) * sign[3]
+    c = (q_from[4] + s * dc) * sign[4]
+    ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
+    rot = np.zeros((len(s), 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1] = cc, -sc
+    rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = ca * sc, ca * cc, -sa
+    rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = sa * sc, sa * cc, ca
+    shift = r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
+    return rot, shift
+
+
+def _pose_groups(count: int, per: int, size: int) -> np.ndarray:
+    """(groups, 2) int: [start, stop) pose ranges, chunks of ``per`` cut in pieces of ``size``.
+
+    A piece has at least two poses unless its chunk has one: a matrix product
+    gives every entry the same bits for any choice of its rows and columns,
+    but only while there are at least two of each (one column is another BLAS
+    routine). So `_rotation_sweep`'s values are those of a plain sweep over
+    every point in chunks of ``per`` poses, to the bit.
+    """
+    out = []
+    for c0 in range(0, count, per):
+        c1 = min(count, c0 + per)
+        cuts = [*range(c0, c1, size), c1]
+        if len(cuts) > 2 and cuts[-1] - cuts[-2] == 1:
+            del cuts[-2]
+        out.extend(zip(cuts[:-1], cuts[1:], strict=True))
+    return np.array(out, dtype=int).reshape(-1, 2)
+
+
+def _two_rows(rows) -> np.ndarray:
+    """Point indices for a matrix product: one row alone is repeated (see `_pose_groups`)."""
+    return np.r_[rows, rows] if len(rows) == 1 else rows
+
+
 def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> float:
     """Formula Z of the highest scene point that can reach the tool while A, C turn.
 
@@ -268,42 +324,43 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
 
     Without ``known_xy`` (the program's first link: XY unknown at the start)
     every sample counts.
+
+    Culling (the answer is the same, to the bit, as over every sample at every
+    pose): the samples are grouped in cells (``scene.cells``), each of which
+    bounds what its samples need at each pose (`_rotation_bounds`). The poses
+    are taken in groups (`_pose_groups`), highest bound first, and in each only
+    the samples of the cells whose bound beats the highest need found so far;
+    a group whose bound does not is skipped, and so are all after it.
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
-    pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
-    da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
-    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
-    r = np.asarray(machine.rot_point, dtype=float)
-    d = np.array([0.0, machine.y_offset, machine.z_offset])
-    rel = pts + np.asarray(origin, dtype=float) - r  # table frame, from the C centre
-    reach = np.linalg.norm(rel, axis=1) + float(np.linalg.norm(d))
-    mu = (abs(da) + abs(dc)) / n * reach  # (points,): most a point moves between samples
-    s = np.linspace(0.0, 1.0, n + 1)
-    sign = np.asarray(machine.directions, dtype=float)
-    tool = np.asarray(xy, dtype=float) * sign[:2]  # formula XY of the tool axis
+    rel, mu, rot, shift = _turn_samples(machine, scene, origin, q_from, q_to)
+    n = len(rot) - 1
+    per = max(1, LINK_CHUNK // max(1, len(rel)))
     best = -np.inf
-    per = max(1, LINK_CHUNK // max(1, len(pts)))
-    for i0 in range(0, n + 1, per):
-        si = s[i0 : i0 + per]
-        # formula angles; machine point = Rx(a) Rz(c) rel + r + d − Rx(a) d
-        a = (q_from[3] + si * da) * sign[3]
-        c = (q_from[4] + si * dc) * sign[4]
-        ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
-        rot = np.zeros((len(si), 3, 3))
-        rot[:, 0, 0], rot[:, 0, 1] = cc, -sc
-        rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = ca * sc, ca * cc, -sa
-        rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = sa * sc, sa * cc, ca
-        shift = (
-            r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
-        )
-        z = rel @ rot[:, 2, :].T + shift[:, 2]  # (points, poses)
-        pad = np.broadcast_to((sigma + mu)[:, None], z.shape)
-        if not known_xy:
-            best = max(best, float((z + pad).max()))
-            continue
-        x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
-        y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
+    if not known_xy:
+        for i0 in range(0, n + 1, per):
+            rt, sh = rot[i0 : i0 + per], shift[i0 : i0 + per]
+            z = rel @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
+            best = max(best, float((z + (sigma + mu)[:, None]).max()))
+        return best
+    cells = scene.cells
+    if cells.count == 0:
+        return best
+    tool = np.asarray(xy, dtype=float) * machine.directions[:2]  # formula XY of the tool axis
+    bound = _rotation_bounds(machine, scene, origin, xy, mu, rot, shift)
+    groups = _pose_groups(n + 1, per, SWEEP_GROUP)
+    group_bound = np.maximum.reduceat(bound.max(axis=0), groups[:, 0])
+    for g in np.argsort(-group_bound, kind="stable"):
+        if not group_bound[g] > best:
+            break  # this group and all after it cannot beat best
+        g0, g1 = groups[g]
+        rows = _two_rows(cells.members(np.flatnonzero(bound[:, g0:g1].max(axis=1) > best)))
+        rr, rt, sh = rel[rows], rot[g0:g1], shift[g0:g1]
+        z = rr @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
+        pad = np.broadcast_to((sigma + mu[rows])[:, None], z.shape)
+        x = rr @ rt[:, 0, :].T + (sh[:, 0] - tool[0])
+        y = rr @ rt[:, 1, :].T + (sh[:, 1] - tool[1])
         near = x * x + y * y < (rho + pad) ** 2
         if not near.any():
             continue
@@ -313,6 +370,61 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
         h = _profile_height(profile, np.sqrt(x[near] ** 2 + y[near] ** 2), pn)
         best = max(best, float((zn + pn - h).max()))
     return best
+
+
+def _turn_samples(machine, scene, origin, q_from, q_to):
+    """What `_rotation_sweep` samples of a turn from ``q_from``'s A, C to ``q_to``'s.
+
+    Returns
+    -------
+    rel : (points, 3) float, mm, the scene points in the table frame from the C centre
+    mu : (points,) float, mm, the most each point moves between two poses
+    rot, shift : (poses, 3, 3), (poses, 3): the n + 1 poses (`_rotation_poses`)
+    """
+    da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
+    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    rel = scene.points + np.asarray(origin, dtype=float) - r
+    reach = np.linalg.norm(rel, axis=1) + float(np.linalg.norm(d))
+    mu = (abs(da) + abs(dc)) / n * reach
+    rot, shift = _rotation_poses(machine, q_from, da, dc, np.linspace(0.0, 1.0, n + 1))
+    return rel, mu, rot, shift
+
+
+def _rotation_bounds(machine, scene, origin, xy, mu, rot, shift) -> np.ndarray:
+    """(cells, poses) float, mm: the most a sample of each cell needs at each pose of a turn.
+
+    A sample p of cell k (``scene.cells``: centre c, radius R) at pose i counts
+    in `_rotation_sweep` with z_p + σ + μ_p − h(d_p) where d_p < ρ + σ + μ_p, d_p
+    its XY distance from the tool axis. The motion is rigid, so |z_p − z_c| ≤ R
+    and d_p ≥ d_c − R; with μ_k ≥ μ_p the cell's largest motion and h
+    nondecreasing in d − pad, that is at most z_c + R + σ + μ_k − h(d_c − R)
+    (with σ + μ_k as the pad), and needs d_c < ρ + σ + μ_k + R; −inf where not.
+    R is grown by CULL_EPS for the rounding.
+    """
+    profile = scene.profile or ((0.0, float(scene.radius)),)
+    sigma, rho = float(scene.spacing), float(scene.radius)
+    cells = scene.cells
+    tool = np.asarray(xy, dtype=float) * machine.directions[:2]
+    relc = cells.centre + (np.asarray(origin, dtype=float) - np.asarray(machine.rot_point))
+    grow = (cells.radius + CULL_EPS)[:, None]
+    pad_k = sigma + cells.cell_max(mu)[:, None]
+    bound = np.empty((cells.count, len(rot)))
+    per = max(1, LINK_CHUNK // max(1, cells.count))
+    for i0 in range(0, len(rot), per):
+        rt, sh = rot[i0 : i0 + per], shift[i0 : i0 + per]
+        x = relc @ rt[:, 0, :].T + (sh[:, 0] - tool[0])
+        y = relc @ rt[:, 1, :].T + (sh[:, 1] - tool[1])
+        z = relc @ rt[:, 2, :].T + sh[:, 2]
+        dist = np.sqrt(x * x + y * y)
+        top = z + grow + pad_k - _profile_height(profile, dist - grow, pad_k)
+        bound[:, i0 : i0 + per] = np.where(dist < rho + pad_k + grow, top, -np.inf)
+    return bound
+
+
+#: cells `_traverse_sweep` computes first (the batches double after)
+TRAVERSE_BATCH = 8
 
 
 def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
@@ -326,21 +438,55 @@ def _traverse_sweep(machine, scene, origin, q, xy0, xy1) -> float:
     when there are: one pose is cheap, and a small σ keeps a wall that stands
     next to the holder (at the holder clearance) from counting when the tool
     moves away from it.
+
+    Culling (the same answer as over every sample, to the bit): the cells of
+    samples are taken highest bound first (`_traverse_bounds`), until the next
+    bound does not beat the highest need found.
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
     scene = scene.fine if scene.fine is not None else scene
     pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
     sign = np.asarray(machine.directions, dtype=float)
-    j = joints_from_angles(machine, pts, q[3], q[4], origin)
     p0 = np.asarray(xy0, dtype=float) * sign[:2]
     p1 = np.asarray(xy1, dtype=float) * sign[:2]
-    dist = _segment_distance(j[:, :2] * sign[:2], p0, p1)
-    near = dist < rho + sigma
-    if not near.any():
-        return -np.inf
-    z = _zk(machine, j)[near]
-    return float((z + sigma - _profile_height(profile, dist[near], sigma)).max())
+    best = -np.inf
+    if scene.cells.count == 0:
+        return best
+    bound = _traverse_bounds(machine, scene, profile, origin, q, p0, p1)
+    order = np.argsort(-bound, kind="stable")
+    i, size = 0, TRAVERSE_BATCH
+    while i < len(order) and bound[order[i]] > best:
+        batch = order[i : i + size]
+        i, size = i + size, 2 * size
+        rows = _two_rows(scene.cells.members(batch[bound[batch] > best]))
+        j = joints_from_angles(machine, pts[rows], q[3], q[4], origin)
+        dist = _segment_distance(j[:, :2] * sign[:2], p0, p1)
+        near = dist < rho + sigma
+        if near.any():
+            z = _zk(machine, j)[near]
+            need = z + sigma - _profile_height(profile, dist[near], sigma)
+            best = max(best, float(need.max()))
+    return best
+
+
+def _traverse_bounds(machine, scene, profile, origin, q, p0, p1) -> np.ndarray:
+    """(cells,) float, mm: the most a sample of each cell needs on a traverse (`_traverse_sweep`).
+
+    ``scene`` the samples used (the fine ones), ``p0``, ``p1`` the formula XY
+    ends. A cell (centre c, radius R) at machine XY distance d_c from the
+    segment and at z_c: its samples are within R of that (a rigid motion), so
+    they need at most z_c + R + σ − h(d_c − R), h nondecreasing; none of them
+    is near where d_c ≥ ρ + σ + R (−inf). R is grown by CULL_EPS for the rounding.
+    """
+    sigma, rho = float(scene.spacing), float(scene.radius)
+    sign = np.asarray(machine.directions, dtype=float)
+    cells = scene.cells
+    jc = joints_from_angles(machine, cells.centre, q[3], q[4], origin)
+    grow = cells.radius + CULL_EPS
+    dist = _segment_distance(jc[:, :2] * sign[:2], p0, p1)
+    top = _zk(machine, jc) + grow + sigma - _profile_height(profile, dist - grow, sigma)
+    return np.where(dist < rho + sigma + grow, top, -np.inf)
 
 
 def _top(machine) -> float:
@@ -471,6 +617,12 @@ def _route_sweep(machine, scene, origin, q_from, route) -> float:
 LOW_LINK_STEP = 0.25
 
 
+#: poses `_low_link_clear` tests together against the samples of the cells near them
+LOW_LINK_GROUP = 16
+#: poses whose cells `_low_link_clear` tests at once
+LOW_LINK_BLOCK = 128
+
+
 def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     """The tool clears the scene on a low link.
 
@@ -486,6 +638,10 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     motion and the sample spacing, the largest radius within that distance along
     the axis — against the scene's dense samples (``scene.fine``), culled to
     those that can come that near at all.
+
+    Culling (the same verdict as testing every sample at every pose): only the
+    samples and poses `_low_link_batches` yields are tested, a batch at a time
+    (a link that hits usually does so early).
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
     scene = scene.fine if scene.fine is not None else scene
@@ -494,43 +650,126 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     b = np.array(q_to, dtype=float)
     a[2] += clearance * sign[2]
     b[2] += clearance * sign[2]
+    sigma = float(scene.spacing)
+    for _, q, rows, mu in _low_link_batches(machine, scene, profile, origin, a, b):
+        if _low_link_hits(machine, origin, profile, sigma, q, scene.points[rows], mu):
+            return False
+    return True
+
+
+def _low_link_batches(machine, scene, profile, origin, a, b):
+    """The poses and samples `_low_link_clear` tests, in batches.
+
+    ``scene`` the samples used (the fine ones), ``a``, ``b`` the program joints
+    of the move (lifted). First the samples that can come near the tool at all
+    (`_low_link_near`); they set the poses (no sample moves more than
+    LOW_LINK_STEP between two). Then, LOW_LINK_BLOCK poses at a time, the cells
+    (``scene.cells``, centre and radius R) of those samples that can touch
+    the tool at each pose: a sample within R of the centre (a rigid motion),
+    with μ_k ≥ μ_p, touches only if the centre does with R added to the pad
+    σ + μ_k, against the widest part of the tool within that pad along the
+    axis. R is grown by CULL_EPS for the rounding.
+
+    Yields
+    ------
+    at : (poses,) int, the poses' numbers (0 … n, of n + 1 from ``a`` to ``b``)
+    q : (poses, 5) float, their program joints
+    rows : (points,) int, indices of the samples (``scene.points``) to test there
+    mu : (points,) float, mm, those samples' motion between poses
+    """
+    sign = np.asarray(machine.directions, dtype=float)
+    sigma = float(scene.spacing)
+    idx, reach, travel, turn = _low_link_near(machine, scene, origin, a, b)
+    if len(idx) == 0:
+        return
+    cells = scene.cells
+    reach = reach[idx]
+    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
+    mu = (travel + turn * reach) / n  # (points,)
+    s = np.linspace(0.0, 1.0, n + 1)
+    tops = [z for z, _ in profile[1:]] + [math.inf]
+    sub = cells.subset(idx)
+    grow = sub.radius + CULL_EPS
+    pad_k = sigma + sub.cell_max(mu)
+    block = max(1, min(LOW_LINK_BLOCK, LINK_CHUNK // sub.count))
+    for i0 in range(0, n + 1, block):
+        q = a + s[i0 : i0 + block, None] * (b - a)
+        j = joints_from_angles(machine, sub.centre[None], q[:, 3:4], q[:, 4:5], origin)
+        j = j[..., :3] * sign[:3]
+        tool = q[:, :3] * sign[:3]
+        dz = j[..., 2] - tool[:, 2:3]
+        lo, hi = dz - grow - pad_k, dz + grow + pad_k
+        rad = np.zeros(dz.shape)
+        for (z0, radius), z1 in zip(profile, tops, strict=True):
+            rad = np.where((hi >= z0) & (lo < z1), np.maximum(rad, radius), rad)
+        dist = np.hypot(j[..., 0] - tool[:, :1], j[..., 1] - tool[:, 1:2])
+        touch = (dist < rad + pad_k + grow) & (hi >= 0.0)  # (poses, cells)
+        poses = np.flatnonzero(touch.any(axis=1))
+        for g0 in range(0, len(poses), LOW_LINK_GROUP):
+            at = poses[g0 : g0 + LOW_LINK_GROUP]
+            rows = sub.members(np.flatnonzero(touch[at].any(axis=0)))
+            # the joints as a plain pass over all poses computes them (a + s (b − a))
+            yield i0 + at, a + s[i0 + at, None] * (b - a), idx[rows], mu[rows]
+
+
+def _low_link_near(machine, scene, origin, a, b):
+    """The samples that can come near the low link's tool at all (`_low_link_batches`).
+
+    Those within their whole motion (+ ρ + σ) of the tool column at ``a``: found
+    for the cells of samples first (the centre, grown by the cell's radius R
+    and with its largest motion), then exactly for the samples of the cells left.
+
+    Returns
+    -------
+    idx : (m,) int, ascending, indices of the samples (``scene.points``)
+    reach : (points,) float, mm, each sample's distance from the rotary centres
+        (|p + W − r| + |d|)
+    travel : float, mm, the tool's travel; turn : float, rad, |ΔA| + |ΔC|
+    """
+    sign = np.asarray(machine.directions, dtype=float)
     sigma, rho = float(scene.spacing), float(scene.radius)
     r = np.asarray(machine.rot_point, dtype=float)
     d = np.array([0.0, machine.y_offset, machine.z_offset])
     travel = float(np.linalg.norm(b[:3] - a[:3]))
     turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
-    pts = scene.points
+    pts, cells = scene.points, scene.cells
     reach = np.linalg.norm(pts + np.asarray(origin, dtype=float) - r, axis=1)
     reach += float(np.linalg.norm(d))
-    # cull: a point farther than its whole motion (+ ρ + σ) from the column at the start
-    j0 = joints_from_angles(machine, pts, a[3], a[4], origin)[:, :3] * sign[:3]
+    if cells.count == 0:
+        return np.zeros(0, dtype=int), reach, travel, turn
     t0 = a[:3] * sign[:3]
-    motion = travel + turn * reach
+    jc = joints_from_angles(machine, cells.centre, a[3], a[4], origin)[:, :3] * sign[:3]
+    grow = cells.radius + CULL_EPS
+    motion_k = travel + turn * cells.cell_max(reach)
+    maybe = np.hypot(jc[:, 0] - t0[0], jc[:, 1] - t0[1]) < rho + sigma + motion_k + grow
+    maybe &= jc[:, 2] - t0[2] + grow >= -(sigma + motion_k)
+    idx = cells.members(np.flatnonzero(maybe))
+    j0 = joints_from_angles(machine, pts[idx], a[3], a[4], origin)[:, :3] * sign[:3]
+    motion = travel + turn * reach[idx]
     near = np.hypot(j0[:, 0] - t0[0], j0[:, 1] - t0[1]) < rho + sigma + motion
     near &= j0[:, 2] - t0[2] >= -(sigma + motion)
-    if not near.any():
-        return True
-    pts, reach = pts[near], reach[near]
-    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
-    mu = (travel + turn * reach) / n  # (points,)
-    s = np.linspace(0.0, 1.0, n + 1)
-    per = max(1, LINK_CHUNK // max(1, len(pts)))
+    return np.sort(idx[near]), reach, travel, turn
+
+
+def _low_link_hits(machine, origin, profile, sigma, q, pts, mu) -> bool:
+    """Whether a sample ``pts`` (part frame) touches the low link's tool at a pose ``q``.
+
+    q : (poses, 5) program joints; mu : (points,) mm, each sample's motion
+    between poses. The tool is grown by σ + μ (`_low_link_clear`).
+    """
+    sign = np.asarray(machine.directions, dtype=float)
     tops = [z for z, _ in profile[1:]] + [math.inf]
-    for i0 in range(0, n + 1, per):
-        q = a + s[i0 : i0 + per, None] * (b - a)  # (poses, 5) program joints
-        j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], origin)
-        j = j[..., :3] * sign[:3]  # (poses, points, 3) formula machine coordinates
-        tool = q[:, :3] * sign[:3]
-        dx, dy = j[..., 0] - tool[:, :1], j[..., 1] - tool[:, 1:2]
-        dz = j[..., 2] - tool[:, 2:3]
-        pad = sigma + mu
-        rad = np.zeros(dz.shape)
-        for (z0, radius), z1 in zip(profile, tops, strict=True):
-            over = (dz + pad >= z0) & (dz - pad < z1)
-            rad = np.where(over, np.maximum(rad, radius), rad)
-        if np.any((dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)):
-            return False
-    return True
+    j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], origin)
+    j = j[..., :3] * sign[:3]  # (poses, points, 3) formula machine coordinates
+    tool = q[:, :3] * sign[:3]
+    dx, dy = j[..., 0] - tool[:, :1], j[..., 1] - tool[:, 1:2]
+    dz = j[..., 2] - tool[:, 2:3]
+    pad = sigma + mu
+    rad = np.zeros(dz.shape)
+    for (z0, radius), z1 in zip(profile, tops, strict=True):
+        over = (dz + pad >= z0) & (dz - pad < z1)
+        rad = np.where(over, np.maximum(rad, radius), rad)
+    return bool(np.any((dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)))
 
 
 def _plan_link(
