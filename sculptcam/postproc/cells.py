@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 #: mm, edge of the grid cells `Cells.of` groups scene points in
-CELL_SIZE = 6.0
+CELL_SIZE = 12.0
 
 
 @dataclass(frozen=True)

@@ -268,10 +268,22 @@ def job_clearance_points(
     InputError
         Naming the surface or obstacle file when it cannot be read.
     """
-    from sculptcam.geometry.scene import obstacle_points, sample_margin
+    from sculptcam.geometry.scene import load_obstacle
     from sculptcam.geometry.surface import load_surface
 
+    # each file read once for both samplings
     surface = load_surface(job.surface.file, job.surface.index)
+    meshes = [load_obstacle(path) for path in job.obstacles]
+    dense = None
+    if fine:
+        dense = _clearance_points(job.cutter, surface, meshes, mesh_spacing / 2.0, 2 * n - 1, None)
+    return _clearance_points(job.cutter, surface, meshes, mesh_spacing, n, dense)
+
+
+def _clearance_points(cutter, surface, meshes, mesh_spacing, n, fine) -> ClearancePoints:
+    """`job_clearance_points` for a surface and obstacle meshes already read."""
+    from sculptcam.geometry.scene import sample_margin, sample_mesh
+
     s, t = np.meshgrid(np.linspace(0.0, 1.0, n), np.linspace(0.0, 1.0, n), indexing="ij")
     u, v = surface.from_normalized(s, t)
     grid = np.asarray(surface.evaluate(u, v), dtype=float).reshape(n, n, 3)
@@ -281,19 +293,18 @@ def job_clearance_points(
     )
     parts = [grid.reshape(-1, 3)]
     spacing = diag
-    if job.obstacles:
-        parts.append(obstacle_points(job.obstacles, mesh_spacing))
+    if meshes:
+        # as `scene.obstacle_points` samples them
+        parts.append(np.concatenate([sample_mesh(mesh, mesh_spacing) for mesh in meshes]))
         spacing = max(spacing, sample_margin(mesh_spacing))
-    cutter = job.cutter
     radius = max([cutter.radius, *(h.radius for h in cutter.holder)])
-    dense = job_clearance_points(job, mesh_spacing / 2.0, 2 * n - 1, False) if fine else None
     profile = [(0.0, float(cutter.radius))]
     z = float(cutter.length)
     for h in cutter.holder:
         profile.append((z, float(h.radius)))
         z += float(h.length)
     return ClearancePoints(
-        np.concatenate(parts), float(radius), float(spacing), dense, tuple(profile)
+        np.concatenate(parts), float(radius), float(spacing), fine, tuple(profile)
     )
 
 
