@@ -323,10 +323,24 @@ def test_low_link_verdict_equals_the_plain_check_at_chunk_edges(monkeypatch):
     assert 0 < sum(verdicts) < len(verdicts)
 
 
-def _plain_needs(machine, scene, origin, xy, rel, mu, rot, shift):
+def _plain_needs(machine, scene, origin, xy, q0, q1):
     """(points, poses): what each sample needs at each pose of a turn (−inf: not near)."""
     profile = scene.profile or ((0.0, float(scene.radius)),)
     sigma, rho = float(scene.spacing), float(scene.radius)
+    da, dc = q1[3] - q0[3], q1[4] - q0[4]
+    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / post.LINK_STEP - 1e-9)))
+    s = np.linspace(0.0, 1.0, n + 1)
+    a, c = (q0[3] + s * da) * machine.directions[3], (q0[4] + s * dc) * machine.directions[4]
+    ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
+    rot = np.zeros((n + 1, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1] = cc, -sc
+    rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = ca * sc, ca * cc, -sa
+    rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = sa * sc, sa * cc, ca
+    r = np.asarray(machine.rot_point)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    shift = r + d - np.stack([0 * a, ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
+    rel = scene.points + origin - r
+    mu = (abs(da) + abs(dc)) / n * (np.linalg.norm(rel, axis=1) + np.linalg.norm(d))
     tool = np.asarray(xy, dtype=float) * machine.directions[:2]
     x = np.einsum("pk,ik->pi", rel, rot[:, 0, :]) + (shift[:, 0] - tool[0])
     y = np.einsum("pk,ik->pi", rel, rot[:, 1, :]) + (shift[:, 1] - tool[1])
@@ -334,7 +348,7 @@ def _plain_needs(machine, scene, origin, xy, rel, mu, rot, shift):
     pad = (sigma + mu)[:, None]
     dist = np.sqrt(x * x + y * y)
     need = z + pad - _profile_height(profile, dist, pad)
-    return np.where(dist < rho + pad, need, -np.inf)
+    return np.where(dist < rho + pad, need, -np.inf), mu
 
 
 @pytest.mark.parametrize("mach", MACHINES, ids=["xyzac-trt", "reversed"])
@@ -347,9 +361,10 @@ def test_rotation_cell_bounds_hold_every_sample_at_every_pose(mach):
         q0 = _pose(rng)
         q1 = q0 + np.r_[0, 0, 0, np.radians(rng.uniform(-40, 40, 2))]
         xy = q0[:2] if trial % 3 else rng.uniform(-60, 60, 2)
-        rel, mu, rot, shift = post._turn_samples(mach, scene, origin, q0, q1)
-        bound = post._rotation_bounds(mach, scene, origin, xy, mu, rot, shift)
-        need = _plain_needs(mach, scene, origin, xy, rel, mu, rot, shift)
+        step, rot, shift = post._turn(mach, q0, q1)
+        bound = post._rotation_bounds(mach, scene, origin, xy, step, rot, shift)
+        need, mu = _plain_needs(mach, scene, origin, xy, q0, q1)
+        assert need.shape == bound[scene.cells.cell].shape
         cell_bound = bound[scene.cells.cell]  # (points, poses)
         near = np.isfinite(need)
         assert near.any()

@@ -333,12 +333,14 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     a group whose bound does not is skipped, and so are all after it.
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
+    pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
-    rel, mu, rot, shift = _turn_samples(machine, scene, origin, q_from, q_to)
+    step, rot, shift = _turn(machine, q_from, q_to)
     n = len(rot) - 1
-    per = max(1, LINK_CHUNK // max(1, len(rel)))
+    per = max(1, LINK_CHUNK // max(1, len(pts)))
     best = -np.inf
     if not known_xy:
+        rel, mu = _turn_motion(machine, pts, origin, step)
         for i0 in range(0, n + 1, per):
             rt, sh = rot[i0 : i0 + per], shift[i0 : i0 + per]
             z = rel @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
@@ -348,7 +350,7 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     if cells.count == 0:
         return best
     tool = np.asarray(xy, dtype=float) * machine.directions[:2]  # formula XY of the tool axis
-    bound = _rotation_bounds(machine, scene, origin, xy, mu, rot, shift)
+    bound = _rotation_bounds(machine, scene, origin, xy, step, rot, shift)
     groups = _pose_groups(n + 1, per, SWEEP_GROUP)
     group_bound = np.maximum.reduceat(bound.max(axis=0), groups[:, 0])
     for g in np.argsort(-group_bound, kind="stable"):
@@ -356,9 +358,10 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
             break  # this group and all after it cannot beat best
         g0, g1 = groups[g]
         rows = _two_rows(cells.members(np.flatnonzero(bound[:, g0:g1].max(axis=1) > best)))
-        rr, rt, sh = rel[rows], rot[g0:g1], shift[g0:g1]
+        rr, mu = _turn_motion(machine, pts[rows], origin, step)
+        rt, sh = rot[g0:g1], shift[g0:g1]
         z = rr @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
-        pad = np.broadcast_to((sigma + mu[rows])[:, None], z.shape)
+        pad = np.broadcast_to((sigma + mu)[:, None], z.shape)
         x = rr @ rt[:, 0, :].T + (sh[:, 0] - tool[0])
         y = rr @ rt[:, 1, :].T + (sh[:, 1] - tool[1])
         near = x * x + y * y < (rho + pad) ** 2
@@ -372,33 +375,43 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     return best
 
 
-def _turn_samples(machine, scene, origin, q_from, q_to):
-    """What `_rotation_sweep` samples of a turn from ``q_from``'s A, C to ``q_to``'s.
+def _turn(machine, q_from, q_to):
+    """The poses `_rotation_sweep` samples of a turn from ``q_from``'s A, C to ``q_to``'s.
 
     Returns
     -------
-    rel : (points, 3) float, mm, the scene points in the table frame from the C centre
-    mu : (points,) float, mm, the most each point moves between two poses
-    rot, shift : (poses, 3, 3), (poses, 3): the n + 1 poses (`_rotation_poses`)
+    step : float, rad, (|ΔA| + |ΔC|) / n: a point ρ_p from the rotary centres
+        moves at most step · ρ_p between two of the n + 1 poses
+    rot, shift : (n + 1, 3, 3), (n + 1, 3): the poses (`_rotation_poses`)
     """
     da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
     n = max(1, int(math.ceil(max(abs(da), abs(dc)) / LINK_STEP - 1e-9)))
+    rot, shift = _rotation_poses(machine, q_from, da, dc, np.linspace(0.0, 1.0, n + 1))
+    return (abs(da) + abs(dc)) / n, rot, shift
+
+
+def _turn_motion(machine, points, origin, step):
+    """Scene points (part frame) in the table frame from the C centre, and their motion.
+
+    Returns
+    -------
+    rel : (m, 3) float, mm; mu : (m,) float, mm, step · (|rel| + |d|), the most
+        each point moves between two poses of a turn (`_turn`)
+    """
     r = np.asarray(machine.rot_point, dtype=float)
     d = np.array([0.0, machine.y_offset, machine.z_offset])
-    rel = scene.points + np.asarray(origin, dtype=float) - r
+    rel = points + np.asarray(origin, dtype=float) - r
     reach = np.linalg.norm(rel, axis=1) + float(np.linalg.norm(d))
-    mu = (abs(da) + abs(dc)) / n * reach
-    rot, shift = _rotation_poses(machine, q_from, da, dc, np.linspace(0.0, 1.0, n + 1))
-    return rel, mu, rot, shift
+    return rel, step * reach
 
 
-def _rotation_bounds(machine, scene, origin, xy, mu, rot, shift) -> np.ndarray:
+def _rotation_bounds(machine, scene, origin, xy, step, rot, shift) -> np.ndarray:
     """(cells, poses) float, mm: the most a sample of each cell needs at each pose of a turn.
 
     A sample p of cell k (``scene.cells``: centre c, radius R) at pose i counts
     in `_rotation_sweep` with z_p + σ + μ_p − h(d_p) where d_p < ρ + σ + μ_p, d_p
     its XY distance from the tool axis. The motion is rigid, so |z_p − z_c| ≤ R
-    and d_p ≥ d_c − R; with μ_k ≥ μ_p the cell's largest motion and h
+    and d_p ≥ d_c − R; with μ_k = step (|c + W − r| + R + |d|) ≥ μ_p and h
     nondecreasing in d − pad, that is at most z_c + R + σ + μ_k − h(d_c − R)
     (with σ + μ_k as the pad), and needs d_c < ρ + σ + μ_k + R; −inf where not.
     R is grown by CULL_EPS for the rounding.
@@ -408,8 +421,10 @@ def _rotation_bounds(machine, scene, origin, xy, mu, rot, shift) -> np.ndarray:
     cells = scene.cells
     tool = np.asarray(xy, dtype=float) * machine.directions[:2]
     relc = cells.centre + (np.asarray(origin, dtype=float) - np.asarray(machine.rot_point))
-    grow = (cells.radius + CULL_EPS)[:, None]
-    pad_k = sigma + cells.cell_max(mu)[:, None]
+    grow = cells.radius + CULL_EPS
+    reach = np.linalg.norm(relc, axis=1) + grow + math.hypot(machine.y_offset, machine.z_offset)
+    pad_k = (sigma + step * reach + CULL_EPS)[:, None]
+    grow = grow[:, None]
     bound = np.empty((cells.count, len(rot)))
     per = max(1, LINK_CHUNK // max(1, cells.count))
     for i0 in range(0, len(rot), per):
