@@ -119,6 +119,12 @@ class _Writer:
         ac = np.degrees(np.asarray(joints[3:], dtype=float))
         return np.r_[xyz, ac]
 
+    def rows(self, tcp: bool, joints, tips) -> list:
+        """`words` of many targets at once: (k, 5) joints and (k, 3) tips → k lists of 5."""
+        joints = np.asarray(joints, dtype=float)
+        xyz = np.asarray(tips, dtype=float) if tcp else joints[:, :3] - self.offset
+        return np.c_[xyz, np.degrees(joints[:, 3:])].tolist()
+
     def _texts(self, values, force: bool):
         """Rounded words of a target: (texts, values), unchanged axes keep the last ones."""
         out_vals = list(self.last)
@@ -298,9 +304,9 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
             if not o.tcp and not w.g93:
                 L.append("G93")
                 w.g93 = True
-            for i in range(1, len(step.joints)):
-                vals = w.words(tcp, step.joints[i], step.tips[i], step.axes[i])
-                w.emit("G1", vals, step.times[i], force)
+            rows, times = w.rows(tcp, step.joints, step.tips), step.times.tolist()
+            for i in range(1, len(rows)):
+                w.emit("G1", rows[i], times[i], force)
                 force = False
     if w.g93:
         L.append("G94")
