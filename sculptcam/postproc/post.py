@@ -698,7 +698,6 @@ def _low_link_batches(machine, scene, profile, origin, a, b):
     if len(idx) == 0:
         return
     cells = scene.cells
-    reach = reach[idx]
     n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
     mu = (travel + turn * reach) / n  # (points,)
     s = np.linspace(0.0, 1.0, n + 1)
@@ -730,40 +729,49 @@ def _low_link_batches(machine, scene, profile, origin, a, b):
 def _low_link_near(machine, scene, origin, a, b):
     """The samples that can come near the low link's tool at all (`_low_link_batches`).
 
-    Those within their whole motion (+ ρ + σ) of the tool column at ``a``: found
-    for the cells of samples first (the centre, grown by the cell's radius R
-    and with its largest motion), then exactly for the samples of the cells left.
+    Those within their whole motion (+ ρ + σ) of the tool column at ``a``. By
+    cells first (centre c, radius R; a sample's distance from the rotary
+    centres is within R of the centre's): a cell whose every sample is
+    surely in (by CULL_EPS) is taken whole, one whose every sample is surely
+    out is dropped, and the samples of the cells left are tested one by one.
 
     Returns
     -------
     idx : (m,) int, ascending, indices of the samples (``scene.points``)
-    reach : (points,) float, mm, each sample's distance from the rotary centres
-        (|p + W − r| + |d|)
+    reach : (m,) float, mm, their distance from the rotary centres (|p + W − r| + |d|)
     travel : float, mm, the tool's travel; turn : float, rad, |ΔA| + |ΔC|
     """
     sign = np.asarray(machine.directions, dtype=float)
     sigma, rho = float(scene.spacing), float(scene.radius)
     r = np.asarray(machine.rot_point, dtype=float)
-    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    d = float(np.linalg.norm([0.0, machine.y_offset, machine.z_offset]))
+    origin = np.asarray(origin, dtype=float)
     travel = float(np.linalg.norm(b[:3] - a[:3]))
     turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
     pts, cells = scene.points, scene.cells
-    reach = np.linalg.norm(pts + np.asarray(origin, dtype=float) - r, axis=1)
-    reach += float(np.linalg.norm(d))
     if cells.count == 0:
-        return np.zeros(0, dtype=int), reach, travel, turn
+        return np.zeros(0, dtype=int), np.zeros(0), travel, turn
     t0 = a[:3] * sign[:3]
     jc = joints_from_angles(machine, cells.centre, a[3], a[4], origin)[:, :3] * sign[:3]
     grow = cells.radius + CULL_EPS
-    motion_k = travel + turn * cells.cell_max(reach)
-    maybe = np.hypot(jc[:, 0] - t0[0], jc[:, 1] - t0[1]) < rho + sigma + motion_k + grow
-    maybe &= jc[:, 2] - t0[2] + grow >= -(sigma + motion_k)
-    idx = cells.members(np.flatnonzero(maybe))
-    j0 = joints_from_angles(machine, pts[idx], a[3], a[4], origin)[:, :3] * sign[:3]
-    motion = travel + turn * reach[idx]
+    centre_reach = np.linalg.norm(cells.centre + origin - r, axis=1) + d
+    far = rho + sigma + travel + turn * (centre_reach + grow)  # the most any sample may be
+    close = rho + sigma + travel + turn * (centre_reach - grow)  # the least
+    dxy = np.hypot(jc[:, 0] - t0[0], jc[:, 1] - t0[1])
+    dz = jc[:, 2] - t0[2]
+    maybe = (dxy - grow < far) & (dz + grow >= rho - far)
+    sure = (dxy + grow < close - CULL_EPS) & (dz - grow >= rho - close + CULL_EPS)
+    edge = cells.members(np.flatnonzero(maybe & ~sure))
+    j0 = joints_from_angles(machine, pts[edge], a[3], a[4], origin)[:, :3] * sign[:3]
+    reach = np.linalg.norm(pts[edge] + origin - r, axis=1)
+    reach += d
+    motion = travel + turn * reach
     near = np.hypot(j0[:, 0] - t0[0], j0[:, 1] - t0[1]) < rho + sigma + motion
     near &= j0[:, 2] - t0[2] >= -(sigma + motion)
-    return np.sort(idx[near]), reach, travel, turn
+    idx = np.sort(np.r_[cells.members(np.flatnonzero(sure)), edge[near]])
+    reach = np.linalg.norm(pts[idx] + origin - r, axis=1)
+    reach += d
+    return idx, reach, travel, turn
 
 
 def _low_link_hits(machine, origin, profile, sigma, q, pts, mu) -> bool:
