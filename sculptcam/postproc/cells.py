@@ -44,10 +44,9 @@ class Cells:
             empty = np.zeros(0, dtype=int)
             return cls(empty, np.zeros(1, dtype=int), empty, np.zeros((0, 3)), np.zeros(0))
         ijk = np.floor((pts - pts.min(axis=0)) / size).astype(np.int64)
-        dims = ijk.max(axis=0) + 1
-        key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-        order = np.argsort(key, kind="stable")
-        first = np.r_[True, key[order][1:] != key[order][:-1]]
+        order = np.lexsort((ijk[:, 2], ijk[:, 1], ijk[:, 0]))  # stable: ascending within a cell
+        key = ijk[order]
+        first = np.r_[True, np.any(key[1:] != key[:-1], axis=1)]
         starts = np.r_[np.flatnonzero(first), len(pts)]
         cell = np.empty(len(pts), dtype=int)
         cell[order] = np.cumsum(first) - 1
