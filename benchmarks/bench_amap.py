@@ -4,7 +4,8 @@ Prints JSON: seconds for the whole-surface A-map (processes over chunks of
 points), points per second, the bounds it found, and on a small subset of
 points the speed ratio against the brute-force twin (both on one core) with
 their cell-by-cell agreement. ``--compare REF.npz`` counts the cells where the
-whole map differs from an earlier ``amap.npz`` (same job, same tool).
+map differs from an earlier ``amap.npz`` (same job, same tool; with
+``--subset``, at the subset's points).
 ``--gc-source N`` tells, on N random points, which GC bounds of λ_max the part
 itself makes (they stay when the obstacles are removed) and which the
 obstacles make.
@@ -70,8 +71,10 @@ def main(argv=None) -> int:
     job = dataclasses.replace(job, cutter=inputs["cutter"])
     rng = np.random.default_rng(2026)
     run = samples
+    run_idx = np.arange(samples.m)
     if args.subset:
-        run = samples.subset(np.sort(rng.choice(samples.m, args.subset, replace=False)))
+        run_idx = np.sort(rng.choice(samples.m, args.subset, replace=False))
+        run = samples.subset(run_idx)
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
     amap = compute_amap_whole(samples, run, job, inputs, args.workers, compute_amap, make_scene)
@@ -109,10 +112,11 @@ def main(argv=None) -> int:
         "points_bounded_by_gc": gc_points,
         "points_bounded_only_by_ml_lg_or_limits": only_ml_lg,
     }
-    if args.compare and not args.subset:
+    if args.compare:
         from sculptcam.amap.amap import load_amap
 
-        ref = load_amap(args.compare)
+        # With --subset, the reference's rows at the subset's points.
+        ref = load_amap(args.compare).subset(run_idx)
         mine = amap["feasible"]
         ok_r = ref.feasible
         edge = np.zeros_like(ok_r)
@@ -126,6 +130,8 @@ def main(argv=None) -> int:
             "differing_beyond_one_step": int(((mine != ok_r) & ~edge).sum()),
             "bound_min_differing": int((amap["bound_min"] != ref.bound_min).sum()),
             "bound_max_differing": int((amap["bound_max"] != ref.bound_max).sum()),
+            "lambda_min_differing": int(_nan_differ(amap["lambda_min_deg"], ref.lambda_min_deg)),
+            "lambda_max_differing": int(_nan_differ(amap["lambda_max_deg"], ref.lambda_max_deg)),
         }
     if args.save and not args.subset:
         from sculptcam.amap.amap import save_amap
@@ -186,6 +192,12 @@ def main(argv=None) -> int:
     return 0
 
 
+def _nan_differ(a, b) -> int:
+    """Entries where two float arrays differ (NaN equal to NaN)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return int((~((a == b) | (np.isnan(a) & np.isnan(b)))).sum())
+
+
 def _cpu_seconds() -> float:
     """User + system CPU seconds of this process and its waited-for children."""
     total = 0.0
@@ -215,8 +227,9 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
         reason = _reasons(scene, run.points, run.frames, run.k_max, run.k_min,
                           inputs["tilt_range_deg"], kt, inputs["reach"])  # fmt: skip
         lmin, lmax, bmin, bmax = bounds(reason, scene.lam_deg)
-        arrays = {"lambda_min_deg": lmin, "bound_min": bmin, "bound_max": bmax,
-                  "lambda_deg": scene.lam_deg}  # fmt: skip
+        arrays = {"lambda_min_deg": lmin, "lambda_max_deg": lmax, "bound_min": bmin,
+                  "bound_max": bmax, "lambda_deg": scene.lam_deg,
+                  "feasible": reason == 0}  # fmt: skip
     return {**arrays, "lambda_count": len(arrays["lambda_deg"])}
 
 

@@ -202,6 +202,90 @@ def _inside(a, c, grow, cl, sl, rects, hw, Rp):
     return hit
 
 
+@njit(cache=True, inline="always")
+def _arc_box(a, c, cl0, sl0, cl1, sl1):
+    """Box (x0, x1, y0, y1) around the point (a, c) turned by λ over [λ0, λ1], λ1 − λ0 < π.
+
+    The turned point (a cos λ − c sin λ, a sin λ + c cos λ) runs
+    counter-clockwise on a circle: the endpoints' box, extended to the radius
+    on each axis the arc crosses, padded by 1e-9 mm.
+    """
+    x0 = a * cl0 - c * sl0
+    y0 = a * sl0 + c * cl0
+    x1 = a * cl1 - c * sl1
+    y1 = a * sl1 + c * cl1
+    xlo = min(x0, x1)
+    xhi = max(x0, x1)
+    ylo = min(y0, y1)
+    yhi = max(y0, y1)
+    if y0 < 0.0 <= y1 or y0 > 0.0 >= y1 or x0 > 0.0 >= x1 or x0 < 0.0 <= x1:
+        s = math.sqrt(a * a + c * c) * (1.0 + 1e-12)
+        if y0 < 0.0 <= y1:
+            xhi = s
+        if y0 > 0.0 >= y1:
+            xlo = -s
+        if x0 > 0.0 >= x1:
+            yhi = s
+        if x0 < 0.0 <= x1:
+            ylo = -s
+    return xlo - 1e-9, xhi + 1e-9, ylo - 1e-9, yhi + 1e-9
+
+
+@njit(cache=True, inline="always")
+def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
+    """`_arc_box` against the cylinders of `_inside` (half-widths ``hw``, < 0 = skipped)."""
+    xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
+    xlo += Rp
+    xhi += Rp
+    for t in range(rects.shape[0]):
+        h = hw[t] + 1e-9
+        if hw[t] >= 0.0 and xlo <= h and xhi >= -h:
+            if ylo <= rects[t, 2] + grow and yhi >= rects[t, 1] - grow:
+                return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _arc_may_hit(a, c, b, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
+    """May the point (a, b, c), turned by some λ in [λ0, λ1], lie in a tool cylinder grown by grow?
+
+    A cheap superset of `_rect_cells` (no trigonometry): the turned point
+    (a', c') = (a cos λ − c sin λ, a sin λ + c cos λ) runs counter-clockwise
+    on a circle (λ1 − λ0 < π); its box is the endpoints' box, extended to the
+    radius on each axis the arc crosses, padded by 1e-9 mm. Rows ``first``…
+    of ``rects`` are tested.
+    """
+    xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
+    xlo += Rp
+    xhi += Rp
+    for t in range(first, rects.shape[0]):
+        rad = rects[t, 0] + grow
+        hw2 = rad * rad - b * b
+        if hw2 < 0.0 or rad <= 0.0:
+            continue
+        hw = math.sqrt(hw2) + 1e-9
+        if xlo <= hw and xhi >= -hw and ylo <= rects[t, 2] + grow and yhi >= rects[t, 1] - grow:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _envelope(settled, lo, hi):
+    """Per θ bin the first and last unsettled cell with index ≥ 1 (lo > hi: none)."""
+    k, n = settled.shape
+    for j in range(k):
+        lo[j] = n
+        hi[j] = 0
+        for i in range(1, n):
+            if not settled[j, i]:
+                lo[j] = i
+                break
+        for i in range(n - 1, 0, -1):
+            if not settled[j, i]:
+                hi[j] = i
+                break
+
+
 @njit(cache=True)
 def _compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
@@ -289,6 +373,13 @@ def point_kernel(
     # each member at those cells (box first, then the exact distance).
     cosl = np.cos(lam)
     sinl = np.sin(lam)
+    # The cutting part's bounding cylinder, for `_arc_may_hit`.
+    brect = np.array([[R, -r, L - r]])
+    # Per θ bin, the first and last unsettled cell > 0 (a pair's arc is tested
+    # over that range only: a pair with no unsettled candidate does nothing).
+    env_lo = np.empty(k, np.int64)
+    env_hi = np.empty(k, np.int64)
+    _envelope(settled, env_lo, env_hi)
     # sagtab[d]: 1 − cos(Δλ/2) for an arc over d cells (padded: never too small).
     sagtab = np.empty(n)
     for d in range(n):
@@ -303,6 +394,7 @@ def point_kernel(
     mem = np.empty((max_near, 3))  # local x, y, h of a cluster's members (near, above the plane)
     mem_sh = np.empty(max_near)
     mem_q = np.empty(max_near, np.int64)
+    rr2 = np.empty(max_near)  # (r_f − shrink + 1e-9)²: the corner-band reject
     for t in range(near1.shape[0]):
         i1 = near1[t]
         x, y, h = _local(P, F, nc1[i1])
@@ -325,6 +417,8 @@ def point_kernel(
             mem[nm, 2] = qh
             mem_sh[nm] = sh
             mem_q[nm] = q
+            rr = r - sh + 1e-9
+            rr2[nm] = rr * rr if rr > 0.0 else math.inf
             nm += 1
             eps = max(eps, math.sqrt((qx - x) ** 2 + (qy - y) ** 2 + (qh - h) ** 2))
         if nm == 0:
@@ -337,6 +431,12 @@ def point_kernel(
                 continue
             a = x * ct[j] + y * st[j]
             c = h - r
+            e0 = env_lo[j]
+            e1 = env_hi[j]
+            if e0 > e1 or not _arc_may_hit(
+                a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
+            ):
+                continue
             s = math.hypot(a, c)
             phi = math.atan2(c, a)
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
@@ -418,6 +518,17 @@ def point_kernel(
                         ap = qa * cosl[i] - qc * sinl[i]
                         if abs(ap + Rp) > hwq:
                             continue
+                        # In the corner band (below the tube centre, outside the
+                        # flat bottom) a point outside the tube grown by 1e-9 is
+                        # not cut: skip the exact distance (which says the same).
+                        # rr > 0 (tol < r_f; obstacles: −margin).
+                        if cp < 0.0:
+                            dr = ap + Rp
+                            rho2 = dr * dr + qb * qb
+                            if rho2 > Rp * Rp:
+                                dx = math.sqrt(rho2) - Rp
+                                if dx * dx + cp * cp > rr2[w]:
+                                    continue
                         stats[7] += 1
                         if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
                             settled[j, i] = True
@@ -444,12 +555,14 @@ def point_kernel(
     kid_loc = np.empty((max_kids, 4))  # x, y, h, grow
     kid_near = np.empty(max_kids, np.bool_)
     kid_first = np.empty(max_kids + 1, np.int64)
+    kid_done = np.empty(max_kids, np.bool_)
     pt_loc = np.empty((max_pts, 4))  # x, y, h, −shrink
     pt_rg = np.empty(max_pts, np.bool_)
     # Pass 1: every level-0 cluster's candidate ranges per θ bin, and its
     # representative point tested there (a sure hit settles cells early, so
     # pass 2 opens fewer clusters for cells that are blocked anyway).
     T = rects.shape[0]
+    _envelope(settled, env_lo, env_hi)
     pair_c = np.empty(nodes0.shape[0] * k, np.int64)  # index into nodes0
     pair_j = np.empty(nodes0.shape[0] * k, np.int64)
     pair_r = np.empty(nodes0.shape[0] * k + 1, np.int64)  # ranges pair_r[p]:pair_r[p + 1]
@@ -470,6 +583,12 @@ def point_kernel(
                 continue
             a = x * ct[j] + y * st[j]
             c = h - r
+            e0 = env_lo[j]
+            e1 = env_hi[j]
+            if e0 > e1 or not _arc_may_hit(
+                a, c, b, grow0, first0, rects, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
+            ):
+                continue  # no cell at all: `_rect_cells` would find none
             s = math.hypot(a, c)
             phi = math.atan2(c, a)
             m = 0
@@ -573,17 +692,8 @@ def point_kernel(
                     sh1[i1] >= 0.0 and math.sqrt(kx * kx + ky * ky + kh * kh) + rad1[i1] <= r_near
                 )
                 kid_first[nk] = npt
-                for w in range(off1[i1], off1[i1 + 1]):
-                    q = kids1[w]
-                    px, py, ph = _local(P, F, points[q])
-                    pt_loc[npt, 0] = px
-                    pt_loc[npt, 1] = py
-                    pt_loc[npt, 2] = ph
-                    pt_loc[npt, 3] = -shrink[q]
-                    pt_rg[npt] = (not obstacle[q]) and math.sqrt(
-                        px * px + py * py + ph * ph
-                    ) <= r_near
-                    npt += 1
+                kid_done[nk] = False  # its points' coordinates: when first needed
+                npt += off1[i1 + 1] - off1[i1]
                 nk += 1
             kid_first[nk] = npt
         sj = st[j]
@@ -613,6 +723,10 @@ def point_kernel(
                 continue
             a = kx * cj + ky * sj
             c = kid_loc[u, 2] - r
+            e0 = cells0[0]
+            e1 = cells0[n0 - 1]
+            if not _box_may_hit(a, c, grow, rects, hw, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
+                continue  # the ball's arc over the open cells misses every cylinder
             n1 = 0
             for v in range(n0):
                 i = cells0[v]
@@ -621,6 +735,21 @@ def point_kernel(
                     n1 += 1
             if n1 == 0:
                 continue
+            if not kid_done[u]:
+                kid_done[u] = True
+                i1 = kids0[off0[i0] + u]
+                npt = kid_first[u]
+                for w in range(off1[i1], off1[i1 + 1]):
+                    q = kids1[w]
+                    px, py, ph = _local(P, F, points[q])
+                    pt_loc[npt, 0] = px
+                    pt_loc[npt, 1] = py
+                    pt_loc[npt, 2] = ph
+                    pt_loc[npt, 3] = -shrink[q]
+                    pt_rg[npt] = (not obstacle[q]) and math.sqrt(
+                        px * px + py * py + ph * ph
+                    ) <= r_near
+                    npt += 1
             for w in range(kid_first[u], kid_first[u + 1]):
                 if n1 == 0:
                     break

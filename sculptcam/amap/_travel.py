@@ -34,14 +34,23 @@ def _inside(x, y, z, a, c, sign, lo, hi, eps):
 def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, hi, eps, out):
     """out[i, j, l] = posture (θ_j, λ_l) at point i reachable (see `limits.travel_mask`)."""
     m = points.shape[0]
+    # The angles' sines and cosines once (the same calls, so the same values).
+    cts = np.empty(theta.size)
+    sts = np.empty(theta.size)
+    for j in range(theta.size):
+        cts[j], sts[j] = math.cos(theta[j]), math.sin(theta[j])
+    sls = np.empty(lam.size)
+    cls = np.empty(lam.size)
+    for ll in range(lam.size):
+        sls[ll], cls[ll] = math.sin(lam[ll]), math.cos(lam[ll])
     for i in range(m):
         X, Y, Z = frames[i, 0], frames[i, 1], frames[i, 2]
         for j in range(theta.size):
-            ct, st = math.cos(theta[j]), math.sin(theta[j])
+            ct, st = cts[j], sts[j]
             for ll in range(lam.size):
                 if not out[i, j, ll]:
                     continue
-                sl, cl = math.sin(lam[ll]), math.cos(lam[ll])
+                sl, cl = sls[ll], cls[ll]
                 lx, ly, lz = sl * ct, sl * st, cl
                 vx = lx * X[0] + ly * Y[0] + lz * Z[0]
                 vy = lx * X[1] + ly * Y[1] + lz * Z[1]
@@ -82,6 +91,32 @@ def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, h
                         ok = True
                         break
                 out[i, j, ll] = ok
+
+
+@njit(cache=True)
+def tilt_kernel(frames, cosl, sinl, ct, st, z_in_lo, z_in_hi, z_out_lo, z_out_hi, out, unsure):
+    """The tilt-range half of ML (`limits.ml_mask`) where it is certain.
+
+    The axis' Z component ``z = cos λ·Z_z + sin λ·(cos θ·X_z + sin θ·Y_z)``;
+    a posture is in range when ``z_in_lo < z < z_in_hi``, out of range when
+    ``z < z_out_lo`` or ``z > z_out_hi`` (bounds padded so that rounding
+    cannot flip the numpy reference's decision); a point with any posture in
+    between is flagged in ``unsure`` (the caller computes it the numpy way).
+    """
+    for i in range(frames.shape[0]):
+        xz = frames[i, 0, 2]
+        yz = frames[i, 1, 2]
+        zz = frames[i, 2, 2]
+        for j in range(ct.size):
+            u = ct[j] * xz + st[j] * yz
+            for ll in range(cosl.size):
+                z = cosl[ll] * zz + sinl[ll] * u
+                if z > z_in_lo and z < z_in_hi:
+                    out[i, j, ll] = True
+                elif z < z_out_lo or z > z_out_hi:
+                    out[i, j, ll] = False
+                else:
+                    unsure[i] = True
 
 
 def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np.ndarray:

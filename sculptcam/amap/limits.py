@@ -26,11 +26,35 @@ def ml_mask(frames, lam, theta, tilt_range_deg: tuple[float, float]) -> np.ndarr
     -------
     ok : (m, k, n) bool
     """
-    axes = axis_from_posture(frames[:, None, None], lam[None, None, :], theta[None, :, None])
-    angle = np.degrees(np.arccos(np.clip(axes[..., 2], -1.0, 1.0)))
+    frames = np.asarray(frames, dtype=float).reshape(-1, 3, 3)
+    lam = np.asarray(lam, dtype=float)
+    theta = np.asarray(theta, dtype=float)
     lo, hi = tilt_range_deg
-    # 1e-9°: keep grid postures that sit exactly on a limit (e.g. a vertical axis at 0°).
-    return (angle >= lo - 1e-9) & (angle <= hi + 1e-9)
+    ok = np.zeros((frames.shape[0], theta.size, lam.size), bool)
+    rest = np.ones(frames.shape[0], bool)
+    try:
+        from sculptcam.amap._travel import tilt_kernel
+    except ImportError:
+        tilt_kernel = None
+    if tilt_kernel is not None and frames.shape[0]:
+        # Compiled where the decision is certain (the axis' Z component more
+        # than 1e-12 from either limit's cosine: far beyond rounding), the
+        # numpy formula below for points with a posture closer than that.
+        c_hi = np.cos(np.radians(hi + 1e-9))
+        c_lo = np.cos(np.radians(lo - 1e-9)) if lo - 1e-9 > 0.0 else np.inf
+        rest[:] = False
+        tilt_kernel(
+            np.ascontiguousarray(frames), np.cos(lam), np.sin(lam), np.cos(theta),
+            np.sin(theta), c_hi + 1e-12, c_lo - 1e-12, c_hi - 1e-12, c_lo + 1e-12, ok, rest,
+        )  # fmt: skip
+    if rest.any():
+        axes = axis_from_posture(
+            frames[rest][:, None, None], lam[None, None, :], theta[None, :, None]
+        )
+        angle = np.degrees(np.arccos(np.clip(axes[..., 2], -1.0, 1.0)))
+        # 1e-9°: keep grid postures that sit exactly on a limit (e.g. a vertical axis at 0°).
+        ok[rest] = (angle >= lo - 1e-9) & (angle <= hi + 1e-9)
+    return ok
 
 
 def lambda_grid(lambda_step_deg: float, max_tilt_deg: float) -> np.ndarray:
