@@ -350,14 +350,24 @@ def _rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True) -> 
     if cells.count == 0:
         return best
     tool = np.asarray(xy, dtype=float) * machine.directions[:2]  # formula XY of the tool axis
-    bound = _rotation_bounds(machine, scene, origin, xy, step, rot, shift)
     groups = _pose_groups(n + 1, per, SWEEP_GROUP)
-    group_bound = np.maximum.reduceat(bound.max(axis=0), groups[:, 0])
+    # each cell's bound over each group of poses, a chunk of whole groups at a time
+    bound = np.empty((cells.count, len(groups)))
+    per_c = max(1, LINK_CHUNK // cells.count)
+    h = 0
+    while h < len(groups):
+        g, h = h, h + 1
+        while h < len(groups) and groups[h, 1] - groups[g, 0] <= per_c:
+            h += 1
+        p0, p1 = groups[g, 0], groups[h - 1, 1]
+        b = _rotation_bounds(machine, scene, origin, xy, step, rot[p0:p1], shift[p0:p1])
+        bound[:, g:h] = np.maximum.reduceat(b, groups[g:h, 0] - p0, axis=1)
+    group_bound = bound.max(axis=0)
     for g in np.argsort(-group_bound, kind="stable"):
         if not group_bound[g] > best:
             break  # this group and all after it cannot beat best
         g0, g1 = groups[g]
-        rows = _two_rows(cells.members(np.flatnonzero(bound[:, g0:g1].max(axis=1) > best)))
+        rows = _two_rows(cells.members(np.flatnonzero(bound[:, g] > best)))
         rr, mu = _turn_motion(machine, pts[rows], origin, step)
         rt, sh = rot[g0:g1], shift[g0:g1]
         z = rr @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
