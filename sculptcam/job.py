@@ -47,11 +47,23 @@ class SurfaceSpec:
 class Tolerances:
     """profile : τ, chord (step-forward) deviation outward (material left), mm;
     inward : how far a chord may pass below the surface (convex stretches), mm;
-    scallop : h, mm."""
+    scallop : h, the most material left anywhere, mm;
+    outward : how far the written tool may stand off the surface between two
+    written points (the chords over concave stretches), mm; None means
+    min(τ, h / 5). The strips between passes are planned for h − outward, so
+    scallop plus stand-off stays within h."""
 
     profile: float = 0.1
     scallop: float = 0.1
     inward: float = 0.002
+    outward: float | None = None
+
+    @property
+    def stand_off(self) -> float:
+        """The written chords' outward bound, mm (``outward`` or its default)."""
+        if self.outward is not None:
+            return float(self.outward)
+        return min(float(self.profile), float(self.scallop) / 5.0)
 
 
 @dataclass(frozen=True)
@@ -382,12 +394,19 @@ def load_job(path) -> Job:
     cutter = _read_cutter(r)
 
     t = r.sub("tolerances")
-    t.reject_unknown(("profile", "scallop", "inward"))
+    t.reject_unknown(("profile", "scallop", "inward", "outward"))
     tolerances = Tolerances(
         t.number("profile", 0.1, positive=True),
         t.number("scallop", 0.1, positive=True),
         t.number("inward", 0.002, positive=True),
+        t.number("outward", None, positive=True),
     )
+    if tolerances.stand_off >= tolerances.scallop:
+        raise t.error(
+            "outward",
+            f"must be less than tolerances.scallop ({tolerances.scallop:g}): the strips "
+            "between passes are planned for scallop − outward",
+        )
 
     s = r.sub("sampling")
     s.reject_unknown(("u", "v"))

@@ -126,6 +126,12 @@ CASES = [
         ("job.yaml", "tolerances.scallop"),
     ),
     (
+        "stand-off-not-below-scallop",
+        _set("tolerances.outward", 0.05),
+        None,
+        ("job.yaml", "tolerances.outward"),
+    ),
+    (
         "corner-larger-than-radius",
         _set("cutter.corner_radius", 6.0),
         None,

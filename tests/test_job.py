@@ -33,6 +33,8 @@ def test_defaults(tmp_path):
     assert job.surface.domain == ((0.0, 1.0), (0.0, 1.0))
     assert job.tolerances.profile == 0.1 and job.tolerances.scallop == 0.1
     assert job.tolerances.inward == 0.002
+    assert job.tolerances.outward is None
+    assert job.tolerances.stand_off == pytest.approx(0.02)  # min(τ, h / 5)
     assert (job.sampling.u, job.sampling.v) == (201, 201)
     assert (job.amap.theta_bins, job.amap.lambda_step, job.amap.max_tilt) == (72, 1.0, 90.0)
     assert job.strategy == "amap"
@@ -108,3 +110,15 @@ def test_stage_keys_follow_their_inputs(tmp_path):
     (tmp_path / "s.yaml").write_text("other bytes\n")
     k4 = stage_keys(load_job(base.path))
     assert all(k4[s] != keys[s] for s in keys)
+
+
+def test_stand_off_is_given_or_the_smaller_of_tau_and_a_fifth_of_h(tmp_path):
+    job = dict(MINIMAL, tolerances={"profile": 0.01, "scallop": 0.1})
+    assert load_job(write(tmp_path, job)).tolerances.stand_off == pytest.approx(0.01)
+    job = dict(MINIMAL, tolerances={"profile": 0.1, "scallop": 0.1, "outward": 0.03})
+    loaded = load_job(write(tmp_path, job))
+    assert loaded.tolerances.stand_off == pytest.approx(0.03)
+    # a changed stand-off re-plans the paths
+    from sculptcam.pipeline import stage_keys
+
+    assert stage_keys(loaded)["paths"] != stage_keys(load_job(write(tmp_path, MINIMAL)))["paths"]

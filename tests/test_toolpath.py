@@ -63,8 +63,14 @@ def test_initial_path_steps_on_a_cylinder_and_ends_on_the_boundary():
     assert len(steps) == 7
 
 
+def test_strips_are_planned_for_the_scallop_less_the_stand_off(plane_ctx):
+    # job h = 0.02, τ = 0.01: the written tool may stand off min(τ, h / 5) = 0.004
+    assert plane_ctx.tau_out == pytest.approx(0.004)
+    assert plane_ctx.scallop == pytest.approx(0.02 - 0.004)
+
+
 def test_ball_end_step_over_on_a_plane_is_closed_form(plane_ctx):
-    R, h = 2.0, 0.02
+    R, h = 2.0, plane_ctx.scallop  # the strips' h (job h less the stand-off)
     uv = np.array([[0.0, 6.0], [24.0, 6.0]])
     st = stations(plane_ctx, uv)
     for side in (+1, -1):
@@ -73,9 +79,12 @@ def test_ball_end_step_over_on_a_plane_is_closed_form(plane_ctx):
 
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
-def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(plane_plans, strategy):
+def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(
+    plane_ctx, plane_plans, strategy
+):
     tp = plane_plans[strategy]
-    stepover = 2 * np.sqrt(2 * 2.0 * 0.02 - 0.02**2)
+    h = plane_ctx.scallop  # the strips' h
+    stepover = 2 * np.sqrt(2 * 2.0 * h - h**2)
     # coverage: every point of the rectangle is within half a step-over of a pass
     xs, ys = np.meshgrid(np.linspace(-12, 12, 97), np.linspace(-6, 6, 97))
     grid = np.column_stack([xs.ravel(), ys.ravel()])

@@ -95,7 +95,7 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int, axes=None)
     """Strip half-width on ``side`` (+1 left, −1 right) at points of a pass moving along
     ``feeds`` with tool ``axes`` (default: the §4.1 rule's posture), mm."""
     if axes is None:
-        axes = axes_at(ctx.field, points, feeds, normals=normals, around=AROUND)
+        axes = axes_at(ctx.field, points, feeds, normals=normals)
     b = unit(np.cross(normals, feeds))
     kb = ctx.patch.normal_curvature(uv, b)
     return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]

@@ -47,9 +47,12 @@ class PlanContext:
     field : PostureField (samples + A-map)
     cutter : Cutter (geometry.cutter)
     tau : float, profile tolerance τ (chord deviation above the surface), mm
-    scallop : float, scallop tolerance h, mm
+    scallop : float, the scallop the strips between passes are planned for, mm
+        (the job's h less ``tau_out``, `stage.make_context`)
     tau_in : float, the chord's tolerance below the surface (into the material:
         the convex stretches), mm; None means τ (the paper's symmetric rule)
+    tau_out : float, how far the written tool may stand off the surface between
+        two written points (`refine_tips`), mm; None means τ
     """
 
     patch: Patch
@@ -58,6 +61,7 @@ class PlanContext:
     tau: float
     scallop: float
     tau_in: float | None = None
+    tau_out: float | None = None
     trace_step: float = 0.25
 
     @property
@@ -172,6 +176,14 @@ CHECK_TURN = np.radians(2.0)
 #: shortest CC step `refine_tips` halves, mm
 MIN_TIP_STEP = 0.05
 
+#: how far (rad) the halfway lean may fall below both ends' leans before
+#: `refine_tips` checks it against the A-maps, however little the axis turns (where
+#: a pass pivots about a sharp corner the lean's side swings round at λ_min while
+#: the axis turns < 1° per step; the slerp between leans 3° toward sides 30° apart
+#: passes 2.9°, and the flat bottom's heel, 11 mm away, cut the chair seat's dish
+#: by 0.017 mm)
+LEAN_DIP = np.radians(0.05)
+
 
 def refine_tips(ctx: PlanContext, out: dict) -> dict:
     """Midpoints where the machine's straight tip move would leave the surface.
@@ -180,13 +192,14 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     axis turns (slerp). At the CC midpoint (uv halfway along the pass) the tool
     with the halfway axis touches the surface with its tip at ``cl_mid``; the
     machine's tip is at the CL midpoint instead. Their difference along the
-    normal is how far the tool passes into (below ``−tau_in``) or off (above τ)
+    normal is how far the tool passes into (below ``−tau_in``) or off (above ``tau_out``)
     the surface there: the chord rule measures the CC curve, this measures the
     tool, whose tip path bends where the axis turns (on the chair seat a 3 mm step
     with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
     gap is split at its midpoint, recursively, down to `MIN_TIP_STEP`.
 
-    Where the axis turns more than `CHECK_TURN` and the halfway axis is outside
+    Where the axis turns more than `CHECK_TURN`, or the halfway lean falls more
+    than `LEAN_DIP` below both ends' (a pivot), and the halfway axis is outside
     the A-maps around the midpoint (where a
     pass turns sharply its lean turns with the feed, and the slerp between two
     leans 3° apart passed λ = 1.9° where 3° was needed: 0.047 mm gouge), the
@@ -195,6 +208,7 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     apart, the gap is marked ``break`` (`split_at_breaks`).
     """
     tau_in = ctx.tau if ctx.tau_in is None else ctx.tau_in
+    tau_out = ctx.tau if ctx.tau_out is None else ctx.tau_out
     k_around = min(AROUND, ctx.field.samples.m)
     rows = [{key: out[key][i] for key in out} for i in range(len(out["cc"]))]
     for r in rows:
@@ -211,7 +225,10 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
             mid = None
             if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
                 mid = _midpoint(ctx, p, q)
-                turned = float(p["axis"] @ q["axis"]) < np.cos(CHECK_TURN)
+                turned = (
+                    float(p["axis"] @ q["axis"]) < np.cos(CHECK_TURN)
+                    or _lean(mid) < min(_lean(p), _lean(q)) - LEAN_DIP
+                )
                 if turned:
                     _, near = ctx.field.tree.query(mid["cc"][None], k=k_around)
                     near = np.asarray(near).reshape(1, -1)
@@ -248,7 +265,7 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                         stack.append((p, left))
                         continue
                 dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
-                if -tau_in <= dev <= ctx.tau:
+                if -tau_in <= dev <= tau_out:
                     mid = None
             if mid is None:
                 done.append(q)
@@ -276,6 +293,11 @@ def split_at_breaks(out: dict) -> list[dict]:
         if b - a >= 2:
             pieces.append({k: np.asarray(out[k])[a:b] for k in keys})
     return pieces
+
+
+def _lean(point: dict) -> float:
+    """The angle between a pass point's axis and its normal, rad."""
+    return float(np.arccos(min(1.0, max(-1.0, float(point["axis"] @ point["normal"])))))
 
 
 def _posture_near(ctx, point: dict, axis, near, frame) -> dict:

@@ -48,16 +48,20 @@ STRATEGIES = ("amap", "isoplanar")
 def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
     """The planning context from a surface, its samples (grid over the machining
     rectangle) and their A-map. ``tolerances`` has ``profile`` (τ), ``scallop`` (h) and,
-    optionally, ``inward`` (the chord's tolerance below the surface; default τ)."""
+    optionally, ``inward`` (the chord's tolerance below the surface; default τ) and
+    ``stand_off`` (the written tool's outward bound, `job.Tolerances`; default τ, the
+    strips then planned for h itself). The strips are planned for h − stand_off."""
     bounds = np.column_stack([samples.uv.min(axis=0), samples.uv.max(axis=0)])
     sign = float(samples.meta.get("normal_sign", 1.0))
+    off = getattr(tolerances, "stand_off", None)
     return PlanContext(
         patch=Patch(surface, bounds, sign),
         field=posture_field(samples, amap),
         cutter=cutter,
         tau=float(tolerances.profile),
-        scallop=float(tolerances.scallop),
+        scallop=float(tolerances.scallop) - (0.0 if off is None else float(off)),
         tau_in=float(getattr(tolerances, "inward", tolerances.profile)),
+        tau_out=None if off is None else float(off),
     )
 
 
