@@ -63,11 +63,19 @@ def _rect_cells(s, phi, b, grow, radius, c0, c1, Rp, lam_hi, step, n, out, start
     yb = c1 + grow
     if xa > s or xb < -s or ya > s or yb < -s or ya > yb or s <= 0.0:
         return start
+    # The circle of radius s passes beyond the rectangle's farthest corner
+    # (by more than 1e-9 mm): no arc meets it (the closed form, in exact
+    # arithmetic, would give no cell either).
+    fx = max(-xa, xb)
+    fy = max(-ya, yb)
+    if s > math.sqrt(fx * fx + fy * fy) + 1e-9:
+        return start
     inv = 1.0 / s
-    a1 = math.acos(_clip1(xa * inv))
-    a2 = math.acos(_clip1(xb * inv))
-    b1 = math.acos(_clip1(ya * inv))
-    b2 = math.acos(_clip1(yb * inv))
+    # acos(±1) written out where the ratio is clipped (the same values).
+    a1 = math.pi if xa <= -s else math.acos(_clip1(xa * inv))
+    a2 = 0.0 if xb >= s else math.acos(_clip1(xb * inv))
+    b1 = math.pi if ya <= -s else math.acos(_clip1(ya * inv))
+    b2 = 0.0 if yb >= s else math.acos(_clip1(yb * inv))
     cx = 0.5 * (a1 + a2)
     wx = 0.5 * (a1 - a2)
     cy = 0.5 * (b1 + b2)
@@ -203,6 +211,86 @@ def _inside(a, c, grow, cl, sl, rects, hw, Rp):
 
 
 @njit(cache=True, inline="always")
+def _bins(x, y, W, k, uniform, segs):
+    """θ bins where |b| = |−x sin θ + y cos θ| may be ≤ W, as sorted runs ``segs[:count]``.
+
+    b = ρ sin(ψ − θ) with (x, y) = ρ (cos ψ, sin ψ): the bins within
+    asin(W/ρ) of ψ and of ψ + π, one bin more on each side (θ_j = 2πj/k when
+    ``uniform``; otherwise every bin). The caller still tests b itself.
+    """
+    rho = math.sqrt(x * x + y * y)
+    if not uniform or rho <= W * (1.0 + 1e-9) + 1e-9:
+        segs[0, 0] = 0
+        segs[0, 1] = k - 1
+        return 1
+    alpha = math.asin(W / rho)
+    psi = math.atan2(y, x)
+    dth = TWO_PI / k
+    n = 0
+    for half in range(2):
+        centre = psi + half * math.pi
+        j0 = int(math.floor((centre - alpha) / dth)) - 1
+        j1 = int(math.ceil((centre + alpha) / dth)) + 1
+        if j1 - j0 + 1 >= k:
+            segs[0, 0] = 0
+            segs[0, 1] = k - 1
+            return 1
+        shift = (j0 // k) * k
+        j0 -= shift
+        j1 -= shift
+        if j1 < k:
+            segs[n, 0] = j0
+            segs[n, 1] = j1
+            n += 1
+        else:
+            segs[n, 0] = j0
+            segs[n, 1] = k - 1
+            segs[n + 1, 0] = 0
+            segs[n + 1, 1] = j1 - k
+            n += 2
+    # Sort the (≤ 4) runs by start and merge overlapping ones.
+    for u in range(1, n):
+        v = u
+        while v > 0 and segs[v - 1, 0] > segs[v, 0]:
+            t0 = segs[v - 1, 0]
+            t1 = segs[v - 1, 1]
+            segs[v - 1, 0] = segs[v, 0]
+            segs[v - 1, 1] = segs[v, 1]
+            segs[v, 0] = t0
+            segs[v, 1] = t1
+            v -= 1
+    m = 0
+    for u in range(n):
+        if m > 0 and segs[u, 0] <= segs[m - 1, 1] + 1:
+            segs[m - 1, 1] = max(segs[m - 1, 1], segs[u, 1])
+        else:
+            segs[m, 0] = segs[u, 0]
+            segs[m, 1] = segs[u, 1]
+            m += 1
+    return m
+
+
+@njit(cache=True, inline="always")
+def _seg_total(segs, n):
+    """Bins in the runs ``segs[:n]``."""
+    tot = 0
+    for u in range(n):
+        tot += segs[u, 1] - segs[u, 0] + 1
+    return tot
+
+
+@njit(cache=True, inline="always")
+def _seg_at(segs, n, jj):
+    """The jj-th bin of the runs ``segs[:n]`` (ascending)."""
+    for u in range(n):
+        w = segs[u, 1] - segs[u, 0] + 1
+        if jj < w:
+            return segs[u, 0] + jj
+        jj -= w
+    return -1
+
+
+@njit(cache=True, inline="always")
 def _arc_box(a, c, cl0, sl0, cl1, sl1):
     """Box (x0, x1, y0, y1) around the point (a, c) turned by λ over [λ0, λ1], λ1 − λ0 < π.
 
@@ -318,6 +406,14 @@ def point_kernel(
     step = lam[1] - lam[0] if n > 1 else 1.0
     lam_hi = lam[n - 1]
     buf = np.empty((8 * (rects.shape[0] + 1), 2), np.int64)
+    # θ_j = 2πj/k (the A-map's grid)? Then a cluster's bins come from its
+    # direction (`_bins`) instead of testing every bin.
+    uniform = k > 0
+    for j in range(k):
+        tj = TWO_PI * j / k
+        if abs(ct[j] - math.cos(tj)) > 1e-12 or abs(st[j] - math.sin(tj)) > 1e-12:
+            uniform = False
+    segs = np.empty((4, 2), np.int64)
     seen = np.zeros(n, np.bool_)
     # λ = 0: upright on the flat bottom, tip at P, the same for every θ.
     free0 = False
@@ -425,7 +521,9 @@ def point_kernel(
             continue
         eps = min(eps + 1e-9, nrad1[i1])
         g = eps - nsh1[i1]
-        for j in range(k):
+        nseg = _bins(x, y, R + g, k, uniform, segs)
+        for jj in range(_seg_total(segs, nseg)):
+            j = _seg_at(segs, nseg, jj)
             b = -x * st[j] + y * ct[j]
             if abs(b) >= R + g:
                 continue
@@ -577,7 +675,9 @@ def point_kernel(
             continue
         near0 = sh0[i0] >= 0.0 and math.sqrt(x * x + y * y + h * h) + rad0[i0] <= r_near
         first0 = 1 if near0 else 0
-        for j in range(k):
+        nseg = _bins(x, y, rho_max + max(grow0, 0.0), k, uniform, segs)
+        for jj in range(_seg_total(segs, nseg)):
+            j = _seg_at(segs, nseg, jj)
             b = -x * st[j] + y * ct[j]
             if abs(b) - max(grow0, 0.0) > rho_max:
                 continue
