@@ -334,6 +334,29 @@ def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
 
 
 @njit(cache=True, inline="always")
+def _corner_miss(dr, qb, cp, Rp, rr2):
+    """Is a point surely not cut, for being in the corner band outside the tube?
+
+    ``(dr, qb)`` its coordinates across the axis, ``cp`` its height above the
+    tube centre (upright frame), ``rr2 = (r_f − shrink + 1e-9)²``. Below the
+    tube centre and beyond the flat bottom (ρ > R − r_f) the cutting part is
+    the tube; a point farther than r_f − shrink from the tube's centre circle
+    is not ``shrink`` inside the tool, and for an obstacle (shrink = −margin)
+    not within the margin of it either (the bottom and the flank are farther
+    still). So `_cutter_sd` < −shrink is false there; the 1e-9 mm keeps the
+    answer clear of rounding. Skips the exact distance for most near-stage
+    candidates.
+    """
+    if cp >= 0.0:
+        return False
+    rho2 = dr * dr + qb * qb
+    if rho2 <= Rp * Rp:
+        return False
+    dx = math.sqrt(rho2) - Rp
+    return dx * dx + cp * cp > rr2
+
+
+@njit(cache=True, inline="always")
 def _arc_may_hit(a, c, b, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
     """May the point (a, b, c), turned by some λ in [λ0, λ1], lie in a tool cylinder grown by grow?
 
@@ -616,17 +639,8 @@ def point_kernel(
                         ap = qa * cosl[i] - qc * sinl[i]
                         if abs(ap + Rp) > hwq:
                             continue
-                        # In the corner band (below the tube centre, outside the
-                        # flat bottom) a point outside the tube grown by 1e-9 is
-                        # not cut: skip the exact distance (which says the same).
-                        # rr > 0 (tol < r_f; obstacles: −margin).
-                        if cp < 0.0:
-                            dr = ap + Rp
-                            rho2 = dr * dr + qb * qb
-                            if rho2 > Rp * Rp:
-                                dx = math.sqrt(rho2) - Rp
-                                if dx * dx + cp * cp > rr2[w]:
-                                    continue
+                        if _corner_miss(ap + Rp, qb, cp, Rp, rr2[w]):
+                            continue
                         stats[7] += 1
                         if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
                             settled[j, i] = True

@@ -1,0 +1,154 @@
+"""The A-map kernel's shortcuts (arc boxes, θ windows, corner-band reject, compiled tilt
+range) against brute-force twins: each may only skip work that finds nothing."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sculptcam.amap.collision import Rect, cell_ranges, rect_intervals
+from sculptcam.amap.limits import ml_mask
+from sculptcam.geometry.cutter import axis_from_posture
+
+kernel = pytest.importorskip("sculptcam.amap._kernel")
+
+R, RF, L = 6.0, 0.5, 35.0
+RP = R - RF
+
+
+def _numpy_tilt_range(frames, lam, theta, tilt_range_deg):
+    """The tilt-range formula as written before the compiled path (the reference)."""
+    axes = axis_from_posture(frames[:, None, None], lam[None, None, :], theta[None, :, None])
+    angle = np.degrees(np.arccos(np.clip(axes[..., 2], -1.0, 1.0)))
+    lo, hi = tilt_range_deg
+    return (angle >= lo - 1e-9) & (angle <= hi + 1e-9)
+
+
+def _frames_from_normals(normals, rng):
+    """Orthonormal frames (rows X_L, Y_L, Z_L) with random X_L about each normal."""
+    out = []
+    for n in normals:
+        n = n / np.linalg.norm(n)
+        t = rng.normal(size=3)
+        x = t - (t @ n) * n
+        x /= np.linalg.norm(x)
+        out.append([x, np.cross(n, x), n])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("tilt_range", [(0.0, 100.0), (0.0, 60.0), (10.0, 100.0)])
+def test_tilt_range_matches_the_numpy_formula_also_on_the_limit(tilt_range):
+    rng = np.random.default_rng(7)
+    normals = rng.normal(size=(40, 3))
+    normals[:, 2] = np.abs(normals[:, 2]) + 0.2
+    # Normals tilted exactly 10° about X with X_L in the tilt plane: the axis
+    # at λ = 90° toward the tilt sits on 100° (the rounding-sized band goes
+    # the numpy way), and at λ = 50° on 60°.
+    edge = np.radians(10.0)
+    limit = np.array(
+        [[[1.0, 0.0, 0.0], [0.0, np.cos(edge), np.sin(edge)], [0.0, -np.sin(edge), np.cos(edge)]]]
+    )
+    frames = np.concatenate([_frames_from_normals(normals, rng), limit, limit[:, [1, 0, 2]]])
+    lam = np.radians(np.arange(91.0))
+    theta = np.radians(5.0 * np.arange(72))
+    got = ml_mask(frames, lam, theta, tilt_range)
+    ref = _numpy_tilt_range(frames, lam, theta, tilt_range)
+    np.testing.assert_array_equal(got, ref)
+    assert ref.any() and not ref.all()
+
+
+def test_arc_box_holds_the_whole_arc_and_no_more():
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        a, c = rng.uniform(-50, 50, 2)
+        l0 = rng.uniform(0, np.pi / 2)
+        l1 = l0 + rng.uniform(0, np.pi / 2)
+        lam = np.linspace(l0, l1, 4001)
+        x = a * np.cos(lam) - c * np.sin(lam)
+        y = a * np.sin(lam) + c * np.cos(lam)
+        box = kernel._arc_box(a, c, np.cos(l0), np.sin(l0), np.cos(l1), np.sin(l1))
+        xlo, xhi, ylo, yhi = box
+        assert xlo <= x.min() and xhi >= x.max() and ylo <= y.min() and yhi >= y.max()
+        # Tight: within the chord sagitta of the samples (plus the padding).
+        sag = math.hypot(a, c) * (1 - np.cos(0.5 * (lam[1] - lam[0]))) + 1e-8
+        assert xlo >= x.min() - sag and xhi <= x.max() + sag
+        assert ylo >= y.min() - sag and yhi <= y.max() + sag
+
+
+def test_theta_window_covers_every_bin_with_a_small_lateral_offset():
+    rng = np.random.default_rng(3)
+    k = 72
+    theta = np.radians(360.0 * np.arange(k) / k)
+    ct, st = np.cos(theta), np.sin(theta)
+    segs = np.empty((4, 2), np.int64)
+    partial = 0
+    for _ in range(2000):
+        x, y = rng.uniform(-300, 300, 2) * rng.choice([0.02, 0.2, 1.0])
+        W = rng.uniform(0.5, 25.0)
+        count = kernel._bins(x, y, W, k, True, segs)
+        got = np.zeros(k, bool)
+        for u in range(count):
+            assert 0 <= segs[u, 0] <= segs[u, 1] < k
+            if u:
+                assert segs[u, 0] > segs[u - 1, 1] + 1  # sorted, apart
+            got[segs[u, 0] : segs[u, 1] + 1] = True
+        need = np.abs(-x * st + y * ct) <= W
+        assert not (need & ~got).any()
+        partial += not got.all()
+        if math.hypot(x, y) > 4 * W:
+            assert not got.all()
+    assert partial > 500
+    assert kernel._bins(100.0, 0.0, 1.0, k, False, segs) == 1 and tuple(segs[0]) == (0, k - 1)
+
+
+@pytest.mark.parametrize("shrink", [1e-3, -0.35])
+def test_corner_band_reject_never_skips_a_point_the_exact_distance_cuts(shrink):
+    rng = np.random.default_rng(5)
+    rr = RF - shrink + 1e-9
+    rr2 = rr * rr
+    skipped = 0
+    for _ in range(200000):
+        dr = rng.uniform(-R - 1, R + 1)
+        qb = rng.uniform(-R - 1, R + 1)
+        cp = rng.uniform(-RF - 1, RF + 1)
+        if kernel._corner_miss(dr, qb, cp, RP, rr2):
+            skipped += 1
+            assert kernel._cutter_sd(math.hypot(dr, qb), cp + RF, R, RF, L) >= -shrink
+    assert skipped > 1000
+    # Points right at the boundary of the reject, both sides.
+    for ang in np.linspace(-np.pi, -0.01, 50):
+        for eps in (-1e-7, 1e-7):
+            dx, cp = (rr + eps) * np.cos(ang), (rr + eps) * np.sin(ang)
+            if dx <= 0:
+                continue
+            hit = kernel._cutter_sd(RP + dx, cp + RF, R, RF, L) < -shrink
+            assert not (kernel._corner_miss(RP + dx, 0.0, cp, RP, rr2) and hit)
+
+
+def test_rect_cells_shortcuts_keep_the_numpy_closed_form_cells():
+    rng = np.random.default_rng(9)
+    n = 91
+    step = np.radians(1.0)
+    lam_hi = step * (n - 1)
+    out = np.empty((8, 2), np.int64)
+    rects = [Rect(R, -RF, L - RF), Rect(R, 0.0, L - RF), Rect(11.0, L - RF, 350.0)]
+    same = 0
+    total = 0
+    for rect in rects:
+        s = rng.uniform(0.01, 400.0, 3000) * rng.choice([0.03, 0.3, 1.0], 3000)
+        phi = rng.uniform(-np.pi, np.pi, 3000)
+        b = rng.uniform(-15, 15, 3000)
+        grow = rng.uniform(-0.5, 6.0, 3000)
+        lo, hi = rect_intervals(s, phi, b, rect, RP, grow, lam_hi)
+        i0, i1 = cell_ranges(lo, hi, step, n)
+        for q in range(s.size):
+            ref = {i for u in range(4) for i in range(i0[q, u], i1[q, u] + 1)}
+            m = kernel._rect_cells(
+                s[q], phi[q], b[q], grow[q], rect.radius, rect.c0, rect.c1, RP, lam_hi, step, n,
+                out, 0,
+            )  # fmt: skip
+            got = {i for u in range(m) for i in range(out[u, 0], out[u, 1] + 1)}
+            assert ref <= got
+            same += ref == got
+            total += bool(ref)
+    assert total > 1000 and same >= 0.99 * 3 * 3000
