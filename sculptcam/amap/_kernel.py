@@ -397,6 +397,15 @@ def _envelope(settled, lo, hi):
                 break
 
 
+@njit(cache=True, inline="always")
+def _shrink_envelope(settled, j, lo, hi):
+    """Move bin j's envelope (`_envelope`) past cells settled since."""
+    while lo[j] <= hi[j] and settled[j, lo[j]]:
+        lo[j] += 1
+    while hi[j] >= lo[j] and settled[j, hi[j]]:
+        hi[j] -= 1
+
+
 @njit(cache=True)
 def _compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
@@ -579,6 +588,7 @@ def point_kernel(
                     n0 += 1
             if n0 == 0:
                 continue
+            near_hit = False
             for w in range(nm):
                 qx = mem[w, 0]
                 qy = mem[w, 1]
@@ -644,10 +654,13 @@ def point_kernel(
                         stats[7] += 1
                         if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
                             settled[j, i] = True
+                            near_hit = True
                             if obst:
                                 gc[j, i] = True
                             else:
                                 rg[j, i] = True
+            if near_hit:
+                _shrink_envelope(settled, j, env_lo, env_hi)
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open. The local
@@ -750,14 +763,18 @@ def point_kernel(
             if any_:
                 qa = qx * ct[j] + qy * st[j]
                 qc = qh - r
+                hit = False
                 for v in range(n0):
                     i = cells0[v]
                     if _inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
                         settled[j, i] = True
+                        hit = True
                         if is_rg:
                             rg[j, i] = True
                         else:
                             gc[j, i] = True
+                if hit:
+                    _shrink_envelope(settled, j, env_lo, env_hi)
             pair_c[npair] = t0
             pair_j[npair] = j
             pair_r[npair] = nrange
