@@ -221,6 +221,8 @@ class ClearancePoints:
 
     cells : `cells.Cells` of ``points`` (made here): the link sweeps skip the
         cells that cannot come near the tool
+    grid : `SurfaceGrid` or None: when the first ``grid.n²`` points are the
+        surface's grid, what refines it locally (`post._low_link_clear`)
     """
 
     points: np.ndarray
@@ -228,6 +230,7 @@ class ClearancePoints:
     spacing: float
     fine: ClearancePoints | None = None
     profile: tuple[tuple[float, float], ...] | None = None
+    grid: SurfaceGrid | None = field(default=None, repr=False, compare=False)
     cells: Cells = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -238,6 +241,76 @@ class ClearancePoints:
             raise ValueError(f"need radius > 0 and spacing ≥ 0, got {self.radius}, {self.spacing}")
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "cells", Cells.of(pts))
+
+
+@dataclass(frozen=True)
+class SurfaceGrid:
+    """The samples of a `ClearancePoints`: first the surface's n × n grid over its
+    whole normalised domain, row-major (point i·n + j at (i, j)), then the obstacle
+    meshes' samples (``meshes``, sampled ``mesh_spacing`` apart)."""
+
+    surface: object
+    n: int
+    meshes: tuple = ()
+    mesh_spacing: float = 0.0
+
+    def refine_meshes(self, near, reach: float, spacing: float) -> np.ndarray:
+        """Samples ``spacing`` apart of the meshes' faces within ``reach`` of the points
+        ``near`` (k, 3), kept where within ``reach`` + their margin of one of them."""
+        import trimesh
+        from scipy.spatial import cKDTree
+
+        from sculptcam.geometry.scene import sample_margin
+
+        near = np.asarray(near, dtype=float).reshape(-1, 3)
+        if not len(near) or not self.meshes:
+            return np.zeros((0, 3))
+        tree = cKDTree(near)
+        out = []
+        for mesh in self.meshes:
+            v, f = np.asarray(mesh.vertices, float), np.asarray(mesh.faces)
+            # the faces near, those cut to the coarse spacing and the near ones of
+            # them cut finely (only what is near is ever subdivided)
+            for size in (None, max(self.mesh_spacing, spacing), spacing):
+                if size is not None:
+                    v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=float(size))
+                tri = v[f]
+                centre = tri.mean(axis=1)
+                size_f = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
+                d, _ = tree.query(centre)
+                f = f[d <= reach + size_f]
+                if not len(f):
+                    break
+            if len(f):
+                pts = np.unique(np.round(v[np.unique(f)], 9), axis=0)
+                d, _ = tree.query(pts)
+                out.append(pts[d <= reach + sample_margin(spacing)])
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def refine(self, nodes, sub: int = 8) -> tuple[np.ndarray, float]:
+        """Dense samples of every grid cell with a corner among ``nodes`` (indices
+        < n²), each cell sampled (sub + 1) × (sub + 1); and their spacing: every
+        point of those cells is within it of a dense sample (the largest sub-cell
+        diagonal)."""
+        n = self.n
+        nodes = np.unique(np.asarray(nodes, dtype=int))
+        i, j = np.divmod(nodes, n)
+        ci = np.clip(np.concatenate([i - 1, i - 1, i, i]), 0, n - 2)
+        cj = np.clip(np.concatenate([j - 1, j, j - 1, j]), 0, n - 2)
+        cells = np.unique(ci * (n - 1) + cj)
+        ci, cj = np.divmod(cells, n - 1)
+        f = np.linspace(0.0, 1.0, sub + 1)
+        s = (ci[:, None, None] + f[None, :, None]) / (n - 1)
+        t = (cj[:, None, None] + f[None, None, :]) / (n - 1)
+        s, t = np.broadcast_arrays(s, t)
+        u, v = self.surface.from_normalized(s, t)
+        pts = np.asarray(self.surface.evaluate(u.ravel(), v.ravel()), dtype=float)
+        g = pts.reshape(len(cells), sub + 1, sub + 1, 3)
+        diag = max(
+            float(np.linalg.norm(g[:, 1:, 1:] - g[:, :-1, :-1], axis=-1).max()),
+            float(np.linalg.norm(g[:, 1:, :-1] - g[:, :-1, 1:], axis=-1).max()),
+        )
+        return pts, diag
 
 
 #: mm, obstacle mesh sample spacing for `job_clearance_points`
@@ -304,7 +377,12 @@ def _clearance_points(cutter, surface, meshes, mesh_spacing, n, fine) -> Clearan
         profile.append((z, float(h.radius)))
         z += float(h.length)
     return ClearancePoints(
-        np.concatenate(parts), float(radius), float(spacing), fine, tuple(profile)
+        np.concatenate(parts),
+        float(radius),
+        float(spacing),
+        fine,
+        tuple(profile),
+        grid=SurfaceGrid(surface, n, tuple(meshes), float(mesh_spacing)),
     )
 
 

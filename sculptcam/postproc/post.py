@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sculptcam.errors import InputError, UnsafeError
+from sculptcam.geometry.scene import sample_margin
 from sculptcam.machine import AXIS_TOL_DEG, Machine
 from sculptcam.postproc.cldata import ClearancePoints, ClPath, auto_part_origin
 from sculptcam.postproc.kinematics import (
@@ -533,14 +534,14 @@ SHORT_LIFT = 2.0
 
 def _fit_height(machine, sweep, clearance):
     """Link height for a swept scene top: + clearance, down to MIN_CLEARANCE of it
-    where the Z travel ends.
+    (or SHORT_LIFT mm, if that is less) where the Z travel ends.
 
     Returns None when even that is beyond the Z limit.
     """
     top = _top(machine)
     if sweep + clearance <= top:
         return sweep + clearance
-    if top >= sweep + MIN_CLEARANCE * clearance:
+    if top >= sweep + min(MIN_CLEARANCE * clearance, SHORT_LIFT):
         return top
     return None
 
@@ -676,8 +677,77 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     a[2] += clearance * sign[2]
     b[2] += clearance * sign[2]
     sigma = float(scene.spacing)
-    for _, q, rows, mu in _low_link_batches(machine, scene, profile, origin, a, b):
-        if _low_link_hits(machine, origin, profile, sigma, q, scene.points[rows], mu):
+    grid = scene.grid
+    n_grid = grid.n * grid.n if grid is not None else 0
+    surface_hits, at_hit = [], []
+    for at, q, rows, mu in _low_link_batches(machine, scene, profile, origin, a, b):
+        touch = _low_link_touch(machine, origin, profile, sigma, q, scene.points[rows], mu)
+        if touch.any():
+            if grid is None:
+                return False  # no finer sampling to look with
+            hit = rows[touch.any(axis=0)]
+            zero = np.zeros(len(hit))
+            if _low_link_hits(machine, origin, profile, 0.0, q, scene.points[hit], zero):
+                return False  # a scene point itself inside the tool at a pose
+            surface_hits.append(hit)
+            at_hit.append(at[touch.any(axis=1)])
+    if not surface_hits:
+        return True
+    hits = np.unique(np.concatenate(surface_hits))
+    on_surface = hits[hits < n_grid]
+    dense, sigma_d = grid.refine(on_surface) if len(on_surface) else (np.zeros((0, 3)), 0.0)
+    on_mesh = scene.points[hits[hits >= n_grid]]
+    if len(on_mesh):
+        fine = LOW_LINK_FINE_STEP * 2.0
+        dense = np.vstack([dense, grid.refine_meshes(on_mesh, sigma, fine)])
+        sigma_d = max(sigma_d, sample_margin(fine))
+    # poses n + 1 from a to b (as `_low_link_batches` spaces them): a sample that
+    # cleared at pose k clears every scene point within σ of it from pose k − 1 to
+    # k + 1; look again only around the other poses
+    _, reach, travel, turn = _low_link_near(machine, scene, origin, a, b)
+    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
+    k = np.unique(np.concatenate(at_hit))
+    spans = np.column_stack([np.maximum(k - 1, 0), np.minimum(k + 1, n)]) / n
+    return _low_link_dense_clear(machine, origin, profile, dense, sigma_d, a, b, spans)
+
+
+#: mm, most a dense sample moves relative to the tool between the poses
+#: `_low_link_dense_clear` checks
+LOW_LINK_FINE_STEP = 0.05
+
+
+def _low_link_dense_clear(machine, origin, profile, pts, sigma, a, b, spans=None) -> bool:
+    """The low link's second look where samples came within σ + μ of the tool: the
+    surface's grid cells around those samples sampled densely
+    (`cldata.SurfaceGrid.refine`), and the mesh faces near them
+    (`cldata.SurfaceGrid.refine_meshes`: every mesh point within σ of such a sample
+    is within the fine margin of a fine sample), tested at poses
+    `LOW_LINK_FINE_STEP` apart with the tool grown by the dense spacing ``sigma``
+    plus that motion. Every other scene point is within σ of a sample that cleared
+    with σ. (Under the chair seat's arch the cutter's flank runs 0.49 mm from the
+    arch's leg at a 49° lean: the 0.58 mm mesh margin alone refused every low link
+    there, and no high route fits the Z travel.) ``spans`` (k, 2): the fractions of
+    the move to look at (default all of it)."""
+    if not len(pts):
+        return True
+    if spans is None:
+        spans = np.array([[0.0, 1.0]])
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = float(np.linalg.norm([0.0, machine.y_offset, machine.z_offset]))
+    travel = float(np.linalg.norm(b[:3] - a[:3]))
+    turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
+    reach = np.linalg.norm(pts + np.asarray(origin, dtype=float) - r, axis=1) + d
+    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_FINE_STEP)))
+    mu = (travel + turn * reach) / n
+    grid_s = np.arange(n + 1) / n
+    inside = np.zeros(n + 1, dtype=bool)
+    for s0, s1 in spans:
+        inside |= (grid_s >= s0 - 1.0 / n) & (grid_s <= s1 + 1.0 / n)
+    s = grid_s[inside]
+    per = max(1, LINK_CHUNK // max(1, len(pts)))
+    for i0 in range(0, len(s), per):
+        q = a + s[i0 : i0 + per, None] * (b - a)
+        if _low_link_hits(machine, origin, profile, sigma, q, pts, mu):
             return False
     return True
 
@@ -790,6 +860,12 @@ def _low_link_hits(machine, origin, profile, sigma, q, pts, mu) -> bool:
     q : (poses, 5) program joints; mu : (points,) mm, each sample's motion
     between poses. The tool is grown by σ + μ (`_low_link_clear`).
     """
+    return bool(_low_link_touch(machine, origin, profile, sigma, q, pts, mu).any())
+
+
+def _low_link_touch(machine, origin, profile, sigma, q, pts, mu) -> np.ndarray:
+    """(poses, points) bool: which sample touches the grown tool at which pose ``q``
+    (`_low_link_hits`)."""
     sign = np.asarray(machine.directions, dtype=float)
     tops = [z for z, _ in profile[1:]] + [math.inf]
     j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], origin)
@@ -802,7 +878,7 @@ def _low_link_hits(machine, origin, profile, sigma, q, pts, mu) -> bool:
     for (z0, radius), z1 in zip(profile, tops, strict=True):
         over = (dz + pad >= z0) & (dz - pad < z1)
         rad = np.where(over, np.maximum(rad, radius), rad)
-    return bool(np.any((dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)))
+    return (dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)
 
 
 def _plan_link(
