@@ -40,6 +40,7 @@ from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
 from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 from sculptcam.toolpath.posture import posture_field
+from sculptcam.toolpath.rest import rest_passes
 from sculptcam.toolpath.surfwalk import Patch
 
 STRATEGIES = ("amap", "isoplanar")
@@ -137,9 +138,18 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
     passes = [piece for uv in ordered for piece in split_at_breaks(finish_pass(ctx, uv))]
-    passes, order = nearest_end_order(passes)
-    info = {**info, "left_passes": len(left), "right_passes": len(right), "edge_passes": len(edges)}
-    return ToolPaths.from_passes(passes, "amap", initial_pass=order.index(len(left)), info=info)
+    n_planned = len(passes)
+    rest, rest_info = rest_passes(ctx, passes, progress)
+    passes, order = nearest_end_order(passes + rest)
+    info = {
+        **info,
+        "left_passes": len(left),
+        "right_passes": len(right),
+        "edge_passes": len(edges),
+        "rest": rest_info,
+    }
+    initial = order.index(len(left)) if len(left) < n_planned else -1
+    return ToolPaths.from_passes(passes, "amap", initial_pass=initial, info=info)
 
 
 def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
@@ -148,7 +158,8 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
     passes = [piece for uv in uvs for piece in split_at_breaks(finish_pass(ctx, uv))]
-    passes, _ = nearest_end_order(passes)
+    rest, info["rest"] = rest_passes(ctx, passes, progress)
+    passes, _ = nearest_end_order(passes + rest)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
 
 

@@ -1,0 +1,168 @@
+"""Rest passes: cut again where the planned passes leave more than h (ours).
+
+Where fronts of passes meet, at the ends of runs and under the arch, the
+adjacent-path algorithm's conservative coverage model can still leave small
+islands of stock (on the chair seat: 24 islands, 0.065 % of the area, up to
+0.5 mm). The written passes' cut is simulated here with the verification's
+point-vector method (`verify.simulate`: blades along the normals over the
+machining rectangle at `verify.simulate.grid_spacing`, poses sub-stepped to
+h/10 the way `verify` does; the tool moved straight between written points in
+the part frame, links not cut). Blades left more than `THRESHOLD` · h are
+grouped into islands (8-connected on the grid); each island gets one pass, a
+straight line in (u, v) through its centre along its longest extent (or along
+the nearest written pass, for an island of one or two blades), reaching
+`MARGIN` mm beyond its ends, relocated by the step-forward rule and written
+like every pass (`plan.finish_pass`, `plan.split_at_breaks`). This is repeated
+up to `ROUNDS` times; islands a rest pass could not clear stay for the
+verification to report.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from sculptcam.toolpath.correct import step_forward
+from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
+
+#: fraction of h above which a blade counts as left (margin for the verification's
+#: finer blades around the maxima)
+THRESHOLD = 0.9
+#: mm a rest pass reaches beyond its island's ends
+MARGIN = 1.0
+#: rounds of simulate-and-fill
+ROUNDS = 2
+#: most blades of the simulation grid
+MAX_BLADES = 150_000
+
+
+def job_scallop(ctx: PlanContext) -> float:
+    """The job's h: the strips' h plus the written tool's stand-off (`stage.make_context`)."""
+    return ctx.scallop + (ctx.tau_out or 0.0)
+
+
+def _grid(ctx: PlanContext, h: float):
+    """The blade grid over the machining rectangle: uv (nu, nv, 2), points, normals."""
+    from sculptcam.verify.simulate import grid_spacing
+
+    lo, hi = ctx.patch.lo, ctx.patch.hi
+    probe = np.stack(
+        np.meshgrid(np.linspace(lo[0], hi[0], 21), np.linspace(lo[1], hi[1], 21), indexing="ij"),
+        axis=-1,
+    )
+    P = ctx.patch.points(probe.reshape(-1, 2)).reshape(21, 21, 3)
+    lu = float(np.linalg.norm(np.diff(P, axis=0), axis=2).sum(axis=0).max())
+    lv = float(np.linalg.norm(np.diff(P, axis=1), axis=2).sum(axis=1).max())
+    spacing = max(grid_spacing(ctx.cutter, h), np.sqrt(lu * lv / MAX_BLADES))
+    nu = max(2, int(np.ceil(lu / spacing)) + 1)
+    nv = max(2, int(np.ceil(lv / spacing)) + 1)
+    uv = np.stack(
+        np.meshgrid(np.linspace(lo[0], hi[0], nu), np.linspace(lo[1], hi[1], nv), indexing="ij"),
+        axis=-1,
+    )
+    g = ctx.patch.local(uv.reshape(-1, 2))
+    return uv, g["S"], g["n"], spacing
+
+
+def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
+    """Remaining height (nu, nv) of the written ``passes`` over the machining rectangle,
+    with the grid's uv (nu, nv, 2) and points (nu · nv, 3)."""
+    from sculptcam.verify import simulate as sim
+
+    uv, pts, nrm, spacing = _grid(ctx, h)
+    blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=spacing)
+    smp = ctx.field.samples
+    kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
+    tips, axes = [], []
+    for p in passes:
+        t, a = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
+        if len(t) >= 2:
+            t, a = sim.subdivide(t, a, sim.substeps(ctx.cutter, t, a, kappa, h / 10.0, h))
+        tips.append(t)
+        axes.append(a)
+    if not tips:
+        return uv, np.full(uv.shape[:2], 5.0 * h), pts
+    height = sim.simulate(ctx.cutter, blades, np.concatenate(tips), np.concatenate(axes))
+    return uv, height.reshape(uv.shape[:2]), pts
+
+
+def _direction(ctx: PlanContext, uv_island: np.ndarray, centre: np.ndarray, passes) -> np.ndarray:
+    """Unit (u, v) direction of the rest pass through an island."""
+    g = ctx.patch.local(centre[None])
+    scale = np.array([np.linalg.norm(g["Su"][0]), np.linalg.norm(g["Sv"][0])])
+    if len(uv_island) >= 3:
+        d = (uv_island - centre) * scale
+        _, s, vt = np.linalg.svd(d, full_matrices=False)
+        if s[0] > 1.5 * (s[1] if len(s) > 1 else 0.0):
+            return unit_uv(vt[0] / scale)
+    # roundish or tiny: along the nearest written pass
+    best, where = np.inf, None
+    P0 = ctx.patch.points(centre[None])[0]
+    for p in passes:
+        cc = np.asarray(p["cc"], dtype=float)
+        if len(cc) < 2:
+            continue
+        k = int(np.argmin(np.linalg.norm(cc - P0, axis=1)))
+        dist = float(np.linalg.norm(cc[k] - P0))
+        if dist < best:
+            k1 = min(k + 1, len(cc) - 1)
+            k0 = k1 - 1
+            best, where = dist, np.asarray(p["uv"], dtype=float)[[k0, k1]]
+    if where is None:
+        return np.array([1.0, 0.0])
+    return unit_uv(where[1] - where[0])
+
+
+def unit_uv(d: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(d))
+    return d / n if n > 0 else np.array([1.0, 0.0])
+
+
+def island_pass(ctx: PlanContext, uv_island: np.ndarray, passes) -> np.ndarray | None:
+    """The (u, v) polyline of the rest pass through one island (None: too short)."""
+    centre = uv_island.mean(axis=0)
+    d = _direction(ctx, uv_island, centre, passes)
+    g = ctx.patch.local(centre[None])
+    speed = float(np.linalg.norm(g["Su"][0] * d[0] + g["Sv"][0] * d[1]))  # mm per uv unit
+    t = (uv_island - centre) @ d
+    a = float(t.min()) - MARGIN / speed
+    b = float(t.max()) + MARGIN / speed
+    ends = ctx.patch.clip(np.array([centre + a * d, centre + b * d]))
+    length = float(np.linalg.norm(ctx.patch.points(ends[1:]) - ctx.patch.points(ends[:1])))
+    if length < 2.0 * ctx.trace_step:
+        return None
+    n = max(2, int(np.ceil(length / ctx.station)) + 1)
+    line = ends[0] + (ends[1] - ends[0]) * np.linspace(0.0, 1.0, n)[:, None]
+    return step_forward(ctx, line)
+
+
+def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[list[dict], dict]:
+    """Written rest passes for the islands ``passes`` (written, `plan.finish_pass`) leave.
+
+    Returns (new passes, info: islands found per round, rest passes, the largest
+    remaining height before and after, mm).
+    """
+    h = job_scallop(ctx)
+    out: list[dict] = []
+    info = {"rounds": [], "rest_passes": 0}
+    for _ in range(ROUNDS):
+        uv, height, _ = remaining_height(ctx, passes + out, h)
+        left = height > THRESHOLD * h
+        labels, n = ndimage.label(left, structure=np.ones((3, 3), dtype=bool))
+        info["rounds"].append(
+            {"islands": int(n), "max_remaining_mm": round(float(height.max()), 4)}
+        )
+        if n == 0:
+            break
+        new = []
+        for k in range(1, n + 1):
+            line = island_pass(ctx, uv[labels == k], passes + out)
+            if line is not None and len(line) >= 2:
+                new.extend(split_at_breaks(finish_pass(ctx, line)))
+        if not new:
+            break
+        out.extend(new)
+        if progress is not None:
+            progress(f"rest passes: {n} islands, {len(new)} passes")
+    info["rest_passes"] = len(out)
+    return out, info
