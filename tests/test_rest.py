@@ -1,0 +1,73 @@
+"""Rest passes on a plane, against the closed form of a ball end's cut.
+
+A ball end of radius R on a plane leaves, at distance y from a pass, the height
+R − √(R² − y²); two passes 1 mm apart with h = 0.02 mm (step-over 0.56 mm) leave an
+island between them. One rest pass along it, halfway, brings every point of the
+strip within h (closed form, not the simulation the rest step itself uses).
+"""
+
+import numpy as np
+import pytest
+from test_posture import synthetic_amap
+
+from sculptcam.geometry import analytic
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.job import Tolerances
+from sculptcam.sampling import sample_surface
+from sculptcam.toolpath import rest
+from sculptcam.toolpath.plan import finish_pass
+from sculptcam.toolpath.stage import make_context
+
+R, H = 2.0, 0.02
+W, L = 1.4, 24.0  # the strip: y ∈ [−0.7, 0.7], x ∈ [−12, 12]
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    surf = analytic.plane(L, W)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 25, 5)
+    amap = synthetic_amap(np.zeros((smp.m, 72)))
+    return make_context(surf, smp, amap, Cutter(R, R, 20.0), Tolerances(0.01, H))
+
+
+def _pass_at(ctx, y):
+    u = np.linspace(0.0, L, 13)
+    return finish_pass(ctx, np.column_stack([u, np.full_like(u, y + W / 2)]))
+
+
+def ball_height(y, ys):
+    d = np.abs(np.asarray(y)[:, None] - np.asarray(ys)[None, :])
+    h = np.where(d < R, R - np.sqrt(np.maximum(R * R - d * d, 0.0)), np.inf)
+    return h.min(axis=1)
+
+
+def test_one_rest_pass_fills_the_island_between_two_passes(ctx):
+    passes = [_pass_at(ctx, -0.5), _pass_at(ctx, 0.5)]
+    y = np.linspace(-W / 2, W / 2, 281)
+    assert ball_height(y, [-0.5, 0.5]).max() > 3 * H  # the island: the test can fail
+    assert rest.job_scallop(ctx) == pytest.approx(H)
+    new, info = rest.rest_passes(ctx, passes)
+    assert info["rounds"][0]["islands"] == 1 and info["rest_passes"] == len(new) >= 1
+    assert info["rounds"][-1]["islands"] == 0
+    ys = [-0.5, 0.5]
+    for p in new:
+        cc = np.asarray(p["cc"])
+        assert np.ptp(cc[:, 1]) < 1e-9  # straight along the island (X)
+        assert np.ptp(cc[:, 0]) > 0.8 * L  # its whole length
+        assert np.all(ctx.patch.inside(np.asarray(p["uv"]), tol=1e-9))
+        ys.append(float(cc[0, 1]))
+    # the closed form over the strip, with the rest pass(es): within h everywhere
+    assert ball_height(y, ys).max() <= H
+
+
+def test_no_rest_pass_where_nothing_is_left(ctx):
+    passes = [_pass_at(ctx, y) for y in (-0.5, 0.0, 0.5)]
+    new, info = rest.rest_passes(ctx, passes)
+    assert new == [] and info["rounds"] == [
+        {
+            "islands": 0,
+            "max_remaining_mm": pytest.approx(
+                ball_height(np.linspace(-W / 2, W / 2, 281), [-0.5, 0.0, 0.5]).max(), abs=2e-3
+            ),
+        }
+    ]
