@@ -7,6 +7,9 @@ Strategies:
   `correct`), until the domain is covered.
 - ``isoplanar`` — the baseline of ref. [25] (`isoplanar`).
 
+Both then get rest passes where the written passes' simulated cut leaves more
+than 0.9 h (`rest.rest_passes`).
+
 Cutting order and links (ours, documented): every pass is planned in the sense
 of the pass it was grown from (the initial path's sense for the A-map plan,
 +β* for iso-planar; A-map order: the left-side passes from the farthest in, the
