@@ -9,17 +9,35 @@ cluster is opened only while its grown intervals still reach unsettled
 cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
 
-Where the time goes (chair seat, per point, about 8 ms): the near stage's
-members against their cluster's candidate cells, and the far stage's child
-balls and points at the open cells of a level-0 cluster. Three things keep
-that small without changing a single result:
+Where the time goes (chair seat with the stage's tool, one core, 200 random
+points, shared machine): about 5 ms per point (was 8–9 ms) — the near
+stage's cluster closed forms ≈ 1.5 ms and members ≈ 1.1 ms, the far stage's
+pass 1 (level-0 closed forms and representatives) ≈ 1.6 ms and pass 2 (child
+balls and points) ≈ 1 ms. What keeps that small, none of it changing a cell
+or a label (every shortcut only skips work that would find nothing, the
+tests order is unchanged):
 
 - every level-0 representative is tested before any cluster is opened (a
   sure hit settles a blocked cell early, so fewer clusters are opened for it);
+- a cluster's θ bins come from its direction (`_bins`: those where the
+  tilt plane passes within reach, not all k);
+- before a closed form, the box around the cluster's arc over the bin's
+  unsettled envelope (`_arc_may_hit`, no trigonometry) must meet a grown
+  cylinder; the envelope shrinks as cells at its ends settle; a child ball's
+  arc over the open cells likewise (`_box_may_hit`);
 - a near member is swept over its cluster's sorted candidate cells by
-  halving, dropping a run of cells whose arc box misses the cylinder;
+  halving, dropping a run of cells whose arc box misses the cylinder; in the
+  corner band a point outside the tube skips the exact distance
+  (`_corner_miss`: 19 500 → 160 exact distances per point);
+- a child's points get their local coordinates only when the child's ball
+  meets an open cell;
 - the hot loops are written inline: a numba call that takes a dozen arrays
   costs ~100–200 ns, more than the test it makes.
+
+Perfect knowledge of the blocked cells (the final map given as settled)
+would take another third off; reusing a neighbour's blockers could approach
+that, but the order of the tests decides RG versus GC on cells blocked by
+both, so such seeding must keep the labels of the cells that bound a run.
 """
 
 from __future__ import annotations
@@ -406,6 +424,38 @@ def _shrink_envelope(settled, j, lo, hi):
         hi[j] -= 1
 
 
+@njit(cache=True, inline="always")
+def _collect(rng, r0, m, settled, j, e0, e1, seen, cells):
+    """The unsettled cells of ranges ``rng[r0:r0 + m]`` in bin j, sorted, without repeats.
+
+    Only cells in the bin's envelope e0..e1 (`_envelope`: the others are
+    settled) are looked at; one range needs no ``seen`` marks. Writes
+    ``cells[:count]``; returns count.
+    """
+    if m == 1:
+        count = 0
+        for i in range(max(rng[r0, 0], e0), min(rng[r0, 1], e1) + 1):
+            if not settled[j, i]:
+                cells[count] = i
+                count += 1
+        return count
+    lo_c = e1 + 1
+    hi_c = -1
+    for u in range(r0, r0 + m):
+        for i in range(max(rng[u, 0], e0), min(rng[u, 1], e1) + 1):
+            if not settled[j, i]:
+                seen[i] = True
+                lo_c = min(lo_c, i)
+                hi_c = max(hi_c, i)
+    count = 0
+    for i in range(lo_c, hi_c + 1):
+        if seen[i]:
+            seen[i] = False
+            cells[count] = i
+            count += 1
+    return count
+
+
 @njit(cache=True)
 def _compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
@@ -572,20 +622,7 @@ def point_kernel(
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
             # The unsettled cells of the ranges, sorted, without repeats.
-            lo_c = n
-            hi_c = -1
-            for u in range(m):
-                for i in range(buf[u, 0], buf[u, 1] + 1):
-                    if not settled[j, i]:
-                        seen[i] = True
-                        lo_c = min(lo_c, i)
-                        hi_c = max(hi_c, i)
-            n0 = 0
-            for i in range(lo_c, hi_c + 1):
-                if seen[i]:
-                    seen[i] = False
-                    cells0[n0] = i
-                    n0 += 1
+            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
             if n0 == 0:
                 continue
             near_hit = False
@@ -725,20 +762,7 @@ def point_kernel(
                     buf, m,
                 )  # fmt: skip
             # The unsettled cells of the ranges, sorted, without repeats.
-            lo_c = n
-            hi_c = -1
-            for u in range(m):
-                for i in range(buf[u, 0], buf[u, 1] + 1):
-                    if not settled[j, i]:
-                        seen[i] = True
-                        lo_c = min(lo_c, i)
-                        hi_c = max(hi_c, i)
-            n0 = 0
-            for i in range(lo_c, hi_c + 1):
-                if seen[i]:
-                    seen[i] = False
-                    cells0[n0] = i
-                    n0 += 1
+            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
             if n0 == 0:
                 continue
             stats[0] += 1
@@ -792,20 +816,9 @@ def point_kernel(
         j = pair_j[p]
         r0 = pair_r[p]
         # The unsettled cells of the ranges, sorted, without repeats.
-        lo_c = n
-        hi_c = -1
-        for u in range(pair_r[p + 1] - r0):
-            for i in range(ranges[r0 + u, 0], ranges[r0 + u, 1] + 1):
-                if not settled[j, i]:
-                    seen[i] = True
-                    lo_c = min(lo_c, i)
-                    hi_c = max(hi_c, i)
-        n0 = 0
-        for i in range(lo_c, hi_c + 1):
-            if seen[i]:
-                seen[i] = False
-                cells0[n0] = i
-                n0 += 1
+        n0 = _collect(
+            ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], seen, cells0
+        )
         if n0 == 0:
             continue
         if last != t0:
