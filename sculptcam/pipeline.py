@@ -60,7 +60,7 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.tolerances.inward,
     )
     paths = digest(
-        "paths/4", amap, asdict(job.tolerances), job.strategy
+        "paths/5", amap, asdict(job.tolerances), job.strategy
     )  # 3: tilt-vector blend, λ > 0
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}

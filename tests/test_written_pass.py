@@ -18,6 +18,7 @@ from sculptcam.job import Tolerances
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import plan as P
 from sculptcam.toolpath import stage
+from sculptcam.toolpath.posture import axes_from_local, carried_frames, local_angles
 
 # ---------------------------------------------------------------------------
 # split_at_breaks
@@ -405,3 +406,29 @@ def test_a_break_splits_the_gap_so_the_pieces_meet():
         assert np.allclose(piece["cl"], tips, atol=1e-9)
     # together they cover the pass from its first CC point to its last
     assert np.allclose(first["cc"][0], cc[0]) and np.allclose(second["cc"][-1], cc[-1])
+
+
+# ---------------------------------------------------------------------------
+# lean_off_bound
+
+
+def test_a_posture_on_the_lower_bound_leans_a_margin_more():
+    surf = analytic.plane(20.0, 10.0)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
+    amap = synthetic_amap(np.full((smp.m, 72), 10.0))  # λ ≥ 10° at every θ
+    amap.feasible[:, 36:, 11:] = False  # θ ≥ 180°: only λ = 10° itself
+    ctx = stage.make_context(surf, smp, amap, Cutter(3.0, 1.0, 30.0), Tolerances(TAU, 0.05))
+    pts = np.array([[0.3, 0.2, 0.0]] * 4)
+    _, near = ctx.field.tree.query(pts, k=4)
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    frames = carried_frames(ctx.field, near[:, 0], n)
+    lam = np.radians([10.0, 20.0, 10.0, 10.5])
+    th = np.radians([30.0, 30.0, 200.0, 30.0])
+    out = P.lean_off_bound(ctx, near, axes_from_local(frames, lam, th), n)
+    got = np.degrees(np.arccos(np.clip(out[:, 2], -1, 1)))  # plane: the lean itself
+    margin = np.degrees(P.LEAN_MARGIN)
+    assert got[0] == pytest.approx(10.0 + margin)  # on the bound: raised
+    assert got[1] == pytest.approx(20.0)  # far from it: kept
+    assert got[2] == pytest.approx(10.0)  # raising would leave the map: kept
+    assert got[3] == pytest.approx(10.5)  # a margin above already: kept
+    assert np.allclose(local_angles(frames, out), th)  # the lean's side is kept

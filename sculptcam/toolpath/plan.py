@@ -29,9 +29,11 @@ from sculptcam.toolpath.posture import (
     PostureField,
     _feasible_at,
     axes_at,
+    axes_from_local,
     carried_frames,
     continuous_axes,
     feasible_cell_axes,
+    local_angles,
 )
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Patch, subdivide, unit
@@ -106,7 +108,41 @@ def pass_geometry(
     _, near = ctx.field.tree.query(pts, k=min(max(1, around), ctx.field.samples.m))
     near = np.asarray(near).reshape(len(pts), -1)
     axes = continuous_axes(ctx.field, near, axes, max_step, normals=nrm)
+    if around > 1:
+        axes = lean_off_bound(ctx, near, axes, nrm)
     return {"uv": uv, "cc": pts, "normal": nrm, "feed": feeds, "axis": axes}
+
+
+#: how far (rad) a posture keeps above the lower bound of the A-maps around it
+#: (`lean_off_bound`)
+LEAN_MARGIN = np.radians(0.25)
+
+
+def lean_off_bound(ctx: PlanContext, near: np.ndarray, axes: np.ndarray, normals) -> np.ndarray:
+    """``axes`` leaning `LEAN_MARGIN` more where leaning that much less would leave the
+    A-maps of the samples ``near`` (N, A) (and leaning more stays inside them).
+
+    The A-maps are checked with the tool at the sample points; between them the
+    heel's clearance is interpolated. On the chair seat's dish a posture at the
+    four samples' λ_min gouged 0.011 mm with the flat bottom's rim 11 mm from
+    the contact; the rim rises about 0.19 mm per degree of lean.
+    """
+    frames = carried_frames(ctx.field, near[:, 0], normals)
+    lam = np.arccos(np.clip(np.sum(frames[:, 2, :] * axes, axis=1), -1.0, 1.0))
+    theta = local_angles(frames, axes)
+    low = lam > LEAN_MARGIN
+    if not low.any():
+        return axes
+    down = axes_from_local(frames, lam - LEAN_MARGIN, theta)
+    near_bound = low & ~_feasible_at(ctx.field, near, down, frames)
+    if not near_bound.any():
+        return axes
+    i = np.flatnonzero(near_bound)
+    up = axes_from_local(frames[i], lam[i] + LEAN_MARGIN, theta[i])
+    ok = _feasible_at(ctx.field, near[i], up, frames[i])
+    out = axes.copy()
+    out[i[ok]] = up[ok]
+    return out
 
 
 def station_index(ctx: PlanContext, uv: np.ndarray):

@@ -5,13 +5,15 @@ adjacent-path algorithm's conservative coverage model can still leave small
 islands of stock (on the chair seat: 24 islands, 0.065 % of the area, up to
 0.5 mm). The written passes' cut is simulated here with the verification's
 point-vector method (`verify.simulate`: blades along the normals over the
-machining rectangle at `verify.simulate.grid_spacing`, poses sub-stepped to
-h/10 the way `verify` does; the tool moved straight between written points in
-the part frame, links not cut). Blades left more than `THRESHOLD` · h are
+machining rectangle, at most `MAX_BLADES`, the `REFINE` highest maxima looked
+at again at `verify.simulate.grid_spacing` as `verify` does; poses sub-stepped
+to h/10; the tool moved straight between written points in the part frame,
+links not cut). Blades left more than `THRESHOLD` · h are
 grouped into islands (8-connected on the grid); each island gets one pass, a
 straight line in (u, v) through its centre along its longest extent (or along
 the nearest written pass, for an island of one or two blades), reaching
-`MARGIN` mm beyond its ends, relocated by the step-forward rule and written
+`MARGIN` mm beyond its ends (along the edge, on it, for an island on an edge of
+the rectangle), relocated by the step-forward rule and written
 like every pass (`plan.finish_pass`, `plan.split_at_breaks`). This is repeated
 up to `ROUNDS` times; islands a rest pass could not clear stay for the
 verification to report.
@@ -27,13 +29,17 @@ from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 
 #: fraction of h above which a blade counts as left (margin for the verification's
 #: finer blades around the maxima)
-THRESHOLD = 0.9
+THRESHOLD = 0.95
 #: mm a rest pass reaches beyond its island's ends
 MARGIN = 1.0
 #: rounds of simulate-and-fill
-ROUNDS = 2
+ROUNDS = 3
 #: most blades of the simulation grid
 MAX_BLADES = 150_000
+#: the coarse grid's highest local maxima looked at again on fine blades, and the
+#: most fine blades along a patch's side
+REFINE = 256
+MAX_PATCH = 41
 
 
 def job_scallop(ctx: PlanContext) -> float:
@@ -82,8 +88,47 @@ def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
         axes.append(a)
     if not tips:
         return uv, np.full(uv.shape[:2], 5.0 * h), pts
-    height = sim.simulate(ctx.cutter, blades, np.concatenate(tips), np.concatenate(axes))
-    return uv, height.reshape(uv.shape[:2]), pts
+    tips, axes = np.concatenate(tips), np.concatenate(axes)
+    height = sim.simulate(ctx.cutter, blades, tips, axes).reshape(uv.shape[:2])
+    fine = sim.grid_spacing(ctx.cutter, h)
+    if spacing > fine * (1 + 1e-9):
+        # the coarse grid's highest maxima looked at finely (as `verify` does): a
+        # cell whose patch holds a blade higher than the maximum counts at that height
+        height = _refined_maxima(ctx, uv, height, tips, axes, fine, h)
+    return uv, height, pts
+
+
+def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
+    """``height`` with its `REFINE` highest local maxima replaced by the highest fine
+    blade (``fine`` mm apart) over ±1 cell around each."""
+    from scipy.ndimage import maximum_filter
+
+    from sculptcam.verify import simulate as sim
+
+    nu, nv = height.shape
+    peak = (height >= maximum_filter(height, size=3, mode="nearest")) & (height > 0.5 * h)
+    idx = np.flatnonzero(peak.ravel())
+    idx = idx[np.argsort(-height.ravel()[idx], kind="stable")][:REFINE]
+    if not idx.size:
+        return height
+    patches, sizes = [], []
+    for c in idx:
+        i, j = divmod(int(c), nv)
+        lo_uv = uv[max(i - 1, 0), max(j - 1, 0)]
+        hi_uv = uv[min(i + 1, nu - 1), min(j + 1, nv - 1)]
+        d = ctx.patch.points(np.array([lo_uv, hi_uv]))
+        k = min(MAX_PATCH, max(2, int(np.ceil(np.linalg.norm(d[1] - d[0]) / fine)) + 1))
+        s = np.linspace(0.0, 1.0, k)
+        g = np.stack(np.meshgrid(s, s, indexing="ij"), axis=-1).reshape(-1, 2)
+        patches.append(lo_uv + g * (hi_uv - lo_uv))
+        sizes.append(len(g))
+    g = ctx.patch.local(np.concatenate(patches))
+    blades = sim.blade_grid(g["S"], g["n"], 0.5, 5.0 * h, spacing=fine)
+    fine_h = sim.simulate(ctx.cutter, blades, tips, axes)
+    out = height.copy()
+    for c, part in zip(idx, np.split(fine_h, np.cumsum(sizes)[:-1]), strict=True):
+        out.flat[c] = max(out.flat[c], float(part.max()))
+    return out
 
 
 def _direction(ctx: PlanContext, uv_island: np.ndarray, centre: np.ndarray, passes) -> np.ndarray:
@@ -122,6 +167,15 @@ def island_pass(ctx: PlanContext, uv_island: np.ndarray, passes) -> np.ndarray |
     """The (u, v) polyline of the rest pass through one island (None: too short)."""
     centre = uv_island.mean(axis=0)
     d = _direction(ctx, uv_island, centre, passes)
+    edge = _edge_of(ctx, uv_island)
+    if edge is not None:
+        # stock left on an edge (where passes end with a steep lean, their cut
+        # reaches little beyond the end): the rest pass runs along that edge
+        fixed, value = edge
+        d = np.zeros(2)
+        d[1 - fixed] = 1.0
+        centre = centre.copy()
+        centre[fixed] = value
     g = ctx.patch.local(centre[None])
     speed = float(np.linalg.norm(g["Su"][0] * d[0] + g["Sv"][0] * d[1]))  # mm per uv unit
     t = (uv_island - centre) @ d
@@ -134,6 +188,21 @@ def island_pass(ctx: PlanContext, uv_island: np.ndarray, passes) -> np.ndarray |
     n = max(2, int(np.ceil(length / ctx.station)) + 1)
     line = ends[0] + (ends[1] - ends[0]) * np.linspace(0.0, 1.0, n)[:, None]
     return step_forward(ctx, line)
+
+
+def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
+    """(coordinate index, value) of the rectangle edge an island hugs (some of its
+    blades on it, none farther than R/2 from it), or None."""
+    lo, hi = ctx.patch.lo, ctx.patch.hi
+    tol = 1e-9 * np.maximum(1.0, np.abs(ctx.patch.bounds).max(axis=1))
+    g = ctx.patch.local(uv_island.mean(axis=0)[None])
+    speed = np.array([np.linalg.norm(g["Su"][0]), np.linalg.norm(g["Sv"][0])])  # mm per uv
+    for j in (0, 1):
+        for value in (lo[j], hi[j]):
+            off = np.abs(uv_island[:, j] - value)
+            if np.any(off <= tol[j]) and float(off.max()) * speed[j] <= 0.5 * ctx.cutter.radius:
+                return j, float(value)
+    return None
 
 
 def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[list[dict], dict]:
