@@ -102,6 +102,49 @@ def _read_json(path: Path):
         return None
 
 
+class _PlanAhead:
+    """One strategy's paths planned in a forked process (`run_job`): its artifact is
+    written by the same `toolpath.stage.paths_for` call, so the result is the same
+    file. Where the process fails or fork is not available, `wait` returns None and
+    the run plans it itself (and reports any error the usual way)."""
+
+    def __init__(self, job, out, strategy, force, context):
+        import multiprocessing as mp
+
+        self.strategy = strategy
+        self.proc = None
+        if "fork" not in mp.get_all_start_methods():
+            return
+        ctx = mp.get_context("fork")
+        self.queue = ctx.SimpleQueue()
+        self.proc = ctx.Process(
+            target=_plan_ahead, args=(self.queue, job, out, strategy, force, context), daemon=True
+        )
+        self.proc.start()
+
+    def wait(self):
+        """Seconds the process took, or None when it did not write the plan."""
+        if self.proc is None:
+            return None
+        self.proc.join()
+        if self.proc.exitcode != 0 or self.queue.empty():
+            return None
+        return self.queue.get()
+
+
+def _plan_ahead(queue, job, out, strategy, force, context):
+    import os
+
+    from sculptcam.toolpath import stage as tp_stage
+
+    t0 = time.perf_counter()
+    try:
+        tp_stage.paths_for(job, out, strategy=strategy, force=force, context=context)
+    except BaseException:  # the run plans it again and reports the error itself
+        os._exit(1)
+    queue.put(time.perf_counter() - t0)
+
+
 class _Clock:
     def __init__(self, say):
         self.say = say
@@ -272,6 +315,18 @@ def run_job(
     results = []
     failures = []
     context = None
+    # plans still to make: with two, the second is planned in a second process
+    # while this one plans the first (the paths stage is single-threaded)
+    todo = [
+        s
+        for s in strategies
+        if force or not is_current(out / tp_stage.artifact(job, s)[0], tp_stage.artifact(job, s)[1])
+    ]
+    ahead = None
+    if len(todo) >= 2:
+        context = tp_stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+        ahead = _PlanAhead(job, out, todo[1], force, context)
+
     for n_strategy, strategy in enumerate(strategies):
         clock.times = dict(base_times)
         names = names_for(job, strategy)
@@ -279,17 +334,23 @@ def run_job(
 
         def do_paths(strategy=strategy, run_reused=run_reused):
             nonlocal context
+            force_here, note = force, ""
+            if ahead is not None and strategy == ahead.strategy:
+                seconds = ahead.wait()
+                if seconds is not None:  # planned and written by the second process
+                    force_here, note = False, f", planned alongside in {seconds:.1f} s"
             name, key = tp_stage.artifact(job, strategy)
-            current = not force and is_current(out / name, key)
+            current = not force_here and is_current(out / name, key)
             if not current and context is None:
                 context = tp_stage.make_context(
                     job_surface(job), samples, amap, job.cutter, job.tolerances
                 )
             tp, r, path = tp_stage.paths_for(
-                job, out, strategy=strategy, force=force, context=context
+                job, out, strategy=strategy, force=force_here, context=context
             )
-            run_reused["paths"] = r
-            return (tp, path), f"{'reused' if r else 'wrote'} {path.name} ({tp.passes} passes)"
+            run_reused["paths"] = r and not note
+            verb = "reused" if r and not note else "wrote"
+            return (tp, path), f"{verb} {path.name} ({tp.passes} passes{note})"
 
         tp, paths_path = clock.stage("paths", do_paths)
 
