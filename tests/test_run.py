@@ -168,3 +168,25 @@ def test_cli_run_both_strategies_and_exit_3(first, folder, tmp_path, capsys, mon
     err = capsys.readouterr().err
     assert "program not written" in err and "report.md" in err
     assert not (out / "program.ngc").exists()
+
+
+def test_the_plan_made_alongside_is_the_plan_made_here(first, folder, tmp_path, monkeypatch):
+    """`run` plans the second strategy in a forked process: the same file as planning
+    it in this process (fork refused), byte for byte."""
+    import multiprocessing
+
+    job, _, _ = first
+    files = {}
+    for label in ("forked", "here"):
+        out = seeded(folder, tmp_path / label)
+        (out / "paths.json").unlink()  # both plans to make
+        if label == "here":
+            monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+        said = []
+        run_job(
+            job, out, strategies=["amap", "isoplanar"], settings=small(job), progress=said.append
+        )
+        alongside = [m for m in said if "planned alongside" in m]
+        assert len(alongside) == (1 if label == "forked" else 0)
+        files[label] = [(out / n).read_bytes() for n in ("paths.json", "paths.isoplanar.json")]
+    assert files["forked"] == files["here"]
