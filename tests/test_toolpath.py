@@ -315,3 +315,19 @@ def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
     sym = longest_chord(P, s, endpoint, tau, 20.0)
     chord = 2 * np.sqrt(2 * rho * tau - tau * tau)
     assert 2 * rho * np.sin(sym / (2 * rho)) == pytest.approx(chord, rel=2e-3)
+
+
+@pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strategy, monkeypatch):
+    import os
+
+    from sculptcam.toolpath import parallel
+
+    assert parallel.workers() == min(2, os.cpu_count() or 1)
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    assert parallel.workers() == 1
+    serial = plan(plane_ctx, strategy)
+    forked = plane_plans[strategy]
+    for key in ("cc", "cl", "axes", "uv", "normals"):
+        assert np.array_equal(getattr(serial, key), getattr(forked, key))
+    assert serial.metrics() == forked.metrics()

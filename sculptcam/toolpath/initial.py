@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sculptcam.toolpath.parallel import pmap
 from sculptcam.toolpath.plan import PlanContext, finish_pass
 from sculptcam.toolpath.posture import beta_of, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at
@@ -125,17 +126,16 @@ def initial_path(ctx: PlanContext, per_edge: int = START_PER_EDGE):
     uv : (n, 2) float, its CC points; info : dict (start index, candidates' lengths and PCRs)
     """
     starts, inward = boundary_starts(ctx, per_edge)
-    paths, lengths, pcrs = [], [], []
-    for uv0, inw in zip(starts, inward, strict=True):
-        uv = trace_initial(ctx, uv0, inw[None])
+
+    def candidate(k):
+        uv = trace_initial(ctx, starts[k], inward[k][None])
         geom = finish_pass(ctx, uv) if len(uv) >= 2 else None
-        paths.append(uv)
         if geom is None:
-            lengths.append(0.0)
-            pcrs.append(np.inf)
-            continue
-        lengths.append(float(np.linalg.norm(np.diff(geom["cc"], axis=0), axis=1).sum()))
-        pcrs.append(average_pcr(geom))
+            return uv, 0.0, np.inf
+        length = float(np.linalg.norm(np.diff(geom["cc"], axis=0), axis=1).sum())
+        return uv, length, average_pcr(geom)
+
+    paths, lengths, pcrs = (list(x) for x in zip(*pmap(candidate, range(len(starts))), strict=True))
     lengths_a, pcrs_a = np.array(lengths), np.array(pcrs)
     on_edge = np.array([len(p) >= 2 and not ctx.patch.inside(p[-1:], tol=-1e-9)[0] for p in paths])
     pcrs_a = np.where(on_edge, pcrs_a, np.inf)  # a start whose path never reaches an edge loses

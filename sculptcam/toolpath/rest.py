@@ -25,6 +25,7 @@ import numpy as np
 from scipy import ndimage
 
 from sculptcam.toolpath.correct import step_forward
+from sculptcam.toolpath.parallel import pmap
 from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 
 #: fraction of h above which a blade counts as left (margin for the verification's
@@ -205,6 +206,11 @@ def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
     return None
 
 
+def _write(job) -> list[dict]:
+    ctx, line = job
+    return split_at_breaks(finish_pass(ctx, line))
+
+
 def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[list[dict], dict]:
     """Written rest passes for the islands ``passes`` (written, `plan.finish_pass`) leave.
 
@@ -223,11 +229,9 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
         )
         if n == 0:
             break
-        new = []
-        for k in range(1, n + 1):
-            line = island_pass(ctx, uv[labels == k], passes + out)
-            if line is not None and len(line) >= 2:
-                new.extend(split_at_breaks(finish_pass(ctx, line)))
+        lines = [island_pass(ctx, uv[labels == k], passes + out) for k in range(1, n + 1)]
+        lines = [line for line in lines if line is not None and len(line) >= 2]
+        new = [p for pieces in pmap(_write, [(ctx, line) for line in lines]) for p in pieces]
         if not new:
             break
         out.extend(new)
