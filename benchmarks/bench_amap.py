@@ -43,6 +43,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
     ap.add_argument("--subset", type=int, default=0, help="fast map on this many points only")
+    ap.add_argument(
+        "--runs",
+        type=int,
+        default=0,
+        help="with --subset: that many contiguous runs of grid points (neighbours stay "
+        "neighbours, as in the whole map) instead of random points",
+    )
+    ap.add_argument(
+        "--no-hint",
+        action="store_true",
+        help="with --subset: each point from scratch (no neighbour's blockers first)",
+    )
     ap.add_argument("--brute", type=int, default=2, help="points for the brute-force ratio")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="/tmp/sculptcam-bench-amap")
@@ -73,11 +85,18 @@ def main(argv=None) -> int:
     run = samples
     run_idx = np.arange(samples.m)
     if args.subset:
-        run_idx = np.sort(rng.choice(samples.m, args.subset, replace=False))
+        if args.runs:
+            per = max(1, args.subset // args.runs)
+            starts = np.sort(rng.choice(max(1, samples.m - per), args.runs, replace=False))
+            run_idx = np.unique(np.concatenate([np.arange(s0, s0 + per) for s0 in starts]))
+        else:
+            run_idx = np.sort(rng.choice(samples.m, args.subset, replace=False))
         run = samples.subset(run_idx)
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
-    amap = compute_amap_whole(samples, run, job, inputs, args.workers, compute_amap, make_scene)
+    amap = compute_amap_whole(
+        samples, run, job, inputs, args.workers, compute_amap, make_scene, not args.no_hint
+    )
     t_amap = time.perf_counter() - t0
     cpu_amap = _cpu_seconds() - cpu0
     names = list(BOUND_NAMES)
@@ -207,7 +226,7 @@ def _cpu_seconds() -> float:
     return total
 
 
-def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_scene):
+def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_scene, hinted=True):
     """The A-map of ``run`` points against the whole part (``samples``) — as a dict."""
     if run is samples:
         amap = compute_amap(
@@ -225,7 +244,7 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
                            refine_points=inputs["refine"])  # fmt: skip
         kt = curvature_tolerance(job.cutter, inputs["tol"])
         reason = _reasons(scene, run.points, run.frames, run.k_max, run.k_min,
-                          inputs["tilt_range_deg"], kt, inputs["reach"])  # fmt: skip
+                          inputs["tilt_range_deg"], kt, inputs["reach"], hinted)  # fmt: skip
         lmin, lmax, bmin, bmax = bounds(reason, scene.lam_deg)
         arrays = {"lambda_min_deg": lmin, "lambda_max_deg": lmax, "bound_min": bmin,
                   "bound_max": bmax, "lambda_deg": scene.lam_deg,

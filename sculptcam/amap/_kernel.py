@@ -468,15 +468,129 @@ def _compact(cells, ncell, settled, j):
 
 
 @njit(cache=True)
+def seed_cells(
+    P, F, ct, st, lam, R, r, L, rects, r_near,
+    npoints, nshrink, nobstacle, points, shrink, obstacle,
+    hint, near, settled, rg, gc, who,
+):  # fmt: skip
+    """Test, at each open cell with λ > 0, the point that blocked it at a neighbour.
+
+    ``hint`` (k, n) int64 is a neighbour's ``who`` (`point_kernel`; < 0: no
+    point); only near-stage points (``near``) or only far-stage points are
+    taken. Each is tested at its cell exactly as `point_kernel` tests it
+    there (the same arithmetic, the same near / far test and RG / GC kind at
+    this contact), so a hit is a cell that `point_kernel` blocks too; it
+    settles the cell and sets ``rg`` or ``gc`` and ``who``. Returns the
+    number of cells settled. Which label a cell blocked by both kinds gets
+    depends on the order of the tests: `point_kernel` calls this where the
+    label comes out as without the hint.
+    """
+    k = ct.shape[0]
+    n = lam.shape[0]
+    Rp = R - r
+    T = rects.shape[0]
+    hw = np.empty(T)
+    # As point_kernel takes them (np.cos of the array: the same bits).
+    cosl = np.cos(lam)
+    sinl = np.sin(lam)
+    count = 0
+    for j in range(k):
+        for i in range(1, n):
+            code = hint[j, i]
+            if code < 0 or settled[j, i] or (code & 1) != near:
+                continue
+            q = code >> 1
+            cl = cosl[i]
+            sl = sinl[i]
+            if code & 1:
+                # Near stage: the exact cutting part (see point_kernel).
+                qx, qy, qh = _local(P, F, npoints[q])
+                sh = nshrink[q]
+                if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+                    continue
+                qb = -qx * st[j] + qy * ct[j]
+                if abs(qb) >= R - sh:
+                    continue
+                qa = qx * ct[j] + qy * st[j]
+                qc = qh - r
+                hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
+                clo = -r + sh - 1e-9
+                chi = L - r - sh + 1e-9
+                cp = qa * sl + qc * cl
+                if cp < clo or cp > chi:
+                    continue
+                ap = qa * cl - qc * sl
+                if abs(ap + Rp) > hwq:
+                    continue
+                rr = r - sh + 1e-9
+                rr2 = rr * rr if rr > 0.0 else math.inf
+                if _corner_miss(ap + Rp, qb, cp, Rp, rr2):
+                    continue
+                if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
+                    settled[j, i] = True
+                    who[j, i] = code
+                    count += 1
+                    if nobstacle[q]:
+                        gc[j, i] = True
+                    else:
+                        rg[j, i] = True
+            else:
+                # Far stage: flank and holder cylinders (see point_kernel).
+                qx, qy, qh = _local(P, F, points[q])
+                is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
+                qb = -qx * st[j] + qy * ct[j]
+                g = -shrink[q]
+                first = 1 if is_rg else 0
+                any_ = False
+                for t in range(T):
+                    rad = rects[t, 0] + g
+                    hw2 = rad * rad - qb * qb
+                    if t < first or hw2 < 0.0 or rad <= 0.0:
+                        hw[t] = -1.0
+                    else:
+                        hw[t] = math.sqrt(hw2)
+                        any_ = True
+                if not any_:
+                    continue
+                qa = qx * ct[j] + qy * st[j]
+                qc = qh - r
+                if _inside(qa, qc, g, cl, sl, rects, hw, Rp):
+                    settled[j, i] = True
+                    who[j, i] = code
+                    count += 1
+                    if is_rg:
+                        rg[j, i] = True
+                    else:
+                        gc[j, i] = True
+    return count
+
+
+@njit(cache=True)
 def point_kernel(
     P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1,
-    settled, rg, gc, stats,
+    settled, rg, gc, who, hint, has_hint, far_rg_free, stats,
 ):  # fmt: skip
     """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
+
+    ``who`` (k, n) int64: at each cell this call blocks with λ > 0, the
+    blocking point — 2q + 1 for point q of the near cloud (``npoints``), 2q
+    for point q of the far cloud (``points``) — for `seed_cells` at the next
+    contact; other cells are left as they are.
+
+    With ``has_hint``, ``hint`` (k, n) is a neighbouring contact's ``who``:
+    its points are tested first (`seed_cells`), near-stage points before the
+    near stage, far-stage points after it, so that cells blocked here too
+    are settled before the search and fewer clusters are opened. The cells
+    and labels are the same as without it when no obstacle point is within
+    ``r_near`` of P (then every near-stage hit is RG, and the near stage,
+    first in the order, labels every cell it blocks) and ``far_rg_free``
+    (the caller's bound: a part point within ``r_near`` of P cannot enter
+    the holder cylinders, so every far-stage hit is GC); otherwise the hint
+    is ignored.
 
     ``stats`` (8,) int64 accumulates work counters: level-0 pairs with candidate
     cells, their cells, child-ball tests, their cells, point tests, their
@@ -551,6 +665,21 @@ def point_kernel(
     # each member at those cells (box first, then the exact distance).
     cosl = np.cos(lam)
     sinl = np.sin(lam)
+    use_hint = has_hint and far_rg_free
+    if use_hint:
+        for t in range(near1.shape[0]):
+            i1 = near1[t]
+            for w in range(noff1[i1], noff1[i1 + 1]):
+                q = nkids1[w]
+                if nobstacle[q]:
+                    x, y, h = _local(P, F, npoints[q])
+                    if math.sqrt(x * x + y * y + h * h) <= r_near + 1e-9:
+                        use_hint = False
+    if use_hint:
+        seed_cells(
+            P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
+            points, shrink, obstacle, hint, 1, settled, rg, gc, who,
+        )  # fmt: skip
     # The cutting part's bounding cylinder, for `_arc_may_hit`.
     brect = np.array([[R, -r, L - r]])
     # Per θ bin, the first and last unsettled cell > 0 (a pair's arc is tested
@@ -691,6 +820,7 @@ def point_kernel(
                         stats[7] += 1
                         if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
                             settled[j, i] = True
+                            who[j, i] = 2 * mem_q[w] + 1
                             near_hit = True
                             if obst:
                                 gc[j, i] = True
@@ -698,6 +828,11 @@ def point_kernel(
                                 rg[j, i] = True
             if near_hit:
                 _shrink_envelope(settled, j, env_lo, env_hi)
+    if use_hint:
+        seed_cells(
+            P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
+            points, shrink, obstacle, hint, 0, settled, rg, gc, who,
+        )  # fmt: skip
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open. The local
@@ -720,6 +855,7 @@ def point_kernel(
     kid_done = np.empty(max_kids, np.bool_)
     pt_loc = np.empty((max_pts, 4))  # x, y, h, −shrink
     pt_rg = np.empty(max_pts, np.bool_)
+    pt_q = np.empty(max_pts, np.int64)
     # Pass 1: every level-0 cluster's candidate ranges per θ bin, and its
     # representative point tested there (a sure hit settles cells early, so
     # pass 2 opens fewer clusters for cells that are blocked anyway).
@@ -792,6 +928,7 @@ def point_kernel(
                     i = cells0[v]
                     if _inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
                         settled[j, i] = True
+                        who[j, i] = 2 * q
                         hit = True
                         if is_rg:
                             rg[j, i] = True
@@ -890,6 +1027,7 @@ def point_kernel(
                     pt_loc[npt, 1] = py
                     pt_loc[npt, 2] = ph
                     pt_loc[npt, 3] = -shrink[q]
+                    pt_q[npt] = q
                     pt_rg[npt] = (not obstacle[q]) and math.sqrt(
                         px * px + py * py + ph * ph
                     ) <= r_near
@@ -924,6 +1062,7 @@ def point_kernel(
                     i = cells1[v]
                     if _inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
                         settled[j, i] = True
+                        who[j, i] = 2 * pt_q[w]
                         if is_rg:
                             rg[j, i] = True
                         else:

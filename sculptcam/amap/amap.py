@@ -28,7 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.amap.collision import Scene, build_cloud, have_compiled, point_blocked
+from sculptcam.amap.collision import (
+    Scene,
+    build_cloud,
+    can_hint,
+    have_compiled,
+    point_blocked,
+    point_blocked_hinted,
+)
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid, travel_mask
 from sculptcam.errors import InputError
@@ -212,22 +219,32 @@ def make_scene(
     )
 
 
-def _reasons(scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None):
+def _reasons(
+    scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None, hinted=True
+):
     """(c, k, n) int8 reasons for a chunk of sample points.
 
     ML is the tilt range and, with ``reach`` (`limits.MachineReach`), the axis
-    travel at the posture's CL point (`limits.travel_mask`).
+    travel at the posture's CL point (`limits.travel_mask`). With ``hinted``
+    (and the compiled kernel) each point starts from the previous point's
+    blockers (`collision.point_blocked_hinted`; the chunk's points are grid
+    neighbours): the same reasons, found sooner.
     """
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
     if reach is not None:
         ml = travel_mask(reach, scene.cutter, points, frames, scene.lam, scene.theta, where=ml)
     lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
+    hinted = hinted and can_hint(scene)
+    who = None
     for i in range(points.shape[0]):
         settled = reason[i] != 0
         if settled.all():
             continue
-        rg, gc = point_blocked(scene, points[i], frames[i], settled)
+        if hinted:
+            rg, gc, who = point_blocked_hinted(scene, points[i], frames[i], settled, who)
+        else:
+            rg, gc = point_blocked(scene, points[i], frames[i], settled)
         reason[i][rg] = RG
         reason[i][gc & ~rg] = GC
     return reason

@@ -40,6 +40,7 @@ entry, so the test never misses it).
 from __future__ import annotations
 
 import functools
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -504,9 +505,8 @@ def _kernel_tool(cutter: Cutter, lam_top: float):
     return rects, holders, reach(cutter), lowest_height(cutter, lam_top)
 
 
-def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st):
-    from sculptcam.amap._kernel import point_kernel
-
+def _kernel_inputs(scene, P, F, r_near, ct, st):
+    """`_kernel.point_kernel`'s arguments before ``settled`` (the culled clusters)."""
     cutter, cloud = scene.cutter, scene.cloud
     rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
     l0, l1 = cloud.levels
@@ -518,7 +518,7 @@ def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st):
     near1 = np.asarray(n1.tree.query_ball_point(P, r_near + n1.max_radius), dtype=np.int64)
     near1.sort()
     nc = scene.near
-    point_kernel(
+    return (
         P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
         holders, r_near, h_low, float(rects[:, 0].max()),
         near1, nc.points, nc.shrink, nc.obstacle,
@@ -526,8 +526,93 @@ def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st):
         cloud.points, cloud.shrink, cloud.obstacle,
         nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
         l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
-        settled, rg, gc, scene_stats(scene),
     )  # fmt: skip
+
+
+def _far_rg_free(scene: Scene, r_near: float) -> bool:
+    """No part point within ``r_near`` of the contact can enter a holder cylinder.
+
+    Such a point is tested against the holder rows only (the near stage met
+    it with the cutting part) and would be RG: its height above the tube
+    centre along the axis is at most r_near + r_f, below every holder row's
+    start grown by the part points' growth (−tol). `_kernel.point_kernel`
+    then labels every far-stage hit GC, which a hint needs.
+    """
+    rects, _, _, _ = _kernel_tool(scene.cutter, scene.lam_hi)
+    g_max = _part_growth(scene.cloud)
+    if rects.shape[0] < 2 or g_max is None:
+        return True
+    lowest = float(rects[1:, 1].min()) - g_max
+    return lowest > r_near + scene.cutter.corner_radius + 1e-6
+
+
+_GROWTH: dict = {}
+
+
+def _part_growth(cloud: Cloud):
+    """The largest growth (−shrink) of the cloud's part points, None without any; once per cloud."""
+    hit = _GROWTH.get(id(cloud))
+    if hit is not None and hit[0]() is cloud:
+        return hit[1]
+    part = ~cloud.obstacle
+    value = float(-cloud.shrink[part].min()) if part.any() else None
+    _GROWTH[id(cloud)] = (weakref.ref(cloud), value)
+    return value
+
+
+def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None):
+    from sculptcam.amap._kernel import point_kernel
+
+    if who is None:
+        who = np.full(settled.shape, -1, np.int64)
+    has_hint = hint is not None
+    if not has_hint:
+        hint = np.empty((0, 0), np.int64)
+    far_free = has_hint and _far_rg_free(scene, r_near)
+    args = _kernel_inputs(scene, P, F, r_near, ct, st)
+    point_kernel(*args, settled, rg, gc, who, hint, has_hint, far_free, scene_stats(scene))
+
+
+def can_hint(scene: Scene) -> bool:
+    """True when `point_blocked_hinted` runs for this scene (the compiled two-level kernel)."""
+    return (
+        scene.compiled
+        and scene.cloud.points.shape[0] > 0
+        and len(scene.cloud.levels) == 2
+        and len(scene.near.levels) == 2
+    )
+
+
+def point_blocked_hinted(scene: Scene, P, F, settled, hint):
+    """`point_blocked` (compiled kernel, `can_hint`) starting from a neighbour's blockers.
+
+    Parameters
+    ----------
+    P, F, settled : as `point_blocked` (``settled`` not None)
+    hint : (k, n) int64 or None, the ``who`` of a neighbouring contact: the
+        point that blocked each cell there (< 0: none). Those points are
+        tested first where that keeps every cell and label as without the
+        hint (`_kernel.point_kernel`: near-stage points before the near
+        stage, far-stage points after it, when no obstacle point is near
+        the contact and `_far_rg_free`), so cells blocked here too settle
+        before the search.
+
+    Returns
+    -------
+    rg, gc : as `point_blocked` (the same arrays, cell by cell)
+    who : (k, n) int64, the blockers found here (the next contact's hint)
+    """
+    k, n = scene.theta.size, scene.lam.size
+    settled = settled.copy()
+    rg = np.zeros((k, n), bool)
+    gc = np.zeros((k, n), bool)
+    who = np.full((k, n), -1, np.int64)
+    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
+    ct, st = np.cos(scene.theta), np.sin(scene.theta)
+    P = np.asarray(P, float)
+    F = np.asarray(F, float)
+    _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who, hint)
+    return rg, gc, who
 
 
 def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):

@@ -1,0 +1,143 @@
+"""The neighbour's-blockers hint (`collision.point_blocked_hinted`) against the kernel without it.
+
+The hint only changes which tests run first; the twin is the same kernel
+from scratch. Every cell's reason (feasible, ML, LG, RG, GC) must be equal,
+on random scenes (neighbouring grid points, an obstacle ball above or on the
+surface) and on chair-seat points under the arch and in front.
+"""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sculptcam.amap.amap import RG, _reasons, bounds, make_scene
+from sculptcam.amap.collision import (
+    _far_rg_free,
+    can_hint,
+    near_radius,
+    point_blocked,
+    point_blocked_hinted,
+)
+from sculptcam.amap.gouge import curvature_tolerance
+from sculptcam.geometry.cutter import Cutter, HolderSegment
+from sculptcam.job import AmapSettings
+
+pytest.importorskip("sculptcam.amap._kernel")
+
+ROOT = Path(__file__).resolve().parents[1]
+TOL = 1e-3
+
+
+def _scene_and_row(seed, obstacle_height):
+    """A random bicubic patch, an obstacle ball, and a row of 13 neighbouring grid points."""
+    import trimesh
+
+    from sculptcam.geometry.scene import sample_margin, sample_mesh
+    from sculptcam.geometry.surface import NurbsSurface
+    from sculptcam.sampling import sample_surface
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    x, y = np.meshgrid(np.linspace(0, 50, n), np.linspace(0, 50, n), indexing="ij")
+    ctrl = np.stack([x, y, rng.uniform(-5, 5, (n, n))], -1)
+    knots = np.concatenate([[0] * 4, np.linspace(0, 1, n - 2)[1:-1], [1] * 4])
+    surf = NurbsSurface(3, 3, knots, knots, ctrl, np.ones((n, n)))
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 26, 26)
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=rng.uniform(4, 8))
+    row = int(rng.integers(6, 20))
+    centre = smp.points[row * 26 + 13].copy()
+    centre[2] += obstacle_height
+    ball.apply_translation(centre)
+    cutter = Cutter(rng.uniform(3, 6), 0.0, 25.0, (HolderSegment(rng.uniform(5, 9), 15.0),))
+    cutter = dataclasses.replace(cutter, corner_radius=float(rng.choice([0.5, 1.0, cutter.radius])))
+    scene = make_scene(cutter, AmapSettings(24, 3.0, 90.0), smp.points, sample_mesh(ball, 1.0),
+                       tol=TOL, margin=sample_margin(1.0), compiled=True)  # fmt: skip
+    return smp, cutter, scene, np.arange(row * 26 + 3, row * 26 + 16)
+
+
+def _both(scene, sub, cutter, tilt=(0.0, 100.0), reach=None):
+    kt = curvature_tolerance(cutter, scene.tol)
+    args = (scene, sub.points, sub.frames, sub.k_max, sub.k_min, tilt, kt, reach)
+    return _reasons(*args, hinted=False), _reasons(*args, hinted=True)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("height", [25.0, 2.0], ids=["ball-above", "ball-on-surface"])
+def test_hinted_reasons_equal_the_unhinted_kernel_cell_by_cell(seed, height):
+    smp, cutter, scene, index = _scene_and_row(seed, height)
+    assert can_hint(scene)
+    plain, hinted = _both(scene, smp.subset(index), cutter)
+    np.testing.assert_array_equal(hinted, plain)
+    for a, b in zip(bounds(plain, scene.lam_deg), bounds(hinted, scene.lam_deg), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # Not trivial: points are blocked by the part or the ball.
+    assert (plain >= RG).any()
+
+
+def _hint_settles(scene, P0, F0, P1, F1, settled1):
+    """Cells the kernel with the neighbour's hint settles, the blockers, and the plain result."""
+    _, _, who0 = point_blocked_hinted(scene, P0, F0, np.zeros_like(settled1), None)
+    rg, gc, who1 = point_blocked_hinted(scene, P1, F1, settled1, who0)
+    rg_p, gc_p = point_blocked(scene, P1, F1, settled1)
+    return who0, who1, (rg, gc), (rg_p, gc_p)
+
+
+@pytest.mark.parametrize("seed", [1, 3])  # seed 0: a ball end too long for `_far_rg_free`
+def test_the_hint_is_used_and_its_hits_are_the_kernels_own(seed):
+    """Neighbours share blockers: many hinted points hit again, with the same labels."""
+    smp, cutter, scene, index = _scene_and_row(seed, 25.0)
+    r_near = near_radius(cutter, max(scene.tol, scene.margin))
+    assert _far_rg_free(scene, r_near)
+    used = 0
+    for i0, i1 in zip(index[:-1], index[1:], strict=True):
+        settled = np.zeros((scene.theta.size, scene.lam.size), bool)
+        P0, F0, P1, F1 = smp.points[i0], smp.frames[i0], smp.points[i1], smp.frames[i1]
+        who0, who1, (rg, gc), (rg_p, gc_p) = _hint_settles(scene, P0, F0, P1, F1, settled)
+        np.testing.assert_array_equal(rg, rg_p)
+        np.testing.assert_array_equal(gc, gc_p)
+        # A cell blocked here by the neighbour's point: the hint found it.
+        same = (who1 >= 0) & (who1 == who0)
+        used += int(same.sum())
+        assert ((rg | gc) >= same).all()
+    assert used > 0
+
+
+def test_a_holder_low_enough_to_reach_near_points_turns_the_hint_off():
+    """`_far_rg_free` false (a holder row starts within r_near + r_f): same cells and labels."""
+    smp, cutter, scene, index = _scene_and_row(1, 25.0)
+    low = Cutter(cutter.radius, cutter.corner_radius, 2.0 * cutter.corner_radius + 0.5,
+                 (HolderSegment(cutter.radius + 1.0, 15.0),))  # fmt: skip
+    scene = dataclasses.replace(scene, cutter=low)
+    r_near = near_radius(low, max(scene.tol, scene.margin))
+    assert not _far_rg_free(scene, r_near)
+    plain, hinted = _both(scene, smp.subset(index), low)
+    np.testing.assert_array_equal(hinted, plain)
+
+
+@pytest.fixture(scope="module")
+def seat():
+    """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps, as in test_amap_cli."""
+    from sculptcam.amap.stage import job_inputs
+    from sculptcam.job import Sampling, load_job
+    from sculptcam.sampling import sample_job
+
+    job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
+    job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))
+    samples = sample_job(job)
+    inputs = {"cutter": job.cutter, "reach": None, **job_inputs(job, samples)}
+    cutter = inputs["cutter"]
+    scene = make_scene(cutter, job.amap, samples.points, inputs["obstacle_points"],
+                       tol=inputs["tol"], margin=inputs["margin"],
+                       refine_points=inputs["refine"], compiled=True)  # fmt: skip
+    return samples, inputs, scene
+
+
+@pytest.mark.parametrize("row", [20 * 41 + 24, 20 * 41 + 2], ids=["under-arch", "front"])
+def test_chair_seat_rows_hinted_equal_unhinted(seat, row):
+    samples, inputs, scene = seat
+    sub = samples.subset(np.arange(row, row + 12))
+    plain, hinted = _both(scene, sub, inputs["cutter"], inputs["tilt_range_deg"], inputs["reach"])
+    np.testing.assert_array_equal(hinted, plain)
+    assert (plain >= RG).any()
