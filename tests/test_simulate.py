@@ -543,3 +543,26 @@ def test_deliberate_gouge_has_its_depth(cutter):
     # the same pass on the surface gouges nothing
     tips[:, 2] = 0.0
     assert simulate(cutter, blades, tips, axes).min() > -1e-12
+
+
+def test_the_simulation_split_over_both_cores_is_the_whole_grids(monkeypatch):
+    """Large jobs are cut in two halves of the poses on forked workers: every blade's
+    height is the whole program's (to the screen's 1e-9 mm), forked or not."""
+    from sculptcam import parallel
+    from sculptcam.verify import simulate as sim
+
+    rng = np.random.default_rng(7)
+    blades = plane_blades(np.linspace(-20, 20, 201), np.linspace(-10, 10, 121))
+    assert blades.points.shape[0] >= sim.SPLIT_BLADES
+    n = sim.SPLIT_POSES
+    t = np.linspace(0.0, 1.0, n)
+    tips = np.column_stack([-20 + 40 * t, 8 * np.sin(12 * t), -0.05 + 0.02 * np.cos(30 * t)])
+    axes = random_unit(rng, n) * 0.2 + [0.0, 0.0, 1.0]
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    whole = sim._simulate_compiled(FILLET, blades, tips, axes)[0]
+    split = simulate(FILLET, blades, tips, axes)  # split when two workers are there
+    np.testing.assert_allclose(split, whole, rtol=0, atol=1e-9)
+    assert (whole < 0).sum() > 1000 and (whole >= blades.above).sum() > 1000  # cut and uncut
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    assert parallel.workers() == 1
+    np.testing.assert_array_equal(simulate(FILLET, blades, tips, axes), whole)

@@ -321,7 +321,7 @@ def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
 def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strategy, monkeypatch):
     import os
 
-    from sculptcam.toolpath import parallel
+    from sculptcam import parallel
 
     assert parallel.workers() == min(2, os.cpu_count() or 1)
     monkeypatch.setenv("SCULPTCAM_SERIAL", "1")

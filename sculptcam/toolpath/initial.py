@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sculptcam.toolpath.parallel import pmap
+from sculptcam.parallel import pmap
 from sculptcam.toolpath.plan import PlanContext, finish_pass
 from sculptcam.toolpath.posture import beta_of, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at

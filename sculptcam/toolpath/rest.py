@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from sculptcam.parallel import pmap
 from sculptcam.toolpath.correct import step_forward
-from sculptcam.toolpath.parallel import pmap
 from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 
 #: fraction of h above which a blade counts as left (margin for the verification's

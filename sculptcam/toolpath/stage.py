@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sculptcam.parallel import pmap
 from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
-from sculptcam.toolpath.parallel import pmap
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
 from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
 from sculptcam.toolpath.posture import posture_field

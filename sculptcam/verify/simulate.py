@@ -748,7 +748,7 @@ def simulate(
     if axes.shape != tips.shape:
         raise ValueError(f"tips and axes must have the same shape, got {tips.shape}, {axes.shape}")
     if kernel == "compiled":
-        return _simulate_compiled(cutter, blades, tips, axes, progress)[0]
+        return _simulate_split(cutter, blades, tips, axes, progress)
     if kernel != "numpy":
         raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
     pts = blades.points
@@ -794,6 +794,33 @@ def _coarse_to_fine(n, levels):
         step = 1 << level
         parts.append(idx[step // 2 :: step])
     return np.concatenate(parts)
+
+
+#: fewest blades and poses worth splitting the compiled simulation over both cores
+SPLIT_BLADES = 20_000
+SPLIT_POSES = 20_000
+
+
+def _simulate_split(cutter, blades, tips, axes, progress=None):
+    """`_simulate_compiled`'s heights, the poses split in two interleaved halves
+    (every other pose: the same work each) cut by forked workers
+    (`sculptcam.parallel.pmap`) when the job is large and no progress is asked
+    for: the heights are a minimum over poses, so the minimum of the two halves'
+    is the whole program's (to the 1e-9 mm of the screen; tests/test_simulate.py
+    compares the two). Splitting the blades instead was slower: the kd-tree walk
+    per pose is most of the cost."""
+    from sculptcam.parallel import pmap, workers
+
+    p = len(tips)
+    n = blades.points.shape[0]
+    if progress is not None or n < SPLIT_BLADES or p < SPLIT_POSES or workers() < 2:
+        return _simulate_compiled(cutter, blades, tips, axes, progress)[0]
+    parts = pmap(
+        lambda k: _simulate_compiled(cutter, blades, tips[k::2], axes[k::2])[0],
+        [0, 1],
+        min_items=2,
+    )
+    return np.minimum(parts[0], parts[1])
 
 
 def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
