@@ -35,9 +35,17 @@ tests order is unchanged):
   costs ~100–200 ns, more than the test it makes.
 
 Perfect knowledge of the blocked cells (the final map given as settled)
-would take another third off; reusing a neighbour's blockers could approach
-that, but the order of the tests decides RG versus GC on cells blocked by
-both, so such seeding must keep the labels of the cells that bound a run.
+takes the kernel from ~5.1 to ~3.4 ms; the cluster work that proves the
+free cells free (pass 2: ~27 000 child balls over ~130 000 cells per point)
+stays the same, the near stage and pass 1 shrink. `seed_cells` gets part of
+that from the previous grid point's blockers (``hint``): ~2 080 of ~2 125
+blocked cells per point are blocked again by the same point, kernel ~4.6 ms,
+the whole per-point cost ~7 % less; ~93 % of those cells are far-stage (GC)
+hits. They are tested after the near stage, since the order of the tests
+decides RG versus GC on cells blocked by both. Testing them before it too and
+relabelling by the near stage alone the cells whose label reaches the output
+(tried: same map) cut the near stage's pairs only 5 600 → 4 400 (the bin's
+envelope of open cells stays wide) and gave no measurable time.
 """
 
 from __future__ import annotations
