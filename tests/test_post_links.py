@@ -341,3 +341,45 @@ def test_routes_end_with_levelling_the_table_and_home_has_none():
         assert np.allclose(r[0][1], [0.0, q0[4]]) and np.allclose(r[0][0], q0[:2])
     home = _routes(M, q0, np.r_[q0[:3], 0.0, 0.0], False)
     assert len(home) == 1 + 4 and all(np.allclose(r[-1][1], 0.0) for r in home)
+
+
+def _three_passes():
+    x = np.linspace(-15.0, 15.0, 7)
+    passes = [
+        (np.c_[x, np.full(7, y), np.full(7, 5.0)], tilted(np.full(7, 20.0), az))
+        for y, az in ((-8.0, 0.0), (0.0, 90.0), (8.0, 180.0))
+    ]
+    return ClPath.from_passes(passes)
+
+
+def _refusing(monkeypatch, refuse):
+    """Links refused from the end of pass a to pass b for every (a, b) in ``refuse``."""
+    import sculptcam.postproc.post as post
+
+    real = post._Builder.link
+
+    def link(self, q_start, where, first):
+        cuts = [step for step in self.steps if isinstance(step, post.Cut)]
+        to = int(where.split()[3])
+        if cuts and (cuts[-1].pass_index, to) in refuse:
+            raise UnsafeError(f"{where}: refused by the test")
+        return real(self, q_start, where, first)
+
+    monkeypatch.setattr(post._Builder, "link", link)
+
+
+def test_an_impossible_link_cuts_a_later_pass_first(monkeypatch):
+    import sculptcam.postproc.post as post
+
+    cl, (_, _, box) = _three_passes(), _case()
+    _refusing(monkeypatch, {(0, 1)})
+    res = post_process(M, cl, OPT, box, INFO)
+    order = [step.pass_index for step in res.motion.steps if isinstance(step, post.Cut)]
+    assert order == [0, 2, 1]  # pass 2 first; pass 1 then linked from pass 2's end
+    assert "(pass 2 cut before pass 1: no link to pass 1 from here)" in res.program
+    assert res.summary["passes"] == 3 and res.summary["segments"] == 3
+    assert res.summary["cl_points"] == len(cl.tips)
+    # every way on refused: the first error is the one reported
+    _refusing(monkeypatch, {(0, 1), (0, 2)})
+    with pytest.raises(UnsafeError, match="link to pass 1: refused by the test"):
+        post_process(M, cl, OPT, box, INFO)

@@ -1070,6 +1070,21 @@ class _Builder:
             self.move("rapid", q)
 
 
+#: passes after an unreachable one tried before it (`plan_motion`)
+REORDER_TRIES = 8
+
+
+def _transaction(b: _Builder, fn, *args) -> None:
+    """``fn(*args)`` on the builder, undone (steps, joints, mode) if it raises."""
+    n, q, tcp = len(b.steps), b.q, b.tcp
+    try:
+        fn(*args)
+    except BaseException:
+        del b.steps[n:]
+        b.q, b.tcp = q, tcp
+        raise
+
+
 def plan_motion(
     machine: Machine,
     cl: ClPath,
@@ -1113,18 +1128,16 @@ def plan_motion(
         origin = np.asarray(options.part_origin, dtype=float)
     corners = _corners(clear_box)
     b = _Builder(machine, options, origin, corners, clearance_points)
-    n_segments = 0
-    cl_points = 0
-    for k in range(cl.passes):
+
+    def emit(k: int) -> None:
+        """Link to pass k and cut it (all its segments)."""
         sl = cl.pass_slice(k)
         tips, axes = cl.tips[sl], cl.axes[sl]
-        cl_points += len(tips)
         c_now = 0.0 if b.q is None else float(b.q[4])
         # points where the pass can change A branch, if it has to (kinematics)
         tips, axes, source = bridge_branches(machine, tips, axes, origin)
         segments = plan_pass(machine, tips, axes, origin, c_now, k)
         for si, seg in enumerate(segments):
-            n_segments += 1
             st, sp = seg.start, seg.stop
             p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
             if options.tcp:
@@ -1157,6 +1170,38 @@ def plan_motion(
             times = np.r_[0.0, block_time(machine, q[:-1], q[1:], length[1:], options.feed)]
             b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp))
             b.q = q[-1]
+
+    # passes in their order; where the link to one is impossible, the next few
+    # passes after it are tried first (the impossible one comes right after them)
+    todo = list(range(cl.passes))
+    while todo:
+        k = todo[0]
+        try:
+            _transaction(b, emit, k)
+            todo.pop(0)
+            continue
+        except UnsafeError as err:
+            if not str(err).startswith("link to pass") or len(todo) < 2:
+                raise
+            first_error = err
+        for pos in range(1, min(len(todo), 1 + REORDER_TRIES)):
+            n0 = len(b.steps)
+            b.steps.append(
+                Note(f"pass {todo[pos]} cut before pass {k}: no link to pass {k} from here")
+            )
+            try:
+                _transaction(b, emit, todo[pos])
+            except UnsafeError as err:
+                del b.steps[n0:]
+                if not str(err).startswith("link to pass"):
+                    raise
+                continue
+            todo.pop(pos)
+            break
+        else:
+            raise first_error
+    n_segments = sum(isinstance(step, Cut) for step in b.steps)
+    cl_points = len(cl.tips)
     b.retract_home()
     motion = Motion(b.steps, origin, box, options, clear_box)
     motion.summary.update(_summary(machine, motion, cl.passes, n_segments, cl_points))
