@@ -40,6 +40,9 @@ MAX_BLADES = 150_000
 #: the coarse grid's highest local maxima looked at again on fine blades, and the
 #: most fine blades along a patch's side
 REFINE = 256
+#: only maxima above this fraction of h are refined (a coarse blade reads a
+#: cusp's top at most a few hundredths of a millimetre low)
+REFINE_ABOVE = 0.7
 MAX_PATCH = 41
 
 
@@ -71,32 +74,48 @@ def _grid(ctx: PlanContext, h: float):
     return uv, g["S"], g["n"], spacing
 
 
-def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
-    """Remaining height (nu, nv) of the written ``passes`` over the machining rectangle,
-    with the grid's uv (nu, nv, 2) and points (nu · nv, 3)."""
+def _poses(ctx: PlanContext, passes: list[dict], h: float):
+    """The passes' poses (tips, axes), sub-stepped to h/10 as `verify` does."""
     from sculptcam.verify import simulate as sim
 
-    uv, pts, nrm, spacing = _grid(ctx, h)
-    blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=spacing)
     smp = ctx.field.samples
     kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
-    tips, axes = [], []
+    tips, axes = [np.zeros((0, 3))], [np.zeros((0, 3))]
     for p in passes:
         t, a = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
         if len(t) >= 2:
             t, a = sim.subdivide(t, a, sim.substeps(ctx.cutter, t, a, kappa, h / 10.0, h))
         tips.append(t)
         axes.append(a)
-    if not tips:
-        return uv, np.full(uv.shape[:2], 5.0 * h), pts
-    tips, axes = np.concatenate(tips), np.concatenate(axes)
-    height = sim.simulate(ctx.cutter, blades, tips, axes).reshape(uv.shape[:2])
+    return np.concatenate(tips), np.concatenate(axes)
+
+
+def remaining_height(ctx: PlanContext, passes: list[dict], h: float, before=None, new=None):
+    """Remaining height (nu, nv) of the written ``passes`` over the machining rectangle,
+    with the grid's uv (nu, nv, 2), and the coarse heights alone (for ``before``).
+
+    before, new : the coarse heights of an earlier call and the passes added since
+        (all in ``passes`` too): the coarse grid is then cut by the new passes only
+        (the heights are a minimum over poses); the refined maxima by all.
+    """
+    from sculptcam.verify import simulate as sim
+
+    uv, pts, nrm, spacing = _grid(ctx, h)
+    blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=spacing)
+    tips, axes = _poses(ctx, passes, h)
+    if before is None:
+        coarse = sim.simulate(ctx.cutter, blades, tips, axes).reshape(uv.shape[:2])
+    else:
+        t_new, a_new = _poses(ctx, new, h)
+        cut = sim.simulate(ctx.cutter, blades, t_new, a_new).reshape(uv.shape[:2])
+        coarse = np.minimum(before, cut)
+    height = coarse
     fine = sim.grid_spacing(ctx.cutter, h)
-    if spacing > fine * (1 + 1e-9):
+    if len(tips) and spacing > fine * (1 + 1e-9):
         # the coarse grid's highest maxima looked at finely (as `verify` does): a
         # cell whose patch holds a blade higher than the maximum counts at that height
-        height = _refined_maxima(ctx, uv, height, tips, axes, fine, h)
-    return uv, height, pts
+        height = _refined_maxima(ctx, uv, coarse, tips, axes, fine, h)
+    return uv, height, coarse
 
 
 def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
@@ -107,7 +126,7 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
     from sculptcam.verify import simulate as sim
 
     nu, nv = height.shape
-    peak = (height >= maximum_filter(height, size=3, mode="nearest")) & (height > 0.5 * h)
+    peak = (height >= maximum_filter(height, size=3, mode="nearest")) & (height > REFINE_ABOVE * h)
     idx = np.flatnonzero(peak.ravel())
     idx = idx[np.argsort(-height.ravel()[idx], kind="stable")][:REFINE]
     if not idx.size:
@@ -220,8 +239,9 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
     h = job_scallop(ctx)
     out: list[dict] = []
     info = {"rounds": [], "rest_passes": 0}
+    coarse, new = None, None
     for _ in range(ROUNDS):
-        uv, height, _ = remaining_height(ctx, passes + out, h)
+        uv, height, coarse = remaining_height(ctx, passes + out, h, coarse, new)
         left = height > THRESHOLD * h
         labels, n = ndimage.label(left, structure=np.ones((3, 3), dtype=bool))
         info["rounds"].append(
