@@ -40,9 +40,9 @@ MAX_BLADES = 150_000
 #: the coarse grid's highest local maxima looked at again on fine blades, and the
 #: most fine blades along a patch's side
 REFINE = 256
-#: only maxima above this fraction of h are refined (a coarse blade reads a
-#: cusp's top at most a few hundredths of a millimetre low)
-REFINE_ABOVE = 0.7
+#: only maxima above this fraction of h are refined (0.7 missed a 0.12 mm cusp
+#: of the chair seat's iso-planar plan that read 0.06 on the coarse grid)
+REFINE_ABOVE = 0.5
 MAX_PATCH = 41
 
 
