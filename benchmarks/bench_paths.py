@@ -1,9 +1,10 @@
 """Benchmark: the paths stage on the chair seat (A-map method and iso-planar baseline).
 
 Prints JSON: seconds per part of the A-map plan (initial path with its start
-candidates, right side, left side, finishing), seconds of the iso-planar plan
-(direction search, passes), the metrics of both and their ratios, next to the
-paper's Table 1. Samples and A-maps are reused from ``--out`` when current
+candidates, right side, left side, edge passes, the written passes, rest passes,
+pass order), seconds of the iso-planar plan (direction search, passes, rest
+passes), the metrics of both (as the paths stage writes them) and their ratios,
+next to the paper's Table 1. Samples and A-maps are reused from ``--out`` when current
 (computed there otherwise; the A-map takes minutes).
 
     python benchmarks/bench_paths.py
@@ -43,7 +44,8 @@ def main(argv=None) -> int:
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
     from sculptcam.toolpath.paths import ToolPaths
-    from sculptcam.toolpath.plan import finish_pass
+    from sculptcam.toolpath.rest import rest_passes
+    from sculptcam.toolpath.stage import _written, nearest_end_order
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
@@ -96,8 +98,15 @@ def main(argv=None) -> int:
         t["edges_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = ordered + edges
-        tp = ToolPaths.from_passes([finish_pass(ctx, uv) for uv in ordered], "amap", len(left))
+        written = _written(ctx, ordered)
         t["finish_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rest, rest_info = rest_passes(ctx, written)
+        t["rest_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        passes, order = nearest_end_order(written + rest)
+        tp = ToolPaths.from_passes(passes, "amap", order.index(len(left)))
+        t["order_seconds"] = time.perf_counter() - t0
         t["total_seconds"] = sum(t.values())
         metrics["amap"] = {k: tp.metrics()[k] for k in KEYS}
         result["amap"] = {
@@ -105,6 +114,8 @@ def main(argv=None) -> int:
             "start_uv": info["start_uv"],
             "start_candidates": info["candidates"],
             "edge_passes": len(edges),
+            "rest_passes": rest_info["rest_passes"],
+            "rest_rounds": rest_info["rounds"],
             "metrics": metrics["amap"],
         }
     if args.strategy in ("isoplanar", "both"):
@@ -113,15 +124,22 @@ def main(argv=None) -> int:
         t_dir = time.perf_counter() - t0
         t0 = time.perf_counter()
         uvs, info = isoplanar_paths(ctx, beta)
-        tp = ToolPaths.from_passes([finish_pass(ctx, uv) for uv in uvs], "isoplanar")
+        written = _written(ctx, uvs)
         t_pass = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rest, rest_info = rest_passes(ctx, written)
+        t_rest = time.perf_counter() - t0
+        passes, _ = nearest_end_order(written + rest)
+        tp = ToolPaths.from_passes(passes, "isoplanar")
         metrics["isoplanar"] = {k: tp.metrics()[k] for k in KEYS}
         result["isoplanar"] = {
             "direction_seconds": round(t_dir, 2),
             "passes_seconds": round(t_pass, 2),
-            "total_seconds": round(t_dir + t_pass, 2),
+            "rest_seconds": round(t_rest, 2),
+            "total_seconds": round(t_dir + t_pass + t_rest, 2),
             "beta_deg": info["beta_deg"],
             "edge_passes": info["edge_passes"],
+            "rest_passes": rest_info["rest_passes"],
             "metrics": metrics["isoplanar"],
         }
     if len(metrics) == 2:
