@@ -44,8 +44,9 @@ def main(argv=None) -> int:
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
     from sculptcam.toolpath.paths import ToolPaths
+    from sculptcam.toolpath.plan import written_pieces
     from sculptcam.toolpath.rest import rest_passes
-    from sculptcam.toolpath.stage import _written, nearest_end_order
+    from sculptcam.toolpath.stage import nearest_end_order
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
@@ -98,7 +99,7 @@ def main(argv=None) -> int:
         t["edges_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = ordered + edges
-        written = _written(ctx, ordered)
+        written = written_pieces(ctx, ordered)
         t["finish_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         rest, rest_info = rest_passes(ctx, written)
@@ -124,7 +125,7 @@ def main(argv=None) -> int:
         t_dir = time.perf_counter() - t0
         t0 = time.perf_counter()
         uvs, info = isoplanar_paths(ctx, beta)
-        written = _written(ctx, uvs)
+        written = written_pieces(ctx, uvs)
         t_pass = time.perf_counter() - t0
         t0 = time.perf_counter()
         rest, rest_info = rest_passes(ctx, written)

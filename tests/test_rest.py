@@ -77,9 +77,12 @@ def test_a_round_cuts_the_grid_with_its_new_passes_only(ctx):
     """The coarse heights are a minimum over poses: cutting the earlier heights with
     the new passes alone gives the heights of all the passes."""
     a, b = [_pass_at(ctx, -0.5)], [_pass_at(ctx, 0.5)]
-    _, _, before = rest.remaining_height(ctx, a, H)
     _, h_all, c_all = rest.remaining_height(ctx, a + b, H)
-    _, h_inc, c_inc = rest.remaining_height(ctx, a + b, H, before, b)
+    cut = rest.Cut(ctx, H)
+    cut.add(a)
+    before = cut.coarse
+    cut.add(b)
+    h_inc, c_inc = cut.height(), cut.coarse
     np.testing.assert_allclose(c_inc, c_all, rtol=0, atol=1e-9)
     np.testing.assert_allclose(h_inc, h_all, rtol=0, atol=1e-9)
     assert (before > c_all + 0.01).any()  # the second pass cut something

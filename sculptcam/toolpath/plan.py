@@ -23,10 +23,12 @@ import numpy as np
 
 from sculptcam.geometry.cutter import Cutter, cl_point
 from sculptcam.geometry.frames import slerp_rows
+from sculptcam.parallel import pmap
 from sculptcam.toolpath.posture import (
     AROUND,
     CONTINUITY_STEP,
     PostureField,
+    _angle,
     _feasible_at,
     axes_at,
     axes_from_local,
@@ -333,7 +335,14 @@ def split_at_breaks(out: dict) -> list[dict]:
 
 def _lean(point: dict) -> float:
     """The angle between a pass point's axis and its normal, rad."""
-    return float(np.arccos(min(1.0, max(-1.0, float(point["axis"] @ point["normal"])))))
+    return _angle(float(point["axis"] @ point["normal"]))
+
+
+def written_pieces(ctx: PlanContext, uvs) -> list[dict]:
+    """The written pieces of passes given by their CC parameters, in order
+    (`finish_pass`, `split_at_breaks`; over both cores, `sculptcam.parallel.pmap`)."""
+    pieces = pmap(lambda uv: split_at_breaks(finish_pass(ctx, uv)), uvs)
+    return [piece for written in pieces for piece in written]
 
 
 def _posture_near(ctx, point: dict, axis, near, frame) -> dict:

@@ -24,9 +24,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from sculptcam.parallel import pmap
 from sculptcam.toolpath.correct import step_forward
-from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
+from sculptcam.toolpath.plan import PlanContext, written_pieces
 
 #: fraction of h above which a blade counts as left (margin for the verification's
 #: finer blades around the maxima)
@@ -90,32 +89,45 @@ def _poses(ctx: PlanContext, passes: list[dict], h: float):
     return np.concatenate(tips), np.concatenate(axes)
 
 
-def remaining_height(ctx: PlanContext, passes: list[dict], h: float, before=None, new=None):
+class Cut:
+    """The written passes' cut on the rest step's blade grid (built once), kept across
+    rounds: the coarse heights are a minimum over poses, so each `add` cuts them with
+    the new passes only; `height` refines the highest maxima with every pose."""
+
+    def __init__(self, ctx: PlanContext, h: float):
+        from sculptcam.verify import simulate as sim
+
+        self.ctx, self.h = ctx, h
+        self.uv, pts, nrm, self.spacing = _grid(ctx, h)
+        self.blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=self.spacing)
+        self.coarse = np.full(self.uv.shape[:2], self.blades.above)
+        self.tips, self.axes = np.zeros((0, 3)), np.zeros((0, 3))
+
+    def add(self, passes: list[dict]) -> None:
+        from sculptcam.verify import simulate as sim
+
+        tips, axes = _poses(self.ctx, passes, self.h)
+        cut = sim.simulate(self.ctx.cutter, self.blades, tips, axes)
+        self.coarse = np.minimum(self.coarse, cut.reshape(self.coarse.shape))
+        self.tips, self.axes = np.vstack([self.tips, tips]), np.vstack([self.axes, axes])
+
+    def height(self) -> np.ndarray:
+        """The coarse heights (nu, nv) with the highest maxima refined (as `verify`
+        does: a cell whose patch holds a blade higher counts at that height)."""
+        from sculptcam.verify import simulate as sim
+
+        fine = sim.grid_spacing(self.ctx.cutter, self.h)
+        if not len(self.tips) or self.spacing <= fine * (1 + 1e-9):
+            return self.coarse
+        return _refined_maxima(self.ctx, self.uv, self.coarse, self.tips, self.axes, fine, self.h)
+
+
+def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
     """Remaining height (nu, nv) of the written ``passes`` over the machining rectangle,
-    with the grid's uv (nu, nv, 2), and the coarse heights alone (for ``before``).
-
-    before, new : the coarse heights of an earlier call and the passes added since
-        (all in ``passes`` too): the coarse grid is then cut by the new passes only
-        (the heights are a minimum over poses); the refined maxima by all.
-    """
-    from sculptcam.verify import simulate as sim
-
-    uv, pts, nrm, spacing = _grid(ctx, h)
-    blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=spacing)
-    tips, axes = _poses(ctx, passes, h)
-    if before is None:
-        coarse = sim.simulate(ctx.cutter, blades, tips, axes).reshape(uv.shape[:2])
-    else:
-        t_new, a_new = _poses(ctx, new, h)
-        cut = sim.simulate(ctx.cutter, blades, t_new, a_new).reshape(uv.shape[:2])
-        coarse = np.minimum(before, cut)
-    height = coarse
-    fine = sim.grid_spacing(ctx.cutter, h)
-    if len(tips) and spacing > fine * (1 + 1e-9):
-        # the coarse grid's highest maxima looked at finely (as `verify` does): a
-        # cell whose patch holds a blade higher than the maximum counts at that height
-        height = _refined_maxima(ctx, uv, coarse, tips, axes, fine, h)
-    return uv, height, coarse
+    with the grid's uv (nu, nv, 2) and the coarse heights alone (`Cut`)."""
+    cut = Cut(ctx, h)
+    cut.add(passes)
+    return cut.uv, cut.height(), cut.coarse
 
 
 def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
@@ -225,11 +237,6 @@ def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
     return None
 
 
-def _write(job) -> list[dict]:
-    ctx, line = job
-    return split_at_breaks(finish_pass(ctx, line))
-
-
 def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[list[dict], dict]:
     """Written rest passes for the islands ``passes`` (written, `plan.finish_pass`) leave.
 
@@ -239,9 +246,11 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
     h = job_scallop(ctx)
     out: list[dict] = []
     info = {"rounds": [], "rest_passes": 0}
-    coarse, new = None, None
+    cut, new = Cut(ctx, h), passes
+    uv = cut.uv
     for _ in range(ROUNDS):
-        uv, height, coarse = remaining_height(ctx, passes + out, h, coarse, new)
+        cut.add(new)
+        height = cut.height()
         left = height > THRESHOLD * h
         labels, n = ndimage.label(left, structure=np.ones((3, 3), dtype=bool))
         info["rounds"].append(
@@ -251,7 +260,7 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
             break
         lines = [island_pass(ctx, uv[labels == k], passes + out) for k in range(1, n + 1)]
         lines = [line for line in lines if line is not None and len(line) >= 2]
-        new = [p for pieces in pmap(_write, [(ctx, line) for line in lines]) for p in pieces]
+        new = written_pieces(ctx, lines)
         if not new:
             break
         out.extend(new)

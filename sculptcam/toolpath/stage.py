@@ -37,12 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.parallel import pmap
 from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
-from sculptcam.toolpath.plan import PlanContext, finish_pass, split_at_breaks
+from sculptcam.toolpath.plan import PlanContext, written_pieces
 from sculptcam.toolpath.posture import posture_field
 from sculptcam.toolpath.rest import rest_passes
 from sculptcam.toolpath.surfwalk import Patch
@@ -125,13 +124,6 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
     return out, order
 
 
-def _written(ctx: PlanContext, uvs) -> list[dict]:
-    """The written pieces of passes given by their CC parameters, in order
-    (`plan.finish_pass`, `plan.split_at_breaks`; over both cores, `parallel.pmap`)."""
-    pieces = pmap(lambda uv: split_at_breaks(finish_pass(ctx, uv)), uvs)
-    return [piece for written in pieces for piece in written]
-
-
 def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     """The A-map / S-map plan (§5): initial path, right side, left side."""
     uv0, info = initial_path(ctx)
@@ -148,7 +140,7 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
-    passes = _written(ctx, ordered)
+    passes = written_pieces(ctx, ordered)
     n_planned = len(passes)
     rest, rest_info = rest_passes(ctx, passes, progress)
     passes, order = nearest_end_order(passes + rest)
@@ -168,7 +160,7 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     uvs, info = isoplanar_paths(ctx)
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
-    passes = _written(ctx, uvs)
+    passes = written_pieces(ctx, uvs)
     rest, info["rest"] = rest_passes(ctx, passes, progress)
     passes, _ = nearest_end_order(passes + rest)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
