@@ -362,7 +362,7 @@ def _refusing(monkeypatch, refuse):
         cuts = [step for step in self.steps if isinstance(step, post.Cut)]
         to = int(where.split()[3])
         if cuts and (cuts[-1].pass_index, to) in refuse:
-            raise UnsafeError(f"{where}: refused by the test")
+            raise post.LinkError(f"{where}: refused by the test")
         return real(self, q_start, where, first)
 
     monkeypatch.setattr(post._Builder, "link", link)

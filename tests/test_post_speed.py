@@ -458,7 +458,7 @@ def test_low_link_batches_cover_every_touching_sample(mach, monkeypatch):
         touches, q_all, motions, near = _plain_touches(mach, scene, origin, a, b)
         assert np.array_equal(post._low_link_near(mach, fine, origin, a, b)[0], near)
         covered = set()
-        for at, q, rows, mu in post._low_link_batches(mach, fine, profile, origin, a, b):
+        for at, q, rows, mu, _ in post._low_link_batches(mach, fine, profile, origin, a, b):
             assert np.array_equal(q, q_all[at])  # the same poses, to the bit
             assert mu.tolist() == [motions[k] for k in rows.tolist()]
             covered.update((int(i), int(k)) for i in at for k in rows)

@@ -541,16 +541,27 @@ def _fit_height(machine, sweep, clearance):
     top = _top(machine)
     if sweep + clearance <= top:
         return sweep + clearance
-    if top >= sweep + min(MIN_CLEARANCE * clearance, SHORT_LIFT):
+    if top >= sweep + _least_clearance(clearance):
         return top
     return None
 
 
-def _height_error(machine, where, sweep, what, clearance) -> UnsafeError:
+class LinkError(UnsafeError):
+    """No way to link to a pass from where the tool is (`plan_motion` may cut another
+    pass first); exit 3 like every `UnsafeError`."""
+
+
+def _least_clearance(clearance: float) -> float:
+    """The least lift over the swept scene a link keeps where the Z travel ends, mm."""
+    return min(MIN_CLEARANCE * clearance, SHORT_LIFT)
+
+
+def _height_error(machine, where, sweep, what, clearance) -> LinkError:
     z_axis = machine.axis("Z")
-    return UnsafeError(
-        f"{where}: reorienting needs the tip at Z ≥ {sweep + MIN_CLEARANCE * clearance:.1f} "
-        f"({what} swept to {sweep:.1f} plus {MIN_CLEARANCE:g} of the clearance), "
+    least = _least_clearance(clearance)
+    return LinkError(
+        f"{where}: reorienting needs the tip at Z ≥ {sweep + least:.1f} "
+        f"({what} swept to {sweep:.1f} plus {least:g} mm), "
         f"beyond the Z limit {z_axis.min:g}…{z_axis.max:g}"
     )
 
@@ -680,7 +691,7 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     grid = scene.grid
     n_grid = grid.n * grid.n if grid is not None else 0
     surface_hits, at_hit = [], []
-    for at, q, rows, mu in _low_link_batches(machine, scene, profile, origin, a, b):
+    for at, q, rows, mu, n in _low_link_batches(machine, scene, profile, origin, a, b):
         touch = _low_link_touch(machine, origin, profile, sigma, q, scene.points[rows], mu)
         if touch.any():
             if grid is None:
@@ -690,7 +701,8 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
             if _low_link_hits(machine, origin, profile, 0.0, q, scene.points[hit], zero):
                 return False  # a scene point itself inside the tool at a pose
             surface_hits.append(hit)
-            at_hit.append(at[touch.any(axis=1)])
+            at_hit.append(at[touch.any(axis=1)] / n)  # fractions of the move
+            step = 1.0 / n  # between two of the n + 1 poses
     if not surface_hits:
         return True
     hits = np.unique(np.concatenate(surface_hits))
@@ -701,13 +713,11 @@ def _low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
         fine = LOW_LINK_FINE_STEP * 2.0
         dense = np.vstack([dense, grid.refine_meshes(on_mesh, sigma, fine)])
         sigma_d = max(sigma_d, sample_margin(fine))
-    # poses n + 1 from a to b (as `_low_link_batches` spaces them): a sample that
-    # cleared at pose k clears every scene point within σ of it from pose k − 1 to
-    # k + 1; look again only around the other poses
-    _, reach, travel, turn = _low_link_near(machine, scene, origin, a, b)
-    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
-    k = np.unique(np.concatenate(at_hit))
-    spans = np.column_stack([np.maximum(k - 1, 0), np.minimum(k + 1, n)]) / n
+    # a sample that cleared at a pose clears every scene point within σ of it from
+    # the pose before to the pose after (`_low_link_batches`' n + 1 poses): look
+    # again only around the other poses
+    frac = np.unique(np.concatenate(at_hit))
+    spans = np.column_stack([np.maximum(frac - step, 0.0), np.minimum(frac + step, 1.0)])
     return _low_link_dense_clear(machine, origin, profile, dense, sigma_d, a, b, spans)
 
 
@@ -732,12 +742,9 @@ def _low_link_dense_clear(machine, origin, profile, pts, sigma, a, b, spans=None
         return True
     if spans is None:
         spans = np.array([[0.0, 1.0]])
-    r = np.asarray(machine.rot_point, dtype=float)
-    d = float(np.linalg.norm([0.0, machine.y_offset, machine.z_offset]))
-    travel = float(np.linalg.norm(b[:3] - a[:3]))
-    turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
-    reach = np.linalg.norm(pts + np.asarray(origin, dtype=float) - r, axis=1) + d
-    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_FINE_STEP)))
+    travel, turn = _link_motion(a, b)
+    _, reach = _turn_motion(machine, pts, origin, 1.0)
+    n = _link_poses(travel, turn, reach, LOW_LINK_FINE_STEP)
     mu = (travel + turn * reach) / n
     grid_s = np.arange(n + 1) / n
     inside = np.zeros(n + 1, dtype=bool)
@@ -771,6 +778,7 @@ def _low_link_batches(machine, scene, profile, origin, a, b):
     q : (poses, 5) float, their program joints
     rows : (points,) int, indices of the samples (``scene.points``) to test there
     mu : (points,) float, mm, those samples' motion between poses
+    n : int, the move's last pose number
     """
     sign = np.asarray(machine.directions, dtype=float)
     sigma = float(scene.spacing)
@@ -778,7 +786,7 @@ def _low_link_batches(machine, scene, profile, origin, a, b):
     if len(idx) == 0:
         return
     cells = scene.cells
-    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / LOW_LINK_STEP)))
+    n = _link_poses(travel, turn, reach, LOW_LINK_STEP)
     mu = (travel + turn * reach) / n  # (points,)
     s = np.linspace(0.0, 1.0, n + 1)
     tops = [z for z, _ in profile[1:]] + [math.inf]
@@ -803,7 +811,18 @@ def _low_link_batches(machine, scene, profile, origin, a, b):
             at = poses[g0 : g0 + LOW_LINK_GROUP]
             rows = sub.members(np.flatnonzero(touch[at].any(axis=0)))
             # the joints as a plain pass over all poses computes them (a + s (b − a))
-            yield i0 + at, a + s[i0 + at, None] * (b - a), idx[rows], mu[rows]
+            yield i0 + at, a + s[i0 + at, None] * (b - a), idx[rows], mu[rows], n
+
+
+def _link_motion(a, b) -> tuple[float, float]:
+    """A joint move's tool travel (mm) and turn |ΔA| + |ΔC| (rad)."""
+    return float(np.linalg.norm(b[:3] - a[:3])), abs(b[3] - a[3]) + abs(b[4] - a[4])
+
+
+def _link_poses(travel: float, turn: float, reach, step: float) -> int:
+    """Poses after the first of a joint move (travel, turn) so that no point whose
+    distance from the rotary centres is in ``reach`` moves more than ``step`` mm."""
+    return max(1, int(math.ceil((travel + turn * float(np.max(reach))) / step)))
 
 
 def _low_link_near(machine, scene, origin, a, b):
@@ -826,8 +845,7 @@ def _low_link_near(machine, scene, origin, a, b):
     r = np.asarray(machine.rot_point, dtype=float)
     d = float(np.linalg.norm([0.0, machine.y_offset, machine.z_offset]))
     origin = np.asarray(origin, dtype=float)
-    travel = float(np.linalg.norm(b[:3] - a[:3]))
-    turn = abs(b[3] - a[3]) + abs(b[4] - a[4])
+    travel, turn = _link_motion(a, b)
     pts, cells = scene.points, scene.cells
     if cells.count == 0:
         return np.zeros(0, dtype=int), np.zeros(0), travel, turn
@@ -927,7 +945,7 @@ def _plan_link(
     # overhang into it: lower lifts, down to SHORT_LIFT, are tried next)
     lift = min(clearance, top - float(_zk(machine, q_from)), top - float(_zk(machine, q_to)))
     if low and final_traverse:
-        least = min(MIN_CLEARANCE * clearance, SHORT_LIFT)
+        least = _least_clearance(clearance)
         lifts = sorted({lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT}, reverse=True)
         for h in lifts:
             if least <= h <= lift and _low_link_clear(machine, scene, origin, q_from, q_to, h):
@@ -935,7 +953,7 @@ def _plan_link(
                 q0, q1 = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
                 return math.nan, [q0 + up, q1 + up]
     if best is None:
-        raise UnsafeError(f"{where}: no route for the link")
+        raise LinkError(f"{where}: no route for the link")
     zl = _fit_height(machine, best[0], clearance)
     if zl is None:
         raise _height_error(machine, where, best[0], "scene under the tool", clearance)
@@ -1180,8 +1198,8 @@ def plan_motion(
             _transaction(b, emit, k)
             todo.pop(0)
             continue
-        except UnsafeError as err:
-            if not str(err).startswith("link to pass") or len(todo) < 2:
+        except LinkError as err:
+            if len(todo) < 2:
                 raise
             first_error = err
         for pos in range(1, min(len(todo), 1 + REORDER_TRIES)):
@@ -1191,10 +1209,8 @@ def plan_motion(
             )
             try:
                 _transaction(b, emit, todo[pos])
-            except UnsafeError as err:
+            except LinkError:
                 del b.steps[n0:]
-                if not str(err).startswith("link to pass"):
-                    raise
                 continue
             todo.pop(pos)
             break
