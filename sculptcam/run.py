@@ -317,11 +317,8 @@ def run_job(
     context = None
     # plans still to make: with two, the second is planned in a second process
     # while this one plans the first (the paths stage is single-threaded)
-    todo = [
-        s
-        for s in strategies
-        if force or not is_current(out / tp_stage.artifact(job, s)[0], tp_stage.artifact(job, s)[1])
-    ]
+    artifacts = {s: tp_stage.artifact(job, s) for s in strategies}
+    todo = [s for s in strategies if force or not is_current(out / artifacts[s][0], artifacts[s][1])]
     ahead = None
     if len(todo) >= 2:
         context = tp_stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
