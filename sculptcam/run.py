@@ -316,9 +316,9 @@ def run_job(
     failures = []
     context = None
     # plans still to make: with two, the second is planned in a second process
-    # while this one plans the first (the paths stage is single-threaded)
+    # while this one plans the first (much of the paths stage is one process)
     artifacts = {s: tp_stage.artifact(job, s) for s in strategies}
-    todo = [s for s in strategies if force or not is_current(out / artifacts[s][0], artifacts[s][1])]
+    todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
     if len(todo) >= 2:
         context = tp_stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
