@@ -6,11 +6,10 @@ import math
 import numpy as np
 import pytest
 
+from sculptcam.amap import _kernel as kernel  # numba is a dependency: no skip
 from sculptcam.amap.collision import Rect, cell_ranges, rect_intervals
 from sculptcam.amap.limits import ml_mask
 from sculptcam.geometry.cutter import axis_from_posture
-
-kernel = pytest.importorskip("sculptcam.amap._kernel")
 
 R, RF, L = 6.0, 0.5, 35.0
 RP = R - RF

@@ -24,8 +24,6 @@ from sculptcam.amap.gouge import curvature_tolerance
 from sculptcam.geometry.cutter import Cutter, HolderSegment
 from sculptcam.job import AmapSettings
 
-pytest.importorskip("sculptcam.amap._kernel")
-
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-3
 
