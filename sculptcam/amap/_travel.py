@@ -31,8 +31,53 @@ def _inside(x, y, z, a, c, sign, lo, hi, eps):
 
 
 @njit(cache=True)
-def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, hi, eps, out):
-    """out[i, j, l] = posture (θ_j, λ_l) at point i reachable (see `limits.travel_mask`)."""
+def _reachable_exact(vx, vy, vz, qx, qy, qz, rot, d, sign, lo, hi, eps):
+    """Some A branch reaches axis V with the tip at q (table frame, from the C centre).
+
+    The reference's formulas (`postproc.kinematics.inverse`), transcendental
+    calls and all: the decision `_reachable` falls back to where its cheap
+    one is not certain.
+    """
+    tilt = math.acos(min(1.0, max(-1.0, vz)))
+    phi = math.atan2(0.0 - vx, 0.0 - vy)
+    for b in range(2):
+        a = -tilt if b == 0 else tilt
+        c = phi if b == 0 else phi + math.pi
+        cc, sc = math.cos(c), math.sin(c)
+        # xyz = r + d + Rx(a)(Rz(c) q − d)
+        ux = cc * qx - sc * qy - d[0]
+        uy = sc * qx + cc * qy - d[1]
+        uz = qz - d[2]
+        ca, sa = math.cos(a), math.sin(a)
+        x = rot[0] + d[0] + ux
+        y = rot[1] + d[1] + ca * uy - sa * uz
+        z = rot[2] + d[2] + sa * uy + ca * uz
+        if _inside(x, y, z, a, c, sign, lo, hi, eps):
+            return True
+    return False
+
+
+@njit(cache=True)
+def travel_kernel(
+    points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, hi, eps, box, a_band, c_free,
+    out,
+):  # fmt: skip
+    """out[i, j, l] = posture (θ_j, λ_l) at point i reachable (see `limits.travel_mask`).
+
+    Each posture's decision is `_reachable_exact`'s, mostly found without its
+    six to eight transcendental calls. Away from the pole (h = |V_xy| and
+    sin(tilt) = √(1 − vz²) both ≥ 1e-3) the angles' sines and cosines are
+    algebraic in V: branch N (A = −tilt, C = φ) has cos C = −vy/h,
+    sin C = −vx/h, cos A = vz, sin A = −√(1 − vz²); branch P (A = +tilt,
+    C = φ + π) the opposite C and A signs. These differ from the reference's
+    cos(atan2(…)), sin(acos(…)) by a few ulps (1e-3 bounds the square root's
+    conditioning), so X, Y, Z differ from the reference's by ~1e-12 mm: a
+    branch whose X, Y, Z are all more than the slack inside their limits, or
+    one of them more than it outside, is decided as the reference decides it
+    (``box``, see `xyz_box`). A is decided on vz (``a_band``, see `a_bands`);
+    C only when ``c_free`` (its travel spans more than a turn), else every
+    posture takes `_reachable_exact`, as does anything closer than the slack.
+    """
     m = points.shape[0]
     # The angles' sines and cosines once (the same calls, so the same values).
     cts = np.empty(theta.size)
@@ -43,6 +88,12 @@ def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, h
     cls = np.empty(lam.size)
     for ll in range(lam.size):
         sls[ll], cls[ll] = math.sin(lam[ll]), math.cos(lam[ll])
+    # X, Y, Z (formula values): certainly inside in (in_lo, in_hi), outside
+    # below out_lo or above out_hi
+    xi0, xi1, xo0, xo1 = box[0, 0], box[0, 1], box[0, 2], box[0, 3]
+    yi0, yi1, yo0, yo1 = box[1, 0], box[1, 1], box[1, 2], box[1, 3]
+    zi0, zi1, zo0, zo1 = box[2, 0], box[2, 1], box[2, 2], box[2, 3]
+    rx, ry, rz = rot[0] + d[0], rot[1] + d[1], rot[2] + d[2]
     for i in range(m):
         X, Y, Z = frames[i, 0], frames[i, 1], frames[i, 2]
         for j in range(theta.size):
@@ -72,24 +123,47 @@ def travel_kernel(points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, h
                     ty + origin[1] - rot[1],
                     tz + origin[2] - rot[2],
                 )
-                tilt = math.acos(min(1.0, max(-1.0, vz)))
-                phi = math.atan2(0.0 - vx, 0.0 - vy)
+                h = math.sqrt(vx * vx + vy * vy)
+                zc = min(1.0, max(-1.0, vz))
+                sa = math.sqrt(1.0 - zc * zc)  # sin(acos vz), also when |V| is not quite 1
                 ok = False
-                for b in range(2):
-                    a = -tilt if b == 0 else tilt
-                    c = phi if b == 0 else phi + math.pi
-                    cc, sc = math.cos(c), math.sin(c)
-                    # xyz = r + d + Rx(a)(Rz(c) q − d)
-                    ux = cc * qx - sc * qy - d[0]
-                    uy = sc * qx + cc * qy - d[1]
+                doubt = not c_free or h < 1e-3 or sa < 1e-3
+                if not doubt:
+                    # Rz(C_N) q with cos C_N = −vy/h, sin C_N = −vx/h; branch P: −(that)
+                    ih = 1.0 / h
+                    cn, sn = -vy * ih, -vx * ih
+                    wx = cn * qx - sn * qy
+                    wy = sn * qx + cn * qy
                     uz = qz - d[2]
-                    ca, sa = math.cos(a), math.sin(a)
-                    x = rot[0] + d[0] + ux
-                    y = rot[1] + d[1] + ca * uy - sa * uz
-                    z = rot[2] + d[2] + sa * uy + ca * uz
-                    if _inside(x, y, z, a, c, sign, lo, hi, eps):
-                        ok = True
-                        break
+                    for b in range(2):
+                        if vz < a_band[b, 2] or vz > a_band[b, 3]:
+                            continue  # A outside
+                        a_doubt = not (vz > a_band[b, 0] and vz < a_band[b, 1])
+                        if b == 0:
+                            ux, uy, sb = wx - d[0], wy - d[1], -sa
+                        else:
+                            ux, uy, sb = -wx - d[0], -wy - d[1], sa
+                        # xyz = r + d + Rx(A)(Rz(C) q − d)
+                        x = rx + ux
+                        if x < xo0 or x > xo1:
+                            continue
+                        y = ry + zc * uy - sb * uz
+                        if y < yo0 or y > yo1:
+                            continue
+                        z = rz + sb * uy + zc * uz
+                        if z < zo0 or z > zo1:
+                            continue
+                        if (
+                            a_doubt
+                            or x <= xi0 or x >= xi1 or y <= yi0 or y >= yi1
+                            or z <= zi0 or z >= zi1
+                        ):  # fmt: skip
+                            doubt = True
+                        else:
+                            ok = True
+                            break
+                if doubt and not ok:
+                    ok = _reachable_exact(vx, vy, vz, qx, qy, qz, rot, d, sign, lo, hi, eps)
                 out[i, j, ll] = ok
 
 
@@ -123,10 +197,15 @@ def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np
     """(m, k, n) bool: `limits.travel_mask` by the compiled kernel, only inside ``where``."""
     m = reach.machine
     lo, hi = reach.limits()
+    eps = 1e-9
+    sign = np.asarray(m.directions, dtype=float)
     points = np.ascontiguousarray(points, dtype=float)
     frames = np.ascontiguousarray(frames, dtype=float)
     shape = (points.shape[0], theta.size, lam.size)
     out = np.ones(shape, bool) if where is None else np.array(where, dtype=bool, copy=True)
+    # Some turn C + 2πk is inside [lo − eps, hi + eps] for every C when the
+    # travel is a turn longer (with room for the rounding of C + 2πk).
+    c_free = bool(hi[4] - lo[4] + 2.0 * eps > TWO_PI + 1e-6)
     travel_kernel(
         points,
         frames,
@@ -137,10 +216,57 @@ def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np
         np.asarray(m.rot_point, dtype=float),
         np.array([0.0, m.y_offset, m.z_offset]),
         np.asarray(reach.part_origin, dtype=float),
-        np.asarray(m.directions, dtype=float),
+        sign,
         lo,
         hi,
-        1e-9,
+        eps,
+        xyz_box(sign, lo, hi, eps),
+        a_bands(sign[3], lo[3], hi[3], eps),
+        c_free,
         out,
     )
     return out
+
+
+#: mm: `_reachable` decides X, Y, Z by its algebraic angles only when they are
+#: this far from a limit (their difference from the reference's is ~1e-12 mm)
+XYZ_SLACK = 1e-7
+#: pad of the A decision on vz (rounding of acos and cos: ~1e-16)
+VZ_PAD = 1e-12
+
+
+def xyz_box(sign, lo, hi, eps: float) -> np.ndarray:
+    """(3, 4) float: per X, Y, Z the formula values certainly inside the limits, or outside.
+
+    The program value ``sign·v`` must lie in [lo − eps, hi + eps]. Row:
+    (in_lo, in_hi, out_lo, out_hi): inside when in_lo < v < in_hi, outside
+    when v < out_lo or v > out_hi, padded by `XYZ_SLACK`.
+    """
+    box = np.empty((3, 4))
+    for k in range(3):
+        v_lo, v_hi = (lo[k] - eps, hi[k] + eps) if sign[k] > 0 else (-(hi[k] + eps), -(lo[k] - eps))
+        box[k] = (v_lo + XYZ_SLACK, v_hi - XYZ_SLACK, v_lo - XYZ_SLACK, v_hi + XYZ_SLACK)
+    return box
+
+
+def a_bands(sign_a: float, lo_a: float, hi_a: float, eps: float) -> np.ndarray:
+    """(2, 4) float: per branch (N, P) the vz band where A is certainly inside, or outside.
+
+    Branch N has A = −tilt, P has A = +tilt (tilt = acos vz in [0, π]); the
+    program value ``sign_a·A`` must lie in [lo − eps, hi + eps], i.e. tilt in
+    [t_lo, t_hi], i.e. cos t_hi ≤ vz ≤ cos t_lo. Row: (in_lo, in_hi, out_lo,
+    out_hi): inside when in_lo < vz < in_hi, outside when vz < out_lo or
+    vz > out_hi, padded by `VZ_PAD`; a branch A never reaches is outside for
+    every vz.
+    """
+    bands = np.empty((2, 4))
+    for b, turn in enumerate((-1.0, 1.0)):
+        s = sign_a * turn  # program A = s · tilt
+        t_lo, t_hi = (lo_a - eps, hi_a + eps) if s > 0 else (-(hi_a + eps), -(lo_a - eps))
+        if t_hi < 0.0 or t_lo > math.pi or t_lo > t_hi:
+            bands[b] = (np.inf, -np.inf, np.inf, -np.inf)
+            continue
+        z_lo = -np.inf if t_hi >= math.pi else math.cos(t_hi)
+        z_hi = np.inf if t_lo <= 0.0 else math.cos(t_lo)
+        bands[b] = (z_lo + VZ_PAD, z_hi - VZ_PAD, z_lo - VZ_PAD, z_hi + VZ_PAD)
+    return bands
