@@ -1,10 +1,15 @@
-"""Compiled (numba) twin of `limits.travel_mask`: same formulas, in loops.
+"""Compiled (numba) twin of `limits.travel_mask`: its decisions, cheaper.
 
 Why: in numpy the travel half of ML costs about 17 ms per chair-seat point
 (6 552 postures, two inverse solutions each, many temporaries) — as much as
-the whole compiled collision kernel. In loops it is a few hundred
-floating-point operations per posture. `limits.travel_mask` stays the
-reference the tests compare this one to.
+the whole compiled collision kernel. In loops, with the inverse's angles'
+sines and cosines found algebraically from the axis (no acos, atan2, sin or
+cos per posture), it is some 60 floating-point operations per posture. The
+kernel decides only what rounding cannot flip (postures more than
+`XYZ_SLACK` from an X, Y, Z limit, more than `VZ_PAD` in vz from an A limit,
+more than `C_SLACK` from a C limit) and flags the points with any other
+posture; `limits.travel_mask` computes those points the numpy way, so the
+mask is the reference's, cell for cell.
 """
 
 from __future__ import annotations
@@ -14,69 +19,48 @@ import math
 import numpy as np
 from numba import njit
 
+from sculptcam.postproc.kinematics import LIMIT_EPS
+
 TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True)
-def _inside(x, y, z, a, c, sign, lo, hi, eps):
-    v = (x, y, z, a)
-    for k in range(4):
-        p = sign[k] * v[k]
-        if p < lo[k] - eps or p > hi[k] + eps:
-            return False
-    # C: some turn c + 2πk inside the limits (program value sign·c + 2πk)
-    p = sign[4] * c
-    k0 = math.ceil((lo[4] - eps - p) / TWO_PI)
-    return p + TWO_PI * k0 <= hi[4] + eps
+def _c_state(c, sign_c, lo_c, hi_c, eps):
+    """C (formula value, rad): 1 some turn inside the limits, -1 none, 0 too close to tell.
 
-
-@njit(cache=True)
-def _reachable_exact(vx, vy, vz, qx, qy, qz, rot, d, sign, lo, hi, eps):
-    """Some A branch reaches axis V with the tip at q (table frame, from the C centre).
-
-    The reference's formulas (`postproc.kinematics.inverse`), transcendental
-    calls and all: the decision `_reachable` falls back to where its cheap
-    one is not certain.
+    The reference's test (`limits.MachineReach.reachable`): the first turn
+    ``p + 2πk`` above ``lo − eps`` (p = sign·c) is at most ``hi + eps``; the
+    reference's C may differ from ``c`` by rounding and a whole turn.
     """
-    tilt = math.acos(min(1.0, max(-1.0, vz)))
-    phi = math.atan2(0.0 - vx, 0.0 - vy)
-    for b in range(2):
-        a = -tilt if b == 0 else tilt
-        c = phi if b == 0 else phi + math.pi
-        cc, sc = math.cos(c), math.sin(c)
-        # xyz = r + d + Rx(a)(Rz(c) q − d)
-        ux = cc * qx - sc * qy - d[0]
-        uy = sc * qx + cc * qy - d[1]
-        uz = qz - d[2]
-        ca, sa = math.cos(a), math.sin(a)
-        x = rot[0] + d[0] + ux
-        y = rot[1] + d[1] + ca * uy - sa * uz
-        z = rot[2] + d[2] + sa * uy + ca * uz
-        if _inside(x, y, z, a, c, sign, lo, hi, eps):
-            return True
-    return False
+    p = sign_c * c
+    g = (lo_c - eps - p) / TWO_PI
+    if abs(g - round(g)) < C_SLACK:
+        return 0
+    first = p + TWO_PI * math.ceil(g)
+    if abs(first - (hi_c + eps)) < C_SLACK:
+        return 0
+    return 1 if first <= hi_c + eps else -1
 
 
 @njit(cache=True)
 def travel_kernel(
-    points, frames, lam, theta, R, rf, rot, d, origin, sign, lo, hi, eps, box, a_band, c_free,
-    out,
+    points, frames, lam, theta, R, rf, rot, d, origin, box, a_band, c_free, sign_c, lo_c, hi_c,
+    eps, out, unsure,
 ):  # fmt: skip
     """out[i, j, l] = posture (θ_j, λ_l) at point i reachable (see `limits.travel_mask`).
 
-    Each posture's decision is `_reachable_exact`'s, mostly found without its
-    six to eight transcendental calls. Away from the pole (h = |V_xy| and
-    sin(tilt) = √(1 − vz²) both ≥ 1e-3) the angles' sines and cosines are
-    algebraic in V: branch N (A = −tilt, C = φ) has cos C = −vy/h,
-    sin C = −vx/h, cos A = vz, sin A = −√(1 − vz²); branch P (A = +tilt,
-    C = φ + π) the opposite C and A signs. These differ from the reference's
-    cos(atan2(…)), sin(acos(…)) by a few ulps (1e-3 bounds the square root's
-    conditioning), so X, Y, Z differ from the reference's by ~1e-12 mm: a
-    branch whose X, Y, Z are all more than the slack inside their limits, or
-    one of them more than it outside, is decided as the reference decides it
-    (``box``, see `xyz_box`). A is decided on vz (``a_band``, see `a_bands`);
-    C only when ``c_free`` (its travel spans more than a turn), else every
-    posture takes `_reachable_exact`, as does anything closer than the slack.
+    Only where ``out`` is True on entry (the ``where`` mask). Branch N of the
+    inverse (A = −tilt, C = φ = atan2(−vx, −vy)) has cos C = −vy/h,
+    sin C = −vx/h (h = |V_xy|; C = 0 at the pole, h = 0), cos A = vz,
+    sin A = −√((1 − vz)(1 + vz)); branch P (A = +tilt, C = φ + π) the
+    opposite C and A signs. These are the reference's cos(atan2(…)),
+    sin(acos(…)) to a few ulps, so X, Y, Z differ from the reference's by
+    ~1e-12 mm: a branch whose X, Y, Z are all more than the slack inside
+    their limits, or one of them more than it outside, is decided as the
+    reference decides it (``box``, see `xyz_box`); A is decided on vz
+    (``a_band``, see `a_bands`); C only when not ``c_free`` (its travel
+    spans less than a turn plus the slack). A point with any posture in doubt
+    is flagged in ``unsure`` (the caller computes it the numpy way).
     """
     m = points.shape[0]
     # The angles' sines and cosines once (the same calls, so the same values).
@@ -94,9 +78,17 @@ def travel_kernel(
     yi0, yi1, yo0, yo1 = box[1, 0], box[1, 1], box[1, 2], box[1, 3]
     zi0, zi1, zo0, zo1 = box[2, 0], box[2, 1], box[2, 2], box[2, 3]
     rx, ry, rz = rot[0] + d[0], rot[1] + d[1], rot[2] + d[2]
+    ox, oy, oz = origin[0] - rot[0], origin[1] - rot[1], origin[2] - rot[2]
     for i in range(m):
         X, Y, Z = frames[i, 0], frames[i, 1], frames[i, 2]
+        # tip = P + r_f (n − V) + (R − r_f) unit(n − (n·V) V), from the C centre
+        cx = points[i, 0] + rf * Z[0] + ox
+        cy = points[i, 1] + rf * Z[1] + oy
+        cz = points[i, 2] + rf * Z[2] + oz
+        doubt = False
         for j in range(theta.size):
+            if doubt:
+                break
             ct, st = cts[j], sts[j]
             for ll in range(lam.size):
                 if not out[i, j, ll]:
@@ -106,65 +98,71 @@ def travel_kernel(
                 vx = lx * X[0] + ly * Y[0] + lz * Z[0]
                 vy = lx * X[1] + ly * Y[1] + lz * Z[1]
                 vz = lx * X[2] + ly * Y[2] + lz * Z[2]
-                # CL point: P + r_f (n − V) + (R − r_f) unit(n − (n·V) V)
                 nv = Z[0] * vx + Z[1] * vy + Z[2] * vz
                 px, py, pz = Z[0] - nv * vx, Z[1] - nv * vy, Z[2] - nv * vz
                 pn = math.sqrt(px * px + py * py + pz * pz)
-                if pn > 1e-12:
-                    px, py, pz = px / pn, py / pn, pz / pn
-                else:
-                    px, py, pz = 0.0, 0.0, 0.0
-                tx = points[i, 0] + rf * (Z[0] - vx) + (R - rf) * px
-                ty = points[i, 1] + rf * (Z[1] - vy) + (R - rf) * py
-                tz = points[i, 2] + rf * (Z[2] - vz) + (R - rf) * pz
-                # table frame, from the C centre
-                qx, qy, qz = (
-                    tx + origin[0] - rot[0],
-                    ty + origin[1] - rot[1],
-                    tz + origin[2] - rot[2],
-                )
+                f = (R - rf) / pn if pn > 1e-12 else 0.0
+                qx = cx - rf * vx + f * px
+                qy = cy - rf * vy + f * py
+                qz = cz - rf * vz + f * pz
                 h = math.sqrt(vx * vx + vy * vy)
-                zc = min(1.0, max(-1.0, vz))
-                sa = math.sqrt(1.0 - zc * zc)  # sin(acos vz), also when |V| is not quite 1
-                ok = False
-                doubt = not c_free or h < 1e-3 or sa < 1e-3
-                if not doubt:
-                    # Rz(C_N) q with cos C_N = −vy/h, sin C_N = −vx/h; branch P: −(that)
+                if h == 0.0:
+                    cn, sn = 1.0, 0.0  # the pole: C = 0 (`kinematics.azimuth`)
+                elif h < 1e-100:
+                    doubt = True  # squares underflow
+                    break
+                else:
                     ih = 1.0 / h
                     cn, sn = -vy * ih, -vx * ih
-                    wx = cn * qx - sn * qy
-                    wy = sn * qx + cn * qy
-                    uz = qz - d[2]
-                    for b in range(2):
-                        if vz < a_band[b, 2] or vz > a_band[b, 3]:
-                            continue  # A outside
-                        a_doubt = not (vz > a_band[b, 0] and vz < a_band[b, 1])
-                        if b == 0:
-                            ux, uy, sb = wx - d[0], wy - d[1], -sa
-                        else:
-                            ux, uy, sb = -wx - d[0], -wy - d[1], sa
-                        # xyz = r + d + Rx(A)(Rz(C) q − d)
-                        x = rx + ux
-                        if x < xo0 or x > xo1:
+                zc = min(1.0, max(-1.0, vz))
+                sa = math.sqrt((1.0 - zc) * (1.0 + zc))  # sin(acos vz), a few ulps
+                phi = 0.0
+                if not c_free:
+                    phi = math.atan2(0.0 - vx, 0.0 - vy)
+                # Rz(C_N) q; branch P has −(that)
+                wx = cn * qx - sn * qy
+                wy = sn * qx + cn * qy
+                uz = qz - d[2]
+                ok = False
+                cell_doubt = False
+                for b in range(2):
+                    if vz < a_band[b, 2] or vz > a_band[b, 3]:
+                        continue  # A outside
+                    unsure_b = not (vz > a_band[b, 0] and vz < a_band[b, 1])
+                    if b == 0:
+                        ux, uy, sb = wx - d[0], wy - d[1], -sa
+                    else:
+                        ux, uy, sb = -wx - d[0], -wy - d[1], sa
+                    # xyz = r + d + Rx(A)(Rz(C) q − d)
+                    x = rx + ux
+                    if x < xo0 or x > xo1:
+                        continue
+                    y = ry + zc * uy - sb * uz
+                    if y < yo0 or y > yo1:
+                        continue
+                    z = rz + sb * uy + zc * uz
+                    if z < zo0 or z > zo1:
+                        continue
+                    if not c_free:
+                        c_ok = _c_state(phi if b == 0 else phi + math.pi, sign_c, lo_c, hi_c, eps)
+                        if c_ok < 0:
                             continue
-                        y = ry + zc * uy - sb * uz
-                        if y < yo0 or y > yo1:
-                            continue
-                        z = rz + sb * uy + zc * uz
-                        if z < zo0 or z > zo1:
-                            continue
-                        if (
-                            a_doubt
-                            or x <= xi0 or x >= xi1 or y <= yi0 or y >= yi1
-                            or z <= zi0 or z >= zi1
-                        ):  # fmt: skip
-                            doubt = True
-                        else:
-                            ok = True
-                            break
-                if doubt and not ok:
-                    ok = _reachable_exact(vx, vy, vz, qx, qy, qz, rot, d, sign, lo, hi, eps)
+                        unsure_b = unsure_b or c_ok == 0
+                    if (
+                        unsure_b
+                        or x <= xi0 or x >= xi1 or y <= yi0 or y >= yi1
+                        or z <= zi0 or z >= zi1
+                    ):  # fmt: skip
+                        cell_doubt = True
+                    else:
+                        ok = True
+                        break
+                if cell_doubt and not ok:
+                    doubt = True
+                    break
                 out[i, j, ll] = ok
+        if doubt:
+            unsure[i] = True
 
 
 @njit(cache=True)
@@ -193,16 +191,24 @@ def tilt_kernel(frames, cosl, sinl, ct, st, z_in_lo, z_in_hi, z_out_lo, z_out_hi
                     unsure[i] = True
 
 
-def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np.ndarray:
-    """(m, k, n) bool: `limits.travel_mask` by the compiled kernel, only inside ``where``."""
+def travel_compiled(reach, cutter, points, frames, lam, theta, where=None):
+    """`limits.travel_mask` by the compiled kernel, only inside ``where``, where it is certain.
+
+    Returns
+    -------
+    ok : (m, k, n) bool, the mask (rows of unsure points undefined)
+    unsure : (m,) bool, points with a posture too close to a limit to decide
+        here (the caller computes them the reference's way)
+    """
     m = reach.machine
     lo, hi = reach.limits()
-    eps = 1e-9
+    eps = LIMIT_EPS
     sign = np.asarray(m.directions, dtype=float)
     points = np.ascontiguousarray(points, dtype=float)
     frames = np.ascontiguousarray(frames, dtype=float)
     shape = (points.shape[0], theta.size, lam.size)
     out = np.ones(shape, bool) if where is None else np.array(where, dtype=bool, copy=True)
+    unsure = np.zeros(shape[0], bool)
     # Some turn C + 2πk is inside [lo − eps, hi + eps] for every C when the
     # travel is a turn longer (with room for the rounding of C + 2πk).
     c_free = bool(hi[4] - lo[4] + 2.0 * eps > TWO_PI + 1e-6)
@@ -216,23 +222,26 @@ def travel_compiled(reach, cutter, points, frames, lam, theta, where=None) -> np
         np.asarray(m.rot_point, dtype=float),
         np.array([0.0, m.y_offset, m.z_offset]),
         np.asarray(reach.part_origin, dtype=float),
-        sign,
-        lo,
-        hi,
-        eps,
         xyz_box(sign, lo, hi, eps),
         a_bands(sign[3], lo[3], hi[3], eps),
         c_free,
+        float(sign[4]),
+        float(lo[4]),
+        float(hi[4]),
+        eps,
         out,
+        unsure,
     )
-    return out
+    return out, unsure
 
 
-#: mm: `_reachable` decides X, Y, Z by its algebraic angles only when they are
-#: this far from a limit (their difference from the reference's is ~1e-12 mm)
+#: mm: the kernel decides X, Y, Z only this far from a limit (its values
+#: differ from the reference's by ~1e-12 mm)
 XYZ_SLACK = 1e-7
-#: pad of the A decision on vz (rounding of acos and cos: ~1e-16)
+#: the kernel decides A only this far in vz from a limit (rounding: ~1e-16)
 VZ_PAD = 1e-12
+#: rad (and turns): the kernel decides C only this far from a limit
+C_SLACK = 1e-9
 
 
 def xyz_box(sign, lo, hi, eps: float) -> np.ndarray:

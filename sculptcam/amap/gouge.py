@@ -27,7 +27,9 @@ def curvature_tolerance(cutter: Cutter, tol: float) -> float:
     return 2.0 * tol / cutter.radius**2
 
 
-def lg_mask(cutter: Cutter, k_max, k_min, lam, theta, kappa_tol: float = 0.0) -> np.ndarray:
+def lg_mask(
+    cutter: Cutter, k_max, k_min, lam, theta, kappa_tol: float = 0.0, compiled=None
+) -> np.ndarray:
     """Postures free of local gouging.
 
     Parameters
@@ -35,16 +37,40 @@ def lg_mask(cutter: Cutter, k_max, k_min, lam, theta, kappa_tol: float = 0.0) ->
     k_max, k_min : (m,) float, 1/mm, principal curvatures (κ > 0 toward the tool)
     lam : (n,) float, radians; theta : (k,) float, radians
     kappa_tol : float, 1/mm, slack added to the tool tensor (see `curvature_tolerance`)
+    compiled : bool or None: the numba twin (`_lg`, the same arithmetic in
+        loops); None: when available
 
     Returns
     -------
     ok : (m, k, n) bool
     """
-    k_max = np.asarray(k_max, float)[:, None, None]
-    k_min = np.asarray(k_min, float)[:, None, None]
-    c = np.cos(theta)[None, :, None]
-    s = np.sin(theta)[None, :, None]
+    if compiled is None:
+        try:
+            import sculptcam.amap._lg  # noqa: F401
+
+            compiled = True
+        except ImportError:
+            compiled = False
+    k_max = np.asarray(k_max, float)
+    k_min = np.asarray(k_min, float)
+    c = np.cos(theta)
+    s = np.sin(theta)
     k_m, k_p = contact_curvatures(cutter, lam)
+    if compiled:
+        from sculptcam.amap._lg import lg_kernel
+
+        out = np.empty((k_max.size, c.size, k_m.size), bool)
+        lg_kernel(
+            np.ascontiguousarray(k_max.ravel()), np.ascontiguousarray(k_min.ravel()),
+            np.ascontiguousarray(c, float), np.ascontiguousarray(s, float),
+            np.ascontiguousarray(k_m, float), np.ascontiguousarray(k_p, float),
+            float(kappa_tol), out,
+        )  # fmt: skip
+        return out
+    k_max = k_max[:, None, None]
+    k_min = k_min[:, None, None]
+    c = c[None, :, None]
+    s = s[None, :, None]
     k_m = k_m[None, None, :]
     k_p = k_p[None, None, :]
     a = k_m - (k_max * c * c + k_min * s * s) + kappa_tol

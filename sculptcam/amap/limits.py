@@ -141,7 +141,8 @@ def travel_mask(
     lam : (n,) float, radians; theta : (k,) float, radians
     where : (m, k, n) bool or None: only these postures are tested (the others
         come back False)
-    compiled : bool or None: the numba twin (`_travel`); None: when available
+    compiled : bool or None: the numba twin (`_travel`: its decisions, the
+        points it cannot decide computed the numpy way); None: when available
 
     Returns
     -------
@@ -159,7 +160,16 @@ def travel_mask(
     if compiled:
         from sculptcam.amap._travel import travel_compiled
 
-        return travel_compiled(reach, cutter, points, frames, lam, theta, where)
+        ok, unsure = travel_compiled(reach, cutter, points, frames, lam, theta, where)
+        if unsure.any():
+            # Postures too close to a limit for the kernel: these points the
+            # numpy way (the same decisions, bit for bit)
+            rest = travel_mask(
+                reach, cutter, np.asarray(points, dtype=float)[unsure],
+                np.asarray(frames, dtype=float)[unsure], lam, theta, compiled=False,
+            )  # fmt: skip
+            ok[unsure] = rest if where is None else rest & np.asarray(where, dtype=bool)[unsure]
+        return ok
 
     frames = np.asarray(frames, dtype=float)
     axes = axis_from_posture(frames[:, None, None], lam[None, None, :], theta[None, :, None])
