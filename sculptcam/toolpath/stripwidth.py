@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sculptcam.toolpath._kernels import crossings
 from sculptcam.toolpath.surfwalk import unit
 
 COARSE = 96  # outline samples over the half-turn from the contact, before the bisection
@@ -100,6 +101,10 @@ def widths(cutter, normals, feeds, axes, kappa_b, scallop, sides=(+1, -1)):
     -------
     (w_left, w_right) : (N,) float each, mm (or one array per ``sides`` entry)
     """
+    return _widths(cutter, normals, feeds, axes, kappa_b, scallop, sides, _crossings)
+
+
+def _widths(cutter, normals, feeds, axes, kappa_b, scallop, sides, tracer):
     normals = np.atleast_2d(normals)
     n_pts = normals.shape[0]
     feeds = unit(np.atleast_2d(feeds) - np.sum(feeds * normals, axis=-1, keepdims=True) * normals)
@@ -117,42 +122,75 @@ def widths(cutter, normals, feeds, axes, kappa_b, scallop, sides=(+1, -1)):
     tip = contact_to_tip(cutter, normals, axes)  # relative to the contact (origin)
     out = []
     for side in sides:
-        psi = -np.pi / 2 + side * np.linspace(0.0, np.pi, COARSE + 1)
-
-        def pts(psi_arr):
-            w = (
-                np.cos(psi_arr)[..., None] * xh[:, None, :]
-                + np.sin(psi_arr)[..., None] * yh[:, None, :]
-            )
-            p = _outline(cutter, tip, axes, w)
-            return np.sum(p * xh[:, None, :], axis=-1), np.sum(p * yh[:, None, :], axis=-1)
-
-        grid = np.broadcast_to(psi, (n_pts, psi.size))
-        x, y = pts(grid)
-        D = height_above(x, y, kappa_b[:, None]) - scallop
-        above = D > 0
-        first = np.where(above.any(axis=1), np.argmax(above, axis=1), psi.size - 1)
-        first = np.maximum(first, 1)
-        rows = np.arange(n_pts)
-        lo, hi = grid[rows, first - 1].copy(), grid[rows, first].copy()
-        found = above[rows, first]
-        for _ in range(BISECT):
-            mid = 0.5 * (lo + hi)
-            xm, ym = pts(mid[:, None])
-            dm = height_above(xm[:, 0], ym[:, 0], kappa_b) - scallop
-            lo = np.where(dm > 0, lo, mid)
-            hi = np.where(dm > 0, mid, hi)
-        xl, yl = pts(lo[:, None])
-        xu, yu = pts(hi[:, None])
-        xl, yl, xu, yu = xl[:, 0], yl[:, 0], xu[:, 0], yu[:, 0]
-        dl = height_above(xl, yl, kappa_b) - scallop
-        du = height_above(xu, yu, kappa_b) - scallop
-        span = du - dl
-        frac = np.where(span > 1e-300, np.clip(-dl / np.where(span > 1e-300, span, 1), 0, 1), 0.0)
-        xq = np.where(found, xl + frac * (xu - xl), xu)
-        yq = np.where(found, yl + frac * (yu - yl), yu)
+        xq, yq = tracer(cutter, xh, yh, tip, axes, kappa_b, scallop, side)
         out.append(np.abs(arclength_to_foot(xq, yq, kappa_b)))
     return tuple(out)
+
+
+def _crossings(cutter, xh, yh, tip, axes, kappa_b, scallop, side):
+    """Where the outline on ``side`` crosses the offset section: (xq, yq) (N,), compiled
+    (`_kernels.crossings`)."""
+    psi = -np.pi / 2 + side * np.linspace(0.0, np.pi, COARSE + 1)
+    return crossings(
+        np.ascontiguousarray(xh, dtype=float),
+        np.ascontiguousarray(yh, dtype=float),
+        np.ascontiguousarray(tip, dtype=float),
+        np.ascontiguousarray(axes, dtype=float),
+        np.ascontiguousarray(kappa_b, dtype=float),
+        psi,
+        np.cos(psi),
+        np.sin(psi),
+        float(scallop),
+        float(cutter.corner_radius),
+        float(cutter.radius),
+        float(cutter.length),
+        BISECT,
+    )
+
+
+def widths_numpy(cutter, normals, feeds, axes, kappa_b, scallop, sides=(+1, -1)):
+    """`widths` with the numpy tracer (the twin the tests compare the compiled one to)."""
+    return _widths(cutter, normals, feeds, axes, kappa_b, scallop, sides, _crossings_numpy)
+
+
+def _crossings_numpy(cutter, xh, yh, tip, axes, kappa_b, scallop, side):
+    """The numpy tracer `_kernels.crossings` replaces (the tests' twin): (xq, yq) (N,)."""
+    n_pts = xh.shape[0]
+    psi = -np.pi / 2 + side * np.linspace(0.0, np.pi, COARSE + 1)
+
+    def pts(psi_arr):
+        w = (
+            np.cos(psi_arr)[..., None] * xh[:, None, :]
+            + np.sin(psi_arr)[..., None] * yh[:, None, :]
+        )
+        p = _outline(cutter, tip, axes, w)
+        return np.sum(p * xh[:, None, :], axis=-1), np.sum(p * yh[:, None, :], axis=-1)
+
+    grid = np.broadcast_to(psi, (n_pts, psi.size))
+    x, y = pts(grid)
+    D = height_above(x, y, kappa_b[:, None]) - scallop
+    above = D > 0
+    first = np.where(above.any(axis=1), np.argmax(above, axis=1), psi.size - 1)
+    first = np.maximum(first, 1)
+    rows = np.arange(n_pts)
+    lo, hi = grid[rows, first - 1].copy(), grid[rows, first].copy()
+    found = above[rows, first]
+    for _ in range(BISECT):
+        mid = 0.5 * (lo + hi)
+        xm, ym = pts(mid[:, None])
+        dm = height_above(xm[:, 0], ym[:, 0], kappa_b) - scallop
+        lo = np.where(dm > 0, lo, mid)
+        hi = np.where(dm > 0, mid, hi)
+    xl, yl = pts(lo[:, None])
+    xu, yu = pts(hi[:, None])
+    xl, yl, xu, yu = xl[:, 0], yl[:, 0], xu[:, 0], yu[:, 0]
+    dl = height_above(xl, yl, kappa_b) - scallop
+    du = height_above(xu, yu, kappa_b) - scallop
+    span = du - dl
+    frac = np.where(span > 1e-300, np.clip(-dl / np.where(span > 1e-300, span, 1), 0, 1), 0.0)
+    xq = np.where(found, xl + frac * (xu - xl), xu)
+    yq = np.where(found, yl + frac * (yu - yl), yu)
+    return xq, yq
 
 
 def widths_from_polygon(polygon, contact, kappa_b, scallop):

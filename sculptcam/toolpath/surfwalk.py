@@ -17,7 +17,7 @@ Arclength is the sum of chords of that step (error ≈ step³κ²/24 per step).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,90 @@ def unit(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     n = np.linalg.norm(a, axis=-1, keepdims=True)
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-300)
+
+
+class _SplineCalls:
+    """Direct calls of a `NurbsSurface`'s tensor-product spline (scipy's
+    ``NdBSpline``), for the planners' many small evaluations.
+
+    ``surface.evaluate`` and ``first_derivatives`` spend ~60 µs per call checking
+    and reshaping around ~8 µs of spline evaluation; the planners make ~400 000
+    such calls on a chair-seat plan. This does what those methods do — the same
+    clamp into the knot domain, the same compiled evaluation (scipy's
+    ``_dierckx.evaluate_ndbspline``, with the arguments ``NdBSpline.__call__``
+    builds), the same rational arithmetic — so the values are the same to the
+    bit (tests/test_paths_speed.py compares them). `build` returns None where
+    the surface or scipy is not what this expects; NaN input goes the slow way
+    (so the surface raises its own error).
+    """
+
+    def __init__(self, spline, box, evaluate):
+        c = spline._c
+        c1 = c.reshape(c.shape[:2] + (-1,))
+        self._args = (spline._t, spline._len_t, spline._k)
+        self._tail = (
+            bool(spline.extrapolate),
+            c1.ravel(),
+            c1.shape[-1],
+            np.asarray([st // c1.dtype.itemsize for st in c1.strides], dtype=np.int64),
+            spline._indices_k1d,
+        )
+        self._width = c.shape[2:]
+        self._lo, self._hi = box[0], box[1]
+        self._eval = evaluate
+        self._nu = {o: np.asarray(o, dtype=np.int64) for o in ((0, 0), (1, 0), (0, 1))}
+
+    @classmethod
+    def build(cls, surface):
+        try:
+            from scipy.interpolate import NdBSpline, _dierckx
+
+            from sculptcam.geometry.surface import NurbsSurface
+        except ImportError:  # pragma: no cover - another scipy layout
+            return None
+        spline = getattr(surface, "_spline", None)
+        box = getattr(surface, "_box", None)
+        evaluate = getattr(_dierckx, "evaluate_ndbspline", None)
+        needed = ("_c", "_t", "_len_t", "_k", "_indices_k1d", "extrapolate")
+        if (
+            type(surface) is not NurbsSurface
+            or type(spline) is not NdBSpline
+            or evaluate is None
+            or box is None
+            or not all(hasattr(spline, a) for a in needed)
+            or spline._c.dtype != np.float64
+            or spline._c.ndim != 3
+        ):
+            return None
+        return cls(spline, box, evaluate)
+
+    def _flat(self, uv):
+        """(M, 2) contiguous clamped parameters, or None for NaN (the slow way raises)."""
+        xi = np.ascontiguousarray(uv.reshape(-1, 2))
+        if np.isnan(xi).any():
+            return None
+        return np.minimum(np.maximum(xi, self._lo), self._hi)
+
+    def _h(self, xi, shape, order):
+        out = self._eval(xi, *self._args, self._nu[order], *self._tail)
+        return out.reshape(shape + self._width)
+
+    def points(self, uv):
+        xi = self._flat(uv)
+        if xi is None:
+            return None
+        h = self._h(xi, uv.shape[:-1], (0, 0))
+        return h[..., :3] / h[..., 3:]
+
+    def first(self, uv):
+        xi = self._flat(uv)
+        if xi is None:
+            return None
+        shape = uv.shape[:-1]
+        h, hu, hv = (self._h(xi, shape, o) for o in ((0, 0), (1, 0), (0, 1)))
+        w = h[..., 3:]
+        S = h[..., :3] / w
+        return S, (hu[..., :3] - hu[..., 3:] * S) / w, (hv[..., :3] - hv[..., 3:] * S) / w
 
 
 @dataclass(frozen=True)
@@ -43,6 +127,10 @@ class Patch:
     surface: object
     bounds: np.ndarray
     sign: float = 1.0
+    _calls: object = field(init=False, repr=False, compare=False, default=None)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_calls", _SplineCalls.build(self.surface))
 
     @property
     def lo(self) -> np.ndarray:
@@ -63,6 +151,10 @@ class Patch:
     def points(self, uv: np.ndarray) -> np.ndarray:
         """Surface points at ``uv`` (…, 2) → (…, 3), mm."""
         uv = self.clip(np.asarray(uv, dtype=float))
+        if self._calls is not None and uv.shape[-1:] == (2,):
+            out = self._calls.points(uv)
+            if out is not None:
+                return out
         return self.surface.evaluate(uv[..., 0], uv[..., 1])
 
     def local(self, uv: np.ndarray, second: bool = False) -> dict:
@@ -72,6 +164,17 @@ class Patch:
         ``L, M, N`` (…,) (second fundamental form coefficients with ``n``).
         """
         uv = self.clip(np.asarray(uv, dtype=float))
+        if not second:
+            # the same S, Su, Sv as `derivatives` (same evaluations, same arithmetic)
+            # without the three second-order evaluations nobody reads here
+            got = None
+            if self._calls is not None and uv.shape[-1:] == (2,):
+                got = self._calls.first(uv)
+            if got is None and hasattr(self.surface, "first_derivatives"):
+                got = self.surface.first_derivatives(uv[..., 0], uv[..., 1])
+            if got is not None:
+                S, Su, Sv = got
+                return {"S": S, "Su": Su, "Sv": Sv, "n": unit(np.cross(Su, Sv)) * self.sign}
         d = self.surface.derivatives(uv[..., 0], uv[..., 1])
         n = unit(np.cross(d.Su, d.Sv)) * self.sign
         out = {"S": d.S, "Su": d.Su, "Sv": d.Sv, "n": n}

@@ -1,0 +1,138 @@
+"""Compiled (numba) twins of the planners' hot loops — the same arithmetic, in loops.
+
+Why: `stripwidth.widths` traces the cutter's outline at 97 angles and bisects
+24 times per side; numpy does each of those steps as ~20 small array calls, and
+the planners call it ~3 000 times on a chair-seat plan with a few dozen points
+each (10–15 s of call overhead). Here each point is traced in one loop.
+
+Bit-identity (the plans must not change by one bit): every expression keeps
+numpy's order of operations, including its sums over three components, which
+numpy's reduction over a short last axis adds left to right, ``(a0 + a1) + a2``;
+``math.cos``/``math.sin`` are the libm functions numpy's float64 ufuncs call;
+numba does not contract ``a * b + c`` into a fused multiply-add without
+``fastmath``. tests/test_paths_speed.py compares each
+kernel with the numpy code it replaces, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _sum3(a0, a1, a2):
+    # numpy's add.reduce over a short last axis: element by element, left to right
+    return (a0 + a1) + a2
+
+
+@njit(cache=True)
+def _height_minus(x, y, kappa, scallop):
+    """`stripwidth.height_above` less the scallop (same operation order)."""
+    t = 1.0 - kappa * y
+    q = kappa * kappa * x * x + t * t
+    return (2.0 * y - kappa * (x * x + y * y)) / (1.0 + math.sqrt(q)) - scallop
+
+
+@njit(cache=True)
+def _outline_xy(c, s, xh, yh, tip, ax, r, R, Rp, L):
+    """Section coordinates (x, y) of the support point of one cutter (tip, axis ``ax``)
+    in direction ``c · xh + s · yh`` (`stripwidth._outline`, then the two projections)."""
+    w0 = c * xh[0] + s * yh[0]
+    w1 = c * xh[1] + s * yh[1]
+    w2 = c * xh[2] + s * yh[2]
+    v0, v1, v2 = ax[0], ax[1], ax[2]
+    wv = _sum3(w0 * v0, w1 * v1, w2 * v2)
+    p0 = w0 - wv * v0
+    p1 = w1 - wv * v1
+    p2 = w2 - wv * v2
+    nperp = math.sqrt(_sum3(p0 * p0, p1 * p1, p2 * p2))
+    if nperp > 1e-12:
+        u0, u1, u2 = p0 / nperp, p1 / nperp, p2 / nperp
+    else:
+        u0, u1, u2 = 0.0, 0.0, 0.0
+    lc0 = tip[0] + r * v0
+    lc1 = tip[1] + r * v1
+    lc2 = tip[2] + r * v2
+    low_h = _sum3(lc0 * w0, lc1 * w1, lc2 * w2) + Rp * nperp + r
+    t = r if wv < 0 else L
+    cc0 = tip[0] + t * v0
+    cc1 = tip[1] + t * v1
+    cc2 = tip[2] + t * v2
+    cyl_h = _sum3(cc0 * w0, cc1 * w1, cc2 * w2) + R * nperp
+    if cyl_h > low_h + 1e-12:
+        q0 = cc0 + R * u0
+        q1 = cc1 + R * u1
+        q2 = cc2 + R * u2
+    else:
+        q0 = lc0 + Rp * u0 + r * w0
+        q1 = lc1 + Rp * u1 + r * w1
+        q2 = lc2 + Rp * u2 + r * w2
+    x = _sum3(q0 * xh[0], q1 * xh[1], q2 * xh[2])
+    y = _sum3(q0 * yh[0], q1 * yh[1], q2 * yh[2])
+    return x, y
+
+
+@njit(cache=True)
+def crossings(xh, yh, tip, axes, kappa, psi, cos_psi, sin_psi, scallop, r, R, L, bisect):
+    """Where each cutter's outline, traced over the angles ``psi`` (K,) from the contact,
+    first rises more than ``scallop`` above the osculating circle (`stripwidth.widths`:
+    the first coarse angle above, ``bisect`` halvings of its bracket, then the linear
+    interpolation of the heights at the bracket's ends).
+
+    Returns (xq, yq) : (N,) float each, the crossing in section coordinates.
+    """
+    n = xh.shape[0]
+    k = psi.size
+    Rp = R - r
+    xq = np.empty(n)
+    yq = np.empty(n)
+    for i in range(n):
+        kb = kappa[i]
+        # the first coarse angle above (numpy: argmax of the mask, the last angle
+        # when none is), at least the second; ``found``: the mask there
+        first = k - 1
+        found = False
+        for j in range(k):
+            x, y = _outline_xy(cos_psi[j], sin_psi[j], xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+            if _height_minus(x, y, kb, scallop) > 0:
+                first = j
+                found = True
+                break
+        if first < 1:
+            first = 1
+            x, y = _outline_xy(cos_psi[1], sin_psi[1], xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+            found = _height_minus(x, y, kb, scallop) > 0
+        lo = psi[first - 1]
+        hi = psi[first]
+        for _ in range(bisect):
+            mid = 0.5 * (lo + hi)
+            x, y = _outline_xy(
+                math.cos(mid), math.sin(mid), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L
+            )
+            if _height_minus(x, y, kb, scallop) > 0:
+                hi = mid
+            else:
+                lo = mid
+        xl, yl = _outline_xy(math.cos(lo), math.sin(lo), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+        xu, yu = _outline_xy(math.cos(hi), math.sin(hi), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+        dl = _height_minus(xl, yl, kb, scallop)
+        du = _height_minus(xu, yu, kb, scallop)
+        span = du - dl
+        if span > 1e-300:
+            # np.clip(-dl / span, 0, 1): NaN stays, -0.0 becomes 0.0
+            frac = -dl / span
+            if not math.isnan(frac):
+                frac = frac if frac > 0.0 else 0.0
+                frac = frac if frac < 1.0 else 1.0
+        else:
+            frac = 0.0
+        if found:
+            xq[i] = xl + frac * (xu - xl)
+            yq[i] = yl + frac * (yu - yl)
+        else:
+            xq[i] = xu
+            yq[i] = yu
+    return xq, yq

@@ -1,0 +1,87 @@
+"""The planners' fast paths against the code they replace, bit for bit (seeded inputs).
+
+A last-bit difference anywhere in planning changes later decisions (a station
+dropping out, a break), so these compare the raw float bits, not a tolerance.
+"""
+
+import numpy as np
+import pytest
+
+from sculptcam.geometry import analytic
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.toolpath.stripwidth import widths, widths_numpy
+from sculptcam.toolpath.surfwalk import Patch, unit
+
+
+def same_bits(a, b) -> bool:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and bool(np.all(a.view(np.int64) == b.view(np.int64)))
+
+
+CUTTERS = [Cutter(6.0, 0.5, 35.0), Cutter(2.0, 2.0, 20.0), Cutter(5.0, 0.0, 30.0)]
+
+
+@pytest.mark.parametrize("cutter", CUTTERS, ids=["fillet", "ball", "flat"])
+@pytest.mark.parametrize("n", [1, 2, 7, 120])
+def test_compiled_strip_widths_are_the_numpy_ones(cutter, n):
+    rng = np.random.default_rng(17 + n)
+    for rep in range(4):
+        normals = unit(rng.normal(size=(n, 3)) + [0.0, 0.0, 2.0])
+        feeds = unit(np.cross(normals, rng.normal(size=(n, 3))))
+        lean = rng.uniform(0.0, 0.9, n)[:, None]
+        axes = unit(normals + lean * unit(rng.normal(size=(n, 3))))
+        if rep == 0:  # upright tools (traced at the λ → 0⁺ limit)
+            axes[: (n + 1) // 2] = normals[: (n + 1) // 2]
+        kappa = rng.normal(scale=0.08, size=n) if rep != 1 else np.zeros(n)
+        h = [0.08, 0.002, 0.5, 3.0][rep]  # the last one: no crossing on some outlines
+        for sides in ((+1, -1), (-1,), (+1,)):
+            fast = widths(cutter, normals, feeds, axes, kappa, h, sides)
+            slow = widths_numpy(cutter, normals, feeds, axes, kappa, h, sides)
+            assert len(fast) == len(slow) == len(sides)
+            for a, b in zip(fast, slow, strict=True):
+                assert same_bits(a, b)
+
+
+def test_compiled_strip_widths_keep_the_ball_end_closed_form():
+    # an independent oracle as well: ball end on a plane, √(2Rh − h²)
+    R, h = 3.0, 0.05
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    f = np.tile([1.0, 0.0, 0.0], (4, 1))
+    wl, wr = widths(Cutter(R, R, 20.0), n, f, n, np.zeros(4), h)
+    assert np.allclose(wl, np.sqrt(2 * R * h - h * h), rtol=1e-6)
+    assert np.allclose(wr, np.sqrt(2 * R * h - h * h), rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def patch():
+    surf = analytic.torus_patch(40.0, 15.0, 90.0, 120.0)  # rational: the weights matter
+    (u0, u1), (v0, v1) = surf.domain
+    du, dv = u1 - u0, v1 - v0
+    bounds = np.array([[u0 + 0.1 * du, u1 - 0.2 * du], [v0 + 0.05 * dv, v1]])
+    return Patch(surf, bounds, -1.0)
+
+
+def test_direct_spline_calls_are_the_surface_methods(patch):
+    assert patch._calls is not None  # the fast path is the one under test
+    surf = patch.surface
+    rng = np.random.default_rng(5)
+    for shape in [(2,), (1, 2), (9, 2), (400, 2), (3, 5, 2)]:
+        # beyond the rectangle too: both clip first
+        uv = rng.uniform(patch.lo - 0.1, patch.hi + 0.1, size=shape)
+        flat = uv.reshape(-1, 2)
+        flat[0] = patch.lo
+        clipped = patch.clip(uv)
+        assert same_bits(patch.points(uv), surf.evaluate(clipped[..., 0], clipped[..., 1]))
+        d = surf.derivatives(clipped[..., 0], clipped[..., 1])
+        g = patch.local(uv)
+        for key in ("S", "Su", "Sv"):
+            assert same_bits(g[key], getattr(d, key))
+        assert same_bits(g["n"], unit(np.cross(d.Su, d.Sv)) * patch.sign)
+        g2 = patch.local(uv, second=True)
+        for key in ("S", "Su", "Sv", "n"):
+            assert same_bits(g2[key], g[key])
+
+
+def test_nan_parameters_still_raise_the_surface_error(patch):
+    with pytest.raises(ValueError, match="outside the knot domain"):
+        patch.points(np.array([[np.nan, 0.5]]))
