@@ -79,6 +79,9 @@ GOUGE_TOL = 0.005
 MAX_BLADES = 120_000
 #: fine points per patch side at most (a patch spans two coarse cells)
 MAX_PATCH = 41
+#: fewest coarse blades for which the collision check runs in a forked worker
+#: while the cut simulation runs here (`verify_program`)
+BACKGROUND_BLADES = 20_000
 #: largest motion of any tool point between the poses handed to the collision
 #: check (mm); it samples finer itself (``collision_tol``), the machine's joint
 #: interpolation between such poses differs from their lerp/slerp by < 0.01 mm
@@ -471,6 +474,9 @@ def verify_program(
     path=None,
     machine=None,
     progress=None,
+    surface=None,
+    tool=None,
+    on_heights=None,
 ) -> Verification:
     """Verify a program's G-code for a job (see the module docstring).
 
@@ -483,12 +489,22 @@ def verify_program(
     path : the program file (messages; required for rs274)
     machine : Machine, default the job's
     progress : callable(str), optional, one line per step
+    surface : the job's surface (`sampling.job_surface`) if the caller has it
+    tool : the job's tool (`tool.job_tool`) if the caller has it
+    on_heights : callable(blades, remaining, grid, moves), optional, called
+        once the coarse heights are known (before the refinement and the
+        collision check finish): the arrays the Verification will hold
 
     Returns
     -------
     Verification
+
+    Large jobs (≥ ``BACKGROUND_BLADES`` blades, two cores) run the collision
+    check in a forked worker (`background.Background`) while the cut simulation
+    runs here: the same function on the same inputs, so the same records.
     """
     from sculptcam.sampling import job_surface
+    from sculptcam.verify.background import Background
 
     say = progress or (lambda _msg: None)
     settings = settings or VerifySettings.from_job(job)
@@ -502,7 +518,7 @@ def verify_program(
     times["read_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    surface = job_surface(job)
+    surface = surface if surface is not None else job_surface(job)
     sign = normal_sign(surface, job.surface.normal)
     spacing_req = sim.grid_spacing(cutter, settings.scallop)
     blades, grid, weights, area, kappa = design_blades(
@@ -510,6 +526,76 @@ def verify_program(
     )
     times["blades_s"] = time.perf_counter() - t0
 
+    # the collision check needs only the moves and the blade points: alongside
+    tool = tool if tool is not None else job_tool(job)  # the holder plus the spindle above it
+    collide = Background(
+        _collide_stage,
+        job,
+        tool,
+        machine,
+        moves,
+        blades.points,
+        settings,
+        what="verify: collision check",
+        fork=None if blades.points.shape[0] >= BACKGROUND_BLADES else False,
+    )
+    try:
+        return _verify_rest(
+            job,
+            settings,
+            machine,
+            cutter,
+            moves,
+            surface,
+            sign,
+            spacing_req,
+            blades,
+            grid,
+            weights,
+            area,
+            kappa,
+            times,
+            say,
+            collide,
+            parser,
+            on_heights,
+        )
+    finally:
+        collide.cancel()  # only if it still runs: an error here stopped the verification
+
+
+def _collide_stage(job, tool, machine, moves, points, settings):
+    """Collision records, obstacle points, collision poses, seconds and progress lines."""
+    t0 = time.perf_counter()
+    far = tool_reach(tool, settings.collision_tol)
+    c_counts = np.ceil(check.move_reach(machine, moves, far) / COLLISION_STEP - 1e-12)
+    c_poses = check.interpolate(machine, moves, np.maximum(1, c_counts).astype(np.int64))
+    lines = []
+    collisions, n_obstacle = _collisions(job, tool, c_poses, points, settings, lines.append)
+    return collisions, n_obstacle, c_poses.count, time.perf_counter() - t0, lines
+
+
+def _verify_rest(
+    job,
+    settings,
+    machine,
+    cutter,
+    moves,
+    surface,
+    sign,
+    spacing_req,
+    blades,
+    grid,
+    weights,
+    area,
+    kappa,
+    times,
+    say,
+    collide,
+    parser,
+    on_heights,
+):
+    """`verify_program` from the sub-steps on (the collision check runs in ``collide``)."""
     t0 = time.perf_counter()
     # the chord rule that also holds on cusp flanks (`simulate.substep_length`)
     ds = sim.substep_length(cutter, kappa, settings.eps, settings.scallop)
@@ -531,6 +617,8 @@ def verify_program(
     sim_tips, sim_axes = poses.tips[live], poses.axes[live]
     height = sim.simulate(cutter, blades, sim_tips, sim_axes)
     times["simulate_s"] = time.perf_counter() - t0
+    if on_heights is not None:
+        on_heights(blades, height, grid, moves)
 
     t0 = time.perf_counter()
     maxima = _local_extremes(height, grid, +1.0)
@@ -549,16 +637,16 @@ def verify_program(
     times["refine_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    tool = job_tool(job)  # the holder plus the spindle above it (sculptcam.tool)
-    far = tool_reach(tool, settings.collision_tol)
-    c_counts = np.ceil(check.move_reach(machine, moves, far) / COLLISION_STEP - 1e-12)
-    c_poses = check.interpolate(machine, moves, np.maximum(1, c_counts).astype(np.int64))
-    collisions, n_obstacle = _collisions(job, tool, c_poses, blades.points, settings, say)
-    times["collide_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
     mc = check.machine_check(machine, moves, poses)
     times["machine_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    collisions, n_obstacle, n_collision_poses, _, lines = collide.result()
+    for line in lines:
+        say(line)
+    # what the verification spent on it here: its seconds in-process, the wait for
+    # the worker otherwise (so the times add up to the wall time of the verification)
+    times["collide_s"] = time.perf_counter() - t0
 
     for c in collisions:
         c["line"] = int(moves.line[c["block"]])
@@ -590,7 +678,7 @@ def verify_program(
         "refined_patches": int(centres.size),
         "poses": poses.count,
         "cutting_poses": int(live.sum()),
-        "collision_poses": c_poses.count,
+        "collision_poses": n_collision_poses,
         "substep_mm": ds,
         "obstacle_points": n_obstacle,
         "kappa_max_per_mm": kappa,
