@@ -26,6 +26,7 @@ it lists is present. ``force`` recomputes every stage.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import time
@@ -164,70 +165,333 @@ def _representative(samples) -> int:
     return int((nu // 2) * nv + nv // 2)
 
 
-def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps):
-    """Draw every picture of one strategy; returns the file names.
-
-    The A-map and S-map pictures depend on the samples and A-map only: they are
-    drawn when ``write_maps`` (the A-map was recomputed, or a picture is missing)
-    and listed whenever they exist.
-    """
+def _early_pictures(job, out, names, samples, amap, context, tp, write_maps) -> dict:
+    """{file name: draw(path)} of one strategy's pictures that need no verification:
+    the paths, and (``write_maps``) the A-map and S-map at the representative point."""
     from sculptcam.verify import plots
 
-    files = []
-    plots.remaining_map(
-        out / names["remaining"],
-        ver.blades.points,
-        ver.remaining,
-        ver.grid,
-        h=settings.scallop,
-        gouge_tol=settings.gouge_tol,
-        title=f"{job.name} ({tp.strategy}): remaining height",
-    )
-    files.append(names["remaining"])
-    plots.paths_picture(
-        out / names["paths_png"],
-        tp.cc,
-        tp.axes,
-        tp.offsets,
-        needle=min(job.cutter.length, 0.06 * float(np.ptp(tp.cc[:, :2], axis=0).max())),
-        title=f"{job.name} ({tp.strategy})",
-    )
-    files.append(names["paths_png"])
-    q = ver.moves.joints
-    plots.angles_picture(
-        out / names["angles"],
-        np.degrees(q[:, 3]),
-        np.degrees(q[:, 4]),
-        ver.moves.kind == 1,
-        a_limits=(machine.axis("A").min, machine.axis("A").max),
-        title=f"{job.name} ({tp.strategy})",
-    )
-    files.append(names["angles"])
-    if not write_maps:
-        return files + [n for n in (names["amap_png"], names["smap_png"]) if (out / n).is_file()]
-    if write_maps:
+    def paths_png(path):
+        plots.paths_picture(
+            path,
+            tp.cc,
+            tp.axes,
+            tp.offsets,
+            needle=min(job.cutter.length, 0.06 * float(np.ptp(tp.cc[:, :2], axis=0).max())),
+            title=f"{job.name} ({tp.strategy})",
+        )
+
+    def amap_png(path):
         from sculptcam.amap.stage import amap_at, plot_point
+
+        (s0, s1), (t0, t1) = job.surface.domain
+        u, v = 0.5 * (s0 + s1), 0.5 * (t0 + t1)
+        info, detail = amap_at(job, u, v, out)
+        plot_point(info, detail, path)
+
+    def smap_png(path):
         from sculptcam.toolpath.posture import posture_field
         from sculptcam.toolpath.smap import smap_at
 
         i = _representative(samples)
-        (s0, s1), (t0, t1) = job.surface.domain
-        u, v = 0.5 * (s0 + s1), 0.5 * (t0 + t1)
-        info, detail = amap_at(job, u, v, out)
-        plot_point(info, detail, out / names["amap_png"])
-        files.append(names["amap_png"])
         pf = context.field if context is not None else posture_field(samples, amap)
         sm = smap_at(pf, samples.points[i], samples.normals[i], job.cutter.radius)
         best, _ = sm.best()
         plots.smap_picture(
-            out / names["smap_png"],
+            path,
             sm.beta,
             sm.pcr,
             where=f"at sample {i} (u, v = {samples.uv[i][0]:.3f}, {samples.uv[i][1]:.3f})",
             best=best,
         )
-        files.append(names["smap_png"])
-    return files
+
+    draw = {names["paths_png"]: paths_png}
+    if write_maps:
+        draw[names["amap_png"]] = amap_png
+        draw[names["smap_png"]] = smap_png
+    return draw
+
+
+def _late_pictures(job, names, tp, settings, machine, points, remaining, grid, joints, kind):
+    """{file name: draw(path)} of the pictures of the verification's arrays: the
+    remaining height (coarse blades) and the program's A and C."""
+    from sculptcam.verify import plots
+
+    def remaining_png(path):
+        plots.remaining_map(
+            path,
+            points,
+            remaining,
+            grid,
+            h=settings.scallop,
+            gouge_tol=settings.gouge_tol,
+            title=f"{job.name} ({tp.strategy}): remaining height",
+        )
+
+    def angles_png(path):
+        plots.angles_picture(
+            path,
+            np.degrees(joints[:, 3]),
+            np.degrees(joints[:, 4]),
+            kind == 1,
+            a_limits=(machine.axis("A").min, machine.axis("A").max),
+            title=f"{job.name} ({tp.strategy})",
+        )
+
+    return {names["remaining"]: remaining_png, names["angles"]: angles_png}
+
+
+def _picture_order(names, write_maps) -> list:
+    """The pictures' names in the order report.json lists them."""
+    order = [names["remaining"], names["paths_png"], names["angles"]]
+    return order + ([names["amap_png"], names["smap_png"]] if write_maps else [])
+
+
+def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps):
+    """Draw every picture of one strategy here; returns the file names.
+
+    The A-map and S-map pictures depend on the samples and A-map only: they are
+    drawn when ``write_maps`` (the A-map was recomputed, or a picture is missing)
+    and listed whenever they exist.
+    """
+    draw = _early_pictures(job, out, names, samples, amap, context, tp, write_maps)
+    draw.update(
+        _late_pictures(
+            job,
+            names,
+            tp,
+            settings,
+            machine,
+            ver.blades.points,
+            ver.remaining,
+            ver.grid,
+            ver.moves.joints,
+            ver.moves.kind,
+        )
+    )
+    files = []
+    for name in _picture_order(names, write_maps):
+        draw[name](out / name)
+        files.append(name)
+    return files + _existing_maps(out, names, write_maps)
+
+
+def _existing_maps(out, names, write_maps) -> list:
+    if write_maps:
+        return []
+    return [n for n in (names["amap_png"], names["smap_png"]) if (out / n).is_file()]
+
+
+def _picture_worker(staging, early, late, recv, send):
+    """Forked: draw ``early`` into ``staging``, then ``late(*data)`` once the
+    verification has sent its arrays (received by a thread meanwhile)."""
+    import threading
+
+    send.close()  # the run's end: a run that is gone then reads as EOF here
+    got = {}
+
+    def receive():
+        try:
+            got["data"] = recv.recv()
+        except EOFError:
+            pass
+
+    reader = threading.Thread(target=receive, daemon=True)
+    reader.start()
+    for name, draw in early.items():
+        draw(staging / name)
+    reader.join()
+    if "data" not in got:
+        raise SculptcamError("pictures: the verification's arrays never arrived")
+    for name, draw in late(*got["data"]).items():
+        draw(staging / name)
+    return True
+
+
+class _ForkedPictures:
+    """One strategy's pictures drawn in a forked worker while the post and the
+    verification run here (`_picture_worker`): into a hidden staging folder of
+    the output folder, then moved into place by `commit` at the point of the run
+    where they are drawn in-process, so a run that fails or withholds leaves the
+    same files as before. The same functions on the same arrays draw them."""
+
+    def __init__(self, out, early, late):
+        import multiprocessing as mp
+        import tempfile
+
+        from sculptcam.verify.background import Background
+
+        self.staging = Path(tempfile.mkdtemp(prefix=".pictures-", dir=out))
+        recv, self.send = mp.get_context("fork").Pipe(duplex=False)
+        self.names = list(early)
+        self.worker = Background(
+            _picture_worker,
+            self.staging,
+            early,
+            late,
+            recv,
+            self.send,
+            what="pictures",
+            fork=True,
+        )
+        recv.close()
+
+    def heights(self, blades, remaining, grid, moves):
+        """`verify_program`'s ``on_heights``: the arrays of the late pictures."""
+        try:
+            self.send.send((blades.points, remaining, grid, moves.joints, moves.kind))
+        except OSError:  # the worker is gone: commit reports why
+            pass
+        finally:
+            self.send.close()
+
+    def commit(self, out, order) -> None:
+        """Wait for the worker and move its pictures into ``out`` in ``order``."""
+        import os
+
+        try:
+            self.worker.result()
+            for name in order:
+                os.replace(self.staging / name, out / name)
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Stop the worker if it runs and remove the staging folder."""
+        import shutil
+
+        self.worker.cancel()
+        if not self.send.closed:
+            self.send.close()
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def _post_and_verify(
+    job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap, context,
+    settings, machine, boxes, surface, tool, write_maps, force, keep_unsafe, clock, say,
+    run_reused, pictures_ahead, failures,
+):  # fmt: skip
+    """One strategy from the post on (`run_job`): its RunResult, or None when the
+    post refused (the reason appended to ``failures``). ``pictures_ahead``: the
+    `_ForkedPictures` drawing this strategy's pictures alongside, or None (drawn
+    here after the verification)."""
+    from sculptcam.fileio import write_text
+    from sculptcam.postproc.cldata import job_clearance_points
+    from sculptcam.postproc.dialects import ProgramInfo
+    from sculptcam.postproc.post import PostOptions
+    from sculptcam.postproc.process import post_process
+    from sculptcam.verify.report import build_report
+    from sculptcam.verify.stage import verify_program
+
+    def do_post():
+        res = post_process(
+            machine,
+            cl,
+            PostOptions.from_job(job),
+            boxes[0],
+            ProgramInfo.from_job(job),
+            clearance_bbox=boxes[1],
+            clearance_points=job_clearance_points(job),
+        )
+        write_text(out / names["apt"], res.apt)
+        s = res.summary
+        return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"
+
+    try:
+        post = clock.stage("post", do_post)
+    except UnsafeError as exc:
+        # the post refuses (limits): no program to verify; go on with the next plan
+        say(f"post: {strategy}: refused: {exc}")
+        (out / names["program"]).unlink(missing_ok=True)  # never leave a stale one
+        failures.append(f"{strategy}: post-processor refused: {exc}")
+        return None
+    program = post.program
+    vkey = verify_key(keys["post"], program, settings)
+    reuse = (
+        not force
+        and isinstance(old, dict)
+        and old.get("inputs_key") == vkey
+        and all((out / f).is_file() for f in old.get("pictures", []))
+    )
+    if reuse:
+        # the files a fresh run would leave: the program, or only on request its unsafe copy
+        expected = names["program"] if old.get("safe") else None
+        if not old.get("safe") and keep_unsafe:
+            expected = names["unsafe"]
+        reuse = old.get("program") == expected and (
+            expected is None
+            or (
+                (out / expected).is_file()
+                and (out / expected).read_text(encoding="utf-8") == program
+            )
+        )
+    if reuse:
+        clock.stage("verify", lambda: (None, f"reused {names['report']}"))
+        report = old
+        safe = bool(old.get("safe"))
+        if not safe:
+            (out / names["program"]).unlink(missing_ok=True)
+        files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
+        if old.get("program"):
+            files.append(old["program"])
+        return RunResult(strategy, report, files, safe, {**run_reused, "verify": True})
+
+    def do_verify():
+        v = verify_program(
+            job,
+            program,
+            settings=settings,
+            machine=machine,
+            progress=None,
+            surface=surface,
+            tool=tool,
+            on_heights=pictures_ahead.heights if pictures_ahead is not None else None,
+        )
+        r = v.report
+        note = (
+            f"{'SAFE' if v.safe else 'UNSAFE'}: scallop max {r['max_scallop_mm']:.4f} mm, "
+            f"gouge max {r['max_gouge_mm']:.4f} mm, {r['collisions']} collisions, "
+            f"{r['axis_limit_violations']} limit violations; {r['blades']} blades, "
+            f"{r['poses']} poses"
+        )
+        return v, note
+
+    ver = clock.stage("verify", do_verify)
+    t0 = time.perf_counter()
+    if pictures_ahead is not None:
+        pictures_ahead.commit(out, _picture_order(names, write_maps))
+        pictures = _picture_order(names, write_maps) + _existing_maps(out, names, write_maps)
+    else:
+        pictures = _pictures(
+            job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps
+        )
+    clock.times["pictures"] = time.perf_counter() - t0
+    files = [names["apt"], *pictures]
+    stale = out / names["program"]
+    if ver.safe:
+        write_text(stale, program)
+        (out / names["unsafe"]).unlink(missing_ok=True)
+        written = names["program"]
+    else:
+        stale.unlink(missing_ok=True)
+        written = None
+        if keep_unsafe:
+            write_text(out / names["unsafe"], program)
+            written = names["unsafe"]
+    if written:
+        files.append(written)
+    report = build_report(
+        ver.report,
+        job_name=job.name,
+        strategy=strategy,
+        program=written,
+        path_metrics=tp.metrics(),
+        stage_times=clock.times,
+        inputs_key=vkey,
+        pictures=pictures,
+    )
+    report["paths_file"] = paths_path.name
+    report["paths_key"] = keys["paths"]
+    return RunResult(strategy, report, files, ver.safe, {**run_reused, "verify": False})
 
 
 def run_job(
@@ -264,16 +528,14 @@ def run_job(
     MissingStageError
         When a stage module is missing from this build.
     """
-    from sculptcam.fileio import write_text
     from sculptcam.machine import load_machine
     from sculptcam.pipeline import is_current, output_dir, samples_for, stage_keys
-    from sculptcam.postproc.cldata import ClPath, job_boxes, job_clearance_points
-    from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
-    from sculptcam.postproc.process import post_process
+    from sculptcam.postproc.cldata import ClPath, job_boxes
     from sculptcam.sampling import job_surface
-    from sculptcam.verify.report import build_report, write_report
-    from sculptcam.verify.stage import VerifySettings, verify_program
+    from sculptcam.tool import job_tool
+    from sculptcam.verify.background import can_fork
+    from sculptcam.verify.report import write_report
+    from sculptcam.verify.stage import VerifySettings
 
     say = progress or (lambda _m: None)
     amap_stage = _import_stage("A-map", "sculptcam.amap.stage")
@@ -291,6 +553,8 @@ def run_job(
     clock = _Clock(say)
     reused = {}
     boxes = job_boxes(job)
+    surface = job_surface(job)  # loaded once: the planning context and verify use it
+    tool = job_tool(job, boxes[1])
 
     def do_samples():
         s, r = samples_for(job, out, force=force)
@@ -321,7 +585,7 @@ def run_job(
     todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
     if len(todo) >= 2:
-        context = tp_stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+        context = tp_stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
         ahead = _PlanAhead(job, out, todo[1], force, context)
 
     for n_strategy, strategy in enumerate(strategies):
@@ -339,9 +603,7 @@ def run_job(
             name, key = tp_stage.artifact(job, strategy)
             current = not force_here and is_current(out / name, key)
             if not current and context is None:
-                context = tp_stage.make_context(
-                    job_surface(job), samples, amap, job.cutter, job.tolerances
-                )
+                context = tp_stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
             tp, r, path = tp_stage.paths_for(
                 job, out, strategy=strategy, force=force_here, context=context
             )
@@ -359,119 +621,34 @@ def run_job(
             return cl, f"{cl.passes} passes, {len(cl.tips)} CL points"
 
         cl = clock.stage("cl", do_cl)
-
-        def do_post(cl=cl, names=names):
-            res = post_process(
-                machine,
-                cl,
-                PostOptions.from_job(job),
-                boxes[0],
-                ProgramInfo.from_job(job),
-                clearance_bbox=boxes[1],
-                clearance_points=job_clearance_points(job),
-            )
-            write_text(out / names["apt"], res.apt)
-            s = res.summary
-            return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"
-
-        try:
-            post = clock.stage("post", do_post)
-        except UnsafeError as exc:
-            # the post refuses (limits): no program to verify; go on with the next plan
-            say(f"post: {strategy}: refused: {exc}")
-            (out / names["program"]).unlink(missing_ok=True)  # never leave a stale one
-            failures.append(f"{strategy}: post-processor refused: {exc}")
-            continue
-        program = post.program
         keys = stage_keys(dataclasses.replace(job, strategy=strategy))
-        vkey = verify_key(keys["post"], program, settings)
+        write_maps = maps and not n_strategy
         old = _read_json(out / names["report"])
-        reuse = (
+        # the pictures that need no verification are drawn alongside the post and
+        # the verification (unless this strategy's report is likely to be reused)
+        pictures_ahead = None
+        if can_fork() and not (
             not force
             and isinstance(old, dict)
-            and old.get("inputs_key") == vkey
+            and old.get("paths_key") == keys["paths"]
             and all((out / f).is_file() for f in old.get("pictures", []))
-        )
-        if reuse:
-            # the files a fresh run would leave: the program, or only on request its unsafe copy
-            expected = names["program"] if old.get("safe") else None
-            if not old.get("safe") and keep_unsafe:
-                expected = names["unsafe"]
-            reuse = old.get("program") == expected and (
-                expected is None
-                or (
-                    (out / expected).is_file()
-                    and (out / expected).read_text(encoding="utf-8") == program
-                )
+        ):
+            pictures_ahead = _ForkedPictures(
+                out,
+                _early_pictures(job, out, names, samples, amap, context, tp, write_maps),
+                functools.partial(_late_pictures, job, names, tp, settings, machine),
             )
-        if reuse:
-            clock.stage("verify", lambda n=names: (None, f"reused {n['report']}"))
-            report = old
-            safe = bool(old.get("safe"))
-            if not safe:
-                (out / names["program"]).unlink(missing_ok=True)
-            files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
-            if old.get("program"):
-                files.append(old["program"])
-            results.append(RunResult(strategy, report, files, safe, {**run_reused, "verify": True}))
-            continue
-
-        def do_verify(program=program):
-            v = verify_program(job, program, settings=settings, machine=machine, progress=None)
-            r = v.report
-            note = (
-                f"{'SAFE' if v.safe else 'UNSAFE'}: scallop max {r['max_scallop_mm']:.4f} mm, "
-                f"gouge max {r['max_gouge_mm']:.4f} mm, {r['collisions']} collisions, "
-                f"{r['axis_limit_violations']} limit violations; {r['blades']} blades, "
-                f"{r['poses']} poses"
-            )
-            return v, note
-
-        ver = clock.stage("verify", do_verify)
-        t0 = time.perf_counter()
-        pictures = _pictures(
-            job,
-            out,
-            names,
-            samples,
-            amap,
-            context,
-            tp,
-            ver,
-            settings,
-            machine,
-            maps and not n_strategy,
-        )
-        clock.times["pictures"] = time.perf_counter() - t0
-        files = [names["apt"], *pictures]
-        stale = out / names["program"]
-        if ver.safe:
-            write_text(stale, program)
-            (out / names["unsafe"]).unlink(missing_ok=True)
-            written = names["program"]
-        else:
-            stale.unlink(missing_ok=True)
-            written = None
-            if keep_unsafe:
-                write_text(out / names["unsafe"], program)
-                written = names["unsafe"]
-        if written:
-            files.append(written)
-        report = build_report(
-            ver.report,
-            job_name=job.name,
-            strategy=strategy,
-            program=written,
-            path_metrics=tp.metrics(),
-            stage_times=clock.times,
-            inputs_key=vkey,
-            pictures=pictures,
-        )
-        report["paths_file"] = paths_path.name
-        report["paths_key"] = keys["paths"]
-        results.append(
-            RunResult(strategy, report, files, ver.safe, {**run_reused, "verify": False})
-        )
+        try:
+            result = _post_and_verify(
+                job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap,
+                context, settings, machine, boxes, surface, tool, write_maps, force,
+                keep_unsafe, clock, say, run_reused, pictures_ahead, failures,
+            )  # fmt: skip
+        finally:
+            if pictures_ahead is not None:
+                pictures_ahead.discard()  # only if not committed: nothing left behind
+        if result is not None:
+            results.append(result)
 
     # reports (with the Table-1 comparison when another strategy's current report exists)
     for res in results:
