@@ -85,3 +85,21 @@ def test_direct_spline_calls_are_the_surface_methods(patch):
 def test_nan_parameters_still_raise_the_surface_error(patch):
     with pytest.raises(ValueError, match="outside the knot domain"):
         patch.points(np.array([[np.nan, 0.5]]))
+
+
+def test_cross_unit_and_clip_are_numpys():
+    from sculptcam.toolpath.surfwalk import cross
+
+    rng = np.random.default_rng(11)
+    for sa, sb in [((3,), (3,)), ((6, 3), (6, 3)), ((6, 3), (3,)), ((1, 3), (4, 1, 3))]:
+        a = rng.normal(size=sa) * 10.0 ** rng.uniform(-5, 5, size=sa)
+        b = rng.normal(size=sb)
+        assert same_bits(cross(a, b), np.cross(a, b))
+        n = np.linalg.norm(a, axis=-1, keepdims=True)
+        assert same_bits(unit(a), np.divide(a, n, out=np.zeros_like(a), where=n > 1e-300))
+    assert same_bits(unit(np.zeros((2, 3))), np.zeros((2, 3)))
+    p = Patch(None, np.array([[0.0, 1.0], [-2.0, 3.0]]))
+    uv = np.array([[-0.0, 0.5], [1.5, -0.0], [0.25, -7.0], [np.nan, 4.0]])
+    got, want = p.clip(uv), np.clip(uv, p.lo, p.hi)
+    assert np.array_equal(np.signbit(got), np.signbit(want))  # -0.0 → 0.0 as np.clip does
+    assert same_bits(np.nan_to_num(got), np.nan_to_num(want))

@@ -57,7 +57,7 @@ from sculptcam.toolpath.plan import (
 )
 from sculptcam.toolpath.posture import AROUND, axes_at
 from sculptcam.toolpath.stripwidth import widths
-from sculptcam.toolpath.surfwalk import Sections, trace_sections, unit
+from sculptcam.toolpath.surfwalk import Sections, cross, trace_sections, unit
 
 FIXED_POINT = 4
 MAX_PASSES = 2000
@@ -96,7 +96,7 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int, axes=None)
     ``feeds`` with tool ``axes`` (default: the §4.1 rule's posture), mm."""
     if axes is None:
         axes = axes_at(ctx.field, points, feeds, normals=normals)
-    b = unit(np.cross(normals, feeds))
+    b = unit(cross(normals, feeds))
     kb = ctx.patch.normal_curvature(uv, b)
     return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]
 
@@ -121,7 +121,7 @@ def candidates(
     f = geo["feed"] if feeds is None else feeds
     # the pass is cut with its continuous axes (plan.pass_geometry), not the bare rule's
     w_side = strip_at(ctx, uv, pts, nrm, f, side, geo["axis"])
-    b = unit(np.cross(nrm, f))
+    b = unit(cross(nrm, f))
     length = 2.2 * ctx.cutter.radius + 1.0
     sec = trace_sections(ctx.patch, uv, f, side * b, length, ctx.trace_step)
     reach = np.where(sec.hit, sec.end, np.inf)
@@ -220,7 +220,7 @@ def _extend(
     n0 = g["n"][0]
     d = g["S"][0] - g["S"][1]
     d = unit(d - (d @ n0) * n0)
-    plane_n = unit(np.cross(n0, d))
+    plane_n = unit(cross(n0, d))
     pts = ctx.field.samples.points
     span = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
     sec = trace_sections(ctx.patch, uv_end[None], plane_n[None], d[None], span, ctx.trace_step)
@@ -392,7 +392,7 @@ def end_reach(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     geo, _ = station_geometry(ctx, uv, around=AROUND)
     idx = [0, -1]
     n, f, V = geo["normal"][idx], geo["feed"][idx], geo["axis"][idx]
-    b = unit(np.cross(n, f))
+    b = unit(cross(n, f))
     kf = ctx.patch.normal_curvature(geo["uv"][idx], f)
     wl, wr = widths(ctx.cutter, n, b, V, kf, ctx.scallop)
     return np.minimum(wl, wr)

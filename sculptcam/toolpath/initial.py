@@ -28,7 +28,7 @@ from sculptcam.parallel import pmap
 from sculptcam.toolpath.plan import PlanContext, finish_pass
 from sculptcam.toolpath.posture import beta_of, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at
-from sculptcam.toolpath.surfwalk import longest_chord, trace_sections, unit
+from sculptcam.toolpath.surfwalk import cross, longest_chord, trace_sections, unit
 
 START_PER_EDGE = 5
 START_HALF_WIDTH = np.radians(80.0)
@@ -81,7 +81,7 @@ def trace_initial(ctx: PlanContext, uv_start: np.ndarray, inward_uv: np.ndarray)
         sm = smap_at(ctx.field, P, n, R)
         beta, _ = sm.best(center=center, half_width=half)
         t = tangent_from_beta(n, np.array(beta))
-        plane_n = unit(np.cross(n, t))[None]
+        plane_n = unit(cross(n, t))[None]
         sec = trace_sections(patch, uv[None], plane_n, t[None], ctx.max_step, ctx.trace_step)
         end = float(sec.end[0])
         if end < 1e-6:

@@ -38,7 +38,7 @@ from sculptcam.toolpath.plan import PlanContext, station_index
 from sculptcam.toolpath.posture import sample_axes, tangent_from_beta
 from sculptcam.toolpath.smap import smap_at
 from sculptcam.toolpath.stripwidth import widths
-from sculptcam.toolpath.surfwalk import trace_sections, unit
+from sculptcam.toolpath.surfwalk import cross, trace_sections, unit
 
 DIRECTION_SAMPLES = 1600
 BOUNDARY_SAMPLES = 400  # per edge, to find where a plane crosses the boundary
@@ -143,7 +143,7 @@ def _edge_width(ctx: PlanContext, beta: float, m, near_mask, right: bool) -> flo
     near = np.flatnonzero(near_mask)
     f0 = tangent_from_beta(smp.normals[near], np.full(near.size, beta))
     ax0 = sample_axes(ctx.field, near, f0)
-    b0 = unit(np.cross(smp.normals[near], f0))
+    b0 = unit(cross(smp.normals[near], f0))
     cos2 = np.sum(b0 * smp.frames[near, 0], axis=1) ** 2
     kb0 = smp.k_max[near] * cos2 + smp.k_min[near] * (1 - cos2)
     wl, wr = widths(ctx.cutter, smp.normals[near], f0, ax0, kb0, ctx.scallop)

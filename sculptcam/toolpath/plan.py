@@ -38,7 +38,7 @@ from sculptcam.toolpath.posture import (
     local_angles,
 )
 from sculptcam.toolpath.stripwidth import widths
-from sculptcam.toolpath.surfwalk import Patch, subdivide, unit
+from sculptcam.toolpath.surfwalk import Patch, cross, subdivide, unit
 
 FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 
@@ -391,7 +391,7 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
     checked once.
     """
     pts, axes, nrm, feeds = geo["cc"], geo["axis"], geo["normal"], geo["feed"]
-    kb = ctx.patch.normal_curvature(geo["uv"], unit(np.cross(nrm, feeds)))
+    kb = ctx.patch.normal_curvature(geo["uv"], unit(cross(nrm, feeds)))
     planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.scallop))
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     _, around = ctx.field.tree.query(pts, k=min(AROUND, ctx.field.samples.m))

@@ -82,7 +82,7 @@ from scipy.spatial import cKDTree
 
 from sculptcam.errors import UnsafeError
 from sculptcam.samples import Samples
-from sculptcam.toolpath.surfwalk import unit
+from sculptcam.toolpath.surfwalk import cross, unit
 
 NEIGHBOURS = 12
 #: sample points whose A-maps must all accept a posture at a CC point (the corners
@@ -284,7 +284,7 @@ def carried_frames(field: PostureField, nearest: np.ndarray, normals: np.ndarray
     n = np.asarray(normals, dtype=float)
     xs = field.samples.frames[nearest, 0]
     x = unit(xs - np.sum(xs * n, axis=-1, keepdims=True) * n)
-    return np.stack([x, np.cross(n, x), n], axis=-2)
+    return np.stack([x, cross(n, x), n], axis=-2)
 
 
 def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None):

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from sculptcam.toolpath._kernels import crossings
-from sculptcam.toolpath.surfwalk import unit
+from sculptcam.toolpath.surfwalk import cross, unit
 
 COARSE = 96  # outline samples over the half-turn from the contact, before the bisection
 BISECT = 24
@@ -117,7 +117,7 @@ def _widths(cutter, normals, feeds, axes, kappa_b, scallop, sides, tracer):
     upright = (upright < UPRIGHT_TILT)[:, None]
     axes = np.where(upright, unit(normals + UPRIGHT_TILT * feeds), axes)
     kappa_b = np.broadcast_to(np.asarray(kappa_b, dtype=float), (n_pts,))
-    xh = unit(np.cross(normals, feeds))
+    xh = unit(cross(normals, feeds))
     yh = normals
     tip = contact_to_tip(cutter, normals, axes)  # relative to the contact (origin)
     out = []

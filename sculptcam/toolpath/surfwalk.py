@@ -25,8 +25,38 @@ import numpy as np
 def unit(a: np.ndarray) -> np.ndarray:
     """Rows of ``a`` scaled to unit length (zero rows stay zero)."""
     a = np.asarray(a, dtype=float)
-    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    # np.linalg.norm(a, axis=-1, keepdims=True) without its wrapper (the same ufuncs)
+    n = np.sqrt(np.add.reduce(a * a, axis=-1, keepdims=True))
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-300)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of 3-vectors (…, 3), broadcast: the same products and differences
+    in the same order (so the same bits), without its axis handling (the planners
+    make ~80 000 such calls on a few rows each)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if a.ndim == 1 and b.ndim == 1:  # elementwise products: the same bits on a row
+        return cross(a[None], b[None])[0]
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    cp = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    cp0, cp1, cp2 = cp[..., 0], cp[..., 1], cp[..., 2]
+    np.multiply(a1, b2, out=cp0)
+    tmp = np.multiply(a2, b1)
+    cp0 -= tmp
+    np.multiply(a2, b0, out=cp1)
+    np.multiply(a0, b2, out=tmp)
+    cp1 -= tmp
+    np.multiply(a0, b1, out=cp2)
+    np.multiply(a1, b0, out=tmp)
+    cp2 -= tmp
+    return cp
+
+
+#: the ufunc ``np.clip`` calls after its argument checks
+_CLIP = getattr(getattr(np, "_core", None), "umath", None)
+_CLIP = getattr(_CLIP, "clip", None) or np.clip
 
 
 class _SplineCalls:
@@ -142,7 +172,8 @@ class Patch:
 
     def clip(self, uv: np.ndarray) -> np.ndarray:
         """``uv`` clamped into the rectangle."""
-        return np.clip(uv, self.lo, self.hi)
+        b = self.bounds
+        return _CLIP(uv, b[:, 0], b[:, 1])
 
     def inside(self, uv: np.ndarray, tol: float = 0.0) -> np.ndarray:
         """Rows of ``uv`` inside the rectangle (with absolute slack ``tol``)."""
@@ -174,9 +205,9 @@ class Patch:
                 got = self.surface.first_derivatives(uv[..., 0], uv[..., 1])
             if got is not None:
                 S, Su, Sv = got
-                return {"S": S, "Su": Su, "Sv": Sv, "n": unit(np.cross(Su, Sv)) * self.sign}
+                return {"S": S, "Su": Su, "Sv": Sv, "n": unit(cross(Su, Sv)) * self.sign}
         d = self.surface.derivatives(uv[..., 0], uv[..., 1])
-        n = unit(np.cross(d.Su, d.Sv)) * self.sign
+        n = unit(cross(d.Su, d.Sv)) * self.sign
         out = {"S": d.S, "Su": d.Su, "Sv": d.Sv, "n": n}
         if second:
             out["L"] = np.sum(d.Suu * n, axis=-1)
@@ -335,7 +366,7 @@ def trace_sections(
     length = np.broadcast_to(np.asarray(length, dtype=float), (n_rows,)).copy()
     g = patch.local(uv0)
     plane_p = g["S"]
-    tangent = unit(np.cross(g["n"], plane_n))
+    tangent = unit(cross(g["n"], plane_n))
     flip = np.sum(tangent * np.broadcast_to(direction, (n_rows, 3)), axis=-1) < 0
     tangent[flip] *= -1
     k_steps = int(np.ceil(max(float(length.max(initial=0.0)), 0.0) / step)) + 1
@@ -352,7 +383,7 @@ def trace_sections(
         if rows.size:
             h = np.minimum(step, length[rows] - s[rows])
             gr = patch.local(uv[rows])
-            t = unit(np.cross(gr["n"], plane_n[rows]))
+            t = unit(cross(gr["n"], plane_n[rows]))
             t *= np.where(np.sum(t * tangent[rows], axis=-1) < 0, -1.0, 1.0)[:, None]
             duv = patch.to_uv_direction(gr, t * h[:, None])
             raw = uv[rows] + duv
