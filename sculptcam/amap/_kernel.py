@@ -38,14 +38,18 @@ Perfect knowledge of the blocked cells (the final map given as settled)
 takes the kernel from ~5.1 to ~3.4 ms; the cluster work that proves the
 free cells free (pass 2: ~27 000 child balls over ~130 000 cells per point)
 stays the same, the near stage and pass 1 shrink. `seed_cells` gets part of
-that from the previous grid point's blockers (``hint``): ~2 080 of ~2 125
-blocked cells per point are blocked again by the same point, kernel ~4.6 ms,
-the whole per-point cost ~7 % less; ~93 % of those cells are far-stage (GC)
-hits. They are tested after the near stage, since the order of the tests
-decides RG versus GC on cells blocked by both. Testing them before it too and
-relabelling by the near stage alone the cells whose label reaches the output
-(tried: same map) cut the near stage's pairs only 5 600 → 4 400 (the bin's
-envelope of open cells stays wide) and gave no measurable time.
+that from the previous grid point's blockers (``hint``). Taken as they are,
+they settle ~83 % of the blocked cells; carried along with the contact
+(`carry_hint`: the blocker's place relative to the contact, in the
+contact's own frame, then the nearest node of the part's grid) ~90 %. The
+far-stage ones are tested first, before the near stage, so that the cells
+they settle skip it; their GC label is then tentative where a near point
+would block them too, and `_relabel` runs the near stage alone on the
+tentative cells whose label reaches the output (the cells bounding a bin's
+feasible run, every cell of an empty bin). Same cells, same λ bounds and
+bounding constraints (`tests/test_amap_speed_hint.py`). Session 5, chair
+seat, CPU time per point over 768 points in runs of 128 (shared machine):
+5.6–6.3 ms before, 5.2–5.45 ms after (−8…−13 %).
 """
 
 from __future__ import annotations
@@ -58,12 +62,12 @@ from numba import njit
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wrap(x):
     return x - TWO_PI * math.ceil((x - math.pi) / TWO_PI)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip1(x):
     if x < -1.0:
         return -1.0
@@ -72,7 +76,7 @@ def _clip1(x):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rect_cells(s, phi, b, grow, radius, c0, c1, Rp, lam_hi, step, n, out, start):
     """Cell ranges where a point turned by λ lies in a tool cylinder; see rect_intervals.
 
@@ -137,7 +141,7 @@ def _rect_cells(s, phi, b, grow, radius, c0, c1, Rp, lam_hi, step, n, out, start
     return end
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _seg_dist(rho, z, p0r, p0z, p1r, p1z):
     d0 = p1r - p0r
     d1 = p1z - p0z
@@ -152,7 +156,7 @@ def _seg_dist(rho, z, p0r, p0z, p1r, p1z):
     return math.hypot(rho - p0r - t * d0, z - p0z - t * d1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cutter_sd(rho, z, R, r, L):
     """Scalar twin of geometry.cutter.cutter_profile_sd."""
     Rp = R - r
@@ -174,7 +178,7 @@ def _cutter_sd(rho, z, R, r, L):
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tool_sd(rho, z, R, r, L, holders):
     """Scalar twin of geometry.cutter.tool_profile_sd (holders rows: radius, z0, z1)."""
     sd = _cutter_sd(rho, z, R, r, L)
@@ -187,7 +191,7 @@ def _tool_sd(rho, z, R, r, L, holders):
     return sd
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tool_hit(rho, z, R, r, L, holders, grow):
     """Scalar twin of collision.tool_hit."""
     if _tool_sd(rho, z, R, r, L, holders) < grow:
@@ -202,14 +206,14 @@ def _tool_hit(rho, z, R, r, L, holders, grow):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _ball_may_hit(rho, z, R, r, L, holders, radius, grow):
     """Scalar twin of collision.ball_may_hit."""
     slack = grow * math.sqrt(2.0) if grow > 0.0 else grow
     return _tool_sd(rho, z, R, r, L, holders) < radius + slack
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _local(P, F, q):
     dx = q[0] - P[0]
     dy = q[1] - P[1]
@@ -220,7 +224,7 @@ def _local(P, F, q):
     return x, y, h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _inside(a, c, grow, cl, sl, rects, hw, Rp):
     """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?
 
@@ -236,7 +240,7 @@ def _inside(a, c, grow, cl, sl, rects, hw, Rp):
     return hit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _bins(x, y, W, k, uniform, segs):
     """θ bins where |b| = |−x sin θ + y cos θ| may be ≤ W, as sorted runs ``segs[:count]``.
 
@@ -296,7 +300,7 @@ def _bins(x, y, W, k, uniform, segs):
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _seg_total(segs, n):
     """Bins in the runs ``segs[:n]``."""
     tot = 0
@@ -305,7 +309,7 @@ def _seg_total(segs, n):
     return tot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _seg_at(segs, n, jj):
     """The jj-th bin of the runs ``segs[:n]`` (ascending)."""
     for u in range(n):
@@ -316,7 +320,7 @@ def _seg_at(segs, n, jj):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _arc_box(a, c, cl0, sl0, cl1, sl1):
     """Box (x0, x1, y0, y1) around the point (a, c) turned by λ over [λ0, λ1], λ1 − λ0 < π.
 
@@ -345,7 +349,7 @@ def _arc_box(a, c, cl0, sl0, cl1, sl1):
     return xlo - 1e-9, xhi + 1e-9, ylo - 1e-9, yhi + 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
     """`_arc_box` against the cylinders of `_inside` (half-widths ``hw``, < 0 = skipped)."""
     xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
@@ -359,7 +363,7 @@ def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _corner_miss(dr, qb, cp, Rp, rr2):
     """Is a point surely not cut, for being in the corner band outside the tube?
 
@@ -382,7 +386,7 @@ def _corner_miss(dr, qb, cp, Rp, rr2):
     return dx * dx + cp * cp > rr2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _arc_may_hit(a, c, b, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
     """May the point (a, b, c), turned by some λ in [λ0, λ1], lie in a tool cylinder grown by grow?
 
@@ -406,7 +410,7 @@ def _arc_may_hit(a, c, b, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _envelope(settled, lo, hi):
     """Per θ bin the first and last unsettled cell with index ≥ 1 (lo > hi: none)."""
     k, n = settled.shape
@@ -423,7 +427,7 @@ def _envelope(settled, lo, hi):
                 break
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _shrink_envelope(settled, j, lo, hi):
     """Move bin j's envelope (`_envelope`) past cells settled since."""
     while lo[j] <= hi[j] and settled[j, lo[j]]:
@@ -432,7 +436,7 @@ def _shrink_envelope(settled, j, lo, hi):
         hi[j] -= 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _collect(rng, r0, m, settled, j, e0, e1, seen, cells):
     """The unsettled cells of ranges ``rng[r0:r0 + m]`` in bin j, sorted, without repeats.
 
@@ -464,7 +468,7 @@ def _collect(rng, r0, m, settled, j, e0, e1, seen, cells):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
     m = 0
@@ -475,11 +479,11 @@ def _compact(cells, ncell, settled, j):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def seed_cells(
     P, F, ct, st, lam, R, r, L, rects, r_near,
     npoints, nshrink, nobstacle, points, shrink, obstacle,
-    hint, near, settled, rg, gc, who,
+    hint, near, settled, rg, gc, who, tent,
 ):  # fmt: skip
     """Test, at each open cell with λ > 0, the point that blocked it at a neighbour.
 
@@ -488,10 +492,11 @@ def seed_cells(
     taken. Each is tested at its cell exactly as `point_kernel` tests it
     there (the same arithmetic, the same near / far test and RG / GC kind at
     this contact), so a hit is a cell that `point_kernel` blocks too; it
-    settles the cell and sets ``rg`` or ``gc`` and ``who``. Returns the
+    settles the cell and sets ``rg`` or ``gc`` and ``who``, and ``tent`` where
+    a far-stage point blocked it (a near point may block it too). Returns the
     number of cells settled. Which label a cell blocked by both kinds gets
-    depends on the order of the tests: `point_kernel` calls this where the
-    label comes out as without the hint.
+    depends on the order of the tests: `point_kernel` relabels the ``tent``
+    cells whose label reaches the output (`_relabel`).
     """
     k = ct.shape[0]
     n = lam.shape[0]
@@ -565,6 +570,7 @@ def seed_cells(
                 if _inside(qa, qc, g, cl, sl, rects, hw, Rp):
                     settled[j, i] = True
                     who[j, i] = code
+                    tent[j, i] = True
                     count += 1
                     if is_rg:
                         rg[j, i] = True
@@ -573,135 +579,35 @@ def seed_cells(
     return count
 
 
-@njit(cache=True)
-def point_kernel(
-    P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
+@njit(cache=True, error_model="numpy")
+def _near_stage(
+    P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-    points, shrink, obstacle,
-    nodes0, c0, rad0, rep0, sh0, off0, kids0,
-    c1, rad1, rep1, sh1, off1, kids1,
-    settled, rg, gc, who, hint, has_hint, far_rg_free, stats,
+    settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
 ):  # fmt: skip
-    """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
+    """The near stage of `point_kernel`: the exact cutting part against the points near P.
 
-    ``who`` (k, n) int64: at each cell this call blocks with λ > 0, the
-    blocking point — 2q + 1 for point q of the near cloud (``npoints``), 2q
-    for point q of the far cloud (``points``) — for `seed_cells` at the next
-    contact; other cells are left as they are.
-
-    With ``has_hint``, ``hint`` (k, n) is a neighbouring contact's ``who``:
-    its points are tested first (`seed_cells`), near-stage points before the
-    near stage, far-stage points after it, so that cells blocked here too
-    are settled before the search and fewer clusters are opened. The cells
-    and labels are the same as without it when no obstacle point is within
-    ``r_near`` of P (then every near-stage hit is RG, and the near stage,
-    first in the order, labels every cell it blocks) and ``far_rg_free``
-    (the caller's bound: a part point within ``r_near`` of P cannot enter
-    the holder cylinders, so every far-stage hit is GC); otherwise the hint
-    is ignored.
-
-    ``stats`` (8,) int64 accumulates work counters: level-0 pairs with candidate
-    cells, their cells, child-ball tests, their cells, point tests, their
-    cells, near-stage pairs, near-stage exact cells.
+    Fine clusters of the near cloud: closed-form candidate cells of the
+    cluster ball, then each member at those cells (box first, then the exact
+    distance). Settles the cells it blocks (RG for part points, GC for
+    obstacle points) and records their blocker in ``who``; ``env_lo``,
+    ``env_hi``, ``buf``, ``segs``, ``seen``, ``cells0`` are work arrays.
     """
     k = ct.shape[0]
     n = lam.shape[0]
     Rp = R - r
     step = lam[1] - lam[0] if n > 1 else 1.0
     lam_hi = lam[n - 1]
-    buf = np.empty((8 * (rects.shape[0] + 1), 2), np.int64)
-    # θ_j = 2πj/k (the A-map's grid)? Then a cluster's bins come from its
-    # direction (`_bins`) instead of testing every bin.
-    uniform = k > 0
-    for j in range(k):
-        tj = TWO_PI * j / k
-        if abs(ct[j] - math.cos(tj)) > 1e-12 or abs(st[j] - math.sin(tj)) > 1e-12:
-            uniform = False
-    segs = np.empty((4, 2), np.int64)
-    seen = np.zeros(n, np.bool_)
-    # λ = 0: upright on the flat bottom, tip at P, the same for every θ.
-    free0 = False
-    for j in range(k):
-        if not settled[j, 0]:
-            free0 = True
-    if free0:
-        hit_rg = False
-        hit_gc = False
-        # Points within r_near of P: members of the near clusters.
-        for t in range(near1.shape[0]):
-            i1 = near1[t]
-            for w in range(noff1[i1], noff1[i1 + 1]):
-                q = nkids1[w]
-                x, y, h = _local(P, F, npoints[q])
-                if math.sqrt(x * x + y * y + h * h) > r_near:
-                    continue
-                if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
-                    if not nobstacle[q]:
-                        hit_rg = True
-                    else:
-                        hit_gc = True
-        if not (hit_rg and hit_gc):
-            for t0 in range(nodes0.shape[0]):
-                i0 = nodes0[t0]
-                x, y, h = _local(P, F, c0[i0])
-                if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad0[i0], -sh0[i0]):
-                    continue
-                for u in range(off0[i0], off0[i0 + 1]):
-                    i1 = kids0[u]
-                    x, y, h = _local(P, F, c1[i1])
-                    if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad1[i1], -sh1[i1]):
-                        continue
-                    for w in range(off1[i1], off1[i1 + 1]):
-                        q = kids1[w]
-                        x, y, h = _local(P, F, points[q])
-                        if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -shrink[q]):
-                            d = math.sqrt(x * x + y * y + h * h)
-                            if (not obstacle[q]) and d <= r_near:
-                                hit_rg = True
-                            else:
-                                hit_gc = True
-        for j in range(k):
-            if not settled[j, 0]:
-                if hit_rg:
-                    rg[j, 0] = True
-                    settled[j, 0] = True
-                elif hit_gc:
-                    gc[j, 0] = True
-                    settled[j, 0] = True
-    # Near stage: the exact cutting part against points near the contact,
-    # by fine clusters: closed-form candidate cells of the cluster ball, then
-    # each member at those cells (box first, then the exact distance).
-    cosl = np.cos(lam)
-    sinl = np.sin(lam)
-    use_hint = has_hint and far_rg_free
-    if use_hint:
-        for t in range(near1.shape[0]):
-            i1 = near1[t]
-            for w in range(noff1[i1], noff1[i1 + 1]):
-                q = nkids1[w]
-                if nobstacle[q]:
-                    x, y, h = _local(P, F, npoints[q])
-                    if math.sqrt(x * x + y * y + h * h) <= r_near + 1e-9:
-                        use_hint = False
-    if use_hint:
-        seed_cells(
-            P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
-            points, shrink, obstacle, hint, 1, settled, rg, gc, who,
-        )  # fmt: skip
     # The cutting part's bounding cylinder, for `_arc_may_hit`.
     brect = np.array([[R, -r, L - r]])
     # Per θ bin, the first and last unsettled cell > 0 (a pair's arc is tested
     # over that range only: a pair with no unsettled candidate does nothing).
-    env_lo = np.empty(k, np.int64)
-    env_hi = np.empty(k, np.int64)
     _envelope(settled, env_lo, env_hi)
     # sagtab[d]: 1 − cos(Δλ/2) for an arc over d cells (padded: never too small).
     sagtab = np.empty(n)
     for d in range(n):
         sagtab[d] = 1.0 - math.cos(0.5 * (lam[d] - lam[0])) + 1e-12
     stack = np.empty((64, 2), np.int64)
-    cells0 = np.empty(n, np.int64)
-    cells1 = np.empty(n, np.int64)
     max_near = 1
     for t in range(near1.shape[0]):
         i1 = near1[t]
@@ -836,11 +742,294 @@ def point_kernel(
                                 rg[j, i] = True
             if near_hit:
                 _shrink_envelope(settled, j, env_lo, env_hi)
+
+
+@njit(cache=True, error_model="numpy")
+def carry_hint(
+    hint, Pp, Fp, P, F, du, dv,
+    npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
+    points, grid, grid_at, gu, gv,
+):  # fmt: skip
+    """A neighbour's blockers carried along with the contact (the next `point_kernel`'s hint).
+
+    ``hint`` (k, n) is the ``who`` of the contact (Pp, Fp); this contact (P,
+    F) is (du, dv) nodes further on in the sample grid. A cell (θ, λ) is a
+    posture in the contact's own frame, so the point that blocks it here is
+    likely the one sitting where the neighbour's blocker sat in the
+    neighbour's frame: P + Fᵀ·(Fp·(X − Pp)). For a part point on a grid
+    (``grid``, ``grid_at``: node of each point and point at each node,
+    (gu, gv) nodes; the near cloud's grid is (nfu, nfv) times finer) that is
+    the node nearest that place, found by descent over the 8 neighbouring
+    nodes from the node moved by (du, dv). Obstacle points and points off
+    any grid stay. A hint only orders the tests: no cell or output label
+    depends on it.
+    """
+    k, n = hint.shape
+    out = np.empty((k, n), np.int64)
+    last_in = -2
+    last_out = -1
+    for j in range(k):
+        for i in range(n):
+            code = hint[j, i]
+            if code < 0:
+                out[j, i] = code
+                continue
+            if code == last_in:
+                out[j, i] = last_out
+                continue
+            last_in = code
+            q = code >> 1
+            near = code & 1
+            if near:
+                pts, gr, gat, GU, GV, fu, fv = npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv
+            else:
+                pts, gr, gat, GU, GV, fu, fv = points, grid, grid_at, gu, gv, 1, 1
+            res = code
+            g = gr[q]
+            if g >= 0:
+                ex = pts[q, 0] - Pp[0]
+                ey = pts[q, 1] - Pp[1]
+                ez = pts[q, 2] - Pp[2]
+                lx = Fp[0, 0] * ex + Fp[0, 1] * ey + Fp[0, 2] * ez
+                ly = Fp[1, 0] * ex + Fp[1, 1] * ey + Fp[1, 2] * ez
+                lz = Fp[2, 0] * ex + Fp[2, 1] * ey + Fp[2, 2] * ez
+                tx = P[0] + lx * F[0, 0] + ly * F[1, 0] + lz * F[2, 0]
+                ty = P[1] + lx * F[0, 1] + ly * F[1, 1] + lz * F[2, 1]
+                tz = P[2] + lx * F[0, 2] + ly * F[1, 2] + lz * F[2, 2]
+                iu = min(max(g // GV + fu * du, 0), GU - 1)
+                iv = min(max(g % GV + fv * dv, 0), GV - 1)
+                best = gat[iu * GV + iv]
+                if best < 0:
+                    best = q
+                    iu = g // GV
+                    iv = g % GV
+                bd = (pts[best, 0] - tx) ** 2 + (pts[best, 1] - ty) ** 2 + (pts[best, 2] - tz) ** 2
+                for _ in range(32):
+                    bu = iu
+                    bv = iv
+                    for a in range(-1, 2):
+                        for b in range(-1, 2):
+                            u2 = iu + a
+                            v2 = iv + b
+                            if u2 < 0 or u2 >= GU or v2 < 0 or v2 >= GV:
+                                continue
+                            c = gat[u2 * GV + v2]
+                            if c < 0:
+                                continue
+                            d = (
+                                (pts[c, 0] - tx) ** 2
+                                + (pts[c, 1] - ty) ** 2
+                                + (pts[c, 2] - tz) ** 2
+                            )
+                            if d < bd:
+                                bd = d
+                                best = c
+                                bu = u2
+                                bv = v2
+                    if bu == iu and bv == iv:
+                        break
+                    iu = bu
+                    iv = bv
+                res = 2 * best + near
+            out[j, i] = res
+            last_out = res
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _relabel(
+    P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
+    near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+    settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, seen, cells0,
+):  # fmt: skip
+    """The near stage's verdict at the tentatively labelled cells whose label is output.
+
+    A cell a neighbour's far-stage blocker settled before the near stage
+    (``tent``) is labelled GC; without the hint the near stage would have
+    met it first and labelled it RG if a near point blocks it too. The label
+    reaches the A-map only at the cell below a bin's λ_min and the cell
+    above its feasible run (`amap.bounds`), and at every cell of a bin with
+    nothing feasible (the most frequent label); those cells get the near
+    stage now, alone, and become RG where it blocks them.
+    """
+    k, n = settled.shape
+    shut = np.ones((k, n), np.bool_)  # the near stage's ``settled``: only these cells open
+    count = 0
+    for j in range(k):
+        imin = -1
+        for i in range(n):
+            if not settled[j, i]:
+                imin = i
+                break
+        if imin < 0:
+            for i in range(1, n):
+                if tent[j, i]:
+                    shut[j, i] = False
+                    count += 1
+            continue
+        if imin > 0 and tent[j, imin - 1]:
+            shut[j, imin - 1] = False
+            count += 1
+        for i in range(imin + 1, n):
+            if settled[j, i]:
+                if tent[j, i]:
+                    shut[j, i] = False
+                    count += 1
+                break
+    if count == 0:
+        return
+    open_ = ~shut
+    rg2 = np.zeros((k, n), np.bool_)
+    gc2 = np.zeros((k, n), np.bool_)
+    who2 = np.full((k, n), -1, np.int64)
+    _near_stage(
+        P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
+        near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+        shut, rg2, gc2, who2, stats, env_lo, env_hi, buf, segs, seen, cells0,
+    )  # fmt: skip
+    for j in range(k):
+        for i in range(n):
+            if open_[j, i] and shut[j, i]:
+                rg[j, i] = rg2[j, i]
+                gc[j, i] = gc2[j, i]
+                who[j, i] = who2[j, i]
+
+
+@njit(cache=True, error_model="numpy")
+def point_kernel(
+    P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
+    near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+    points, shrink, obstacle,
+    nodes0, c0, rad0, rep0, sh0, off0, kids0,
+    c1, rad1, rep1, sh1, off1, kids1,
+    settled, rg, gc, who, hint, has_hint, far_rg_free, stats,
+):  # fmt: skip
+    """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
+
+    ``who`` (k, n) int64: at each cell this call blocks with λ > 0, the
+    blocking point — 2q + 1 for point q of the near cloud (``npoints``), 2q
+    for point q of the far cloud (``points``) — for `seed_cells` at the next
+    contact; other cells are left as they are.
+
+    With ``has_hint``, ``hint`` (k, n) is a neighbouring contact's ``who``:
+    its points are tested first (`seed_cells`), near-stage points before the
+    near stage, far-stage points after it, so that cells blocked here too
+    are settled before the search and fewer clusters are opened. The cells
+    and labels are the same as without it when no obstacle point is within
+    ``r_near`` of P (then every near-stage hit is RG, and the near stage,
+    first in the order, labels every cell it blocks) and ``far_rg_free``
+    (the caller's bound: a part point within ``r_near`` of P cannot enter
+    the holder cylinders, so every far-stage hit is GC); otherwise the hint
+    is ignored.
+
+    ``stats`` (8,) int64 accumulates work counters: level-0 pairs with candidate
+    cells, their cells, child-ball tests, their cells, point tests, their
+    cells, near-stage pairs, near-stage exact cells.
+    """
+    k = ct.shape[0]
+    n = lam.shape[0]
+    Rp = R - r
+    step = lam[1] - lam[0] if n > 1 else 1.0
+    lam_hi = lam[n - 1]
+    buf = np.empty((8 * (rects.shape[0] + 1), 2), np.int64)
+    # θ_j = 2πj/k (the A-map's grid)? Then a cluster's bins come from its
+    # direction (`_bins`) instead of testing every bin.
+    uniform = k > 0
+    for j in range(k):
+        tj = TWO_PI * j / k
+        if abs(ct[j] - math.cos(tj)) > 1e-12 or abs(st[j] - math.sin(tj)) > 1e-12:
+            uniform = False
+    segs = np.empty((4, 2), np.int64)
+    seen = np.zeros(n, np.bool_)
+    # λ = 0: upright on the flat bottom, tip at P, the same for every θ.
+    free0 = False
+    for j in range(k):
+        if not settled[j, 0]:
+            free0 = True
+    if free0:
+        hit_rg = False
+        hit_gc = False
+        # Points within r_near of P: members of the near clusters.
+        for t in range(near1.shape[0]):
+            i1 = near1[t]
+            for w in range(noff1[i1], noff1[i1 + 1]):
+                q = nkids1[w]
+                x, y, h = _local(P, F, npoints[q])
+                if math.sqrt(x * x + y * y + h * h) > r_near:
+                    continue
+                if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
+                    if not nobstacle[q]:
+                        hit_rg = True
+                    else:
+                        hit_gc = True
+        if not (hit_rg and hit_gc):
+            for t0 in range(nodes0.shape[0]):
+                i0 = nodes0[t0]
+                x, y, h = _local(P, F, c0[i0])
+                if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad0[i0], -sh0[i0]):
+                    continue
+                for u in range(off0[i0], off0[i0 + 1]):
+                    i1 = kids0[u]
+                    x, y, h = _local(P, F, c1[i1])
+                    if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad1[i1], -sh1[i1]):
+                        continue
+                    for w in range(off1[i1], off1[i1 + 1]):
+                        q = kids1[w]
+                        x, y, h = _local(P, F, points[q])
+                        if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -shrink[q]):
+                            d = math.sqrt(x * x + y * y + h * h)
+                            if (not obstacle[q]) and d <= r_near:
+                                hit_rg = True
+                            else:
+                                hit_gc = True
+        for j in range(k):
+            if not settled[j, 0]:
+                if hit_rg:
+                    rg[j, 0] = True
+                    settled[j, 0] = True
+                elif hit_gc:
+                    gc[j, 0] = True
+                    settled[j, 0] = True
+    # Near stage: the exact cutting part against points near the contact,
+    # by fine clusters: closed-form candidate cells of the cluster ball, then
+    # each member at those cells (box first, then the exact distance).
+    cosl = np.cos(lam)
+    sinl = np.sin(lam)
+    use_hint = has_hint and far_rg_free
+    if use_hint:
+        for t in range(near1.shape[0]):
+            i1 = near1[t]
+            for w in range(noff1[i1], noff1[i1 + 1]):
+                q = nkids1[w]
+                if nobstacle[q]:
+                    x, y, h = _local(P, F, npoints[q])
+                    if math.sqrt(x * x + y * y + h * h) <= r_near + 1e-9:
+                        use_hint = False
+    # With a hint, the neighbour's far-stage blockers are tested first, then
+    # its near-stage ones: a cell the far ones settle skips the near stage.
+    # Its GC label is tentative (`tent`): a near point may block it too, and
+    # the near stage, first in the order without the hint, would have made
+    # it RG. The cells whose label reaches the output get that test at the
+    # end (`_relabel`).
+    tent = np.zeros((k, n), np.bool_)
     if use_hint:
         seed_cells(
             P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
-            points, shrink, obstacle, hint, 0, settled, rg, gc, who,
+            points, shrink, obstacle, hint, 0, settled, rg, gc, who, tent,
         )  # fmt: skip
+        seed_cells(
+            P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
+            points, shrink, obstacle, hint, 1, settled, rg, gc, who, tent,
+        )  # fmt: skip
+    env_lo = np.empty(k, np.int64)
+    env_hi = np.empty(k, np.int64)
+    cells0 = np.empty(n, np.int64)
+    cells1 = np.empty(n, np.int64)
+    _near_stage(
+        P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
+        near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+        settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
+    )  # fmt: skip
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open. The local
@@ -1080,3 +1269,9 @@ def point_kernel(
                         m1 += 1
                 n1 = m1
             n0 = _compact(cells0, n0, settled, j)
+    if use_hint:
+        _relabel(
+            P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
+            near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
+            settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, seen, cells0,
+        )  # fmt: skip

@@ -32,6 +32,7 @@ from sculptcam.amap.collision import (
     Scene,
     build_cloud,
     can_hint,
+    carry_hint,
     have_compiled,
     point_blocked,
     point_blocked_hinted,
@@ -188,18 +189,35 @@ def make_scene(
     refine_points=None,
     sizes=(6.0, 1.5),
     compiled: bool | None = None,
+    grid_shape=None,
 ) -> Scene:
     """The kernel's inputs: grids (radians) and the indexed part + obstacle points.
 
     ``refine_points`` (extra part surface points, a finer grid) join the near
     stage only: they are tested against the cutting part within
     `collision.near_radius` of the contact, where thin rear gouges hide.
+    ``grid_shape`` (nu, nv): the part points are that (u, v) grid, row by row
+    (the samples), and the refine points, if their count fits, the nodes of a
+    grid f times finer without the sample nodes, row by row
+    (`stage.refine_points`); the clouds then know each point's node, and a
+    neighbour's blockers are carried along with the contact (`carry_hint`).
     """
-    cloud = build_cloud(part_points, obstacle_points, tol=tol, margin=margin, sizes=sizes)
+    part_points = np.asarray(part_points, float).reshape(-1, 3)
+    grid = fine = None
+    if grid_shape is not None and grid_shape[0] * grid_shape[1] == part_points.shape[0]:
+        grid = np.arange(part_points.shape[0], dtype=np.int64)
+        fine = _fine_grid(grid_shape, 0 if refine_points is None else len(refine_points))
+    cloud = build_cloud(
+        part_points, obstacle_points, tol=tol, margin=margin, sizes=sizes, grid=grid,
+        grid_shape=grid_shape,
+    )  # fmt: skip
     near_cloud = None
     if refine_points is not None and len(refine_points):
-        part = np.concatenate([np.asarray(part_points, float), np.asarray(refine_points, float)])
-        near_cloud = build_cloud(part, obstacle_points, tol=tol, margin=margin, sizes=sizes)
+        part = np.concatenate([part_points, np.asarray(refine_points, float)])
+        near_cloud = build_cloud(
+            part, obstacle_points, tol=tol, margin=margin, sizes=sizes,
+            grid=None if fine is None else fine[1], grid_shape=None if fine is None else fine[0],
+        )  # fmt: skip
     theta_deg = theta_grid(settings.theta_bins)
     lam_deg = lambda_grid(settings.lambda_step, settings.max_tilt)
     theta, lam = np.radians(theta_deg), np.radians(lam_deg)
@@ -219,8 +237,36 @@ def make_scene(
     )
 
 
+def _fine_grid(shape, extra: int):
+    """((gu, gv), node of each sample then each extra point), or None when ``extra`` fits no grid.
+
+    The extra points are the nodes of a grid f times finer than ``shape``
+    without the sample nodes, row by row (`stage.refine_points`).
+    """
+    nu, nv = int(shape[0]), int(shape[1])
+    for f in range(2, 9):
+        gu, gv = f * (nu - 1) + 1, f * (nv - 1) + 1
+        if gu * gv - nu * nv == extra:
+            i, j = np.meshgrid(np.arange(gu), np.arange(gv), indexing="ij")
+            node = (i * gv + j).ravel()
+            is_sample = ((i % f == 0) & (j % f == 0)).ravel()
+            ii, jj = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+            samples = (f * ii * gv + f * jj).ravel()
+            return (gu, gv), np.concatenate([samples, node[~is_sample]]).astype(np.int64)
+    return None
+
+
 def _reasons(
-    scene: Scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None, hinted=True
+    scene: Scene,
+    points,
+    frames,
+    k_max,
+    k_min,
+    tilt_range,
+    kappa_tol,
+    reach=None,
+    hinted=True,
+    index=None,
 ):
     """(c, k, n) int8 reasons for a chunk of sample points.
 
@@ -228,7 +274,9 @@ def _reasons(
     travel at the posture's CL point (`limits.travel_mask`). With ``hinted``
     (and the compiled kernel) each point starts from the previous point's
     blockers (`collision.point_blocked_hinted`; the chunk's points are grid
-    neighbours): the same reasons, found sooner.
+    neighbours): the same reasons, found sooner. With ``index`` (the points'
+    indices in the samples) and a scene that knows the sample grid, those
+    blockers are carried along with the contact (`collision.carry_hint`).
     """
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
     if reach is not None:
@@ -237,12 +285,23 @@ def _reasons(
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
     hinted = hinted and can_hint(scene)
     who = None
+    shape = scene.cloud.grid_shape
+    last = -1
     for i in range(points.shape[0]):
         settled = reason[i] != 0
         if settled.all():
             continue
         if hinted:
+            if who is not None and index is not None and shape is not None:
+                du, dv = divmod(int(index[i]), shape[1])
+                pu, pv = divmod(int(index[last]), shape[1])
+                du, dv = du - pu, dv - pv
+                if max(abs(du), abs(dv)) <= 2:
+                    who = carry_hint(
+                        scene, who, points[last], frames[last], points[i], frames[i], du, dv
+                    )
             rg, gc, who = point_blocked_hinted(scene, points[i], frames[i], settled, who)
+            last = i
         else:
             rg, gc = point_blocked(scene, points[i], frames[i], settled)
         reason[i][rg] = RG
@@ -278,6 +337,7 @@ def _run_chunk(i0: int, i1: int):
         w["tilt_range"],
         w["kappa_tol"],
         w["reach"],
+        index=np.arange(i0, i1),
     )
     return i0, np.packbits(reason == 0, axis=-1), bounds(reason, w["scene"].lam_deg)
 
@@ -327,7 +387,7 @@ def compute_amap(
     """
     scene = make_scene(
         cutter, settings, samples.points, obstacle_points, tol=tol, margin=margin,
-        refine_points=refine,
+        refine_points=refine, grid_shape=samples.shape,
     )  # fmt: skip
     kappa_tol = curvature_tolerance(cutter, tol)
     m, k, n = samples.m, scene.theta.size, scene.lam.size

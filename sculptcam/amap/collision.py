@@ -257,6 +257,10 @@ class Cloud:
     shrink : (N,) float, mm: ``tol`` for part points, ``−margin`` for obstacles
     tree : cKDTree over points
     levels : cluster hierarchy, coarsest first; the last level's children are points
+    grid : (N,) int64 or None: each point's flat index in the (u, v) grid of
+        ``grid_shape`` it was sampled on (−1: obstacles, points off the grid)
+    grid_shape : (gu, gv) or None
+    grid_at : (gu·gv,) int64 or None: the point at each grid node (−1: none)
     """
 
     points: np.ndarray
@@ -264,6 +268,9 @@ class Cloud:
     shrink: np.ndarray
     tree: cKDTree
     levels: tuple
+    grid: np.ndarray | None = None
+    grid_shape: tuple | None = None
+    grid_at: np.ndarray | None = None
 
 
 def _voxel_keys(points, obstacle, lo, size):
@@ -271,18 +278,33 @@ def _voxel_keys(points, obstacle, lo, size):
     return np.column_stack([keys, obstacle.astype(np.int64)])
 
 
-def build_cloud(part, obstacles=None, *, tol: float, margin: float, sizes=(6.0, 1.5)) -> Cloud:
+def build_cloud(
+    part,
+    obstacles=None,
+    *,
+    tol: float,
+    margin: float,
+    sizes=(6.0, 1.5),
+    grid=None,
+    grid_shape=None,
+) -> Cloud:
     """Index part and obstacle points in a voxel hierarchy (``sizes`` in mm, coarsest first).
 
     Each size must be an integer multiple of the next, so a voxel lies in
     exactly one voxel of the coarser level. Part and obstacle points are keyed
-    apart, so every cluster has one kind (one shrink value).
+    apart, so every cluster has one kind (one shrink value). ``grid`` (one
+    flat index into ``grid_shape`` per part point, −1 for none) records the
+    (u, v) grid the part points were sampled on (`Cloud.grid`), for
+    `carry_hint`.
     """
     part = np.asarray(part, float).reshape(-1, 3)
     obst = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     points = np.concatenate([part, obst])
     obstacle = np.concatenate([np.zeros(len(part), bool), np.ones(len(obst), bool)])
     n = points.shape[0]
+    gidx = None
+    if grid is not None:
+        gidx = np.concatenate([np.asarray(grid, np.int64), np.full(len(obst), -1, np.int64)])
     lo = points.min(axis=0) - 1e-6 if n else np.zeros(3)
     if n:
         # Store the points cluster by cluster (coarsest voxel, then finer ones):
@@ -292,6 +314,8 @@ def build_cloud(part, obstacles=None, *, tol: float, margin: float, sizes=(6.0, 
         cols = [c[:, d] for c in reversed(order) for d in (3, 2, 1, 0)]
         perm = np.lexsort(cols)
         points, obstacle = points[perm], obstacle[perm]
+        if gidx is not None:
+            gidx = gidx[perm]
     shrink = np.where(obstacle, -margin, tol)
     levels = []
     # Finest first: points → voxels, then voxels → coarser voxels.
@@ -327,7 +351,18 @@ def build_cloud(part, obstacles=None, *, tol: float, margin: float, sizes=(6.0, 
         )
         # One representative point per cluster, to key the next (coarser) level.
         child_of = rep
-    return Cloud(points, obstacle, shrink, cKDTree(points), tuple(reversed(levels)))
+    grid_at = None
+    if gidx is not None:
+        grid_shape = (int(grid_shape[0]), int(grid_shape[1]))
+        grid_at = np.full(grid_shape[0] * grid_shape[1], -1, np.int64)
+        on = gidx >= 0
+        grid_at[gidx[on]] = np.flatnonzero(on)
+    else:
+        grid_shape = None
+    return Cloud(
+        points, obstacle, shrink, cKDTree(points), tuple(reversed(levels)), gidx, grid_shape,
+        grid_at,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------------
@@ -613,6 +648,34 @@ def point_blocked_hinted(scene: Scene, P, F, settled, hint):
     F = np.asarray(F, float)
     _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who, hint)
     return rg, gc, who
+
+
+def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray:
+    """A neighbour's ``who`` carried to this contact (`_kernel.carry_hint`): the next hint.
+
+    (Pp, Fp): the neighbour, (du, dv) sample-grid nodes before (P, F). Without
+    the sample grid (`make_scene` ``grid_shape``) the hint is returned as it is.
+    """
+    from sculptcam.amap._kernel import carry_hint as _carry
+
+    cloud, near = scene.cloud, scene.near
+    if cloud.grid is None:
+        return hint
+    gu, gv = cloud.grid_shape
+    if near.grid is not None:
+        ngu, ngv = near.grid_shape
+        ngrid, ngrid_at = near.grid, near.grid_at
+    else:
+        ngu = ngv = 1
+        ngrid, ngrid_at = np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64)
+    nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
+    nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
+    return _carry(
+        np.ascontiguousarray(hint, np.int64), np.asarray(Pp, float), np.asarray(Fp, float),
+        np.asarray(P, float), np.asarray(F, float), int(du), int(dv),
+        near.points, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
+        cloud.points, cloud.grid, cloud.grid_at, gu, gv,
+    )  # fmt: skip
 
 
 def _upright_hits(scene, P, F, near, loc_near, dist_near, r_near):
