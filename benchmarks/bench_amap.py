@@ -95,7 +95,15 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
     amap = compute_amap_whole(
-        samples, run, job, inputs, args.workers, compute_amap, make_scene, not args.no_hint
+        samples,
+        run,
+        job,
+        inputs,
+        args.workers,
+        compute_amap,
+        make_scene,
+        not args.no_hint,
+        run_idx,
     )
     t_amap = time.perf_counter() - t0
     cpu_amap = _cpu_seconds() - cpu0
@@ -226,8 +234,10 @@ def _cpu_seconds() -> float:
     return total
 
 
-def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_scene, hinted=True):
-    """The A-map of ``run`` points against the whole part (``samples``) — as a dict."""
+def compute_amap_whole(
+    samples, run, job, inputs, workers, compute_amap, make_scene, hinted=True, index=None
+):
+    """The A-map of ``run`` points (``index`` in ``samples``) against the whole part — as a dict."""
     if run is samples:
         amap = compute_amap(
             samples, job.cutter, job.amap, inputs["tilt_range_deg"],
@@ -241,10 +251,11 @@ def compute_amap_whole(samples, run, job, inputs, workers, compute_amap, make_sc
 
         scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
                            tol=inputs["tol"], margin=inputs["margin"],
-                           refine_points=inputs["refine"])  # fmt: skip
+                           refine_points=inputs["refine"], grid_shape=samples.shape)  # fmt: skip
         kt = curvature_tolerance(job.cutter, inputs["tol"])
         reason = _reasons(scene, run.points, run.frames, run.k_max, run.k_min,
-                          inputs["tilt_range_deg"], kt, inputs["reach"], hinted)  # fmt: skip
+                          inputs["tilt_range_deg"], kt, inputs["reach"], hinted,
+                          index=index)  # fmt: skip
         lmin, lmax, bmin, bmax = bounds(reason, scene.lam_deg)
         arrays = {"lambda_min_deg": lmin, "lambda_max_deg": lmax, "bound_min": bmin,
                   "bound_max": bmax, "lambda_deg": scene.lam_deg,
