@@ -45,6 +45,13 @@ def _random_frames(rng, m):
     return q
 
 
+def _rotation(axis, angle):
+    """Rotation matrix about ``axis`` by ``angle`` (Rodrigues): rows X_L, Y_L, Z_L."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+
+
 def _both(reach, points, frames, lam, theta, where=None):
     ref = travel_mask(reach, CUTTER, points, frames, lam, theta, compiled=False)
     fast = travel_mask(reach, CUTTER, points, frames, lam, theta, where, compiled=True)
@@ -110,7 +117,7 @@ def test_random_frames_and_points_equal_the_reference(name):
     points = np.c_[rng.uniform(-130, 130, m), rng.uniform(-130, 130, m), rng.uniform(-40, 70, m)]
     frames = _random_frames(rng, m)
     frames[:4] = np.eye(3)  # vertical normals: λ = 0 is the pole (A = 0, C by convention)
-    lam = np.radians(np.r_[0.0, 1e-7, 0.05, np.arange(1, 91, 6.0), 90.0])
+    lam = np.radians(np.r_[0.0, 0.05, np.arange(1, 91, 6.0), 90.0])
     theta = np.radians(np.arange(0, 360, 15.0))
     reach = MachineReach(MACHINES[name], (3.0, -4.0, 12.0), 20.0, 5.0)
     ref, fast = _both(reach, points, frames, lam, theta)
@@ -119,6 +126,40 @@ def test_random_frames_and_points_equal_the_reference(name):
     where = rng.random(ref.shape) < 0.6
     ref_w, fast_w = _both(reach, points, frames, lam, theta, where)
     assert np.array_equal(ref_w, fast_w)
+    # the kernel decided all of it itself but on the flat frames, where θ = 120°
+    # puts branch P's C exactly on the short C travel's −30° (= 330°)
+    unsure = travel_compiled(reach, CUTTER, points, frames, lam, theta)[1]
+    assert not unsure[4:].any() and unsure.any() == (name == "short_c")
+
+
+@pytest.mark.parametrize("name", ["sample", "short_c"])
+def test_near_the_pole_and_the_upright_threshold_equal_the_reference(name):
+    # Normals a hair off vertical (C ill-conditioned at λ = 0) and tilts around
+    # the reference's n ∥ V threshold (|n − (n·V)V| = sin λ ≤ 1e-12): the
+    # kernel leaves these points to the reference's formulas.
+    rng = np.random.default_rng(3)
+    m = 12
+    points = np.c_[rng.uniform(-60, 60, m), rng.uniform(-60, 60, m), rng.uniform(-20, 40, m)]
+    frames = _random_frames(rng, m)
+    angles = (0.0, 1e-12, 1e-9, 1e-6, 1e-4)
+    for i, angle in enumerate(angles):
+        frames[i] = _rotation(rng.normal(size=3), angle)
+    reach = MachineReach(MACHINES[name], (3.0, -4.0, 12.0), 20.0, 5.0)
+    theta = np.radians(np.arange(0, 360, 30.0))
+    pole = np.r_[0.0, np.radians([10.0, 40.0])]
+    ref, fast = _both(reach, points, frames, pole, theta)
+    assert np.array_equal(ref, fast)
+    unsure = travel_compiled(reach, CUTTER, points, frames, pole, theta)[1]
+    assert unsure[1:4].all() and not unsure[0] and not unsure[5:].any()
+    for tiny in (3e-13, 1e-12, 2e-12, 1e-9, 1e-7):
+        lam = np.r_[tiny, np.radians(20.0)]
+        ref, fast = _both(reach, points, frames, lam, theta)
+        assert ref.any()
+        assert np.array_equal(ref, fast)
+        unsure = travel_compiled(reach, CUTTER, points, frames, lam, theta)[1]
+        # up to 1e-9 rad the tip's radial direction is uncertain; at 1e-7 only
+        # the axis' azimuth near the pole
+        assert unsure.all() if tiny < 1e-8 else (unsure[:4].all() and not unsure[5:].any())
 
 
 def _postures(rng, m):

@@ -101,21 +101,29 @@ def travel_kernel(
                 nv = Z[0] * vx + Z[1] * vy + Z[2] * vz
                 px, py, pz = Z[0] - nv * vx, Z[1] - nv * vy, Z[2] - nv * vz
                 pn = math.sqrt(px * px + py * py + pz * pz)
+                # The reference's n ∥ V test is |perp| ≤ 1e-12; near it, or where
+                # perp's rounding (~1e-16) turns its direction by more than the
+                # slack allows, the tip is not certain
+                if pn > 1e-13 and (pn < 1e-11 or pn < 1e-8 * (R - rf)):
+                    doubt = True
+                    break
                 f = (R - rf) / pn if pn > 1e-12 else 0.0
                 qx = cx - rf * vx + f * px
                 qy = cy - rf * vy + f * py
                 qz = cz - rf * vz + f * pz
                 h = math.sqrt(vx * vx + vy * vy)
-                if h == 0.0:
-                    cn, sn = 1.0, 0.0  # the pole: C = 0 (`kinematics.azimuth`)
-                elif h < 1e-100:
-                    doubt = True  # squares underflow
+                zc = min(1.0, max(-1.0, vz))
+                sa = math.sqrt((1.0 - zc) * (1.0 + zc))  # sin(acos vz), a few ulps
+                if sl == 0.0 and Z[0] == 0.0 and Z[1] == 0.0:
+                    cn, sn = 1.0, 0.0  # exactly the pole: C = 0 (`kinematics.azimuth`)
+                elif min(h, sa) < 1e-7 * (abs(qx) + abs(qy) + abs(qz)) or h < 1e-100:
+                    # Near the pole C and A are ill-conditioned: V's rounding
+                    # (~1e-16) moves X, Y, Z by ~1e-16 |q| / h
+                    doubt = True
                     break
                 else:
                     ih = 1.0 / h
                     cn, sn = -vy * ih, -vx * ih
-                zc = min(1.0, max(-1.0, vz))
-                sa = math.sqrt((1.0 - zc) * (1.0 + zc))  # sin(acos vz), a few ulps
                 phi = 0.0
                 if not c_free:
                     phi = math.atan2(0.0 - vx, 0.0 - vy)
