@@ -103,3 +103,86 @@ def test_cross_unit_and_clip_are_numpys():
     got, want = p.clip(uv), np.clip(uv, p.lo, p.hi)
     assert np.array_equal(np.signbit(got), np.signbit(want))  # -0.0 → 0.0 as np.clip does
     assert same_bits(np.nan_to_num(got), np.nan_to_num(want))
+
+
+@pytest.fixture(scope="module")
+def random_field():
+    """A posture field over a saddle's samples with a random A-map: random λ_min per
+    (point, θ) bin, some empty bins, some holes above λ_min (seeded)."""
+    import types
+
+    from sculptcam.sampling import sample_surface
+    from sculptcam.toolpath.posture import posture_field
+
+    smp = sample_surface(analytic.saddle(0.02, 40.0), ((0, 1), (0, 1)), 15, 13)
+    rng = np.random.default_rng(23)
+    k, lam = 36, np.arange(0.0, 60.0 + 1e-9, 2.0)
+    lam_min = rng.choice(lam[:12], size=(smp.m, k))
+    lam_min[rng.random((smp.m, k)) < 0.15] = np.nan
+    with np.errstate(invalid="ignore"):
+        feas = (lam[None, None, :] >= lam_min[..., None]) & (
+            rng.random((smp.m, k, lam.size)) > 0.05
+        )
+    amap = types.SimpleNamespace(
+        theta_deg=np.arange(k) * 360.0 / k,
+        lambda_deg=lam,
+        feasible=feas,
+        lambda_min_deg=lam_min,
+    )
+    return posture_field(smp, amap)
+
+
+def _postures_near_the_grid(field, rng, n):
+    """Axes at grid postures, just off them (±1e-10 rad) and between them, in carried
+    frames of points near random samples; with the 4 samples around each."""
+    from sculptcam.toolpath.posture import axes_from_local, carried_frames
+
+    smp = field.samples
+    near = rng.integers(0, smp.m, n)
+    _, around = field.tree.query(smp.points[near] + rng.normal(scale=0.5, size=(n, 3)), k=4)
+    normals = unit(smp.normals[around[:, 0]] + rng.normal(scale=0.01, size=(n, 3)))
+    frames = carried_frames(field, around[:, 0], normals)
+    step_l = field.lam_grid[1] - field.lam_grid[0]
+    step_t = field.theta[1] - field.theta[0]
+    off = [0.0, 0.0, 1e-10, -1e-10, 0.3, 0.5, -0.2]
+    lam = field.lam_grid[rng.integers(0, field.lam_grid.size, n)] + rng.choice(off, n) * step_l
+    th = field.theta[rng.integers(0, field.theta.size, n)] + rng.choice(off, n) * step_t
+    return around, frames, axes_from_local(frames, np.clip(lam, 0.0, np.pi), th)
+
+
+def test_compiled_feasibility_is_the_numpy_rule(random_field):
+    from sculptcam.toolpath.posture import _feasible_at, _feasible_one, _feasible_one_numpy
+
+    f = random_field
+    rng = np.random.default_rng(29)
+    around, frames, axes = _postures_near_the_grid(f, rng, 3000)
+    for cols in (1, 2, 4):
+        idx = around[:, :cols]
+        want = np.ones(len(idx), dtype=bool)
+        for j in range(cols):
+            want &= _feasible_one_numpy(f, idx[:, j], axes, frames, strict_theta=cols > 1)
+        got = _feasible_at(f, idx, axes, frames)
+        assert 0.2 < want.mean() < 0.9  # both outcomes are exercised
+        assert np.array_equal(got, want)
+    for strict in (False, True):
+        got = _feasible_one(f, around[:, 0], axes, strict_theta=strict)
+        want = _feasible_one_numpy(f, around[:, 0], axes, strict_theta=strict)
+        assert np.array_equal(got, want)
+
+
+def test_feasible_cell_axes_are_axes_from_local(random_field):
+    from sculptcam.toolpath.posture import axes_from_local, feasible_cell_axes
+
+    f = random_field
+    rng = np.random.default_rng(31)
+    around, frames, _ = _postures_near_the_grid(f, rng, 40)
+    for i in range(40):
+        for frame, also in ((frames[i], ()), (None, around[i, 1:]), (frames[i], around[i, 1:2])):
+            mask = f.usable[around[i, 0]]
+            both = mask & np.all(f.usable[np.asarray(also, dtype=int)], axis=0)
+            if len(also) and both.any():
+                mask = both
+            tb, lb = np.nonzero(mask)
+            ref = f.samples.frames[around[i, 0]] if frame is None else frame
+            want = axes_from_local(ref, f.lam_grid[lb], f.theta[tb])
+            assert same_bits(feasible_cell_axes(f, int(around[i, 0]), frame, also), want)

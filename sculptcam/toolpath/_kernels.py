@@ -136,3 +136,66 @@ def crossings(xh, yh, tip, axes, kappa, psi, cos_psi, sin_psi, scallop, r, R, L,
             xq[i] = xu
             yq[i] = yu
     return xq, yq
+
+
+@njit(cache=True)
+def _right_index(grid, v):
+    """``np.searchsorted(grid, v, side="right")``: numpy's binary search, NaN last."""
+    lo = 0
+    hi = grid.size
+    while lo < hi:
+        mid = lo + ((hi - lo) >> 1)
+        g = grid[mid]
+        # numpy's NaN-aware "v < g": NaN sorts after every number
+        if v < g or (g != g and v == v):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True)
+def feasible_cells(idx, lam, th, theta0, step, usable, lam_min, grid, strict, nan_bin):
+    """`posture._feasible_one` after its angles, over the columns of ``idx`` (N, A) at
+    once: whether each posture (λ, θ) (N,) lies in a cell of every column's A-map
+    whose corners are usable (``strict``: at both θ bins; else at one of them).
+
+    usable : (m, k, n) bool; lam_min : (m, k) float; grid : (n,) the λ values;
+    theta0, step : the first θ bin and the bin width (radians); nan_bin : what
+    ``numpy`` makes of ``floor(NaN).astype(int)`` (the bin a NaN angle reads).
+    """
+    n_rows, n_cols = idx.shape
+    k = usable.shape[1]
+    n = grid.size
+    out = np.empty(n_rows, dtype=np.bool_)
+    for r in range(n_rows):
+        x = (th[r] - theta0) / step
+        x0 = math.floor(x + 1e-9)
+        b = nan_bin if math.isnan(x0) else int(x0)
+        t0 = b % k
+        t1 = t0 if abs(x - x0) <= 1e-9 else (t0 + 1) % k
+        lr = lam[r]
+        l0 = _right_index(grid, lr + 1e-9) - 1
+        l0 = min(max(l0, 0), n - 1)
+        on_grid = abs(grid[l0] - lr) <= 1e-9
+        l1 = l0 if on_grid else min(l0 + 1, n - 1)
+        result = lr <= grid[n - 1] + 1e-9
+        for c in range(n_cols):
+            if not result:
+                break
+            i = idx[r, c]
+            ok = True
+            either = False
+            for t in (t0, t1):
+                first = 0
+                for j in range(n):
+                    if usable[i, t, j]:
+                        first = j
+                        break
+                low_ok = (l1 == first) and (lr >= lam_min[i, t] - 1e-12)
+                this = (usable[i, t, l0] or low_ok) and usable[i, t, l1]
+                ok = ok and this
+                either = either or this
+            result = ok if strict else either
+        out[r] = result
+    return out

@@ -82,6 +82,7 @@ from scipy.spatial import cKDTree
 
 from sculptcam.errors import UnsafeError
 from sculptcam.samples import Samples
+from sculptcam.toolpath._kernels import feasible_cells
 from sculptcam.toolpath.surfwalk import cross, unit
 
 NEIGHBOURS = 12
@@ -300,14 +301,54 @@ def _feasible_at(field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=
         return _feasible_one(field, idx, axes, frames, strict_theta=False)
     if frames is None:
         frames = field.samples.frames[idx[:, 0]]
-    strict = idx.shape[1] > 1
-    ok = np.ones(idx.shape[0], dtype=bool)
-    for j in range(idx.shape[1]):
-        ok &= _feasible_one(field, idx[:, j], axes, frames, strict_theta=strict)
-    return ok
+    # every column reads the same posture in the same frames: its angles once, then
+    # all columns' cells in one compiled loop (`_kernels.feasible_cells`)
+    return _feasible_cols(field, idx, axes, frames, strict=idx.shape[1] > 1)
+
+
+#: the θ bin numpy's ``floor(NaN).astype(int)`` names (what a NaN angle reads)
+with np.errstate(invalid="ignore"):
+    _NAN_BIN = int(np.array([np.nan]).astype(int)[0])
+
+
+def _feasible_cols(field: PostureField, idx: np.ndarray, axes, frames, strict: bool):
+    """`_feasible_one` over every column of ``idx`` (N, A), all required, compiled
+    (`_kernels.feasible_cells`; `_feasible_one_numpy` is the twin)."""
+    z = np.clip(np.sum(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
+    lam = np.arccos(z)
+    th = local_angles(frames, axes)
+    if lam.ndim != 1 or lam.shape[0] != idx.shape[0]:  # a broadcast call: the numpy way
+        ok = np.ones(idx.shape[0], dtype=bool)
+        for j in range(idx.shape[1]):
+            ok = ok & _feasible_one_numpy(field, idx[:, j], axes, frames, strict_theta=strict)
+        return ok
+    return feasible_cells(
+        np.ascontiguousarray(idx, dtype=np.int64),
+        np.ascontiguousarray(lam),
+        np.ascontiguousarray(th),
+        float(field.theta[0]),
+        2 * np.pi / field.theta.size,
+        field.usable,
+        field.lam_min,
+        field.lam_grid,
+        bool(strict),
+        _NAN_BIN,
+    )
 
 
 def _feasible_one(
+    field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None, strict_theta=True
+):
+    """Whether each axis lies inside a grid cell of sample ``idx``'s A-map whose
+    corners are all usable (`_feasible_one_numpy` states the rule; this is its
+    compiled twin, `_kernels.feasible_cells`)."""
+    idx = np.asarray(idx, dtype=int)
+    if frames is None:
+        frames = field.samples.frames[idx]
+    return _feasible_cols(field, idx[:, None], axes, frames, strict=strict_theta)
+
+
+def _feasible_one_numpy(
     field: PostureField, idx: np.ndarray, axes: np.ndarray, frames=None, strict_theta=True
 ):
     """Whether each axis lies inside a grid cell of sample ``idx``'s A-map whose
@@ -453,7 +494,12 @@ def feasible_cell_axes(field: PostureField, i: int, frame=None, also=()) -> np.n
     tb, lb = np.nonzero(mask)
     if frame is None:
         frame = field.samples.frames[i]
-    return axes_from_local(frame, field.lam_grid[lb], field.theta[tb])
+    # `axes_from_local` with the grid's sines and cosines looked up, not recomputed
+    # per cell (elementwise functions: the same values)
+    sl = np.sin(field.lam_grid)[lb]
+    loc = np.stack([sl * np.cos(field.theta)[tb], sl * np.sin(field.theta)[tb]], axis=-1)
+    loc = np.concatenate([loc, np.cos(field.lam_grid)[lb][:, None]], axis=-1)
+    return np.einsum("...i,...ij->...j", loc, frame)
 
 
 def continuous_axes(
