@@ -343,6 +343,7 @@ def segment_collisions(
     shank_from: float | None = None,
     tree: cKDTree | PointTree | None = None,
     kernel: str = "compiled",
+    samples=None,
 ) -> list[dict]:
     """Collisions along the straight moves between consecutive poses.
 
@@ -364,6 +365,8 @@ def segment_collisions(
         As in :func:`holder_collisions`.
     tol : float, mm
         Sampling tolerance (> 0).
+    samples : optional, `segment_samples` of these tips, axes, tol and clearance
+        (computed here when None)
 
     Returns
     -------
@@ -377,22 +380,13 @@ def segment_collisions(
     """
     if not tol > 0.0:
         raise ValueError(f"tol must be > 0, got {tol}")
-    tips = np.asarray(tips, dtype=float).reshape(-1, 3)
-    axes = np.asarray(axes, dtype=float).reshape(-1, 3)
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    if tips.shape[0] < 2:
+    if samples is None:
+        samples = segment_samples(cutter, tips, axes, tol=tol, clearance=clearance)
+    if samples is None:
         return []
+    st, sa, mv, frac = samples
     c = float(clearance)
-    rad, _, z1 = _stack(cutter, c)
-    top = z1[-1] if z1.size else cutter.length + c
-    reach = np.hypot(max(top, cutter.length + c), max(rad.max(initial=0.0), cutter.radius + c))
-    move = np.linalg.norm(np.diff(tips, axis=0), axis=1) + _axis_angles(axes) * reach
-    counts = np.maximum(1, np.ceil(move / (2.0 * tol) - 1e-12)).astype(np.int64)
-    st, sa = subdivide(tips, axes, counts)
-    # sample -> (move, fraction); the last sample is the end of the last move
-    mv = np.append(np.repeat(np.arange(counts.size), counts), counts.size - 1)
-    start = np.cumsum(counts) - counts
-    frac = np.append((np.arange(st.shape[0] - 1) - start[mv[:-1]]) / counts[mv[:-1]], 1.0)
     pose, seg, pt, depth, count = _hits(cutter, st, sa, points, tree, c + tol, shank_from, kernel)
     if pose.size == 0:
         return []
@@ -408,6 +402,36 @@ def segment_collisions(
         }
         for i, k, j, d, n, r in zip(mv_, seg_, pt_, depth_, count_, rows, strict=True)
     ]
+
+
+def segment_samples(cutter: Cutter, tips, axes, *, tol: float, clearance: float = 0.0):
+    """The samples `segment_collisions` checks along the moves between the poses.
+
+    They depend on the tool, the poses, ``tol`` and ``clearance`` only, not on the
+    points: a caller checking several objects along the same poses computes them
+    once and passes them as ``samples``.
+
+    Returns
+    -------
+    (tips, axes, move, frac) or None (fewer than two poses): the sample poses
+    (s, 3) each, and per sample the index of its move and its fraction along it.
+    """
+    tips = np.asarray(tips, dtype=float).reshape(-1, 3)
+    axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+    if tips.shape[0] < 2:
+        return None
+    c = float(clearance)
+    rad, _, z1 = _stack(cutter, c)
+    top = z1[-1] if z1.size else cutter.length + c
+    reach = np.hypot(max(top, cutter.length + c), max(rad.max(initial=0.0), cutter.radius + c))
+    move = np.linalg.norm(np.diff(tips, axis=0), axis=1) + _axis_angles(axes) * reach
+    counts = np.maximum(1, np.ceil(move / (2.0 * tol) - 1e-12)).astype(np.int64)
+    st, sa = subdivide(tips, axes, counts)
+    # sample -> (move, fraction); the last sample is the end of the last move
+    mv = np.append(np.repeat(np.arange(counts.size), counts), counts.size - 1)
+    start = np.cumsum(counts) - counts
+    frac = np.append((np.arange(st.shape[0] - 1) - start[mv[:-1]]) / counts[mv[:-1]], 1.0)
+    return st, sa, mv, frac
 
 
 def mesh_surface_points(mesh, spacing: float) -> np.ndarray:

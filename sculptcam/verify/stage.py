@@ -70,7 +70,13 @@ from sculptcam.machine import load_machine
 from sculptcam.tool import job_tool, part_name
 from sculptcam.verify import check
 from sculptcam.verify import simulate as sim
-from sculptcam.verify.collide import SHANK, mesh_surface_points, point_tree, segment_collisions
+from sculptcam.verify.collide import (
+    SHANK,
+    mesh_surface_points,
+    point_tree,
+    segment_collisions,
+    segment_samples,
+)
 
 #: gouge depth beyond which a program is unsafe (mm), the issue's 0.005 mm
 GOUGE_TOL = 0.005
@@ -386,6 +392,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
     radius = tool_reach(cutter, settings.collision_tol) + COLLISION_STEP
     found = {}
     n_obstacle = 0
+    samples = {}  # the check's samples of a run of poses: the same for every object
     for name, points, shank_from in objects:
         if points.shape[0] == 0:
             continue
@@ -396,6 +403,10 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
         for k in range(poses.chains.size - 1):
             sl = poses.chain(k)
             for a, b in _near_runs(poses.tips[sl], lo, hi, radius):
+                if (k, a, b) not in samples:
+                    samples[k, a, b] = segment_samples(
+                        cutter, poses.tips[sl][a:b], poses.axes[sl][a:b], tol=settings.collision_tol
+                    )
                 hits = segment_collisions(
                     cutter,
                     poses.tips[sl][a:b],
@@ -404,6 +415,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
                     tol=settings.collision_tol,
                     shank_from=shank_from,
                     tree=tree,
+                    samples=samples[k, a, b],
                 )
                 for h in hits:
                     pose = sl.start + a + h["move"] + 1
