@@ -375,3 +375,33 @@ def test_an_unsafe_program_is_withheld_with_pictures_drawn_alongside(first, tmp_
         run_job(job, out, settings=_small(job), keep_unsafe=True)
     assert (out / "program.UNSAFE.ngc").is_file() and not (out / "program.ngc").exists()
     assert _left_over(out) == []
+
+
+# --------------------------------------------------------------------------
+# the collision check's samples shared between objects
+
+
+def test_shared_samples_give_the_records_of_samples_made_per_object():
+    from sculptcam.geometry.cutter import Cutter, HolderSegment
+    from sculptcam.verify.collide import segment_collisions, segment_samples
+
+    cutter = Cutter(4.0, 1.0, 25.0, holder=(HolderSegment(6.0, 8.0), HolderSegment(12.0, 30.0)))
+    rng = np.random.default_rng(17)
+    tips = np.cumsum(rng.normal(scale=1.5, size=(60, 3)), axis=0) + [0.0, 0.0, 10.0]
+    axes = rng.normal(size=(60, 3)) * 0.4 + [0.0, 0.0, 1.0]
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    objects = [
+        rng.uniform([-30, -30, 20], [30, 30, 70], (4000, 3)),  # through the holder
+        rng.uniform([-30, -30, 0], [30, 30, 40], (3000, 3)),  # the tool body's reach
+    ]
+    samples = segment_samples(cutter, tips, axes, tol=0.05)
+    n_hits = 0
+    for points, shank_from in zip(objects, (None, 0.0), strict=True):
+        own = segment_collisions(cutter, tips, axes, points, tol=0.05, shank_from=shank_from)
+        shared = segment_collisions(
+            cutter, tips, axes, points, tol=0.05, shank_from=shank_from, samples=samples
+        )
+        assert shared == own
+        n_hits += len(own)
+    assert n_hits > 20
+    assert segment_samples(cutter, tips[:1], axes[:1], tol=0.05) is None
