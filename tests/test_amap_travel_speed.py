@@ -156,10 +156,8 @@ def test_near_the_pole_and_the_upright_threshold_equal_the_reference(name):
         ref, fast = _both(reach, points, frames, lam, theta)
         assert ref.any()
         assert np.array_equal(ref, fast)
-        unsure = travel_compiled(reach, CUTTER, points, frames, lam, theta)[1]
-        # up to 1e-9 rad the tip's radial direction is uncertain; at 1e-7 only
-        # the axis' azimuth near the pole
-        assert unsure.all() if tiny < 1e-8 else (unsure[:4].all() and not unsure[5:].any())
+        # the tip's radial direction is uncertain there
+        assert travel_compiled(reach, CUTTER, points, frames, lam, theta)[1].all()
 
 
 def _postures(rng, m):
@@ -264,3 +262,17 @@ def test_compiled_lg_equals_the_reference_on_random_and_border_line_curvatures()
         # the border-line rows do flip within the grid (they are border lines)
         ref = lg_mask(cutter, k1[:40], k2[:40], lam, theta, kt, compiled=False)
         assert ref.any() and not ref.all()
+
+
+def test_nan_points_and_frames_are_unreachable_as_in_the_reference():
+    reach = MachineReach(M, (3.0, -4.0, 12.0), 20.0, 5.0)
+    rng = np.random.default_rng(9)
+    points = np.c_[rng.uniform(-60, 60, 4), rng.uniform(-60, 60, 4), rng.uniform(-20, 40, 4)]
+    frames = _random_frames(rng, 4)
+    points[1, 0] = np.nan
+    frames[2, 0, 1] = np.nan
+    lam, theta = np.radians([0.0, 10.0, 45.0]), np.radians([0.0, 90.0, 200.0])
+    with np.errstate(invalid="ignore"):
+        ref, fast = _both(reach, points, frames, lam, theta)
+    assert ref[[0, 3]].any() and not ref[[1, 2]].any()
+    assert np.array_equal(ref, fast)

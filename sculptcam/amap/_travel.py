@@ -51,7 +51,7 @@ def travel_kernel(
 
     Only where ``out`` is True on entry (the ``where`` mask). Branch N of the
     inverse (A = −tilt, C = φ = atan2(−vx, −vy)) has cos C = −vy/h,
-    sin C = −vx/h (h = |V_xy|; C = 0 at the pole, h = 0), cos A = vz,
+    sin C = −vx/h (h = |V_xy|; C = 0 exactly at the pole), cos A = vz,
     sin A = −√((1 − vz)(1 + vz)); branch P (A = +tilt, C = φ + π) the
     opposite C and A signs. These are the reference's cos(atan2(…)),
     sin(acos(…)) to a few ulps, so X, Y, Z differ from the reference's by
@@ -59,11 +59,14 @@ def travel_kernel(
     their limits, or one of them more than it outside, is decided as the
     reference decides it (``box``, see `xyz_box`); A is decided on vz
     (``a_band``, see `a_bands`); C only when not ``c_free`` (its travel
-    spans less than a turn plus the slack). A point with any posture in doubt
-    is flagged in ``unsure`` (the caller computes it the numpy way).
+    spans less than a turn plus the slack). In doubt too: postures near the
+    pole (h or sin A under 1e-7 |q|: there V's own rounding turns C enough to
+    move X, Y, Z by the slack) and near the CL formula's n ∥ V threshold
+    (|n − (n·V)V| between 1e-13 and 1e-6 (R − r_f)). A point with any posture
+    in doubt is flagged in ``unsure`` (the caller computes it the numpy way).
     """
     m = points.shape[0]
-    # The angles' sines and cosines once (the same calls, so the same values).
+    # The grid angles' sines and cosines once per call.
     cts = np.empty(theta.size)
     sts = np.empty(theta.size)
     for j in range(theta.size):
@@ -104,7 +107,7 @@ def travel_kernel(
                 # The reference's n ∥ V test is |perp| ≤ 1e-12; near it, or where
                 # perp's rounding (~1e-16) turns its direction by more than the
                 # slack allows, the tip is not certain
-                if pn > 1e-13 and (pn < 1e-11 or pn < 1e-8 * (R - rf)):
+                if pn > 1e-13 and (pn < 1e-11 or pn < 1e-6 * (R - rf)):
                     doubt = True
                     break
                 f = (R - rf) / pn if pn > 1e-12 else 0.0
@@ -156,15 +159,14 @@ def travel_kernel(
                         if c_ok < 0:
                             continue
                         unsure_b = unsure_b or c_ok == 0
+                    # (written so that NaN is a doubt, never a decision)
                     if (
-                        unsure_b
-                        or x <= xi0 or x >= xi1 or y <= yi0 or y >= yi1
-                        or z <= zi0 or z >= zi1
+                        not unsure_b
+                        and xi0 < x < xi1 and yi0 < y < yi1 and zi0 < z < zi1
                     ):  # fmt: skip
-                        cell_doubt = True
-                    else:
                         ok = True
                         break
+                    cell_doubt = True
                 if cell_doubt and not ok:
                     doubt = True
                     break
