@@ -186,3 +186,27 @@ def test_feasible_cell_axes_are_axes_from_local(random_field):
             ref = f.samples.frames[around[i, 0]] if frame is None else frame
             want = axes_from_local(ref, f.lam_grid[lb], f.theta[tb])
             assert same_bits(feasible_cell_axes(f, int(around[i, 0]), frame, also), want)
+
+
+def test_batched_smaps_are_the_single_ones(random_field):
+    from sculptcam.toolpath.smap import smap_at, smaps_at
+
+    f = random_field
+    smp = f.samples
+    rng = np.random.default_rng(37)
+    i = rng.integers(0, smp.m, 70)
+    # on samples (the exact-neighbour weights), near them, and a lone far point
+    # (no neighbour within d0: the nearest few)
+    points = smp.points[i] + np.where(np.arange(70)[:, None] < 10, 0.0, 0.4) * rng.normal(
+        size=(70, 3)
+    )
+    points[-1] = smp.points.max(axis=0) + 50.0
+    normals = unit(smp.normals[i] + rng.normal(scale=0.02, size=(70, 3)))
+    for chunk in (1, 16, 64):
+        got = smaps_at(f, points, normals, 2.5, chunk=chunk)
+        assert len(got) == len(points)
+        for p, n, sm in zip(points, normals, got, strict=True):
+            ref = smap_at(f, p, n, 2.5)
+            assert sm.d0 == ref.d0
+            assert same_bits(sm.beta, ref.beta) and same_bits(sm.pcr, ref.pcr)
+    assert smaps_at(f, np.zeros((0, 3)), np.zeros((0, 3)), 2.5) == []

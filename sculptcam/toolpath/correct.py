@@ -31,7 +31,7 @@ import numpy as np
 
 from sculptcam.toolpath.plan import PlanContext
 from sculptcam.toolpath.posture import beta_of
-from sculptcam.toolpath.smap import TIE_FRACTION, TIE_PCR, smap_at, wrap
+from sculptcam.toolpath.smap import TIE_FRACTION, TIE_PCR, smap_at, smaps_at, wrap
 from sculptcam.toolpath.surfwalk import Sections, longest_chord, subdivide
 
 ARC_SAMPLES = 9
@@ -172,18 +172,30 @@ def rh_lh(
         beta_o = float(arc[tied[np.argmin(np.abs(wrap(arc[tied] - heading)))]])
         p_prev_prev = p_prev
         s_new[k] = _s_toward(ctx, sec, k, lo[k], hi[k], p_prev, beta_o)
-    # LH: k = m-1 … 0, each toward the corrected next point
+    # LH: k = m-1 … 0, each toward the corrected next point. The S-maps at the
+    # candidate and at the ΔW_m point do not depend on the corrections: all of them
+    # at once (`smaps_at`, the same maps as one by one)
+    lh = [k for k in range(m - 1, -1, -1) if not hi[k] - lo[k] < 1e-9]
+    ends, maps = {}, {}
+    if lh:
+        for k in lh:
+            uvc = _at_row(sec, k, np.array([hi[k], lo[k]]))
+            ends[k] = (ctx.patch.points(uvc), normals_at(uvc))
+        both = smaps_at(
+            ctx.field,
+            np.concatenate([ends[k][0] for k in lh]),
+            np.concatenate([ends[k][1] for k in lh]),
+            R,
+        )
+        maps = {k: (both[2 * j], both[2 * j + 1]) for j, k in enumerate(lh)}
     for k in range(m - 1, -1, -1):
         if hi[k] - lo[k] < 1e-9:
             s_new[k] = hi[k]
             continue
         p_next = point(k + 1, s_new[k + 1])
-        uvc = _at_row(sec, k, np.array([hi[k], lo[k]]))
-        pc, pp = ctx.patch.points(uvc)
-        nc, npr = normals_at(uvc)
+        pc, pp = ends[k][0]
         bc, bp = float(beta_of(p_next - pc)), float(beta_of(p_next - pp))
-        smc = smap_at(ctx.field, pc, nc, R)
-        smp = smap_at(ctx.field, pp, npr, R)
+        smc, smp = maps[k]
         vc, _ = smc.best(center=bc)
         vp, _ = smp.best(center=bp)
         a0, a1 = float(wrap(bc - vc)), float(wrap(bp - vp))

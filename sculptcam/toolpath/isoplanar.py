@@ -36,7 +36,7 @@ from sculptcam.toolpath.adjacent import candidates, edge_passes
 from sculptcam.toolpath.correct import step_forward
 from sculptcam.toolpath.plan import PlanContext, station_index
 from sculptcam.toolpath.posture import sample_axes, tangent_from_beta
-from sculptcam.toolpath.smap import smap_at
+from sculptcam.toolpath.smap import smaps_at
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import cross, trace_sections, unit
 
@@ -66,8 +66,8 @@ def best_direction(ctx: PlanContext, limit: int = DIRECTION_SAMPLES):
     idx = thinned(smp.shape, limit) if smp.shape[0] * smp.shape[1] == smp.m else np.arange(smp.m)
     grid = np.radians(np.arange(360.0))
     total = np.zeros(grid.size)
-    for i in idx:
-        sm = smap_at(ctx.field, smp.points[i], smp.normals[i], ctx.cutter.radius)
+    # the S-maps in batches (`smaps_at`: the same maps as one by one), summed in order
+    for sm in smaps_at(ctx.field, smp.points[idx], smp.normals[idx], ctx.cutter.radius):
         total += sm.along(grid)
     curve = total / max(1, idx.size)
     # ties (within round-off, 1e-12 /mm: a plane's PCR is 0 in every direction) go

@@ -154,6 +154,77 @@ def smap_at(
     return SMap(beta[order], pcr[order], d0)
 
 
-def smaps_at(field, points, normals, cutter_radius) -> list[SMap]:
-    """`smap_at` for each row of ``points`` (N, 3), ``normals`` (N, 3)."""
-    return [smap_at(field, p, n, cutter_radius) for p, n in zip(points, normals, strict=True)]
+def smaps_at(field, points, normals, cutter_radius, chunk: int = 64) -> list[SMap]:
+    """`smap_at` for each row of ``points`` (N, 3), ``normals`` (N, 3), the same S-maps
+    to the bit: each point's neighbourhood is found as `smap_at` finds it, and the
+    postures of all points' directions are blended in one batch (every step is row by
+    row, so batching changes no value; ``chunk`` points at a time bound the memory).
+    Where the planners need many S-maps at known points (the LH correction, the
+    iso-planar direction search) this saves the per-call overhead of ~100 small
+    array operations per S-map."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    normals = np.asarray(normals, dtype=float).reshape(-1, 3)
+    out: list[SMap] = []
+    for a in range(0, len(points), chunk):
+        out += _smaps(field, points[a : a + chunk], normals[a : a + chunk], cutter_radius)
+    return out
+
+
+def _smaps(field: PostureField, points, normals, cutter_radius) -> list[SMap]:
+    samples = field.samples
+    if len(points) == 0:
+        return []
+    _, nearest = field.tree.query(points)
+    nearest = np.atleast_1d(nearest)
+    d0s = [neighbourhood_radius(samples.k_max[i], samples.k_min[i], cutter_radius) for i in nearest]
+    balls = field.tree.query_ball_point(points, np.array(d0s), return_sorted=False)
+    nd_all, ni_all = field.tree.query(points, k=field.neighbours)
+    nd_all = np.asarray(nd_all).reshape(len(points), -1)
+    ni_all = np.asarray(ni_all).reshape(len(points), -1)
+    idxs, rels, dists = [], [], []
+    for point, d0, ball in zip(points, d0s, balls, strict=True):
+        # as `smap_at` (same steps on the same arrays)
+        idx = np.asarray(ball, dtype=int)
+        rel = samples.points[idx] - point
+        dist = np.linalg.norm(rel, axis=1)
+        keep = dist > 1e-9
+        ring = keep & (dist >= 0.5 * d0)
+        if np.count_nonzero(ring) >= MIN_RING:
+            keep = ring
+        idx, rel, dist = idx[keep], rel[keep], dist[keep]
+        if idx.size > MAX_NODES:
+            order = np.argsort(idx, kind="stable")
+            pick = order[np.linspace(0, idx.size - 1, MAX_NODES).round().astype(int)]
+            idx, rel, dist = idx[pick], rel[pick], dist[pick]
+        if idx.size == 0:
+            dd, idx = field.tree.query(point, k=min(MIN_RING + 1, samples.m))
+            idx = np.atleast_1d(idx)[np.atleast_1d(dd) > 1e-9]
+            rel = samples.points[idx] - point
+            dist = np.linalg.norm(rel, axis=1)
+        idxs.append(idx)
+        rels.append(rel)
+        dists.append(dist)
+    sizes = np.array([len(i) for i in idxs])
+    idx = np.concatenate(idxs)
+    rel = np.concatenate(rels)
+    dist = np.concatenate(dists)
+    normal = np.repeat(normals, sizes, axis=0)
+    beta = beta_of(rel)
+    dirs = tangent_from_beta(normal, beta)
+    nd = np.repeat(nd_all, sizes, axis=0)
+    ni = np.repeat(ni_all, sizes, axis=0)
+    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=normal)
+    nj = samples.normals[idx]
+    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
+    Vj = sample_axes(field, idx, dirs_j)
+    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
+    out = []
+    for d0, b, p in zip(
+        d0s,
+        np.split(beta, np.cumsum(sizes)[:-1]),
+        np.split(pcr, np.cumsum(sizes)[:-1]),
+        strict=True,
+    ):
+        order = np.lexsort((p, b))
+        out.append(SMap(b[order], p[order], d0))
+    return out
