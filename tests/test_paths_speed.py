@@ -210,3 +210,29 @@ def test_batched_smaps_are_the_single_ones(random_field):
             assert sm.d0 == ref.d0
             assert same_bits(sm.beta, ref.beta) and same_bits(sm.pcr, ref.pcr)
     assert smaps_at(f, np.zeros((0, 3)), np.zeros((0, 3)), 2.5) == []
+
+
+def test_coverage_test_is_the_per_point_loop():
+    from scipy.spatial import cKDTree
+
+    from sculptcam.toolpath.adjacent import Coverage
+
+    rng = np.random.default_rng(41)
+    cov = Coverage()
+    P = rng.uniform(0.0, 50.0, size=(400, 3))
+    r = rng.uniform(0.5, 4.0, size=400)
+    ids = rng.integers(0, 6, size=400)
+    cov._all, cov._tree = (P, r, ids), cKDTree(P)
+    q = rng.uniform(-5.0, 55.0, size=(300, 3))
+    for exclude in (-1, 0, 3):
+        want = np.zeros(len(q), dtype=bool)  # the loop `covered` was
+        for i, idx in enumerate(cov._tree.query_ball_point(q, float(r.max()))):
+            if idx:
+                idx = np.asarray(idx)
+                ok = (ids[idx] != exclude) & (np.linalg.norm(P[idx] - q[i], axis=1) <= r[idx])
+                want[i] = bool(ok.any())
+        got = cov.covered(q, exclude)
+        assert 0.1 < want.mean() < 0.9
+        assert np.array_equal(got, want)
+    assert not Coverage().covered(q, 0).any()
+    assert cov.covered(np.zeros((0, 3)), 0).shape == (0,)

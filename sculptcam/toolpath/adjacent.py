@@ -189,11 +189,17 @@ class Coverage:
         if self._tree is None:
             return out
         P, r, ids = self._all
-        for i, idx in enumerate(self._tree.query_ball_point(points, float(r.max()))):
-            if idx:
-                idx = np.asarray(idx)
-                ok = (ids[idx] != exclude) & (np.linalg.norm(P[idx] - points[i], axis=1) <= r[idx])
-                out[i] = bool(ok.any())
+        lists = self._tree.query_ball_point(points, float(r.max()))
+        sizes = np.array([len(idx) for idx in lists], dtype=int)
+        if not sizes.any():
+            return out
+        # every (point, disc) pair at once: the same distances row by row
+        idx = np.concatenate([np.asarray(i, dtype=int) for i in lists])
+        owner = np.repeat(np.arange(len(points)), sizes)
+        ok = (ids[idx] != exclude) & (
+            np.linalg.norm(P[idx] - np.asarray(points)[owner], axis=1) <= r[idx]
+        )
+        out[np.unique(owner[ok])] = True
         return out
 
 

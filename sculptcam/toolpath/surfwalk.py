@@ -381,13 +381,15 @@ def trace_sections(
     for k in range(1, k_steps + 1):
         rows = np.flatnonzero(active)
         if rows.size:
-            h = np.minimum(step, length[rows] - s[rows])
-            gr = patch.local(uv[rows])
-            t = unit(cross(gr["n"], plane_n[rows]))
-            t *= np.where(np.sum(t * tangent[rows], axis=-1) < 0, -1.0, 1.0)[:, None]
+            # every row still marching (the usual case): views instead of copies
+            sel = slice(None) if rows.size == n_rows else rows
+            h = np.minimum(step, length[sel] - s[sel])
+            gr = patch.local(uv[sel])
+            t = unit(cross(gr["n"], plane_n[sel]))
+            t *= np.where(np.sum(t * tangent[sel], axis=-1) < 0, -1.0, 1.0)[:, None]
             duv = patch.to_uv_direction(gr, t * h[:, None])
-            raw = uv[rows] + duv
-            cand = _project_fixed(patch, patch.clip(raw), plane_p[rows], plane_n[rows], gr)
+            raw = uv[sel] + duv
+            cand = _project_fixed(patch, patch.clip(raw), plane_p[sel], plane_n[sel], gr)
             leaving = ~patch.inside(raw) | np.any((cand <= patch.lo) | (cand >= patch.hi), axis=1)
             new = cand
             stop = np.zeros(rows.size, dtype=bool)
@@ -401,12 +403,12 @@ def trace_sections(
                 new[o] = np.where(crossed[:, None], bnd, cand[o])
                 stop[o] = crossed
             new_pt = patch.points(new)
-            chord = np.linalg.norm(new_pt - pt[rows], axis=-1)
-            tangent[rows] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[rows]), tangent[rows])
-            s[rows] += chord
-            uv[rows], pt[rows] = new, new_pt
-            hit[rows] |= stop
-            done = stop | (s[rows] >= length[rows] - 1e-12) | (chord < 1e-12)
+            chord = np.linalg.norm(new_pt - pt[sel], axis=-1)
+            tangent[sel] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[sel]), tangent[sel])
+            s[sel] += chord
+            uv[sel], pt[sel] = new, new_pt
+            hit[sel] |= stop
+            done = stop | (s[sel] >= length[sel] - 1e-12) | (chord < 1e-12)
             active[rows[done]] = False
         S_all[:, k], UV[:, k], P[:, k] = s, uv, pt
     scale = 1e-12 * np.maximum(1.0, np.abs(patch.bounds).max(axis=1))
