@@ -3,7 +3,11 @@
 Why: `stripwidth.widths` traces the cutter's outline at 97 angles and bisects
 24 times per side; numpy does each of those steps as ~20 small array calls, and
 the planners call it ~3 000 times on a chair-seat plan with a few dozen points
-each (10–15 s of call overhead). Here each point is traced in one loop.
+each (10–15 s of call overhead). Here each point is traced in one loop
+(`crossings`). Likewise the A-map cell test `posture._feasible_one`, ~46 000
+calls of ~40 small array operations each, after its angles (`feasible_cells`).
+What stays in numpy: ``arccos`` and ``arctan2``, whose float64 ufuncs here are
+SIMD implementations that differ from libm's in the last bit.
 
 Bit-identity (the plans must not change by one bit): every expression keeps
 numpy's order of operations, including its sums over three components, which
