@@ -41,7 +41,9 @@ stays the same, the near stage and pass 1 shrink. `seed_cells` gets part of
 that from the previous grid point's blockers (``hint``). Taken as they are,
 they settle ~83 % of the blocked cells; carried along with the contact
 (`carry_hint`: the blocker's place relative to the contact, in the
-contact's own frame, then the nearest node of the part's grid) ~90 %. The
+contact's own frame, then the nearest node of the part's grid) ~90 %, and
+~97 % when a cell also tries the carried blockers of the 4 cells around it
+(the blocked set moves by about a cell between neighbours). The
 far-stage ones are tested first, before the near stage, so that the cells
 they settle skip it; their GC label is then tentative where a near point
 would block them too, and `_relabel` runs the near stage alone on the
@@ -485,7 +487,7 @@ def seed_cells(
     npoints, nshrink, nobstacle, points, shrink, obstacle,
     hint, near, settled, rg, gc, who, tent,
 ):  # fmt: skip
-    """Test, at each open cell with λ > 0, the point that blocked it at a neighbour.
+    """Test, at each open cell with λ > 0, what blocked it and 4 cells by it at a neighbour.
 
     ``hint`` (k, n) int64 is a neighbour's ``who`` (`point_kernel`; < 0: no
     point); only near-stage points (``near``) or only far-stage points are
@@ -509,74 +511,107 @@ def seed_cells(
     count = 0
     for j in range(k):
         for i in range(1, n):
-            code = hint[j, i]
-            if code < 0 or settled[j, i] or (code & 1) != near:
+            if settled[j, i]:
                 continue
-            q = code >> 1
-            cl = cosl[i]
-            sl = sinl[i]
-            if code & 1:
-                # Near stage: the exact cutting part (see point_kernel).
-                qx, qy, qh = _local(P, F, npoints[q])
-                sh = nshrink[q]
-                if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+            # The cell's own hint first, then those of the cells around it
+            # (λ ± 1 step, θ ± 1 bin): where the blocked set moved by a cell
+            # between the neighbours, its edge is blocked here by the point
+            # that blocked the edge there.
+            own = hint[j, i]
+            for t in range(5):
+                if t == 0:
+                    code = own
+                elif t == 1:
+                    code = hint[j, i - 1] if i > 1 else -1
+                elif t == 2:
+                    code = hint[j, i + 1] if i + 1 < n else -1
+                elif t == 3:
+                    code = hint[j - 1 if j > 0 else k - 1, i]
+                else:
+                    code = hint[j + 1 if j + 1 < k else 0, i]
+                if code < 0 or (code & 1) != near or (t > 0 and code == own):
                     continue
-                qb = -qx * st[j] + qy * ct[j]
-                if abs(qb) >= R - sh:
+                kind = _hint_kind(
+                    code, j, i, P, F, ct, st, cosl, sinl, R, r, L, Rp, rects, hw, r_near,
+                    npoints, nshrink, nobstacle, points, shrink, obstacle,
+                )  # fmt: skip
+                if kind == 0:
                     continue
-                qa = qx * ct[j] + qy * st[j]
-                qc = qh - r
-                hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
-                clo = -r + sh - 1e-9
-                chi = L - r - sh + 1e-9
-                cp = qa * sl + qc * cl
-                if cp < clo or cp > chi:
-                    continue
-                ap = qa * cl - qc * sl
-                if abs(ap + Rp) > hwq:
-                    continue
-                rr = r - sh + 1e-9
-                rr2 = rr * rr if rr > 0.0 else math.inf
-                if _corner_miss(ap + Rp, qb, cp, Rp, rr2):
-                    continue
-                if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
-                    settled[j, i] = True
-                    who[j, i] = code
-                    count += 1
-                    if nobstacle[q]:
-                        gc[j, i] = True
-                    else:
-                        rg[j, i] = True
-            else:
-                # Far stage: flank and holder cylinders (see point_kernel).
-                qx, qy, qh = _local(P, F, points[q])
-                is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
-                qb = -qx * st[j] + qy * ct[j]
-                g = -shrink[q]
-                first = 1 if is_rg else 0
-                any_ = False
-                for t in range(T):
-                    rad = rects[t, 0] + g
-                    hw2 = rad * rad - qb * qb
-                    if t < first or hw2 < 0.0 or rad <= 0.0:
-                        hw[t] = -1.0
-                    else:
-                        hw[t] = math.sqrt(hw2)
-                        any_ = True
-                if not any_:
-                    continue
-                qa = qx * ct[j] + qy * st[j]
-                qc = qh - r
-                if _inside(qa, qc, g, cl, sl, rects, hw, Rp):
-                    settled[j, i] = True
-                    who[j, i] = code
+                settled[j, i] = True
+                who[j, i] = code
+                count += 1
+                if kind == 1:
+                    rg[j, i] = True
+                else:
+                    gc[j, i] = True
+                if not near:
                     tent[j, i] = True
-                    count += 1
-                    if is_rg:
-                        rg[j, i] = True
-                    else:
-                        gc[j, i] = True
+                break
     return count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _hint_kind(
+    code, j, i, P, F, ct, st, cosl, sinl, R, r, L, Rp, rects, hw, r_near,
+    npoints, nshrink, nobstacle, points, shrink, obstacle,
+):  # fmt: skip
+    """Whether hint point ``code`` blocks cell (j, i) as `point_kernel` tests it.
+
+    Returns 0 (no), 1 (RG) or 2 (GC).
+    """
+    T = rects.shape[0]
+    q = code >> 1
+    cl = cosl[i]
+    sl = sinl[i]
+    if code & 1:
+        # Near stage: the exact cutting part (see point_kernel).
+        qx, qy, qh = _local(P, F, npoints[q])
+        sh = nshrink[q]
+        if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
+            return 0
+        qb = -qx * st[j] + qy * ct[j]
+        if abs(qb) >= R - sh:
+            return 0
+        qa = qx * ct[j] + qy * st[j]
+        qc = qh - r
+        hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
+        clo = -r + sh - 1e-9
+        chi = L - r - sh + 1e-9
+        cp = qa * sl + qc * cl
+        if cp < clo or cp > chi:
+            return 0
+        ap = qa * cl - qc * sl
+        if abs(ap + Rp) > hwq:
+            return 0
+        rr = r - sh + 1e-9
+        rr2 = rr * rr if rr > 0.0 else math.inf
+        if _corner_miss(ap + Rp, qb, cp, Rp, rr2):
+            return 0
+        if _cutter_sd(math.hypot(ap + Rp, qb), cp + r, R, r, L) < -sh:
+            return 2 if nobstacle[q] else 1
+        return 0
+    # Far stage: flank and holder cylinders (see point_kernel).
+    qx, qy, qh = _local(P, F, points[q])
+    is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
+    qb = -qx * st[j] + qy * ct[j]
+    g = -shrink[q]
+    first = 1 if is_rg else 0
+    any_ = False
+    for t in range(T):
+        rad = rects[t, 0] + g
+        hw2 = rad * rad - qb * qb
+        if t < first or hw2 < 0.0 or rad <= 0.0:
+            hw[t] = -1.0
+        else:
+            hw[t] = math.sqrt(hw2)
+            any_ = True
+    if not any_:
+        return 0
+    qa = qx * ct[j] + qy * st[j]
+    qc = qh - r
+    if _inside(qa, qc, g, cl, sl, rects, hw, Rp):
+        return 1 if is_rg else 2
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
