@@ -180,6 +180,17 @@ def _early_pictures(job, out, names, samples, amap, context, tp, write_maps) -> 
             title=f"{job.name} ({tp.strategy})",
         )
 
+    draw = {names["paths_png"]: paths_png}
+    if write_maps:
+        draw.update(_map_pictures(job, out, names, samples, amap, context))
+    return draw
+
+
+def _map_pictures(job, out, names, samples, amap, context) -> dict:
+    """{file name: draw(path)} of the A-map and S-map pictures at the representative
+    point: they need the samples and the A-map only."""
+    from sculptcam.verify import plots
+
     def amap_png(path):
         from sculptcam.amap.stage import amap_at, plot_point
 
@@ -204,11 +215,7 @@ def _early_pictures(job, out, names, samples, amap, context, tp, write_maps) -> 
             best=best,
         )
 
-    draw = {names["paths_png"]: paths_png}
-    if write_maps:
-        draw[names["amap_png"]] = amap_png
-        draw[names["smap_png"]] = smap_png
-    return draw
+    return {names["amap_png"]: amap_png, names["smap_png"]: smap_png}
 
 
 def _late_pictures(job, names, tp, settings, machine, points, remaining, grid, joints, kind):
@@ -282,10 +289,15 @@ def _existing_maps(out, names, write_maps) -> list:
 
 
 def _picture_worker(staging, early, late, recv, send):
-    """Forked: draw ``early`` into ``staging``, then ``late(*data)`` once the
-    verification has sent its arrays (received by a thread meanwhile)."""
+    """Forked: draw ``early`` into ``staging``, then (unless ``late`` is None)
+    ``late(*data)`` once the verification has sent its arrays (received by a
+    thread meanwhile)."""
     import threading
 
+    for name, draw in early.items() if late is None else ():
+        draw(staging / name)
+    if late is None:
+        return True
     send.close()  # the run's end: a run that is gone then reads as EOF here
     got = {}
 
@@ -314,15 +326,16 @@ class _ForkedPictures:
     where they are drawn in-process, so a run that fails or withholds leaves the
     same files as before. The same functions on the same arrays draw them."""
 
-    def __init__(self, out, early, late):
+    def __init__(self, out, early, late=None):
         import multiprocessing as mp
         import tempfile
 
         from sculptcam.verify.background import Background
 
         self.staging = Path(tempfile.mkdtemp(prefix=".pictures-", dir=out))
-        recv, self.send = mp.get_context("fork").Pipe(duplex=False)
-        self.names = list(early)
+        recv = self.send = None
+        if late is not None:  # the verification's arrays travel through a pipe
+            recv, self.send = mp.get_context("fork").Pipe(duplex=False)
         self.worker = Background(
             _picture_worker,
             self.staging,
@@ -333,7 +346,8 @@ class _ForkedPictures:
             what="pictures",
             fork=True,
         )
-        recv.close()
+        if recv is not None:
+            recv.close()
 
     def heights(self, blades, remaining, grid, moves):
         """`verify_program`'s ``on_heights``: the arrays of the late pictures."""
@@ -344,13 +358,13 @@ class _ForkedPictures:
         finally:
             self.send.close()
 
-    def commit(self, out, order) -> None:
-        """Wait for the worker and move its pictures into ``out`` in ``order``."""
+    def commit(self, out, names) -> None:
+        """Wait for the worker and move its pictures ``names`` into ``out``, in order."""
         import os
 
         try:
             self.worker.result()
-            for name in order:
+            for name in names:
                 os.replace(self.staging / name, out / name)
         finally:
             self.discard()
@@ -360,7 +374,7 @@ class _ForkedPictures:
         import shutil
 
         self.worker.cancel()
-        if not self.send.closed:
+        if self.send is not None and not self.send.closed:
             self.send.close()
         shutil.rmtree(self.staging, ignore_errors=True)
 
@@ -368,12 +382,13 @@ class _ForkedPictures:
 def _post_and_verify(
     job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap, context,
     settings, machine, boxes, surface, tool, write_maps, force, keep_unsafe, clock, say,
-    run_reused, pictures_ahead, failures,
+    run_reused, pictures_ahead, maps_ahead, failures,
 ):  # fmt: skip
     """One strategy from the post on (`run_job`): its RunResult, or None when the
     post refused (the reason appended to ``failures``). ``pictures_ahead``: the
     `_ForkedPictures` drawing this strategy's pictures alongside, or None (drawn
-    here after the verification)."""
+    here after the verification); ``maps_ahead``: the one drawing the A-map and
+    S-map pictures (when ``write_maps``), or None (``pictures_ahead`` draws them)."""
     from sculptcam.fileio import write_text
     from sculptcam.postproc.cldata import job_clearance_points
     from sculptcam.postproc.dialects import ProgramInfo
@@ -458,8 +473,13 @@ def _post_and_verify(
     ver = clock.stage("verify", do_verify)
     t0 = time.perf_counter()
     if pictures_ahead is not None:
-        pictures_ahead.commit(out, _picture_order(names, write_maps))
-        pictures = _picture_order(names, write_maps) + _existing_maps(out, names, write_maps)
+        order = _picture_order(names, write_maps)
+        if maps_ahead is None:
+            pictures_ahead.commit(out, order)
+        else:
+            pictures_ahead.commit(out, order[:3])
+            maps_ahead.commit(out, order[3:])
+        pictures = order + _existing_maps(out, names, write_maps)
     else:
         pictures = _pictures(
             job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps
@@ -584,71 +604,95 @@ def run_job(
     artifacts = {s: tp_stage.artifact(job, s) for s in strategies}
     todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
-    if len(todo) >= 2:
+    if todo:  # the planning context (made once; the S-map picture reads its posture field)
         context = tp_stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
+    # the A-map and S-map pictures need only the samples and the A-map: drawn
+    # alongside from here on (the paths stage has long stretches on one core)
+    maps_ahead = None
+    if maps and can_fork():
+        maps_ahead = _ForkedPictures(out, _map_pictures(job, out, first, samples, amap, context))
+    if len(todo) >= 2:
         ahead = _PlanAhead(job, out, todo[1], force, context)
 
-    for n_strategy, strategy in enumerate(strategies):
-        clock.times = dict(base_times)
-        names = names_for(job, strategy)
-        run_reused = {k: v for k, v in reused.items()}
+    try:
+        for n_strategy, strategy in enumerate(strategies):
+            clock.times = dict(base_times)
+            names = names_for(job, strategy)
+            run_reused = {k: v for k, v in reused.items()}
 
-        def do_paths(strategy=strategy, run_reused=run_reused):
-            nonlocal context
-            force_here, note = force, ""
-            if ahead is not None and strategy == ahead.strategy:
-                seconds = ahead.wait()
-                if seconds is not None:  # planned and written by the second process
-                    force_here, note = False, f", planned alongside in {seconds:.1f} s"
-            name, key = tp_stage.artifact(job, strategy)
-            current = not force_here and is_current(out / name, key)
-            if not current and context is None:
-                context = tp_stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
-            tp, r, path = tp_stage.paths_for(
-                job, out, strategy=strategy, force=force_here, context=context
-            )
-            run_reused["paths"] = r and not note
-            verb = "reused" if r and not note else "wrote"
-            return (tp, path), f"{verb} {path.name} ({tp.passes} passes{note})"
+            def do_paths(strategy=strategy, run_reused=run_reused):
+                nonlocal context
+                force_here, note = force, ""
+                if ahead is not None and strategy == ahead.strategy:
+                    seconds = ahead.wait()
+                    if seconds is not None:  # planned and written by the second process
+                        force_here, note = False, f", planned alongside in {seconds:.1f} s"
+                name, key = tp_stage.artifact(job, strategy)
+                current = not force_here and is_current(out / name, key)
+                if not current and context is None:
+                    context = tp_stage.make_context(
+                        surface, samples, amap, job.cutter, job.tolerances
+                    )
+                tp, r, path = tp_stage.paths_for(
+                    job, out, strategy=strategy, force=force_here, context=context
+                )
+                run_reused["paths"] = r and not note
+                verb = "reused" if r and not note else "wrote"
+                return (tp, path), f"{verb} {path.name} ({tp.passes} passes{note})"
 
-        tp, paths_path = clock.stage("paths", do_paths)
+            tp, paths_path = clock.stage("paths", do_paths)
 
-        def do_cl(tp=tp):
-            passes = [
-                (tp.cl[tp.pass_slice(k)], tp.axes[tp.pass_slice(k)]) for k in range(tp.passes)
-            ]
-            cl = ClPath.from_passes(passes)
-            return cl, f"{cl.passes} passes, {len(cl.tips)} CL points"
+            def do_cl(tp=tp):
+                passes = [
+                    (tp.cl[tp.pass_slice(k)], tp.axes[tp.pass_slice(k)]) for k in range(tp.passes)
+                ]
+                cl = ClPath.from_passes(passes)
+                return cl, f"{cl.passes} passes, {len(cl.tips)} CL points"
 
-        cl = clock.stage("cl", do_cl)
-        keys = stage_keys(dataclasses.replace(job, strategy=strategy))
-        write_maps = maps and not n_strategy
-        old = _read_json(out / names["report"])
-        # the pictures that need no verification are drawn alongside the post and
-        # the verification (unless this strategy's report is likely to be reused)
-        pictures_ahead = None
-        if can_fork() and not (
-            not force
-            and isinstance(old, dict)
-            and old.get("paths_key") == keys["paths"]
-            and all((out / f).is_file() for f in old.get("pictures", []))
-        ):
-            pictures_ahead = _ForkedPictures(
-                out,
-                _early_pictures(job, out, names, samples, amap, context, tp, write_maps),
-                functools.partial(_late_pictures, job, names, tp, settings, machine),
-            )
-        try:
-            result = _post_and_verify(
-                job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap,
-                context, settings, machine, boxes, surface, tool, write_maps, force,
-                keep_unsafe, clock, say, run_reused, pictures_ahead, failures,
-            )  # fmt: skip
-        finally:
-            if pictures_ahead is not None:
-                pictures_ahead.discard()  # only if not committed: nothing left behind
-        if result is not None:
-            results.append(result)
+            cl = clock.stage("cl", do_cl)
+            keys = stage_keys(dataclasses.replace(job, strategy=strategy))
+            write_maps = maps and not n_strategy
+            old = _read_json(out / names["report"])
+            # the pictures that need no verification are drawn alongside the post and
+            # the verification (unless this strategy's report is likely to be reused)
+            maps_here = maps_ahead if write_maps else None
+            pictures_ahead = None
+            if can_fork() and not (
+                not force
+                and isinstance(old, dict)
+                and old.get("paths_key") == keys["paths"]
+                and all((out / f).is_file() for f in old.get("pictures", []))
+            ):
+                pictures_ahead = _ForkedPictures(
+                    out,
+                    _early_pictures(
+                        job,
+                        out,
+                        names,
+                        samples,
+                        amap,
+                        context,
+                        tp,
+                        write_maps and maps_here is None,
+                    ),
+                    functools.partial(_late_pictures, job, names, tp, settings, machine),
+                )
+            try:
+                result = _post_and_verify(
+                    job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap,
+                    context, settings, machine, boxes, surface, tool, write_maps, force,
+                    keep_unsafe, clock, say, run_reused, pictures_ahead, maps_here, failures,
+                )  # fmt: skip
+            finally:
+                # whatever was not committed is dropped: nothing left behind
+                for worker in (pictures_ahead, maps_here):
+                    if worker is not None:
+                        worker.discard()
+            if result is not None:
+                results.append(result)
+    finally:
+        if maps_ahead is not None:
+            maps_ahead.discard()  # a no-op once committed
 
     # reports (with the Table-1 comparison when another strategy's current report exists)
     for res in results:
