@@ -262,7 +262,8 @@ def test_pictures_drawn_alongside_are_the_pictures_drawn_here(first, tmp_path, m
             {**r.report, "stage_times_s": None, "verify_times_s": None} for r in results
         ]
         assert _left_over(out) == []
-    assert started == [True, True]  # one worker per strategy, none when fork is refused
+    # the maps' worker, one per strategy; none when fork is refused
+    assert started == [True, True, True]
     assert files["forked"] == files["here"]
     assert reports["forked"] == reports["here"]
     assert reports["here"][0]["pictures"] == list(PICTURES)
@@ -340,8 +341,8 @@ def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeyp
     out = _seeded(folder, tmp_path / "broken")
     with pytest.raises(InputError, match="G2 is not supported"):
         run_job(job, out, settings=_small(job))
-    (pictures,) = started
-    assert not pictures.worker.proc.is_alive()
+    assert len(started) == 2  # the maps' worker and the strategy's
+    assert not any(pictures.worker.proc.is_alive() for pictures in started)
     assert _left_over(out) == [] and not any(out.glob("*.png"))
 
 
@@ -405,3 +406,28 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
         n_hits += len(own)
     assert n_hits > 20
     assert segment_samples(cutter, tips[:1], axes[:1], tol=0.05) is None
+
+
+def test_a_failed_paths_stage_stops_the_maps_worker(first, tmp_path, monkeypatch):
+    import sculptcam.run as run
+    from sculptcam.toolpath import stage as tp_stage
+
+    job, folder = first
+    started = []
+    real = run._ForkedPictures.__init__
+
+    def spy(self, *args):
+        real(self, *args)
+        started.append(self)
+
+    def broken(*_args, **_kwargs):
+        raise InputError("no passes", "paths.json")
+
+    monkeypatch.setattr(run._ForkedPictures, "__init__", spy)
+    monkeypatch.setattr(tp_stage, "paths_for", broken)
+    out = _seeded(folder, tmp_path / "broken")
+    with pytest.raises(InputError, match="no passes"):
+        run_job(job, out, settings=_small(job))
+    (maps,) = started
+    assert not maps.worker.proc.is_alive()
+    assert _left_over(out) == [] and not any(out.glob("*.png"))
