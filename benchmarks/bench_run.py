@@ -12,8 +12,16 @@ wall clock includes waiting for the CPU). Two measurements:
 * ``run`` — ``sculptcam.run.run_job`` on the job (default the chair seat) into
   a fresh folder, for the job's strategy or both; reports the stage times and
   the report numbers. Skipped with ``--verify-only``.
+* ``tail`` (``--tail DIR``) — the run after the A-map and the paths: a fresh
+  folder seeded with DIR's ``samples.npz``, ``amap.npz`` and paths files (reused
+  as current), so the post, the verification, the pictures and the writing run;
+  ``--serial`` also runs it with every forked worker refused
+  (``SCULPTCAM_SERIAL``: collision check and pictures in-process, the cut
+  simulation on one core) for a like-for-like comparison at the same load.
+  Wall seconds, CPU seconds of this process and of its (joined) workers.
 
     python benchmarks/bench_run.py [--job samples/chair_seat/job.yaml] [--both] [--verify-only]
+        [--tail DIR [--serial] [--repeat N]]
 """
 
 from __future__ import annotations
@@ -159,15 +167,80 @@ def bench_run(job, both: bool):
     return out
 
 
+def _tail_once(job, seed_dir, strategies):
+    import os
+    import resource
+    import shutil
+
+    from sculptcam.run import run_job
+
+    seed = Path(seed_dir)
+    with tempfile.TemporaryDirectory(prefix="sculptcam-tail-") as tmp:
+        for name in ("samples.npz", "amap.npz", "paths.json", "paths.isoplanar.json"):
+            if (seed / name).is_file() and (name != "paths.isoplanar.json" or len(strategies) > 1):
+                shutil.copy(seed / name, Path(tmp) / name)
+        kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0, c0 = time.perf_counter(), time.process_time()
+        results = run_job(job, tmp, strategies=strategies)
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
+        kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    workers = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
+    out = {
+        "tail_s": round(total, 3),
+        "cpu_s": round(cpu, 3),
+        "workers_cpu_s": round(workers, 3),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+    for res in results:
+        r = res.report
+        out[res.strategy] = {
+            "stage_times_s": {k: v for k, v in r["stage_times_s"].items() if k not in ("amap",)},
+            "verify_times_s": r["verify_times_s"],
+        }
+    return out
+
+
+def bench_tail(job, seed_dir, both: bool, serial: bool, repeat: int):
+    """The run with the A-map and the paths reused (module docstring), alternating
+    forked and serial runs when ``serial``."""
+    import os
+
+    strategies = [job.strategy]
+    if both:
+        strategies += [s for s in ("amap", "isoplanar") if s != job.strategy]
+    out = {"forked": []}
+    if serial:
+        out["serial"] = []
+    for _ in range(repeat):
+        out["forked"].append(_tail_once(job, seed_dir, strategies))
+        if serial:
+            os.environ["SCULPTCAM_SERIAL"] = "1"
+            try:
+                out["serial"].append(_tail_once(job, seed_dir, strategies))
+            finally:
+                del os.environ["SCULPTCAM_SERIAL"]
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
     ap.add_argument("--both", action="store_true", help="run both strategies")
     ap.add_argument("--verify-only", action="store_true")
+    ap.add_argument("--tail", metavar="DIR", help="only the run's tail, seeded from DIR")
+    ap.add_argument("--serial", action="store_true", help="with --tail: also with no workers")
+    ap.add_argument("--repeat", type=int, default=1, help="with --tail: runs of each kind")
     args = ap.parse_args()
     from sculptcam.job import load_job
 
     job = load_job(args.job)
+    if args.tail:
+        result = {
+            "job": job.name,
+            "tail": bench_tail(job, args.tail, args.both, args.serial, args.repeat),
+        }
+        print(json.dumps(result, indent=2, sort_keys=True))
+        return
     result = {"job": job.name, "verify": bench_verify(job)}
     if not args.verify_only:
         result["run"] = bench_run(job, args.both)
