@@ -236,3 +236,33 @@ def test_coverage_test_is_the_per_point_loop():
         assert np.array_equal(got, want)
     assert not Coverage().covered(q, 0).any()
     assert cov.covered(np.zeros((0, 3)), 0).shape == (0,)
+
+
+def test_remembered_pass_geometry_is_a_fresh_one():
+    from test_posture import synthetic_amap
+
+    from sculptcam.job import Tolerances
+    from sculptcam.sampling import sample_surface
+    from sculptcam.toolpath.plan import pass_geometry, station_index
+    from sculptcam.toolpath.stage import make_context
+
+    surf = analytic.saddle(0.01, 30.0)
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 17, 17)
+    lam = np.random.default_rng(43).choice([2.0, 3.0, 8.0], size=(smp.m, 72))
+    amap = synthetic_amap(lam)
+    ctx, fresh = (
+        make_context(surf, smp, amap, Cutter(3.0, 0.5, 25.0), Tolerances(0.05, 0.05))
+        for _ in range(2)
+    )
+    (u0, u1), (v0, v1) = surf.domain
+    uv = np.column_stack([np.linspace(u0, u1, 9), np.linspace(v0, 0.5 * (v0 + v1), 9)])
+    st, _, limit = station_index(ctx, uv)
+    first = pass_geometry(ctx, st, reach=2, max_step=limit)
+    again = pass_geometry(ctx, st, reach=2, max_step=limit)
+    other = pass_geometry(ctx, st, reach=1, max_step=limit)  # another key
+    for key, value in pass_geometry(fresh, st, reach=2, max_step=limit).items():
+        assert same_bits(first[key], value) and same_bits(again[key], value)
+        with pytest.raises(ValueError):
+            again[key][0] = 0.0  # remembered arrays are read-only
+    assert not same_bits(other["feed"], first["feed"])
+    assert len(ctx._memo) == 2

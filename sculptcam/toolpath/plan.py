@@ -17,7 +17,7 @@ Internal spacings (conventions, documented in `toolpath.stage` too):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -57,6 +57,11 @@ class PlanContext:
         the convex stretches), mm; None means τ (the paper's symmetric rule)
     tau_out : float, how far the written tool may stand off the surface between
         two written points (`refine_tips`), mm; None means τ
+
+    The context also remembers the pass geometries it has computed
+    (`pass_geometry`: the same pass is measured when it joins the coverage, again
+    for the edge passes' coverage and end reach, and when it is written; its result
+    depends only on the context and the arguments). Forked workers inherit it.
     """
 
     patch: Patch
@@ -67,6 +72,7 @@ class PlanContext:
     tau_in: float | None = None
     tau_out: float | None = None
     trace_step: float = 0.25
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def max_step(self) -> float:
@@ -101,6 +107,31 @@ def pass_geometry(
     `posture.AROUND`, the written pass's rule: planning and `finish_pass` see the
     same postures).
     """
+    uv = np.asarray(uv)
+    steps = None if max_step is None else np.asarray(max_step, dtype=float)
+    key = (
+        "pass_geometry",
+        uv.dtype.str,
+        uv.shape,
+        uv.tobytes(),
+        int(reach),
+        None if steps is None else (steps.shape, steps.tobytes()),
+        int(around),
+    )
+    known = ctx._memo.get(key)
+    if known is not None:
+        return dict(known)
+    geo = _pass_geometry(ctx, uv, reach, max_step, around)
+    # kept read-only: a caller that wrote into a remembered array would change the
+    # next caller's pass (none does; this makes sure)
+    geo = {k: np.array(v) for k, v in geo.items()}
+    for v in geo.values():
+        v.flags.writeable = False
+    ctx._memo[key] = geo
+    return dict(geo)
+
+
+def _pass_geometry(ctx: PlanContext, uv, reach, max_step, around) -> dict:
     g = ctx.patch.local(uv)
     pts, nrm = g["S"], g["n"]
     feeds = feeds_of(pts, nrm, reach)
