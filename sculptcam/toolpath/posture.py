@@ -115,7 +115,12 @@ def tangent_from_beta(normals: np.ndarray, beta: np.ndarray) -> np.ndarray:
     safe = np.abs(nz) >= 0.05
     z = np.where(safe, -(nx * c + ny * s) / np.where(safe, nz, 1.0), 0.0)
     t = np.stack([c, s, z], axis=-1)
-    t = t - np.where(safe, 0.0, 1.0)[..., None] * np.sum(t * normals, axis=-1)[..., None] * normals
+    t = (
+        t
+        - np.where(safe, 0.0, 1.0)[..., None]
+        * np.add.reduce(t * normals, axis=-1)[..., None]
+        * normals
+    )
     return unit(t)
 
 
@@ -224,8 +229,8 @@ def usable_cells(feasible: np.ndarray, lam_grid: np.ndarray) -> np.ndarray:
 
 def local_angles(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """θ in [0, 2π) of ``vectors`` (..., 3) in the local frames (..., 3, 3) (rows X_L, Y_L, Z_L)."""
-    x = np.sum(frames[..., 0, :] * vectors, axis=-1)
-    y = np.sum(frames[..., 1, :] * vectors, axis=-1)
+    x = np.add.reduce(frames[..., 0, :] * vectors, axis=-1)
+    y = np.add.reduce(frames[..., 1, :] * vectors, axis=-1)
     return np.mod(np.arctan2(y, x), 2 * np.pi)
 
 
@@ -284,7 +289,7 @@ def carried_frames(field: PostureField, nearest: np.ndarray, normals: np.ndarray
     nearest sample's X_L projected on the tangent plane, Y_L = Z_L × X_L (rows)."""
     n = np.asarray(normals, dtype=float)
     xs = field.samples.frames[nearest, 0]
-    x = unit(xs - np.sum(xs * n, axis=-1, keepdims=True) * n)
+    x = unit(xs - np.add.reduce(xs * n, axis=-1, keepdims=True) * n)
     return np.stack([x, cross(n, x), n], axis=-2)
 
 
@@ -314,7 +319,7 @@ with np.errstate(invalid="ignore"):
 def _feasible_cols(field: PostureField, idx: np.ndarray, axes, frames, strict: bool):
     """`_feasible_one` over every column of ``idx`` (N, A), all required, compiled
     (`_kernels.feasible_cells`; `_feasible_one_numpy` is the twin)."""
-    z = np.clip(np.sum(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
+    z = np.clip(np.add.reduce(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
     lam = np.arccos(z)
     th = local_angles(frames, axes)
     if lam.ndim != 1 or lam.shape[0] != idx.shape[0]:  # a broadcast call: the numpy way
@@ -371,7 +376,7 @@ def _feasible_one_numpy(
     """
     if frames is None:
         frames = field.samples.frames[idx]
-    z = np.clip(np.sum(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
+    z = np.clip(np.add.reduce(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
     lam = np.arccos(z)
     th = local_angles(frames, axes)
     k = field.theta.size
@@ -462,7 +467,7 @@ def combine_neighbours(field: PostureField, dist, idx, directions, normals=None,
     tilt = lam[..., None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
     exact = dist[:, :1] < 1e-9
     w = np.where(exact, (dist < 1e-9).astype(float), 1.0 / np.maximum(dist, 1e-9))
-    mean = np.einsum("nk,nkj->nj", w, tilt) / np.sum(w, axis=1, keepdims=True)
+    mean = np.einsum("nk,nkj->nj", w, tilt) / np.add.reduce(w, axis=1, keepdims=True)
     axes = axes_from_local(
         frames, np.hypot(mean[:, 0], mean[:, 1]), np.arctan2(mean[:, 1], mean[:, 0])
     )
@@ -589,4 +594,4 @@ def _max_turn(axes: np.ndarray) -> float:
     """Smallest cosine between neighbouring axes, negated (larger = a bigger step)."""
     if len(axes) < 2:
         return -1.0
-    return -float(np.min(np.sum(axes[1:] * axes[:-1], axis=1)))
+    return -float(np.min(np.add.reduce(axes[1:] * axes[:-1], axis=1)))

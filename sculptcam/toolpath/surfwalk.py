@@ -210,18 +210,18 @@ class Patch:
         n = unit(cross(d.Su, d.Sv)) * self.sign
         out = {"S": d.S, "Su": d.Su, "Sv": d.Sv, "n": n}
         if second:
-            out["L"] = np.sum(d.Suu * n, axis=-1)
-            out["M"] = np.sum(d.Suv * n, axis=-1)
-            out["N"] = np.sum(d.Svv * n, axis=-1)
+            out["L"] = np.add.reduce(d.Suu * n, axis=-1)
+            out["M"] = np.add.reduce(d.Suv * n, axis=-1)
+            out["N"] = np.add.reduce(d.Svv * n, axis=-1)
         return out
 
     def to_uv_direction(self, g: dict, t: np.ndarray) -> np.ndarray:
         """Parameter direction ``duv`` whose image ``Su du + Sv dv`` best matches ``t``."""
-        E = np.sum(g["Su"] * g["Su"], axis=-1)
-        F = np.sum(g["Su"] * g["Sv"], axis=-1)
-        G = np.sum(g["Sv"] * g["Sv"], axis=-1)
-        a = np.sum(g["Su"] * t, axis=-1)
-        b = np.sum(g["Sv"] * t, axis=-1)
+        E = np.add.reduce(g["Su"] * g["Su"], axis=-1)
+        F = np.add.reduce(g["Su"] * g["Sv"], axis=-1)
+        G = np.add.reduce(g["Sv"] * g["Sv"], axis=-1)
+        a = np.add.reduce(g["Su"] * t, axis=-1)
+        b = np.add.reduce(g["Sv"] * t, axis=-1)
         det = E * G - F * F
         det = np.where(np.abs(det) < 1e-300, 1e-300, det)
         return np.stack([(G * a - F * b) / det, (E * b - F * a) / det], axis=-1)
@@ -229,12 +229,12 @@ class Patch:
     def normal_curvature(self, uv: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Normal curvature II(t, t)/I(t, t) along tangent ``t`` (…, 3), 1/mm."""
         g = self.local(uv, second=True)
-        tt = t - np.sum(t * g["n"], axis=-1, keepdims=True) * g["n"]
+        tt = t - np.add.reduce(t * g["n"], axis=-1, keepdims=True) * g["n"]
         duv = self.to_uv_direction(g, tt)
         du, dv = duv[..., 0], duv[..., 1]
         II = g["L"] * du * du + 2 * g["M"] * du * dv + g["N"] * dv * dv
         img = g["Su"] * du[..., None] + g["Sv"] * dv[..., None]
-        I = np.sum(img * img, axis=-1)
+        I = np.add.reduce(img * img, axis=-1)
         return np.divide(II, I, out=np.zeros_like(II), where=I > 1e-300)
 
 
@@ -277,9 +277,9 @@ def _project_to_plane(patch: Patch, uv, plane_p, plane_n, iterations: int = 3):
     """Newton (minimum-norm in uv) onto the plane ``plane_n · (S − plane_p) = 0``."""
     for _ in range(iterations):
         g = patch.local(uv)
-        f = np.sum((g["S"] - plane_p) * plane_n, axis=-1)
-        gu = np.sum(g["Su"] * plane_n, axis=-1)
-        gv = np.sum(g["Sv"] * plane_n, axis=-1)
+        f = np.add.reduce((g["S"] - plane_p) * plane_n, axis=-1)
+        gu = np.add.reduce(g["Su"] * plane_n, axis=-1)
+        gv = np.add.reduce(g["Sv"] * plane_n, axis=-1)
         den = gu * gu + gv * gv
         den = np.where(den < 1e-300, 1e-300, den)
         uv = patch.clip(uv - (f / den)[:, None] * np.stack([gu, gv], axis=-1))
@@ -289,13 +289,13 @@ def _project_to_plane(patch: Patch, uv, plane_p, plane_n, iterations: int = 3):
 def _project_fixed(patch: Patch, uv, plane_p, plane_n, g, iterations: int = 3):
     """Chord-Newton onto the plane with the derivatives ``g`` of the step's start (a step
     is short, so the gradient barely changes: linear convergence at a tiny rate)."""
-    gu = np.sum(g["Su"] * plane_n, axis=-1)
-    gv = np.sum(g["Sv"] * plane_n, axis=-1)
+    gu = np.add.reduce(g["Su"] * plane_n, axis=-1)
+    gv = np.add.reduce(g["Sv"] * plane_n, axis=-1)
     den = gu * gu + gv * gv
     den = np.where(den < 1e-300, 1e-300, den)
     grad = np.stack([gu, gv], axis=-1) / den[:, None]
     for _ in range(iterations):
-        f = np.sum((patch.points(uv) - plane_p) * plane_n, axis=-1)
+        f = np.add.reduce((patch.points(uv) - plane_p) * plane_n, axis=-1)
         uv = patch.clip(uv - f[:, None] * grad)
     return uv
 
@@ -326,9 +326,9 @@ def _onto_boundary(patch: Patch, uv_prev, uv_new, plane_p, plane_n):
         sub[np.arange(rows.size), fixed] = value
         for _ in range(4):  # 1-D Newton along the boundary edge onto the plane
             g = patch.local(sub)
-            f = np.sum((g["S"] - plane_p[rows]) * plane_n[rows], axis=-1)
+            f = np.add.reduce((g["S"] - plane_p[rows]) * plane_n[rows], axis=-1)
             dS = np.where(free[:, None] == 0, g["Su"], g["Sv"])
-            df = np.sum(dS * plane_n[rows], axis=-1)
+            df = np.add.reduce(dS * plane_n[rows], axis=-1)
             df = np.where(np.abs(df) < 1e-300, 1e-300, df)
             step = f / df
             sub[np.arange(rows.size), free] -= step
@@ -367,7 +367,7 @@ def trace_sections(
     g = patch.local(uv0)
     plane_p = g["S"]
     tangent = unit(cross(g["n"], plane_n))
-    flip = np.sum(tangent * np.broadcast_to(direction, (n_rows, 3)), axis=-1) < 0
+    flip = np.add.reduce(tangent * np.broadcast_to(direction, (n_rows, 3)), axis=-1) < 0
     tangent[flip] *= -1
     k_steps = int(np.ceil(max(float(length.max(initial=0.0)), 0.0) / step)) + 1
     S_all = np.empty((n_rows, k_steps + 1))
@@ -386,7 +386,7 @@ def trace_sections(
             h = np.minimum(step, length[sel] - s[sel])
             gr = patch.local(uv[sel])
             t = unit(cross(gr["n"], plane_n[sel]))
-            t *= np.where(np.sum(t * tangent[sel], axis=-1) < 0, -1.0, 1.0)[:, None]
+            t *= np.where(np.add.reduce(t * tangent[sel], axis=-1) < 0, -1.0, 1.0)[:, None]
             duv = patch.to_uv_direction(gr, t * h[:, None])
             raw = uv[sel] + duv
             cand = _project_fixed(patch, patch.clip(raw), plane_p[sel], plane_n[sel], gr)
@@ -472,7 +472,7 @@ def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
     t = np.clip((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
     gap = (a + t[:, None] * ab) - points
     d = np.linalg.norm(gap, axis=1)
-    return _refined_max(d / np.where(np.sum(gap * normals, axis=1) < 0.0, tau_in, tau))
+    return _refined_max(d / np.where(np.add.reduce(gap * normals, axis=1) < 0.0, tau_in, tau))
 
 
 def longest_chord(
@@ -519,7 +519,7 @@ def longest_chord(
     lo, hi = 0.0, float(s_max)
     if nodes.size:
         ab = pts - a  # chord to node k
-        L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        L2 = np.maximum(np.add.reduce(ab * ab, axis=1), 1e-300)
         rel = pts - a  # point j
         t = np.clip(np.einsum("jd,kd->kj", rel, ab) / L2[:, None], 0.0, 1.0)
         gap = t[..., None] * ab[:, None, :] - rel[None, :, :]
