@@ -18,11 +18,15 @@ many-hits case of the collision check; ``--no-obstacles`` verifies without
 the arch). Prints the verify stage times (``read``,
 ``blades``, ``interpolate`` = the poses, ``simulate``, ``refine``,
 ``collide``, ``machine``), wall and CPU seconds, and the counts behind them.
+On large jobs the collision check runs in a forked worker alongside the
+simulation, so ``collide`` is the verification's wait for it; ``collide_alone``
+times the check by itself in this process (wall and CPU seconds: the work the
+worker does), and ``serial`` (``--serial``) the whole verify with no workers.
 The compiled kernels are warmed up first (numba caches them on disk; a
 fresh install compiles once, ``compile_s``).
 
     python benchmarks/bench_verify.py [--cutter ball|fillet] [--h 0.1] [--size 100]
-        [--numpy] [--job JOB] [--program FILE.ngc] [--no-obstacles] [--no-job]
+        [--numpy] [--job JOB] [--program FILE.ngc] [--no-obstacles] [--no-job] [--serial]
 """
 
 from __future__ import annotations
@@ -151,7 +155,39 @@ def synthetic(args):
     return out
 
 
-def chair_seat(job_path, program, obstacles=True):
+def _collide_alone(job, text):
+    """The verification's collision check by itself, in this process (seconds)."""
+    from sculptcam.geometry.frames import normal_sign
+    from sculptcam.machine import load_machine
+    from sculptcam.sampling import job_surface
+    from sculptcam.tool import job_tool
+    from sculptcam.verify import stage
+
+    machine = load_machine(job.machine)
+    settings = stage.VerifySettings.from_job(job)
+    moves = stage.read_moves(job, machine, text)
+    surface = job_surface(job)
+    blades = stage.design_blades(
+        surface,
+        job.surface.domain,
+        normal_sign(surface, job.surface.normal),
+        sim.grid_spacing(job.cutter, settings.scallop),
+        settings,
+    )[0]
+    tool = job_tool(job)
+    t0, c0 = time.perf_counter(), time.process_time()
+    collisions, _, n_poses, _, _ = stage._collide_stage(
+        job, tool, machine, moves, blades.points, settings
+    )
+    return {
+        "seconds": round(time.perf_counter() - t0, 3),
+        "cpu_seconds": round(time.process_time() - c0, 3),
+        "collision_poses": n_poses,
+        "collisions": len(collisions),
+    }
+
+
+def chair_seat(job_path, program, obstacles=True, serial=False):
     import dataclasses
 
     from sculptcam.job import load_job
@@ -173,7 +209,23 @@ def chair_seat(job_path, program, obstacles=True):
     v = verify_program(job, text)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     r = v.report
+    out = {}
+    if serial:
+        os.environ["SCULPTCAM_SERIAL"] = "1"
+        try:
+            t1, c1 = time.perf_counter(), time.process_time()
+            again = verify_program(job, text).report
+            out["serial"] = {
+                "verify_s": round(time.perf_counter() - t1, 3),
+                "verify_cpu_s": round(time.process_time() - c1, 3),
+                "verify_times_s": again["verify_times_s"],
+                "same_report": {**again, "verify_times_s": None} == {**r, "verify_times_s": None},
+            }
+        finally:
+            del os.environ["SCULPTCAM_SERIAL"]
+    out["collide_alone"] = _collide_alone(job, text)
     return {
+        **out,
         "job": str(job_path),
         "program": what,
         "obstacles": [str(p) for p in job.obstacles],
@@ -206,12 +258,15 @@ def main():
     ap.add_argument(
         "--no-obstacles", action="store_true", help="verify the job without its obstacles"
     )
+    ap.add_argument("--serial", action="store_true", help="also verify with no forked workers")
     args = ap.parse_args()
 
     out = {"compile_s": round(warm_up(), 3), "load_avg_1min": round(os.getloadavg()[0], 2)}
     out["synthetic"] = synthetic(args)
     if not args.no_job:
-        out["chair_seat"] = chair_seat(args.job, args.program, not args.no_obstacles)
+        out["chair_seat"] = chair_seat(
+            args.job, args.program, not args.no_obstacles, serial=args.serial
+        )
     print(json.dumps(out, indent=2))
 
 
