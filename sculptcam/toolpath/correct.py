@@ -32,7 +32,7 @@ import numpy as np
 from sculptcam.toolpath.plan import PlanContext
 from sculptcam.toolpath.posture import beta_of
 from sculptcam.toolpath.smap import TIE_FRACTION, TIE_PCR, smap_at, smaps_at, wrap
-from sculptcam.toolpath.surfwalk import Sections, longest_chord, subdivide
+from sculptcam.toolpath.surfwalk import _CLIP, Sections, longest_chord, subdivide
 
 ARC_SAMPLES = 9
 SMOOTH = 5
@@ -101,12 +101,12 @@ def _section_points(ctx: PlanContext, sec: Sections, k: int, lo: float, hi: floa
 
 def _at_row(sec: Sections, k: int, s: np.ndarray) -> np.ndarray:
     """uv on section row k at arclengths ``s`` (q,)."""
-    s = np.clip(s, 0.0, sec.end[k])
+    s = _CLIP(s, 0.0, sec.end[k])
     row_s, row_uv = sec.s[k], sec.uv[k]
     idx = np.clip(np.searchsorted(row_s, s, side="right") - 1, 0, row_s.size - 2)
     span = row_s[idx + 1] - row_s[idx]
     f = np.divide(s - row_s[idx], span, out=np.zeros_like(s), where=span > 1e-15)
-    f = np.clip(f, 0, 1)[:, None]
+    f = _CLIP(f, 0, 1)[:, None]
     return row_uv[idx] * (1 - f) + row_uv[idx + 1] * f
 
 
@@ -122,7 +122,7 @@ def _s_toward(ctx, sec, k, lo, hi, origin, beta_o):
         return float(s[int(np.argmin(np.abs(diff)))])
     i = int(cross[0])
     d0, d1 = diff[i], diff[i + 1]
-    f = 0.0 if d1 == d0 else float(np.clip(d0 / (d0 - d1), 0.0, 1.0))
+    f = 0.0 if d1 == d0 else float(_CLIP(d0 / (d0 - d1), 0.0, 1.0))
     return float(s[i] + f * (s[i + 1] - s[i]))
 
 

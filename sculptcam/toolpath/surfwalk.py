@@ -269,7 +269,7 @@ class Sections:
         s0, s1 = self.s[rows, idx], self.s[rows, idx + 1]
         span = s1 - s0
         frac = np.divide(s_query - s0, span, out=np.zeros_like(span), where=span > 1e-15)
-        frac = np.clip(frac, 0.0, 1.0)[:, None]
+        frac = _CLIP(frac, 0.0, 1.0)[:, None]
         return self.uv[rows, idx] * (1 - frac) + self.uv[rows, idx + 1] * frac
 
 
@@ -314,7 +314,7 @@ def _onto_boundary(patch: Patch, uv_prev, uv_new, plane_p, plane_n):
     t_hi = np.where(np.isnan(t_hi), 0.0, t_hi)
     t_all = np.minimum(t_lo, t_hi)
     which = np.argmin(t_all, axis=1)
-    t = np.clip(t_all[np.arange(len(uv_prev)), which], 0.0, 1.0)
+    t = _CLIP(t_all[np.arange(len(uv_prev)), which], 0.0, 1.0)
     crossed = np.isfinite(t_all.min(axis=1))
     uv = uv_prev + t[:, None] * d
     rows = np.flatnonzero(crossed)
@@ -441,7 +441,7 @@ def chord_deviation(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     if L2 < 1e-300:
         d = np.linalg.norm(points - a, axis=1)
     else:
-        t = np.clip((points - a) @ ab / L2, 0.0, 1.0)
+        t = _CLIP((points - a) @ ab / L2, 0.0, 1.0)
         d = np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
     return _refined_max(d)
 
@@ -469,7 +469,7 @@ def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
         return 0.0
     ab = b - a
     L2 = float(ab @ ab)
-    t = np.clip((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
+    t = _CLIP((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
     gap = (a + t[:, None] * ab) - points
     d = np.linalg.norm(gap, axis=1)
     return _refined_max(d / np.where(np.add.reduce(gap * normals, axis=1) < 0.0, tau_in, tau))
@@ -521,7 +521,7 @@ def longest_chord(
         ab = pts - a  # chord to node k
         L2 = np.maximum(np.add.reduce(ab * ab, axis=1), 1e-300)
         rel = pts - a  # point j
-        t = np.clip(np.einsum("jd,kd->kj", rel, ab) / L2[:, None], 0.0, 1.0)
+        t = _CLIP(np.einsum("jd,kd->kj", rel, ab) / L2[:, None], 0.0, 1.0)
         gap = t[..., None] * ab[:, None, :] - rel[None, :, :]
         d = np.linalg.norm(gap, axis=2)
         if signed:
