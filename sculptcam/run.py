@@ -38,6 +38,8 @@ import numpy as np
 from sculptcam.errors import SculptcamError, UnsafeError
 
 STAGES = ("sample", "amap", "paths", "cl", "post", "verify")
+#: niceness added to the forked picture workers (`_picture_worker`)
+PICTURE_NICENESS = 10
 UNSAFE_TAG = "UNSAFE"
 
 
@@ -292,8 +294,12 @@ def _picture_worker(staging, early, late, recv, send):
     """Forked: draw ``early`` into ``staging``, then (unless ``late`` is None)
     ``late(*data)`` once the verification has sent its arrays (received by a
     thread meanwhile)."""
+    import os
     import threading
 
+    # behind the run's own process on a busy machine: the pictures are needed
+    # only at the end, the post and the verification are the critical path
+    os.nice(PICTURE_NICENESS)
     for name, draw in early.items() if late is None else ():
         draw(staging / name)
     if late is None:
