@@ -485,7 +485,7 @@ def _compact(cells, ncell, settled, j):
 def seed_cells(
     P, F, ct, st, lam, R, r, L, rects, r_near,
     npoints, nshrink, nobstacle, points, shrink, obstacle,
-    hint, near, settled, rg, gc, who, tent,
+    hint, near, settled, rg, gc, who, tent, late, which,
 ):  # fmt: skip
     """Test, at each open cell with λ > 0, what blocked it and 4 cells by it at a neighbour.
 
@@ -498,7 +498,10 @@ def seed_cells(
     a far-stage point blocked it (a near point may block it too). Returns the
     number of cells settled. Which label a cell blocked by both kinds gets
     depends on the order of the tests: `point_kernel` relabels the ``tent``
-    cells whose label reaches the output (`_relabel`).
+    cells whose label reaches the output (`_relabel`). ``which``: 0 every
+    cell, 1 the cells not ``late``, 2 only the ``late`` ones (``late`` (k, n)
+    bool, or (0, 0) for none); far-stage hits are ``tent`` unless ``which``
+    is 2.
     """
     k = ct.shape[0]
     n = lam.shape[0]
@@ -509,9 +512,15 @@ def seed_cells(
     cosl = np.cos(lam)
     sinl = np.sin(lam)
     count = 0
+    has_late = late.shape[0] == k
     for j in range(k):
         for i in range(1, n):
             if settled[j, i]:
+                continue
+            if which != 0 and has_late:
+                if late[j, i] != (which == 2):
+                    continue
+            elif which == 2:
                 continue
             # The cell's own hint first, then those of the cells around it
             # (λ ± 1 step, θ ± 1 bin): where the blocked set moved by a cell
@@ -544,7 +553,7 @@ def seed_cells(
                     rg[j, i] = True
                 else:
                     gc[j, i] = True
-                if not near:
+                if not near and which != 2:
                     tent[j, i] = True
                 break
     return count
@@ -937,7 +946,7 @@ def point_kernel(
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1,
-    settled, rg, gc, who, hint, has_hint, far_rg_free, stats,
+    settled, rg, gc, who, hint, has_hint, far_rg_free, stats, late,
 ):  # fmt: skip
     """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
 
@@ -956,6 +965,9 @@ def point_kernel(
     (the caller's bound: a part point within ``r_near`` of P cannot enter
     the holder cylinders, so every far-stage hit is GC); otherwise the hint
     is ignored.
+
+    ``late`` (k, n) bool, or (0, 0): the cells around the neighbour's run
+    ends, whose far-stage hints wait for the near stage (see below).
 
     ``stats`` (8,) int64 accumulates work counters: level-0 pairs with candidate
     cells, their cells, child-ball tests, their cells, point tests, their
@@ -1044,17 +1056,20 @@ def point_kernel(
     # its near-stage ones: a cell the far ones settle skips the near stage.
     # Its GC label is tentative (`tent`): a near point may block it too, and
     # the near stage, first in the order without the hint, would have made
-    # it RG. The cells whose label reaches the output get that test at the
-    # end (`_relabel`).
+    # it RG. The cells whose label reached the output at the neighbour
+    # (``late``: around its bins' run ends) wait for the near stage, as
+    # without the hint, so their labels are exact; the others whose label
+    # reaches the output here get the near stage's test at the end
+    # (`_relabel`).
     tent = np.zeros((k, n), np.bool_)
     if use_hint:
         seed_cells(
             P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
-            points, shrink, obstacle, hint, 0, settled, rg, gc, who, tent,
+            points, shrink, obstacle, hint, 0, settled, rg, gc, who, tent, late, 1,
         )  # fmt: skip
         seed_cells(
             P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
-            points, shrink, obstacle, hint, 1, settled, rg, gc, who, tent,
+            points, shrink, obstacle, hint, 1, settled, rg, gc, who, tent, late, 0,
         )  # fmt: skip
     env_lo = np.empty(k, np.int64)
     env_hi = np.empty(k, np.int64)
@@ -1065,6 +1080,11 @@ def point_kernel(
         near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
         settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
     )  # fmt: skip
+    if use_hint:
+        seed_cells(
+            P, F, ct, st, lam, R, r, L, rects, r_near, npoints, nshrink, nobstacle,
+            points, shrink, obstacle, hint, 0, settled, rg, gc, who, tent, late, 2,
+        )  # fmt: skip
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
     # cluster's grown cylinders give candidate cells in closed form; below it,
     # children and points are tested only at the cells still open. The local

@@ -256,6 +256,34 @@ def _fine_grid(shape, extra: int):
     return None
 
 
+def _late_cells(reason) -> np.ndarray:
+    """(k, n) bool: the cells within one λ step of those whose label reaches the A-map.
+
+    ``reason`` (k, n): a contact's reasons. Per θ bin the cell below λ_min
+    and the cell above the feasible run (`bounds`), each with the cells on
+    either side; every cell of a bin with nothing feasible.
+    """
+    k, n = reason.shape
+    feas = reason == 0
+    anyf = feas.any(axis=1)
+    imin = np.argmax(feas, axis=1)
+    after = ~feas & (np.arange(n) > imin[:, None])
+    has_end = after.any(axis=1)
+    iend = np.argmax(after, axis=1)
+    late = np.zeros((k, n), bool)
+    rows = np.arange(k)
+    for d in (-2, -1, 0):
+        i = imin + d
+        ok = anyf & (i >= 0)
+        late[rows[ok], i[ok]] = True
+    for d in (-1, 0, 1):
+        i = iend + d
+        ok = anyf & has_end & (i < n)
+        late[rows[ok], i[ok]] = True
+    late[~anyf] = True
+    return late
+
+
 def _reasons(
     scene: Scene,
     points,
@@ -300,7 +328,8 @@ def _reasons(
                     who = carry_hint(
                         scene, who, points[last], frames[last], points[i], frames[i], du, dv
                     )
-            rg, gc, who = point_blocked_hinted(scene, points[i], frames[i], settled, who)
+            late = None if who is None else _late_cells(reason[last])
+            rg, gc, who = point_blocked_hinted(scene, points[i], frames[i], settled, who, late)
             last = i
         else:
             rg, gc = point_blocked(scene, points[i], frames[i], settled)

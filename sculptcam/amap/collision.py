@@ -595,7 +595,7 @@ def _part_growth(cloud: Cloud):
     return value
 
 
-def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None):
+def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None, late=None):
     from sculptcam.amap._kernel import point_kernel
 
     if who is None:
@@ -605,7 +605,11 @@ def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None)
         hint = np.empty((0, 0), np.int64)
     far_free = has_hint and _far_rg_free(scene, r_near)
     args = _kernel_inputs(scene, P, F, r_near, ct, st)
-    point_kernel(*args, settled, rg, gc, who, hint, has_hint, far_free, scene_stats(scene))
+    if late is None:
+        late = np.zeros((0, 0), np.bool_)
+    point_kernel(
+        *args, settled, rg, gc, who, hint, has_hint, far_free, scene_stats(scene), late
+    )  # fmt: skip
 
 
 def can_hint(scene: Scene) -> bool:
@@ -618,23 +622,26 @@ def can_hint(scene: Scene) -> bool:
     )
 
 
-def point_blocked_hinted(scene: Scene, P, F, settled, hint):
+def point_blocked_hinted(scene: Scene, P, F, settled, hint, late=None):
     """`point_blocked` (compiled kernel, `can_hint`) starting from a neighbour's blockers.
 
     Parameters
     ----------
     P, F, settled : as `point_blocked` (``settled`` not None)
-    hint : (k, n) int64 or None, the ``who`` of a neighbouring contact: the
-        point that blocked each cell there (< 0: none). Those points are
-        tested first where that keeps every cell and label as without the
-        hint (`_kernel.point_kernel`: near-stage points before the near
-        stage, far-stage points after it, when no obstacle point is near
-        the contact and `_far_rg_free`), so cells blocked here too settle
-        before the search.
+    hint : (k, n) int64 or None, the ``who`` of a neighbouring contact
+        (carried along: `carry_hint`): the point that blocked each cell
+        there (< 0: none). Those points are tested first where that keeps
+        every cell and every label that reaches the A-map as without the
+        hint (`_kernel.point_kernel`: when no obstacle point is near the
+        contact and `_far_rg_free`), so cells blocked here too settle before
+        the search.
+    late : (k, n) bool or None: the cells around the neighbour's run ends
+        (`amap._late_cells`), whose far-stage hints wait for the near stage
 
     Returns
     -------
-    rg, gc : as `point_blocked` (the same arrays, cell by cell)
+    rg, gc : as `point_blocked` (the same cells blocked; inside a blocked run
+        a cell may be GC where `point_blocked` says RG)
     who : (k, n) int64, the blockers found here (the next contact's hint)
     """
     k, n = scene.theta.size, scene.lam.size
@@ -646,7 +653,7 @@ def point_blocked_hinted(scene: Scene, P, F, settled, hint):
     ct, st = np.cos(scene.theta), np.sin(scene.theta)
     P = np.asarray(P, float)
     F = np.asarray(F, float)
-    _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who, hint)
+    _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who, hint, late)
     return rg, gc, who
 
 
