@@ -790,7 +790,7 @@ def _near_stage(
 
 @njit(cache=True, error_model="numpy")
 def carry_hint(
-    hint, Pp, Fp, P, F, du, dv,
+    hint, memo, Pp, Fp, P, F, du, dv,
     npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
     points, grid, grid_at, gu, gv,
 ):  # fmt: skip
@@ -806,22 +806,22 @@ def carry_hint(
     the node nearest that place, found by descent over the 8 neighbouring
     nodes from the node moved by (du, dv). Obstacle points and points off
     any grid stay. A hint only orders the tests: no cell or output label
-    depends on it.
+    depends on it. ``memo`` (> every code,) int64, all −1: each distinct code
+    is carried once (all −1 again on return).
     """
     k, n = hint.shape
     out = np.empty((k, n), np.int64)
-    last_in = -2
-    last_out = -1
+    touched = np.empty(k * n, np.int64)
+    nt = 0
     for j in range(k):
         for i in range(n):
             code = hint[j, i]
             if code < 0:
                 out[j, i] = code
                 continue
-            if code == last_in:
-                out[j, i] = last_out
+            if memo[code] >= 0:
+                out[j, i] = memo[code]
                 continue
-            last_in = code
             q = code >> 1
             near = code & 1
             if near:
@@ -876,8 +876,79 @@ def carry_hint(
                     iv = bv
                 res = 2 * best + near
             out[j, i] = res
-            last_out = res
+            memo[code] = res
+            touched[nt] = code
+            nt += 1
+    for t in range(nt):
+        memo[touched[t]] = -1
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def late_cells(reason):
+    """Compiled `amap._late_cells` (the same cells)."""
+    k, n = reason.shape
+    late = np.zeros((k, n), np.bool_)
+    for j in range(k):
+        imin = -1
+        for i in range(n):
+            if reason[j, i] == 0:
+                imin = i
+                break
+        if imin < 0:
+            for i in range(n):
+                late[j, i] = True
+            continue
+        for i in range(max(imin - 2, 0), imin + 1):
+            late[j, i] = True
+        iend = -1
+        for i in range(imin + 1, n):
+            if reason[j, i] != 0:
+                iend = i
+                break
+        if iend >= 0:
+            for i in range(iend - 1, min(iend + 2, n)):
+                late[j, i] = True
+    return late
+
+
+@njit(cache=True, error_model="numpy")
+def within(centres, C, radius):
+    """Sorted indices of the ``centres`` within ``radius`` of C (the boundary included)."""
+    r2 = radius * radius
+    out = np.empty(centres.shape[0], np.int64)
+    m = 0
+    for i in range(centres.shape[0]):
+        dx = centres[i, 0] - C[0]
+        dy = centres[i, 1] - C[1]
+        dz = centres[i, 2] - C[2]
+        if dx * dx + dy * dy + dz * dz <= r2:
+            out[m] = i
+            m += 1
+    return out[:m]
+
+
+@njit(cache=True, error_model="numpy")
+def within2(c0, off0, kids0, c1, C, r0, r1):
+    """Sorted level-1 clusters within ``r1`` of C: children of the level-0 ones within ``r0``."""
+    top = within(c0, C, r0)
+    r2 = r1 * r1
+    cnt = 0
+    for t in range(top.shape[0]):
+        cnt += off0[top[t] + 1] - off0[top[t]]
+    out = np.empty(cnt, np.int64)
+    m = 0
+    for t in range(top.shape[0]):
+        i0 = top[t]
+        for u in range(off0[i0], off0[i0 + 1]):
+            i1 = kids0[u]
+            dx = c1[i1, 0] - C[0]
+            dy = c1[i1, 1] - C[1]
+            dz = c1[i1, 2] - C[2]
+            if dx * dx + dy * dy + dz * dz <= r2:
+                out[m] = i1
+                m += 1
+    return np.sort(out[:m])
 
 
 @njit(cache=True, error_model="numpy")
@@ -1009,7 +1080,8 @@ def point_kernel(
                         hit_rg = True
                     else:
                         hit_gc = True
-        if not (hit_rg and hit_gc):
+        # An RG hit decides the label: the far points need not be looked at.
+        if not hit_rg:
             for t0 in range(nodes0.shape[0]):
                 i0 = nodes0[t0]
                 x, y, h = _local(P, F, c0[i0])

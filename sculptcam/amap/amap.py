@@ -312,6 +312,8 @@ def _reasons(
     lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
     hinted = hinted and can_hint(scene)
+    if hinted:
+        from sculptcam.amap._kernel import late_cells
     who = None
     shape = scene.cloud.grid_shape
     last = -1
@@ -328,7 +330,7 @@ def _reasons(
                     who = carry_hint(
                         scene, who, points[last], frames[last], points[i], frames[i], du, dv
                     )
-            late = None if who is None else _late_cells(reason[last])
+            late = None if who is None else late_cells(reason[last])
             rg, gc, who = point_blocked_hinted(scene, points[i], frames[i], settled, who, late)
             last = i
         else:

@@ -547,11 +547,23 @@ def _kernel_inputs(scene, P, F, r_near, ct, st):
     l0, l1 = cloud.levels
     C = P + cutter.corner_radius * F[2]
     radius = tool_reach + l0.max_radius + scene.margin
-    nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
-    nodes0.sort()
-    n1 = scene.near.levels[1]
-    near1 = np.asarray(n1.tree.query_ball_point(P, r_near + n1.max_radius), dtype=np.int64)
-    near1.sort()
+    n0, n1 = scene.near.levels
+    if scene.compiled:
+        from sculptcam.amap._kernel import within, within2
+
+        # Every cluster within the radii (brute force over the coarse
+        # centres, sorted): the kernel culls each one it is given, so the
+        # boundary's rounding (1e-9 mm) only adds clusters that find nothing.
+        nodes0 = within(l0.centres, C, radius + 1e-9)
+        near1 = within2(
+            n0.centres, n0.offsets, n0.children, n1.centres, P,
+            r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
+        )  # fmt: skip
+    else:
+        nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
+        nodes0.sort()
+        near1 = np.asarray(n1.tree.query_ball_point(P, r_near + n1.max_radius), dtype=np.int64)
+        near1.sort()
     nc = scene.near
     return (
         P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
@@ -657,6 +669,20 @@ def point_blocked_hinted(scene: Scene, P, F, settled, hint, late=None):
     return rg, gc, who
 
 
+_MEMO: dict = {}
+
+
+def _memo(scene: Scene) -> np.ndarray:
+    """`_kernel.carry_hint`'s memo for this scene's clouds (all −1), one per process."""
+    hit = _MEMO.get(id(scene.cloud))
+    if hit is not None and hit[0]() is scene.cloud:
+        return hit[1]
+    size = 2 * max(scene.cloud.points.shape[0], scene.near.points.shape[0]) + 2
+    memo = np.full(size, -1, np.int64)
+    _MEMO[id(scene.cloud)] = (weakref.ref(scene.cloud), memo)
+    return memo
+
+
 def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray:
     """A neighbour's ``who`` carried to this contact (`_kernel.carry_hint`): the next hint.
 
@@ -677,8 +703,9 @@ def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray
         ngrid, ngrid_at = np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64)
     nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
     nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
+    memo = _memo(scene)
     return _carry(
-        np.ascontiguousarray(hint, np.int64), np.asarray(Pp, float), np.asarray(Fp, float),
+        np.ascontiguousarray(hint, np.int64), memo, np.asarray(Pp, float), np.asarray(Fp, float),
         np.asarray(P, float), np.asarray(F, float), int(du), int(dv),
         near.points, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
         cloud.points, cloud.grid, cloud.grid_at, gu, gv,
