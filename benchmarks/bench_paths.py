@@ -10,6 +10,7 @@ next to the paper's Table 1. Samples and A-maps are reused from ``--out`` when c
     python benchmarks/bench_paths.py
     python benchmarks/bench_paths.py --out /tmp/seat --strategy amap
     python benchmarks/bench_paths.py --out /tmp/paths_work --any-amap
+    python benchmarks/bench_paths.py --out /tmp/seat --strategy amap --sides-apart
 
 ``--any-amap`` plans on ``DIR/amap.npz`` even when its key is not the job's
 (another A-map version; the output names the key used).
@@ -36,10 +37,19 @@ PAPER = {
 }
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished workers (user + system)."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def main(argv=None) -> int:
     from sculptcam.job import load_job
     from sculptcam.toolpath import stage
-    from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
+    from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
@@ -56,6 +66,12 @@ def main(argv=None) -> int:
         "--any-amap",
         action="store_true",
         help="use OUT/amap.npz (and OUT/samples.npz) even when not current for the job",
+    )
+    ap.add_argument(
+        "--sides-apart",
+        action="store_true",
+        help="plan the right side, then the left, timing each (default: both at once, "
+        "adjacent.both_sides, as the paths stage does)",
     )
     args = ap.parse_args(argv)
 
@@ -82,17 +98,22 @@ def main(argv=None) -> int:
     metrics = {}
     if args.strategy in ("amap", "both"):
         t = {}
+        cpu0 = _cpu()
         t0 = time.perf_counter()
         uv0, info = initial_path(ctx)
         t["initial_seconds"] = time.perf_counter() - t0
         cov = Coverage()
         cov.add(ctx, uv0, 0)
         t0 = time.perf_counter()
-        right = propagate(ctx, uv0, -1, cov, 0)
-        t["right_seconds"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        left = propagate(ctx, uv0, +1, cov, 0)
-        t["left_seconds"] = time.perf_counter() - t0
+        if args.sides_apart:
+            right = propagate(ctx, uv0, -1, cov, 0)
+            t["right_seconds"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            left = propagate(ctx, uv0, +1, cov, 0)
+            t["left_seconds"] = time.perf_counter() - t0
+        else:
+            right, left = both_sides(ctx, uv0, cov, 0)
+            t["sides_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
         edges = edge_passes(ctx, ordered)
@@ -109,6 +130,7 @@ def main(argv=None) -> int:
         tp = ToolPaths.from_passes(passes, "amap", order.index(len(left)))
         t["order_seconds"] = time.perf_counter() - t0
         t["total_seconds"] = sum(t.values())
+        t["total_cpu_seconds"] = _cpu() - cpu0
         metrics["amap"] = {k: tp.metrics()[k] for k in KEYS}
         result["amap"] = {
             **{k: round(v, 2) for k, v in t.items()},

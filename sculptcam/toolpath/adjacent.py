@@ -41,6 +41,7 @@ become passes along the edges, cut after the others.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,12 +177,23 @@ class Coverage:
         geo = pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit)
         wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1, geo["axis"])
         wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1, geo["axis"])
-        self._pts.append(geo["cc"])
-        self._r.append(np.minimum(wl, wr))
-        self._id.append(np.full(len(st), pass_id))
+        self._append(geo["cc"], np.minimum(wl, wr), np.full(len(st), pass_id))
+
+    def _append(self, pts: np.ndarray, r: np.ndarray, ids: np.ndarray) -> None:
+        """Add the discs (centres ``pts``, radii ``r``, pass ``ids``) of one pass."""
+        self._pts.append(pts)
+        self._r.append(r)
+        self._id.append(ids)
         P = np.concatenate(self._pts)
         self._all = (P, np.concatenate(self._r), np.concatenate(self._id))
         self._tree = cKDTree(P)
+
+    def copy(self) -> Coverage:
+        """A coverage with the same discs (the arrays shared: they are never written)."""
+        out = Coverage()
+        out._pts, out._r, out._id = list(self._pts), list(self._r), list(self._id)
+        out._tree, out._all = self._tree, self._all
+        return out
 
     def covered(self, points: np.ndarray, exclude: int) -> np.ndarray:
         """Whether each point lies in a disc of a pass other than ``exclude``."""
@@ -501,3 +513,92 @@ def propagate(
                     "(check the scallop tolerance and the cutter)"
                 )
     return out
+
+
+class _Recording(Coverage):
+    """A coverage that logs every disc set added and every `covered` answer, in
+    order (`both_sides`: replayed on the coverage the sequential plan would have
+    had)."""
+
+    def __init__(self, start: Coverage):
+        super().__init__()
+        base = start.copy()
+        self._pts, self._r, self._id = base._pts, base._r, base._id
+        self._tree, self._all = base._tree, base._all
+        self.log: list[tuple] = []
+
+    def _append(self, pts, r, ids) -> None:
+        super()._append(pts, r, ids)
+        self.log.append(("add", pts, r, ids))
+
+    def covered(self, points: np.ndarray, exclude: int) -> np.ndarray:
+        out = super().covered(points, exclude)
+        self.log.append(("covered", np.array(points, dtype=float), exclude, out.copy()))
+        return out
+
+
+def replay(coverage: Coverage, log: list[tuple]) -> bool:
+    """Apply ``log`` (`_Recording`) to ``coverage``: its disc sets added in order, each
+    logged query asked again in between; whether every answer is the logged one.
+    ``coverage`` then holds the logged discs too (when the answers agree)."""
+    for entry in log:
+        if entry[0] == "add":
+            coverage._append(*entry[1:])
+        elif not np.array_equal(coverage.covered(entry[1], entry[2]), entry[3]):
+            return False
+    return True
+
+
+_SIDE = None
+
+
+def _left_worker():
+    """The left side planned on the coverage of the initial pass alone (`both_sides`)."""
+    ctx, uv0, coverage, initial_id = _SIDE
+    known = set(ctx._memo)
+    rec = _Recording(coverage)
+    try:
+        left = propagate(ctx, uv0, +1, rec, initial_id)
+    except Exception:  # the sequential plan decides (and raises it, if it is real)
+        return None
+    memo = {k: v for k, v in ctx._memo.items() if k not in known}
+    return left, rec.log, memo
+
+
+def both_sides(ctx: PlanContext, uv0: np.ndarray, coverage: Coverage, initial_id: int = 0):
+    """``(right, left)``: `propagate` on the right (−1), then on the left (+1), sharing
+    ``coverage`` (which holds the initial pass) — the sequential plan, to the bit.
+
+    With two cores, the left side is planned meanwhile in a forked worker on a
+    copy of the coverage without the right side's passes, logging every coverage
+    query (`_Recording`). The right side done, the log is replayed on the real
+    coverage (`replay`: the left side's discs added in their order, each query
+    asked again): the left side sees the coverage only through those answers, so
+    when all of them agree its passes are the sequential plan's; otherwise (or
+    if the worker failed) the left side is planned again here. The worker's
+    pass geometries join the context's memory (`plan.pass_geometry`).
+    """
+    from sculptcam.parallel import workers
+
+    global _SIDE
+    if workers() < 2:
+        right = propagate(ctx, uv0, -1, coverage, initial_id)
+        return right, propagate(ctx, uv0, +1, coverage, initial_id)
+    _SIDE = (ctx, uv0, coverage.copy(), initial_id)
+    try:
+        with mp.get_context("fork").Pool(1) as pool:
+            job = pool.apply_async(_left_worker)
+            right = propagate(ctx, uv0, -1, coverage, initial_id)
+            spec = job.get()
+    finally:
+        _SIDE = None
+    if spec is not None:
+        left, log, memo = spec
+        for k, v in memo.items():
+            ctx._memo.setdefault(k, v)
+        trial = coverage.copy()
+        if replay(trial, log):
+            coverage._pts, coverage._r, coverage._id = trial._pts, trial._r, trial._id
+            coverage._tree, coverage._all = trial._tree, trial._all
+            return right, left
+    return right, propagate(ctx, uv0, +1, coverage, initial_id)

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.toolpath.adjacent import Coverage, edge_passes, propagate
+from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
@@ -131,11 +131,9 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
         progress(f"initial path: {len(uv0)} CC points from uv {info['start_uv']}")
     coverage = Coverage()
     coverage.add(ctx, uv0, 0)
-    right = propagate(ctx, uv0, -1, coverage, 0)
+    right, left = both_sides(ctx, uv0, coverage, 0)
     if progress is not None:
         progress(f"right side: {len(right)} passes")
-    left = propagate(ctx, uv0, +1, coverage, 0)
-    if progress is not None:
         progress(f"left side: {len(left)} passes")
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     edges = edge_passes(ctx, ordered)
