@@ -847,6 +847,48 @@ def carry_hint(
                     best = q
                     iu = g // GV
                     iv = g % GV
+                # Two Newton steps on the grid (the node offset that the local
+                # u and v steps give for the way to the place), then descent.
+                for _ in range(2):
+                    uu = iu + 1 if iu + 1 < GU else iu - 1
+                    vv = iv + 1 if iv + 1 < GV else iv - 1
+                    cu = gat[uu * GV + iv]
+                    cv = gat[iu * GV + vv]
+                    if cu < 0 or cv < 0 or uu == iu or vv == iv:
+                        break
+                    su = 1.0 if uu > iu else -1.0
+                    sv = 1.0 if vv > iv else -1.0
+                    ax = (pts[cu, 0] - pts[best, 0]) * su
+                    ay = (pts[cu, 1] - pts[best, 1]) * su
+                    az = (pts[cu, 2] - pts[best, 2]) * su
+                    bx = (pts[cv, 0] - pts[best, 0]) * sv
+                    by = (pts[cv, 1] - pts[best, 1]) * sv
+                    bz = (pts[cv, 2] - pts[best, 2]) * sv
+                    dx = tx - pts[best, 0]
+                    dy = ty - pts[best, 1]
+                    dz = tz - pts[best, 2]
+                    aa = ax * ax + ay * ay + az * az
+                    ab = ax * bx + ay * by + az * bz
+                    bb = bx * bx + by * by + bz * bz
+                    det = aa * bb - ab * ab
+                    if not det > 1e-12 * aa * bb:
+                        break
+                    ad = ax * dx + ay * dy + az * dz
+                    bdd = bx * dx + by * dy + bz * dz
+                    su_ = (bb * ad - ab * bdd) / det
+                    sv_ = (aa * bdd - ab * ad) / det
+                    if not (abs(su_) < GU and abs(sv_) < GV):
+                        break
+                    ju = min(max(iu + int(round(su_)), 0), GU - 1)
+                    jv = min(max(iv + int(round(sv_)), 0), GV - 1)
+                    if ju == iu and jv == iv:
+                        break
+                    c = gat[ju * GV + jv]
+                    if c < 0:
+                        break
+                    iu = ju
+                    iv = jv
+                    best = c
                 bd = (pts[best, 0] - tx) ** 2 + (pts[best, 1] - ty) ** 2 + (pts[best, 2] - tz) ** 2
                 for _ in range(32):
                     bu = iu
