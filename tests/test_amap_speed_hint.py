@@ -229,3 +229,35 @@ def test_carried_hint_on_a_plane_is_the_nearest_grid_point(du, dv):
     # The identity: the same contact and frame give the same points back.
     same = carry_hint(scene, hint, smp.points[i1], F, smp.points[i1], F, 0, 0)
     np.testing.assert_array_equal(same, hint)
+
+
+def test_compiled_late_cells_equal_the_numpy_ones():
+    """`_kernel.late_cells` against `amap._late_cells` on seeded random reasons."""
+    from sculptcam.amap._kernel import late_cells
+    from sculptcam.amap.amap import _late_cells
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        k, n = int(rng.integers(1, 8)), int(rng.integers(1, 12))
+        reason = np.where(rng.random((k, n)) < rng.random(), 0, rng.integers(1, 5, (k, n)))
+        reason = reason.astype(np.int8)
+        np.testing.assert_array_equal(late_cells(reason), _late_cells(reason))
+
+
+def test_clusters_in_reach_equal_the_kd_queries():
+    """`_kernel.within` / `within2` against cKDTree ball queries (sorted, seeded random clouds)."""
+    from sculptcam.amap._kernel import within, within2
+    from sculptcam.amap.collision import build_cloud
+
+    rng = np.random.default_rng(9)
+    pts = rng.uniform(-40, 40, (4000, 3))
+    cloud = build_cloud(pts, None, tol=TOL, margin=0.0)
+    l0, l1 = cloud.levels
+    for _ in range(20):
+        C = rng.uniform(-50, 50, 3)
+        r = float(rng.uniform(1, 30))
+        want = np.sort(np.asarray(l0.tree.query_ball_point(C, r), np.int64))
+        np.testing.assert_array_equal(within(l0.centres, C, r), want)
+        want1 = np.sort(np.asarray(l1.tree.query_ball_point(C, r), np.int64))
+        got1 = within2(l0.centres, l0.offsets, l0.children, l1.centres, C, r + l0.max_radius, r)
+        np.testing.assert_array_equal(got1, want1)
