@@ -102,6 +102,8 @@ class Cut:
         self.blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=self.spacing)
         self.coarse = np.full(self.uv.shape[:2], self.blades.above)
         self.tips, self.axes = np.zeros((0, 3)), np.zeros((0, 3))
+        # the refined cells' fine surface points and normals, by cell (the same each round)
+        self.patches: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def add(self, passes: list[dict]) -> None:
         from sculptcam.verify import simulate as sim
@@ -119,7 +121,9 @@ class Cut:
         fine = sim.grid_spacing(self.ctx.cutter, self.h)
         if not len(self.tips) or self.spacing <= fine * (1 + 1e-9):
             return self.coarse
-        return _refined_maxima(self.ctx, self.uv, self.coarse, self.tips, self.axes, fine, self.h)
+        return _refined_maxima(
+            self.ctx, self.uv, self.coarse, self.tips, self.axes, fine, self.h, self.patches
+        )
 
 
 def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
@@ -130,9 +134,15 @@ def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
     return cut.uv, cut.height(), cut.coarse
 
 
-def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
+def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None):
     """``height`` with its `REFINE` highest local maxima replaced by the highest fine
-    blade (``fine`` mm apart) over ±1 cell around each."""
+    blade (``fine`` mm apart) over ±1 cell around each.
+
+    known : dict or None, the fine points and normals of cells refined before (cell
+        index → (S, n)), read and extended here: a cell's patch depends only on the
+        grid, and the surface is evaluated point by point, so a remembered patch is
+        the one evaluated again, to the bit (the rounds refine mostly the same cells).
+    """
     from scipy.ndimage import maximum_filter
 
     from sculptcam.verify import simulate as sim
@@ -143,19 +153,30 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h):
     idx = idx[np.argsort(-height.ravel()[idx], kind="stable")][:REFINE]
     if not idx.size:
         return height
-    patches, sizes = [], []
+    known = {} if known is None else known
+    new, patches = [], []
     for c in idx:
-        i, j = divmod(int(c), nv)
+        c = int(c)
+        if c in known:
+            continue
+        i, j = divmod(c, nv)
         lo_uv = uv[max(i - 1, 0), max(j - 1, 0)]
         hi_uv = uv[min(i + 1, nu - 1), min(j + 1, nv - 1)]
         d = ctx.patch.points(np.array([lo_uv, hi_uv]))
         k = min(MAX_PATCH, max(2, int(np.ceil(np.linalg.norm(d[1] - d[0]) / fine)) + 1))
         s = np.linspace(0.0, 1.0, k)
         g = np.stack(np.meshgrid(s, s, indexing="ij"), axis=-1).reshape(-1, 2)
+        new.append(c)
         patches.append(lo_uv + g * (hi_uv - lo_uv))
-        sizes.append(len(g))
-    g = ctx.patch.local(np.concatenate(patches))
-    blades = sim.blade_grid(g["S"], g["n"], 0.5, 5.0 * h, spacing=fine)
+    if new:
+        g = ctx.patch.local(np.concatenate(patches))
+        at = np.cumsum([len(p) for p in patches])[:-1]
+        for c, S, n in zip(new, np.split(g["S"], at), np.split(g["n"], at), strict=True):
+            known[c] = (S, n)
+    sizes = [len(known[int(c)][0]) for c in idx]
+    S = np.concatenate([known[int(c)][0] for c in idx])
+    n = np.concatenate([known[int(c)][1] for c in idx])
+    blades = sim.blade_grid(S, n, 0.5, 5.0 * h, spacing=fine)
     fine_h = sim.simulate(ctx.cutter, blades, tips, axes)
     out = height.copy()
     for c, part in zip(idx, np.split(fine_h, np.cumsum(sizes)[:-1]), strict=True):

@@ -1,0 +1,55 @@
+"""The rest step's refinement with remembered fine patches against fresh ones, bit for bit."""
+
+import numpy as np
+from scipy.ndimage import maximum_filter
+from test_toolpath import context
+
+from sculptcam.geometry import analytic
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.toolpath.rest import REFINE, REFINE_ABOVE, Cut, _refined_maxima
+from sculptcam.verify import simulate as sim
+
+
+def test_remembered_fine_patches_refine_as_fresh_ones():
+    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+    h = 0.05
+    cut = Cut(ctx, h)
+    uv = cut.uv
+    nu, nv = uv.shape[:2]
+    rng = np.random.default_rng(61)
+    # poses over the middle of the rectangle, tool along the normal, a little above
+    g = ctx.patch.local(uv[nu // 3 : 2 * nu // 3, nv // 3 : 2 * nv // 3].reshape(-1, 2))
+    pick = rng.choice(len(g["S"]), size=400, replace=False)
+    tips = g["S"][pick] + rng.uniform(-0.02, 0.08, size=(400, 1)) * g["n"][pick]
+    axes = g["n"][pick]
+    fine = sim.grid_spacing(ctx.cutter, h)
+    known = {}
+    base = rng.uniform(0.0, 1.2 * h, size=(nu, nv))
+    for rnd in range(3):
+        # the rounds' heights: mostly the same maxima, some new
+        height = np.minimum(base, rng.uniform(0.3 * h, 1.5 * h, size=(nu, nv)))
+        peaks = (height >= maximum_filter(height, size=3, mode="nearest")) & (
+            height > REFINE_ABOVE * h
+        )
+        idx = np.flatnonzero(peaks.ravel())
+        cells = set(idx[np.argsort(-height.ravel()[idx], kind="stable")][:REFINE].tolist())
+        before = set(known)
+        got = _refined_maxima(ctx, uv, height, tips, axes, fine, h, known)
+        want = _refined_maxima(ctx, uv, height, tips, axes, fine, h)
+        assert got.view(np.int64).tobytes() == want.view(np.int64).tobytes()
+        assert (got != height).any() and (got >= height).all()
+        assert cells <= set(known)
+        if rnd:
+            assert cells & before  # some cells remembered from an earlier round
+    # a remembered patch is its cell's surface evaluated alone
+    for c in sorted(known)[:6]:
+        i, j = divmod(c, nv)
+        lo_uv = uv[max(i - 1, 0), max(j - 1, 0)]
+        hi_uv = uv[min(i + 1, nu - 1), min(j + 1, nv - 1)]
+        k = int(round(np.sqrt(len(known[c][0]))))
+        s = np.linspace(0.0, 1.0, k)
+        grid = np.stack(np.meshgrid(s, s, indexing="ij"), axis=-1).reshape(-1, 2)
+        alone = ctx.patch.local(lo_uv + grid * (hi_uv - lo_uv))
+        assert k * k == len(known[c][0])
+        assert np.array_equal(alone["S"], known[c][0]) and np.array_equal(alone["n"], known[c][1])
+    assert len(known) > 1
