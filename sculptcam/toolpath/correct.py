@@ -63,9 +63,11 @@ def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     uvd, P, s = _densify(ctx, uv)
     N = ctx.patch.local(uvd)["n"] if ctx.tau_in is not None else None
     total = float(s[-1])
+    last = len(s) - 2
 
     def uv_at(x: float) -> np.ndarray:
-        i = int(np.clip(np.searchsorted(s, x, side="right") - 1, 0, len(s) - 2))
+        # np.clip(np.searchsorted(...) - 1, 0, len(s) - 2) on a scalar, without the wrappers
+        i = min(max(int(s.searchsorted(x, side="right")) - 1, 0), last)
         span = s[i + 1] - s[i]
         f = 0.0 if span <= 0 else min(max((x - s[i]) / span, 0.0), 1.0)
         return uvd[i] * (1 - f) + uvd[i + 1] * f
@@ -103,7 +105,7 @@ def _at_row(sec: Sections, k: int, s: np.ndarray) -> np.ndarray:
     """uv on section row k at arclengths ``s`` (q,)."""
     s = _CLIP(s, 0.0, sec.end[k])
     row_s, row_uv = sec.s[k], sec.uv[k]
-    idx = np.clip(np.searchsorted(row_s, s, side="right") - 1, 0, row_s.size - 2)
+    idx = _CLIP(row_s.searchsorted(s, side="right") - 1, 0, row_s.size - 2)
     span = row_s[idx + 1] - row_s[idx]
     f = np.divide(s - row_s[idx], span, out=np.zeros_like(s), where=span > 1e-15)
     f = _CLIP(f, 0, 1)[:, None]

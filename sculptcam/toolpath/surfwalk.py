@@ -30,6 +30,12 @@ def unit(a: np.ndarray) -> np.ndarray:
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-300)
 
 
+def _norm(a: np.ndarray, axis: int) -> np.ndarray:
+    """``np.linalg.norm(a, axis=axis)`` of a real float array without its wrapper: the
+    same ``sqrt(add.reduce(a * a, axis))`` numpy computes for one axis."""
+    return np.sqrt(np.add.reduce(a * a, axis=axis))
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of 3-vectors (…, 3), broadcast: the same products and differences
     in the same order (so the same bits), without its axis handling (the planners
@@ -263,8 +269,8 @@ class Sections:
         n, k = self.s.shape
         idx = np.empty(n, dtype=int)
         for i in range(n):
-            idx[i] = np.searchsorted(self.s[i], s_query[i], side="right") - 1
-        idx = np.clip(idx, 0, k - 2)
+            idx[i] = self.s[i].searchsorted(s_query[i], side="right") - 1
+        idx = _CLIP(idx, 0, k - 2)
         rows = np.arange(n)
         s0, s1 = self.s[rows, idx], self.s[rows, idx + 1]
         span = s1 - s0
@@ -403,7 +409,7 @@ def trace_sections(
                 new[o] = np.where(crossed[:, None], bnd, cand[o])
                 stop[o] = crossed
             new_pt = patch.points(new)
-            chord = np.linalg.norm(new_pt - pt[sel], axis=-1)
+            chord = _norm(new_pt - pt[sel], -1)
             tangent[sel] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[sel]), tangent[sel])
             s[sel] += chord
             uv[sel], pt[sel] = new, new_pt
@@ -471,7 +477,7 @@ def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
     L2 = float(ab @ ab)
     t = _CLIP((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
     gap = (a + t[:, None] * ab) - points
-    d = np.linalg.norm(gap, axis=1)
+    d = _norm(gap, 1)
     return _refined_max(d / np.where(np.add.reduce(gap * normals, axis=1) < 0.0, tau_in, tau))
 
 
@@ -523,7 +529,7 @@ def longest_chord(
         rel = pts - a  # point j
         t = _CLIP(np.einsum("jd,kd->kj", rel, ab) / L2[:, None], 0.0, 1.0)
         gap = t[..., None] * ab[:, None, :] - rel[None, :, :]
-        d = np.linalg.norm(gap, axis=2)
+        d = _norm(gap, 2)
         if signed:
             below = np.einsum("kjd,jd->kj", gap, normals[sel]) < 0.0
             d = d / np.where(below, tau_in, tau)
