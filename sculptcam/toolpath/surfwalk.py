@@ -386,6 +386,12 @@ def trace_sections(
     uv, pt = uv0.copy(), plane_p.copy()
     for k in range(1, k_steps + 1):
         rows = np.flatnonzero(active)
+        if not rows.size:
+            # every row stopped: the rest of each row repeats its last point
+            S_all[:, k:] = s[:, None]
+            UV[:, k:] = uv[:, None]
+            P[:, k:] = pt[:, None]
+            break
         if rows.size:
             # every row still marching (the usual case): views instead of copies
             sel = slice(None) if rows.size == n_rows else rows
