@@ -50,6 +50,10 @@ def write_json(path, data) -> Path:
     return write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
+#: zlib level of the ``.npz`` artifacts (`write_npz`)
+COMPRESS_LEVEL = 1
+
+
 def write_npz(path, **arrays) -> Path:
     """Write a compressed ``.npz`` atomically, byte-identical for equal arrays.
 
@@ -58,11 +62,15 @@ def write_npz(path, **arrays) -> Path:
     reads the result as usual.
     """
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    # Level 1: the chair seat's amap.npz deflates in 0.5 s to 9.8 MB instead of
+    # 1.6 s to 5.6 MB (level 6), on the run's critical path.
+    with zipfile.ZipFile(
+        buffer, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=COMPRESS_LEVEL
+    ) as archive:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             member = io.BytesIO()
             np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
-            archive.writestr(info, member.getvalue())
+            archive.writestr(info, member.getvalue(), compresslevel=COMPRESS_LEVEL)
     return write_bytes(path, buffer.getvalue())
