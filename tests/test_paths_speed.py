@@ -266,3 +266,23 @@ def test_remembered_pass_geometry_is_a_fresh_one():
             again[key][0] = 0.0  # remembered arrays are read-only
     assert not same_bits(other["feed"], first["feed"])
     assert len(ctx._memo) == 2
+
+
+@pytest.mark.parametrize("fault", ["raises", "wrong-values", "none"])
+def test_a_private_spline_call_that_differs_falls_back_to_the_public_methods(patch, fault):
+    """Another scipy's `_dierckx.evaluate_ndbspline` (other arguments or values): no fast path."""
+    from scipy.interpolate import _dierckx
+
+    from sculptcam.toolpath.surfwalk import _SplineCalls
+
+    real = _dierckx.evaluate_ndbspline
+
+    def other(*args):
+        if fault == "raises":
+            raise TypeError("evaluate_ndbspline() takes other arguments")
+        out = real(*args)
+        return out * (1.0 + 1e-12) if fault == "wrong-values" else out
+
+    surf = patch.surface
+    calls = _SplineCalls(surf._spline, surf._box, other)
+    assert calls.agrees(surf) is (fault == "none")

@@ -118,7 +118,28 @@ class _SplineCalls:
             or spline._c.ndim != 3
         ):
             return None
-        return cls(spline, box, evaluate)
+        calls = cls(spline, box, evaluate)
+        return calls if calls.agrees(surface) else None
+
+    def agrees(self, surface) -> bool:
+        """The calls give the surface methods' values at the domain's centre, without error.
+
+        The evaluation is scipy's private function: where this scipy's takes
+        other arguments or gives other values, `build` falls back to the
+        public methods.
+        """
+        try:
+            uv = 0.5 * (np.asarray(self._lo, float) + np.asarray(self._hi, float))
+            uv = uv.reshape(1, 2)
+            got = (self.points(uv), *self.first(uv))
+            want = (surface.evaluate(uv[:, 0], uv[:, 1]),)
+            want += surface.first_derivatives(uv[:, 0], uv[:, 1])
+            return all(
+                np.array_equal(np.reshape(a, -1), np.reshape(b, -1))
+                for a, b in zip(got, want, strict=True)
+            )
+        except Exception:  # noqa: BLE001 - any failure: the slow, public way
+            return False
 
     def _flat(self, uv):
         """(M, 2) contiguous clamped parameters, or None for NaN (the slow way raises)."""
