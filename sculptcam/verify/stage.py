@@ -551,27 +551,117 @@ def verify_program(
         what="verify: collision check",
         fork=None if blades.points.shape[0] >= BACKGROUND_BLADES else False,
     )
-    try:
-        return _verify_rest(
-            job,
-            settings,
-            machine,
-            cutter,
-            moves,
-            surface,
-            sign,
-            spacing_req,
-            blades,
-            grid,
-            weights,
-            area,
-            kappa,
-            times,
-            say,
-            collide,
-            parser,
-            on_heights,
+    try:  # the sub-steps on (the collision check runs in ``collide``)
+        t0 = time.perf_counter()
+        # the chord rule that also holds on cusp flanks (`simulate.substep_length`)
+        ds = sim.substep_length(cutter, kappa, settings.eps, settings.scallop)
+        reach = math.hypot(cutter.length, cutter.radius)
+        counts = np.maximum(1, np.ceil(check.move_reach(machine, moves, reach) / ds - 1e-12))
+        poses = check.interpolate(machine, moves, counts.astype(np.int64))
+        times["interpolate_s"] = time.perf_counter() - t0
+        say(
+            f"verify: {moves.kind.size} blocks → {poses.count} poses (Δs {ds:.3f} mm), "
+            f"{blades.points.shape[0]} blades at {blades.spacing:.3f} mm"
         )
+
+        t0 = time.perf_counter()
+        # only poses whose tool can reach a blade: tip within hypot(L, R) + blade length
+        # of the blades' box (the others cannot cut, so dropping them changes nothing)
+        lo, hi = blades.points.min(axis=0), blades.points.max(axis=0)
+        cut_reach = reach + max(blades.below, blades.above)
+        live = _box_distance(poses.tips, lo, hi) <= cut_reach
+        sim_tips, sim_axes = poses.tips[live], poses.axes[live]
+        height = sim.simulate(cutter, blades, sim_tips, sim_axes)
+        times["simulate_s"] = time.perf_counter() - t0
+        if on_heights is not None:
+            on_heights(blades, height, grid, moves)
+
+        t0 = time.perf_counter()
+        maxima = _local_extremes(height, grid, +1.0)
+        maxima = maxima[height[maxima] > 0.0][: settings.refine]
+        minima = _local_extremes(height, grid, -1.0)
+        minima = minima[height[minima] < -0.5 * settings.gouge_tol][: settings.refine]
+        centres = np.concatenate([maxima, minima])
+        fine_pts = np.zeros((0, 3))
+        fine_h = np.zeros(0)
+        if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
+            fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
+            fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes)
+            fine_pts = fine.points
+        else:
+            centres = centres[:0]
+        times["refine_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        mc = check.machine_check(machine, moves, poses)
+        times["machine_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        collisions, n_obstacle, n_collision_poses, _, lines = collide.result()
+        for line in lines:
+            say(line)
+        # what the verification spent on it here: its seconds in-process, the wait for
+        # the worker otherwise (so the times add up to the wall time of the verification)
+        times["collide_s"] = time.perf_counter() - t0
+
+        for c in collisions:
+            c["line"] = int(moves.line[c["block"]])
+        all_h = np.concatenate([height, fine_h])
+        gouge_mask = height < -settings.gouge_tol
+        deepest = np.flatnonzero(gouge_mask)
+        deepest = deepest[np.argsort(height[deepest], kind="stable")]
+        examples = _gouge_examples(cutter, blades, height, deepest, poses, moves, check.EXAMPLES)
+        uncut = weights[height > settings.scallop].sum()
+        max_gouge = max(0.0, float(-all_h.min()))
+        report = {
+            "max_scallop_mm": float(max(0.0, all_h.max())),
+            "p99_scallop_mm": float(max(0.0, np.percentile(height, 99))),
+            "max_gouge_mm": max_gouge,
+            "gouge_points": int(np.count_nonzero(gouge_mask))
+            + int(np.count_nonzero(fine_h < -settings.gouge_tol)),
+            "gouge_examples": examples,
+            "uncut_area_pct": float(100.0 * uncut / area) if area > 0 else 0.0,
+            "uncut_blades": int(np.count_nonzero(height >= settings.stock)),
+            "collisions": len(collisions),
+            "collision_examples": collisions[: check.EXAMPLES],
+            **mc,
+            "surface_area_mm2": area,
+            "blades": int(blades.points.shape[0]),
+            "blade_grid": [int(grid[0]), int(grid[1])],
+            "blade_spacing_mm": float(blades.spacing),
+            "blade_spacing_required_mm": float(spacing_req),
+            "fine_blades": int(fine_h.size),
+            "refined_patches": int(centres.size),
+            "poses": poses.count,
+            "cutting_poses": int(live.sum()),
+            "collision_poses": n_collision_poses,
+            "substep_mm": ds,
+            "obstacle_points": n_obstacle,
+            "kappa_max_per_mm": kappa,
+            "parser": parser,
+            "settings": asdict(settings),
+            "verify_times_s": {k: round(v, 3) for k, v in times.items()},
+        }
+        problems = []
+        if max_gouge > settings.gouge_tol:
+            where = examples[0] if examples else None
+            at = f" at {where['point']} (line {where['line']})" if where else ""
+            problems.append(f"gouge {max_gouge:.4f} mm > {settings.gouge_tol:g} mm{at}")
+        if collisions:
+            c = collisions[0]
+            problems.append(
+                f"{len(collisions)} collision(s): first {c['tool']} touches the {c['object']} "
+                f"at {c['point']} (line {c['line']})"
+            )
+        if mc["axis_limit_violations"]:
+            e = mc["axis_limit_examples"][0]
+            problems.append(
+                f"{mc['axis_limit_violations']} axis-limit violation(s): first at line "
+                f"{e['line']}: {e['what']}"
+            )
+        report["safe"] = not problems
+        report["problems"] = problems
+        return Verification(report, blades, height, grid, fine_pts, fine_h, moves, poses, problems)
     finally:
         collide.cancel()  # only if it still runs: an error here stopped the verification
 
@@ -585,139 +675,6 @@ def _collide_stage(job, tool, machine, moves, points, settings):
     lines = []
     collisions, n_obstacle = _collisions(job, tool, c_poses, points, settings, lines.append)
     return collisions, n_obstacle, c_poses.count, time.perf_counter() - t0, lines
-
-
-def _verify_rest(
-    job,
-    settings,
-    machine,
-    cutter,
-    moves,
-    surface,
-    sign,
-    spacing_req,
-    blades,
-    grid,
-    weights,
-    area,
-    kappa,
-    times,
-    say,
-    collide,
-    parser,
-    on_heights,
-):
-    """`verify_program` from the sub-steps on (the collision check runs in ``collide``)."""
-    t0 = time.perf_counter()
-    # the chord rule that also holds on cusp flanks (`simulate.substep_length`)
-    ds = sim.substep_length(cutter, kappa, settings.eps, settings.scallop)
-    reach = math.hypot(cutter.length, cutter.radius)
-    counts = np.maximum(1, np.ceil(check.move_reach(machine, moves, reach) / ds - 1e-12))
-    poses = check.interpolate(machine, moves, counts.astype(np.int64))
-    times["interpolate_s"] = time.perf_counter() - t0
-    say(
-        f"verify: {moves.kind.size} blocks → {poses.count} poses (Δs {ds:.3f} mm), "
-        f"{blades.points.shape[0]} blades at {blades.spacing:.3f} mm"
-    )
-
-    t0 = time.perf_counter()
-    # only poses whose tool can reach a blade: tip within hypot(L, R) + blade length
-    # of the blades' box (the others cannot cut, so dropping them changes nothing)
-    lo, hi = blades.points.min(axis=0), blades.points.max(axis=0)
-    cut_reach = reach + max(blades.below, blades.above)
-    live = _box_distance(poses.tips, lo, hi) <= cut_reach
-    sim_tips, sim_axes = poses.tips[live], poses.axes[live]
-    height = sim.simulate(cutter, blades, sim_tips, sim_axes)
-    times["simulate_s"] = time.perf_counter() - t0
-    if on_heights is not None:
-        on_heights(blades, height, grid, moves)
-
-    t0 = time.perf_counter()
-    maxima = _local_extremes(height, grid, +1.0)
-    maxima = maxima[height[maxima] > 0.0][: settings.refine]
-    minima = _local_extremes(height, grid, -1.0)
-    minima = minima[height[minima] < -0.5 * settings.gouge_tol][: settings.refine]
-    centres = np.concatenate([maxima, minima])
-    fine_pts = np.zeros((0, 3))
-    fine_h = np.zeros(0)
-    if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
-        fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
-        fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes)
-        fine_pts = fine.points
-    else:
-        centres = centres[:0]
-    times["refine_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    mc = check.machine_check(machine, moves, poses)
-    times["machine_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    collisions, n_obstacle, n_collision_poses, _, lines = collide.result()
-    for line in lines:
-        say(line)
-    # what the verification spent on it here: its seconds in-process, the wait for
-    # the worker otherwise (so the times add up to the wall time of the verification)
-    times["collide_s"] = time.perf_counter() - t0
-
-    for c in collisions:
-        c["line"] = int(moves.line[c["block"]])
-    all_h = np.concatenate([height, fine_h])
-    gouge_mask = height < -settings.gouge_tol
-    deepest = np.flatnonzero(gouge_mask)
-    deepest = deepest[np.argsort(height[deepest], kind="stable")]
-    examples = _gouge_examples(cutter, blades, height, deepest, poses, moves, check.EXAMPLES)
-    uncut = weights[height > settings.scallop].sum()
-    max_gouge = max(0.0, float(-all_h.min()))
-    report = {
-        "max_scallop_mm": float(max(0.0, all_h.max())),
-        "p99_scallop_mm": float(max(0.0, np.percentile(height, 99))),
-        "max_gouge_mm": max_gouge,
-        "gouge_points": int(np.count_nonzero(gouge_mask))
-        + int(np.count_nonzero(fine_h < -settings.gouge_tol)),
-        "gouge_examples": examples,
-        "uncut_area_pct": float(100.0 * uncut / area) if area > 0 else 0.0,
-        "uncut_blades": int(np.count_nonzero(height >= settings.stock)),
-        "collisions": len(collisions),
-        "collision_examples": collisions[: check.EXAMPLES],
-        **mc,
-        "surface_area_mm2": area,
-        "blades": int(blades.points.shape[0]),
-        "blade_grid": [int(grid[0]), int(grid[1])],
-        "blade_spacing_mm": float(blades.spacing),
-        "blade_spacing_required_mm": float(spacing_req),
-        "fine_blades": int(fine_h.size),
-        "refined_patches": int(centres.size),
-        "poses": poses.count,
-        "cutting_poses": int(live.sum()),
-        "collision_poses": n_collision_poses,
-        "substep_mm": ds,
-        "obstacle_points": n_obstacle,
-        "kappa_max_per_mm": kappa,
-        "parser": parser,
-        "settings": asdict(settings),
-        "verify_times_s": {k: round(v, 3) for k, v in times.items()},
-    }
-    problems = []
-    if max_gouge > settings.gouge_tol:
-        where = examples[0] if examples else None
-        at = f" at {where['point']} (line {where['line']})" if where else ""
-        problems.append(f"gouge {max_gouge:.4f} mm > {settings.gouge_tol:g} mm{at}")
-    if collisions:
-        c = collisions[0]
-        problems.append(
-            f"{len(collisions)} collision(s): first {c['tool']} touches the {c['object']} "
-            f"at {c['point']} (line {c['line']})"
-        )
-    if mc["axis_limit_violations"]:
-        e = mc["axis_limit_examples"][0]
-        problems.append(
-            f"{mc['axis_limit_violations']} axis-limit violation(s): first at line "
-            f"{e['line']}: {e['what']}"
-        )
-    report["safe"] = not problems
-    report["problems"] = problems
-    return Verification(report, blades, height, grid, fine_pts, fine_h, moves, poses, problems)
 
 
 def verify_file(job, program, **kwargs) -> Verification:
