@@ -122,7 +122,35 @@ def smap_at(
     point = np.asarray(point, dtype=float)
     _, nearest = field.tree.query(point)
     d0 = neighbourhood_radius(samples.k_max[nearest], samples.k_min[nearest], cutter_radius)
-    idx = np.asarray(field.tree.query_ball_point(point, d0), dtype=int)
+    ball = field.tree.query_ball_point(point, d0)
+    idx, rel, dist = _neighbours(field, point, d0, ball)
+    beta = beta_of(rel)
+    dirs = tangent_from_beta(np.broadcast_to(normal, (beta.size, 3)), beta)
+    nd, ni = field.tree.query(point, k=field.neighbours)
+    nd = np.broadcast_to(np.atleast_1d(nd), (beta.size, np.size(nd)))
+    ni = np.broadcast_to(np.atleast_1d(ni), (beta.size, np.size(ni)))
+    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=np.broadcast_to(normal, dirs.shape))
+    # neighbour j moves along the same global direction, on its own tangent plane
+    nj = samples.normals[idx]
+    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
+    Vj = sample_axes(field, idx, dirs_j)
+    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
+    order = np.lexsort((pcr, beta))
+    return SMap(beta[order], pcr[order], d0)
+
+
+def _neighbours(field: PostureField, point, d0: float, ball):
+    """The S-map's neighbour samples of ``point`` among ``ball`` (the samples within d0).
+
+    The ring beyond d0/2 when it has MIN_RING points, evenly thinned to
+    MAX_NODES; the nearest few when nothing is within d0.
+
+    Returns
+    -------
+    idx : (q,) int; rel : (q, 3) float, mm, from ``point``; dist : (q,) float, mm
+    """
+    samples = field.samples
+    idx = np.asarray(ball, dtype=int)
     rel = samples.points[idx] - point
     dist = np.linalg.norm(rel, axis=1)
     keep = dist > 1e-9
@@ -139,19 +167,7 @@ def smap_at(
         idx = np.atleast_1d(idx)[np.atleast_1d(dd) > 1e-9]
         rel = samples.points[idx] - point
         dist = np.linalg.norm(rel, axis=1)
-    beta = beta_of(rel)
-    dirs = tangent_from_beta(np.broadcast_to(normal, (beta.size, 3)), beta)
-    nd, ni = field.tree.query(point, k=field.neighbours)
-    nd = np.broadcast_to(np.atleast_1d(nd), (beta.size, np.size(nd)))
-    ni = np.broadcast_to(np.atleast_1d(ni), (beta.size, np.size(ni)))
-    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=np.broadcast_to(normal, dirs.shape))
-    # neighbour j moves along the same global direction, on its own tangent plane
-    nj = samples.normals[idx]
-    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
-    Vj = sample_axes(field, idx, dirs_j)
-    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
-    order = np.lexsort((pcr, beta))
-    return SMap(beta[order], pcr[order], d0)
+    return idx, rel, dist
 
 
 def smaps_at(field, points, normals, cutter_radius, chunk: int = 64) -> list[SMap]:
@@ -183,24 +199,7 @@ def _smaps(field: PostureField, points, normals, cutter_radius) -> list[SMap]:
     ni_all = np.asarray(ni_all).reshape(len(points), -1)
     idxs, rels, dists = [], [], []
     for point, d0, ball in zip(points, d0s, balls, strict=True):
-        # as `smap_at` (same steps on the same arrays)
-        idx = np.asarray(ball, dtype=int)
-        rel = samples.points[idx] - point
-        dist = np.linalg.norm(rel, axis=1)
-        keep = dist > 1e-9
-        ring = keep & (dist >= 0.5 * d0)
-        if np.count_nonzero(ring) >= MIN_RING:
-            keep = ring
-        idx, rel, dist = idx[keep], rel[keep], dist[keep]
-        if idx.size > MAX_NODES:
-            order = np.argsort(idx, kind="stable")
-            pick = order[np.linspace(0, idx.size - 1, MAX_NODES).round().astype(int)]
-            idx, rel, dist = idx[pick], rel[pick], dist[pick]
-        if idx.size == 0:
-            dd, idx = field.tree.query(point, k=min(MIN_RING + 1, samples.m))
-            idx = np.atleast_1d(idx)[np.atleast_1d(dd) > 1e-9]
-            rel = samples.points[idx] - point
-            dist = np.linalg.norm(rel, axis=1)
+        idx, rel, dist = _neighbours(field, point, d0, ball)  # as `smap_at`
         idxs.append(idx)
         rels.append(rel)
         dists.append(dist)
