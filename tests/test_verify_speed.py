@@ -321,11 +321,10 @@ def test_the_same_failure_drawn_here_is_the_same_error(first, tmp_path, capsys, 
     assert not (out / "program.ngc").exists() and not (out / "report.json").exists()
 
 
-def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
+def _spy_pictures(monkeypatch) -> list:
+    """The `run._ForkedPictures` made from now on, in order."""
     import sculptcam.run as run
-    import sculptcam.verify.stage as stage
 
-    job, folder = first
     started = []
     real = run._ForkedPictures.__init__
 
@@ -333,10 +332,19 @@ def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeyp
         real(self, *args)
         started.append(self)
 
+    monkeypatch.setattr(run._ForkedPictures, "__init__", spy)
+    return started
+
+
+def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
+    import sculptcam.verify.stage as stage
+
+    job, folder = first
+    started = _spy_pictures(monkeypatch)
+
     def broken(*_args, **_kwargs):
         raise InputError("line 3: G2 is not supported", "program.ngc")
 
-    monkeypatch.setattr(run._ForkedPictures, "__init__", spy)
     monkeypatch.setattr(stage, "verify_program", broken)
     out = _seeded(folder, tmp_path / "broken")
     with pytest.raises(InputError, match="G2 is not supported"):
@@ -409,21 +417,14 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
 
 
 def test_a_failed_paths_stage_stops_the_maps_worker(first, tmp_path, monkeypatch):
-    import sculptcam.run as run
     from sculptcam.toolpath import stage as tp_stage
 
     job, folder = first
-    started = []
-    real = run._ForkedPictures.__init__
-
-    def spy(self, *args):
-        real(self, *args)
-        started.append(self)
+    started = _spy_pictures(monkeypatch)
 
     def broken(*_args, **_kwargs):
         raise InputError("no passes", "paths.json")
 
-    monkeypatch.setattr(run._ForkedPictures, "__init__", spy)
     monkeypatch.setattr(tp_stage, "paths_for", broken)
     out = _seeded(folder, tmp_path / "broken")
     with pytest.raises(InputError, match="no passes"):
