@@ -15,6 +15,7 @@ import os
 
 import numpy as np
 import pytest
+import test_run
 
 from sculptcam.cli import main
 from sculptcam.errors import InputError, SculptcamError, UnsafeError
@@ -178,26 +179,6 @@ def test_an_error_of_the_collision_check_alongside_is_the_same_error(tmp_path, m
 # --------------------------------------------------------------------------
 # run: the pictures drawn alongside
 
-RUN_PLANE = """type: nurbs
-degree_u: 1
-degree_v: 1
-knots_u: [0, 0, 1, 1]
-knots_v: [0, 0, 1, 1]
-control_points:
-  - [[0, 0, 0], [0, 15, 0]]
-  - [[20, 0, 0], [20, 15, 0]]
-"""
-
-RUN_JOB = """name: tiny
-surface: {file: plane.yaml}
-cutter: {radius: 3, corner_radius: 1, length: 25, holder: [{radius: 8, length: 20}]}
-tolerances: {profile: 0.1, scallop: 0.1}
-sampling: {u: 13, v: 11}
-amap: {theta_bins: 24, lambda_step: 5.0, max_tilt: 30.0}
-post: {feed: 1500, clearance: 10}
-output: out
-"""
-
 PICTURES = ("remaining.png", "paths.png", "angles.png", "amap.png", "smap.png")
 BOTH = PICTURES[:3] + tuple(n.replace(".png", ".isoplanar.png") for n in PICTURES[:3])
 
@@ -206,8 +187,8 @@ BOTH = PICTURES[:3] + tuple(n.replace(".png", ".isoplanar.png") for n in PICTURE
 def first(tmp_path_factory):
     """A run of the tiny job (its samples, A-map and paths are reused by the tests)."""
     d = tmp_path_factory.mktemp("speed")
-    (d / "plane.yaml").write_text(RUN_PLANE)
-    (d / "job.yaml").write_text(RUN_JOB)
+    (d / "plane.yaml").write_text(test_run.PLANE)  # the tiny job of test_run
+    (d / "job.yaml").write_text(test_run.JOB)
     job = load_job(d / "job.yaml")
     run_job(job, strategies=["amap", "isoplanar"], settings=_small(job))
     return job, d / "out"
