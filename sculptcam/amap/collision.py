@@ -548,22 +548,16 @@ def _kernel_inputs(scene, P, F, r_near, ct, st):
     C = P + cutter.corner_radius * F[2]
     radius = tool_reach + l0.max_radius + scene.margin
     n0, n1 = scene.near.levels
-    if scene.compiled:
-        from sculptcam.amap._kernel import within, within2
+    from sculptcam.amap._kernel import within, within2
 
-        # Every cluster within the radii (brute force over the coarse
-        # centres, sorted): the kernel culls each one it is given, so the
-        # boundary's rounding (1e-9 mm) only adds clusters that find nothing.
-        nodes0 = within(l0.centres, C, radius + 1e-9)
-        near1 = within2(
-            n0.centres, n0.offsets, n0.children, n1.centres, P,
-            r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
-        )  # fmt: skip
-    else:
-        nodes0 = np.asarray(l0.tree.query_ball_point(C, radius), dtype=np.int64)
-        nodes0.sort()
-        near1 = np.asarray(n1.tree.query_ball_point(P, r_near + n1.max_radius), dtype=np.int64)
-        near1.sort()
+    # Every cluster within the radii (brute force over the coarse centres,
+    # sorted): the kernel culls each one it is given, so the boundary's
+    # rounding (1e-9 mm) only adds clusters that find nothing.
+    nodes0 = within(l0.centres, C, radius + 1e-9)
+    near1 = within2(
+        n0.centres, n0.offsets, n0.children, n1.centres, P,
+        r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
+    )  # fmt: skip
     nc = scene.near
     return (
         P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
