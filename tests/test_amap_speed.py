@@ -151,3 +151,62 @@ def test_rect_cells_shortcuts_keep_the_numpy_closed_form_cells():
             same += ref == got
             total += bool(ref)
     assert total > 1000 and same >= 0.99 * 3 * 3000
+
+
+def _near_stage(scene, P, F, boxed):
+    """`_kernel._near_stage` alone at (P, F), every cell open: settled, rg, gc, who, stats."""
+    from sculptcam.amap.collision import _kernel_inputs, near_radius
+
+    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
+    ct, st = np.cos(scene.theta), np.sin(scene.theta)
+    args = _kernel_inputs(scene, np.asarray(P, float), np.asarray(F, float), r_near, ct, st)
+    P, F, ct, st, lam, R_, r, L_, rects = args[:9]
+    near = args[13:22]
+    k, n = ct.size, lam.size
+    settled = np.zeros((k, n), bool)
+    rg, gc = np.zeros((k, n), bool), np.zeros((k, n), bool)
+    who = np.full((k, n), -1, np.int64)
+    stats = np.zeros(8, np.int64)
+    kernel._near_stage(
+        P, F, ct, st, lam, np.cos(lam), np.sin(lam), R_, r, L_, r_near, True, *near,
+        settled, rg, gc, who, stats, np.empty(k, np.int64), np.empty(k, np.int64),
+        np.empty((8 * (rects.shape[0] + 1), 2), np.int64), np.empty((4, 2), np.int64),
+        np.zeros(n, bool), np.empty(n, np.int64), boxed,
+    )  # fmt: skip
+    return settled, rg, gc, who, stats
+
+
+@pytest.mark.parametrize("scene_kind", ["trough", "random"])
+def test_member_box_drops_only_cells_no_member_reaches(scene_kind):
+    """The near stage with the members' box bound finds the same cells, labels and blockers."""
+    from sculptcam.amap.amap import make_scene
+    from sculptcam.amap.scenes import trough_samples
+    from sculptcam.job import AmapSettings
+    from tests.test_amap import CUTTER, TOL, random_scene
+
+    if scene_kind == "trough":
+        # Concave: near points above the tangent plane, heel (rear) gouges at low tilt.
+        smp = trough_samples(20.0, 30.0, 100.0, 11, 9)
+        fine = trough_samples(20.0, 30.0, 100.0, 31, 25)
+        cutter, obst, margin, refine = CUTTER, None, 0.0, fine.points
+        index = range(smp.m)
+    else:
+        smp, cutter, obst, margin = random_scene(1)
+        refine = None
+        index = np.random.default_rng(7).choice(smp.m, 40, replace=False)
+    scene = make_scene(cutter, AmapSettings(24, 1.0, 90.0), smp.points, obst, tol=TOL,
+                       margin=margin, refine_points=refine, compiled=True)  # fmt: skip
+    hits = 0
+    pairs = {True: 0, False: 0}
+    for i in index:
+        got = {}
+        for boxed in (False, True):
+            *cells, stats = _near_stage(scene, smp.points[i], smp.frames[i], boxed)
+            got[boxed] = cells
+            pairs[boxed] += int(stats[6])
+        for plain, boxed in zip(got[False], got[True], strict=True):
+            np.testing.assert_array_equal(plain, boxed)
+        hits += int(got[True][1].sum())
+    assert hits > 0  # the near stage blocks cells here (RG), so the test can tell
+    # and the box drops cluster pairs before their closed forms
+    assert pairs[True] < (0.8 if scene_kind == "trough" else 0.9) * pairs[False]

@@ -627,7 +627,7 @@ def _hint_kind(
 def _near_stage(
     P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-    settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
+    settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0, boxed,
 ):  # fmt: skip
     """The near stage of `point_kernel`: the exact cutting part against the points near P.
 
@@ -636,6 +636,9 @@ def _near_stage(
     distance). Settles the cells it blocks (RG for part points, GC for
     obstacle points) and records their blocker in ``who``; ``env_lo``,
     ``env_hi``, ``buf``, ``segs``, ``seen``, ``cells0`` are work arrays.
+    ``boxed``: drop the cells no member of a cluster can reach by the
+    members' box (needs every λ within [0, π/2]; `point_kernel` passes
+    ``λ_max ≤ π/2``); the same cells and labels either way.
     """
     k = ct.shape[0]
     n = lam.shape[0]
@@ -671,6 +674,13 @@ def _near_stage(
         # from the centre), and a cluster with none is skipped.
         nm = 0
         eps = 0.0
+        bx0 = math.inf
+        bx1 = -math.inf
+        by0 = math.inf
+        by1 = -math.inf
+        bh1 = -math.inf
+        bh0 = math.inf
+        bsh = math.inf
         for w in range(noff1[i1], noff1[i1 + 1]):
             q = nkids1[w]
             qx, qy, qh = _local(P, F, npoints[q])
@@ -685,11 +695,30 @@ def _near_stage(
             rr = r - sh + 1e-9
             rr2[nm] = rr * rr if rr > 0.0 else math.inf
             nm += 1
+            bx0 = min(bx0, qx)
+            bx1 = max(bx1, qx)
+            by0 = min(by0, qy)
+            by1 = max(by1, qy)
+            bh0 = min(bh0, qh)
+            bh1 = max(bh1, qh)
+            bsh = min(bsh, sh)
             eps = max(eps, math.sqrt((qx - x) ** 2 + (qy - y) ** 2 + (qh - h) ** 2))
         if nm == 0:
             continue
         eps = min(eps + 1e-9, nrad1[i1])
         g = eps - nsh1[i1]
+        # The members' box (local x, y, h; the least shrink) bounds, per θ bin,
+        # their coordinates a along the tilt, c = h − r (a member's qa ≤ ahi,
+        # qc ≤ chi_c, in floating point too: rounding is monotone). With
+        # sin λ, cos λ ≥ 0 a member's axial cp = qa sin λ + qc cos λ is at most
+        # ahi sin λ + chi_c cos λ, and its ap = qa cos λ − qc sin λ lies within
+        # [alo cos λ − chi_c sin λ, ahi cos λ − clo_c sin λ]; a cell where no
+        # member can reach the cutting part's bottom (cp ≥ −r + sh) or its
+        # width (|ap + Rp| ≤ R − sh) is dropped before the members are swept.
+        clo_c = bh0 - r - 1e-9
+        chi_c = bh1 - r + 1e-9
+        bot = -r + bsh - 2e-9
+        wid = R - bsh + 2e-9
         nseg = _bins(x, y, R + g, k, uniform, segs)
         for jj in range(_seg_total(segs, nseg)):
             j = _seg_at(segs, nseg, jj)
@@ -700,9 +729,24 @@ def _near_stage(
             c = h - r
             e0 = env_lo[j]
             e1 = env_hi[j]
-            if e0 > e1 or not _arc_may_hit(
-                a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
-            ):
+            if e0 > e1:
+                continue
+            if boxed:
+                cj = ct[j]
+                sj = st[j]
+                alo = min(bx0 * cj, bx1 * cj) + min(by0 * sj, by1 * sj) - 1e-9
+                ahi = max(bx0 * cj, bx1 * cj) + max(by0 * sj, by1 * sj) + 1e-9
+                # f(λ) = ahi sin λ + chi_c cos λ over the envelope: its largest
+                # value is at an end unless f rises at e0 and falls at e1 (a
+                # sinusoid over less than π), where it is at most ‖(ahi, chi_c)‖.
+                f0 = ahi * sinl[e0] + chi_c * cosl[e0]
+                f1 = ahi * sinl[e1] + chi_c * cosl[e1]
+                if f0 < bot - 1e-9 and f1 < bot - 1e-9:
+                    d0 = ahi * cosl[e0] - chi_c * sinl[e0]
+                    d1 = ahi * cosl[e1] - chi_c * sinl[e1]
+                    if d0 <= -1e-9 or d1 >= 1e-9 or math.hypot(ahi, chi_c) < bot - 1e-9:
+                        continue
+            if not _arc_may_hit(a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
                 continue
             s = math.hypot(a, c)
             phi = math.atan2(c, a)
@@ -710,6 +754,20 @@ def _near_stage(
             stats[6] += 1
             # The unsettled cells of the ranges, sorted, without repeats.
             n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
+            if boxed and n0 > 0:
+                m2 = 0
+                for v in range(n0):
+                    i = cells0[v]
+                    cl = cosl[i]
+                    sl = sinl[i]
+                    if (
+                        ahi * sl + chi_c * cl >= bot
+                        and alo * cl - chi_c * sl + Rp <= wid
+                        and ahi * cl - clo_c * sl + Rp >= -wid
+                    ):
+                        cells0[m2] = i
+                        m2 += 1
+                n0 = m2
             if n0 == 0:
                 continue
             near_hit = False
@@ -1043,6 +1101,7 @@ def _relabel(
         P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
         near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
         shut, rg2, gc2, who2, stats, env_lo, env_hi, buf, segs, seen, cells0,
+        lam[n - 1] <= 0.5 * math.pi,
     )  # fmt: skip
     for j in range(k):
         for i in range(n):
@@ -1193,6 +1252,7 @@ def point_kernel(
         P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
         near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
         settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
+        lam[n - 1] <= 0.5 * math.pi,
     )  # fmt: skip
     if use_hint:
         seed_cells(
