@@ -9,13 +9,13 @@ cluster is opened only while its grown intervals still reach unsettled
 cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
 
-Where the time goes (chair seat with the stage's tool, one core, 200 random
-points, shared machine): about 5 ms per point (was 8–9 ms) — the near
-stage's cluster closed forms ≈ 1.5 ms and members ≈ 1.1 ms, the far stage's
-pass 1 (level-0 closed forms and representatives) ≈ 1.6 ms and pass 2 (child
-balls and points) ≈ 1 ms. What keeps that small, none of it changing a cell
-or a label (every shortcut only skips work that would find nothing, the
-tests order is unchanged):
+Where the time goes (chair seat with the stage's tool, one core, 300
+points in runs of 100, carried hints): about 3.1 ms per point (was 8–9 ms,
+then 4.1) — the near stage ≈ 0.9 ms, the far stage's pass 1 (level-0 closed
+forms and representatives) ≈ 1.05 ms and pass 2 (child balls and points)
+≈ 0.75 ms, hints and λ = 0 ≈ 0.2 ms. What keeps that small, none of it
+changing a cell or a label (every shortcut only skips work that would find
+nothing, the tests order is unchanged):
 
 - every level-0 representative is tested before any cluster is opened (a
   sure hit settles a blocked cell early, so fewer clusters are opened for it);
@@ -25,6 +25,10 @@ tests order is unchanged):
   unsettled envelope (`_arc_may_hit`, no trigonometry) must meet a grown
   cylinder; the envelope shrinks as cells at its ends settle; a child ball's
   arc over the open cells likewise (`_box_may_hit`);
+- a near cluster's members' box (local x, y, h) bounds every member's
+  axial and lateral coordinates in a θ bin: pairs and candidate cells no
+  member can reach (below the cutter's bottom plane, beside its width) are
+  dropped before the members are swept (`_near_stage`, ``boxed``);
 - a near member is swept over its cluster's sorted candidate cells by
   halving, dropping a run of cells whose arc box misses the cylinder; in the
   corner band a point outside the tube skips the exact distance
