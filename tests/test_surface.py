@@ -335,6 +335,34 @@ def test_file_level_errors(tmp_path):
     assert e.value.field == "surfaces[1].weights"
 
 
+def test_libyaml_reads_a_surface_file_as_the_pure_python_parser_does(tmp_path, monkeypatch):
+    """The fast parser gives the same mapping; a bad file gets the pure parser's message."""
+    from pathlib import Path
+
+    import yaml
+
+    from sculptcam.geometry import surface as surface_mod
+
+    seat = (
+        Path(__file__).resolve().parents[1] / "samples" / "chair_seat" / "chair_seat.surface.yaml"
+    )
+    text = seat.read_text(encoding="utf-8")
+    assert surface_mod._yaml_load(text) == yaml.safe_load(text)
+    bad = "degree_u: [1\n"
+    with pytest.raises(yaml.YAMLError) as pure:
+        yaml.safe_load(bad)
+    with pytest.raises(yaml.YAMLError) as fast:
+        surface_mod._yaml_load(bad)
+    assert str(fast.value) == str(pure.value)
+    # Without libyaml the pure parser reads it, to the same surface.
+    fast_surface = load_surface(seat)
+    monkeypatch.delattr(yaml, "CSafeLoader")
+    slow_surface = load_surface(seat)
+    np.testing.assert_array_equal(fast_surface.control_points, slow_surface.control_points)
+    np.testing.assert_array_equal(fast_surface.weights, slow_surface.weights)
+    np.testing.assert_array_equal(fast_surface.knots_u, slow_surface.knots_u)
+
+
 def test_constructor_raises_field_errors():
     with pytest.raises(SurfaceFieldError, match="knots_u: knots must be non-decreasing"):
         NurbsSurface(1, 1, np.array([0, 0, 2, 1, 1.0]), np.array([0, 0, 1, 1.0]),

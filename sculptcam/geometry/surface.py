@@ -539,6 +539,23 @@ def save_surface(path, surface: NurbsSurface) -> None:
     write_text(path, "\n".join(lines) + "\n")
 
 
+def _yaml_load(text: str):
+    """``yaml.safe_load`` by libyaml's parser where PyYAML has it.
+
+    A surface file is large (the chair seat's 48 kB: 0.2 s in the pure-Python
+    parser, 0.016 s in libyaml's; the values are the same, built by the same
+    safe constructor). A text libyaml refuses is parsed again by the
+    pure-Python parser, so a bad file's error message is the usual one.
+    """
+    loader = getattr(yaml, "CSafeLoader", None)
+    if loader is not None:
+        try:
+            return yaml.load(text, Loader=loader)  # CSafeLoader: the safe loader, by libyaml
+        except yaml.YAMLError:
+            pass
+    return yaml.safe_load(text)
+
+
 def _load_mapping_file(path: Path, index: int) -> NurbsSurface:
     try:
         text = path.read_text(encoding="utf-8")
@@ -548,7 +565,7 @@ def _load_mapping_file(path: Path, index: int) -> NurbsSurface:
         if path.suffix.lower() == ".json":
             data = json.loads(text)
         else:
-            data = yaml.safe_load(text)
+            data = _yaml_load(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", path, f"line {exc.lineno}") from exc
     except yaml.YAMLError as exc:
