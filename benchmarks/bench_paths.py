@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
     from sculptcam.toolpath.paths import ToolPaths
-    from sculptcam.toolpath.plan import written_pieces
+    from sculptcam.toolpath.plan import remember_pieces, written_pieces
     from sculptcam.toolpath.rest import rest_passes
     from sculptcam.toolpath.stage import nearest_end_order
 
@@ -112,7 +112,9 @@ def main(argv=None) -> int:
             left = propagate(ctx, uv0, +1, cov, 0)
             t["left_seconds"] = time.perf_counter() - t0
         else:
-            right, left = both_sides(ctx, uv0, cov, 0)
+            right, left = both_sides(
+                ctx, uv0, cov, 0, meanwhile=lambda uv: remember_pieces(ctx, uv)
+            )
             t["sides_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]

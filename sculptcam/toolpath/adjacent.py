@@ -156,6 +156,28 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return out
 
 
+def pass_discs(ctx: PlanContext, uv_pass: np.ndarray):
+    """The discs a pass's strips cover (`Coverage`): centres (N, 3) at its stations and
+    radii min(w_left, w_right) (N,), or None for a pass of fewer than two stations.
+    Remembered in the context (a pure function of it and ``uv_pass``: a pass joins the
+    plan's coverage and again the edge passes' one)."""
+    uv_pass = np.asarray(uv_pass)
+    key = ("pass_discs", uv_pass.dtype.str, uv_pass.shape, uv_pass.tobytes())
+    if key in ctx._memo:
+        return ctx._memo[key]
+    st, _, limit = station_index(ctx, uv_pass)
+    discs = None
+    if len(st) >= 2:
+        geo = pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit)
+        wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1, geo["axis"])
+        wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1, geo["axis"])
+        r = np.minimum(wl, wr)
+        r.flags.writeable = False
+        discs = (geo["cc"], r)
+    ctx._memo[key] = discs
+    return discs
+
+
 class Coverage:
     """Discs (centre, radius) the accepted passes' strips cover, with their pass ids.
 
@@ -171,13 +193,9 @@ class Coverage:
         self._all = None
 
     def add(self, ctx: PlanContext, uv_pass: np.ndarray, pass_id: int) -> None:
-        st, _, limit = station_index(ctx, uv_pass)
-        if len(st) < 2:
-            return
-        geo = pass_geometry(ctx, st, reach=FEED_REACH, max_step=limit)
-        wl = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], +1, geo["axis"])
-        wr = strip_at(ctx, st, geo["cc"], geo["normal"], geo["feed"], -1, geo["axis"])
-        self._append(geo["cc"], np.minimum(wl, wr), np.full(len(st), pass_id))
+        discs = pass_discs(ctx, uv_pass)
+        if discs is not None:
+            self._append(discs[0], discs[1], np.full(len(discs[0]), pass_id))
 
     def _append(self, pts: np.ndarray, r: np.ndarray, ids: np.ndarray) -> None:
         """Add the discs (centres ``pts``, radii ``r``, pass ``ids``) of one pass."""
@@ -485,11 +503,13 @@ def propagate(
     coverage: Coverage | None = None,
     initial_id: int = 0,
     progress=None,
+    each=None,
 ):
     """All passes on one side of the initial pass, in the order generated.
 
     coverage : Coverage or None, shared by both sides (updated with every new pass;
         the initial pass must already be in it under ``initial_id``).
+    each : callable(uv) or None, called with every new pass once it is in the coverage.
 
     Returns
     -------
@@ -505,6 +525,8 @@ def propagate(
                 coverage.add(ctx, new, new_id)
             out.append((level, new))
             front.append((level + 1, new, new_id))
+            if each is not None:
+                each(new)
             if progress is not None:
                 progress(len(out))
             if len(out) > MAX_PASSES:
@@ -551,21 +573,44 @@ def replay(coverage: Coverage, log: list[tuple]) -> bool:
 
 _SIDE = None
 
+#: seconds the worker waits for the next pass to write (`both_sides`'s ``meanwhile``)
+_POLL = 0.005
+
 
 def _left_worker():
-    """The left side planned on the coverage of the initial pass alone (`both_sides`)."""
-    ctx, uv0, coverage, initial_id = _SIDE
+    """The left side planned on the coverage of the initial pass alone (`both_sides`);
+    then ``meanwhile`` applied to the initial pass, the left side's passes and the
+    passes the parent sends, until it says stop."""
+    import queue
+
+    ctx, uv0, coverage, initial_id, meanwhile, inbox, stop = _SIDE
     known = set(ctx._memo)
     rec = _Recording(coverage)
     try:
         left = propagate(ctx, uv0, +1, rec, initial_id)
     except Exception:  # the sequential plan decides (and raises it, if it is real)
         return None
+    if meanwhile is not None:
+        try:
+            for uv in [uv0] + [uv for _, uv in left]:
+                if stop.is_set():
+                    break
+                meanwhile(uv)
+            while not stop.is_set():
+                try:
+                    uv = inbox.get(timeout=_POLL)
+                except queue.Empty:
+                    continue
+                meanwhile(uv)
+        except Exception:  # whatever it left undone is done later, in the parent
+            pass
     memo = {k: v for k, v in ctx._memo.items() if k not in known}
     return left, rec.log, memo
 
 
-def both_sides(ctx: PlanContext, uv0: np.ndarray, coverage: Coverage, initial_id: int = 0):
+def both_sides(
+    ctx: PlanContext, uv0: np.ndarray, coverage: Coverage, initial_id: int = 0, meanwhile=None
+):
     """``(right, left)``: `propagate` on the right (−1), then on the left (+1), sharing
     ``coverage`` (which holds the initial pass) — the sequential plan, to the bit.
 
@@ -577,6 +622,13 @@ def both_sides(ctx: PlanContext, uv0: np.ndarray, coverage: Coverage, initial_id
     when all of them agree its passes are the sequential plan's; otherwise (or
     if the worker failed) the left side is planned again here. The worker's
     pass geometries join the context's memory (`plan.pass_geometry`).
+
+    meanwhile : callable(uv) or None, work on single passes that only leaves
+        results in the context's memory (`plan.remember_pieces`: the passes written).
+        The left side done (it is the shorter one on the chair seat), the worker
+        applies it to the initial pass, its own passes and each right-side pass as
+        this process plans it, until the right side is done; what it finished joins
+        the context's memory with the geometries. Serially it is not called.
     """
     from sculptcam.parallel import workers
 
@@ -584,14 +636,22 @@ def both_sides(ctx: PlanContext, uv0: np.ndarray, coverage: Coverage, initial_id
     if workers() < 2:
         right = propagate(ctx, uv0, -1, coverage, initial_id)
         return right, propagate(ctx, uv0, +1, coverage, initial_id)
-    _SIDE = (ctx, uv0, coverage.copy(), initial_id)
+    fork = mp.get_context("fork")
+    inbox, stop = (fork.Queue(), fork.Event()) if meanwhile is not None else (None, None)
+    _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop)
     try:
-        with mp.get_context("fork").Pool(1) as pool:
+        with fork.Pool(1) as pool:
             job = pool.apply_async(_left_worker)
-            right = propagate(ctx, uv0, -1, coverage, initial_id)
+            each = None if inbox is None else inbox.put
+            right = propagate(ctx, uv0, -1, coverage, initial_id, each=each)
+            if stop is not None:
+                stop.set()
             spec = job.get()
     finally:
         _SIDE = None
+        if inbox is not None:
+            inbox.cancel_join_thread()
+            inbox.close()
     if spec is not None:
         left, log, memo = spec
         for k, v in memo.items():

@@ -369,11 +369,41 @@ def _lean(point: dict) -> float:
     return _angle(float(point["axis"] @ point["normal"]))
 
 
+def _pieces_key(uv) -> tuple:
+    uv = np.asarray(uv)
+    return ("written_pieces", uv.dtype.str, uv.shape, uv.tobytes())
+
+
+def remember_pieces(ctx: PlanContext, uv) -> None:
+    """Write the pass ``uv`` now (`finish_pass`, `split_at_breaks`) and keep its pieces
+    in the context for `written_pieces` (a pure function of the context and ``uv``:
+    `adjacent.both_sides`'s worker writes the passes while the right side is planned)."""
+    key = _pieces_key(uv)
+    if key not in ctx._memo:
+        pieces = split_at_breaks(finish_pass(ctx, np.asarray(uv)))
+        for piece in pieces:
+            for v in piece.values():
+                if isinstance(v, np.ndarray):
+                    v.flags.writeable = False
+        ctx._memo[key] = pieces
+
+
 def written_pieces(ctx: PlanContext, uvs) -> list[dict]:
     """The written pieces of passes given by their CC parameters, in order
-    (`finish_pass`, `split_at_breaks`; over both cores, `sculptcam.parallel.pmap`)."""
-    pieces = pmap(lambda uv: split_at_breaks(finish_pass(ctx, uv)), uvs)
-    return [piece for written in pieces for piece in written]
+    (`finish_pass`, `split_at_breaks`; over both cores, `sculptcam.parallel.pmap`).
+    Passes written before (`remember_pieces`) are taken from the context (copies)."""
+    uvs = list(uvs)
+    known = [ctx._memo.get(_pieces_key(uv)) for uv in uvs]
+    todo = [i for i, k in enumerate(known) if k is None]
+    fresh = pmap(lambda uv: split_at_breaks(finish_pass(ctx, uv)), [uvs[i] for i in todo])
+    out = []
+    fresh = iter(fresh)
+    for pieces in known:
+        if pieces is None:
+            out.extend(next(fresh))
+        else:
+            out.extend({k: np.array(v) for k, v in piece.items()} for piece in pieces)
+    return out
 
 
 def _posture_near(ctx, point: dict, axis, near, frame) -> dict:

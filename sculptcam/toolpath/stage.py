@@ -41,7 +41,7 @@ from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
 from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
-from sculptcam.toolpath.plan import PlanContext, written_pieces
+from sculptcam.toolpath.plan import PlanContext, remember_pieces, written_pieces
 from sculptcam.toolpath.posture import posture_field
 from sculptcam.toolpath.rest import rest_passes
 from sculptcam.toolpath.surfwalk import Patch
@@ -131,7 +131,8 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
         progress(f"initial path: {len(uv0)} CC points from uv {info['start_uv']}")
     coverage = Coverage()
     coverage.add(ctx, uv0, 0)
-    right, left = both_sides(ctx, uv0, coverage, 0)
+    # the worker that plans the left side writes the passes while the right side is planned
+    right, left = both_sides(ctx, uv0, coverage, 0, meanwhile=lambda uv: remember_pieces(ctx, uv))
     if progress is not None:
         progress(f"right side: {len(right)} passes")
         progress(f"left side: {len(left)} passes")

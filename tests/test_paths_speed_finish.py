@@ -1,0 +1,132 @@
+"""Passes written ahead by the sides' worker (`adjacent.both_sides`'s ``meanwhile``,
+`plan.remember_pieces`) and remembered coverage discs (`adjacent.pass_discs`) against
+the same work done fresh on a context that remembers nothing, bit for bit."""
+
+import numpy as np
+import pytest
+from test_toolpath import context
+
+from sculptcam.geometry import analytic
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.toolpath import adjacent
+from sculptcam.toolpath import plan as plan_mod
+from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
+from sculptcam.toolpath.initial import initial_path
+from sculptcam.toolpath.plan import remember_pieces, written_pieces
+
+
+def _ctx():
+    return context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+
+
+def _same_pieces(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert list(x) == list(y)
+        for k in x:
+            assert x[k].dtype == y[k].dtype and x[k].shape == y[k].shape
+            assert x[k].tobytes() == y[k].tobytes(), k
+
+
+@pytest.fixture(scope="module")
+def planned():
+    ctx = _ctx()
+    uv0 = initial_path(ctx)[0]
+    cov = Coverage()
+    cov.add(ctx, uv0, 0)
+    right, left = both_sides(ctx, uv0, cov, 0, meanwhile=lambda uv: remember_pieces(ctx, uv))
+    return ctx, uv0, right, left
+
+
+def _fresh_sides(uv0):
+    fresh = _ctx()
+    cov = Coverage()
+    cov.add(fresh, uv0, 0)
+    right = propagate(fresh, uv0, -1, cov, 0)
+    return fresh, right, propagate(fresh, uv0, +1, cov, 0)
+
+
+def test_sides_with_a_worker_writing_are_the_sequential_sides(planned, monkeypatch):
+    ctx, uv0, right, left = planned
+    fresh, r2, l2 = _fresh_sides(uv0)
+    assert len(right) >= 2 and len(left) >= 2
+    assert [uv.tobytes() for _, uv in r2] == [uv.tobytes() for _, uv in right]
+    assert [uv.tobytes() for _, uv in l2] == [uv.tobytes() for _, uv in left]
+    ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+    got = written_pieces(ctx, ordered)  # what the worker wrote, if anything, and the rest
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    _same_pieces(got, written_pieces(fresh, ordered))
+
+
+def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypatch):
+    """`_left_worker` run here: its side, then the initial pass, its side's passes and
+    the right side's passes from the inbox, until the last one is written (stop)."""
+    import queue
+    import threading
+
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    _, uv0, right, left = planned
+    ctx = _ctx()
+    cov = Coverage()
+    cov.add(ctx, uv0, 0)
+    inbox, stop = queue.Queue(), threading.Event()
+    for _, uv in right:
+        inbox.put(uv)
+    done = []
+
+    def meanwhile(uv):
+        remember_pieces(ctx, uv)
+        done.append(uv)
+        if uv is right[-1][1]:
+            stop.set()
+
+    monkeypatch.setattr(adjacent, "_SIDE", (ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop))
+    # (its side is planned without the right side's passes: the replay decides later)
+    got_left, log, memo = adjacent._left_worker()
+    assert len(got_left) >= 2 and log
+    assert len(done) == 1 + len(got_left) + len(right) and inbox.empty()
+    ordered = [uv for _, uv in reversed(got_left)] + [uv0] + [uv for _, uv in right]
+    keys = [plan_mod._pieces_key(uv) for uv in ordered]
+    assert all(k in memo for k in keys)
+    # written from the remembered pieces alone (nothing left to finish: a finish_pass
+    # that raised would show it), then against a fresh context's
+    real = plan_mod.finish_pass
+    monkeypatch.setattr(plan_mod, "finish_pass", lambda *a: 1 / 0)
+    got = written_pieces(ctx, ordered)
+    monkeypatch.setattr(plan_mod, "finish_pass", real)
+    fresh = _ctx()
+    _same_pieces(got, written_pieces(fresh, ordered))
+    # what is handed out is a copy: writing into it leaves the remembered pass alone
+    again = written_pieces(ctx, ordered)
+    again[0]["cl"][:] = 0.0
+    _same_pieces(written_pieces(ctx, ordered), got)
+
+
+def test_remembered_pieces_are_the_written_ones(monkeypatch):
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    ctx = _ctx()
+    rng = np.random.default_rng(71)
+    uvs = [
+        np.column_stack([np.linspace(a, b, 9), np.full(9, v)])
+        for a, b, v in rng.uniform(0.05, 0.95, size=(4, 3))
+    ]
+    want = written_pieces(_ctx(), uvs)
+    for uv in uvs[1::2]:
+        remember_pieces(ctx, uv)
+    assert sum(1 for k in ctx._memo if k[0] == "written_pieces") == 2
+    _same_pieces(written_pieces(ctx, uvs), want)
+
+
+def test_remembered_discs_build_the_fresh_coverage(planned):
+    ctx, uv0, right, left = planned
+    ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+    fresh = _ctx()
+    a, b = Coverage(), Coverage()
+    for i, uv in enumerate(ordered):
+        a.add(ctx, uv, i)  # remembered from the sides (and the worker's side)
+        b.add(fresh, uv, i)
+    for x, y in zip(a._all, b._all, strict=True):
+        assert x.tobytes() == y.tobytes()
+    assert len(a._all[0]) > 0
+    got, want = edge_passes(ctx, ordered), edge_passes(fresh, ordered)
+    assert [uv.tobytes() for uv in got] == [uv.tobytes() for uv in want]
