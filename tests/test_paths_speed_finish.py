@@ -12,7 +12,7 @@ from sculptcam.toolpath import adjacent
 from sculptcam.toolpath import plan as plan_mod
 from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
 from sculptcam.toolpath.initial import initial_path
-from sculptcam.toolpath.plan import remember_pieces, written_pieces
+from sculptcam.toolpath.plan import known_station_geometry, remember_pieces, written_pieces
 
 
 def _ctx():
@@ -71,7 +71,10 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
     cov.add(ctx, uv0, 0)
     inbox, stop = queue.Queue(), threading.Event()
     for _, uv in right:
-        inbox.put(uv)
+        entry = known_station_geometry(ctx, uv) if len(uv) % 2 else None
+        assert entry is None  # this context has not planned the right side
+        entry = known_station_geometry(planned[0], uv) if len(uv) % 2 else None
+        inbox.put((uv, entry))  # some with the geometry the sides' context has
     done = []
 
     def meanwhile(uv):
@@ -81,6 +84,7 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
             stop.set()
 
     monkeypatch.setattr(adjacent, "_SIDE", (ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop))
+    monkeypatch.setattr(adjacent, "_NICE", 0)  # run here: keep this process's priority
     # (its side is planned without the right side's passes: the replay decides later)
     got_left, log, memo = adjacent._left_worker()
     assert len(got_left) >= 2 and log
@@ -88,6 +92,9 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
     ordered = [uv for _, uv in reversed(got_left)] + [uv0] + [uv for _, uv in right]
     keys = [plan_mod._pieces_key(uv) for uv in ordered]
     assert all(k in memo for k in keys)
+    # the geometries sent along are not sent back (the parent has them)
+    sent = [known_station_geometry(planned[0], uv) for _, uv in right if len(uv) % 2]
+    assert sent and all(e is not None and e[0] not in memo for e in sent)
     # written from the remembered pieces alone (nothing left to finish: a finish_pass
     # that raised would show it), then against a fresh context's
     real = plan_mod.finish_pass

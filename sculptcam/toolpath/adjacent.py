@@ -52,6 +52,7 @@ from sculptcam.toolpath.correct import rh_lh, step_forward
 from sculptcam.toolpath.plan import (
     FEED_REACH,
     PlanContext,
+    known_station_geometry,
     pass_geometry,
     station_geometry,
     station_index,
@@ -575,12 +576,17 @@ _SIDE = None
 
 #: seconds the worker waits for the next pass to write (`both_sides`'s ``meanwhile``)
 _POLL = 0.005
+#: niceness the worker adds for ``meanwhile`` (work this process would otherwise do
+#: later: on a loaded machine it should not slow the right side down)
+_NICE = 5
 
 
 def _left_worker():
     """The left side planned on the coverage of the initial pass alone (`both_sides`);
     then ``meanwhile`` applied to the initial pass, the left side's passes and the
-    passes the parent sends, until it says stop."""
+    passes the parent sends (with their station geometry, `plan.known_station_geometry`,
+    not computed twice), until it says stop."""
+    import os
     import queue
 
     ctx, uv0, coverage, initial_id, meanwhile, inbox, stop = _SIDE
@@ -592,15 +598,22 @@ def _left_worker():
         return None
     if meanwhile is not None:
         try:
+            os.nice(_NICE)
+        except OSError:
+            pass
+        try:
             for uv in [uv0] + [uv for _, uv in left]:
                 if stop.is_set():
                     break
                 meanwhile(uv)
             while not stop.is_set():
                 try:
-                    uv = inbox.get(timeout=_POLL)
+                    uv, entry = inbox.get(timeout=_POLL)
                 except queue.Empty:
                     continue
+                if entry is not None:
+                    ctx._memo.setdefault(*entry)
+                    known.add(entry[0])  # the parent has it
                 meanwhile(uv)
         except Exception:  # whatever it left undone is done later, in the parent
             pass
@@ -639,11 +652,16 @@ def both_sides(
     fork = mp.get_context("fork")
     inbox, stop = (fork.Queue(), fork.Event()) if meanwhile is not None else (None, None)
     _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop)
+
+    def each(uv):  # a right-side pass, with its station geometry, to the worker
+        inbox.put((uv, known_station_geometry(ctx, uv)))
+
     try:
         with fork.Pool(1) as pool:
             job = pool.apply_async(_left_worker)
-            each = None if inbox is None else inbox.put
-            right = propagate(ctx, uv0, -1, coverage, initial_id, each=each)
+            right = propagate(
+                ctx, uv0, -1, coverage, initial_id, each=None if inbox is None else each
+            )
             if stop is not None:
                 stop.set()
             spec = job.get()

@@ -108,16 +108,7 @@ def pass_geometry(
     same postures).
     """
     uv = np.asarray(uv)
-    steps = None if max_step is None else np.asarray(max_step, dtype=float)
-    key = (
-        "pass_geometry",
-        uv.dtype.str,
-        uv.shape,
-        uv.tobytes(),
-        int(reach),
-        None if steps is None else (steps.shape, steps.tobytes()),
-        int(around),
-    )
+    key = _geometry_key(uv, reach, max_step, around)
     known = ctx._memo.get(key)
     if known is not None:
         return dict(known)
@@ -129,6 +120,28 @@ def pass_geometry(
         v.flags.writeable = False
     ctx._memo[key] = geo
     return dict(geo)
+
+
+def _geometry_key(uv: np.ndarray, reach, max_step, around) -> tuple:
+    steps = None if max_step is None else np.asarray(max_step, dtype=float)
+    return (
+        "pass_geometry",
+        uv.dtype.str,
+        uv.shape,
+        uv.tobytes(),
+        int(reach),
+        None if steps is None else (steps.shape, steps.tobytes()),
+        int(around),
+    )
+
+
+def known_station_geometry(ctx: PlanContext, uv: np.ndarray):
+    """The context's remembered entry ``(key, geometry)`` of `station_geometry` for the
+    pass ``uv``, or None (`adjacent.both_sides` hands it to its worker with the pass)."""
+    st, _, limit = station_index(ctx, uv)
+    key = _geometry_key(np.asarray(st), FEED_REACH, limit, AROUND)
+    known = ctx._memo.get(key)
+    return None if known is None else (key, known)
 
 
 def _pass_geometry(ctx: PlanContext, uv, reach, max_step, around) -> dict:
