@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -221,11 +222,12 @@ class Coverage:
             return out
         P, r, ids = self._all
         lists = self._tree.query_ball_point(points, float(r.max()))
-        sizes = np.array([len(idx) for idx in lists], dtype=int)
+        sizes = np.fromiter(map(len, lists), dtype=int, count=len(lists))
         if not sizes.any():
             return out
-        # every (point, disc) pair at once: the same distances row by row
-        idx = np.concatenate([np.asarray(i, dtype=int) for i in lists])
+        # every (point, disc) pair at once: the same distances row by row (the lists
+        # joined in order without an array per point)
+        idx = np.fromiter(chain.from_iterable(lists), dtype=int, count=int(sizes.sum()))
         owner = np.repeat(np.arange(len(points)), sizes)
         ok = (ids[idx] != exclude) & (
             np.linalg.norm(P[idx] - np.asarray(points)[owner], axis=1) <= r[idx]
