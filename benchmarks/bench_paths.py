@@ -2,10 +2,11 @@
 
 Prints JSON: seconds per part of the A-map plan (initial path with its start
 candidates, right side, left side, edge passes, the written passes, rest passes,
-pass order), seconds of the iso-planar plan (direction search, passes, rest
-passes), the metrics of both (as the paths stage writes them) and their ratios,
-next to the paper's Table 1. Samples and A-maps are reused from ``--out`` when current
-(computed there otherwise; the A-map takes minutes).
+pass order; how many passes the sides' worker wrote meanwhile), seconds of the
+iso-planar plan (direction search, passes, rest passes), the metrics of both (as
+the paths stage writes them) and their ratios, next to the paper's Table 1.
+Samples and A-maps are reused from ``--out`` when current (computed there
+otherwise; the A-map takes minutes).
 
     python benchmarks/bench_paths.py
     python benchmarks/bench_paths.py --out /tmp/seat --strategy amap
@@ -116,6 +117,8 @@ def main(argv=None) -> int:
                 ctx, uv0, cov, 0, meanwhile=lambda uv: remember_pieces(ctx, uv)
             )
             t["sides_seconds"] = time.perf_counter() - t0
+        # passes the sides' worker wrote while the right side was planned (both_sides)
+        ahead = sum(1 for k in ctx._memo if k[0] == "written_pieces")
         t0 = time.perf_counter()
         ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
         edges = edge_passes(ctx, ordered)
@@ -139,6 +142,7 @@ def main(argv=None) -> int:
             "start_uv": info["start_uv"],
             "start_candidates": info["candidates"],
             "edge_passes": len(edges),
+            "written_ahead": ahead,
             "rest_passes": rest_info["rest_passes"],
             "rest_rounds": rest_info["rounds"],
             "metrics": metrics["amap"],
