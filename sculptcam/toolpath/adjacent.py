@@ -42,6 +42,7 @@ become passes along the edges, cut after the others.
 from __future__ import annotations
 
 import multiprocessing as mp
+import queue
 from dataclasses import dataclass
 from itertools import chain
 
@@ -587,12 +588,13 @@ def _left_worker():
     """The left side planned on the coverage of the initial pass alone (`both_sides`);
     then ``meanwhile`` applied to the initial pass, the left side's passes and the
     passes the parent sends (with their station geometry, `plan.known_station_geometry`,
-    not computed twice), until it says stop."""
+    not computed twice), until it says stop. Returns None (the side failed), or the
+    side, the coverage log, the new memory and how many passes it took from the inbox."""
     import os
-    import queue
 
     ctx, uv0, coverage, initial_id, meanwhile, inbox, stop = _SIDE
     known = set(ctx._memo)
+    taken = 0
     rec = _Recording(coverage)
     try:
         left = propagate(ctx, uv0, +1, rec, initial_id)
@@ -613,6 +615,7 @@ def _left_worker():
                     uv, entry = inbox.get(timeout=_POLL)
                 except queue.Empty:
                     continue
+                taken += 1
                 if entry is not None:
                     ctx._memo.setdefault(*entry)
                     known.add(entry[0])  # the parent has it
@@ -620,7 +623,7 @@ def _left_worker():
         except Exception:  # whatever it left undone is done later, in the parent
             pass
     memo = {k: v for k, v in ctx._memo.items() if k not in known}
-    return left, rec.log, memo
+    return left, rec.log, memo, taken
 
 
 def both_sides(
@@ -655,8 +658,11 @@ def both_sides(
     inbox, stop = (fork.Queue(), fork.Event()) if meanwhile is not None else (None, None)
     _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop)
 
+    sent = [0]
+
     def each(uv):  # a right-side pass, with its station geometry, to the worker
         inbox.put((uv, known_station_geometry(ctx, uv)))
+        sent[0] += 1
 
     try:
         with fork.Pool(1) as pool:
@@ -667,13 +673,21 @@ def both_sides(
             if stop is not None:
                 stop.set()
             spec = job.get()
+        if inbox is not None:
+            # the passes the worker did not take: read here, so that the queue's
+            # feeder thread is not left blocked on a full pipe
+            try:
+                for _ in range(sent[0] - (0 if spec is None else spec[3])):
+                    inbox.get(timeout=10.0)
+            except queue.Empty:
+                pass
     finally:
         _SIDE = None
         if inbox is not None:
             inbox.cancel_join_thread()
             inbox.close()
     if spec is not None:
-        left, log, memo = spec
+        left, log, memo, _ = spec
         for k, v in memo.items():
             ctx._memo.setdefault(k, v)
         trial = coverage.copy()
