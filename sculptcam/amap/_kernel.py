@@ -231,6 +231,26 @@ def _local(P, F, q):
 
 
 @njit(cache=True, error_model="numpy")
+def _half_widths(rects, grow, b, first, hw):
+    """Half-widths ``hw[t]`` of the tool cylinders grown by ``grow`` at lateral offset b.
+
+    ``hw[t] < 0`` marks a cylinder the offset misses (and the rows before
+    ``first``); returns whether any is met. (A plain call, which LLVM
+    inlines: as fast as the loop written out at each of its four callers.)
+    """
+    any_ = False
+    for t in range(rects.shape[0]):
+        rad = rects[t, 0] + grow
+        hw2 = rad * rad - b * b
+        if t < first or hw2 < 0.0 or rad <= 0.0:
+            hw[t] = -1.0
+        else:
+            hw[t] = math.sqrt(hw2)
+            any_ = True
+    return any_
+
+
+@njit(cache=True, error_model="numpy")
 def _inside(a, c, grow, cl, sl, rects, hw, Rp):
     """Is the point (a, c) turned by λ (cos cl, sin sl) inside a grown rectangle?
 
@@ -572,7 +592,6 @@ def _hint_kind(
 
     Returns 0 (no), 1 (RG) or 2 (GC).
     """
-    T = rects.shape[0]
     q = code >> 1
     cl = cosl[i]
     sl = sinl[i]
@@ -609,15 +628,7 @@ def _hint_kind(
     qb = -qx * st[j] + qy * ct[j]
     g = -shrink[q]
     first = 1 if is_rg else 0
-    any_ = False
-    for t in range(T):
-        rad = rects[t, 0] + g
-        hw2 = rad * rad - qb * qb
-        if t < first or hw2 < 0.0 or rad <= 0.0:
-            hw[t] = -1.0
-        else:
-            hw[t] = math.sqrt(hw2)
-            any_ = True
+    any_ = _half_widths(rects, g, qb, first, hw)
     if not any_:
         return 0
     qa = qx * ct[j] + qy * st[j]
@@ -1341,15 +1352,7 @@ def point_kernel(
             qb = -qx * st[j] + qy * ct[j]
             g = -shrink[q]
             first = 1 if is_rg else 0
-            any_ = False
-            for t in range(T):
-                rad = rects[t, 0] + g
-                hw2 = rad * rad - qb * qb
-                if t < first or hw2 < 0.0 or rad <= 0.0:
-                    hw[t] = -1.0
-                else:
-                    hw[t] = math.sqrt(hw2)
-                    any_ = True
+            any_ = _half_widths(rects, g, qb, first, hw)
             if any_:
                 qa = qx * ct[j] + qy * st[j]
                 qc = qh - r
@@ -1421,15 +1424,7 @@ def point_kernel(
             grow = kid_loc[u, 3]
             b = -kx * sj + ky * cj
             first = 1 if kid_near[u] else 0
-            any_ = False
-            for t in range(T):
-                rad = rects[t, 0] + grow
-                hw2 = rad * rad - b * b
-                if t < first or hw2 < 0.0 or rad <= 0.0:
-                    hw[t] = -1.0
-                else:
-                    hw[t] = math.sqrt(hw2)
-                    any_ = True
+            any_ = _half_widths(rects, grow, b, first, hw)
             if not any_:
                 continue
             a = kx * cj + ky * sj
@@ -1474,15 +1469,7 @@ def point_kernel(
                 is_rg = pt_rg[w]
                 b = -px * sj + py * cj
                 first = 1 if is_rg else 0
-                any_ = False
-                for t in range(T):
-                    rad = rects[t, 0] + g
-                    hw2 = rad * rad - b * b
-                    if t < first or hw2 < 0.0 or rad <= 0.0:
-                        hw[t] = -1.0
-                    else:
-                        hw[t] = math.sqrt(hw2)
-                        any_ = True
+                any_ = _half_widths(rects, g, b, first, hw)
                 if not any_:
                     continue
                 a = px * cj + py * sj
