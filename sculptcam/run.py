@@ -300,23 +300,23 @@ def _picture_worker(staging, early, late, recv, send):
     # behind the run's own process on a busy machine: the pictures are needed
     # only at the end, the post and the verification are the critical path
     os.nice(PICTURE_NICENESS)
-    for name, draw in early.items() if late is None else ():
-        draw(staging / name)
-    if late is None:
-        return True
-    send.close()  # the run's end: a run that is gone then reads as EOF here
     got = {}
+    reader = None
+    if late is not None:
+        send.close()  # the run's end: a run that is gone then reads as EOF here
 
-    def receive():
-        try:
-            got["data"] = recv.recv()
-        except EOFError:
-            pass
+        def receive():
+            try:
+                got["data"] = recv.recv()
+            except EOFError:
+                pass
 
-    reader = threading.Thread(target=receive, daemon=True)
-    reader.start()
+        reader = threading.Thread(target=receive, daemon=True)
+        reader.start()
     for name, draw in early.items():
         draw(staging / name)
+    if reader is None:
+        return True
     reader.join()
     if "data" not in got:
         raise SculptcamError("pictures: the verification's arrays never arrived")
@@ -478,17 +478,15 @@ def _post_and_verify(
 
     ver = clock.stage("verify", do_verify)
     t0 = time.perf_counter()
+    if maps_ahead is not None:
+        maps_ahead.commit(out, [names["amap_png"], names["smap_png"]])
+    draw_maps = write_maps and maps_ahead is None  # drawn by this strategy's pictures
     if pictures_ahead is not None:
-        order = _picture_order(names, write_maps)
-        if maps_ahead is None:
-            pictures_ahead.commit(out, order)
-        else:
-            pictures_ahead.commit(out, order[:3])
-            maps_ahead.commit(out, order[3:])
-        pictures = order + _existing_maps(out, names, write_maps)
+        pictures_ahead.commit(out, _picture_order(names, draw_maps))
+        pictures = _picture_order(names, draw_maps) + _existing_maps(out, names, draw_maps)
     else:
         pictures = _pictures(
-            job, out, names, samples, amap, context, tp, ver, settings, machine, write_maps
+            job, out, names, samples, amap, context, tp, ver, settings, machine, draw_maps
         )
     clock.times["pictures"] = time.perf_counter() - t0
     files = [names["apt"], *pictures]
@@ -590,7 +588,7 @@ def run_job(
     samples = clock.stage("sample", do_samples)
 
     def do_amap():
-        a, r = amap_stage.amap_for(job, out, force=force, progress=None)
+        a, r = amap_stage.amap_for(job, out, force=force, progress=None, surface=surface)
         reused["amap"] = r
         return a, f"{'reused' if r else 'wrote'} amap.npz ({a.m} points)"
 
@@ -627,18 +625,13 @@ def run_job(
             run_reused = {k: v for k, v in reused.items()}
 
             def do_paths(strategy=strategy, run_reused=run_reused):
-                nonlocal context
                 force_here, note = force, ""
                 if ahead is not None and strategy == ahead.strategy:
                     seconds = ahead.wait()
                     if seconds is not None:  # planned and written by the second process
                         force_here, note = False, f", planned alongside in {seconds:.1f} s"
-                name, key = tp_stage.artifact(job, strategy)
-                current = not force_here and is_current(out / name, key)
-                if not current and context is None:
-                    context = tp_stage.make_context(
-                        surface, samples, amap, job.cutter, job.tolerances
-                    )
+                # (context is None only when every plan was current; `paths_for`
+                # makes its own if a file changed since)
                 tp, r, path = tp_stage.paths_for(
                     job, out, strategy=strategy, force=force_here, context=context
                 )

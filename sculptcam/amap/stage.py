@@ -105,8 +105,12 @@ def job_inputs(job, samples, surface=None) -> dict:
     }
 
 
-def amap_for(job, out_dir=None, *, force: bool = False, progress=None, workers: int = 2):
+def amap_for(
+    job, out_dir=None, *, force: bool = False, progress=None, workers: int = 2, surface=None
+):
     """The job's A-maps: reuse ``amap.npz`` when current, else compute and write it.
+
+    ``surface``: the job's surface when the caller has it loaded already.
 
     Returns
     -------
@@ -121,7 +125,7 @@ def amap_for(job, out_dir=None, *, force: bool = False, progress=None, workers: 
     if not force and is_current(path, key):
         return load_amap(path), True
     samples, _ = samples_for(job, out)
-    inputs = job_inputs(job, samples)
+    inputs = job_inputs(job, samples, surface)
     amap = compute_amap(
         samples,
         inputs["cutter"],
