@@ -62,11 +62,10 @@ def write_npz(path, **arrays) -> Path:
     reads the result as usual.
     """
     buffer = io.BytesIO()
-    # Level 1: the chair seat's amap.npz deflates in 0.5 s to 9.8 MB instead of
-    # 1.6 s to 5.6 MB (level 6), on the run's critical path.
-    with zipfile.ZipFile(
-        buffer, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=COMPRESS_LEVEL
-    ) as archive:
+    # Level 1 (each member's, `writestr`: a ZipInfo member ignores the archive's):
+    # the chair seat's amap.npz deflates in 0.5 s to 9.8 MB instead of 1.6 s to
+    # 5.6 MB (level 6), on the run's critical path.
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED

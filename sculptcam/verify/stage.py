@@ -392,10 +392,12 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
     radius = tool_reach(cutter, settings.collision_tol) + COLLISION_STEP
     found = {}
     n_obstacle = 0
-    samples = {}  # the check's samples of a run of poses: the same for every object
-    for name, points, shank_from in objects:
-        if points.shape[0] == 0:
-            continue
+    objects = [o for o in objects if o[1].shape[0]]
+    # the check's samples of a run of poses are the same for every object: kept
+    # for the objects after the first, dropped at the last one's use
+    samples = {}
+    for n_obj, (name, points, shank_from) in enumerate(objects):
+        last = n_obj == len(objects) - 1
         if name != "part":
             n_obstacle += points.shape[0]
         tree = point_tree(points)
@@ -403,10 +405,13 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
         for k in range(poses.chains.size - 1):
             sl = poses.chain(k)
             for a, b in _near_runs(poses.tips[sl], lo, hi, radius):
-                if (k, a, b) not in samples:
-                    samples[k, a, b] = segment_samples(
+                run = samples.pop((k, a, b), None) if last else samples.get((k, a, b))
+                if run is None:
+                    run = segment_samples(
                         cutter, poses.tips[sl][a:b], poses.axes[sl][a:b], tol=settings.collision_tol
                     )
+                    if not last:
+                        samples[k, a, b] = run
                 hits = segment_collisions(
                     cutter,
                     poses.tips[sl][a:b],
@@ -415,7 +420,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
                     tol=settings.collision_tol,
                     shank_from=shank_from,
                     tree=tree,
-                    samples=samples[k, a, b],
+                    samples=run,
                 )
                 for h in hits:
                     pose = sl.start + a + h["move"] + 1
