@@ -317,19 +317,28 @@ def _spy_pictures(monkeypatch) -> list:
     return started
 
 
-def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
-    import sculptcam.verify.stage as stage
-
+def _run_broken(first, tmp_path, monkeypatch, module, attr, message):
+    """`run_job` with ``module.attr`` raising InputError(message): the picture workers
+    started (`_spy_pictures`) and the output folder."""
     job, folder = first
     started = _spy_pictures(monkeypatch)
 
     def broken(*_args, **_kwargs):
-        raise InputError("line 3: G2 is not supported", "program.ngc")
+        raise InputError(message, "input")
 
-    monkeypatch.setattr(stage, "verify_program", broken)
+    monkeypatch.setattr(module, attr, broken)
     out = _seeded(folder, tmp_path / "broken")
-    with pytest.raises(InputError, match="G2 is not supported"):
+    with pytest.raises(InputError, match=message):
         run_job(job, out, settings=_small(job))
+    return started, out
+
+
+def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
+    import sculptcam.verify.stage as stage
+
+    started, out = _run_broken(
+        first, tmp_path, monkeypatch, stage, "verify_program", "line 3: G2 is not supported"
+    )
     assert len(started) == 2  # the maps' worker and the strategy's
     assert not any(pictures.worker.proc.is_alive() for pictures in started)
     assert _left_over(out) == [] and not any(out.glob("*.png"))
@@ -385,6 +394,8 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
         rng.uniform([-30, -30, 0], [30, 30, 40], (3000, 3)),  # the tool body's reach
     ]
     samples = segment_samples(cutter, tips, axes, tol=0.05)
+    for array in samples:  # shared by the objects: a check that wrote into them would raise
+        array.flags.writeable = False
     n_hits = 0
     for points, shank_from in zip(objects, (None, 0.0), strict=True):
         own = segment_collisions(cutter, tips, axes, points, tol=0.05, shank_from=shank_from)
@@ -400,16 +411,7 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
 def test_a_failed_paths_stage_stops_the_maps_worker(first, tmp_path, monkeypatch):
     from sculptcam.toolpath import stage as tp_stage
 
-    job, folder = first
-    started = _spy_pictures(monkeypatch)
-
-    def broken(*_args, **_kwargs):
-        raise InputError("no passes", "paths.json")
-
-    monkeypatch.setattr(tp_stage, "paths_for", broken)
-    out = _seeded(folder, tmp_path / "broken")
-    with pytest.raises(InputError, match="no passes"):
-        run_job(job, out, settings=_small(job))
+    started, out = _run_broken(first, tmp_path, monkeypatch, tp_stage, "paths_for", "no passes")
     (maps,) = started
     assert not maps.worker.proc.is_alive()
     assert _left_over(out) == [] and not any(out.glob("*.png"))
