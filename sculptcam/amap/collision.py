@@ -492,7 +492,7 @@ _STATS: dict = {}
 
 def scene_stats(scene) -> np.ndarray:
     """Work counters of the compiled kernel for this process (see `_kernel.point_kernel`)."""
-    return _STATS.setdefault(id(scene.cloud), np.zeros(8, np.int64))
+    return _per_cloud(_STATS, scene.cloud, lambda _: np.zeros(8, np.int64))
 
 
 def box_inside(cutter: Cutter, rho, z, grow):
@@ -587,18 +587,27 @@ def _far_rg_free(scene: Scene, r_near: float) -> bool:
     return lowest > r_near + scene.cutter.corner_radius + 1e-6
 
 
+def _per_cloud(cache: dict, cloud: Cloud, make):
+    """``make(cloud)``, made once per cloud in this process (``cache``: id → (weak ref, value))."""
+    hit = cache.get(id(cloud))
+    if hit is not None and hit[0]() is cloud:
+        return hit[1]
+    value = make(cloud)
+    cache[id(cloud)] = (weakref.ref(cloud), value)
+    return value
+
+
 _GROWTH: dict = {}
 
 
 def _part_growth(cloud: Cloud):
     """The largest growth (−shrink) of the cloud's part points, None without any; once per cloud."""
-    hit = _GROWTH.get(id(cloud))
-    if hit is not None and hit[0]() is cloud:
-        return hit[1]
-    part = ~cloud.obstacle
-    value = float(-cloud.shrink[part].min()) if part.any() else None
-    _GROWTH[id(cloud)] = (weakref.ref(cloud), value)
-    return value
+
+    def make(cloud):
+        part = ~cloud.obstacle
+        return float(-cloud.shrink[part].min()) if part.any() else None
+
+    return _per_cloud(_GROWTH, cloud, make)
 
 
 def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None, late=None):
@@ -668,13 +677,22 @@ _MEMO: dict = {}
 
 def _memo(scene: Scene) -> np.ndarray:
     """`_kernel.carry_hint`'s memo for this scene's clouds (all −1), one per process."""
-    hit = _MEMO.get(id(scene.cloud))
-    if hit is not None and hit[0]() is scene.cloud:
-        return hit[1]
     size = 2 * max(scene.cloud.points.shape[0], scene.near.points.shape[0]) + 2
-    memo = np.full(size, -1, np.int64)
-    _MEMO[id(scene.cloud)] = (weakref.ref(scene.cloud), memo)
-    return memo
+    return _per_cloud(_MEMO, scene.cloud, lambda _: np.full(size, -1, np.int64))
+
+
+_NEAR_GRID: dict = {}
+
+
+def _near_grid(near: Cloud) -> tuple:
+    """(grid, grid_at, gu, gv) of the near cloud for `carry_hint` (none known: all −1)."""
+
+    def make(near):
+        if near.grid is not None:
+            return near.grid, near.grid_at, *near.grid_shape
+        return np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64), 1, 1
+
+    return _per_cloud(_NEAR_GRID, near, make)
 
 
 def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray:
@@ -689,12 +707,7 @@ def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray
     if cloud.grid is None:
         return hint
     gu, gv = cloud.grid_shape
-    if near.grid is not None:
-        ngu, ngv = near.grid_shape
-        ngrid, ngrid_at = near.grid, near.grid_at
-    else:
-        ngu = ngv = 1
-        ngrid, ngrid_at = np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64)
+    ngrid, ngrid_at, ngu, ngv = _near_grid(near)
     nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
     nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
     memo = _memo(scene)
