@@ -771,12 +771,6 @@ def _rect_cells(scene, s, phi, b, grow):
     return np.concatenate(i0s, axis=1), np.concatenate(i1s, axis=1)
 
 
-def _polar(loc, pi, j, ct, st, r):
-    a = loc[pi, 0] * ct[j] + loc[pi, 1] * st[j]
-    c = loc[pi, 2] - r
-    return np.hypot(a, c), np.arctan2(c, a)
-
-
 def _far_stage(scene, P, F, r_near, settled, mark, ct, st):
     cutter, cloud = scene.cutter, scene.cloud
     k, n = scene.theta.size, scene.lam.size
