@@ -413,36 +413,35 @@ def trace_sections(
             UV[:, k:] = uv[:, None]
             P[:, k:] = pt[:, None]
             break
-        if rows.size:
-            # every row still marching (the usual case): views instead of copies
-            sel = slice(None) if rows.size == n_rows else rows
-            h = np.minimum(step, length[sel] - s[sel])
-            gr = patch.local(uv[sel])
-            t = unit(cross(gr["n"], plane_n[sel]))
-            t *= np.where(np.add.reduce(t * tangent[sel], axis=-1) < 0, -1.0, 1.0)[:, None]
-            duv = patch.to_uv_direction(gr, t * h[:, None])
-            raw = uv[sel] + duv
-            cand = _project_fixed(patch, patch.clip(raw), plane_p[sel], plane_n[sel], gr)
-            leaving = ~patch.inside(raw) | np.any((cand <= patch.lo) | (cand >= patch.hi), axis=1)
-            new = cand
-            stop = np.zeros(rows.size, dtype=bool)
-            if np.any(leaving):
-                o = np.flatnonzero(leaving)
-                target = np.where(patch.inside(raw[o])[:, None], cand[o], raw[o])
-                bnd, crossed = _onto_boundary(
-                    patch, uv[rows[o]], target, plane_p[rows[o]], plane_n[rows[o]]
-                )
-                new = cand.copy()
-                new[o] = np.where(crossed[:, None], bnd, cand[o])
-                stop[o] = crossed
-            new_pt = patch.points(new)
-            chord = _norm(new_pt - pt[sel], -1)
-            tangent[sel] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[sel]), tangent[sel])
-            s[sel] += chord
-            uv[sel], pt[sel] = new, new_pt
-            hit[sel] |= stop
-            done = stop | (s[sel] >= length[sel] - 1e-12) | (chord < 1e-12)
-            active[rows[done]] = False
+        # every row still marching (the usual case): views instead of copies
+        sel = slice(None) if rows.size == n_rows else rows
+        h = np.minimum(step, length[sel] - s[sel])
+        gr = patch.local(uv[sel])
+        t = unit(cross(gr["n"], plane_n[sel]))
+        t *= np.where(np.add.reduce(t * tangent[sel], axis=-1) < 0, -1.0, 1.0)[:, None]
+        duv = patch.to_uv_direction(gr, t * h[:, None])
+        raw = uv[sel] + duv
+        cand = _project_fixed(patch, patch.clip(raw), plane_p[sel], plane_n[sel], gr)
+        leaving = ~patch.inside(raw) | np.any((cand <= patch.lo) | (cand >= patch.hi), axis=1)
+        new = cand
+        stop = np.zeros(rows.size, dtype=bool)
+        if np.any(leaving):
+            o = np.flatnonzero(leaving)
+            target = np.where(patch.inside(raw[o])[:, None], cand[o], raw[o])
+            bnd, crossed = _onto_boundary(
+                patch, uv[rows[o]], target, plane_p[rows[o]], plane_n[rows[o]]
+            )
+            new = cand.copy()
+            new[o] = np.where(crossed[:, None], bnd, cand[o])
+            stop[o] = crossed
+        new_pt = patch.points(new)
+        chord = _norm(new_pt - pt[sel], -1)
+        tangent[sel] = np.where(chord[:, None] > 1e-12, unit(new_pt - pt[sel]), tangent[sel])
+        s[sel] += chord
+        uv[sel], pt[sel] = new, new_pt
+        hit[sel] |= stop
+        done = stop | (s[sel] >= length[sel] - 1e-12) | (chord < 1e-12)
+        active[rows[done]] = False
         S_all[:, k], UV[:, k], P[:, k] = s, uv, pt
     scale = 1e-12 * np.maximum(1.0, np.abs(patch.bounds).max(axis=1))
     on_edge = np.any((uv <= patch.lo + scale) | (uv >= patch.hi - scale), axis=1)
