@@ -322,11 +322,6 @@ def _feasible_cols(field: PostureField, idx: np.ndarray, axes, frames, strict: b
     z = np.clip(np.add.reduce(frames[:, 2, :] * axes, axis=-1), -1.0, 1.0)
     lam = np.arccos(z)
     th = local_angles(frames, axes)
-    if lam.ndim != 1 or lam.shape[0] != idx.shape[0]:  # a broadcast call: the numpy way
-        ok = np.ones(idx.shape[0], dtype=bool)
-        for j in range(idx.shape[1]):
-            ok = ok & _feasible_one_numpy(field, idx[:, j], axes, frames, strict_theta=strict)
-        return ok
     return feasible_cells(
         np.ascontiguousarray(idx, dtype=np.int64),
         np.ascontiguousarray(lam),
