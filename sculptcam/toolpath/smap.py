@@ -124,19 +124,27 @@ def smap_at(
     d0 = neighbourhood_radius(samples.k_max[nearest], samples.k_min[nearest], cutter_radius)
     ball = field.tree.query_ball_point(point, d0)
     idx, rel, dist = _neighbours(field, point, d0, ball)
-    beta = beta_of(rel)
-    dirs = tangent_from_beta(np.broadcast_to(normal, (beta.size, 3)), beta)
     nd, ni = field.tree.query(point, k=field.neighbours)
-    nd = np.broadcast_to(np.atleast_1d(nd), (beta.size, np.size(nd)))
-    ni = np.broadcast_to(np.atleast_1d(ni), (beta.size, np.size(ni)))
-    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=np.broadcast_to(normal, dirs.shape))
-    # neighbour j moves along the same global direction, on its own tangent plane
-    nj = samples.normals[idx]
-    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
-    Vj = sample_axes(field, idx, dirs_j)
-    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
+    nd = np.broadcast_to(np.atleast_1d(nd), (idx.size, np.size(nd)))
+    ni = np.broadcast_to(np.atleast_1d(ni), (idx.size, np.size(ni)))
+    beta, pcr = _beta_pcr(field, idx, rel, dist, np.broadcast_to(normal, (idx.size, 3)), nd, ni)
     order = np.lexsort((pcr, beta))
     return SMap(beta[order], pcr[order], d0)
+
+
+def _beta_pcr(field: PostureField, idx, rel, dist, normals, nd, ni):
+    """The S-map's directions β and PCRs at its neighbour samples ``idx`` (q,)
+    (`smap_at`, `_smaps`): ``rel`` (q, 3), ``dist`` (q,) from the point, ``normals``
+    (q, 3) the point's normal per row, ``nd``/``ni`` (q, k) the point's nearest
+    samples per row (`combine_neighbours`)."""
+    beta = beta_of(rel)
+    dirs = tangent_from_beta(normals, beta)
+    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=normals)
+    # neighbour j moves along the same global direction, on its own tangent plane
+    nj = field.samples.normals[idx]
+    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
+    Vj = sample_axes(field, idx, dirs_j)
+    return beta, np.linalg.norm(Vj - V0, axis=1) / dist
 
 
 def _neighbours(field: PostureField, point, d0: float, ball):
@@ -208,15 +216,9 @@ def _smaps(field: PostureField, points, normals, cutter_radius) -> list[SMap]:
     rel = np.concatenate(rels)
     dist = np.concatenate(dists)
     normal = np.repeat(normals, sizes, axis=0)
-    beta = beta_of(rel)
-    dirs = tangent_from_beta(normal, beta)
     nd = np.repeat(nd_all, sizes, axis=0)
     ni = np.repeat(ni_all, sizes, axis=0)
-    V0, _ = combine_neighbours(field, nd, ni, dirs, normals=normal)
-    nj = samples.normals[idx]
-    dirs_j = unit(dirs - np.sum(dirs * nj, axis=1, keepdims=True) * nj)
-    Vj = sample_axes(field, idx, dirs_j)
-    pcr = np.linalg.norm(Vj - V0, axis=1) / dist
+    beta, pcr = _beta_pcr(field, idx, rel, dist, normal, nd, ni)
     out = []
     for d0, b, p in zip(
         d0s,
