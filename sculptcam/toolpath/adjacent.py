@@ -212,9 +212,13 @@ class Coverage:
     def copy(self) -> Coverage:
         """A coverage with the same discs (the arrays shared: they are never written)."""
         out = Coverage()
-        out._pts, out._r, out._id = list(self._pts), list(self._r), list(self._id)
-        out._tree, out._all = self._tree, self._all
+        out._take(self)
         return out
+
+    def _take(self, other: Coverage) -> None:
+        """Hold ``other``'s discs (its lists copied, the arrays and tree shared)."""
+        self._pts, self._r, self._id = list(other._pts), list(other._r), list(other._id)
+        self._tree, self._all = other._tree, other._all
 
     def covered(self, points: np.ndarray, exclude: int) -> np.ndarray:
         """Whether each point lies in a disc of a pass other than ``exclude``."""
@@ -233,7 +237,7 @@ class Coverage:
         ok = (ids[idx] != exclude) & (
             np.linalg.norm(P[idx] - np.asarray(points)[owner], axis=1) <= r[idx]
         )
-        out[np.unique(owner[ok])] = True
+        out[owner[ok]] = True
         return out
 
 
@@ -548,9 +552,7 @@ class _Recording(Coverage):
 
     def __init__(self, start: Coverage):
         super().__init__()
-        base = start.copy()
-        self._pts, self._r, self._id = base._pts, base._r, base._id
-        self._tree, self._all = base._tree, base._all
+        self._take(start)
         self.log: list[tuple] = []
 
     def _append(self, pts, r, ids) -> None:
@@ -692,7 +694,6 @@ def both_sides(
             ctx._memo.setdefault(k, v)
         trial = coverage.copy()
         if replay(trial, log):
-            coverage._pts, coverage._r, coverage._id = trial._pts, trial._r, trial._id
-            coverage._tree, coverage._all = trial._tree, trial._all
+            coverage._take(trial)
             return right, left
     return right, propagate(ctx, uv0, +1, coverage, initial_id)
