@@ -137,3 +137,51 @@ def test_remembered_discs_build_the_fresh_coverage(planned):
     assert len(a._all[0]) > 0
     got, want = edge_passes(ctx, ordered), edge_passes(fresh, ordered)
     assert [uv.tobytes() for uv in got] == [uv.tobytes() for uv in want]
+
+
+def _cylinder_ctx():
+    """A context whose sides never meet in a coverage query: the worker's log replays."""
+    return context(analytic.cylinder(30.0, 40.0, 120.0), 13, 13, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+
+
+def test_the_workers_side_and_writing_when_its_log_replays(monkeypatch):
+    """`planned` on a context where the replay agrees: the worker's left side is kept
+    (not planned again here), and the passes it wrote are the fresh ones."""
+    from sculptcam import parallel
+
+    if parallel.workers() < 2:
+        pytest.skip("the sides are planned at once only with two workers")
+    ctx = _cylinder_ctx()
+    uv0 = initial_path(ctx)[0]
+    replays, sides = [], []
+    real_replay, real_propagate = adjacent.replay, adjacent.propagate
+
+    def spy_replay(cov, log):
+        replays.append(real_replay(cov, log))
+        return replays[-1]
+
+    def spy_propagate(ctx, uv, side, *a, **k):
+        sides.append(side)  # this process's calls only (the worker's are its own)
+        return real_propagate(ctx, uv, side, *a, **k)
+
+    monkeypatch.setattr(adjacent, "replay", spy_replay)
+    monkeypatch.setattr(adjacent, "propagate", spy_propagate)
+    cov = Coverage()
+    cov.add(ctx, uv0, 0)
+    right, left = both_sides(ctx, uv0, cov, 0, meanwhile=lambda uv: remember_pieces(ctx, uv))
+    assert replays == [True] and sides == [-1]
+    monkeypatch.setattr(adjacent, "propagate", real_propagate)
+    fresh = _cylinder_ctx()
+    cov2 = Coverage()
+    cov2.add(fresh, uv0, 0)
+    r2 = propagate(fresh, uv0, -1, cov2, 0)
+    l2 = propagate(fresh, uv0, +1, cov2, 0)
+    assert len(right) >= 2 and len(left) >= 2
+    assert [uv.tobytes() for _, uv in r2] == [uv.tobytes() for _, uv in right]
+    assert [uv.tobytes() for _, uv in l2] == [uv.tobytes() for _, uv in left]
+    for x, y in zip(cov._all, cov2._all, strict=True):
+        assert x.tobytes() == y.tobytes()
+    ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
+    got = written_pieces(ctx, ordered)
+    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    _same_pieces(got, written_pieces(fresh, ordered))

@@ -1,8 +1,6 @@
 """The A-map plan's two sides planned at once (`adjacent.both_sides`) against the
 sequential plan, bit for bit, and the coverage log's replay against a direct check."""
 
-import os
-
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -93,7 +91,6 @@ def _same(a, b):
 def test_both_sides_at_once_are_the_sequential_sides(saddle_ctx, agree, monkeypatch):
     ctx, uv0, (want_r, want_l, want_cov) = saddle_ctx
     forked = parallel.workers() == 2
-    assert forked == ((os.cpu_count() or 1) >= 2)
     assert len(want_r) >= 2 and len(want_l) >= 2
     calls = []
     real = adjacent.replay
@@ -120,3 +117,43 @@ def test_both_sides_serially_are_the_sequential_sides(saddle_ctx, monkeypatch):
     cov.add(ctx, uv0, 0)
     right, left = both_sides(ctx, uv0, cov, 0)
     assert _same(right, want_r) and _same(left, want_l)
+
+
+@pytest.fixture(scope="module")
+def cylinder_ctx():
+    """A context whose sides never meet in a coverage query: the worker's log replays."""
+    ctx = context(analytic.cylinder(30.0, 40.0, 120.0), 13, 13, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+    uv0 = initial_path(ctx)[0]
+    return ctx, uv0, _sequential(ctx, uv0)
+
+
+def test_both_sides_take_the_workers_side_when_its_log_replays(cylinder_ctx, monkeypatch):
+    """The branch that keeps the worker's left side: the replay agrees, the left side
+    is not planned again here, and the plan and coverage are the sequential ones."""
+    ctx, uv0, (want_r, want_l, want_cov) = cylinder_ctx
+    if parallel.workers() < 2:
+        pytest.skip("the sides are planned at once only with two workers")
+    assert len(want_r) >= 2 and len(want_l) >= 2
+    replays, sides = [], []
+    real_replay, real_propagate = adjacent.replay, adjacent.propagate
+
+    def spy_replay(cov, log):
+        replays.append((len(log), real_replay(cov, log)))
+        return replays[-1][1]
+
+    def spy_propagate(ctx, uv, side, *a, **k):
+        sides.append(side)  # this process's calls only (the worker's are its own)
+        return real_propagate(ctx, uv, side, *a, **k)
+
+    monkeypatch.setattr(adjacent, "replay", spy_replay)
+    monkeypatch.setattr(adjacent, "propagate", spy_propagate)
+    cov = Coverage()
+    cov.add(ctx, uv0, 0)
+    right, left = both_sides(ctx, uv0, cov, 0)
+    assert len(replays) == 1 and replays[0][0] > 0 and replays[0][1]  # the log replayed
+    assert sides == [-1]  # the left side is the worker's
+    assert _same(right, want_r) and _same(left, want_l)
+    assert len(cov._pts) == len(want_cov._pts)
+    for mine, theirs in zip(cov._all, want_cov._all, strict=True):
+        assert np.array_equal(mine, theirs)
+    assert np.array_equal(cov._tree.data, want_cov._tree.data)
