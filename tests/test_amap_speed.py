@@ -74,6 +74,38 @@ def test_arc_box_holds_the_whole_arc_and_no_more():
         assert ylo >= y.min() - sag and yhi <= y.max() + sag
 
 
+def test_run_test_passes_wherever_one_bin_of_the_run_would():
+    # `_arcs_may_hit` over a range of a (a run of θ bins) must be true whenever
+    # `_arc_may_hit` is for some a in the range, any b, any envelope inside.
+    rng = np.random.default_rng(12)
+    rects = np.array([[R, 0.0, L - RF], [11.0, L - RF, 348.0]])
+    lam = np.radians(np.arange(91.0))
+    cosl, sinl = np.cos(lam), np.sin(lam)
+    met = rejected = 0
+    for _ in range(4000):
+        a0 = rng.uniform(-80, 80) * rng.choice([0.05, 0.3, 1.0])
+        a1 = a0 + rng.uniform(0, 20) * rng.choice([0.01, 0.2, 1.0])
+        c = rng.uniform(-20, 60) * rng.choice([0.05, 0.3, 1.0])
+        grow = rng.uniform(-0.5, 6.0)
+        first = int(rng.integers(0, 2))
+        E0 = int(rng.integers(1, 91))
+        E1 = int(rng.integers(E0, 91))
+        run = kernel._arcs_may_hit(
+            a0, a1, c, grow, first, rects, RP, cosl[E0], sinl[E0], cosl[E1], sinl[E1]
+        )
+        rejected += not run
+        for a in np.concatenate([[a0, a1], rng.uniform(a0, a1, 6)]):
+            b = rng.uniform(-17, 17) * rng.choice([0.01, 1.0])
+            e0 = int(rng.integers(E0, E1 + 1))
+            e1 = int(rng.integers(e0, E1 + 1))
+            one = kernel._arc_may_hit(
+                a, c, b, grow, first, rects, RP, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
+            )
+            met += one
+            assert run or not one
+    assert met > 1000 and rejected > 1000
+
+
 def test_theta_window_covers_every_bin_with_a_small_lateral_offset():
     rng = np.random.default_rng(3)
     k = 72

@@ -436,6 +436,33 @@ def _arc_may_hit(a, c, b, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
     return False
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _arcs_may_hit(a0, a1, c, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
+    """May a point (a, b, c), a in [a0, a1], any b, pass `_arc_may_hit` over [λ0, λ1] ⊂ [0, π/2]?
+
+    With cos λ, sin λ ≥ 0 the turned point (a cos λ − c sin λ, a sin λ + c cos λ)
+    lies, at each λ, between those of (a0, c) and (a1, c) (rounding is
+    monotone), so in the union of their arc boxes (`_arc_box`, padded 1e-9 mm
+    more here: the single box may reach s·1e-12 beyond where its arc crosses an
+    axis); b = 0 gives every cylinder its widest section. False: no such
+    point's `_arc_may_hit` is true.
+    """
+    xlo, xhi, ylo, yhi = _arc_box(a0, c, cl0, sl0, cl1, sl1)
+    x2, x3, y2, y3 = _arc_box(a1, c, cl0, sl0, cl1, sl1)
+    xlo = min(xlo, x2) + Rp - 1e-9
+    xhi = max(xhi, x3) + Rp + 1e-9
+    ylo = min(ylo, y2) - 1e-9
+    yhi = max(yhi, y3) + 1e-9
+    for t in range(first, rects.shape[0]):
+        rad = rects[t, 0] + grow
+        if rad <= 0.0:
+            continue
+        hw = rad + 1e-9
+        if xlo <= hw and xhi >= -hw and ylo <= rects[t, 2] + grow and yhi >= rects[t, 1] - grow:
+            return True
+    return False
+
+
 @njit(cache=True, error_model="numpy")
 def _envelope(settled, lo, hi):
     """Per θ bin the first and last unsettled cell with index ≥ 1 (lo > hi: none)."""
@@ -1308,6 +1335,7 @@ def point_kernel(
     ranges = np.empty((nodes0.shape[0] * k * 4 * T, 2), np.int64)
     npair = 0
     nrange = 0
+    quarter = lam_hi <= 0.5 * math.pi  # cos λ, sin λ ≥ 0 (`_arcs_may_hit`)
     for t0 in range(nodes0.shape[0]):
         i0 = nodes0[t0]
         x, y, h = _local(P, F, c0[i0])
@@ -1317,66 +1345,118 @@ def point_kernel(
         near0 = sh0[i0] >= 0.0 and math.sqrt(x * x + y * y + h * h) + rad0[i0] <= r_near
         first0 = 1 if near0 else 0
         nseg = _bins(x, y, rho_max + max(grow0, 0.0), k, uniform, segs)
-        for jj in range(_seg_total(segs, nseg)):
-            j = _seg_at(segs, nseg, jj)
-            b = -x * st[j] + y * ct[j]
-            if abs(b) - max(grow0, 0.0) > rho_max:
+        c = h - r
+        for us in range(nseg):
+            # A run of bins at once: their a = x cos θ + y sin θ lie in [alo, ahi],
+            # c is the same, their envelopes lie in [E0, E1]; when no point with
+            # such a can meet a cylinder there (`_arcs_may_hit`), no bin of the
+            # run would pass `_arc_may_hit` below.
+            alo = math.inf
+            ahi = -math.inf
+            E0 = n
+            E1 = 0
+            live = 0
+            for j in range(segs[us, 0], segs[us, 1] + 1):
+                b = -x * st[j] + y * ct[j]
+                if abs(b) - max(grow0, 0.0) > rho_max or env_lo[j] > env_hi[j]:
+                    continue
+                a = x * ct[j] + y * st[j]
+                alo = min(alo, a)
+                ahi = max(ahi, a)
+                E0 = min(E0, env_lo[j])
+                E1 = max(E1, env_hi[j])
+                live += 1
+            if live == 0:
                 continue
-            a = x * ct[j] + y * st[j]
-            c = h - r
-            e0 = env_lo[j]
-            e1 = env_hi[j]
-            if e0 > e1 or not _arc_may_hit(
-                a, c, b, grow0, first0, rects, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
+            if (
+                quarter
+                and live > 1
+                and not _arcs_may_hit(
+                    alo, ahi, c, grow0, first0, rects, Rp, cosl[E0], sinl[E0], cosl[E1], sinl[E1]
+                )
             ):
-                continue  # no cell at all: `_rect_cells` would find none
-            s = math.hypot(a, c)
-            phi = math.atan2(c, a)
-            m = 0
-            for t in range(first0, T):
-                m = _rect_cells(
-                    s, phi, b, grow0, rects[t, 0], rects[t, 1], rects[t, 2], Rp, lam_hi, step, n,
-                    buf, m,
-                )  # fmt: skip
-            # The unsettled cells of the ranges, sorted, without repeats.
-            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
-            if n0 == 0:
                 continue
-            stats[0] += 1
-            stats[1] += n0
-            # The representative, exact. A part point near the contact met the
-            # whole cutting part in the near stage already: here only the holder.
-            q = rep0[i0]
-            qx, qy, qh = _local(P, F, points[q])
-            is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
-            qb = -qx * st[j] + qy * ct[j]
-            g = -shrink[q]
-            first = 1 if is_rg else 0
-            any_ = _half_widths(rects, g, qb, first, hw)
-            if any_:
-                qa = qx * ct[j] + qy * st[j]
-                qc = qh - r
-                hit = False
-                for v in range(n0):
-                    i = cells0[v]
-                    if _inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
-                        settled[j, i] = True
-                        who[j, i] = 2 * q
-                        hit = True
-                        if is_rg:
-                            rg[j, i] = True
-                        else:
-                            gc[j, i] = True
-                if hit:
-                    _shrink_envelope(settled, j, env_lo, env_hi)
-            pair_c[npair] = t0
-            pair_j[npair] = j
-            pair_r[npair] = nrange
-            for u in range(m):
-                ranges[nrange, 0] = buf[u, 0]
-                ranges[nrange, 1] = buf[u, 1]
-                nrange += 1
-            npair += 1
+            for j in range(segs[us, 0], segs[us, 1] + 1):
+                b = -x * st[j] + y * ct[j]
+                if abs(b) - max(grow0, 0.0) > rho_max:
+                    continue
+                e0 = env_lo[j]
+                e1 = env_hi[j]
+                if e0 > e1:
+                    continue
+                a = x * ct[j] + y * st[j]
+                # The arc's box against each cylinder (`_arc_may_hit`'s test): the
+                # closed form only for those it meets, as a cylinder it misses has
+                # no cell in the envelope (the same cells as with every one's).
+                # Written out: as a call this costs more than it saves.
+                xlo, xhi, ylo, yhi = _arc_box(a, c, cosl[e0], sinl[e0], cosl[e1], sinl[e1])
+                xlo += Rp
+                xhi += Rp
+                m = 0
+                sphi = False
+                s = 0.0
+                phi = 0.0
+                for t in range(first0, T):
+                    rad = rects[t, 0] + grow0
+                    hw2 = rad * rad - b * b
+                    if hw2 < 0.0 or rad <= 0.0:
+                        continue
+                    hwt = math.sqrt(hw2) + 1e-9
+                    if (
+                        xlo <= hwt
+                        and xhi >= -hwt
+                        and ylo <= rects[t, 2] + grow0
+                        and yhi >= rects[t, 1] - grow0
+                    ):
+                        if not sphi:
+                            sphi = True
+                            s = math.hypot(a, c)
+                            phi = math.atan2(c, a)
+                        m = _rect_cells(
+                            s, phi, b, grow0, rects[t, 0], rects[t, 1], rects[t, 2], Rp, lam_hi,
+                            step, n, buf, m,
+                        )  # fmt: skip
+                if m == 0:
+                    continue
+                # The unsettled cells of the ranges, sorted, without repeats.
+                n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
+                if n0 == 0:
+                    continue
+                stats[0] += 1
+                stats[1] += n0
+                # The representative, exact. A part point near the contact met the
+                # whole cutting part in the near stage already: here only the holder.
+                q = rep0[i0]
+                qx, qy, qh = _local(P, F, points[q])
+                is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
+                qb = -qx * st[j] + qy * ct[j]
+                g = -shrink[q]
+                first = 1 if is_rg else 0
+                any_ = _half_widths(rects, g, qb, first, hw)
+                if any_:
+                    qa = qx * ct[j] + qy * st[j]
+                    qc = qh - r
+                    hit = False
+                    for v in range(n0):
+                        i = cells0[v]
+                        if _inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
+                            settled[j, i] = True
+                            who[j, i] = 2 * q
+                            hit = True
+                            if is_rg:
+                                rg[j, i] = True
+                            else:
+                                gc[j, i] = True
+                    if hit:
+                        _shrink_envelope(settled, j, env_lo, env_hi)
+                pair_c[npair] = t0
+                pair_j[npair] = j
+                pair_r[npair] = nrange
+                for u in range(m):
+                    ranges[nrange, 0] = buf[u, 0]
+                    ranges[nrange, 1] = buf[u, 1]
+                    nrange += 1
+                npair += 1
     pair_r[npair] = nrange
     # Pass 2: open the clusters where cells are still open.
     last = -1
