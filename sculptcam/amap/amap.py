@@ -129,7 +129,7 @@ def load_amap(path) -> AccessMap:
         n = int(meta["lambda_count"])
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(f"not a sculptcam amap file ({exc})", path) from exc
-    feasible = np.unpackbits(arrays["feasible"], axis=-1, count=n).astype(bool)
+    feasible = np.unpackbits(arrays["feasible"], axis=-1, count=n).view(bool)  # 0/1 bytes
     return AccessMap(
         arrays["theta_deg"],
         arrays["lambda_deg"],
@@ -460,7 +460,7 @@ def compute_amap(
             futures = [pool.submit(_run_chunk, i0, min(i0 + chunk, m)) for i0 in starts]
             for fut in as_completed(futures):
                 store(fut.result())
-    feasible = np.unpackbits(packed, axis=-1, count=n).astype(bool)
+    feasible = np.unpackbits(packed, axis=-1, count=n).view(bool)  # 0/1 bytes: no copy
     info = {
         "units": {"angles": "deg", "lengths": "mm"},
         "cutter": cutter.as_dict(),
