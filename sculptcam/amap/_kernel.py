@@ -20,7 +20,10 @@ nothing, the tests order is unchanged):
 - every level-0 representative is tested before any cluster is opened (a
   sure hit settles a blocked cell early, so fewer clusters are opened for it);
 - a cluster's θ bins come from its direction (`_bins`: those where the
-  tilt plane passes within reach, not all k);
+  tilt plane passes within reach, not all k); in pass 1 each run of them
+  is tested at once first (`_arcs_may_hit`: the union of the arc boxes of
+  the run's extreme a), and a closed form is run only for the cylinders
+  the bin's arc box meets;
 - before a closed form, the box around the cluster's arc over the bin's
   unsettled envelope (`_arc_may_hit`, no trigonometry) must meet a grown
   cylinder; the envelope shrinks as cells at its ends settle; a child ball's
