@@ -242,3 +242,59 @@ def test_member_box_drops_only_cells_no_member_reaches(scene_kind):
     assert hits > 0  # the near stage blocks cells here (RG), so the test can tell
     # and the box drops cluster pairs before their closed forms
     assert pairs[True] < (0.8 if scene_kind == "trough" else 0.9) * pairs[False]
+
+
+def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
+    # Thin patches (a surface's clusters) and fat blobs (a mesh corner): wherever
+    # `_inside` finds one of the cluster's points in a grown cylinder, the disc
+    # bound keeps the cell; and for thin patches it drops cells the ball keeps.
+    from sculptcam.amap.collision import disc_bounds
+
+    rng = np.random.default_rng(21)
+    rects = np.array([[R, 0.0, L - RF], [11.0, L - RF, 348.0]])
+    lam = np.radians(np.arange(91.0))
+    cosl, sinl = np.cos(lam), np.sin(lam)
+    hw = np.empty(2)
+    entered = dropped = ball_kept = 0
+    for trial in range(300):
+        thin = trial % 3 != 2
+        centre = rng.uniform(-40, 40, 3) * rng.choice([0.1, 0.5, 1.0])
+        centre[2] = rng.uniform(-5, 60) * rng.choice([0.1, 1.0])
+        u, v, w = np.linalg.qr(rng.normal(size=(3, 3)))[0].T
+        q = rng.uniform(-3, 3, (12, 2))
+        pts = centre + q[:, :1] * u + q[:, 1:] * v
+        pts += w * (rng.uniform(-0.05, 0.05, (12, 1)) if thin else rng.uniform(-2, 2, (12, 1)))
+        ctr = pts.mean(axis=0)
+        normal, radius, half = disc_bounds(pts, np.zeros(12, np.int64), ctr[None])
+        grow = rng.choice([-1e-3, 0.35])
+        ball = np.linalg.norm(pts - ctr, axis=1).max() + max(grow, 0.0)
+        first = int(rng.integers(0, 2))
+        a, b, c = ctr[0], ctr[1], ctr[2] - RF
+        cells = np.arange(1, 91, dtype=np.int64)
+        keep = cells.copy()
+        count = kernel._disc_cells(
+            keep, keep.size, a, b, c, *normal[0], radius[0], half[0], grow, first, rects, RP,
+            cosl, sinl,
+        )  # fmt: skip
+        kept = set(keep[:count].tolist())
+        for i in cells:
+            inside = False
+            for p in pts:
+                if kernel._half_widths(rects, grow, p[1], first, hw):
+                    inside |= kernel._inside(p[0], p[2] - RF, grow, cosl[i], sinl[i], rects, hw, RP)
+            entered += inside
+            assert kept or not inside
+            assert i in kept or not inside
+            # the ball around the centre, grown the same way, as a cylinder test
+            x = a * cosl[i] - c * sinl[i] + RP
+            cp = a * sinl[i] + c * cosl[i]
+            near = any(
+                math.hypot(x, b) <= rects[t, 0] + ball
+                and rects[t, 1] - ball <= cp <= rects[t, 2] + ball
+                for t in range(first, 2)
+            )
+            if thin and near:
+                ball_kept += 1
+                dropped += i not in kept
+    assert entered > 200
+    assert dropped > 0.05 * ball_kept and ball_kept > 1000  # (294 of 3 096 here)

@@ -36,6 +36,10 @@ nothing, the tests order is unchanged):
   halving, dropping a run of cells whose arc box misses the cylinder; in the
   corner band a point outside the tube skips the exact distance
   (`_corner_miss`: 19 500 → 160 exact distances per point);
+- a level-0 cluster's points lie in a thin disc (the part's clusters are
+  patches of the surface): after its closed form, a pair's cells where the
+  disc cannot reach a grown cylinder are dropped (`_disc_cells`), in pass 1
+  (a pair left with none is not kept) and in pass 2 before the children;
 - a child's points get their local coordinates only when the child's ball
   meets an open cell;
 - the hot loops are written inline: a numba call that takes a dozen arrays
@@ -231,6 +235,16 @@ def _local(P, F, q):
     y = F[1, 0] * dx + F[1, 1] * dy + F[1, 2] * dz
     h = F[2, 0] * dx + F[2, 1] * dy + F[2, 2] * dz
     return x, y, h
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turn(F, d):
+    """The direction d (3,) in the local frame F (rows X_L, Y_L, Z_L)."""
+    return (
+        F[0, 0] * d[0] + F[0, 1] * d[1] + F[0, 2] * d[2],
+        F[1, 0] * d[0] + F[1, 1] * d[1] + F[1, 2] * d[2],
+        F[2, 0] * d[0] + F[2, 1] * d[1] + F[2, 2] * d[2],
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -464,6 +478,52 @@ def _arcs_may_hit(a0, a1, c, grow, first, rects, Rp, cl0, sl0, cl1, sl1):
         if xlo <= hw and xhi >= -hw and ylo <= rects[t, 2] + grow and yhi >= rects[t, 1] - grow:
             return True
     return False
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _disc_cells(cells, count, a, b, c, na, nb, nc, rw, half, grow, first, rects, Rp, cosl, sinl):
+    """Keep the cells where a point of a disc may lie in a cylinder ``first``… grown by grow.
+
+    The disc: centre (a, b, c) in a θ bin's coordinates (c = h − r), unit
+    normal (na, nb, nc) there, radius ``rw``, half-thickness ``half``
+    (`collision.disc_bounds`). Turned by λ, a point's distance from the axis
+    is at least the centre's, ρ, less the disc's extent along the centre's
+    direction u from the axis (rw·√(1 − (u·n')²) + half·|u·n'|, n' the turned
+    normal), and its height differs from the centre's by at most the extent
+    along the axis; a cell where this misses every cylinder (radius + grow,
+    ends ∓ grow) is dropped (`_inside` could be true for none of the disc's
+    points there). Compacts ``cells[:count]`` in place; returns the new count.
+    """
+    both = rw + half
+    m = 0
+    for v in range(count):
+        i = cells[v]
+        cl = cosl[i]
+        sl = sinl[i]
+        x = a * cl - c * sl + Rp
+        cp = a * sl + c * cl
+        rho = math.sqrt(x * x + b * b)
+        keep = False
+        for t in range(first, rects.shape[0]):
+            gap = rho - rects[t, 0] - grow  # how far the centre is outside the cylinder
+            if gap > both:
+                continue
+            if cp + both < rects[t, 1] - grow or cp - both > rects[t, 2] + grow:
+                continue
+            if gap > half and rho > 0.0:
+                un = (x * (na * cl - nc * sl) + b * nb) / rho
+                if gap > rw * math.sqrt(max(0.0, 1.0 - un * un)) + half * abs(un):
+                    continue
+            ncp = na * sl + nc * cl
+            ext = rw * math.sqrt(max(0.0, 1.0 - ncp * ncp)) + half * abs(ncp)
+            if cp + ext < rects[t, 1] - grow or cp - ext > rects[t, 2] + grow:
+                continue
+            keep = True
+            break
+        if keep:
+            cells[m] = i
+            m += 1
+    return m
 
 
 @njit(cache=True, error_model="numpy")
@@ -1162,7 +1222,7 @@ def point_kernel(
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
-    c1, rad1, rep1, sh1, off1, kids1,
+    c1, rad1, rep1, sh1, off1, kids1, dnrm0, drad0, dhalf0,
     settled, rg, gc, who, hint, has_hint, far_rg_free, stats, late,
 ):  # fmt: skip
     """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
@@ -1339,6 +1399,7 @@ def point_kernel(
     npair = 0
     nrange = 0
     quarter = lam_hi <= 0.5 * math.pi  # cos λ, sin λ ≥ 0 (`_arcs_may_hit`)
+    nx = ny = nh = 0.0
     for t0 in range(nodes0.shape[0]):
         i0 = nodes0[t0]
         x, y, h = _local(P, F, c0[i0])
@@ -1349,6 +1410,8 @@ def point_kernel(
         first0 = 1 if near0 else 0
         nseg = _bins(x, y, rho_max + max(grow0, 0.0), k, uniform, segs)
         c = h - r
+        has_n = False  # the disc's normal in the local frame: when first needed
+        gmax0 = max(-sh0[i0], 0.0) + 1e-6  # the points' growth (one kind per cluster)
         for us in range(nseg):
             # A run of bins at once: their a = x cos θ + y sin θ lie in [alo, ahi],
             # c is the same, their envelopes lie in [E0, E1]; when no point with
@@ -1425,6 +1488,17 @@ def point_kernel(
                 n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
                 if n0 == 0:
                     continue
+                # The cluster's disc (`_disc_cells`): a pair with no cell left
+                # is not kept for pass 2.
+                if not has_n:
+                    has_n = True
+                    nx, ny, nh = _turn(F, dnrm0[i0])
+                n0 = _disc_cells(
+                    cells0, n0, a, b, c, nx * ct[j] + ny * st[j], -nx * st[j] + ny * ct[j], nh,
+                    drad0[i0], dhalf0[i0], gmax0, first0, rects, Rp, cosl, sinl,
+                )  # fmt: skip
+                if n0 == 0:
+                    continue
                 stats[0] += 1
                 stats[1] += n0
                 # The representative, exact. A part point near the contact met the
@@ -1463,6 +1537,9 @@ def point_kernel(
     pair_r[npair] = nrange
     # Pass 2: open the clusters where cells are still open.
     last = -1
+    dlast = -1
+    dx = dy = dh = dnx = dny = dnh = dgrow = 0.0
+    dfirst = 0
     for p in range(npair):
         t0 = pair_c[p]
         i0 = nodes0[t0]
@@ -1472,6 +1549,24 @@ def point_kernel(
         n0 = _collect(
             ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], seen, cells0
         )
+        if n0 == 0:
+            continue
+        if dlast != t0:  # the cluster's disc in the local frame (`_disc_cells`)
+            dlast = t0
+            dx, dy, dh = _local(P, F, c0[i0])
+            dnx, dny, dnh = _turn(F, dnrm0[i0])
+            dfirst = (
+                1
+                if sh0[i0] >= 0.0 and math.sqrt(dx * dx + dy * dy + dh * dh) + rad0[i0] <= r_near
+                else 0
+            )
+            dgrow = max(-sh0[i0], 0.0) + 1e-6
+        sj = st[j]
+        cj = ct[j]
+        n0 = _disc_cells(
+            cells0, n0, dx * cj + dy * sj, -dx * sj + dy * cj, dh - r, dnx * cj + dny * sj,
+            -dnx * sj + dny * cj, dnh, drad0[i0], dhalf0[i0], dgrow, dfirst, rects, Rp, cosl, sinl,
+        )  # fmt: skip
         if n0 == 0:
             continue
         if last != t0:
@@ -1493,8 +1588,6 @@ def point_kernel(
                 npt += off1[i1 + 1] - off1[i1]
                 nk += 1
             kid_first[nk] = npt
-        sj = st[j]
-        cj = ct[j]
         for u in range(off0[i0 + 1] - off0[i0]):
             if n0 == 0:
                 break

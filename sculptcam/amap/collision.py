@@ -233,6 +233,11 @@ class Level:
     offsets, children : the cluster's children in the next level (or its
         points, in the last level) are ``children[offsets[c]:offsets[c + 1]]``
     tree : cKDTree over centres
+    disc_normal, disc_radius, disc_half : (c, 3), (c,), (c,) a disc holding
+        every point below a cluster: each point's offset from the centre is
+        at most ``disc_half`` along the unit ``disc_normal`` and at most
+        ``disc_radius`` across it (`disc_bounds`; the part's clusters are thin
+        patches of the surface, much thinner than their balls)
     """
 
     size: float
@@ -243,6 +248,9 @@ class Level:
     offsets: np.ndarray
     children: np.ndarray
     tree: cKDTree
+    disc_normal: np.ndarray | None = None
+    disc_radius: np.ndarray | None = None
+    disc_half: np.ndarray | None = None
 
     @property
     def max_radius(self) -> float:
@@ -271,6 +279,31 @@ class Cloud:
     grid: np.ndarray | None = None
     grid_shape: tuple | None = None
     grid_at: np.ndarray | None = None
+
+
+def disc_bounds(points, inverse, centres):
+    """(normal, radius, half) of a disc around each cluster's centre holding its points.
+
+    ``inverse`` (N,): each point's cluster. The normal is the direction of the
+    least spread of the cluster's points (any unit vector would do: the
+    bounds below hold for it); ``half`` and ``radius`` are the largest offset
+    along it and across it, padded (relative 1e-9, absolute 1e-6 mm) so that
+    they hold for the kernel's own rounding of the points' coordinates.
+    """
+    nc = centres.shape[0]
+    d = points - centres[inverse]
+    cov = np.zeros((nc, 3, 3))
+    np.add.at(cov, inverse, d[:, :, None] * d[:, None, :])
+    _, vec = np.linalg.eigh(cov)
+    normal = vec[:, :, 0]  # eigh sorts the eigenvalues ascending
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    along = np.einsum("ij,ij->i", d, normal[inverse])
+    across = np.linalg.norm(d - along[:, None] * normal[inverse], axis=1)
+    half = np.zeros(nc)
+    radius = np.zeros(nc)
+    np.maximum.at(half, inverse, np.abs(along))
+    np.maximum.at(radius, inverse, across)
+    return normal, radius * (1.0 + 1e-9) + 1e-6, half * (1.0 + 1e-9) + 1e-6
 
 
 def _voxel_keys(points, obstacle, lo, size):
@@ -347,7 +380,17 @@ def build_cloud(
             children = np.argsort(parent, kind="stable")
             offsets = np.concatenate([[0], np.cumsum(np.bincount(parent, minlength=nc))])
         levels.append(
-            Level(size, centres, radii, rep, shrink[rep], offsets, children, cKDTree(centres))
+            Level(
+                size,
+                centres,
+                radii,
+                rep,
+                shrink[rep],
+                offsets,
+                children,
+                cKDTree(centres),
+                *disc_bounds(points, inverse, centres),
+            )  # fmt: skip
         )
         # One representative point per cluster, to key the next (coarser) level.
         child_of = rep
@@ -567,6 +610,7 @@ def _kernel_inputs(scene, P, F, r_near, ct, st):
         cloud.points, cloud.shrink, cloud.obstacle,
         nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
         l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
+        l0.disc_normal, l0.disc_radius, l0.disc_half,
     )  # fmt: skip
 
 
