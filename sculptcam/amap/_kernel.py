@@ -36,10 +36,11 @@ nothing, the tests order is unchanged):
   halving, dropping a run of cells whose arc box misses the cylinder; in the
   corner band a point outside the tube skips the exact distance
   (`_corner_miss`: 19 500 → 160 exact distances per point);
-- a level-0 cluster's points lie in a thin disc (the part's clusters are
-  patches of the surface): after its closed form, a pair's cells where the
+- a cluster's points lie in a thin disc (the part's clusters are patches
+  of the surface): after a level-0 pair's closed form, its cells where the
   disc cannot reach a grown cylinder are dropped (`_disc_cells`), in pass 1
   (a pair left with none is not kept) and in pass 2 before the children;
+  a child's cells likewise after its ball, before its points;
 - a child's points get their local coordinates only when the child's ball
   meets an open cell;
 - the hot loops are written inline: a numba call that takes a dozen arrays
@@ -1222,7 +1223,7 @@ def point_kernel(
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
-    c1, rad1, rep1, sh1, off1, kids1, dnrm0, drad0, dhalf0,
+    c1, rad1, rep1, sh1, off1, kids1, dnrm0, drad0, dhalf0, dnrm1, drad1, dhalf1,
     settled, rg, gc, who, hint, has_hint, far_rg_free, stats, late,
 ):  # fmt: skip
     """RG/GC cells at one contact; updates ``settled``, ``rg``, ``gc`` (k, n) in place.
@@ -1617,9 +1618,18 @@ def point_kernel(
                     n1 += 1
             if n1 == 0:
                 continue
+            # and then the child's own disc (its points' coordinates are needed
+            # only where that leaves a cell)
+            i1 = kids0[off0[i0] + u]
+            knx, kny, knh = _turn(F, dnrm1[i1])
+            n1 = _disc_cells(
+                cells1, n1, a, b, c, knx * cj + kny * sj, -knx * sj + kny * cj, knh, drad1[i1],
+                dhalf1[i1], max(-sh1[i1], 0.0) + 1e-6, first, rects, Rp, cosl, sinl,
+            )  # fmt: skip
+            if n1 == 0:
+                continue
             if not kid_done[u]:
                 kid_done[u] = True
-                i1 = kids0[off0[i0] + u]
                 npt = kid_first[u]
                 for w in range(off1[i1], off1[i1 + 1]):
                     q = kids1[w]

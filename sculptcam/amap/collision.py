@@ -610,7 +610,7 @@ def _kernel_inputs(scene, P, F, r_near, ct, st):
         cloud.points, cloud.shrink, cloud.obstacle,
         nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
         l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
-        l0.disc_normal, l0.disc_radius, l0.disc_half,
+        l0.disc_normal, l0.disc_radius, l0.disc_half, l1.disc_normal, l1.disc_radius, l1.disc_half,
     )  # fmt: skip
 
 
