@@ -92,6 +92,23 @@ def test_hinted_reasons_equal_the_unhinted_kernel_cell_by_cell(seed, height, ref
     assert (plain >= RG).any()
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("refine", [False, True], ids=["samples", "refined"])
+def test_the_compiled_chunk_loop_is_the_point_by_point_loop(seed, refine):
+    """`collision.chunk_blocked` gives the reasons of the Python loop, label for label."""
+    smp, cutter, scene, index = _scene_and_row(seed, 2.0, refine)
+    kt = curvature_tolerance(cutter, scene.tol)
+    # two rows' stretches: the carry within each, a jump of more than two nodes between
+    index = np.concatenate([index, index + 2 * 26])
+    sub = smp.subset(index)
+    for idx in (index, None):
+        args = (scene, sub.points, sub.frames, sub.k_max, sub.k_min, (0.0, 100.0), kt, None)
+        loop = _reasons(*args, hinted=True, index=idx, chunked=False)
+        chunk = _reasons(*args, hinted=True, index=idx, chunked=True)
+        np.testing.assert_array_equal(chunk, loop)
+        assert (loop == RG).any() and (loop == RG + 1).any()
+
+
 def _hint_settles(scene, P0, F0, P1, F1, settled1):
     """Cells the kernel with the neighbour's hint settles, the blockers, and the plain result."""
     _, _, who0 = point_blocked_hinted(scene, P0, F0, np.zeros_like(settled1), None)

@@ -1681,3 +1681,81 @@ def point_kernel(
             near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
             settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, seen, cells0,
         )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def chunk_reasons(
+    points, frames, index, gv, carry, reason, rg_code, gc_code,
+    ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max, radius0, rn0, rn1, far_free,
+    n0c, n0off, n0kids, n1c, npoints, nshrink, nobstacle, nrad1, nsh1, noff1, nkids1,
+    fpoints, fshrink, fobstacle, c0, rad0, rep0, sh0, off0, kids0,
+    c1, rad1, rep1, sh1, off1, kids1, dn0, dr0, dh0, dn1, dr1, dh1,
+    stats, memo, ngrid, ngrid_at, ngu, ngv, nfu, nfv, grid, grid_at, gu, gv2,
+):  # fmt: skip
+    """`amap._reasons`' loop over a chunk's points, hinted, in one call (the same calls).
+
+    For each point with an open cell, in order: the previous point's
+    blockers carried along (`carry_hint`, when ``carry`` and the two are
+    within two grid nodes; ``index`` the points' sample indices, ``gv`` the
+    grid's v count), the late cells (`late_cells`), the clusters in reach
+    (`within`, `within2`, as `collision._kernel_inputs` takes them) and
+    `point_kernel`; RG and GC written into ``reason`` (c, k, n) int8 where
+    it is 0. (One numba call per point with ~50 arrays cost ~45 µs.)
+    """
+    m, k, n = reason.shape
+    who = np.full((k, n), -1, np.int64)
+    empty_hint = np.empty((0, 0), np.int64)
+    empty_late = np.zeros((0, 0), np.bool_)
+    have = False
+    last = -1
+    for i in range(m):
+        settled = np.empty((k, n), np.bool_)
+        open_ = False
+        for j in range(k):
+            for t in range(n):
+                settled[j, t] = reason[i, j, t] != 0
+                open_ |= not settled[j, t]
+        if not open_:
+            continue
+        P = points[i]
+        F = frames[i]
+        if have:
+            hint = who
+            if carry:
+                du = index[i] // gv - index[last] // gv
+                dv = index[i] % gv - index[last] % gv
+                if max(abs(du), abs(dv)) <= 2:
+                    hint = carry_hint(
+                        who, memo, points[last], frames[last], P, F, du, dv,
+                        npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
+                        fpoints, grid, grid_at, gu, gv2,
+                    )  # fmt: skip
+            late = late_cells(reason[last])
+        else:
+            hint = empty_hint
+            late = empty_late
+        C = np.empty(3)
+        for d in range(3):
+            C[d] = P[d] + r * F[2, d]
+        nodes0 = within(c0, C, radius0)
+        near1 = within2(n0c, n0off, n0kids, n1c, P, rn0, rn1)
+        rg = np.zeros((k, n), np.bool_)
+        gc = np.zeros((k, n), np.bool_)
+        who = np.full((k, n), -1, np.int64)
+        ff = far_free and have
+        point_kernel(
+            P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max,
+            near1, npoints, nshrink, nobstacle, n1c, nrad1, nsh1, noff1, nkids1,
+            fpoints, fshrink, fobstacle,
+            nodes0, c0, rad0, rep0, sh0, off0, kids0,
+            c1, rad1, rep1, sh1, off1, kids1, dn0, dr0, dh0, dn1, dr1, dh1,
+            settled, rg, gc, who, hint, have, ff, stats, late,
+        )  # fmt: skip
+        for j in range(k):
+            for t in range(n):
+                if rg[j, t]:
+                    reason[i, j, t] = rg_code
+                elif gc[j, t]:
+                    reason[i, j, t] = gc_code
+        have = True
+        last = i

@@ -33,6 +33,7 @@ from sculptcam.amap.collision import (
     build_cloud,
     can_hint,
     carry_hint,
+    chunk_blocked,
     have_compiled,
     point_blocked,
     point_blocked_hinted,
@@ -295,6 +296,7 @@ def _reasons(
     reach=None,
     hinted=True,
     index=None,
+    chunked=True,
 ):
     """(c, k, n) int8 reasons for a chunk of sample points.
 
@@ -305,6 +307,8 @@ def _reasons(
     neighbours): the same reasons, found sooner. With ``index`` (the points'
     indices in the samples) and a scene that knows the sample grid, those
     blockers are carried along with the contact (`collision.carry_hint`).
+    ``chunked``: the hinted loop in one compiled call (`collision.chunk_blocked`;
+    False: point by point here, its twin).
     """
     ml = ml_mask(frames, scene.lam, scene.theta, tilt_range)
     if reach is not None:
@@ -312,6 +316,10 @@ def _reasons(
     lg = lg_mask(scene.cutter, k_max, k_min, scene.lam, scene.theta, kappa_tol)
     reason = np.where(ml, np.where(lg, 0, LG), ML).astype(np.int8)
     hinted = hinted and can_hint(scene)
+    if hinted and chunked:
+        # the loop below, hinted, in one compiled call (the same steps)
+        chunk_blocked(scene, points, frames, reason, index, RG, GC)
+        return reason
     if hinted:
         from sculptcam.amap._kernel import late_cells
     who = None

@@ -891,3 +891,51 @@ def _mark_ranges(cloud, idx, dist, j, i0, i1, settled, mark, r_near):
     open_ = ~settled[jj, cells]
     pr, jj, cells = pr[open_], jj[open_], cells[open_]
     mark(jj, cells, _label(cloud, idx[pr], dist[pr], r_near))
+
+
+def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, gc_code=4) -> None:
+    """`amap._reasons`' hinted loop (`can_hint`) over a chunk in one compiled call.
+
+    The same per-point steps as `carry_hint`, `_kernel.late_cells` and
+    `point_blocked_hinted` called point by point (`_kernel.chunk_reasons`):
+    ``reason`` (c, k, n) int8 gets ``rg_code`` / ``gc_code`` at the open cells
+    they block. ``index``: the points' sample indices (neighbours' blockers
+    are carried along when the scene knows the sample grid).
+    """
+    from sculptcam.amap._kernel import chunk_reasons
+
+    cutter, cloud, near = scene.cutter, scene.cloud, scene.near
+    rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
+    l0, l1 = cloud.levels
+    n0, n1 = near.levels
+    r_near = near_radius(cutter, max(scene.tol, scene.margin))
+    points = np.ascontiguousarray(points, float)
+    frames = np.ascontiguousarray(frames, float)
+    carry = index is not None and cloud.grid is not None
+    index = np.arange(points.shape[0]) if index is None else np.asarray(index, np.int64)
+    if cloud.grid is not None:
+        gu, gv = cloud.grid_shape
+        ngrid, ngrid_at, ngu, ngv = _near_grid(near)
+        nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
+        nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
+        grid, grid_at = cloud.grid, cloud.grid_at
+    else:
+        gu = gv = ngu = ngv = nfu = nfv = 1
+        ngrid = grid = np.full(1, -1, np.int64)
+        ngrid_at = grid_at = np.full(1, -1, np.int64)
+    chunk_reasons(
+        points, frames, index, int(gv), bool(carry), reason, int(rg_code), int(gc_code),
+        np.cos(scene.theta), np.sin(scene.theta), scene.lam, cutter.radius,
+        cutter.corner_radius, cutter.length, rects, holders, r_near, h_low,
+        float(rects[:, 0].max()), tool_reach + l0.max_radius + scene.margin + 1e-9,
+        r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
+        _far_rg_free(scene, r_near),
+        n0.centres, n0.offsets, n0.children, n1.centres, near.points, near.shrink,
+        near.obstacle, n1.radii, n1.shrink, n1.offsets, n1.children,
+        cloud.points, cloud.shrink, cloud.obstacle,
+        l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
+        l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
+        l0.disc_normal, l0.disc_radius, l0.disc_half, l1.disc_normal, l1.disc_radius, l1.disc_half,
+        scene_stats(scene), _memo(scene), ngrid, ngrid_at, int(ngu), int(ngv), int(nfu), int(nfv),
+        grid, grid_at, int(gu), int(gv),
+    )  # fmt: skip
