@@ -50,13 +50,7 @@ def _cpu() -> float:
 def main(argv=None) -> int:
     from sculptcam.job import load_job
     from sculptcam.toolpath import stage
-    from sculptcam.toolpath.adjacent import (
-        SHARED,
-        Coverage,
-        both_sides,
-        edge_passes,
-        propagate,
-    )
+    from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, ratios
@@ -149,9 +143,6 @@ def main(argv=None) -> int:
             "start_candidates": info["candidates"],
             "edge_passes": len(edges),
             "written_ahead": ahead,
-            # LH S-map batches the right side offered the sides' worker, shares it took
-            "lh_requests": SHARED["lh_requests"],
-            "lh_shares": SHARED["lh_shares"],
             "rest_passes": rest_info["rest_passes"],
             "rest_rounds": rest_info["rounds"],
             "metrics": metrics["amap"],

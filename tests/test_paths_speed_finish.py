@@ -83,18 +83,11 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
         if uv is right[-1][1]:
             stop.set()
 
-    import multiprocessing as mp
-
-    share = adjacent._MapShare(ctx, mp.get_context("fork"))  # asked for no S-maps here
-    monkeypatch.setattr(adjacent, "_SIDE", (ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop, share))
+    monkeypatch.setattr(adjacent, "_SIDE", (ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop))
     monkeypatch.setattr(adjacent, "_NICE", 0)  # run here: keep this process's priority
     # (its side is planned without the right side's passes: the replay decides later)
-    try:
-        got_left, log, memo, taken, requests = adjacent._left_worker()
-    finally:
-        share.close(None)
-    assert len(got_left) >= 2 and log and taken == len(right) and requests == 0
-    assert not share.serving.is_set()  # it stopped serving when it stopped
+    got_left, log, memo, taken = adjacent._left_worker()
+    assert len(got_left) >= 2 and log and taken == len(right)
     assert len(done) == 1 + len(got_left) + len(right) and inbox.empty()
     ordered = [uv for _, uv in reversed(got_left)] + [uv0] + [uv for _, uv in right]
     keys = [plan_mod._pieces_key(uv) for uv in ordered]

@@ -60,7 +60,6 @@ from sculptcam.toolpath.plan import (
     station_index,
 )
 from sculptcam.toolpath.posture import AROUND, axes_at
-from sculptcam.toolpath.smap import smaps_at
 from sculptcam.toolpath.stripwidth import widths
 from sculptcam.toolpath.surfwalk import Sections, cross, trace_sections, unit
 
@@ -289,7 +288,6 @@ def next_passes(
     side: int,
     coverage: Coverage | None = None,
     pass_id: int = -1,
-    lh_maps=None,
 ) -> list[np.ndarray]:
     """The adjacent pass(es) of ``uv_pass`` on ``side`` (an empty list when it is done).
 
@@ -297,8 +295,6 @@ def next_passes(
         whose next strip is already cut by another pass (just beyond its own strip
         and at the candidate) is done, so fronts from different passes do not
         overlap. ``pass_id`` is the current pass's id in it.
-    lh_maps : how the LH correction's S-maps are computed (`correct.rh_lh`; default:
-        there, after RH).
     """
     st, _, limit = station_index(ctx, uv_pass)
     if len(st) < 2:
@@ -339,7 +335,7 @@ def next_passes(
         def normals_at(uv):
             return ctx.patch.local(np.atleast_2d(uv))["n"]
 
-        s = rh_lh(ctx, sub, lo, hi, m, normals_at, lh_maps)
+        s = rh_lh(ctx, sub, lo, hi, m, normals_at)
         uv_new = sub.at(s)
         # drop points that would move backward along the feed
         P = ctx.patch.points(uv_new)
@@ -516,14 +512,12 @@ def propagate(
     initial_id: int = 0,
     progress=None,
     each=None,
-    lh_maps=None,
 ):
     """All passes on one side of the initial pass, in the order generated.
 
     coverage : Coverage or None, shared by both sides (updated with every new pass;
         the initial pass must already be in it under ``initial_id``).
     each : callable(uv) or None, called with every new pass once it is in the coverage.
-    lh_maps : passed on to `next_passes` (`correct.rh_lh`).
 
     Returns
     -------
@@ -533,7 +527,7 @@ def propagate(
     front = [(1, uv_initial, initial_id)]
     while front:
         level, uv, pid = front.pop(0)
-        for new in next_passes(ctx, uv, side, coverage, pid, lh_maps):
+        for new in next_passes(ctx, uv, side, coverage, pid):
             new_id = (initial_id + 1 + len(out)) * 2 + (side > 0)
             if coverage is not None:
                 coverage.add(ctx, new, new_id)
@@ -592,128 +586,15 @@ _POLL = 0.005
 _NICE = 5
 
 
-#: the last `both_sides`'s LH S-map requests sent to its worker and shares it computed
-SHARED = {"lh_requests": 0, "lh_shares": 0}
-#: S-maps per share of one LH correction's batch (`_MapShare`)
-SHARE_CHUNK = 16
-#: seconds the parent waits for a share the worker took before computing it itself
-_SHARE_WAIT = 5.0
-
-
-class _MapShare:
-    """The LH correction's S-maps of the right side (`correct.rh_lh`'s ``lh_maps``)
-    split with the sides' worker once it is idle (`both_sides`).
-
-    The batch (its points and normals) is cut into shares of `SHARE_CHUNK` points
-    and sent to the worker before RH starts; the worker takes shares from the
-    front, this process (RH done) from the back, each claim under one lock, until
-    none is left; then the worker's are read back. `smaps_at` computes every map
-    row by row, so a map is the same to the bit whichever share and process
-    computes it. Until the worker has planned the left side (``serving``), or if
-    it stops answering, every map is computed here, after RH, as serially.
-    """
-
-    def __init__(self, ctx: PlanContext, fork):
-        self.ctx = ctx
-        self.requests, self.answers = fork.Queue(), fork.Queue()
-        self.state = fork.Array("l", 3)  # request id, next share from the front, end
-        self.serving = fork.Event()
-        self.rid = self.sent = self.taken = self.shared = 0
-        self.dead = False
-
-    def _maps(self, P, N, R, c: int):
-        a = c * SHARE_CHUNK
-        return smaps_at(self.ctx.field, P[a : a + SHARE_CHUNK], N[a : a + SHARE_CHUNK], R)
-
-    def __call__(self, P, N, R):
-        """Start the S-maps of ``P``, ``N`` (`correct.rh_lh`); returns their collector."""
-        chunks = -(-len(P) // SHARE_CHUNK)
-        if chunks < 2 or self.dead or not self.serving.is_set():
-            return lambda: smaps_at(self.ctx.field, P, N, R)
-        self.rid += 1
-        rid, state = self.rid, self.state
-        with state.get_lock():
-            state[0], state[1], state[2] = rid, 0, chunks
-        self.requests.put((rid, P, N, R))
-        self.sent += 1
-
-        def collect():
-            mine = {}
-            while True:
-                with state.get_lock():
-                    if state[1] >= state[2]:
-                        break
-                    state[2] -= 1
-                    c = int(state[2])
-                mine[c] = self._maps(P, N, R, c)
-            while len(mine) < chunks:  # the worker's shares
-                try:
-                    r, c, maps = self.answers.get(timeout=_SHARE_WAIT)
-                except queue.Empty:  # the worker stopped answering: the rest here
-                    self.dead = True
-                    for c in range(chunks):
-                        if c not in mine:
-                            mine[c] = self._maps(P, N, R, c)
-                    break
-                if r == rid:
-                    mine[c] = maps
-                    self.shared += 1
-            return [sm for c in range(chunks) for sm in mine[c]]
-
-        return collect
-
-    def serve(self, wait: float) -> bool:
-        """In the worker: take the shares of the next request (waiting up to ``wait``
-        seconds for one), answering each; whether there was a request."""
-        try:
-            if wait > 0:
-                rid, P, N, R = self.requests.get(timeout=wait)
-            else:
-                rid, P, N, R = self.requests.get(block=False)
-        except queue.Empty:
-            return False
-        self.taken += 1
-        state = self.state
-        while True:
-            with state.get_lock():
-                if state[0] != rid or state[1] >= state[2]:
-                    break
-                c = int(state[1])
-                state[1] = c + 1
-            self.answers.put((rid, c, self._maps(P, N, R, c)))
-        return True
-
-    def close(self, taken: int | None) -> None:
-        """In the parent, the worker done (it took ``taken`` requests; None: it was
-        stopped): read what is left in the queues (their feeder threads must not stay
-        blocked), close them."""
-        if taken is not None:
-            try:
-                for _ in range(self.sent - taken):
-                    self.requests.get(timeout=10.0)
-            except queue.Empty:
-                pass
-            try:
-                while True:  # shares answered after their request was given up
-                    self.answers.get(block=False)
-            except queue.Empty:
-                pass
-        for q in (self.requests, self.answers):
-            q.cancel_join_thread()
-            q.close()
-
-
 def _left_worker():
     """The left side planned on the coverage of the initial pass alone (`both_sides`);
-    then, until the parent says stop, the parent's LH S-map shares (`_MapShare`) first
-    and ``meanwhile`` applied to the initial pass, the left side's passes and the
+    then ``meanwhile`` applied to the initial pass, the left side's passes and the
     passes the parent sends (with their station geometry, `plan.known_station_geometry`,
-    not computed twice). Returns None (the side failed), or the side, the coverage
-    log, the new memory, how many passes it took from the inbox and how many S-map
-    requests it took."""
+    not computed twice), until it says stop. Returns None (the side failed), or the
+    side, the coverage log, the new memory and how many passes it took from the inbox."""
     import os
 
-    ctx, uv0, coverage, initial_id, meanwhile, inbox, stop, share = _SIDE
+    ctx, uv0, coverage, initial_id, meanwhile, inbox, stop = _SIDE
     known = set(ctx._memo)
     taken = 0
     rec = _Recording(coverage)
@@ -721,38 +602,30 @@ def _left_worker():
         left = propagate(ctx, uv0, +1, rec, initial_id)
     except Exception:  # the sequential plan decides (and raises it, if it is real)
         return None
-    share.serving.set()
     if meanwhile is not None:
         try:
             os.nice(_NICE)
         except OSError:
             pass
-    todo = [] if meanwhile is None else [uv0] + [uv for _, uv in left]
-    try:
-        while not stop.is_set():
-            # a request waits at most one written pass; a pass to write, _POLL
-            if share.serve(0.0 if todo else _POLL):
-                continue
-            if todo:
-                meanwhile(todo.pop(0))
-                continue
-            if inbox is None:
-                continue
-            try:
-                uv, entry = inbox.get(block=False)
-            except queue.Empty:
-                continue
-            taken += 1
-            if entry is not None:
-                ctx._memo.setdefault(*entry)
-                known.add(entry[0])  # the parent has it
-            meanwhile(uv)
-    except Exception:  # whatever it left undone is done later, in the parent
-        pass
-    finally:
-        share.serving.clear()
+        try:
+            for uv in [uv0] + [uv for _, uv in left]:
+                if stop.is_set():
+                    break
+                meanwhile(uv)
+            while not stop.is_set():
+                try:
+                    uv, entry = inbox.get(timeout=_POLL)
+                except queue.Empty:
+                    continue
+                taken += 1
+                if entry is not None:
+                    ctx._memo.setdefault(*entry)
+                    known.add(entry[0])  # the parent has it
+                meanwhile(uv)
+        except Exception:  # whatever it left undone is done later, in the parent
+            pass
     memo = {k: v for k, v in ctx._memo.items() if k not in known}
-    return left, rec.log, memo, taken, share.taken
+    return left, rec.log, memo, taken
 
 
 def both_sides(
@@ -776,10 +649,6 @@ def both_sides(
         applies it to the initial pass, its own passes and each right-side pass as
         this process plans it, until the right side is done; what it finished joins
         the context's memory with the geometries. Serially it is not called.
-
-    Once its side is planned, the worker also takes shares of the right side's LH
-    S-map batches (`_MapShare`, before ``meanwhile``'s next pass): computed by the
-    same `smaps_at` row by row, the same maps to the bit.
     """
     from sculptcam.parallel import workers
 
@@ -788,9 +657,8 @@ def both_sides(
         right = propagate(ctx, uv0, -1, coverage, initial_id)
         return right, propagate(ctx, uv0, +1, coverage, initial_id)
     fork = mp.get_context("fork")
-    inbox = fork.Queue() if meanwhile is not None else None
-    stop, share = fork.Event(), _MapShare(ctx, fork)
-    _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop, share)
+    inbox, stop = (fork.Queue(), fork.Event()) if meanwhile is not None else (None, None)
+    _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop)
 
     sent = [0]
 
@@ -798,23 +666,15 @@ def both_sides(
         inbox.put((uv, known_station_geometry(ctx, uv)))
         sent[0] += 1
 
-    taken = None
     try:
         with fork.Pool(1) as pool:
             job = pool.apply_async(_left_worker)
             right = propagate(
-                ctx,
-                uv0,
-                -1,
-                coverage,
-                initial_id,
-                each=None if inbox is None else each,
-                lh_maps=share,
+                ctx, uv0, -1, coverage, initial_id, each=None if inbox is None else each
             )
-            stop.set()
+            if stop is not None:
+                stop.set()
             spec = job.get()
-        taken = 0 if spec is None else spec[4]
-        SHARED["lh_requests"], SHARED["lh_shares"] = share.sent, share.shared
         if inbox is not None:
             # the passes the worker did not take: read here, so that the queue's
             # feeder thread is not left blocked on a full pipe
@@ -825,12 +685,11 @@ def both_sides(
                 pass
     finally:
         _SIDE = None
-        share.close(taken)
         if inbox is not None:
             inbox.cancel_join_thread()
             inbox.close()
     if spec is not None:
-        left, log, memo = spec[:3]
+        left, log, memo, _ = spec
         for k, v in memo.items():
             ctx._memo.setdefault(k, v)
         trial = coverage.copy()

@@ -135,7 +135,6 @@ def rh_lh(
     hi: np.ndarray,
     m: int,
     normals_at,
-    lh_maps=None,
 ) -> np.ndarray:
     """The RH and LH corrections over one run of stations.
 
@@ -146,11 +145,6 @@ def rh_lh(
         clipped at the boundary), mm
     m : int, the station of ΔW_m (kept)
     normals_at : callable uv (k, 2) -> unit normals (k, 3)
-    lh_maps : callable or None, ``lh_maps(points, normals, R)`` -> a callable that
-        returns ``smaps_at(ctx.field, points, normals, R)`` (the LH correction's
-        S-maps, which do not depend on the corrections: started before RH, collected
-        after it; `adjacent.both_sides` shares them with its idle worker). Default:
-        computed here after RH.
 
     Returns
     -------
@@ -164,24 +158,6 @@ def rh_lh(
     def point(k: int, s: float) -> np.ndarray:
         return ctx.patch.points(_at_row(sec, k, np.array([s])))[0]
 
-    # LH's S-maps at the candidate and at the ΔW_m point do not depend on the
-    # corrections: all of them at once (`smaps_at`, the same maps as one by one),
-    # started before RH (``lh_maps``) and collected after it
-    lh = [k for k in range(m - 1, -1, -1) if not hi[k] - lo[k] < 1e-9]
-    ends, maps, pending = {}, {}, None
-    if lh:
-        for k in lh:
-            uvc = _at_row(sec, k, np.array([hi[k], lo[k]]))
-            ends[k] = (ctx.patch.points(uvc), normals_at(uvc))
-        P = np.concatenate([ends[k][0] for k in lh])
-        N = np.concatenate([ends[k][1] for k in lh])
-        if lh_maps is None:
-
-            def pending():
-                return smaps_at(ctx.field, P, N, R)
-
-        else:
-            pending = lh_maps(P, N, R)
     # RH: k = m+1 … n-1, each from the corrected previous point; near-ties in the
     # S-map (see smap.SMap.best) go to the current heading
     p_prev_prev = None
@@ -198,9 +174,21 @@ def rh_lh(
         beta_o = float(arc[tied[np.argmin(np.abs(wrap(arc[tied] - heading)))]])
         p_prev_prev = p_prev
         s_new[k] = _s_toward(ctx, sec, k, lo[k], hi[k], p_prev, beta_o)
-    # LH: k = m-1 … 0, each toward the corrected next point
-    if pending is not None:
-        both = pending()
+    # LH: k = m-1 … 0, each toward the corrected next point. The S-maps at the
+    # candidate and at the ΔW_m point do not depend on the corrections: all of them
+    # at once (`smaps_at`, the same maps as one by one)
+    lh = [k for k in range(m - 1, -1, -1) if not hi[k] - lo[k] < 1e-9]
+    ends, maps = {}, {}
+    if lh:
+        for k in lh:
+            uvc = _at_row(sec, k, np.array([hi[k], lo[k]]))
+            ends[k] = (ctx.patch.points(uvc), normals_at(uvc))
+        both = smaps_at(
+            ctx.field,
+            np.concatenate([ends[k][0] for k in lh]),
+            np.concatenate([ends[k][1] for k in lh]),
+            R,
+        )
         maps = {k: (both[2 * j], both[2 * j + 1]) for j, k in enumerate(lh)}
     for k in range(m - 1, -1, -1):
         if hi[k] - lo[k] < 1e-9:
