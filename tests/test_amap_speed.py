@@ -298,3 +298,19 @@ def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
                 dropped += i not in kept
     assert entered > 200
     assert dropped > 0.05 * ball_kept and ball_kept > 1000  # (294 of 3 096 here)
+
+
+def test_upright_bound_never_exceeds_the_tools_signed_distance():
+    # `_upright_far` lets the λ = 0 test skip `_tool_sd`: it must be a lower bound,
+    # inside the tool and out, and skip most far points.
+    rng = np.random.default_rng(8)
+    holders = np.array([[11.0, L, 348.0], [8.0, 348.0, 400.0]])
+    skipped = 0
+    for _ in range(20000):
+        rho = rng.uniform(0, 60) * rng.choice([0.1, 1.0])
+        h = rng.uniform(-20, 420) * rng.choice([0.05, 1.0])
+        low = kernel._upright_far(rho, h, R, holders)
+        sd = kernel._tool_sd(rho, h, R, RF, L, holders)
+        assert low <= sd + 1e-12
+        skipped += low >= 1.0
+    assert skipped > 5000

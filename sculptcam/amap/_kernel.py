@@ -220,6 +220,21 @@ def _tool_hit(rho, z, R, r, L, holders, grow):
     return False
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _upright_far(rho, h, R, holders):
+    """A lower bound on `_tool_sd` (ρ, h): the least over the tool's parts of their box bounds.
+
+    The cutter lies in ρ ≤ R, z ≥ 0 (bound max(ρ − R, −h)); a holder segment
+    in ρ ≤ its radius, z ≥ its start (max(ρ − radius, start − h)). Each
+    part's signed distance is at least its bound, inside and out, and
+    `_tool_sd` is their least.
+    """
+    low = max(rho - R, -h)
+    for t in range(holders.shape[0]):
+        low = min(low, max(rho - holders[t, 0], holders[t, 1] - h))
+    return low
+
+
 @njit(cache=True, error_model="numpy")
 def _ball_may_hit(rho, z, R, r, L, holders, radius, grow):
     """Scalar twin of collision.ball_may_hit."""
@@ -1274,25 +1289,41 @@ def point_kernel(
     if free0:
         hit_rg = False
         hit_gc = False
-        # Points within r_near of P: members of the near clusters.
+        # A point or ball whose `_upright_far` bound lies beyond its growth is
+        # skipped without the exact distance (`_tool_hit`, `_ball_may_hit` false:
+        # their cylinder tests fail there too).
+        # Points within r_near of P: members of the near clusters. An RG hit
+        # decides the label: nothing else need be looked at.
         for t in range(near1.shape[0]):
+            if hit_rg:
+                break
             i1 = near1[t]
             for w in range(noff1[i1], noff1[i1 + 1]):
                 q = nkids1[w]
                 x, y, h = _local(P, F, npoints[q])
                 if math.sqrt(x * x + y * y + h * h) > r_near:
                     continue
-                if _tool_hit(math.hypot(x, y), h, R, r, L, holders, -nshrink[q]):
+                rho = math.hypot(x, y)
+                g = -nshrink[q]
+                if _upright_far(rho, h, R, holders) >= max(g, 0.0) + 1e-9:
+                    continue
+                if _tool_hit(rho, h, R, r, L, holders, g):
                     if not nobstacle[q]:
                         hit_rg = True
-                    else:
-                        hit_gc = True
-        # An RG hit decides the label: the far points need not be looked at.
+                        break
+                    hit_gc = True
         if not hit_rg:
             for t0 in range(nodes0.shape[0]):
                 i0 = nodes0[t0]
                 x, y, h = _local(P, F, c0[i0])
-                if not _ball_may_hit(math.hypot(x, y), h, R, r, L, holders, rad0[i0], -sh0[i0]):
+                rho = math.hypot(x, y)
+                g = -sh0[i0]
+                if (
+                    _upright_far(rho, h, R, holders)
+                    >= rad0[i0] + (g * math.sqrt(2.0) if g > 0.0 else g) + 1e-9
+                ):
+                    continue
+                if not _ball_may_hit(rho, h, R, r, L, holders, rad0[i0], g):
                     continue
                 for u in range(off0[i0], off0[i0 + 1]):
                     i1 = kids0[u]
