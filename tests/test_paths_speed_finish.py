@@ -4,6 +4,7 @@ the same work done fresh on a context that remembers nothing, bit for bit."""
 
 import numpy as np
 import pytest
+from test_paths_speed_sides import cylinder_context, spy_sides
 from test_toolpath import context
 
 from sculptcam.geometry import analytic
@@ -139,39 +140,18 @@ def test_remembered_discs_build_the_fresh_coverage(planned):
     assert [uv.tobytes() for uv in got] == [uv.tobytes() for uv in want]
 
 
-def _cylinder_ctx():
-    """A context whose sides never meet in a coverage query: the worker's log replays."""
-    return context(analytic.cylinder(30.0, 40.0, 120.0), 13, 13, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
-
-
 def test_the_workers_side_and_writing_when_its_log_replays(monkeypatch):
     """`planned` on a context where the replay agrees: the worker's left side is kept
     (not planned again here), and the passes it wrote are the fresh ones."""
-    from sculptcam import parallel
-
-    if parallel.workers() < 2:
-        pytest.skip("the sides are planned at once only with two workers")
-    ctx = _cylinder_ctx()
+    ctx = cylinder_context()
     uv0 = initial_path(ctx)[0]
-    replays, sides = [], []
-    real_replay, real_propagate = adjacent.replay, adjacent.propagate
-
-    def spy_replay(cov, log):
-        replays.append(real_replay(cov, log))
-        return replays[-1]
-
-    def spy_propagate(ctx, uv, side, *a, **k):
-        sides.append(side)  # this process's calls only (the worker's are its own)
-        return real_propagate(ctx, uv, side, *a, **k)
-
-    monkeypatch.setattr(adjacent, "replay", spy_replay)
-    monkeypatch.setattr(adjacent, "propagate", spy_propagate)
+    replays, sides, real_propagate = spy_sides(monkeypatch)
     cov = Coverage()
     cov.add(ctx, uv0, 0)
     right, left = both_sides(ctx, uv0, cov, 0, meanwhile=lambda uv: remember_pieces(ctx, uv))
-    assert replays == [True] and sides == [-1]
+    assert [answer for _, answer in replays] == [True] and sides == [-1]
     monkeypatch.setattr(adjacent, "propagate", real_propagate)
-    fresh = _cylinder_ctx()
+    fresh = cylinder_context()
     cov2 = Coverage()
     cov2.add(fresh, uv0, 0)
     r2 = propagate(fresh, uv0, -1, cov2, 0)

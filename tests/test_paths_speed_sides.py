@@ -1,6 +1,8 @@
 """The A-map plan's two sides planned at once (`adjacent.both_sides`) against the
 sequential plan, bit for bit, and the coverage log's replay against a direct check."""
 
+import multiprocessing as mp
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -119,21 +121,16 @@ def test_both_sides_serially_are_the_sequential_sides(saddle_ctx, monkeypatch):
     assert _same(right, want_r) and _same(left, want_l)
 
 
-@pytest.fixture(scope="module")
-def cylinder_ctx():
+def cylinder_context():
     """A context whose sides never meet in a coverage query: the worker's log replays."""
-    ctx = context(analytic.cylinder(30.0, 40.0, 120.0), 13, 13, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
-    uv0 = initial_path(ctx)[0]
-    return ctx, uv0, _sequential(ctx, uv0)
+    return context(analytic.cylinder(30.0, 40.0, 120.0), 13, 13, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
 
 
-def test_both_sides_take_the_workers_side_when_its_log_replays(cylinder_ctx, monkeypatch):
-    """The branch that keeps the worker's left side: the replay agrees, the left side
-    is not planned again here, and the plan and coverage are the sequential ones."""
-    ctx, uv0, (want_r, want_l, want_cov) = cylinder_ctx
-    if parallel.workers() < 2:
-        pytest.skip("the sides are planned at once only with two workers")
-    assert len(want_r) >= 2 and len(want_l) >= 2
+def spy_sides(monkeypatch):
+    """Plan the sides at once even on one core (forking needs no second one), and record
+    this process's replays (log length, answer) and `propagate` sides (the worker's
+    calls are its own); returns (replays, sides, the real propagate)."""
+    monkeypatch.setattr(parallel, "workers", lambda: 1 if mp.current_process().daemon else 2)
     replays, sides = [], []
     real_replay, real_propagate = adjacent.replay, adjacent.propagate
 
@@ -142,11 +139,27 @@ def test_both_sides_take_the_workers_side_when_its_log_replays(cylinder_ctx, mon
         return replays[-1][1]
 
     def spy_propagate(ctx, uv, side, *a, **k):
-        sides.append(side)  # this process's calls only (the worker's are its own)
+        sides.append(side)
         return real_propagate(ctx, uv, side, *a, **k)
 
     monkeypatch.setattr(adjacent, "replay", spy_replay)
     monkeypatch.setattr(adjacent, "propagate", spy_propagate)
+    return replays, sides, real_propagate
+
+
+@pytest.fixture(scope="module")
+def cylinder_ctx():
+    ctx = cylinder_context()
+    uv0 = initial_path(ctx)[0]
+    return ctx, uv0, _sequential(ctx, uv0)
+
+
+def test_both_sides_take_the_workers_side_when_its_log_replays(cylinder_ctx, monkeypatch):
+    """The branch that keeps the worker's left side: the replay agrees, the left side
+    is not planned again here, and the plan and coverage are the sequential ones."""
+    ctx, uv0, (want_r, want_l, want_cov) = cylinder_ctx
+    assert len(want_r) >= 2 and len(want_l) >= 2
+    replays, sides, _ = spy_sides(monkeypatch)
     cov = Coverage()
     cov.add(ctx, uv0, 0)
     right, left = both_sides(ctx, uv0, cov, 0)
