@@ -10,12 +10,13 @@ cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
 
 Where the time goes (chair seat with the stage's tool, one core, 300
-points in runs of 100, carried hints): about 3.1 ms per point (was 8–9 ms,
-then 4.1) — the near stage ≈ 0.9 ms, the far stage's pass 1 (level-0 closed
-forms and representatives) ≈ 1.05 ms and pass 2 (child balls and points)
-≈ 0.75 ms, hints and λ = 0 ≈ 0.2 ms. What keeps that small, none of it
-changing a cell or a label (every shortcut only skips work that would find
-nothing, the tests order is unchanged):
+points in runs of 100, carried hints): about 2.6 ms per point (was 8–9 ms,
+then 4.1, then 3.1) — the near stage ≈ 0.95 ms, the far stage's pass 1
+(level-0 closed forms, discs and representatives) ≈ 1.05 ms and pass 2
+(child balls, discs and points) ≈ 0.27 ms, hints and λ = 0 ≈ 0.35 ms.
+What keeps that small, none of it changing a cell or a label (every
+shortcut only skips work that would find nothing, the tests order is
+unchanged):
 
 - every level-0 representative is tested before any cluster is opened (a
   sure hit settles a blocked cell early, so fewer clusters are opened for it);
@@ -37,10 +38,10 @@ nothing, the tests order is unchanged):
   corner band a point outside the tube skips the exact distance
   (`_corner_miss`: 19 500 → 160 exact distances per point);
 - a cluster's points lie in a thin disc (the part's clusters are patches
-  of the surface): after a level-0 pair's closed form, its cells where the
-  disc cannot reach a grown cylinder are dropped (`_disc_cells`), in pass 1
-  (a pair left with none is not kept) and in pass 2 before the children;
-  a child's cells likewise after its ball, before its points;
+  of the surface): after a level-0 pair's closed form in pass 1, its cells
+  where the disc cannot reach a grown cylinder are dropped (`_disc_cells`;
+  a pair left with none is not kept, pass 2 opens the others at the cells
+  kept); a child's cells likewise after its ball, before its points;
 - a child's points get their local coordinates only when the child's ball
   meets an open cell;
 - the hot loops are written inline: a numba call that takes a dozen arrays
@@ -1427,7 +1428,7 @@ def point_kernel(
     pair_c = np.empty(nodes0.shape[0] * k, np.int64)  # index into nodes0
     pair_j = np.empty(nodes0.shape[0] * k, np.int64)
     pair_r = np.empty(nodes0.shape[0] * k + 1, np.int64)  # ranges pair_r[p]:pair_r[p + 1]
-    ranges = np.empty((nodes0.shape[0] * k * 4 * T, 2), np.int64)
+    ranges = np.empty((4096, 2), np.int64)  # grown as needed
     npair = 0
     nrange = 0
     quarter = lam_hi <= 0.5 * math.pi  # cos λ, sin λ ≥ 0 (`_arcs_may_hit`)
@@ -1558,20 +1559,27 @@ def point_kernel(
                                 gc[j, i] = True
                     if hit:
                         _shrink_envelope(settled, j, env_lo, env_hi)
+                # Kept for pass 2: the runs of the cells the disc left (pass 2's
+                # open cells are those still unsettled then).
+                if nrange + n0 > ranges.shape[0]:
+                    grown = np.empty((2 * ranges.shape[0] + n0, 2), np.int64)
+                    grown[:nrange] = ranges[:nrange]
+                    ranges = grown
                 pair_c[npair] = t0
                 pair_j[npair] = j
                 pair_r[npair] = nrange
-                for u in range(m):
-                    ranges[nrange, 0] = buf[u, 0]
-                    ranges[nrange, 1] = buf[u, 1]
-                    nrange += 1
+                for v in range(n0):
+                    i = cells0[v]
+                    if v > 0 and i == ranges[nrange - 1, 1] + 1:
+                        ranges[nrange - 1, 1] = i
+                    else:
+                        ranges[nrange, 0] = i
+                        ranges[nrange, 1] = i
+                        nrange += 1
                 npair += 1
     pair_r[npair] = nrange
     # Pass 2: open the clusters where cells are still open.
     last = -1
-    dlast = -1
-    dx = dy = dh = dnx = dny = dnh = dgrow = 0.0
-    dfirst = 0
     for p in range(npair):
         t0 = pair_c[p]
         i0 = nodes0[t0]
@@ -1583,22 +1591,8 @@ def point_kernel(
         )
         if n0 == 0:
             continue
-        if dlast != t0:  # the cluster's disc in the local frame (`_disc_cells`)
-            dlast = t0
-            dx, dy, dh = _local(P, F, c0[i0])
-            dnx, dny, dnh = _turn(F, dnrm0[i0])
-            dfirst = (
-                1
-                if sh0[i0] >= 0.0 and math.sqrt(dx * dx + dy * dy + dh * dh) + rad0[i0] <= r_near
-                else 0
-            )
-            dgrow = max(-sh0[i0], 0.0) + 1e-6
         sj = st[j]
         cj = ct[j]
-        n0 = _disc_cells(
-            cells0, n0, dx * cj + dy * sj, -dx * sj + dy * cj, dh - r, dnx * cj + dny * sj,
-            -dnx * sj + dny * cj, dnh, drad0[i0], dhalf0[i0], dgrow, dfirst, rects, Rp, cosl, sinl,
-        )  # fmt: skip
         if n0 == 0:
             continue
         if last != t0:
@@ -1718,7 +1712,7 @@ def point_kernel(
 def chunk_reasons(
     points, frames, index, gv, carry, reason, rg_code, gc_code,
     ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max, radius0, rn0, rn1, far_free,
-    n0c, n0off, n0kids, n1c, npoints, nshrink, nobstacle, nrad1, nsh1, noff1, nkids1,
+    n0c, n0off, n0kids, npoints, nshrink, nobstacle, n1c, nrad1, nsh1, noff1, nkids1,
     fpoints, fshrink, fobstacle, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1, dn0, dr0, dh0, dn1, dr1, dh1,
     stats, memo, ngrid, ngrid_at, ngu, ngv, nfu, nfv, grid, grid_at, gu, gv2,

@@ -583,35 +583,52 @@ def _kernel_tool(cutter: Cutter, lam_top: float):
     return rects, holders, reach(cutter), lowest_height(cutter, lam_top)
 
 
-def _kernel_inputs(scene, P, F, r_near, ct, st):
-    """`_kernel.point_kernel`'s arguments before ``settled`` (the culled clusters)."""
-    cutter, cloud = scene.cutter, scene.cloud
+def _kernel_scene(scene, r_near, ct, st):
+    """What `_kernel.point_kernel` takes that is the same at every contact.
+
+    Returns (head, radii, near, far, top, fine): the tool and grids (the
+    arguments before ``near1``); the radii of the cluster queries (level-0
+    centres around the tube centre, the near cloud's two levels around P, each
+    with 1e-9 mm of rounding room); the near cloud's points and fine clusters
+    (after ``near1``); the far cloud's points (before ``nodes0``); its level-0
+    clusters (after ``nodes0``); its level-1 clusters and both levels' discs.
+    """
+    cutter, cloud, nc = scene.cutter, scene.cloud, scene.near
     rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
     l0, l1 = cloud.levels
-    C = P + cutter.corner_radius * F[2]
-    radius = tool_reach + l0.max_radius + scene.margin
-    n0, n1 = scene.near.levels
-    from sculptcam.amap._kernel import within, within2
-
-    # Every cluster within the radii (brute force over the coarse centres,
-    # sorted): the kernel culls each one it is given, so the boundary's
-    # rounding (1e-9 mm) only adds clusters that find nothing.
-    nodes0 = within(l0.centres, C, radius + 1e-9)
-    near1 = within2(
-        n0.centres, n0.offsets, n0.children, n1.centres, P,
-        r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
+    n0, n1 = nc.levels
+    head = (
+        ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects, holders,
+        r_near, h_low, float(rects[:, 0].max()),
     )  # fmt: skip
-    nc = scene.near
-    return (
-        P, F, ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects,
-        holders, r_near, h_low, float(rects[:, 0].max()),
-        near1, nc.points, nc.shrink, nc.obstacle,
-        n1.centres, n1.radii, n1.shrink, n1.offsets, n1.children,
-        cloud.points, cloud.shrink, cloud.obstacle,
-        nodes0, l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
+    radii = (
+        tool_reach + l0.max_radius + scene.margin + 1e-9,
+        r_near + n1.max_radius + n0.max_radius + 1e-9,
+        r_near + n1.max_radius + 1e-9,
+    )
+    near = (nc.points, nc.shrink, nc.obstacle, n1.centres, n1.radii, n1.shrink, n1.offsets,
+            n1.children)  # fmt: skip
+    far = (cloud.points, cloud.shrink, cloud.obstacle)
+    top = (l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children)
+    fine = (
         l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
         l0.disc_normal, l0.disc_radius, l0.disc_half, l1.disc_normal, l1.disc_radius, l1.disc_half,
     )  # fmt: skip
+    return head, radii, near, far, top, fine
+
+
+def _kernel_inputs(scene, P, F, r_near, ct, st):
+    """`_kernel.point_kernel`'s arguments before ``settled`` (the culled clusters)."""
+    from sculptcam.amap._kernel import within, within2
+
+    head, (r0, rn0, rn1), near, far, top, fine = _kernel_scene(scene, r_near, ct, st)
+    n0 = scene.near.levels[0]
+    # Every cluster within the radii (brute force over the coarse centres,
+    # sorted): the kernel culls each one it is given, so the boundary's
+    # rounding (1e-9 mm) only adds clusters that find nothing.
+    nodes0 = within(scene.cloud.levels[0].centres, P + scene.cutter.corner_radius * F[2], r0)
+    near1 = within2(n0.centres, n0.offsets, n0.children, near[3], P, rn0, rn1)
+    return (P, F, *head, near1, *near, *far, nodes0, *top, *fine)
 
 
 def _far_rg_free(scene: Scene, r_near: float) -> bool:
@@ -904,11 +921,12 @@ def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, g
     """
     from sculptcam.amap._kernel import chunk_reasons
 
-    cutter, cloud, near = scene.cutter, scene.cloud, scene.near
-    rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
-    l0, l1 = cloud.levels
-    n0, n1 = near.levels
-    r_near = near_radius(cutter, max(scene.tol, scene.margin))
+    cloud, near = scene.cloud, scene.near
+    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
+    head, radii, near_arrays, far, top, fine = _kernel_scene(
+        scene, r_near, np.cos(scene.theta), np.sin(scene.theta)
+    )
+    n0 = near.levels[0]
     points = np.ascontiguousarray(points, float)
     frames = np.ascontiguousarray(frames, float)
     carry = index is not None and cloud.grid is not None
@@ -925,17 +943,8 @@ def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, g
         ngrid_at = grid_at = np.full(1, -1, np.int64)
     chunk_reasons(
         points, frames, index, int(gv), bool(carry), reason, int(rg_code), int(gc_code),
-        np.cos(scene.theta), np.sin(scene.theta), scene.lam, cutter.radius,
-        cutter.corner_radius, cutter.length, rects, holders, r_near, h_low,
-        float(rects[:, 0].max()), tool_reach + l0.max_radius + scene.margin + 1e-9,
-        r_near + n1.max_radius + n0.max_radius + 1e-9, r_near + n1.max_radius + 1e-9,
-        _far_rg_free(scene, r_near),
-        n0.centres, n0.offsets, n0.children, n1.centres, near.points, near.shrink,
-        near.obstacle, n1.radii, n1.shrink, n1.offsets, n1.children,
-        cloud.points, cloud.shrink, cloud.obstacle,
-        l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children,
-        l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
-        l0.disc_normal, l0.disc_radius, l0.disc_half, l1.disc_normal, l1.disc_radius, l1.disc_half,
+        *head, *radii, _far_rg_free(scene, r_near), n0.centres, n0.offsets, n0.children,
+        *near_arrays, *far, *top, *fine,
         scene_stats(scene), _memo(scene), ngrid, ngrid_at, int(ngu), int(ngv), int(nfu), int(nfv),
         grid, grid_at, int(gu), int(gv),
     )  # fmt: skip
