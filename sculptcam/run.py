@@ -482,8 +482,9 @@ def _post_and_verify(
         maps_ahead.commit(out, [names["amap_png"], names["smap_png"]])
     draw_maps = write_maps and maps_ahead is None  # drawn by this strategy's pictures
     if pictures_ahead is not None:
-        pictures_ahead.commit(out, _picture_order(names, draw_maps))
-        pictures = _picture_order(names, draw_maps) + _existing_maps(out, names, draw_maps)
+        order = _picture_order(names, draw_maps)
+        pictures_ahead.commit(out, order)
+        pictures = order + _existing_maps(out, names, draw_maps)
     else:
         pictures = _pictures(
             job, out, names, samples, amap, context, tp, ver, settings, machine, draw_maps

@@ -387,13 +387,18 @@ def _pieces_key(uv) -> tuple:
     return ("written_pieces", uv.dtype.str, uv.shape, uv.tobytes())
 
 
+def _write(ctx: PlanContext, uv) -> list[dict]:
+    """The written pieces of one pass (`finish_pass`, then `split_at_breaks`)."""
+    return split_at_breaks(finish_pass(ctx, np.asarray(uv)))
+
+
 def remember_pieces(ctx: PlanContext, uv) -> None:
     """Write the pass ``uv`` now (`finish_pass`, `split_at_breaks`) and keep its pieces
     in the context for `written_pieces` (a pure function of the context and ``uv``:
     `adjacent.both_sides`'s worker writes the passes while the right side is planned)."""
     key = _pieces_key(uv)
     if key not in ctx._memo:
-        pieces = split_at_breaks(finish_pass(ctx, np.asarray(uv)))
+        pieces = _write(ctx, uv)
         for piece in pieces:
             for v in piece.values():
                 if isinstance(v, np.ndarray):
@@ -408,7 +413,7 @@ def written_pieces(ctx: PlanContext, uvs) -> list[dict]:
     uvs = list(uvs)
     known = [ctx._memo.get(_pieces_key(uv)) for uv in uvs]
     todo = [i for i, k in enumerate(known) if k is None]
-    fresh = pmap(lambda uv: split_at_breaks(finish_pass(ctx, uv)), [uvs[i] for i in todo])
+    fresh = pmap(lambda uv: _write(ctx, uv), [uvs[i] for i in todo])
     out = []
     fresh = iter(fresh)
     for pieces in known:
