@@ -203,9 +203,47 @@ def _near_stage(scene, P, F, boxed):
         P, F, ct, st, lam, np.cos(lam), np.sin(lam), R_, r, L_, r_near, True, *near,
         settled, rg, gc, who, stats, np.empty(k, np.int64), np.empty(k, np.int64),
         np.empty((8 * (rects.shape[0] + 1), 2), np.int64), np.empty((4, 2), np.int64),
-        np.zeros(n, bool), np.empty(n, np.int64), boxed,
+        np.empty(n, np.int64), boxed,
     )  # fmt: skip
     return settled, rg, gc, who, stats
+
+
+def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
+    """`_kernel._collect` (sorts the ranges, sweeps without branches) against sets.
+
+    Ranges as the closed forms give them (up to 12, unsorted, overlapping,
+    some outside the envelope, some empty) and the sorted disjoint runs pass 2
+    stores; a random settled pattern.
+    """
+    rng = np.random.default_rng(11)
+    k, n = 3, 91
+    for trial in range(3000):
+        settled = rng.random((k, n)) < rng.choice([0.0, 0.3, 0.9])
+        j = int(rng.integers(k))
+        e0, e1 = sorted(int(x) for x in rng.integers(1, n, 2))
+        m = int(rng.integers(1, 13))
+        if trial % 3 == 0:  # pass 2's runs: sorted, disjoint, not touching
+            cuts = np.sort(rng.choice(np.arange(1, n), 2 * m, replace=False))
+            ranges = cuts.reshape(m, 2)
+            ranges[:, 1] -= 1
+            ranges = ranges[ranges[:, 0] <= ranges[:, 1]]
+            m = ranges.shape[0]
+            if m == 0:
+                continue
+        else:
+            lo = rng.integers(0, n, m)
+            ranges = np.stack([lo, lo + rng.integers(-2, 40, m)], axis=1)
+        buf = np.zeros((m + 3, 2), np.int64)
+        r0 = int(rng.integers(0, 3))
+        buf[r0 : r0 + m] = ranges
+        cells = np.full(n, -1, np.int64)
+        count = kernel._collect(buf, r0, m, settled, j, e0, e1, cells)
+        want = sorted(
+            {i for a, b in ranges for i in range(max(a, e0), min(b, e1) + 1) if not settled[j, i]}
+        )
+        assert cells[:count].tolist() == want
+        # the rows are only reordered
+        assert sorted(map(tuple, buf[r0 : r0 + m].tolist())) == sorted(map(tuple, ranges.tolist()))
 
 
 @pytest.mark.parametrize("scene_kind", ["trough", "random"])

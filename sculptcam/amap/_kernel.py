@@ -570,34 +570,34 @@ def _shrink_envelope(settled, j, lo, hi):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _collect(rng, r0, m, settled, j, e0, e1, seen, cells):
+def _collect(rng, r0, m, settled, j, e0, e1, cells):
     """The unsettled cells of ranges ``rng[r0:r0 + m]`` in bin j, sorted, without repeats.
 
     Only cells in the bin's envelope e0..e1 (`_envelope`: the others are
-    settled) are looked at; one range needs no ``seen`` marks. Writes
-    ``cells[:count]``; returns count.
+    settled) are looked at. The ranges are sorted by start in place (there
+    are a few), then each is swept from past the last cell written, so no
+    cell is written twice; the sweep is branch-free (every cell is stored,
+    the count advances past the unsettled ones), as the settled pattern is
+    hard to predict. Writes ``cells[:count]``; returns count.
     """
-    if m == 1:
-        count = 0
-        for i in range(max(rng[r0, 0], e0), min(rng[r0, 1], e1) + 1):
-            if not settled[j, i]:
-                cells[count] = i
-                count += 1
-        return count
-    lo_c = e1 + 1
-    hi_c = -1
-    for u in range(r0, r0 + m):
-        for i in range(max(rng[u, 0], e0), min(rng[u, 1], e1) + 1):
-            if not settled[j, i]:
-                seen[i] = True
-                lo_c = min(lo_c, i)
-                hi_c = max(hi_c, i)
+    for u in range(r0 + 1, r0 + m):
+        v = u
+        while v > r0 and rng[v - 1, 0] > rng[v, 0]:
+            t0 = rng[v - 1, 0]
+            t1 = rng[v - 1, 1]
+            rng[v - 1, 0] = rng[v, 0]
+            rng[v - 1, 1] = rng[v, 1]
+            rng[v, 0] = t0
+            rng[v, 1] = t1
+            v -= 1
     count = 0
-    for i in range(lo_c, hi_c + 1):
-        if seen[i]:
-            seen[i] = False
+    nxt = e0  # the first cell not yet swept
+    for u in range(r0, r0 + m):
+        i1 = min(rng[u, 1], e1)
+        for i in range(max(rng[u, 0], nxt), i1 + 1):
             cells[count] = i
-            count += 1
+            count += 1 - np.int64(settled[j, i])
+        nxt = max(nxt, i1 + 1)
     return count
 
 
@@ -749,7 +749,7 @@ def _hint_kind(
 def _near_stage(
     P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-    settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0, boxed,
+    settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, cells0, boxed,
 ):  # fmt: skip
     """The near stage of `point_kernel`: the exact cutting part against the points near P.
 
@@ -757,7 +757,7 @@ def _near_stage(
     cluster ball, then each member at those cells (box first, then the exact
     distance). Settles the cells it blocks (RG for part points, GC for
     obstacle points) and records their blocker in ``who``; ``env_lo``,
-    ``env_hi``, ``buf``, ``segs``, ``seen``, ``cells0`` are work arrays.
+    ``env_hi``, ``buf``, ``segs``, ``cells0`` are work arrays.
     ``boxed``: drop the cells no member of a cluster can reach by the
     members' box (needs every λ within [0, π/2]; `point_kernel` passes
     ``λ_max ≤ π/2``); the same cells and labels either way.
@@ -875,7 +875,7 @@ def _near_stage(
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
             # The unsettled cells of the ranges, sorted, without repeats.
-            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
+            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], cells0)
             if boxed and n0 > 0:
                 m2 = 0
                 for v in range(n0):
@@ -1177,7 +1177,7 @@ def within2(c0, off0, kids0, c1, C, r0, r1):
 def _relabel(
     P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-    settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, seen, cells0,
+    settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, cells0,
 ):  # fmt: skip
     """The near stage's verdict at the tentatively labelled cells whose label is output.
 
@@ -1222,7 +1222,7 @@ def _relabel(
     _near_stage(
         P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
         near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-        shut, rg2, gc2, who2, stats, env_lo, env_hi, buf, segs, seen, cells0,
+        shut, rg2, gc2, who2, stats, env_lo, env_hi, buf, segs, cells0,
         lam[n - 1] <= 0.5 * math.pi,
     )  # fmt: skip
     for j in range(k):
@@ -1281,7 +1281,6 @@ def point_kernel(
         if abs(ct[j] - math.cos(tj)) > 1e-12 or abs(st[j] - math.sin(tj)) > 1e-12:
             uniform = False
     segs = np.empty((4, 2), np.int64)
-    seen = np.zeros(n, np.bool_)
     # λ = 0: upright on the flat bottom, tip at P, the same for every θ.
     free0 = False
     for j in range(k):
@@ -1389,7 +1388,7 @@ def point_kernel(
     _near_stage(
         P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
         near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-        settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, seen, cells0,
+        settled, rg, gc, who, stats, env_lo, env_hi, buf, segs, cells0,
         lam[n - 1] <= 0.5 * math.pi,
     )  # fmt: skip
     if use_hint:
@@ -1518,7 +1517,7 @@ def point_kernel(
                 if m == 0:
                     continue
                 # The unsettled cells of the ranges, sorted, without repeats.
-                n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], seen, cells0)
+                n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], cells0)
                 if n0 == 0:
                     continue
                 # The cluster's disc (`_disc_cells`): a pair with no cell left
@@ -1587,7 +1586,7 @@ def point_kernel(
         r0 = pair_r[p]
         # The unsettled cells of the ranges, sorted, without repeats.
         n0 = _collect(
-            ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], seen, cells0
+            ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], cells0
         )
         if n0 == 0:
             continue
@@ -1704,7 +1703,7 @@ def point_kernel(
         _relabel(
             P, F, ct, st, lam, cosl, sinl, R, r, L, r_near, uniform,
             near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
-            settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, seen, cells0,
+            settled, rg, gc, who, tent, stats, env_lo, env_hi, buf, segs, cells0,
         )  # fmt: skip
 
 
