@@ -1585,9 +1585,7 @@ def point_kernel(
         j = pair_j[p]
         r0 = pair_r[p]
         # The unsettled cells of the ranges, sorted, without repeats.
-        n0 = _collect(
-            ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], cells0
-        )
+        n0 = _collect(ranges, r0, pair_r[p + 1] - r0, settled, j, env_lo[j], env_hi[j], cells0)
         if n0 == 0:
             continue
         sj = st[j]
