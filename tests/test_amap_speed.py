@@ -208,6 +208,29 @@ def _near_stage(scene, P, F, boxed):
     return settled, rg, gc, who, stats
 
 
+def test_turned_range_holds_the_turned_point_and_is_tight():
+    """`_kernel._turned_range` (the near stage's halving bound) against dense λ samples."""
+    rng = np.random.default_rng(12)
+    for _ in range(2000):
+        a, c = rng.normal(0.0, 6.0, 2)
+        s = math.hypot(a, c)
+        l0 = rng.uniform(0.0, 0.5 * math.pi)
+        l1 = min(l0 + rng.choice([1e-3, 0.05, 0.5, 1.6]) * rng.random(), 0.5 * math.pi)
+        lam = np.linspace(l0, l1, 4001)
+        cp = a * np.sin(lam) + c * np.cos(lam)
+        ap = a * np.cos(lam) - c * np.sin(lam)
+        cp_lo, cp_hi, ap_lo, ap_hi = kernel._turned_range(
+            a, c, s, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1)
+        )
+        pad = 1e-12 * s + 1e-12
+        assert cp_lo - pad <= cp.min() and cp.max() <= cp_hi + pad
+        assert ap_lo - pad <= ap.min() and ap.max() <= ap_hi + pad
+        # tight: no looser than the samples' spacing allows
+        slack = s * (1.0 - math.cos(0.5 * (l1 - l0) / 4000)) + 1e-9
+        assert cp_hi - cp.max() <= slack and cp.min() - cp_lo <= slack
+        assert ap_hi - ap.max() <= slack and ap.min() - ap_lo <= slack
+
+
 def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
     """`_kernel._collect` (sorts the ranges, sweeps without branches) against sets.
 

@@ -410,6 +410,27 @@ def _arc_box(a, c, cl0, sl0, cl1, sl1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _turned_range(a, c, s, cl0, sl0, cl1, sl1):
+    """Ranges (cp_lo, cp_hi, ap_lo, ap_hi) of the point (a, c) turned by λ over [λ0, λ1].
+
+    ``s = ‖(a, c)‖``; λ1 − λ0 < π. The turned point's axial cp = a sin λ +
+    c cos λ and across ap = a cos λ − c sin λ are sinusoids with cp' = ap and
+    ap' = −cp: each takes its extremes at the ends, or ±s where its slope
+    changes sign in between (tighter than the endpoints' box grown by the
+    sagitta). Not padded: rounding moves them by ~1e-16·s, the caller pads.
+    """
+    ap1 = a * cl0 - c * sl0
+    cp1 = a * sl0 + c * cl0
+    ap2 = a * cl1 - c * sl1
+    cp2 = a * sl1 + c * cl1
+    cp_hi = s if (ap1 > 0.0 and ap2 < 0.0) else max(cp1, cp2)
+    cp_lo = -s if (ap1 < 0.0 and ap2 > 0.0) else min(cp1, cp2)
+    ap_hi = s if (cp1 < 0.0 and cp2 > 0.0) else max(ap1, ap2)
+    ap_lo = -s if (cp1 > 0.0 and cp2 < 0.0) else min(ap1, ap2)
+    return cp_lo, cp_hi, ap_lo, ap_hi
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
     """`_arc_box` against the cylinders of `_inside` (half-widths ``hw``, < 0 = skipped)."""
     xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
@@ -772,10 +793,6 @@ def _near_stage(
     # Per θ bin, the first and last unsettled cell > 0 (a pair's arc is tested
     # over that range only: a pair with no unsettled candidate does nothing).
     _envelope(settled, env_lo, env_hi)
-    # sagtab[d]: 1 − cos(Δλ/2) for an arc over d cells (padded: never too small).
-    sagtab = np.empty(n)
-    for d in range(n):
-        sagtab[d] = 1.0 - math.cos(0.5 * (lam[d] - lam[0])) + 1e-12
     stack = np.empty((64, 2), np.int64)
     max_near = 1
     for t in range(near1.shape[0]):
@@ -906,9 +923,8 @@ def _near_stage(
                 # cells where it is inside the bounding cylinder shrunk by sh;
                 # those lie among the cluster's candidate cells (its ball grown
                 # by ε contains the member's). Find them by halving the sorted
-                # list where the box around the member's arc (endpoints grown by
-                # the sagitta s·(1 − cos(Δλ/2))) misses the cylinder, then the
-                # exact distance there.
+                # list where the range of the member's turned coordinates over
+                # the cells' λ misses the cylinder, then the exact distance there.
                 # Inline (a call with this many arrays costs more than the work).
                 hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
                 clo = -r + sh - 1e-9
@@ -924,18 +940,17 @@ def _near_stage(
                     u1 = stack[top, 1]
                     ilo = cells0[u0]
                     ihi = cells0[u1 - 1]
-                    # Box around the arc of the turned member over cells ilo..ihi
-                    # (endpoints' box grown by the sagitta; Δλ < π).
-                    ap1 = qa * cosl[ilo] - qc * sinl[ilo]
-                    cp1 = qa * sinl[ilo] + qc * cosl[ilo]
-                    ap2 = qa * cosl[ihi] - qc * sinl[ihi]
-                    cp2 = qa * sinl[ihi] + qc * cosl[ihi]
-                    gq = qs * sagtab[ihi - ilo] + 1e-9
-                    if min(ap1, ap2) + Rp - gq > hwq or max(ap1, ap2) + Rp + gq < -hwq:
+                    # The turned member's coordinates over cells ilo..ihi (padded
+                    # for rounding); halved down to 8 cells.
+                    cp_lo, cp_hi, ap_lo, ap_hi = _turned_range(
+                        qa, qc, qs, cosl[ilo], sinl[ilo], cosl[ihi], sinl[ihi]
+                    )
+                    gq = 1e-9 + 1e-12 * qs
+                    if ap_lo + Rp - gq > hwq or ap_hi + Rp + gq < -hwq:
                         continue
-                    if min(cp1, cp2) - gq > chi or max(cp1, cp2) + gq < clo:
+                    if cp_lo - gq > chi or cp_hi + gq < clo:
                         continue
-                    if u1 - u0 > 4:
+                    if u1 - u0 > 8:
                         mid = (u0 + u1) // 2
                         stack[top, 0] = mid
                         stack[top, 1] = u1
