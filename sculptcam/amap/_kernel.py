@@ -9,11 +9,12 @@ cluster is opened only while its grown intervals still reach unsettled
 cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
 
-Where the time goes (chair seat with the stage's tool, one core, 300
-points in runs of 100, carried hints): about 2.6 ms per point (was 8–9 ms,
-then 4.1, then 3.1) — the near stage ≈ 0.95 ms, the far stage's pass 1
-(level-0 closed forms, discs and representatives) ≈ 1.05 ms and pass 2
-(child balls, discs and points) ≈ 0.27 ms, hints and λ = 0 ≈ 0.35 ms.
+Where the time goes (chair seat with the stage's tool, one core, chunks of
+64 points, carried hints, cycle counts): about 2.4 ms per point (was 8–9 ms,
+then 4.1, 3.1, 2.6) — in `point_kernel` the near stage 39 %, the far
+stage's pass 1 (level-0 closed forms, discs and representatives) 37 %,
+pass 2 (child balls, discs and points) 9 %, relabelling 3 %, hints and
+λ = 0 8 %; around it in `chunk_reasons` carrying the hint 3.5 %.
 What keeps that small, none of it changing a cell or a label (every
 shortcut only skips work that would find nothing, the tests order is
 unchanged):
@@ -34,9 +35,13 @@ unchanged):
   member can reach (below the cutter's bottom plane, beside its width) are
   dropped before the members are swept (`_near_stage`, ``boxed``);
 - a near member is swept over its cluster's sorted candidate cells by
-  halving, dropping a run of cells whose arc box misses the cylinder; in the
-  corner band a point outside the tube skips the exact distance
+  halving, dropping a run of cells where the range of its turned
+  coordinates (`_turned_range`, exact for a sinusoid) misses the cylinder;
+  in the corner band a point outside the tube skips the exact distance
   (`_corner_miss`: 19 500 → 160 exact distances per point);
+- the candidate cells of a pair's ranges are gathered without branches
+  (`_collect`: every cell is stored, the count moves past the unsettled
+  ones; the settled pattern defeats the branch predictor);
 - a cluster's points lie in a thin disc (the part's clusters are patches
   of the surface): after a level-0 pair's closed form in pass 1, its cells
   where the disc cannot reach a grown cylinder are dropped (`_disc_cells`;
