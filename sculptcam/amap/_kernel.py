@@ -890,6 +890,45 @@ def _near_stage(
                     d1 = ahi * cosl[e1] - chi_c * sinl[e1]
                     if d0 <= -1e-9 or d1 >= 1e-9 or math.hypot(ahi, chi_c) < bot - 1e-9:
                         continue
+                if ahi < 0.0:
+                    # Behind the contact the members reach the bottom plane at
+                    # the lowest tilts only: the first cells from e0 up to one
+                    # where f < bot, then the rest shown below bot like the
+                    # whole envelope above (ends, or the peak).
+                    i = e0
+                    while i <= e1 and i < e0 + 8:
+                        if ahi * sinl[i] + chi_c * cosl[i] < bot - 1e-9:
+                            break
+                        i += 1
+                    if i <= e1 and i < e0 + 8 and ahi * sinl[e1] + chi_c * cosl[e1] < bot - 1e-9:
+                        d0 = ahi * cosl[i] - chi_c * sinl[i]
+                        d1 = ahi * cosl[e1] - chi_c * sinl[e1]
+                        if d0 <= -1e-9 or d1 >= 1e-9 or math.hypot(ahi, chi_c) < bot - 1e-9:
+                            e1 = i - 1
+                            if e1 < e0:
+                                continue
+                elif alo > 0.0:
+                    # Ahead of it they come within the cutter's width at the
+                    # highest tilts only: likewise from e1 down, with
+                    # g = alo cos λ − chi_c sin λ + Rp > wid (its least value at
+                    # the ends, or Rp − ‖(alo, chi_c)‖ where g' = −alo sin λ −
+                    # chi_c cos λ turns from − to +).
+                    i = e1
+                    while i >= e0 and i > e1 - 8:
+                        if alo * cosl[i] - chi_c * sinl[i] + Rp > wid + 1e-9:
+                            break
+                        i -= 1
+                    if (
+                        i >= e0
+                        and i > e1 - 8
+                        and alo * cosl[e0] - chi_c * sinl[e0] + Rp > wid + 1e-9
+                    ):
+                        d0 = -alo * sinl[e0] - chi_c * cosl[e0]
+                        d1 = -alo * sinl[i] - chi_c * cosl[i]
+                        if d0 >= 1e-9 or d1 <= -1e-9 or Rp - math.hypot(alo, chi_c) > wid + 1e-9:
+                            e0 = i + 1
+                            if e0 > e1:
+                                continue
             if not _arc_may_hit(a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
                 continue
             s = math.hypot(a, c)
@@ -897,7 +936,7 @@ def _near_stage(
             m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
             # The unsettled cells of the ranges, sorted, without repeats.
-            n0 = _collect(buf, 0, m, settled, j, env_lo[j], env_hi[j], cells0)
+            n0 = _collect(buf, 0, m, settled, j, e0, e1, cells0)
             if boxed and n0 > 0:
                 m2 = 0
                 for v in range(n0):
