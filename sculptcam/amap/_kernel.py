@@ -864,6 +864,11 @@ def _near_stage(
         bot = -r + bsh - 2e-9
         wid = R - bsh + 2e-9
         nseg = _bins(x, y, R + g, k, uniform, segs)
+        # Within the cutter's reach of the contact (every bin): the ball meets
+        # the cutting part's bounding cylinder nearly everywhere, so its closed
+        # form is skipped and the whole envelope goes to the members' filters
+        # (a superset of its cells: the same cells in the end, less work).
+        every = _seg_total(segs, nseg) == k
         for jj in range(_seg_total(segs, nseg)):
             j = _seg_at(segs, nseg, jj)
             b = -x * st[j] + y * ct[j]
@@ -931,9 +936,14 @@ def _near_stage(
                                 continue
             if not _arc_may_hit(a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
                 continue
-            s = math.hypot(a, c)
-            phi = math.atan2(c, a)
-            m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
+            if every:
+                buf[0, 0] = e0
+                buf[0, 1] = e1
+                m = 1
+            else:
+                s = math.hypot(a, c)
+                phi = math.atan2(c, a)
+                m = _rect_cells(s, phi, b, g, R, -r, L - r, Rp, lam_hi, step, n, buf, 0)
             stats[6] += 1
             # The unsettled cells of the ranges, sorted, without repeats.
             n0 = _collect(buf, 0, m, settled, j, e0, e1, cells0)
