@@ -306,6 +306,21 @@ def _inside(a, c, grow, cl, sl, rects, hw, Rp):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _sort_rows(rows, lo, hi):
+    """Sort rows ``rows[lo:hi]`` (int64 (start, end) pairs) by start in place: a few rows."""
+    for u in range(lo + 1, hi):
+        v = u
+        while v > lo and rows[v - 1, 0] > rows[v, 0]:
+            t0 = rows[v - 1, 0]
+            t1 = rows[v - 1, 1]
+            rows[v - 1, 0] = rows[v, 0]
+            rows[v - 1, 1] = rows[v, 1]
+            rows[v, 0] = t0
+            rows[v, 1] = t1
+            v -= 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _bins(x, y, W, k, uniform, segs):
     """θ bins where |b| = |−x sin θ + y cos θ| may be ≤ W, as sorted runs ``segs[:count]``.
 
@@ -344,16 +359,7 @@ def _bins(x, y, W, k, uniform, segs):
             segs[n + 1, 1] = j1 - k
             n += 2
     # Sort the (≤ 4) runs by start and merge overlapping ones.
-    for u in range(1, n):
-        v = u
-        while v > 0 and segs[v - 1, 0] > segs[v, 0]:
-            t0 = segs[v - 1, 0]
-            t1 = segs[v - 1, 1]
-            segs[v - 1, 0] = segs[v, 0]
-            segs[v - 1, 1] = segs[v, 1]
-            segs[v, 0] = t0
-            segs[v, 1] = t1
-            v -= 1
+    _sort_rows(segs, 0, n)
     m = 0
     for u in range(n):
         if m > 0 and segs[u, 0] <= segs[m - 1, 1] + 1:
@@ -606,16 +612,7 @@ def _collect(rng, r0, m, settled, j, e0, e1, cells):
     the count advances past the unsettled ones), as the settled pattern is
     hard to predict. Writes ``cells[:count]``; returns count.
     """
-    for u in range(r0 + 1, r0 + m):
-        v = u
-        while v > r0 and rng[v - 1, 0] > rng[v, 0]:
-            t0 = rng[v - 1, 0]
-            t1 = rng[v - 1, 1]
-            rng[v - 1, 0] = rng[v, 0]
-            rng[v - 1, 1] = rng[v, 1]
-            rng[v, 0] = t0
-            rng[v, 1] = t1
-            v -= 1
+    _sort_rows(rng, r0, r0 + m)
     count = 0
     nxt = e0  # the first cell not yet swept
     for u in range(r0, r0 + m):
