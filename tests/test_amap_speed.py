@@ -231,6 +231,27 @@ def test_turned_range_holds_the_turned_point_and_is_tight():
         assert ap_hi - ap.max() <= slack and ap.min() - ap_lo <= slack
 
 
+def test_sine_below_only_when_the_whole_range_is_below():
+    """`_kernel._sine_below` (the near stage's envelope checks) against dense λ samples."""
+    rng = np.random.default_rng(13)
+    said = 0
+    for _ in range(3000):
+        A, B = rng.normal(0.0, 3.0, 2)
+        C = rng.normal(0.0, 3.0)
+        l0 = rng.uniform(0.0, 0.5 * math.pi)
+        l1 = min(l0 + rng.random() * 1.6, 0.5 * math.pi)
+        lam = np.linspace(l0, l1, 2001)
+        f = A * np.sin(lam) + B * np.cos(lam)
+        below = kernel._sine_below(A, B, C, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1))
+        if below:
+            said += 1
+            assert f.max() < C
+        elif f.max() < C - 1e-6 and f.max() - max(f[0], f[-1]) < 1e-12:
+            # below everywhere with its largest value at an end: it must say so
+            raise AssertionError((A, B, C, l0, l1))
+    assert said > 300
+
+
 def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
     """`_kernel._collect` (sorts the ranges, sweeps without branches) against sets.
 

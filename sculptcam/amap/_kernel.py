@@ -442,6 +442,19 @@ def _turned_range(a, c, s, cl0, sl0, cl1, sl1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _sine_below(A, B, C, cl0, sl0, cl1, sl1):
+    """Is f(λ) = A sin λ + B cos λ below C − 1e-9 all over [λ0, λ1] (λ1 − λ0 < π)?
+
+    A sinusoid over less than π takes its largest value at an end unless it
+    rises at λ0 and falls at λ1 (f' = A cos λ − B sin λ), and then that value
+    is at most ‖(A, B)‖; every test is padded by 1e-9 against rounding.
+    """
+    if A * sl0 + B * cl0 >= C - 1e-9 or A * sl1 + B * cl1 >= C - 1e-9:
+        return False
+    return A * cl0 - B * sl0 <= -1e-9 or A * cl1 - B * sl1 >= 1e-9 or math.hypot(A, B) < C - 1e-9
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
     """`_arc_box` against the cylinders of `_inside` (half-widths ``hw``, < 0 = skipped)."""
     xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
@@ -882,16 +895,10 @@ def _near_stage(
                 sj = st[j]
                 alo = min(bx0 * cj, bx1 * cj) + min(by0 * sj, by1 * sj) - 1e-9
                 ahi = max(bx0 * cj, bx1 * cj) + max(by0 * sj, by1 * sj) + 1e-9
-                # f(λ) = ahi sin λ + chi_c cos λ over the envelope: its largest
-                # value is at an end unless f rises at e0 and falls at e1 (a
-                # sinusoid over less than π), where it is at most ‖(ahi, chi_c)‖.
-                f0 = ahi * sinl[e0] + chi_c * cosl[e0]
-                f1 = ahi * sinl[e1] + chi_c * cosl[e1]
-                if f0 < bot - 1e-9 and f1 < bot - 1e-9:
-                    d0 = ahi * cosl[e0] - chi_c * sinl[e0]
-                    d1 = ahi * cosl[e1] - chi_c * sinl[e1]
-                    if d0 <= -1e-9 or d1 >= 1e-9 or math.hypot(ahi, chi_c) < bot - 1e-9:
-                        continue
+                # No member reaches the bottom plane anywhere in the envelope:
+                # f(λ) = ahi sin λ + chi_c cos λ < bot all over it.
+                if _sine_below(ahi, chi_c, bot, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
+                    continue
                 if ahi < 0.0:
                     # Behind the contact the members reach the bottom plane at
                     # the lowest tilts only: the first cells from e0 up to one
@@ -902,19 +909,19 @@ def _near_stage(
                         if ahi * sinl[i] + chi_c * cosl[i] < bot - 1e-9:
                             break
                         i += 1
-                    if i <= e1 and i < e0 + 8 and ahi * sinl[e1] + chi_c * cosl[e1] < bot - 1e-9:
-                        d0 = ahi * cosl[i] - chi_c * sinl[i]
-                        d1 = ahi * cosl[e1] - chi_c * sinl[e1]
-                        if d0 <= -1e-9 or d1 >= 1e-9 or math.hypot(ahi, chi_c) < bot - 1e-9:
-                            e1 = i - 1
-                            if e1 < e0:
-                                continue
+                    if (
+                        i <= e1
+                        and i < e0 + 8
+                        and _sine_below(ahi, chi_c, bot, cosl[i], sinl[i], cosl[e1], sinl[e1])
+                    ):
+                        e1 = i - 1
+                        if e1 < e0:
+                            continue
                 elif alo > 0.0:
                     # Ahead of it they come within the cutter's width at the
                     # highest tilts only: likewise from e1 down, with
-                    # g = alo cos λ − chi_c sin λ + Rp > wid (its least value at
-                    # the ends, or Rp − ‖(alo, chi_c)‖ where g' = −alo sin λ −
-                    # chi_c cos λ turns from − to +).
+                    # g = alo cos λ − chi_c sin λ + Rp > wid, i.e.
+                    # chi_c sin λ − alo cos λ < Rp − wid.
                     i = e1
                     while i >= e0 and i > e1 - 8:
                         if alo * cosl[i] - chi_c * sinl[i] + Rp > wid + 1e-9:
@@ -923,14 +930,11 @@ def _near_stage(
                     if (
                         i >= e0
                         and i > e1 - 8
-                        and alo * cosl[e0] - chi_c * sinl[e0] + Rp > wid + 1e-9
+                        and _sine_below(chi_c, -alo, Rp - wid, cosl[e0], sinl[e0], cosl[i], sinl[i])
                     ):
-                        d0 = -alo * sinl[e0] - chi_c * cosl[e0]
-                        d1 = -alo * sinl[i] - chi_c * cosl[i]
-                        if d0 >= 1e-9 or d1 <= -1e-9 or Rp - math.hypot(alo, chi_c) > wid + 1e-9:
-                            e0 = i + 1
-                            if e0 > e1:
-                                continue
+                        e0 = i + 1
+                        if e0 > e1:
+                            continue
             if not _arc_may_hit(a, c, b, g, 0, brect, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
                 continue
             if every:
