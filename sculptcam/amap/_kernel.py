@@ -878,8 +878,9 @@ def _near_stage(
         # the cutting part's bounding cylinder nearly everywhere, so its closed
         # form is skipped and the whole envelope goes to the members' filters
         # (a superset of its cells: the same cells in the end, less work).
-        every = _seg_total(segs, nseg) == k
-        for jj in range(_seg_total(segs, nseg)):
+        nbin = _seg_total(segs, nseg)
+        every = nbin == k
+        for jj in range(nbin):
             j = _seg_at(segs, nseg, jj)
             b = -x * st[j] + y * ct[j]
             if abs(b) >= R + g:
@@ -1660,8 +1661,6 @@ def point_kernel(
             continue
         sj = st[j]
         cj = ct[j]
-        if n0 == 0:
-            continue
         if last != t0:
             last = t0
             nk = 0
@@ -1777,12 +1776,12 @@ def point_kernel(
 
 @njit(cache=True, error_model="numpy")
 def chunk_reasons(
-    points, frames, index, gv, carry, reason, rg_code, gc_code,
+    points, frames, index, carry, reason, rg_code, gc_code,
     ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max, radius0, rn0, rn1, far_free,
     n0c, n0off, n0kids, npoints, nshrink, nobstacle, n1c, nrad1, nsh1, noff1, nkids1,
     fpoints, fshrink, fobstacle, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1, dn0, dr0, dh0, dn1, dr1, dh1,
-    stats, memo, ngrid, ngrid_at, ngu, ngv, nfu, nfv, grid, grid_at, gu, gv2,
+    stats, memo, ngrid, ngrid_at, ngu, ngv, nfu, nfv, grid, grid_at, gu, gv,
 ):  # fmt: skip
     """`amap._reasons`' loop over a chunk's points, hinted, in one call (the same calls).
 
@@ -1820,7 +1819,7 @@ def chunk_reasons(
                     hint = carry_hint(
                         who, memo, points[last], frames[last], P, F, du, dv,
                         npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
-                        fpoints, grid, grid_at, gu, gv2,
+                        fpoints, grid, grid_at, gu, gv,
                     )  # fmt: skip
             late = late_cells(reason[last])
         else:

@@ -942,7 +942,7 @@ def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, g
         ngrid = grid = np.full(1, -1, np.int64)
         ngrid_at = grid_at = np.full(1, -1, np.int64)
     chunk_reasons(
-        points, frames, index, int(gv), bool(carry), reason, int(rg_code), int(gc_code),
+        points, frames, index, bool(carry), reason, int(rg_code), int(gc_code),
         *head, *radii, _far_rg_free(scene, r_near), n0.centres, n0.offsets, n0.children,
         *near_arrays, *far, *top, *fine,
         scene_stats(scene), _memo(scene), ngrid, ngrid_at, int(ngu), int(ngv), int(nfu), int(nfv),
