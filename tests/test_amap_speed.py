@@ -193,7 +193,7 @@ def _near_stage(scene, P, F, boxed):
     ct, st = np.cos(scene.theta), np.sin(scene.theta)
     args = _kernel_inputs(scene, np.asarray(P, float), np.asarray(F, float), r_near, ct, st)
     P, F, ct, st, lam, R_, r, L_, rects = args[:9]
-    near = args[13:22]
+    near = args[12:21]
     k, n = ct.size, lam.size
     settled = np.zeros((k, n), bool)
     rg, gc = np.zeros((k, n), bool), np.zeros((k, n), bool)
@@ -229,6 +229,93 @@ def test_turned_range_holds_the_turned_point_and_is_tight():
         slack = s * (1.0 - math.cos(0.5 * (l1 - l0) / 4000)) + 1e-9
         assert cp_hi - cp.max() <= slack and cp.min() - cp_lo <= slack
         assert ap_hi - ap.max() <= slack and ap.min() - ap_lo <= slack
+
+
+@pytest.mark.parametrize("shrink", [1e-3, -0.35])
+def test_corner_band_run_only_where_no_cell_of_the_run_is_cut(shrink):
+    """`_kernel._corner_band_run` (a near member's run skipped whole) against dense λ samples.
+
+    Members near the tube centre (inside and outside the tube), ahead of it
+    and behind the axis, turned over random runs: where it says the run is in
+    the corner band, the exact distance cuts the member at no sampled λ and
+    `_corner_miss` holds at each.
+    """
+    rng = np.random.default_rng(21)
+    rr = RF - shrink + 1e-9
+    rr2 = rr * rr if rr > 0.0 else math.inf
+    said = {"ahead": 0, "behind": 0}
+    for _ in range(6000):
+        scale = rng.choice([0.6, 2.0, 12.0])
+        qa, qc = rng.uniform(-scale, scale), rng.uniform(-scale, 0.3)
+        if rng.random() < 0.3:  # by the heel's tube, behind the axis
+            qa, qc = -2.0 * RP + rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 0.3)
+            if rng.random() < 0.5:  # just around its surface
+                ang = rng.uniform(-math.pi, 0.0)
+                rad = rr * (1.0 + rng.choice([-0.3, -1e-3, 1e-3, 0.3]))
+                qa, qc = -2.0 * RP + rad * math.cos(ang), rad * math.sin(ang)
+        elif rng.random() < 0.3:  # just around the tube's surface
+            ang = rng.uniform(-math.pi, 0.0)
+            rad = rr * (1.0 + rng.choice([-1e-3, -1e-7, 1e-7, 1e-3]))
+            qa, qc = rad * math.cos(ang), rad * math.sin(ang)
+        qb = rng.uniform(-R, R) * rng.choice([0.05, 1.0])
+        l0 = rng.uniform(0.0, 0.5 * math.pi)
+        l1 = min(l0 + rng.choice([0.02, 0.15, 1.6]) * rng.random(), 0.5 * math.pi)
+        if qa < -RP and rng.random() < 0.5:
+            l0, l1 = 0.0, rng.uniform(0.0, 0.02)  # the heel is behind the axis at low tilts
+        qs = math.hypot(qa, qc)
+        cp_lo, cp_hi, ap_lo, ap_hi = kernel._turned_range(
+            qa, qc, qs, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1)
+        )
+        gq = 1e-9 + 1e-12 * qs
+        far = qs * qs > rr2 + 1e-9
+        if not kernel._corner_band_run(ap_lo - gq, ap_hi + gq, cp_hi + gq, far, rr2, RP):
+            continue
+        said["ahead" if ap_lo > 0.0 else "behind"] += 1
+        for lam in np.linspace(l0, l1, 200):
+            ap = qa * math.cos(lam) - qc * math.sin(lam)
+            cp = qa * math.sin(lam) + qc * math.cos(lam)
+            assert kernel._cutter_sd(math.hypot(ap + RP, qb), cp + RF, R, RF, L) >= -shrink
+            assert kernel._corner_miss(ap + RP, qb, cp, RP, rr2)
+    assert said["ahead"] > 300 and said["behind"] > 50
+
+
+def test_reach_radius_drops_only_cylinders_with_no_cell():
+    """`_kernel._reach_radius` (pass 1's θ bins): the bins it leaves out have no closed-form cell.
+
+    Balls around the tube centre, some reaching the holder's start only by
+    their radius and growth: wherever |b| is beyond the radius it gives,
+    `_rect_cells` finds no cell in any cylinder from ``first`` on.
+    """
+    rng = np.random.default_rng(22)
+    rects = np.array([[R, 0.0, L - RF], [12.0, L - RF, 350.0]])
+    n = 91
+    step = np.radians(1.0)
+    lam_hi = step * (n - 1)
+    out = np.empty((8, 2), np.int64)
+    theta = np.radians(np.arange(72) * 5.0)
+    narrow = dropped = 0
+    for _ in range(4000):
+        d = rng.uniform(0.0, 45.0)
+        u = rng.normal(size=3)
+        x, y, c = d * u / np.linalg.norm(u)
+        grow = rng.uniform(-0.2, 6.0)
+        first = int(rng.integers(0, 2))
+        rho = kernel._reach_radius(x, y, c, grow, first, rects)
+        narrow += 0.0 < rho < 12.0
+        for th in theta:
+            b = -x * math.sin(th) + y * math.cos(th)
+            if abs(b) - max(grow, 0.0) <= rho:
+                continue
+            a = x * math.cos(th) + y * math.sin(th)
+            s, phi = math.hypot(a, c), math.atan2(c, a)
+            for t in range(first, 2):
+                m = kernel._rect_cells(
+                    s, phi, b, grow, rects[t, 0], rects[t, 1], rects[t, 2], RP, lam_hi, step, n,
+                    out, 0,
+                )  # fmt: skip
+                assert m == 0, (x, y, c, grow, first, th, t)
+            dropped += 1
+    assert narrow > 1000 and dropped > 20000
 
 
 def test_sine_below_only_when_the_whole_range_is_below():

@@ -455,6 +455,52 @@ def _sine_below(A, B, C, cl0, sl0, cl1, sl1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _corner_band_run(ap_lo, ap_hi, cp_hi, far, rr2, Rp):
+    """Is a near member, turned over a run of cells, in `_corner_miss`'s band at every one?
+
+    ``[ap_lo, ap_hi]``, ``cp_hi``: its turned coordinates' ranges over the
+    run, padded for rounding; ``far``: its distance qs from the tube centre
+    is beyond √``rr2`` (+1e-9 in the squares); ``rr2 = (r_f − shrink + 1e-9)²``.
+    Below the centre plane (cp < 0) the band needs ρ > R' and a distance
+    from the tube's centre circle beyond √rr2, where ρ = ‖(ap + R', b)‖:
+
+    - ahead of the tube centre (ap > 0): ρ − R' ≥ ap ≥ 0, so the distance
+      is at least ‖(ap, cp)‖ = qs, the same at every λ;
+    - behind the axis (X = ap + R' < −R'): ρ ≥ |X| > R', so the distance is
+      at least ‖(|X| − R', cp)‖ at the run's least |X| and |cp|.
+
+    Either way `_cutter_sd` < −shrink is false at every cell of the run.
+    """
+    if cp_hi >= 0.0:
+        return False
+    if far and ap_lo > 0.0:
+        return True
+    xh = ap_hi + Rp
+    if xh >= -Rp:
+        return False
+    dx = -xh - Rp
+    return dx * dx + cp_hi * cp_hi > rr2 + 1e-9
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _reach_radius(x, y, c, grow, first, rects):
+    """The widest tool cylinder (rows ``first``…) a ball at (x, y, c) grown by grow may enter.
+
+    (x, y, c) from the tube centre (c = h − r_f), ``grow`` its radius plus its
+    points' growth. A point in cylinder t is at least the cylinder's start
+    rects[t, 1] ≥ 0 from the tube centre along the axis, so cylinders that
+    start beyond the ball's reach get no cell from `_rect_cells`; 0 when none
+    is left. Pass 1 takes the cluster's θ bins (`_bins`) at this radius.
+    """
+    reach = math.sqrt(x * x + y * y + c * c) + grow + 1e-6
+    rho = 0.0
+    for t in range(first, rects.shape[0]):
+        if rects[t, 1] <= reach:
+            rho = max(rho, rects[t, 0])
+    return rho
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _box_may_hit(a, c, grow, rects, hw, Rp, cl0, sl0, cl1, sl1):
     """`_arc_box` against the cylinders of `_inside` (half-widths ``hw``, < 0 = skipped)."""
     xlo, xhi, ylo, yhi = _arc_box(a, c, cl0, sl0, cl1, sl1)
@@ -986,6 +1032,7 @@ def _near_stage(
                 clo = -r + sh - 1e-9
                 chi = L - r - sh + 1e-9
                 qs = math.sqrt(qa * qa + qc * qc)
+                far_c = qs * qs > rr2[w] + 1e-9  # beyond the tube from its centre
                 obst = nobstacle[mem_q[w]]
                 stack[0, 0] = 0
                 stack[0, 1] = n0
@@ -1005,6 +1052,9 @@ def _near_stage(
                     if ap_lo + Rp - gq > hwq or ap_hi + Rp + gq < -hwq:
                         continue
                     if cp_lo - gq > chi or cp_hi + gq < clo:
+                        continue
+                    # In the corner band outside the tube all over the run.
+                    if _corner_band_run(ap_lo - gq, ap_hi + gq, cp_hi + gq, far_c, rr2[w], Rp):
                         continue
                     if u1 - u0 > 8:
                         mid = (u0 + u1) // 2
@@ -1306,7 +1356,7 @@ def _relabel(
 
 @njit(cache=True, error_model="numpy")
 def point_kernel(
-    P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor, rho_max,
+    P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_floor,
     near1, npoints, nshrink, nobstacle, nc1, nrad1, nsh1, noff1, nkids1,
     points, shrink, obstacle,
     nodes0, c0, rad0, rep0, sh0, off0, kids0,
@@ -1511,8 +1561,13 @@ def point_kernel(
             continue
         near0 = sh0[i0] >= 0.0 and math.sqrt(x * x + y * y + h * h) + rad0[i0] <= r_near
         first0 = 1 if near0 else 0
-        nseg = _bins(x, y, rho_max + max(grow0, 0.0), k, uniform, segs)
         c = h - r
+        # Only the cylinders the cluster can reach widen its bins: close to
+        # the contact, the flank alone (the holder starts 34 mm up).
+        rho = _reach_radius(x, y, c, grow0, first0, rects)
+        if rho == 0.0:
+            continue
+        nseg = _bins(x, y, rho + max(grow0, 0.0), k, uniform, segs)
         has_n = False  # the disc's normal in the local frame: when first needed
         gmax0 = max(-sh0[i0], 0.0) + 1e-6  # the points' growth (one kind per cluster)
         for us in range(nseg):
@@ -1527,7 +1582,7 @@ def point_kernel(
             live = 0
             for j in range(segs[us, 0], segs[us, 1] + 1):
                 b = -x * st[j] + y * ct[j]
-                if abs(b) - max(grow0, 0.0) > rho_max or env_lo[j] > env_hi[j]:
+                if abs(b) - max(grow0, 0.0) > rho or env_lo[j] > env_hi[j]:
                     continue
                 a = x * ct[j] + y * st[j]
                 alo = min(alo, a)
@@ -1547,7 +1602,7 @@ def point_kernel(
                 continue
             for j in range(segs[us, 0], segs[us, 1] + 1):
                 b = -x * st[j] + y * ct[j]
-                if abs(b) - max(grow0, 0.0) > rho_max:
+                if abs(b) - max(grow0, 0.0) > rho:
                     continue
                 e0 = env_lo[j]
                 e1 = env_hi[j]
@@ -1777,7 +1832,7 @@ def point_kernel(
 @njit(cache=True, error_model="numpy")
 def chunk_reasons(
     points, frames, index, carry, reason, rg_code, gc_code,
-    ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max, radius0, rn0, rn1, far_free,
+    ct, st, lam, R, r, L, rects, holders, r_near, h_low, radius0, rn0, rn1, far_free,
     n0c, n0off, n0kids, npoints, nshrink, nobstacle, n1c, nrad1, nsh1, noff1, nkids1,
     fpoints, fshrink, fobstacle, c0, rad0, rep0, sh0, off0, kids0,
     c1, rad1, rep1, sh1, off1, kids1, dn0, dr0, dh0, dn1, dr1, dh1,
@@ -1835,7 +1890,7 @@ def chunk_reasons(
         who = np.full((k, n), -1, np.int64)
         ff = far_free and have
         point_kernel(
-            P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_low, rho_max,
+            P, F, ct, st, lam, R, r, L, rects, holders, r_near, h_low,
             near1, npoints, nshrink, nobstacle, n1c, nrad1, nsh1, noff1, nkids1,
             fpoints, fshrink, fobstacle,
             nodes0, c0, rad0, rep0, sh0, off0, kids0,

@@ -599,7 +599,7 @@ def _kernel_scene(scene, r_near, ct, st):
     n0, n1 = nc.levels
     head = (
         ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects, holders,
-        r_near, h_low, float(rects[:, 0].max()),
+        r_near, h_low,
     )  # fmt: skip
     radii = (
         tool_reach + l0.max_radius + scene.margin + 1e-9,
