@@ -859,7 +859,8 @@ def _near_stage(
     for t in range(near1.shape[0]):
         i1 = near1[t]
         max_near = max(max_near, noff1[i1 + 1] - noff1[i1])
-    mem = np.empty((max_near, 3))  # local x, y, h of a cluster's members (near, above the plane)
+    mem = np.empty((3, max_near))  # local x, y, h of a cluster's members (near, above the plane)
+    keep = np.empty(max_near, np.bool_)  # members whose first run the sweep must open
     mem_sh = np.empty(max_near)
     mem_q = np.empty(max_near, np.int64)
     rr2 = np.empty(max_near)  # (r_f − shrink + 1e-9)²: the corner-band reject
@@ -887,9 +888,9 @@ def _near_stage(
             sh = nshrink[q]
             if qh <= sh or math.sqrt(qx * qx + qy * qy + qh * qh) > r_near:
                 continue
-            mem[nm, 0] = qx
-            mem[nm, 1] = qy
-            mem[nm, 2] = qh
+            mem[0, nm] = qx
+            mem[1, nm] = qy
+            mem[2, nm] = qh
             mem_sh[nm] = sh
             mem_q[nm] = q
             rr = r - sh + 1e-9
@@ -1011,16 +1012,64 @@ def _near_stage(
                 n0 = m2
             if n0 == 0:
                 continue
+            # Every member's first test (the whole cell list's range) at once,
+            # without branches (so that it vectorises): the sweep below opens
+            # only the members it keeps, and repeats it for them.
+            cj = ct[j]
+            sj = st[j]
+            cl0 = cosl[cells0[0]]
+            sl0 = sinl[cells0[0]]
+            cl1 = cosl[cells0[n0 - 1]]
+            sl1 = sinl[cells0[n0 - 1]]
+            for w in range(nm):
+                qx = mem[0, w]
+                qy = mem[1, w]
+                sh = mem_sh[w]
+                qb = -qx * sj + qy * cj
+                qa = qx * cj + qy * sj
+                qc = mem[2, w] - r
+                hwq = math.sqrt(max((R - sh) * (R - sh) - qb * qb, 0.0)) + 1e-9
+                qs = math.sqrt(qa * qa + qc * qc)
+                ap1 = qa * cl0 - qc * sl0
+                cp1 = qa * sl0 + qc * cl0
+                ap2 = qa * cl1 - qc * sl1
+                cp2 = qa * sl1 + qc * cl1
+                cp_hi = qs if (ap1 > 0.0) & (ap2 < 0.0) else max(cp1, cp2)
+                cp_lo = -qs if (ap1 < 0.0) & (ap2 > 0.0) else min(cp1, cp2)
+                ap_hi = qs if (cp1 < 0.0) & (cp2 > 0.0) else max(ap1, ap2)
+                ap_lo = -qs if (cp1 > 0.0) & (cp2 < 0.0) else min(ap1, ap2)
+                gq = 1e-9 + 1e-12 * qs
+                clo = -r + sh - 1e-9
+                chi = L - r - sh + 1e-9
+                far_c = qs * qs > rr2[w] + 1e-9
+                cph = cp_hi + gq
+                xh = ap_hi + gq + Rp
+                dx = -xh - Rp
+                band = (cph < 0.0) & (
+                    (far_c & (ap_lo - gq > 0.0))
+                    | ((xh < -Rp) & (dx * dx + cph * cph > rr2[w] + 1e-9))
+                )
+                miss = (
+                    (abs(qb) >= R - sh)
+                    | (ap_lo + Rp - gq > hwq)
+                    | (ap_hi + Rp + gq < -hwq)
+                    | (cp_lo - gq > chi)
+                    | (cp_hi + gq < clo)
+                    | band
+                )
+                keep[w] = not miss
             near_hit = False
             for w in range(nm):
-                qx = mem[w, 0]
-                qy = mem[w, 1]
+                if not keep[w]:
+                    continue
+                qx = mem[0, w]
+                qy = mem[1, w]
                 sh = mem_sh[w]
                 qb = -qx * st[j] + qy * ct[j]
                 if abs(qb) >= R - sh:
                     continue
                 qa = qx * ct[j] + qy * st[j]
-                qc = mem[w, 2] - r
+                qc = mem[2, w] - r
                 # The member can only be inside the cutting part (sd < −sh) at
                 # cells where it is inside the bounding cylinder shrunk by sh;
                 # those lie among the cluster's candidate cells (its ball grown
