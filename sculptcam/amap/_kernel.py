@@ -10,11 +10,11 @@ cells, which prunes far more. The numpy kernel stays as the reference the
 tests compare this one to (and as the fallback when numba is missing).
 
 Where the time goes (chair seat with the stage's tool, one core, chunks of
-64 points, carried hints, cycle counts): about 2.4 ms per point (was 8–9 ms,
-then 4.1, 3.1, 2.6) — in `point_kernel` the near stage 39 %, the far
-stage's pass 1 (level-0 closed forms, discs and representatives) 37 %,
-pass 2 (child balls, discs and points) 9 %, relabelling 3 %, hints and
-λ = 0 8 %; around it in `chunk_reasons` carrying the hint 3.5 %.
+64 points, carried hints, cycle counts): about 2.1 ms per point (was 8–9 ms,
+then 4.1, 3.1, 2.6, 2.4) — in `point_kernel` the far stage's pass 1
+(level-0 closed forms, discs and representatives) 45 %, the near stage
+29 %, pass 2 (child balls, discs and points) 12 %, the hints' tests 10 %,
+relabelling 4.5 %; around it in `chunk_reasons` carrying the hint 0.11 ms.
 What keeps that small, none of it changing a cell or a label (every
 shortcut only skips work that would find nothing, the tests order is
 unchanged):
@@ -22,7 +22,8 @@ unchanged):
 - every level-0 representative is tested before any cluster is opened (a
   sure hit settles a blocked cell early, so fewer clusters are opened for it);
 - a cluster's θ bins come from its direction (`_bins`: those where the
-  tilt plane passes within reach, not all k); in pass 1 each run of them
+  tilt plane passes within reach of the widest cylinder the cluster can
+  meet, `_reach_radius`, not all k); in pass 1 each run of them
   is tested at once first (`_arcs_may_hit`: the union of the arc boxes of
   the run's extreme a), and a closed form is run only for the cylinders
   the bin's arc box meets;
@@ -38,7 +39,10 @@ unchanged):
   halving, dropping a run of cells where the range of its turned
   coordinates (`_turned_range`, exact for a sinusoid) misses the cylinder;
   in the corner band a point outside the tube skips the exact distance
-  (`_corner_miss`: 19 500 → 160 exact distances per point);
+  (`_corner_miss`: 19 500 → 160 exact distances per point), and a whole
+  run where the member stays in that band is dropped (`_corner_band_run`);
+  every member's first test runs for all of a cluster's members at once,
+  without branches, before the sweep;
 - the candidate cells of a pair's ranges are gathered without branches
   (`_collect`: every cell is stored, the count moves past the unsettled
   ones; the settled pattern defeats the branch predictor);
