@@ -438,10 +438,12 @@ def _turned_range(a, c, s, cl0, sl0, cl1, sl1):
     cp1 = a * sl0 + c * cl0
     ap2 = a * cl1 - c * sl1
     cp2 = a * sl1 + c * cl1
-    cp_hi = s if (ap1 > 0.0 and ap2 < 0.0) else max(cp1, cp2)
-    cp_lo = -s if (ap1 < 0.0 and ap2 > 0.0) else min(cp1, cp2)
-    ap_hi = s if (cp1 < 0.0 and cp2 > 0.0) else max(ap1, ap2)
-    ap_lo = -s if (cp1 > 0.0 and cp2 < 0.0) else min(ap1, ap2)
+    # Written without branches (& for and): the near stage's first test runs
+    # it for all of a cluster's members in a loop that vectorises.
+    cp_hi = s if (ap1 > 0.0) & (ap2 < 0.0) else max(cp1, cp2)
+    cp_lo = -s if (ap1 < 0.0) & (ap2 > 0.0) else min(cp1, cp2)
+    ap_hi = s if (cp1 < 0.0) & (cp2 > 0.0) else max(ap1, ap2)
+    ap_lo = -s if (cp1 > 0.0) & (cp2 < 0.0) else min(ap1, ap2)
     return cp_lo, cp_hi, ap_lo, ap_hi
 
 
@@ -474,16 +476,13 @@ def _corner_band_run(ap_lo, ap_hi, cp_hi, far, rr2, Rp):
       at least ‖(|X| − R', cp)‖ at the run's least |X| and |cp|.
 
     Either way `_cutter_sd` < −shrink is false at every cell of the run.
+    Without branches, for the near stage's vectorised first test.
     """
-    if cp_hi >= 0.0:
-        return False
-    if far and ap_lo > 0.0:
-        return True
     xh = ap_hi + Rp
-    if xh >= -Rp:
-        return False
     dx = -xh - Rp
-    return dx * dx + cp_hi * cp_hi > rr2 + 1e-9
+    return (cp_hi < 0.0) & (
+        (far & (ap_lo > 0.0)) | ((xh < -Rp) & (dx * dx + cp_hi * cp_hi > rr2 + 1e-9))
+    )
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1034,25 +1033,12 @@ def _near_stage(
                 qc = mem[2, w] - r
                 hwq = math.sqrt(max((R - sh) * (R - sh) - qb * qb, 0.0)) + 1e-9
                 qs = math.sqrt(qa * qa + qc * qc)
-                ap1 = qa * cl0 - qc * sl0
-                cp1 = qa * sl0 + qc * cl0
-                ap2 = qa * cl1 - qc * sl1
-                cp2 = qa * sl1 + qc * cl1
-                cp_hi = qs if (ap1 > 0.0) & (ap2 < 0.0) else max(cp1, cp2)
-                cp_lo = -qs if (ap1 < 0.0) & (ap2 > 0.0) else min(cp1, cp2)
-                ap_hi = qs if (cp1 < 0.0) & (cp2 > 0.0) else max(ap1, ap2)
-                ap_lo = -qs if (cp1 > 0.0) & (cp2 < 0.0) else min(ap1, ap2)
+                cp_lo, cp_hi, ap_lo, ap_hi = _turned_range(qa, qc, qs, cl0, sl0, cl1, sl1)
                 gq = 1e-9 + 1e-12 * qs
                 clo = -r + sh - 1e-9
                 chi = L - r - sh + 1e-9
                 far_c = qs * qs > rr2[w] + 1e-9
-                cph = cp_hi + gq
-                xh = ap_hi + gq + Rp
-                dx = -xh - Rp
-                band = (cph < 0.0) & (
-                    (far_c & (ap_lo - gq > 0.0))
-                    | ((xh < -Rp) & (dx * dx + cph * cph > rr2[w] + 1e-9))
-                )
+                band = _corner_band_run(ap_lo - gq, ap_hi + gq, cp_hi + gq, far_c, rr2[w], Rp)
                 miss = (
                     (abs(qb) >= R - sh)
                     | (ap_lo + Rp - gq > hwq)
