@@ -864,6 +864,7 @@ def _near_stage(
         max_near = max(max_near, noff1[i1 + 1] - noff1[i1])
     mem = np.empty((3, max_near))  # local x, y, h of a cluster's members (near, above the plane)
     keep = np.empty(max_near, np.bool_)  # members whose first run the sweep must open
+    turned = np.empty((5, max_near))  # in a θ bin: each member's a, b, c, half-width, ‖(a, c)‖
     mem_sh = np.empty(max_near)
     mem_q = np.empty(max_near, np.int64)
     rr2 = np.empty(max_near)  # (r_f − shrink + 1e-9)²: the corner-band reject
@@ -1017,7 +1018,8 @@ def _near_stage(
                 continue
             # Every member's first test (the whole cell list's range) at once,
             # without branches (so that it vectorises): the sweep below opens
-            # only the members it keeps, and repeats it for them.
+            # only the members it keeps, takes their coordinates from
+            # ``turned``, and makes that test again as its halving's root.
             cj = ct[j]
             sj = st[j]
             cl0 = cosl[cells0[0]]
@@ -1033,6 +1035,11 @@ def _near_stage(
                 qc = mem[2, w] - r
                 hwq = math.sqrt(max((R - sh) * (R - sh) - qb * qb, 0.0)) + 1e-9
                 qs = math.sqrt(qa * qa + qc * qc)
+                turned[0, w] = qa
+                turned[1, w] = qb
+                turned[2, w] = qc
+                turned[3, w] = hwq
+                turned[4, w] = qs
                 cp_lo, cp_hi, ap_lo, ap_hi = _turned_range(qa, qc, qs, cl0, sl0, cl1, sl1)
                 gq = 1e-9 + 1e-12 * qs
                 clo = -r + sh - 1e-9
@@ -1052,14 +1059,12 @@ def _near_stage(
             for w in range(nm):
                 if not keep[w]:
                     continue
-                qx = mem[0, w]
-                qy = mem[1, w]
                 sh = mem_sh[w]
-                qb = -qx * st[j] + qy * ct[j]
-                if abs(qb) >= R - sh:
-                    continue
-                qa = qx * ct[j] + qy * st[j]
-                qc = mem[2, w] - r
+                qa = turned[0, w]
+                qb = turned[1, w]
+                qc = turned[2, w]
+                hwq = turned[3, w]
+                qs = turned[4, w]
                 # The member can only be inside the cutting part (sd < −sh) at
                 # cells where it is inside the bounding cylinder shrunk by sh;
                 # those lie among the cluster's candidate cells (its ball grown
@@ -1067,10 +1072,8 @@ def _near_stage(
                 # list where the range of the member's turned coordinates over
                 # the cells' λ misses the cylinder, then the exact distance there.
                 # Inline (a call with this many arrays costs more than the work).
-                hwq = math.sqrt((R - sh) * (R - sh) - qb * qb) + 1e-9
                 clo = -r + sh - 1e-9
                 chi = L - r - sh + 1e-9
-                qs = math.sqrt(qa * qa + qc * qc)
                 far_c = qs * qs > rr2[w] + 1e-9  # beyond the tube from its centre
                 obst = nobstacle[mem_q[w]]
                 stack[0, 0] = 0
