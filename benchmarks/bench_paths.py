@@ -4,7 +4,8 @@ Prints JSON: seconds per part of the A-map plan (initial path with its start
 candidates, right side, left side, edge passes, the written passes, rest passes,
 pass order; how many passes the sides' worker wrote meanwhile), seconds of the
 iso-planar plan (direction search, passes, rest passes), the metrics of both (as
-the paths stage writes them) and their ratios, next to the paper's Table 1.
+the paths stage writes them), each plan's normal-turn floor
+(`metrics.normal_turn_floor`) and their ratios, next to the paper's Table 1.
 Samples and A-maps are reused from ``--out`` when current (computed there
 otherwise; the A-map takes minutes).
 
@@ -49,11 +50,12 @@ def _cpu() -> float:
 
 def main(argv=None) -> int:
     from sculptcam.job import load_job
+    from sculptcam.sampling import job_surface
     from sculptcam.toolpath import stage
     from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
-    from sculptcam.toolpath.metrics import KEYS, ratios
+    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios
     from sculptcam.toolpath.paths import ToolPaths
     from sculptcam.toolpath.plan import remember_pieces, written_pieces
     from sculptcam.toolpath.rest import rest_passes
@@ -92,6 +94,7 @@ def main(argv=None) -> int:
         ctx = stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
     else:
         ctx = stage.job_context(job, args.out)
+    surface = job_surface(job)
     result = {"job": args.job, "context_seconds": round(time.perf_counter() - t0, 2)}
     if amap_key is not None:
         result["amap_key"] = amap_key
@@ -146,6 +149,7 @@ def main(argv=None) -> int:
             "rest_passes": rest_info["rest_passes"],
             "rest_rounds": rest_info["rounds"],
             "metrics": metrics["amap"],
+            "normal_turn_floor_per_mm": normal_turn_floor(surface, tp.uv, tp.cc, tp.offsets),
         }
     if args.strategy in ("isoplanar", "both"):
         t0 = time.perf_counter()
@@ -170,9 +174,15 @@ def main(argv=None) -> int:
             "edge_passes": info["edge_passes"],
             "rest_passes": rest_info["rest_passes"],
             "metrics": metrics["isoplanar"],
+            "normal_turn_floor_per_mm": normal_turn_floor(surface, tp.uv, tp.cc, tp.offsets),
         }
     if len(metrics) == 2:
         result["ratio"] = ratios(metrics["amap"], metrics["isoplanar"])
+        # the best average-PCR ratio any plan over the A-map plan's ground could reach
+        # against this baseline where the lean is small (metrics.normal_turn_floor)
+        result["ratio"]["amap_floor_over_isoplanar_pcr"] = (
+            result["amap"]["normal_turn_floor_per_mm"] / metrics["isoplanar"]["avg_pcr_per_mm"]
+        )
     result["paper_table_1"] = PAPER
     json.dump(result, sys.stdout, indent=2, sort_keys=True)
     sys.stdout.write("\n")

@@ -113,3 +113,29 @@ def test_smap_bad_point_is_one_line_exit_2(job, capsys):
     assert main(["smap", str(job), "--at", "1.5,0.2"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--at" in err
+
+
+def test_compare_text_prints_each_plans_normal_turn_floor(tmp_path, capsys):
+    """On a saddle (|κ| > 0 in every direction but the asymptotic ones, where the normal
+    still turns) each plan's floor is positive; the row is computed from the plans' own
+    moves as written in their paths files."""
+    from sculptcam.job import load_job
+    from sculptcam.sampling import job_surface
+    from sculptcam.toolpath.metrics import normal_turn_floor
+    from sculptcam.toolpath.paths import read_paths
+
+    path = tmp_path / "job.yaml"
+    path.write_text(JOB.format(surface=ROOT / "samples/analytic/saddle.surface.yaml"))
+    capsys.readouterr()
+    assert main(["compare", str(path), "-q"]) == 0
+    text = capsys.readouterr().out
+    row = next(line for line in text.splitlines() if line.startswith("PCR floor (1/mm)"))
+    job = load_job(path)
+    out = path.parent / "out"
+    floors = []
+    for name in ("paths.json", "paths.isoplanar.json"):
+        tp = read_paths(out / name)
+        floors.append(normal_turn_floor(job_surface(job), tp.uv, tp.cc, tp.offsets))
+    assert row.split()[3:5] == [f"{f:.4f}" for f in floors]
+    assert min(floors) > 0
+    assert "amap floor / isoplanar average PCR" in text

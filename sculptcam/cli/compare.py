@@ -36,20 +36,27 @@ def command(job_file, output, as_json, force, quiet):
 
     Rows: passes, CC points, path length, link length, average and maximum PCR,
     largest tool-axis step; columns: amap, isoplanar and their ratio
-    (amap / isoplanar). The plans are the paths stage's files (DIR/paths.json
+    (amap / isoplanar). Below the table (text only): each plan's normal-turn
+    floor (`metrics.normal_turn_floor`, the mean min(|κ_max|, |κ_min|) over its
+    cutting moves: no path over that ground turns the surface normal more
+    slowly) and the A-map plan's floor over the iso-planar average PCR, the
+    best PCR ratio any plan over that ground could reach where the lean is
+    small. The plans are the paths stage's files (DIR/paths.json
     for the job's strategy, DIR/paths.<other>.json for the other), reused when
     current unless --force. --json prints {"amap": M, "isoplanar": M, "ratio": R}.
 
     Example: sculptcam compare samples/chair_seat/job.yaml --json
     """
     from sculptcam.job import load_job
-    from sculptcam.toolpath.metrics import KEYS, ratios
+    from sculptcam.sampling import job_surface
+    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios
     from sculptcam.toolpath.stage import job_context, paths_for
 
     job = load_job(job_file)
     progress = Progress(quiet)
     context = None
     result = {}
+    floors = {}
     for strategy in ("amap", "isoplanar"):
         from sculptcam.pipeline import is_current, output_dir
         from sculptcam.toolpath.stage import artifact
@@ -62,6 +69,8 @@ def command(job_file, output, as_json, force, quiet):
         )
         progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
         result[strategy] = {k: tp.metrics()[k] for k in KEYS}
+        if not as_json:
+            floors[strategy] = normal_turn_floor(job_surface(job), tp.uv, tp.cc, tp.offsets)
     result["ratio"] = ratios(result["amap"], result["isoplanar"])
     if as_json:
         echo_json(result)
@@ -73,6 +82,17 @@ def command(job_file, output, as_json, force, quiet):
             f"{label:22s}{fmt.format(result['amap'][key]):>12s}"
             f"{fmt.format(result['isoplanar'][key]):>12s}"
             f"{('-' if r is None else f'{r:.3f}'):>9s}"
+        )
+    r = floors["amap"] / floors["isoplanar"] if floors["isoplanar"] > 0 else None
+    click.echo(
+        f"{'PCR floor (1/mm)':22s}{floors['amap']:>12.4f}{floors['isoplanar']:>12.4f}"
+        f"{('-' if r is None else f'{r:.3f}'):>9s}"
+    )
+    iso = result["isoplanar"]["avg_pcr_per_mm"]
+    if iso > 0:
+        click.echo(
+            "PCR floor: no path over a plan's ground turns the surface normal more slowly; "
+            f"amap floor / isoplanar average PCR = {floors['amap'] / iso:.3f}"
         )
 
 

@@ -11,6 +11,15 @@ Definitions (DESIGN.md §3):
 - ``max_pcr_per_mm``: the largest |ΔV|/|ΔP| of one cutting move.
 - ``max_axis_step_deg``: the largest angle between the tool axes of two
   neighbouring CC points of a pass, degrees.
+
+Not in ``metrics`` (a diagnostic of the comparison, `normal_turn_floor`): the
+length-weighted mean of min(|κ_max|, |κ_min|) over the cutting moves. Along a
+unit direction at angle φ from the κ_max direction, Rodrigues' formula gives
+the normal's turn rate |dn/ds|² = κ_max² cos²φ + κ_min² sin²φ ≥ min(κ_max², κ_min²),
+so no path over the same ground turns the surface normal more slowly than the
+floor. A tool axis that leans a few degrees from the normal by the §4.1 rule
+turns with it (to within the lean), so on ground where the rule's lean is small
+the floor bounds the average PCR of *any* plan from below.
 """
 
 from __future__ import annotations
@@ -65,6 +74,28 @@ def metrics(cc: np.ndarray, axes: np.ndarray, cl: np.ndarray, offsets: np.ndarra
         "max_pcr_per_mm": max_pcr,
         "max_axis_step_deg": max_step,
     }
+
+
+def normal_turn_floor(surface, uv: np.ndarray, cc: np.ndarray, offsets: np.ndarray) -> float:
+    """Σ min(|κ_max|, |κ_min|)·|ΔP| / Σ|ΔP| over the cutting moves of ragged passes, 1/mm.
+
+    κ at each move's uv midpoint (`frames.local_geometry`); see the module docstring.
+    """
+    from sculptcam.geometry.frames import local_geometry
+
+    offsets = np.asarray(offsets, dtype=int)
+    moves = np.concatenate(
+        [np.arange(a, b - 1) for a, b in zip(offsets[:-1], offsets[1:], strict=True) if b - a >= 2]
+        or [np.empty(0, dtype=int)]
+    )
+    if moves.size == 0:
+        return 0.0
+    dP = np.linalg.norm(cc[moves + 1] - cc[moves], axis=1)
+    mid = 0.5 * (uv[moves] + uv[moves + 1])
+    g = local_geometry(surface, mid[:, 0], mid[:, 1])
+    k = np.minimum(np.abs(g.k_max), np.abs(g.k_min))
+    total = float(dP.sum())
+    return float((k * dP).sum()) / total if total > 0 else 0.0
 
 
 def ratios(a: dict, b: dict) -> dict:
