@@ -146,6 +146,33 @@ def test_smoothed_step_overs_stay_in_their_ranges():
     assert np.abs(np.diff(out)).sum() < np.abs(np.diff(s)).sum()
 
 
+def test_local_lower_bound_is_the_least_step_over_within_reach_along_the_pass():
+    """`local_minimum` against a brute-force loop over every pair of stations, on a
+    wavy polyline with uneven spacing (seeded); a narrow spot lowers the bound of
+    the stations within reach only."""
+    from sculptcam.toolpath.adjacent import local_minimum
+
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        n = int(rng.integers(2, 60))
+        steps = rng.uniform(0.05, 3.0, n - 1)
+        s = np.concatenate([[0.0], np.cumsum(steps)])
+        pts = np.column_stack([s, 2.0 * np.sin(0.3 * s), np.zeros(n)])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        values = rng.uniform(1.0, 9.0, n)
+        values[rng.random(n) < 0.1] = np.inf  # stations that do not bound the others
+        reach = float(rng.uniform(0.5, 15.0))
+        brute = np.array(
+            [min(values[j] for j in range(n) if abs(arc[j] - arc[i]) <= reach) for i in range(n)]
+        )
+        assert np.array_equal(local_minimum(pts, values, reach), brute)
+    pts = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    values = np.full(30, 8.0)
+    values[10] = 3.0
+    lo = local_minimum(pts, values, 4.0)
+    assert np.all(lo[6:15] == 3.0) and np.all(lo[:6] == 8.0) and np.all(lo[15:] == 8.0)
+
+
 def _distance_to_passes(points: np.ndarray, passes: list[np.ndarray]) -> np.ndarray:
     """Smallest distance (mm) from each point (g, 2) to any pass polyline (k_i, 2)."""
     a = np.concatenate([p[:-1] for p in passes])

@@ -23,7 +23,12 @@ strips are cut, with the CC point on the edge); a station whose own strip
 already reaches the boundary (section end ≤ w_side) is *done* and drops out,
 and so is one whose next strip another pass already cuts (`Coverage`). The
 remaining stations form runs of consecutive indices; each run is corrected
-(RH/LH, `correct.rh_lh`), points that would move backward along the feed are
+(RH/LH, `correct.rh_lh`, from the station of the run's least ΔW_k) with a
+*local* lower bound (ours, documented): at each station the least ΔW_k within
+`LOW_REACH` cutter radii along the pass, not the paper's ΔW_m over the whole
+pass (on the chair seat one narrow spot, the convex bump, throttled loops
+300 mm long: the local bound cut the A-map plan from 7 480 to 6 633 mm and
+its machining time by a quarter, PCR unchanged); points that would move backward along the feed are
 dropped, run ends next to the boundary are extended along the pass
 (normal-plane march, `_extend`) until the boundary or until ground another
 pass covers, and the result is relocated by the step-forward correction
@@ -67,6 +72,7 @@ FIXED_POINT = 4
 MAX_PASSES = 2000
 MIN_RUN = 2
 PROBES = 6  # points between a strip's edge and the candidate tested for coverage
+LOW_REACH = 2.0  # the corrections' lower bound: least ΔW_k within this many R along the pass
 
 
 def stations(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
@@ -322,8 +328,14 @@ def next_passes(
         clipped = dW > reach
         pool = np.flatnonzero(~clipped) if np.any(~clipped) else np.arange(b - a)
         m = int(pool[np.argmin(hi[pool])])
-        dW_m = float(hi[m])
-        lo = np.minimum(dW_m, hi)
+        # the corrections' lower bound: the least step-over within LOW_REACH cutter
+        # radii along the pass (the paper's ΔW_m over the whole run, documented)
+        # (stations clipped at the boundary do not lower their neighbours' bound, as m
+        # is not taken among them)
+        near = local_minimum(
+            cand.points[a:b], np.where(clipped, np.inf, hi), LOW_REACH * ctx.cutter.radius
+        )
+        lo = np.minimum(near, hi)
         sub = Sections(
             cand.sections.s[a:b],
             cand.sections.uv[a:b],
@@ -355,6 +367,15 @@ def next_passes(
         poly = np.concatenate([head, uv_new, tail])
         passes.append(step_forward(ctx, poly))
     return passes
+
+
+def local_minimum(points: np.ndarray, values: np.ndarray, reach: float) -> np.ndarray:
+    """min of ``values`` over the stations within ``reach`` mm of arclength along the
+    polyline ``points`` (n, 3) of each station (itself included)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    lo = np.searchsorted(s, s - reach, side="left")
+    hi = np.searchsorted(s, s + reach, side="right")
+    return np.array([values[i:j].min() for i, j in zip(lo, hi, strict=True)])
 
 
 def _edge_walk(

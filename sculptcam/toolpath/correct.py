@@ -3,7 +3,10 @@
 `rh_lh` — the RH and LH correction algorithms. The candidate CC points of the
 next pass lie on the instantaneous planes of the current pass's stations at
 the maximum step-over ΔW_k (scallop h); ΔW_m = min ΔW_k is the lower bound,
-and P_m stays. RH (k = m+1 … n): from the new P_{k−1}, the directions β_k
+and P_m stays. (The caller may pass a tighter, local lower bound per station:
+`adjacent.next_passes` uses the least ΔW_k within a few cutter radii; P_m, the
+station of the least ΔW_k overall, still stays.) RH (k = m+1 … n): from the
+new P_{k−1}, the directions β_k
 (to the candidate) and β'_k (to the point at ΔW_m) bound an arc that is
 sampled uniformly (`ARC_SAMPLES`); the S-map at P_{k−1} picks β_o, and the
 new P_k is the point of station k's section (between ΔW_m and ΔW_k) seen from
