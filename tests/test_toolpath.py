@@ -173,6 +173,42 @@ def test_local_lower_bound_is_the_least_step_over_within_reach_along_the_pass():
     assert np.all(lo[6:15] == 3.0) and np.all(lo[:6] == 8.0) and np.all(lo[15:] == 8.0)
 
 
+def test_a_narrow_station_lowers_the_correction_bound_only_within_reach(plane_ctx, monkeypatch):
+    """`next_passes` hands RH/LH the least ΔW_k within LOW_REACH·R of each station: one
+    station's step-over halved lowers the bound of its neighbours within reach, and
+    no other station's."""
+    import dataclasses
+
+    from sculptcam.toolpath import adjacent
+
+    uv = np.array([[0.0, 6.0], [24.0, 6.0]])
+    st = stations(plane_ctx, uv)
+    narrow = len(st) // 2
+    real_candidates, real_rh_lh = adjacent.candidates, adjacent.rh_lh
+
+    def narrowed(*args, **kw):
+        c = real_candidates(*args, **kw)
+        dW = c.dW.copy()
+        dW[narrow] *= 0.5
+        return dataclasses.replace(c, dW=dW)
+
+    seen = []
+
+    def spy(ctx, sec, lo, hi, m, normals_at):
+        seen.append((np.array(lo), np.array(hi), m))
+        return real_rh_lh(ctx, sec, lo, hi, m, normals_at)
+
+    monkeypatch.setattr(adjacent, "candidates", narrowed)
+    monkeypatch.setattr(adjacent, "rh_lh", spy)
+    assert adjacent.next_passes(plane_ctx, uv, +1)
+    ((lo, hi, m),) = seen
+    assert len(lo) == len(st) and m == narrow
+    x = plane_ctx.patch.points(st)[:, 0]
+    near = np.abs(x - x[narrow]) <= adjacent.LOW_REACH * 2.0 + 1e-9  # R = 2
+    assert np.all(lo[near] == hi[narrow])
+    assert np.all(lo[~near] == hi[~near]) and np.all(hi[~near] > 1.9 * hi[narrow])
+
+
 def _distance_to_passes(points: np.ndarray, passes: list[np.ndarray]) -> np.ndarray:
     """Smallest distance (mm) from each point (g, 2) to any pass polyline (k_i, 2)."""
     a = np.concatenate([p[:-1] for p in passes])
