@@ -5,7 +5,8 @@ candidates, right side, left side, edge passes, the written passes, rest passes,
 pass order; how many passes the sides' worker wrote meanwhile), seconds of the
 iso-planar plan (direction search, passes, rest passes), the metrics of both (as
 the paths stage writes them), each plan's normal-turn floor
-(`metrics.normal_turn_floor`) and their ratios, next to the paper's Table 1.
+(`metrics.normal_turn_floor`), the surface's strip-length floor
+(`metrics.strip_length_floor`) and their ratios, next to the paper's Table 1.
 Samples and A-maps are reused from ``--out`` when current (computed there
 otherwise; the A-map takes minutes).
 
@@ -55,7 +56,7 @@ def main(argv=None) -> int:
     from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
-    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios
+    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
     from sculptcam.toolpath.paths import ToolPaths
     from sculptcam.toolpath.plan import remember_pieces, written_pieces
     from sculptcam.toolpath.rest import rest_passes
@@ -99,6 +100,10 @@ def main(argv=None) -> int:
     if amap_key is not None:
         result["amap_key"] = amap_key
     result["samples"] = int(ctx.field.samples.m)
+    t0 = time.perf_counter()
+    # no plan with the rule's postures cuts the surface with scallop h in less
+    result["strip_length_floor_mm"] = strip_length_floor(ctx, job.tolerances.scallop)
+    result["strip_length_floor_seconds"] = round(time.perf_counter() - t0, 2)
     metrics = {}
     if args.strategy in ("amap", "both"):
         t = {}
@@ -182,6 +187,9 @@ def main(argv=None) -> int:
         # against this baseline where the lean is small (metrics.normal_turn_floor)
         result["ratio"]["amap_floor_over_isoplanar_pcr"] = (
             result["amap"]["normal_turn_floor_per_mm"] / metrics["isoplanar"]["avg_pcr_per_mm"]
+        )
+        result["ratio"]["length_floor_over_isoplanar"] = (
+            result["strip_length_floor_mm"] / metrics["isoplanar"]["path_length_mm"]
         )
     result["paper_table_1"] = PAPER
     json.dump(result, sys.stdout, indent=2, sort_keys=True)

@@ -394,3 +394,20 @@ def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strat
     for key in ("cc", "cl", "axes", "uv", "normals"):
         assert np.array_equal(getattr(serial, key), getattr(forked, key))
     assert serial.metrics() == forked.metrics()
+
+
+def test_strip_length_floor_on_a_plane_is_the_area_over_the_ball_end_step_over(
+    plane_ctx, plane_plans
+):
+    """Upright ball end (R = 2) on the 24 × 12 plane: the strip is 2√(2Rh − h²) in every
+    direction, so the floor is 288 mm² over it; the plane plans are no shorter."""
+    from sculptcam.toolpath.metrics import strip_length_floor
+
+    h = 0.05
+    w = 2 * np.sqrt(2 * 2.0 * h - h * h)
+    assert strip_length_floor(plane_ctx, h, cells=8, directions=12) == pytest.approx(
+        288.0 / w, rel=1e-6
+    )
+    floor = strip_length_floor(plane_ctx, plane_ctx.scallop, cells=8, directions=12)
+    for tp in plane_plans.values():
+        assert floor <= tp.metrics()["path_length_mm"] <= 1.2 * floor

@@ -19,7 +19,9 @@ the normal's turn rate |dn/ds|² = κ_max² cos²φ + κ_min² sin²φ ≥ min(�
 so no path over the same ground turns the surface normal more slowly than the
 floor. A tool axis that leans a few degrees from the normal by the §4.1 rule
 turns with it (to within the lean), so on ground where the rule's lean is small
-the floor bounds the average PCR of *any* plan from below.
+the floor bounds the average PCR of *any* plan from below. `strip_length_floor`
+is the like bound on the path length: the area over the widest strip the
+rule's postures allow at each point in any direction.
 """
 
 from __future__ import annotations
@@ -96,6 +98,38 @@ def normal_turn_floor(surface, uv: np.ndarray, cc: np.ndarray, offsets: np.ndarr
     k = np.minimum(np.abs(g.k_max), np.abs(g.k_min))
     total = float(dP.sum())
     return float((k * dP).sum()) / total if total > 0 else 0.0
+
+
+def strip_length_floor(ctx, scallop: float, cells: int = 50, directions: int = 36) -> float:
+    """The length no plan with the §4.1 postures can cut the surface in with scallop h, mm.
+
+    At the centres of ``cells`` × ``cells`` equal cells of the machining rectangle
+    (uv), the widest full strip w_left + w_right (`stripwidth.widths`, the rule's
+    planning posture, h = ``scallop``) over ``directions`` feed directions evenly in
+    the part X–Y plane; the floor is Σ cell area / widest strip (midpoint rule).
+    Passes that leave no scallop above h are at most one strip apart, so a plan's
+    length is at least the area over its widest strips (the boundary and the
+    fronts where passes meet only add to it).
+    """
+    from sculptcam.toolpath.posture import axes_at, tangent_from_beta
+    from sculptcam.toolpath.stripwidth import widths
+    from sculptcam.toolpath.surfwalk import cross, unit
+
+    (u0, u1), (v0, v1) = ctx.patch.bounds
+    du, dv = (u1 - u0) / cells, (v1 - v0) / cells
+    uu, vv = np.meshgrid(u0 + du * (np.arange(cells) + 0.5), v0 + dv * (np.arange(cells) + 0.5))
+    uv = np.column_stack([uu.ravel(), vv.ravel()])
+    g = ctx.patch.local(uv)
+    P, N = g["S"], g["n"]
+    area = np.linalg.norm(cross(g["Su"], g["Sv"]), axis=1) * du * dv
+    widest = np.zeros(len(uv))
+    for beta in 2 * np.pi * np.arange(directions) / directions:
+        f = tangent_from_beta(N, np.full(len(uv), beta))
+        axes = axes_at(ctx.field, P, f, normals=N)
+        kb = ctx.patch.normal_curvature(uv, unit(cross(N, f)))
+        left, right = widths(ctx.cutter, N, f, axes, kb, scallop, sides=(1, -1))
+        widest = np.maximum(widest, left + right)
+    return float(np.sum(area / widest))
 
 
 def ratios(a: dict, b: dict) -> dict:
