@@ -139,3 +139,10 @@ def test_compare_text_prints_each_plans_normal_turn_floor(tmp_path, capsys):
     assert row.split()[3:5] == [f"{f:.4f}" for f in floors]
     assert min(floors) > 0
     assert "amap floor / isoplanar average PCR" in text
+    line = next(x for x in text.splitlines() if x.startswith("length floor:"))
+    floor = float(line.split("less than ")[1].split(" mm")[0])
+    lengths = [
+        read_paths(out / n).metrics()["path_length_mm"]
+        for n in ("paths.json", "paths.isoplanar.json")
+    ]
+    assert 0 < floor <= min(lengths)

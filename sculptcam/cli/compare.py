@@ -41,15 +41,17 @@ def command(job_file, output, as_json, force, quiet):
     cutting moves: no path over that ground turns the surface normal more
     slowly) and the A-map plan's floor over the iso-planar average PCR, the
     best PCR ratio any plan over that ground could reach where the lean is
-    small. The plans are the paths stage's files (DIR/paths.json
-    for the job's strategy, DIR/paths.<other>.json for the other), reused when
-    current unless --force. --json prints {"amap": M, "isoplanar": M, "ratio": R}.
+    small; and the surface's length floor (`metrics.strip_length_floor`: the
+    area over the widest strip the postures allow at each point). The plans
+    are the paths stage's files (DIR/paths.json for the job's strategy,
+    DIR/paths.<other>.json for the other), reused when current unless --force.
+    --json prints {"amap": M, "isoplanar": M, "ratio": R}.
 
     Example: sculptcam compare samples/chair_seat/job.yaml --json
     """
     from sculptcam.job import load_job
     from sculptcam.sampling import job_surface
-    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios
+    from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
     from sculptcam.toolpath.stage import job_context, paths_for
 
     job = load_job(job_file)
@@ -94,6 +96,14 @@ def command(job_file, output, as_json, force, quiet):
             "PCR floor: no path over a plan's ground turns the surface normal more slowly; "
             f"amap floor / isoplanar average PCR = {floors['amap'] / iso:.3f}"
         )
+    if context is None:
+        context = job_context(job, output)
+    floor = strip_length_floor(context, job.tolerances.scallop)
+    length = result["isoplanar"]["path_length_mm"]
+    click.echo(
+        f"length floor: no plan with these postures leaves at most h in less than {floor:.1f} mm"
+        + (f" ({floor / length:.3f} of the isoplanar path)" if length > 0 else "")
+    )
 
 
 COMMAND = command
