@@ -27,16 +27,16 @@ remaining stations form runs of consecutive indices; each run is corrected
 *local* lower bound (ours, documented): at each station the least ΔW_k within
 `LOW_REACH` cutter radii along the pass, not the paper's ΔW_m over the whole
 pass (on the chair seat one narrow spot, the convex bump, throttled loops
-300 mm long: the local bound cut the A-map plan from 7 480 to 6 633 mm and
-its machining time by a quarter, PCR unchanged); points that would move backward along the feed are
-dropped, run ends next to the boundary are extended along the pass
-(normal-plane march, `_extend`) until the boundary or until ground another
-pass covers, and the result is relocated by the step-forward correction
-(`correct.step_forward`). Each run becomes a pass and a front for the next
-one; a side is finished when every station is done. (The extension used to be
-capped at 4R: a pass meeting an edge at a shallow angle needs ΔW / sin φ more
-each level, so the ends receded level by level and left a 40 × 80 mm corner of
-the chair seat uncut.)
+300 mm long: the local bound cut the A-map plan from 7 480 to 6 640 mm and
+its machining time from 30.4 to 26.5 min, PCR 0.0158 → 0.0153); points that
+would move backward along the feed are dropped, run ends next to the
+boundary are extended along the pass (normal-plane march, `_extend`) until
+the boundary or until ground another pass covers, and the result is
+relocated by the step-forward correction (`correct.step_forward`). Each run
+becomes a pass and a front for the next one; a side is finished when every
+station is done. (The extension used to be capped at 4R: a pass meeting an
+edge at a shallow angle needs ΔW / sin φ more each level, so the ends receded
+level by level and left a 40 × 80 mm corner of the chair seat uncut.)
 
 Edge passes (`edge_passes`, both strategies): passes that meet an edge
 obliquely leave the ground between their ends on that edge uncut (wedges at
@@ -329,9 +329,9 @@ def next_passes(
         pool = np.flatnonzero(~clipped) if np.any(~clipped) else np.arange(b - a)
         m = int(pool[np.argmin(hi[pool])])
         # the corrections' lower bound: the least step-over within LOW_REACH cutter
-        # radii along the pass (the paper's ΔW_m over the whole run, documented)
-        # (stations clipped at the boundary do not lower their neighbours' bound, as m
-        # is not taken among them)
+        # radii along the pass, where the paper takes ΔW_m over the whole run (see the
+        # module docstring); stations clipped at the boundary do not lower their
+        # neighbours' bound, as m is not taken among them
         near = local_minimum(
             cand.points[a:b], np.where(clipped, np.inf, hi), LOW_REACH * ctx.cutter.radius
         )

@@ -129,7 +129,8 @@ def strip_length_floor(ctx, scallop: float, cells: int = 50, directions: int = 3
         kb = ctx.patch.normal_curvature(uv, unit(cross(N, f)))
         left, right = widths(ctx.cutter, N, f, axes, kb, scallop, sides=(1, -1))
         widest = np.maximum(widest, left + right)
-    return float(np.sum(area / widest))
+    with np.errstate(divide="ignore"):  # no strip anywhere: no plan at all (inf)
+        return float(np.sum(area / widest))
 
 
 def ratios(a: dict, b: dict) -> dict:
