@@ -8,15 +8,18 @@ point-vector method (`verify.simulate`: blades along the normals over the
 machining rectangle, at most `MAX_BLADES`, the `REFINE` highest maxima looked
 at again at `verify.simulate.grid_spacing` as `verify` does; poses sub-stepped
 to h/10; the tool moved straight between written points in the part frame,
-links not cut). Blades left more than `THRESHOLD` · h are
-grouped into islands (8-connected on the grid); each island gets one pass, a
-straight line in (u, v) through its centre along its longest extent (or along
-the nearest written pass, for an island of one or two blades), reaching
-`MARGIN` mm beyond its ends (along the edge, on it, for an island on an edge of
-the rectangle), relocated by the step-forward rule and written
-like every pass (`plan.finish_pass`, `plan.split_at_breaks`). This is repeated
-up to `ROUNDS` times; islands a rest pass could not clear stay for the
-verification to report.
+links not cut). Blades left more than `THRESHOLD` · h are grouped into
+islands (8-connected on the grid); islands that lie in a row (`chains`:
+within `JOIN` · R of each other and all within `STRAIGHT` · R of one straight
+line, e.g. a scallop ridge between two passes that reads just above the
+threshold in pieces; a bent row in straight runs) are cut together. Each
+island or row gets one pass, a straight line in (u, v) through its centre
+along its longest extent (or along the nearest written pass, for an island of
+one or two blades), reaching `MARGIN` mm beyond its ends (along the edge, on
+it, for an island on an edge of the rectangle), relocated by the step-forward
+rule and written like every pass (`plan.finish_pass`, `plan.split_at_breaks`).
+This is repeated up to `ROUNDS` times; islands a rest pass could not clear
+stay for the verification to report.
 """
 
 from __future__ import annotations
@@ -43,6 +46,10 @@ REFINE = 256
 #: of the chair seat's iso-planar plan that read 0.06 on the coarse grid)
 REFINE_ABOVE = 0.5
 MAX_PATCH = 41
+#: islands within this many cutter radii of each other may share a rest pass ...
+JOIN = 1.0
+#: ... when all their blades lie within this many cutter radii of one straight line
+STRAIGHT = 0.25
 
 
 def job_scallop(ctx: PlanContext) -> float:
@@ -99,6 +106,7 @@ class Cut:
 
         self.ctx, self.h = ctx, h
         self.uv, pts, nrm, self.spacing = _grid(ctx, h)
+        self.points = pts
         self.blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=self.spacing)
         self.coarse = np.full(self.uv.shape[:2], self.blades.above)
         self.tips, self.axes = np.zeros((0, 3)), np.zeros((0, 3))
@@ -258,6 +266,57 @@ def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
     return None
 
 
+def chains(points: list[np.ndarray], join: float, straight: float) -> list[list[int]]:
+    """Groups of islands (indices into ``points``, each (k_i, 3) mm) one straight pass
+    can cut together: the connected components of "some blade of one within ``join``
+    of some blade of the other", kept whole when every blade lies within ``straight``
+    of the component's principal line, else cut into runs that do, in order along
+    that line (each next island within ``join`` of one already in the run)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    if n == 0:
+        return []
+    owner = np.concatenate([np.full(len(p), i) for i, p in enumerate(points)])
+    allp = np.concatenate(points)
+    pairs = cKDTree(allp).query_pairs(join, output_type="ndarray")
+    a, b = owner[pairs[:, 0]], owner[pairs[:, 1]]
+    keep = a != b
+    graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    linked = {(int(min(x, y)), int(max(x, y))) for x, y in zip(a[keep], b[keep], strict=True)}
+
+    def spread(members):
+        """Largest distance of the members' blades from their principal line, mm."""
+        q = allp[np.isin(owner, members)]
+        d = q - q.mean(axis=0)
+        axis = np.linalg.svd(d, full_matrices=False)[2][0]
+        return float(np.linalg.norm(d - np.outer(d @ axis, axis), axis=1).max()), axis
+
+    groups = []
+    for c in range(int(comp.max()) + 1):
+        members = [int(i) for i in np.flatnonzero(comp == c)]
+        if len(members) == 1 or spread(members)[0] <= straight:
+            groups.append(members)
+            continue
+        # a bent row: straight runs of it, in order along its principal line
+        axis = spread(members)[1]
+        centres = np.array([points[i].mean(axis=0) for i in members])
+        run = []
+        for i in [members[k] for k in np.argsort(centres @ axis, kind="stable")]:
+            if run and (
+                not any((min(i, j), max(i, j)) in linked for j in run)
+                or spread(run + [i])[0] > straight
+            ):
+                groups.append(run)
+                run = []
+            run.append(i)
+        groups.append(run)
+    return sorted(sorted(g) for g in groups)
+
+
 def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[list[dict], dict]:
     """Written rest passes for the islands ``passes`` (written, `plan.finish_pass`) leave.
 
@@ -279,7 +338,18 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
         )
         if n == 0:
             break
-        lines = [island_pass(ctx, uv[labels == k], passes + out) for k in range(1, n + 1)]
+        R = ctx.cutter.radius
+        flat = labels.ravel()
+        order = np.argsort(flat, kind="stable")
+        starts = np.searchsorted(flat[order], np.arange(1, n + 2))
+        cells = [order[starts[k] : starts[k + 1]] for k in range(n)]  # island k + 1's cells
+        pts = cut.points.reshape(-1, 3)
+        groups = chains([pts[c] for c in cells], JOIN * R, STRAIGHT * R)
+        uvf = uv.reshape(-1, 2)
+        lines = [
+            island_pass(ctx, uvf[np.concatenate([cells[k] for k in g])], passes + out)
+            for g in groups
+        ]
         lines = [line for line in lines if line is not None and len(line) >= 2]
         new = written_pieces(ctx, lines)
         if not new:
