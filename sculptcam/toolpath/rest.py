@@ -10,9 +10,10 @@ at again at `verify.simulate.grid_spacing` as `verify` does; poses sub-stepped
 to h/10; the tool moved straight between written points in the part frame,
 links not cut). Blades left more than `THRESHOLD` · h are grouped into
 islands (8-connected on the grid); islands that lie in a row (`chains`:
-within `JOIN` · R of each other and all within `STRAIGHT` · R of one straight
-line, e.g. a scallop ridge between two passes that reads just above the
-threshold in pieces; a bent row in straight runs) are cut together. Each
+within `JOIN` · R of each other, all within `STRAIGHT` · R of one straight
+line, and that line within `ALIGN` degrees of the nearest written pass: a
+scallop ridge between two passes that reads just above the threshold in
+pieces; a bent row in straight runs) are cut together. Each
 island or row gets one pass, a straight line in (u, v) through its centre
 along its longest extent (or along the nearest written pass, for an island of
 one or two blades), reaching `MARGIN` mm beyond its ends (along the edge, on
@@ -50,6 +51,10 @@ MAX_PATCH = 41
 JOIN = 1.0
 #: ... when all their blades lie within this many cutter radii of one straight line
 STRAIGHT = 0.25
+#: ... and that line is within this many degrees of the nearest written pass at each
+#: (a row along the passes is a scallop ridge between two of them; a row across them
+#: is spots on several ridges, cut one by one along the passes)
+ALIGN = 20.0
 
 
 def job_scallop(ctx: PlanContext) -> float:
@@ -266,12 +271,41 @@ def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
     return None
 
 
-def chains(points: list[np.ndarray], join: float, straight: float) -> list[list[int]]:
+def _pass_directions(points: np.ndarray, passes) -> list[np.ndarray]:
+    """Unit tangent (3,) of the nearest written pass's nearest move at each point (k, 3)."""
+    from scipy.spatial import cKDTree
+
+    mids, tangents = [], []
+    for p in passes:
+        cc = np.asarray(p["cc"], dtype=float)
+        if len(cc) >= 2:
+            d = np.diff(cc, axis=0)
+            n = np.linalg.norm(d, axis=1)
+            ok = n > 1e-12
+            mids.append(0.5 * (cc[1:] + cc[:-1])[ok])
+            tangents.append(d[ok] / n[ok, None])
+    if not mids:
+        return [np.array([1.0, 0.0, 0.0]) for _ in points]
+    _, k = cKDTree(np.concatenate(mids)).query(points)
+    t = np.concatenate(tangents)[k]
+    return list(t)
+
+
+def chains(
+    points: list[np.ndarray],
+    join: float,
+    straight: float,
+    along: list[np.ndarray] | None = None,
+    align_deg: float = 90.0,
+) -> list[list[int]]:
     """Groups of islands (indices into ``points``, each (k_i, 3) mm) one straight pass
     can cut together: the connected components of "some blade of one within ``join``
     of some blade of the other", kept whole when every blade lies within ``straight``
     of the component's principal line, else cut into runs that do, in order along
-    that line (each next island within ``join`` of one already in the run)."""
+    that line (each next island within ``join`` of one already in the run). With
+    ``along`` (a unit direction per island, e.g. the nearest written pass's), a
+    group whose line is more than ``align_deg`` from any member's direction is
+    split back into single islands."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -314,6 +348,17 @@ def chains(points: list[np.ndarray], join: float, straight: float) -> list[list[
                 run = []
             run.append(i)
         groups.append(run)
+    if along is not None:
+        cos_max = np.cos(np.radians(align_deg))
+        kept = []
+        for g in groups:
+            if len(g) > 1:
+                axis = spread(g)[1]
+                if min(abs(float(axis @ along[i])) for i in g) < cos_max:
+                    kept.extend([i] for i in g)
+                    continue
+            kept.append(g)
+        groups = kept
     return sorted(sorted(g) for g in groups)
 
 
@@ -344,7 +389,9 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
         starts = np.searchsorted(flat[order], np.arange(1, n + 2))
         cells = [order[starts[k] : starts[k + 1]] for k in range(n)]  # island k + 1's cells
         pts = cut.points.reshape(-1, 3)
-        groups = chains([pts[c] for c in cells], JOIN * R, STRAIGHT * R)
+        islands = [pts[c] for c in cells]
+        along = _pass_directions(np.array([q.mean(axis=0) for q in islands]), passes + out)
+        groups = chains(islands, JOIN * R, STRAIGHT * R, along, ALIGN)
         uvf = uv.reshape(-1, 2)
         lines = [
             island_pass(ctx, uvf[np.concatenate([cells[k] for k in g])], passes + out)
