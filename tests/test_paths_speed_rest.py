@@ -53,3 +53,32 @@ def test_remembered_fine_patches_refine_as_fresh_ones():
         assert k * k == len(known[c][0])
         assert np.array_equal(alone["S"], known[c][0]) and np.array_equal(alone["n"], known[c][1])
     assert len(known) > 1
+
+
+def test_remembered_fine_heights_cut_with_new_poses_only_match_fresh_ones():
+    """Rounds append poses; cells refined before are cut with the new poses only and
+    their minimum taken: the refined heights equal a fresh refinement, bit for bit."""
+    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+    h = 0.05
+    cut = Cut(ctx, h)
+    uv = cut.uv
+    nu, nv = uv.shape[:2]
+    rng = np.random.default_rng(67)
+    g = ctx.patch.local(uv[nu // 4 : 3 * nu // 4, nv // 4 : 3 * nv // 4].reshape(-1, 2))
+    fine = sim.grid_spacing(ctx.cutter, h)
+    known, heights = {}, {}
+    tips, axes = np.zeros((0, 3)), np.zeros((0, 3))
+    base = rng.uniform(0.0, 1.2 * h, size=(nu, nv))
+    reused = 0
+    for _ in range(4):
+        pick = rng.choice(len(g["S"]), size=150, replace=False)
+        tips = np.vstack([tips, g["S"][pick] + rng.uniform(-0.02, 0.08, (150, 1)) * g["n"][pick]])
+        axes = np.vstack([axes, g["n"][pick]])
+        height = np.minimum(base, rng.uniform(0.3 * h, 1.5 * h, size=(nu, nv)))
+        before = {c: n for c, (_, n) in heights.items()}
+        got = _refined_maxima(ctx, uv, height, tips, axes, fine, h, known, heights)
+        want = _refined_maxima(ctx, uv, height, tips, axes, fine, h)
+        assert got.view(np.int64).tobytes() == want.view(np.int64).tobytes()
+        assert (got != height).any()
+        reused += sum(1 for c in before if before[c] < len(tips) and heights[c][1] == len(tips))
+    assert reused > 0  # some cells were cut with new poses only

@@ -143,30 +143,3 @@ def test_chains_partition_the_islands_into_straight_linked_runs():
                     if j != i
                 )
                 assert gap <= join
-
-
-def test_a_row_across_the_passes_is_cut_island_by_island():
-    """With the nearest passes' directions: a row along them shares a pass (a scallop
-    ridge); the same row with the passes running across it does not."""
-    rng = np.random.default_rng(9)
-    row = [_blob([2.5 * i, 0.0, 0.0], rng) for i in range(6)]
-    along_x = [np.array([1.0, 0.0, 0.0])] * 6
-    across = [np.array([0.0, 1.0, 0.0])] * 6
-    assert rest.chains(row, 6.0, 1.5, along_x, 20.0) == [list(range(6))]
-    assert rest.chains(row, 6.0, 1.5, across, 20.0) == [[i] for i in range(6)]
-    tilted = [np.array([np.cos(np.radians(25)), np.sin(np.radians(25)), 0.0])] * 6
-    assert rest.chains(row, 6.0, 1.5, tilted, 20.0) == [[i] for i in range(6)]
-    assert rest.chains(row, 6.0, 1.5, tilted, 30.0) == [list(range(6))]
-
-
-def test_pass_directions_are_the_nearest_moves_tangents():
-    passes = [
-        {"cc": [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [20.0, 0.0, 0.0]]},
-        {"cc": [[50.0, 0.0, 0.0], [50.0, 0.0, 0.0], [50.0, 10.0, 0.0]]},  # a repeated point
-        {"cc": [[90.0, 90.0, 0.0]]},  # one point: no move
-    ]
-    t = rest._pass_directions(
-        np.array([[5.0, 1.0, 0.0], [49.0, 6.0, 0.0], [88.0, 88.0, 0.0]]), passes
-    )
-    assert np.allclose(t[0], [1, 0, 0]) and np.allclose(t[1], [0, 1, 0])
-    assert np.allclose(t[2], [0, 1, 0])  # the nearest move is the second pass's

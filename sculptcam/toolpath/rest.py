@@ -10,10 +10,9 @@ at again at `verify.simulate.grid_spacing` as `verify` does; poses sub-stepped
 to h/10; the tool moved straight between written points in the part frame,
 links not cut). Blades left more than `THRESHOLD` · h are grouped into
 islands (8-connected on the grid); islands that lie in a row (`chains`:
-within `JOIN` · R of each other, all within `STRAIGHT` · R of one straight
-line, and that line within `ALIGN` degrees of the nearest written pass: a
-scallop ridge between two passes that reads just above the threshold in
-pieces; a bent row in straight runs) are cut together. Each
+within `JOIN` · R of each other and all within `STRAIGHT` · R of one straight
+line, e.g. a scallop ridge between two passes that reads just above the
+threshold in pieces; a bent row in straight runs) are cut together. Each
 island or row gets one pass, a straight line in (u, v) through its centre
 along its longest extent (or along the nearest written pass, for an island of
 one or two blades), reaching `MARGIN` mm beyond its ends (along the edge, on
@@ -40,9 +39,12 @@ MARGIN = 1.0
 ROUNDS = 3
 #: most blades of the simulation grid
 MAX_BLADES = 150_000
-#: the coarse grid's highest local maxima looked at again on fine blades, and the
-#: most fine blades along a patch's side
-REFINE = 256
+#: the coarse grid's highest local maxima looked at again on fine blades (1024: every
+#: maximum above REFINE_ABOVE · h on the chair seat's plans, 571 on the iso-planar
+#: one; 256 left a 0.1126 mm cusp at (10, 130.6) whose neighbouring maxima, 0.06 mm
+#: on the coarse blades, ranked below the cut), and the most fine blades along a
+#: patch's side
+REFINE = 1024
 #: only maxima above this fraction of h are refined (0.7 missed a 0.12 mm cusp
 #: of the chair seat's iso-planar plan that read 0.06 on the coarse grid)
 REFINE_ABOVE = 0.5
@@ -51,10 +53,6 @@ MAX_PATCH = 41
 JOIN = 1.0
 #: ... when all their blades lie within this many cutter radii of one straight line
 STRAIGHT = 0.25
-#: ... and that line is within this many degrees of the nearest written pass at each
-#: (a row along the passes is a scallop ridge between two of them; a row across them
-#: is spots on several ridges, cut one by one along the passes)
-ALIGN = 20.0
 
 
 def job_scallop(ctx: PlanContext) -> float:
@@ -117,6 +115,9 @@ class Cut:
         self.tips, self.axes = np.zeros((0, 3)), np.zeros((0, 3))
         # the refined cells' fine surface points and normals, by cell (the same each round)
         self.patches: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # their fine heights and how many of the poses they were cut with (a minimum
+        # over poses: a later round cuts them with the new poses only)
+        self.fine_cut: dict[int, tuple[np.ndarray, int]] = {}
 
     def add(self, passes: list[dict]) -> None:
         from sculptcam.verify import simulate as sim
@@ -135,7 +136,15 @@ class Cut:
         if not len(self.tips) or self.spacing <= fine * (1 + 1e-9):
             return self.coarse
         return _refined_maxima(
-            self.ctx, self.uv, self.coarse, self.tips, self.axes, fine, self.h, self.patches
+            self.ctx,
+            self.uv,
+            self.coarse,
+            self.tips,
+            self.axes,
+            fine,
+            self.h,
+            self.patches,
+            self.fine_cut,
         )
 
 
@@ -147,7 +156,7 @@ def remaining_height(ctx: PlanContext, passes: list[dict], h: float):
     return cut.uv, cut.height(), cut.coarse
 
 
-def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None):
+def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None, cut=None):
     """``height`` with its `REFINE` highest local maxima replaced by the highest fine
     blade (``fine`` mm apart) over ±1 cell around each.
 
@@ -155,6 +164,12 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None):
         index → (S, n)), read and extended here: a cell's patch depends only on the
         grid, and the surface is evaluated point by point, so a remembered patch is
         the one evaluated again, to the bit (the rounds refine mostly the same cells).
+    cut : dict or None, the fine heights of cells refined before and how many of
+        ``tips`` (a prefix: poses are only ever appended) they were cut with (cell →
+        (heights, count)), read and extended here. A blade's height is its stock
+        top lowered to the least entry over the poses, each pose's entry computed
+        alone, so cutting remembered blades with the new poses only and taking the
+        minimum is the fresh height to the bit.
     """
     from scipy.ndimage import maximum_filter
 
@@ -186,14 +201,31 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None):
         at = np.cumsum([len(p) for p in patches])[:-1]
         for c, S, n in zip(new, np.split(g["S"], at), np.split(g["n"], at), strict=True):
             known[c] = (S, n)
-    sizes = [len(known[int(c)][0]) for c in idx]
-    S = np.concatenate([known[int(c)][0] for c in idx])
-    n = np.concatenate([known[int(c)][1] for c in idx])
-    blades = sim.blade_grid(S, n, 0.5, 5.0 * h, spacing=fine)
-    fine_h = sim.simulate(ctx.cutter, blades, tips, axes)
+    cut = {} if cut is None else cut
+    count = len(tips)
+
+    def cut_cells(cells, first):
+        """Fine heights of ``cells`` cut with poses ``first:``, one array per cell."""
+        sizes = [len(known[c][0]) for c in cells]
+        S = np.concatenate([known[c][0] for c in cells])
+        n = np.concatenate([known[c][1] for c in cells])
+        blades = sim.blade_grid(S, n, 0.5, 5.0 * h, spacing=fine)
+        fine_h = sim.simulate(ctx.cutter, blades, tips[first:], axes[first:])
+        return np.split(fine_h, np.cumsum(sizes)[:-1])
+
+    cells = [int(c) for c in idx]
+    fresh = [c for c in cells if c not in cut]
+    if fresh:
+        for c, part in zip(fresh, cut_cells(fresh, 0), strict=True):
+            cut[c] = (part, count)
+    # remembered cells, grouped by how many poses they have seen, cut with the rest
+    for first in sorted({cut[c][1] for c in cells if cut[c][1] < count}):
+        older = [c for c in cells if cut[c][1] == first]
+        for c, part in zip(older, cut_cells(older, first), strict=True):
+            cut[c] = (np.minimum(cut[c][0], part), count)
     out = height.copy()
-    for c, part in zip(idx, np.split(fine_h, np.cumsum(sizes)[:-1]), strict=True):
-        out.flat[c] = max(out.flat[c], float(part.max()))
+    for c in cells:
+        out.flat[c] = max(out.flat[c], float(cut[c][0].max()))
     return out
 
 
@@ -271,41 +303,12 @@ def _edge_of(ctx: PlanContext, uv_island: np.ndarray):
     return None
 
 
-def _pass_directions(points: np.ndarray, passes) -> list[np.ndarray]:
-    """Unit tangent (3,) of the nearest written pass's nearest move at each point (k, 3)."""
-    from scipy.spatial import cKDTree
-
-    mids, tangents = [], []
-    for p in passes:
-        cc = np.asarray(p["cc"], dtype=float)
-        if len(cc) >= 2:
-            d = np.diff(cc, axis=0)
-            n = np.linalg.norm(d, axis=1)
-            ok = n > 1e-12
-            mids.append(0.5 * (cc[1:] + cc[:-1])[ok])
-            tangents.append(d[ok] / n[ok, None])
-    if not mids:
-        return [np.array([1.0, 0.0, 0.0]) for _ in points]
-    _, k = cKDTree(np.concatenate(mids)).query(points)
-    t = np.concatenate(tangents)[k]
-    return list(t)
-
-
-def chains(
-    points: list[np.ndarray],
-    join: float,
-    straight: float,
-    along: list[np.ndarray] | None = None,
-    align_deg: float = 90.0,
-) -> list[list[int]]:
+def chains(points: list[np.ndarray], join: float, straight: float) -> list[list[int]]:
     """Groups of islands (indices into ``points``, each (k_i, 3) mm) one straight pass
     can cut together: the connected components of "some blade of one within ``join``
     of some blade of the other", kept whole when every blade lies within ``straight``
     of the component's principal line, else cut into runs that do, in order along
-    that line (each next island within ``join`` of one already in the run). With
-    ``along`` (a unit direction per island, e.g. the nearest written pass's), a
-    group whose line is more than ``align_deg`` from any member's direction is
-    split back into single islands."""
+    that line (each next island within ``join`` of one already in the run)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -348,17 +351,6 @@ def chains(
                 run = []
             run.append(i)
         groups.append(run)
-    if along is not None:
-        cos_max = np.cos(np.radians(align_deg))
-        kept = []
-        for g in groups:
-            if len(g) > 1:
-                axis = spread(g)[1]
-                if min(abs(float(axis @ along[i])) for i in g) < cos_max:
-                    kept.extend([i] for i in g)
-                    continue
-            kept.append(g)
-        groups = kept
     return sorted(sorted(g) for g in groups)
 
 
@@ -389,9 +381,7 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
         starts = np.searchsorted(flat[order], np.arange(1, n + 2))
         cells = [order[starts[k] : starts[k + 1]] for k in range(n)]  # island k + 1's cells
         pts = cut.points.reshape(-1, 3)
-        islands = [pts[c] for c in cells]
-        along = _pass_directions(np.array([q.mean(axis=0) for q in islands]), passes + out)
-        groups = chains(islands, JOIN * R, STRAIGHT * R, along, ALIGN)
+        groups = chains([pts[c] for c in cells], JOIN * R, STRAIGHT * R)
         uvf = uv.reshape(-1, 2)
         lines = [
             island_pass(ctx, uvf[np.concatenate([cells[k] for k in g])], passes + out)
