@@ -80,22 +80,21 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     job = load_job(args.job)
+    surface = job_surface(job)
     t0 = time.perf_counter()
     amap_key = None
     if args.any_amap:
         from sculptcam.amap.amap import load_amap
         from sculptcam.amap.stage import require_accessible
         from sculptcam.pipeline import samples_for
-        from sculptcam.sampling import job_surface
 
         samples, _ = samples_for(job, args.out)
         amap = load_amap(Path(args.out) / "amap.npz")
         require_accessible(amap, samples)
         amap_key = amap.meta.get("key")
-        ctx = stage.make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+        ctx = stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
     else:
         ctx = stage.job_context(job, args.out)
-    surface = job_surface(job)
     result = {"job": args.job, "context_seconds": round(time.perf_counter() - t0, 2)}
     if amap_key is not None:
         result["amap_key"] = amap_key

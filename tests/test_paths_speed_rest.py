@@ -9,16 +9,25 @@ from sculptcam.geometry.cutter import Cutter
 from sculptcam.toolpath.rest import REFINE, REFINE_ABOVE, Cut, _refined_maxima
 from sculptcam.verify import simulate as sim
 
+H = 0.05
+
+
+def _saddle_grid(lo: float, hi: float):
+    """The rest step's blade grid on a small saddle, and the surface over the middle
+    of it (fractions [lo, hi) of each side), where the test poses go."""
+    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), H, H)
+    uv = Cut(ctx, H).uv
+    nu, nv = uv.shape[:2]
+    middle = uv[int(lo * nu) : int(hi * nu), int(lo * nv) : int(hi * nv)]
+    return ctx, uv, ctx.patch.local(middle.reshape(-1, 2))
+
 
 def test_remembered_fine_patches_refine_as_fresh_ones():
-    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
-    h = 0.05
-    cut = Cut(ctx, h)
-    uv = cut.uv
+    h = H
+    ctx, uv, g = _saddle_grid(1 / 3, 2 / 3)
     nu, nv = uv.shape[:2]
     rng = np.random.default_rng(61)
     # poses over the middle of the rectangle, tool along the normal, a little above
-    g = ctx.patch.local(uv[nu // 3 : 2 * nu // 3, nv // 3 : 2 * nv // 3].reshape(-1, 2))
     pick = rng.choice(len(g["S"]), size=400, replace=False)
     tips = g["S"][pick] + rng.uniform(-0.02, 0.08, size=(400, 1)) * g["n"][pick]
     axes = g["n"][pick]
@@ -58,13 +67,10 @@ def test_remembered_fine_patches_refine_as_fresh_ones():
 def test_remembered_fine_heights_cut_with_new_poses_only_match_fresh_ones():
     """Rounds append poses; cells refined before are cut with the new poses only and
     their minimum taken: the refined heights equal a fresh refinement, bit for bit."""
-    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
-    h = 0.05
-    cut = Cut(ctx, h)
-    uv = cut.uv
+    h = H
+    ctx, uv, g = _saddle_grid(1 / 4, 3 / 4)
     nu, nv = uv.shape[:2]
     rng = np.random.default_rng(67)
-    g = ctx.patch.local(uv[nu // 4 : 3 * nu // 4, nv // 4 : 3 * nv // 4].reshape(-1, 2))
     fine = sim.grid_spacing(ctx.cutter, h)
     known, heights = {}, {}
     tips, axes = np.zeros((0, 3)), np.zeros((0, 3))

@@ -55,6 +55,7 @@ def command(job_file, output, as_json, force, quiet):
     from sculptcam.toolpath.stage import job_context, paths_for
 
     job = load_job(job_file)
+    surface = job_surface(job)
     progress = Progress(quiet)
     context = None
     result = {}
@@ -72,7 +73,7 @@ def command(job_file, output, as_json, force, quiet):
         progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
         result[strategy] = {k: tp.metrics()[k] for k in KEYS}
         if not as_json:
-            floors[strategy] = normal_turn_floor(job_surface(job), tp.uv, tp.cc, tp.offsets)
+            floors[strategy] = normal_turn_floor(surface, tp.uv, tp.cc, tp.offsets)
     result["ratio"] = ratios(result["amap"], result["isoplanar"])
     if as_json:
         echo_json(result)

@@ -86,10 +86,10 @@ def normal_turn_floor(surface, uv: np.ndarray, cc: np.ndarray, offsets: np.ndarr
     from sculptcam.geometry.frames import local_geometry
 
     offsets = np.asarray(offsets, dtype=int)
-    moves = np.concatenate(
-        [np.arange(a, b - 1) for a, b in zip(offsets[:-1], offsets[1:], strict=True) if b - a >= 2]
-        or [np.empty(0, dtype=int)]
-    )
+    # moves i → i + 1 within a pass: every point but the last of each pass
+    within = np.ones(max(int(offsets[-1]), 0), dtype=bool)
+    within[offsets[1:][offsets[1:] > offsets[:-1]] - 1] = False  # (empty passes: none)
+    moves = np.flatnonzero(within)
     if moves.size == 0:
         return 0.0
     dP = np.linalg.norm(cc[moves + 1] - cc[moves], axis=1)

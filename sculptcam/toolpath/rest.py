@@ -335,11 +335,14 @@ def chains(points: list[np.ndarray], join: float, straight: float) -> list[list[
     groups = []
     for c in range(int(comp.max()) + 1):
         members = [int(i) for i in np.flatnonzero(comp == c)]
-        if len(members) == 1 or spread(members)[0] <= straight:
+        if len(members) == 1:
+            groups.append(members)
+            continue
+        width, axis = spread(members)
+        if width <= straight:
             groups.append(members)
             continue
         # a bent row: straight runs of it, in order along its principal line
-        axis = spread(members)[1]
         centres = np.array([points[i].mean(axis=0) for i in members])
         run = []
         for i in [members[k] for k in np.argsort(centres @ axis, kind="stable")]:
@@ -376,10 +379,8 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
         if n == 0:
             break
         R = ctx.cutter.radius
-        flat = labels.ravel()
-        order = np.argsort(flat, kind="stable")
-        starts = np.searchsorted(flat[order], np.arange(1, n + 2))
-        cells = [order[starts[k] : starts[k + 1]] for k in range(n)]  # island k + 1's cells
+        where = ndimage.value_indices(labels, ignore_value=0)  # row-major, as labels == k
+        cells = [np.ravel_multi_index(where[k], labels.shape) for k in range(1, n + 1)]
         pts = cut.points.reshape(-1, 3)
         groups = chains([pts[c] for c in cells], JOIN * R, STRAIGHT * R)
         uvf = uv.reshape(-1, 2)
