@@ -1,12 +1,13 @@
 """Benchmark: the paths stage on the chair seat (A-map method and iso-planar baseline).
 
 Prints JSON: seconds per part of the A-map plan (initial path with its start
-candidates, right side, left side, edge passes, the written passes, rest passes,
-pass order; how many passes the sides' worker wrote meanwhile), seconds of the
-iso-planar plan (direction search, passes, rest passes), the metrics of both (as
-the paths stage writes them), each plan's normal-turn floor
-(`metrics.normal_turn_floor`), the surface's strip-length floor
-(`metrics.strip_length_floor`) and their ratios, next to the paper's Table 1.
+candidates, right side, left side, edge passes, the written passes, trimming
+their ends, rest passes, pass order; how many passes the sides' worker wrote
+meanwhile), seconds of the iso-planar plan (direction search, passes, trimming,
+rest passes), the metrics of both (as the paths stage writes them), each
+plan's normal-turn floor (`metrics.normal_turn_floor`), the surface's
+strip-length floor (`metrics.strip_length_floor`) and their ratios, next to the
+paper's Table 1.
 Samples and A-maps are reused from ``--out`` when current (computed there
 otherwise; the A-map takes minutes).
 
@@ -61,6 +62,7 @@ def main(argv=None) -> int:
     from sculptcam.toolpath.plan import remember_pieces, written_pieces
     from sculptcam.toolpath.rest import rest_passes
     from sculptcam.toolpath.stage import nearest_end_order
+    from sculptcam.toolpath.trim import trim_passes
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
@@ -135,11 +137,14 @@ def main(argv=None) -> int:
         written = written_pieces(ctx, ordered)
         t["finish_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
+        written, index, trim_info = trim_passes(ctx, written, fixed=(len(left),))
+        t["trim_seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         rest, rest_info = rest_passes(ctx, written)
         t["rest_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         passes, order = nearest_end_order(written + rest)
-        tp = ToolPaths.from_passes(passes, "amap", order.index(len(left)))
+        tp = ToolPaths.from_passes(passes, "amap", order.index(index[len(left)]))
         t["order_seconds"] = time.perf_counter() - t0
         t["total_seconds"] = sum(t.values())
         t["total_cpu_seconds"] = _cpu() - cpu0
@@ -150,6 +155,7 @@ def main(argv=None) -> int:
             "start_candidates": info["candidates"],
             "edge_passes": len(edges),
             "written_ahead": ahead,
+            "trim": trim_info,
             "rest_passes": rest_info["rest_passes"],
             "rest_rounds": rest_info["rounds"],
             "metrics": metrics["amap"],
@@ -164,6 +170,9 @@ def main(argv=None) -> int:
         written = written_pieces(ctx, uvs)
         t_pass = time.perf_counter() - t0
         t0 = time.perf_counter()
+        written, _, trim_info = trim_passes(ctx, written)
+        t_trim = time.perf_counter() - t0
+        t0 = time.perf_counter()
         rest, rest_info = rest_passes(ctx, written)
         t_rest = time.perf_counter() - t0
         passes, _ = nearest_end_order(written + rest)
@@ -172,10 +181,12 @@ def main(argv=None) -> int:
         result["isoplanar"] = {
             "direction_seconds": round(t_dir, 2),
             "passes_seconds": round(t_pass, 2),
+            "trim_seconds": round(t_trim, 2),
             "rest_seconds": round(t_rest, 2),
-            "total_seconds": round(t_dir + t_pass + t_rest, 2),
+            "total_seconds": round(t_dir + t_pass + t_trim + t_rest, 2),
             "beta_deg": info["beta_deg"],
             "edge_passes": info["edge_passes"],
+            "trim": trim_info,
             "rest_passes": rest_info["rest_passes"],
             "metrics": metrics["isoplanar"],
             "normal_turn_floor_per_mm": normal_turn_floor(surface, tp.uv, tp.cc, tp.offsets),

@@ -59,9 +59,8 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.post.clearance,
         job.tolerances.inward,
     )
-    paths = digest(
-        "paths/5", amap, asdict(job.tolerances), job.strategy
-    )  # 3: tilt-vector blend, λ > 0
+    # paths/6: pass ends that other passes cut already are trimmed (toolpath.trim)
+    paths = digest("paths/6", amap, asdict(job.tolerances), job.strategy)
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}
 

@@ -7,8 +7,9 @@ Strategies:
   `correct`), until the domain is covered.
 - ``isoplanar`` — the baseline of ref. [25] (`isoplanar`).
 
-Both then get rest passes where the written passes' simulated cut leaves more
-than 0.9 h (`rest.rest_passes`).
+Both then have the pass ends that other passes cut already trimmed off
+(`trim.trim_passes`), and get rest passes where the written passes' simulated
+cut leaves more than 0.95 h (`rest.rest_passes`).
 
 Cutting order and links (ours, documented): every pass is planned in the sense
 of the pass it was grown from (the initial path's sense for the A-map plan,
@@ -45,6 +46,7 @@ from sculptcam.toolpath.plan import PlanContext, remember_pieces, written_pieces
 from sculptcam.toolpath.posture import posture_field
 from sculptcam.toolpath.rest import rest_passes
 from sculptcam.toolpath.surfwalk import Patch
+from sculptcam.toolpath.trim import trim_passes
 
 STRATEGIES = ("amap", "isoplanar")
 
@@ -124,6 +126,21 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
     return out, order
 
 
+def finish_plan(ctx: PlanContext, passes: list[dict], first=None, progress=None):
+    """Trim the pass ends other passes cut already (`trim.trim_passes`; pass ``first``,
+    the initial path, stays whole), then cut what is left above h
+    (`rest.rest_passes`).
+
+    Returns (passes with the rest passes after them, the new index of each input
+    pass or None, trim info, rest info).
+    """
+    passes, index, trim_info = trim_passes(ctx, passes, fixed=() if first is None else (first,))
+    if progress is not None:
+        progress(f"trimmed {trim_info['trimmed_mm']:.0f} mm, {trim_info['passes_removed']} passes")
+    rest, rest_info = rest_passes(ctx, passes, progress)
+    return passes + rest, index, trim_info, rest_info
+
+
 def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     """The A-map / S-map plan (§5): initial path, right side, left side."""
     uv0, info = initial_path(ctx)
@@ -140,17 +157,18 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
     passes = written_pieces(ctx, ordered)
-    n_planned = len(passes)
-    rest, rest_info = rest_passes(ctx, passes, progress)
-    passes, order = nearest_end_order(passes + rest)
+    first = len(left) if len(left) < len(passes) else None
+    passes, index, trim_info, rest_info = finish_plan(ctx, passes, first, progress)
+    passes, order = nearest_end_order(passes)
     info = {
         **info,
         "left_passes": len(left),
         "right_passes": len(right),
         "edge_passes": len(edges),
+        "trim": trim_info,
         "rest": rest_info,
     }
-    initial = order.index(len(left)) if len(left) < n_planned else -1
+    initial = order.index(index[first]) if first is not None else -1
     return ToolPaths.from_passes(passes, "amap", initial_pass=initial, info=info)
 
 
@@ -160,8 +178,8 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
     passes = written_pieces(ctx, uvs)
-    rest, info["rest"] = rest_passes(ctx, passes, progress)
-    passes, _ = nearest_end_order(passes + rest)
+    passes, _, info["trim"], info["rest"] = finish_plan(ctx, passes, None, progress)
+    passes, _ = nearest_end_order(passes)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
 
 

@@ -586,6 +586,21 @@ def _candidates(tree, mask, cutter, tips, axes, reach):
     return idx
 
 
+def reachable(cutter: Cutter, tree, tips, axes, margin: float) -> np.ndarray:
+    """Sorted indices of the points of ``tree`` (a cKDTree of blade points) within
+    ``R + margin`` of the axis (tip to tip + L·axis) of any of the poses: the
+    blades `simulate` can cut, with ``margin = max(below, above)`` (the same
+    culling, by batches of poses whose motion stays within R)."""
+    tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
+    mask = np.zeros(tree.n, dtype=bool)
+    reach = cutter.radius + margin
+    found = [np.zeros(0, dtype=np.int64)]
+    for b0, b1 in _batches(cutter, tips, axes, cutter.radius, 1024):
+        found.append(_candidates(tree, mask, cutter, tips[b0:b1], axes[b0:b1], reach))
+    return np.unique(np.concatenate(found))
+
+
 def _thin_matmul(a, b, rows=64):
     """``a @ b`` for tall ``a`` (k, 4) and thin ``b`` (4, B), as stacked small products.
 
