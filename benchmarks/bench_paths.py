@@ -134,17 +134,18 @@ def main(argv=None) -> int:
         t["edges_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         ordered = ordered + edges
-        written = written_pieces(ctx, ordered)
+        written, owner = written_pieces(ctx, ordered, owners=True)
+        first = [k for k, i in enumerate(owner) if i == len(left)]  # the initial path
         t["finish_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        written, index, trim_info = trim_passes(ctx, written, fixed=(len(left),))
+        written, index, trim_info = trim_passes(ctx, written, fixed=first)
         t["trim_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         rest, rest_info = rest_passes(ctx, written)
         t["rest_seconds"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         passes, order = nearest_end_order(written + rest)
-        tp = ToolPaths.from_passes(passes, "amap", order.index(index[len(left)]))
+        tp = ToolPaths.from_passes(passes, "amap", order.index(index[first[0]]) if first else -1)
         t["order_seconds"] = time.perf_counter() - t0
         t["total_seconds"] = sum(t.values())
         t["total_cpu_seconds"] = _cpu() - cpu0

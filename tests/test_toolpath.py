@@ -289,7 +289,7 @@ def test_edge_passes_close_the_wedges_of_oblique_passes(plane_ctx):
 
 
 @pytest.fixture(scope="module")
-def ramp_plan():
+def ramp_ctx():
     """A plane whose smallest allowed tilt rises from 2° to 20° along the direction 30°:
     the smoothest direction (PCR 0) runs along the iso-λ lines, at 120°, so the A-map
     plan's passes meet every edge obliquely."""
@@ -298,8 +298,53 @@ def ramp_plan():
     s = smp.points[:, 0] * np.cos(np.radians(30)) + smp.points[:, 1] * np.sin(np.radians(30))
     lam = 2.0 + 18.0 * (s - s.min()) / np.ptp(s)
     amap = synthetic_amap(np.repeat(lam[:, None], 72, axis=1))
-    ctx = make_context(surf, smp, amap, Cutter(2.0, 2.0, 20.0), Tolerances(0.01, 0.02))
-    return plan(ctx, "amap")
+    return make_context(surf, smp, amap, Cutter(2.0, 2.0, 20.0), Tolerances(0.01, 0.02))
+
+
+@pytest.fixture(scope="module")
+def ramp_plan(ramp_ctx):
+    return plan(ramp_ctx, "amap")
+
+
+def test_the_initial_pass_is_the_written_initial_path_after_trimming(ramp_ctx, ramp_plan):
+    """`plan_amap` keeps the initial path whole through the trim and points at it."""
+    from sculptcam.toolpath.initial import initial_path
+    from sculptcam.toolpath.plan import written_pieces
+
+    ctx = ramp_ctx
+    (own,) = written_pieces(ctx, [initial_path(ctx)[0]])
+    got = ramp_plan.cc[ramp_plan.pass_slice(ramp_plan.initial_pass)]
+    assert ramp_plan.info["trim"]["trimmed_mm"] > 0  # the trim ran and cut something
+    assert np.array_equal(got, own["cc"]) or np.array_equal(got, own["cc"][::-1])
+
+
+def test_plan_amap_fixes_the_initial_path_and_follows_its_index_through_the_trim(
+    ramp_ctx, monkeypatch
+):
+    """With a trim that drops the first written pass whole (a left-side pass) and
+    records what it was told to keep, the plan's initial pass is still the initial
+    path, and the trim was told to keep exactly its pieces."""
+    from sculptcam.toolpath import stage
+    from sculptcam.toolpath.initial import initial_path
+    from sculptcam.toolpath.plan import written_pieces
+
+    seen = {}
+
+    def drop_first(ctx, passes, fixed=()):
+        seen["fixed"], seen["passes"] = list(fixed), passes
+        return (
+            passes[1:],
+            [None] + list(range(len(passes) - 1)),
+            {"trimmed_mm": 1.0, "passes_removed": 1},
+        )
+
+    monkeypatch.setattr(stage, "trim_passes", drop_first)
+    tp = stage.plan_amap(ramp_ctx)
+    (own,) = written_pieces(ramp_ctx, [initial_path(ramp_ctx)[0]])
+    assert tp.info["left_passes"] >= 1 and len(seen["fixed"]) == 1
+    assert np.array_equal(seen["passes"][seen["fixed"][0]]["cc"], own["cc"])
+    got = tp.cc[tp.pass_slice(tp.initial_pass)]
+    assert np.array_equal(got, own["cc"]) or np.array_equal(got, own["cc"][::-1])
 
 
 def test_oblique_amap_plan_covers_the_domain(ramp_plan):

@@ -99,12 +99,31 @@ def test_the_ends_the_band_cuts_are_trimmed_and_the_plane_stays_within_h(ctx):
 def test_what_is_left_of_a_pass_is_a_run_of_its_own_written_rows(ctx):
     passes = _plan(ctx)
     out, index, _ = trim.trim_passes(ctx, passes)
+    rows = {"uv", "cc", "normal", "feed", "axis", "cl", "break"}  # `plan.finish_pass`'s
     for i, k in enumerate(index):
         p, q = passes[i], out[k]
+        assert set(p) == set(q) == rows
         a = int(np.flatnonzero(np.all(p["cc"] == q["cc"][0], axis=1))[0])
-        for key, value in p.items():
-            if isinstance(value, np.ndarray) and len(value) == len(p["cc"]):
-                np.testing.assert_array_equal(q[key], value[a : a + len(q["cc"])])
+        for key in rows:
+            np.testing.assert_array_equal(q[key], p[key][a : a + len(q["cc"])])
+
+
+def test_pieces_run_from_end_to_end_sharing_their_ends():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        k = int(rng.integers(2, 40))
+        steps = rng.exponential(1.0, k - 1) * (rng.random(k - 1) > 0.2)  # some repeats
+        cc = np.c_[np.concatenate([[0.0], np.cumsum(steps)]), np.zeros((k, 2))]
+        got = trim.pieces(cc, 2.5)
+        assert got[0][0] == 0 and got[-1][1] == k - 1
+        assert all(a < b for a, b in got)
+        assert all(got[j][1] == got[j + 1][0] for j in range(len(got) - 1))
+    # degenerate passes: one piece, whole
+    assert trim.pieces(np.zeros((3, 3)), 2.5) == [(0, 2)]
+    assert trim.pieces(np.zeros((1, 3)), 2.5) == [(0, 0)]
+    # repeated last points stay in the last piece; a 10 mm pass makes 4 pieces
+    cc = np.c_[[0.0, 2.5, 5.0, 7.5, 10.0, 10.0, 10.0], np.zeros((7, 2))]
+    assert trim.pieces(cc, 2.5) == [(0, 1), (1, 2), (2, 3), (3, 6)]
 
 
 def test_a_pass_the_others_cover_goes_whole_unless_fixed(ctx):
@@ -174,6 +193,23 @@ def test_choose_against_brute_force_on_random_tables(seed):
     entries.sort()
     blade, piece, height = (np.array(c) for c in zip(*entries, strict=True))
     _check_choice(spans, blade, piece, height, n_blades, 0.3, 0.5, fixed=(2,))
+
+
+def test_reachable_needs_the_longer_of_the_blade_ends():
+    """Blades leaning out from an upright flat end, 1 mm below and 0.1 mm above their
+    points: those 3.4–4 mm from the axis are cut by their lower ends, farther than
+    R + 0.1 from the axis; R + max(below, above) finds them all."""
+    rng = np.random.default_rng(12)
+    cutter = Cutter(3.0, 0.0, 15.0)
+    rho, phi = rng.uniform(2.0, 4.5, 3000), rng.uniform(0.0, 2 * np.pi, 3000)
+    pts = np.c_[rho * np.cos(phi), rho * np.sin(phi), np.full(3000, 0.5)]
+    nrm = np.c_[0.98 * np.cos(phi), 0.98 * np.sin(phi), np.full(3000, 0.2)]
+    grid = sim.blade_grid(pts, nrm, 1.0, 0.1)
+    tips, axes = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
+    cut = np.flatnonzero(sim.simulate(cutter, grid, tips, axes) < 0.1)
+    tree = cKDTree(pts)
+    assert np.all(np.isin(cut, sim.reachable(cutter, tree, tips, axes, 1.0)))
+    assert not np.all(np.isin(cut, sim.reachable(cutter, tree, tips, axes, 0.1)))
 
 
 def test_reachable_blades_are_every_blade_the_poses_cut():

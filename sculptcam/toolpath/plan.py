@@ -406,22 +406,26 @@ def remember_pieces(ctx: PlanContext, uv) -> None:
         ctx._memo[key] = pieces
 
 
-def written_pieces(ctx: PlanContext, uvs) -> list[dict]:
+def written_pieces(ctx: PlanContext, uvs, owners: bool = False):
     """The written pieces of passes given by their CC parameters, in order
     (`finish_pass`, `split_at_breaks`; over both cores, `sculptcam.parallel.pmap`).
-    Passes written before (`remember_pieces`) are taken from the context (copies)."""
+    Passes written before (`remember_pieces`) are taken from the context (copies).
+    With ``owners``, also the index into ``uvs`` of each piece's pass (a pass may
+    be written as several pieces, or as none)."""
     uvs = list(uvs)
     known = [ctx._memo.get(_pieces_key(uv)) for uv in uvs]
     todo = [i for i, k in enumerate(known) if k is None]
     fresh = pmap(lambda uv: _write(ctx, uv), [uvs[i] for i in todo])
-    out = []
+    out, owner = [], []
     fresh = iter(fresh)
-    for pieces in known:
+    for i, pieces in enumerate(known):
         if pieces is None:
-            out.extend(next(fresh))
+            pieces = next(fresh)
         else:
-            out.extend({k: np.array(v) for k, v in piece.items()} for piece in pieces)
-    return out
+            pieces = [{k: np.array(v) for k, v in piece.items()} for piece in pieces]
+        out.extend(pieces)
+        owner.extend([i] * len(pieces))
+    return (out, owner) if owners else out
 
 
 def _posture_near(ctx, point: dict, axis, near, frame) -> dict:

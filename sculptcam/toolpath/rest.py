@@ -55,6 +55,12 @@ JOIN = 1.0
 STRAIGHT = 0.25
 
 
+#: mm of blade below the surface (the deepest gouge measured), and the stock
+#: above it in units of h (an uncut blade's height)
+BELOW = 0.5
+ABOVE = 5.0
+
+
 def job_scallop(ctx: PlanContext) -> float:
     """The job's h: the strips' h plus the written tool's stand-off (`stage.make_context`)."""
     return ctx.scallop + (ctx.tau_out or 0.0)
@@ -110,7 +116,7 @@ class Cut:
         self.ctx, self.h = ctx, h
         self.uv, pts, nrm, self.spacing = _grid(ctx, h)
         self.points = pts
-        self.blades = sim.blade_grid(pts, nrm, 0.5, 5.0 * h, spacing=self.spacing)
+        self.blades = sim.blade_grid(pts, nrm, BELOW, ABOVE * h, spacing=self.spacing)
         self.coarse = np.full(self.uv.shape[:2], self.blades.above)
         self.tips, self.axes = np.zeros((0, 3)), np.zeros((0, 3))
         # the refined cells' fine surface points and normals, by cell (the same each round)
@@ -209,7 +215,7 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None, cut=None):
         sizes = [len(known[c][0]) for c in cells]
         S = np.concatenate([known[c][0] for c in cells])
         n = np.concatenate([known[c][1] for c in cells])
-        blades = sim.blade_grid(S, n, 0.5, 5.0 * h, spacing=fine)
+        blades = sim.blade_grid(S, n, BELOW, ABOVE * h, spacing=fine)
         fine_h = sim.simulate(ctx.cutter, blades, tips[first:], axes[first:])
         return np.split(fine_h, np.cumsum(sizes)[:-1])
 

@@ -126,15 +126,15 @@ def nearest_end_order(passes: list[dict], first: int = 0) -> tuple[list[dict], l
     return out, order
 
 
-def finish_plan(ctx: PlanContext, passes: list[dict], first=None, progress=None):
-    """Trim the pass ends other passes cut already (`trim.trim_passes`; pass ``first``,
-    the initial path, stays whole), then cut what is left above h
+def finish_plan(ctx: PlanContext, passes: list[dict], fixed=(), progress=None):
+    """Trim the pass ends other passes cut already (`trim.trim_passes`; the passes
+    ``fixed``, the initial path's pieces, stay whole), then cut what is left above h
     (`rest.rest_passes`).
 
     Returns (passes with the rest passes after them, the new index of each input
     pass or None, trim info, rest info).
     """
-    passes, index, trim_info = trim_passes(ctx, passes, fixed=() if first is None else (first,))
+    passes, index, trim_info = trim_passes(ctx, passes, fixed=fixed)
     if progress is not None:
         progress(f"trimmed {trim_info['trimmed_mm']:.0f} mm, {trim_info['passes_removed']} passes")
     rest, rest_info = rest_passes(ctx, passes, progress)
@@ -156,8 +156,8 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     edges = edge_passes(ctx, ordered)
     ordered = ordered + edges
-    passes = written_pieces(ctx, ordered)
-    first = len(left) if len(left) < len(passes) else None
+    passes, owner = written_pieces(ctx, ordered, owners=True)
+    first = [k for k, i in enumerate(owner) if i == len(left)]  # the initial path's pieces
     passes, index, trim_info, rest_info = finish_plan(ctx, passes, first, progress)
     passes, order = nearest_end_order(passes)
     info = {
@@ -168,7 +168,7 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
         "trim": trim_info,
         "rest": rest_info,
     }
-    initial = order.index(index[first]) if first is not None else -1
+    initial = order.index(index[first[0]]) if first else -1
     return ToolPaths.from_passes(passes, "amap", initial_pass=initial, info=info)
 
 
@@ -178,7 +178,7 @@ def plan_isoplanar(ctx: PlanContext, progress=None) -> ToolPaths:
     if progress is not None:
         progress(f"iso-planar: β* = {info['beta_deg']:.1f}°, {len(uvs)} passes")
     passes = written_pieces(ctx, uvs)
-    passes, _, info["trim"], info["rest"] = finish_plan(ctx, passes, None, progress)
+    passes, _, info["trim"], info["rest"] = finish_plan(ctx, passes, (), progress)
     passes, _ = nearest_end_order(passes)
     return ToolPaths.from_passes(passes, "isoplanar", initial_pass=-1, info=info)
 

@@ -46,13 +46,13 @@ def pieces(cc: np.ndarray, length: float) -> list[tuple[int, int]]:
     end) that cut a pass with CC points ``cc`` (k, 3) into runs of about ``length``
     mm; a pass of one point is one piece (0, 0)."""
     cc = np.asarray(cc, dtype=float)
-    if len(cc) < 2:
-        return [(0, 0)]
+    k = len(cc)
     d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(cc, axis=0), axis=1))])
+    if k < 2 or d[-1] <= 0.0:
+        return [(0, max(k - 1, 0))]
     n = max(1, int(round(d[-1] / length)))
-    cuts = np.unique(np.searchsorted(d, np.linspace(0.0, d[-1], n + 1)).clip(0, len(cc) - 1))
-    cuts[0], cuts[-1] = 0, len(cc) - 1
-    cuts = np.unique(cuts)
+    inner = np.searchsorted(d, np.linspace(0.0, d[-1], n + 1)[1:-1]).clip(1, k - 2)
+    cuts = np.unique(np.concatenate([[0], inner, [k - 1]]))
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
 
 
@@ -73,15 +73,15 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
 
     length = PIECE if length is None else length
     _, pts, nrm, spacing = rest._grid(ctx, h)
-    above = 5.0 * h
+    below, above = rest.BELOW, rest.ABOVE * h
     tree = cKDTree(pts)
     spans, blade, piece, height = [], [], [], []
     for i, p in enumerate(passes):
         for a, b in pieces(p["cc"], length):
             part = {"cl": np.asarray(p["cl"])[a : b + 1], "axis": np.asarray(p["axis"])[a : b + 1]}
             tips, axes = rest._poses(ctx, [part], h)
-            near = sim.reachable(ctx.cutter, tree, tips, axes, above)
-            sub = sim.blade_grid(pts[near], nrm[near], 0.5, above, spacing=spacing)
+            near = sim.reachable(ctx.cutter, tree, tips, axes, max(below, above))
+            sub = sim.blade_grid(pts[near], nrm[near], below, above, spacing=spacing)
             cut = sim.simulate(ctx.cutter, sub, tips, axes)
             low = cut < above
             blade.append(near[low])
@@ -98,8 +98,18 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
 
 
 def choose(spans, blade, piece, height, n_blades, limit_h: float, above: float, fixed=()):
-    """Which pieces stay (bool per piece): `trim_passes`'s greedy rule on the entries
-    of `piece_cuts`. ``fixed``: passes whose pieces all stay."""
+    """Which pieces stay: `trim_passes`'s greedy rule on the entries of `piece_cuts`.
+
+    spans, blade, piece, height, n_blades : as `piece_cuts` returns them (entries
+        sorted by blade, one per blade and piece)
+    limit_h : mm, the height a blade may rise to (``KEEP · h``); a blade higher
+        with every piece may not rise at all
+    above : mm, an uncut blade's height
+    fixed : passes (the pass indices of ``spans``) whose pieces all stay
+
+    Returns (n_pieces,) bool, True for the pieces that stay: per pass a run from
+    piece to piece (only ends go), none of whose end pieces could go as well.
+    """
     n_pieces = len(spans)
     base = np.full(n_blades, above)
     np.minimum.at(base, blade, height)
@@ -148,7 +158,7 @@ def choose(spans, blade, piece, height, n_blades, limit_h: float, above: float, 
 def trim_passes(ctx: PlanContext, passes: list[dict], fixed=(), h: float | None = None):
     """The written ``passes`` with the ends other passes cut already trimmed off.
 
-    fixed : indices of passes left whole (the initial path).
+    fixed : indices of passes left whole (the initial path's pieces).
     h : the scallop (default the job's, `rest.job_scallop`).
 
     Returns
@@ -163,7 +173,7 @@ def trim_passes(ctx: PlanContext, passes: list[dict], fixed=(), h: float | None 
     if not passes:
         return [], [], {"trimmed_mm": 0.0, "passes_removed": 0}
     spans, blade, piece, height, n = piece_cuts(ctx, passes, h)
-    alive = choose(spans, blade, piece, height, n, KEEP * h, 5.0 * h, fixed)
+    alive = choose(spans, blade, piece, height, n, KEEP * h, rest.ABOVE * h, fixed)
     keep: dict[int, list[tuple[int, int]]] = {}
     for s, (i, a, b) in enumerate(spans):
         if alive[s]:

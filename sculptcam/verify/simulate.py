@@ -588,9 +588,12 @@ def _candidates(tree, mask, cutter, tips, axes, reach):
 
 def reachable(cutter: Cutter, tree, tips, axes, margin: float) -> np.ndarray:
     """Sorted indices of the points of ``tree`` (a cKDTree of blade points) within
-    ``R + margin`` of the axis (tip to tip + L·axis) of any of the poses: the
-    blades `simulate` can cut, with ``margin = max(below, above)`` (the same
-    culling, by batches of poses whose motion stays within R)."""
+    ``R + margin`` of the axis (tip to tip + L·axis) of any of the poses, by
+    batches of poses whose motion stays within R (`_candidates`). With ``margin
+    = max(below, above)`` a superset of the blades `simulate` can cut (each
+    such blade has a point within that margin of the solid, which lies within R
+    of the axis): the numpy kernel's own culling, a superset of the compiled
+    kernel's."""
     tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
     mask = np.zeros(tree.n, dtype=bool)
