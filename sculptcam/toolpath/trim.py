@@ -75,11 +75,23 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
     _, pts, nrm, spacing = rest._grid(ctx, h)
     below, above = rest.BELOW, rest.ABOVE * h
     tree = cKDTree(pts)
+    smp = ctx.field.samples
+    kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
     spans, blade, piece, height = [], [], [], []
     for i, p in enumerate(passes):
+        cl, ax = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
+        # the pass's poses as `rest._poses` sub-steps them (each move on its own), and
+        # where each written point is among them
+        if len(cl) >= 2:
+            counts = sim.substeps(ctx.cutter, cl, ax, kappa, h / 10.0, h)
+            pose_tips, pose_axes = sim.subdivide(cl, ax, counts)
+            at = np.concatenate([[0], np.cumsum(counts)])
+        else:
+            pose_tips, pose_axes, at = cl, ax, np.zeros(1, dtype=np.int64)
         for a, b in pieces(p["cc"], length):
-            part = {"cl": np.asarray(p["cl"])[a : b + 1], "axis": np.asarray(p["axis"])[a : b + 1]}
-            tips, axes = rest._poses(ctx, [part], h)
+            tips, axes = pose_tips[at[a] : at[b] + 1].copy(), pose_axes[at[a] : at[b] + 1].copy()
+            # a piece ends on its written pose itself (`subdivide` keeps a run's last)
+            tips[-1], axes[-1] = cl[b], ax[b]
             near = sim.reachable(ctx.cutter, tree, tips, axes, max(below, above))
             sub = sim.blade_grid(pts[near], nrm[near], below, above, spacing=spacing)
             cut = sim.simulate(ctx.cutter, sub, tips, axes)

@@ -598,10 +598,15 @@ def reachable(cutter: Cutter, tree, tips, axes, margin: float) -> np.ndarray:
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
     mask = np.zeros(tree.n, dtype=bool)
     reach = cutter.radius + margin
-    found = [np.zeros(0, dtype=np.int64)]
-    for b0, b1 in _batches(cutter, tips, axes, cutter.radius, 1024):
-        found.append(_candidates(tree, mask, cutter, tips[b0:b1], axes[b0:b1], reach))
-    return np.unique(np.concatenate(found))
+    found = [
+        _candidates(tree, mask, cutter, tips[b0:b1], axes[b0:b1], reach)
+        for b0, b1 in _batches(cutter, tips, axes, cutter.radius, 1024)
+    ]
+    if len(found) == 1:
+        return found[0]  # sorted, unique (`_candidates`)
+    for idx in found:
+        mask[idx] = True
+    return np.flatnonzero(mask)
 
 
 def _thin_matmul(a, b, rows=64):
