@@ -26,13 +26,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def brute_choose(spans, blade, piece, height, n_blades, limit_h, above, fixed=()):
-    """`trim.choose` by brute force: every test recomputes all blades' heights."""
+    """`trim.choose` by brute force: every test recomputes all blades' heights from
+    the alive entries (the same greedy order, `trim.peel_ends`)."""
+    from sculptcam.toolpath.trim import peel_ends
+
     base = np.full(n_blades, above)
     np.minimum.at(base, blade, height)
     limit = np.maximum(limit_h, base)
-    alive = np.ones(len(spans), dtype=bool)
 
-    def droppable(s):
+    def droppable(s, alive):
         trial = alive.copy()
         trial[s] = False
         h = np.full(n_blades, above)
@@ -40,32 +42,15 @@ def brute_choose(spans, blade, piece, height, n_blades, limit_h, above, fixed=()
         np.minimum.at(h, blade[m], height[m])
         return bool(np.all(h <= limit))
 
-    by_pass: dict[int, list[int]] = {}
-    for s, (i, _, _) in enumerate(spans):
-        by_pass.setdefault(i, []).append(s)
-    changed = True
-    while changed:
-        changed = False
-        for i, own in by_pass.items():
-            if i in fixed:
-                continue
-            for end in (0, -1):
-                live = [s for s in own if alive[s]]
-                while live and droppable(live[end]):
-                    alive[live[end]] = False
-                    live.pop(end)
-                    changed = True
-    return alive
+    return peel_ends(spans, droppable, fixed)
 
 
 def main(argv=None) -> int:
     from sculptcam.job import load_job
     from sculptcam.toolpath import rest, trim
-    from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes
-    from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import isoplanar_paths
     from sculptcam.toolpath.plan import written_pieces
-    from sculptcam.toolpath.stage import job_context
+    from sculptcam.toolpath.stage import job_context, written_amap
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
@@ -75,19 +60,10 @@ def main(argv=None) -> int:
 
     job = load_job(args.job)
     ctx = job_context(job, args.out)
-    fixed: list[int] = []
     if args.strategy == "amap":
-        uv0, _ = initial_path(ctx)
-        cov = Coverage()
-        cov.add(ctx, uv0, 0)
-        right, left = both_sides(ctx, uv0, cov, 0)
-        ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
-        ordered = ordered + edge_passes(ctx, ordered)
-        passes, owner = written_pieces(ctx, ordered, owners=True)
-        fixed = [k for k, i in enumerate(owner) if i == len(left)]
+        passes, fixed, _ = written_amap(ctx)
     else:
-        uvs, _ = isoplanar_paths(ctx)
-        passes = written_pieces(ctx, uvs)
+        passes, fixed = written_pieces(ctx, isoplanar_paths(ctx)[0]), []
     h = rest.job_scallop(ctx)
     t0 = time.perf_counter()
     spans, blade, piece, height, n = trim.piece_cuts(ctx, passes, h)

@@ -53,8 +53,6 @@ MAX_PATCH = 41
 JOIN = 1.0
 #: ... when all their blades lie within this many cutter radii of one straight line
 STRAIGHT = 0.25
-
-
 #: mm of blade below the surface (the deepest gouge measured), and the stock
 #: above it in units of h (an uncut blade's height)
 BELOW = 0.5
@@ -89,19 +87,26 @@ def _grid(ctx: PlanContext, h: float):
     return uv, g["S"], g["n"], spacing
 
 
-def _poses(ctx: PlanContext, passes: list[dict], h: float):
-    """The passes' poses (tips, axes), sub-stepped to h/10 as `verify` does."""
+def pass_poses(ctx: PlanContext, p: dict, h: float):
+    """One written pass's poses (tips, axes), sub-stepped to h/10 as `verify` does
+    (each move on its own), and ``at``: the index of each written point among them."""
     from sculptcam.verify import simulate as sim
 
     smp = ctx.field.samples
     kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
-    tips, axes = [np.zeros((0, 3))], [np.zeros((0, 3))]
-    for p in passes:
-        t, a = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
-        if len(t) >= 2:
-            t, a = sim.subdivide(t, a, sim.substeps(ctx.cutter, t, a, kappa, h / 10.0, h))
-        tips.append(t)
-        axes.append(a)
+    t, a = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
+    if len(t) < 2:
+        return t, a, np.zeros(len(t), dtype=np.int64)
+    counts = sim.substeps(ctx.cutter, t, a, kappa, h / 10.0, h)
+    t, a = sim.subdivide(t, a, counts)
+    return t, a, np.concatenate([[0], np.cumsum(counts)])
+
+
+def _poses(ctx: PlanContext, passes: list[dict], h: float):
+    """The passes' poses (tips, axes), sub-stepped to h/10 as `verify` does."""
+    poses = [pass_poses(ctx, p, h) for p in passes]
+    tips = [np.zeros((0, 3))] + [t for t, _, _ in poses]
+    axes = [np.zeros((0, 3))] + [a for _, a, _ in poses]
     return np.concatenate(tips), np.concatenate(axes)
 
 

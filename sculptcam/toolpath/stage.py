@@ -141,8 +141,13 @@ def finish_plan(ctx: PlanContext, passes: list[dict], fixed=(), progress=None):
     return passes + rest, index, trim_info, rest_info
 
 
-def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
-    """The A-map / S-map plan (§5): initial path, right side, left side."""
+def written_amap(ctx: PlanContext, progress=None) -> tuple[list[dict], list[int], dict]:
+    """The A-map plan's written passes (§5) before the trim and the rest step: the
+    left-side passes from the outside in, the initial path, the right-side passes
+    outward, the edge passes.
+
+    Returns (passes, the indices of the initial path's pieces among them, info).
+    """
     uv0, info = initial_path(ctx)
     if progress is not None:
         progress(f"initial path: {len(uv0)} CC points from uv {info['start_uv']}")
@@ -155,19 +160,23 @@ def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
         progress(f"left side: {len(left)} passes")
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     edges = edge_passes(ctx, ordered)
-    ordered = ordered + edges
-    passes, owner = written_pieces(ctx, ordered, owners=True)
+    passes, owner = written_pieces(ctx, ordered + edges, owners=True)
     first = [k for k, i in enumerate(owner) if i == len(left)]  # the initial path's pieces
-    passes, index, trim_info, rest_info = finish_plan(ctx, passes, first, progress)
-    passes, order = nearest_end_order(passes)
     info = {
         **info,
         "left_passes": len(left),
         "right_passes": len(right),
         "edge_passes": len(edges),
-        "trim": trim_info,
-        "rest": rest_info,
     }
+    return passes, first, info
+
+
+def plan_amap(ctx: PlanContext, progress=None) -> ToolPaths:
+    """The A-map / S-map plan (§5): initial path, right side, left side (`written_amap`),
+    then `finish_plan`."""
+    passes, first, info = written_amap(ctx, progress)
+    passes, index, info["trim"], info["rest"] = finish_plan(ctx, passes, first, progress)
+    passes, order = nearest_end_order(passes)
     initial = order.index(index[first[0]]) if first else -1
     return ToolPaths.from_passes(passes, "amap", initial_pass=initial, info=info)
 

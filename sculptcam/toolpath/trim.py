@@ -75,23 +75,13 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
     _, pts, nrm, spacing = rest._grid(ctx, h)
     below, above = rest.BELOW, rest.ABOVE * h
     tree = cKDTree(pts)
-    smp = ctx.field.samples
-    kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
     spans, blade, piece, height = [], [], [], []
     for i, p in enumerate(passes):
-        cl, ax = np.asarray(p["cl"], dtype=float), np.asarray(p["axis"], dtype=float)
-        # the pass's poses as `rest._poses` sub-steps them (each move on its own), and
-        # where each written point is among them
-        if len(cl) >= 2:
-            counts = sim.substeps(ctx.cutter, cl, ax, kappa, h / 10.0, h)
-            pose_tips, pose_axes = sim.subdivide(cl, ax, counts)
-            at = np.concatenate([[0], np.cumsum(counts)])
-        else:
-            pose_tips, pose_axes, at = cl, ax, np.zeros(1, dtype=np.int64)
+        pose_tips, pose_axes, at = rest.pass_poses(ctx, p, h)
         for a, b in pieces(p["cc"], length):
             tips, axes = pose_tips[at[a] : at[b] + 1].copy(), pose_axes[at[a] : at[b] + 1].copy()
             # a piece ends on its written pose itself (`subdivide` keeps a run's last)
-            tips[-1], axes[-1] = cl[b], ax[b]
+            tips[-1], axes[-1] = p["cl"][b], p["axis"][b]
             near = sim.reachable(ctx.cutter, tree, tips, axes, max(below, above))
             sub = sim.blade_grid(pts[near], nrm[near], below, above, spacing=spacing)
             cut = sim.simulate(ctx.cutter, sub, tips, axes)
@@ -126,28 +116,36 @@ def choose(spans, blade, piece, height, n_blades, limit_h: float, above: float, 
     base = np.full(n_blades, above)
     np.minimum.at(base, blade, height)
     limit = np.maximum(limit_h, base)
-    # per piece: the entries of every blade it reaches (CSR by blade)
+    # per piece: the entries of every blade it reaches (CSR by blade); its blades in
+    # ascending order (entries sorted by blade, a stable sort by piece keeps that)
     starts = np.searchsorted(blade, np.arange(n_blades + 1))
-    reach = [[] for _ in range(n_pieces)]
-    for e, s in enumerate(piece):
-        reach[s].append(int(blade[e]))
+    by_piece = np.argsort(piece, kind="stable")
+    first = np.searchsorted(piece[by_piece], np.arange(n_pieces + 1))
     rows = []
     for s in range(n_pieces):
-        bl = np.asarray(reach[s], dtype=np.int64)
+        bl = blade[by_piece[first[s] : first[s + 1]]]
         counts = starts[bl + 1] - starts[bl]
         ent = np.repeat(starts[bl], counts) + (
             np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
         )
         rows.append((bl, np.repeat(np.arange(len(bl)), counts), ent))
-    alive = np.ones(n_pieces, dtype=bool)
 
-    def droppable(s):
+    def droppable(s, alive):
         bl, local, ent = rows[s]
         keep = alive[piece[ent]] & (piece[ent] != s)
         new = np.full(len(bl), above)
         np.minimum.at(new, local[keep], height[ent[keep]])
         return bool(np.all(new <= limit[bl]))
 
+    return peel_ends(spans, droppable, fixed)
+
+
+def peel_ends(spans, droppable, fixed=()) -> np.ndarray:
+    """The greedy order of `choose`: pass by pass (``spans`` [(pass, a, b)] per
+    piece), drop the first piece while ``droppable(piece, alive)``, then the last,
+    sweeping until none drops; passes in ``fixed`` keep every piece. Returns the
+    pieces' alive flags."""
+    alive = np.ones(len(spans), dtype=bool)
     by_pass: dict[int, list[int]] = {}
     for s, (i, _, _) in enumerate(spans):
         by_pass.setdefault(i, []).append(s)
@@ -160,7 +158,7 @@ def choose(spans, blade, piece, height, n_blades, limit_h: float, above: float, 
                 continue
             for end in (0, -1):
                 live = [s for s in own if alive[s]]
-                while live and droppable(live[end]):
+                while live and droppable(live[end], alive):
                     alive[live[end]] = False
                     live.pop(end)
                     changed = True
