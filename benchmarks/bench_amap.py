@@ -36,9 +36,9 @@ def main(argv=None) -> int:
     from sculptcam.amap.brute import brute_reasons
     from sculptcam.amap.collision import have_compiled
     from sculptcam.amap.gouge import curvature_tolerance
-    from sculptcam.amap.stage import job_inputs
     from sculptcam.job import load_job
-    from sculptcam.pipeline import samples_for
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import samples_for
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))

@@ -52,16 +52,16 @@ def _cpu() -> float:
 
 def main(argv=None) -> int:
     from sculptcam.job import load_job
-    from sculptcam.sampling import job_surface
-    from sculptcam.toolpath import stage
+    from sculptcam.pipeline.paths import job_context
+    from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes, propagate
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.isoplanar import best_direction, isoplanar_paths
     from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
     from sculptcam.toolpath.paths import ToolPaths
     from sculptcam.toolpath.plan import remember_pieces, written_pieces
+    from sculptcam.toolpath.planner import make_context, nearest_end_order
     from sculptcam.toolpath.rest import rest_passes
-    from sculptcam.toolpath.stage import nearest_end_order
     from sculptcam.toolpath.trim import trim_passes
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -87,16 +87,16 @@ def main(argv=None) -> int:
     amap_key = None
     if args.any_amap:
         from sculptcam.amap.amap import load_amap
-        from sculptcam.amap.stage import require_accessible
-        from sculptcam.pipeline import samples_for
+        from sculptcam.amap.regions import require_accessible
+        from sculptcam.pipeline.sample import samples_for
 
         samples, _ = samples_for(job, args.out)
         amap = load_amap(Path(args.out) / "amap.npz")
         require_accessible(amap, samples)
         amap_key = amap.meta.get("key")
-        ctx = stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
+        ctx = make_context(surface, samples, amap, job.cutter, job.tolerances)
     else:
-        ctx = stage.job_context(job, args.out)
+        ctx = job_context(job, args.out)
     result = {"job": args.job, "context_seconds": round(time.perf_counter() - t0, 2)}
     if amap_key is not None:
         result["amap_key"] = amap_key

@@ -26,10 +26,11 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from rs274.helpers import INFO, machine  # noqa: E402
 
+from sculptcam.pipeline.post import post_options  # noqa: E402
 from sculptcam.postproc.cldata import ClPath  # noqa: E402
 from sculptcam.postproc.post import PostOptions  # noqa: E402
 from sculptcam.postproc.process import post_process  # noqa: E402
-from sculptcam.postproc.reader import parse_rs274, run_rs274  # noqa: E402
+from sculptcam.verify.reader import parse_rs274, run_rs274  # noqa: E402
 
 
 def wavy(passes: int, points: int) -> tuple[ClPath, np.ndarray]:
@@ -52,10 +53,12 @@ def job_case(paths: str, job_file: str, ref: str | None) -> dict:
     """Time `sculptcam post`'s work on a paths file, link planning apart."""
     import sculptcam.postproc.post as post
     from sculptcam.job import load_job
-    from sculptcam.machine import load_machine
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.post import program_info
+    from sculptcam.pipeline.setup import job_boxes, job_clearance_points
     from sculptcam.postproc.apt import apt_text
-    from sculptcam.postproc.cldata import job_boxes, job_clearance_points, read_paths
-    from sculptcam.postproc.dialects import ProgramInfo, linuxcnc
+    from sculptcam.postproc.cldata import read_paths
+    from sculptcam.postproc.dialects import linuxcnc
 
     t0 = time.perf_counter()
     job = load_job(job_file)
@@ -78,11 +81,11 @@ def job_case(paths: str, job_file: str, ref: str | None) -> dict:
 
     post._plan_link = timed
     try:
-        motion = post.plan_motion(m, cl, post.PostOptions.from_job(job), box, clear_box, scene)
+        motion = post.plan_motion(m, cl, post_options(job), box, clear_box, scene)
     finally:
         post._plan_link = plan_link
     t3 = time.perf_counter()
-    info = ProgramInfo.from_job(job)
+    info = program_info(job)
     program = linuxcnc(m, motion, info)
     t4 = time.perf_counter()
     apt_text(m, motion, info)

@@ -41,12 +41,12 @@ def raster_program(job):
     """A one-way v-direction raster on the job's surface, posted for the job's machine."""
     from sculptcam.geometry.cutter import cl_point
     from sculptcam.geometry.frames import local_geometry, normal_sign
-    from sculptcam.machine import load_machine
-    from sculptcam.postproc.cldata import ClPath, job_boxes
-    from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.post import post_options, program_info
+    from sculptcam.pipeline.sample import job_surface
+    from sculptcam.pipeline.setup import job_boxes
+    from sculptcam.postproc.cldata import ClPath
     from sculptcam.postproc.process import post_process
-    from sculptcam.sampling import job_surface
 
     surface = job_surface(job)
     sign = normal_sign(surface, job.surface.normal)
@@ -82,8 +82,8 @@ def raster_program(job):
     box, clear = job_boxes(dataclasses.replace(job, obstacles=()))
     # TCP output: joint-mode linearisation of this naive raster does not converge
     # where its axis passes near the vertical (C swings), which the planner avoids
-    options = dataclasses.replace(PostOptions.from_job(job), tcp=True)
-    res = post_process(machine, cl, options, box, ProgramInfo.from_job(job), clearance_bbox=clear)
+    options = dataclasses.replace(post_options(job), tcp=True)
+    res = post_process(machine, cl, options, box, program_info(job), clearance_bbox=clear)
     return res.program, n_pass, w
 
 
@@ -94,7 +94,7 @@ def bench_verify(job):
     measures the collision kernel's many-hits path (minutes), not a normal check."""
     import dataclasses
 
-    from sculptcam.verify.stage import verify_program
+    from sculptcam.pipeline.verify import verify_program
 
     job = dataclasses.replace(job, obstacles=())
 
@@ -128,7 +128,7 @@ def bench_verify(job):
 
 
 def bench_run(job, both: bool):
-    from sculptcam.run import run_job
+    from sculptcam.pipeline.run import run_job
 
     strategies = [job.strategy]
     if both:
@@ -172,7 +172,7 @@ def _tail_once(job, seed_dir, strategies):
     import resource
     import shutil
 
-    from sculptcam.run import run_job
+    from sculptcam.pipeline.run import run_job
 
     seed = Path(seed_dir)
     with tempfile.TemporaryDirectory(prefix="sculptcam-tail-") as tmp:

@@ -11,7 +11,8 @@ import time
 from pathlib import Path
 
 from sculptcam.job import load_job
-from sculptcam.sampling import job_surface, sample_surface
+from sculptcam.pipeline.sample import job_surface
+from sculptcam.sampling import sample_surface
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -47,10 +47,11 @@ def brute_choose(spans, blade, piece, height, n_blades, limit_h, above, fixed=()
 
 def main(argv=None) -> int:
     from sculptcam.job import load_job
+    from sculptcam.pipeline.paths import job_context
     from sculptcam.toolpath import rest, trim
     from sculptcam.toolpath.isoplanar import isoplanar_paths
     from sculptcam.toolpath.plan import written_pieces
-    from sculptcam.toolpath.stage import job_context, written_amap
+    from sculptcam.toolpath.planner import written_amap
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))

@@ -40,8 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sculptcam.cutsim import simulate as sim
 from sculptcam.geometry.cutter import Cutter, HolderSegment
-from sculptcam.verify import simulate as sim
+from sculptcam.pipeline.verify import verify_settings
 from sculptcam.verify.collide import holder_collisions, segment_collisions
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -157,27 +158,24 @@ def synthetic(args):
 
 def _collide_alone(job, text):
     """The verification's collision check by itself, in this process (seconds)."""
-    from sculptcam.geometry.frames import normal_sign
-    from sculptcam.machine import load_machine
-    from sculptcam.sampling import job_surface
-    from sculptcam.tool import job_tool
-    from sculptcam.verify import stage
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.verify import job_part
+    from sculptcam.verify import judge
 
     machine = load_machine(job.machine)
-    settings = stage.VerifySettings.from_job(job)
-    moves = stage.read_moves(job, machine, text)
-    surface = job_surface(job)
-    blades = stage.design_blades(
-        surface,
-        job.surface.domain,
-        normal_sign(surface, job.surface.normal),
+    settings = verify_settings(job)
+    part = job_part(job, machine)
+    moves = judge.read_moves(text, machine, part.origin)
+    blades = judge.design_blades(
+        part.surface,
+        part.domain,
+        part.sign,
         sim.grid_spacing(job.cutter, settings.scallop),
         settings,
     )[0]
-    tool = job_tool(job)
     t0, c0 = time.perf_counter(), time.process_time()
-    collisions, _, n_poses, _, _ = stage._collide_stage(
-        job, tool, machine, moves, blades.points, settings
+    collisions, _, n_poses, _, _ = judge._collide_stage(
+        part, machine, moves, blades.points, settings
     )
     return {
         "seconds": round(time.perf_counter() - t0, 3),
@@ -191,7 +189,7 @@ def chair_seat(job_path, program, obstacles=True, serial=False):
     import dataclasses
 
     from sculptcam.job import load_job
-    from sculptcam.verify.stage import verify_program
+    from sculptcam.pipeline.verify import verify_program
 
     job = load_job(job_path)
     if not obstacles:

@@ -38,10 +38,10 @@ def surface_following(job, paths, step: float = 0.25):
 
     Returns a list of (tips (k, 3), axes (k, 3)) per pass.
     """
+    from sculptcam.cutsim import simulate as sim
     from sculptcam.geometry.cutter import cl_point
     from sculptcam.geometry.frames import normal_sign
-    from sculptcam.sampling import job_surface
-    from sculptcam.verify import simulate as sim
+    from sculptcam.pipeline.sample import job_surface
 
     surface = job_surface(job)
     sign = normal_sign(surface, job.surface.normal)
@@ -70,11 +70,11 @@ def simulate_paths(
 
     Returns a dict: blades (BladeGrid), grid, height (coarse), fine_points, fine_height.
     """
+    from sculptcam.cutsim import simulate as sim
     from sculptcam.geometry.frames import normal_sign
-    from sculptcam.sampling import job_surface
-    from sculptcam.verify import simulate as sim
-    from sculptcam.verify.stage import (
-        VerifySettings,
+    from sculptcam.pipeline.sample import job_surface
+    from sculptcam.pipeline.verify import verify_settings
+    from sculptcam.verify.judge import (
         _local_extremes,
         design_blades,
         refine_patches,
@@ -83,7 +83,7 @@ def simulate_paths(
     surface = job_surface(job)
     sign = normal_sign(surface, job.surface.normal)
     h = float(job.tolerances.scallop)
-    settings = VerifySettings.from_job(job, max_blades=max_blades, refine=refine, spacing=spacing)
+    settings = verify_settings(job, max_blades=max_blades, refine=refine, spacing=spacing)
     cutter = job.cutter
     spacing_req = sim.grid_spacing(cutter, h)
     blades, grid, _, _, kappa = design_blades(

@@ -5,31 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from sculptcam.geometry.frames import local_geometry, normal_sign
-from sculptcam.geometry.surface import NurbsSurface, load_surface
-from sculptcam.job import Job
+from sculptcam.geometry.surface import NurbsSurface, grid_uv
 from sculptcam.samples import Samples
 
 # |κ| below this (1/mm) counts as flat in the curvature-kind summary: a radius
 # of curvature above 10 m is flat for any cutter in this tool's range.
 FLAT_CURVATURE = 1e-4
-
-
-def job_surface(job: Job) -> NurbsSurface:
-    """The job's NURBS surface (InputError naming the surface file when malformed)."""
-    return load_surface(job.surface.file, job.surface.index)
-
-
-def grid_uv(surface: NurbsSurface, domain, nu: int, nv: int) -> np.ndarray:
-    """Knot-domain parameters of an ``nu × nv`` grid over a normalised sub-rectangle.
-
-    Returns
-    -------
-    uv : (nu * nv, 2) float, u-major (index ``i * nv + j``)
-    """
-    (s0, s1), (t0, t1) = domain
-    s, t = np.meshgrid(np.linspace(s0, s1, nu), np.linspace(t0, t1, nv), indexing="ij")
-    u, v = surface.from_normalized(s.ravel(), t.ravel())
-    return np.column_stack([u, v])
 
 
 def sample_surface(
@@ -55,24 +36,6 @@ def sample_surface(
         frames=geo.frames,
         shape=(nu, nv),
         meta=info,
-    )
-
-
-def sample_job(job: Job, key: str = "") -> Samples:
-    """Sample the job's surface on its grid; metadata records the input key."""
-    surface = job_surface(job)
-    return sample_surface(
-        surface,
-        job.surface.domain,
-        job.sampling.u,
-        job.sampling.v,
-        job.surface.normal,
-        meta={
-            "key": key,
-            "job": job.name,
-            "surface_file": job.surface.file.name,
-            "surface_index": job.surface.index,
-        },
     )
 
 

@@ -43,7 +43,7 @@ def write_job(folder: Path, cutter=CUTTER, domain="{u: [0, 1], v: [0, 1]}", name
 
 def test_amap_command_writes_the_artifact_and_reuses_it(tmp_path, capsys):
     from sculptcam.job import load_job
-    from sculptcam.pipeline import stage_keys
+    from sculptcam.pipeline.artifacts import stage_keys
 
     job = write_job(tmp_path)
     out = tmp_path / "out"
@@ -96,9 +96,10 @@ def test_amap_at_one_point_prints_json_and_plots(tmp_path, capsys):
 
 
 def test_inaccessible_points_are_reported_and_refused(tmp_path, capsys):
-    from sculptcam.amap.stage import amap_for, inaccessible_report, require_accessible
+    from sculptcam.amap.regions import inaccessible_report, require_accessible
     from sculptcam.job import load_job
-    from sculptcam.pipeline import samples_for
+    from sculptcam.pipeline.amap import amap_for
+    from sculptcam.pipeline.sample import samples_for
 
     ball = "{radius: 12.0, corner_radius: 12.0, length: 40.0}"  # 1/12 < κ of the valleys
     job_path = write_job(tmp_path, cutter=ball, name="ball")
@@ -147,9 +148,9 @@ def test_select_cutter_reports_the_largest_accessible_and_why_others_fail(tmp_pa
 def seat():
     """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps (a subset of the benchmark)."""
     from sculptcam.amap.amap import make_scene
-    from sculptcam.amap.stage import job_inputs
     from sculptcam.job import AmapSettings, Sampling, load_job
-    from sculptcam.sampling import sample_job
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import sample_job
 
     job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
     job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))

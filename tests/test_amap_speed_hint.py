@@ -58,7 +58,7 @@ def _scene_and_row(seed, obstacle_height, refine=False):
     cutter = dataclasses.replace(cutter, corner_radius=float(rng.choice([0.5, 1.0, cutter.radius])))
     fine = None
     if refine:
-        from sculptcam.amap.stage import refine_points
+        from sculptcam.amap.regions import refine_points
 
         fine = refine_points(surf, ((0, 1), (0, 1)), 26, 26)
     scene = make_scene(cutter, AmapSettings(24, 3.0, 90.0), smp.points, sample_mesh(ball, 1.0),
@@ -156,9 +156,9 @@ def test_a_holder_low_enough_to_reach_near_points_turns_the_hint_off():
 @pytest.fixture(scope="module")
 def seat():
     """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps, as in test_amap_cli."""
-    from sculptcam.amap.stage import job_inputs
     from sculptcam.job import Sampling, load_job
-    from sculptcam.sampling import sample_job
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import sample_job
 
     job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
     job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))
@@ -212,7 +212,7 @@ def test_carried_hint_on_a_plane_is_the_nearest_grid_point(du, dv):
     knots = np.concatenate([[0] * 4, [1] * 4])
     plate = NurbsSurface(3, 3, knots, knots, ctrl, np.ones((n, n)))
     smp = sample_surface(plate, ((0, 1), (0, 1)), 21, 31)
-    from sculptcam.amap.stage import refine_points
+    from sculptcam.amap.regions import refine_points
 
     fine = refine_points(plate, ((0, 1), (0, 1)), 21, 31)
     cutter = Cutter(4.0, 1.0, 20.0, (HolderSegment(6.0, 10.0),))

@@ -3,9 +3,9 @@
 import numpy as np
 import trimesh
 
-from sculptcam.amap.stage import amap_for, job_inputs
 from sculptcam.job import load_job
-from sculptcam.pipeline import samples_for
+from sculptcam.pipeline.amap import amap_for, job_inputs
+from sculptcam.pipeline.sample import samples_for
 
 PLANE = """type: nurbs
 degree_u: 1

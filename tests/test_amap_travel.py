@@ -7,7 +7,7 @@ import numpy as np
 
 from sculptcam.amap.limits import MachineReach, travel_mask
 from sculptcam.geometry.cutter import Cutter, axis_from_posture, cl_point
-from sculptcam.postproc.kinematics import forward, inverse, within_limits
+from sculptcam.machine.kinematics import forward, inverse, within_limits
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import machine  # noqa: E402

@@ -18,7 +18,7 @@ from sculptcam.amap._travel import XYZ_SLACK, travel_compiled
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import MachineReach, lambda_grid, ml_mask, theta_grid, travel_mask
 from sculptcam.geometry.cutter import Cutter, axis_from_posture, cl_point, contact_curvatures
-from sculptcam.postproc.kinematics import inverse
+from sculptcam.machine.kinematics import inverse
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import machine  # noqa: E402
@@ -60,9 +60,9 @@ def _both(reach, points, frames, lam, theta, where=None):
 
 @pytest.fixture(scope="module")
 def chair():
-    from sculptcam.amap.stage import job_inputs
     from sculptcam.job import load_job
-    from sculptcam.sampling import sample_job
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import sample_job
 
     job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
     samples = sample_job(job)

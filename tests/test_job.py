@@ -10,7 +10,7 @@ import yaml
 
 from sculptcam.errors import InputError
 from sculptcam.job import load_job, machine_path
-from sculptcam.pipeline import stage_keys
+from sculptcam.pipeline.artifacts import stage_keys
 
 MINIMAL = {
     "surface": {"file": "s.yaml"},
@@ -119,6 +119,6 @@ def test_stand_off_is_given_or_the_smaller_of_tau_and_a_fifth_of_h(tmp_path):
     loaded = load_job(write(tmp_path, job))
     assert loaded.tolerances.stand_off == pytest.approx(0.03)
     # a changed stand-off re-plans the paths
-    from sculptcam.pipeline import stage_keys
+    from sculptcam.pipeline.artifacts import stage_keys
 
     assert stage_keys(loaded)["paths"] != stage_keys(load_job(write(tmp_path, MINIMAL)))["paths"]

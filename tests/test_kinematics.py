@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import UnsafeError
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     axis_from_angles,
     forward,
     inverse,
@@ -286,7 +286,7 @@ def test_plan_pass_follows_the_nearest_solution_point_by_point():
 
 
 def test_arc_min_tilt_matches_a_dense_slerp():
-    from sculptcam.postproc.kinematics import arc_min_tilt
+    from sculptcam.machine.kinematics import arc_min_tilt
 
     rng = np.random.default_rng(7)
     a = rng.normal(size=(200, 3))

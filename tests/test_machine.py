@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from sculptcam.errors import InputError
-from sculptcam.machine import load_machine
+from sculptcam.machine.spec import load_machine
 
 MACHINE = Path(__file__).parent.parent / "configs" / "machines" / "xyzac-trt.yaml"
 

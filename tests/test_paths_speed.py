@@ -244,7 +244,7 @@ def test_remembered_pass_geometry_is_a_fresh_one():
     from sculptcam.job import Tolerances
     from sculptcam.sampling import sample_surface
     from sculptcam.toolpath.plan import pass_geometry, station_index
-    from sculptcam.toolpath.stage import make_context
+    from sculptcam.toolpath.planner import make_context
 
     surf = analytic.saddle(0.01, 30.0)
     smp = sample_surface(surf, ((0, 1), (0, 1)), 17, 17)

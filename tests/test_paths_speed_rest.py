@@ -4,10 +4,10 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 from test_toolpath import context
 
+from sculptcam.cutsim import simulate as sim
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter
 from sculptcam.toolpath.rest import REFINE, REFINE_ABOVE, Cut, _refined_maxima
-from sculptcam.verify import simulate as sim
 
 H = 0.05
 

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import UnsafeError
-from sculptcam.machine import load_machine
-from sculptcam.postproc import post
-from sculptcam.postproc.cldata import ClearancePoints
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     branch_reach,
     bridge_branches,
     forward,
     inverse,
     plan_pass,
 )
+from sculptcam.machine.setup import ClearancePoints
+from sculptcam.machine.spec import load_machine
+from sculptcam.postproc import post
 
 ROOT = Path(__file__).resolve().parents[1]
 M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml")

@@ -174,9 +174,9 @@ def _link_sweep_clearance(text, box):
     Every rapid at constant joint Z (the link traverses and reorientations) is
     followed joint-linearly, 1 sample per 0.25° of A or C, as the control moves it.
     """
-    from sculptcam.machine import load_machine
-    from sculptcam.postproc.kinematics import joints_from_angles
-    from sculptcam.postproc.reader import read_program
+    from sculptcam.machine.kinematics import joints_from_angles
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.verify.reader import read_program
 
     m = load_machine(Path(__file__).parent.parent / "configs" / "machines" / "xyzac-trt.yaml")
     moves = read_program(text, m)

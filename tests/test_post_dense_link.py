@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import sculptcam.postproc.post as post
-from sculptcam.postproc.cldata import _clearance_points
-from sculptcam.postproc.kinematics import joints_from_angles
+from sculptcam.machine.kinematics import joints_from_angles
+from sculptcam.machine.setup import clearance_points
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import machine  # noqa: E402
@@ -43,7 +43,7 @@ class Cutter:
 
 
 def _link(gap, refine=True):
-    scene = _clearance_points(Cutter, Wall(R + gap), [], 1.0, 11, None)
+    scene = clearance_points(Cutter, Wall(R + gap), [], 1.0, 11, None)
     if not refine:
         scene = post.ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
     origin = np.zeros(3)
@@ -81,7 +81,7 @@ def _mesh_link(gap, refine=True):
 
     box = trimesh.creation.box(extents=(20.0, 4.0, 40.0))
     box.apply_translation([0.0, R + gap + 2.0, 20.0])  # its face at y = R + gap
-    scene = _clearance_points(Cutter, Wall(100.0), [box], 1.0, 11, None)
+    scene = clearance_points(Cutter, Wall(100.0), [box], 1.0, 11, None)
     if not refine:
         scene = post.ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
     origin = np.zeros(3)

@@ -15,7 +15,7 @@ import pytest
 from sculptcam.errors import UnsafeError
 from sculptcam.postproc.post import PostOptions
 from sculptcam.postproc.process import post_process
-from sculptcam.postproc.reader import read_program
+from sculptcam.verify.reader import read_program
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import CASES, INFO, beyond_limits, machine  # noqa: E402

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import UnsafeError
-from sculptcam.postproc.kinematics import forward, plan_pass
+from sculptcam.machine.kinematics import forward, plan_pass
 from sculptcam.postproc.linearize import block_deviation, linearize, point_segment_distance
 
 sys.path.insert(0, str(Path(__file__).parent))

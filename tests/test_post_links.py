@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import UnsafeError
-from sculptcam.postproc.cldata import ClearancePoints, ClPath
-from sculptcam.postproc.kinematics import forward, joints_from_angles
+from sculptcam.machine.kinematics import forward, joints_from_angles
+from sculptcam.machine.setup import ClearancePoints
+from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.post import PostOptions, _rotation_sweep
 from sculptcam.postproc.process import post_process
-from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
+from sculptcam.verify.reader import parse_rs274, read_program, run_rs274
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import INFO, INI, check_program, machine, tilted  # noqa: E402

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import InputError, UnsafeError
-from sculptcam.postproc.cldata import ClPath
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     axis_from_angles,
     joints_from_angles,
     limit_violation,
 )
+from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.post import TCP_EPS, PostOptions, tcp_samples
 from sculptcam.postproc.process import post_process
 

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sculptcam.errors import InputError
-from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
+from sculptcam.verify.reader import parse_rs274, read_program, run_rs274
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import INI, machine  # noqa: E402

@@ -14,7 +14,7 @@ import pytest
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.post import PostOptions
 from sculptcam.postproc.process import post_process
-from sculptcam.postproc.reader import Rs274Error, run_rs274
+from sculptcam.verify.reader import Rs274Error, run_rs274
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import CASES, INFO, check_program, machine  # noqa: E402

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import sculptcam.postproc.post as post
-from sculptcam.postproc.cells import Cells
-from sculptcam.postproc.cldata import ClearancePoints
-from sculptcam.postproc.kinematics import joints_from_angles
+from sculptcam.geometry.cells import Cells
+from sculptcam.machine.kinematics import joints_from_angles
+from sculptcam.machine.setup import ClearancePoints
 from sculptcam.postproc.post import _profile_height, _segment_distance, _zk
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -9,7 +9,7 @@ import pytest
 
 from sculptcam.postproc.post import PostOptions, block_time
 from sculptcam.postproc.process import post_process
-from sculptcam.postproc.reader import read_program
+from sculptcam.verify.reader import read_program
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import CASES, INFO, machine  # noqa: E402

@@ -16,7 +16,7 @@ from sculptcam.job import Tolerances
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import rest
 from sculptcam.toolpath.plan import finish_pass
-from sculptcam.toolpath.stage import make_context
+from sculptcam.toolpath.planner import make_context
 
 R, H = 2.0, 0.02
 W, L = 1.4, 24.0  # the strip: y ∈ [−0.7, 0.7], x ∈ [−12, 12]

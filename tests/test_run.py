@@ -10,8 +10,9 @@ import pytest
 from sculptcam.cli import main
 from sculptcam.errors import UnsafeError
 from sculptcam.job import load_job
-from sculptcam.run import run_job
-from sculptcam.verify.stage import VerifySettings
+from sculptcam.pipeline.run import run_job
+from sculptcam.pipeline.verify import verify_settings
+from sculptcam.verify.judge import VerifySettings
 
 PLANE = """type: nurbs
 degree_u: 1
@@ -57,7 +58,7 @@ def seeded(first_folder, out):
 
 
 def small(job, **kw):
-    return VerifySettings.from_job(job, max_blades=20_000, **kw)
+    return verify_settings(job, max_blades=20_000, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +89,7 @@ def test_run_writes_every_artifact_report_and_picture(first, folder):
     assert report["machining_time_min"] > 0
     assert sorted(report["pictures"]) == sorted(PICTURES)
     # the program written is the one that was verified
-    from sculptcam.verify.stage import verify_file
+    from sculptcam.pipeline.verify import verify_file
 
     again = verify_file(job, out / "program.ngc", settings=small(job))
     assert again.report["max_scallop_mm"] == pytest.approx(report["max_scallop_mm"], abs=1e-6)

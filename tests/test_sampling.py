@@ -15,7 +15,8 @@ from sculptcam.errors import StaleArtifactError
 from sculptcam.geometry.analytic import cylinder
 from sculptcam.geometry.surface import load_surface
 from sculptcam.job import load_job
-from sculptcam.pipeline import require_current, samples_for, stage_keys
+from sculptcam.pipeline.artifacts import require_current, stage_keys
+from sculptcam.pipeline.sample import samples_for
 from sculptcam.samples import load_samples
 from sculptcam.sampling import curvature_kinds, sample_surface
 

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from sculptcam.geometry.cutter import Cutter
-from sculptcam.verify import _kernels
-from sculptcam.verify.simulate import (
+from sculptcam.cutsim import _kernels
+from sculptcam.cutsim.simulate import (
     blade_grid,
     densify,
     grid_spacing,
@@ -15,6 +14,7 @@ from sculptcam.verify.simulate import (
     subdivide,
     substeps,
 )
+from sculptcam.geometry.cutter import Cutter
 
 BALL = Cutter(radius=3.0, corner_radius=3.0, length=10.0)
 FLAT = Cutter(radius=3.0, corner_radius=0.0, length=10.0)
@@ -355,7 +355,7 @@ def test_compiled_cut_height_follows_the_interval(cutter):
 
 
 def test_coarse_to_fine_order_is_a_permutation():
-    from sculptcam.verify.simulate import _coarse_to_fine
+    from sculptcam.cutsim.simulate import _coarse_to_fine
 
     for n in (1, 5, 16, 17, 4096, 1000):
         for levels in (0, 1, 4):
@@ -549,7 +549,7 @@ def test_the_simulation_split_over_both_cores_is_the_whole_grids(monkeypatch):
     """Large jobs are cut in two halves of the poses on forked workers: every blade's
     height is the whole program's (to the screen's 1e-9 mm), forked or not."""
     from sculptcam import parallel
-    from sculptcam.verify import simulate as sim
+    from sculptcam.cutsim import simulate as sim
 
     rng = np.random.default_rng(7)
     blades = plane_blades(np.linspace(-20, 20, 201), np.linspace(-10, 10, 121))

@@ -12,7 +12,7 @@ from sculptcam.toolpath.adjacent import candidates, stations
 from sculptcam.toolpath.correct import smooth_within, step_forward
 from sculptcam.toolpath.initial import trace_initial
 from sculptcam.toolpath.paths import read_paths, round_floats, write_paths
-from sculptcam.toolpath.stage import make_context, plan
+from sculptcam.toolpath.planner import make_context, plan
 
 
 def context(surface, nu, nv, cutter, tau, h, lam=0.0):
@@ -324,7 +324,7 @@ def test_plan_amap_fixes_the_initial_path_and_follows_its_index_through_the_trim
     """With a trim that drops the first written pass whole (a left-side pass) and
     records what it was told to keep, the plan's initial pass is still the initial
     path, and the trim was told to keep exactly its pieces."""
-    from sculptcam.toolpath import stage
+    from sculptcam.toolpath import planner as stage
     from sculptcam.toolpath.initial import initial_path
     from sculptcam.toolpath.plan import written_pieces
 
@@ -368,7 +368,7 @@ def test_oblique_amap_plan_covers_the_domain(ramp_plan):
 def test_nearest_end_order_keeps_every_pose_and_shortens_the_links():
     from sculptcam.toolpath.metrics import metrics
     from sculptcam.toolpath.paths import ToolPaths
-    from sculptcam.toolpath.stage import nearest_end_order
+    from sculptcam.toolpath.planner import nearest_end_order
 
     rng = np.random.default_rng(8)
     passes = []

@@ -38,7 +38,7 @@ def run_json(capsys, *args):
 
 def test_paths_writes_keyed_file_reuses_it_and_reruns_byte_identical(job, capsys):
     from sculptcam.job import load_job
-    from sculptcam.pipeline import is_current, stage_keys
+    from sculptcam.pipeline.artifacts import is_current, stage_keys
 
     out = run_json(capsys, "paths", str(job), "--json", "-q")
     path = Path(out["file"])
@@ -75,7 +75,7 @@ def test_strategy_override_writes_its_own_file(job, capsys):
     import dataclasses
 
     from sculptcam.job import load_job
-    from sculptcam.pipeline import stage_keys
+    from sculptcam.pipeline.artifacts import stage_keys
 
     out = run_json(capsys, "paths", str(job), "--strategy", "isoplanar", "--json", "-q")
     path = Path(out["file"])
@@ -120,7 +120,7 @@ def test_compare_text_prints_each_plans_normal_turn_floor(tmp_path, capsys):
     still turns) each plan's floor is positive; the row is computed from the plans' own
     moves as written in their paths files."""
     from sculptcam.job import load_job
-    from sculptcam.sampling import job_surface
+    from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.metrics import normal_turn_floor
     from sculptcam.toolpath.paths import read_paths
 

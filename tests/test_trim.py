@@ -12,14 +12,14 @@ import pytest
 from scipy.spatial import cKDTree
 from test_posture import synthetic_amap
 
+from sculptcam.cutsim import simulate as sim
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter
 from sculptcam.job import Tolerances
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import rest, trim
 from sculptcam.toolpath.plan import finish_pass
-from sculptcam.toolpath.stage import make_context
-from sculptcam.verify import simulate as sim
+from sculptcam.toolpath.planner import make_context
 
 R, H = 2.0, 0.1
 SIDE = 14.0  # the plane: x, y ∈ [−7, 7]; (u, v) = (x + 7, y + 7)

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sculptcam.machine import load_machine
-from sculptcam.postproc.kinematics import axis_from_angles, forward
-from sculptcam.postproc.reader import read_program
+from sculptcam.machine.kinematics import axis_from_angles, forward
+from sculptcam.machine.spec import load_machine
 from sculptcam.verify import check
+from sculptcam.verify.reader import read_program
 
 ROOT = Path(__file__).parent.parent
 GOLDEN = Path(__file__).parent / "golden"

@@ -20,11 +20,12 @@ import test_run
 from sculptcam.cli import main
 from sculptcam.errors import InputError, SculptcamError, UnsafeError
 from sculptcam.job import load_job
-from sculptcam.run import run_job
+from sculptcam.pipeline import verify as vstage
+from sculptcam.pipeline.run import run_job
+from sculptcam.pipeline.verify import verify_program, verify_settings
 from sculptcam.verify import background
-from sculptcam.verify import stage as vstage
 from sculptcam.verify.background import Background
-from sculptcam.verify.stage import VerifySettings, verify_program
+from sculptcam.verify.judge import VerifySettings
 
 pytestmark = pytest.mark.skipif(not background.can_fork(), reason="needs fork and two cores")
 
@@ -102,10 +103,10 @@ control_points:
 def _verify_job(folder):
     import trimesh
 
-    from sculptcam.machine import load_machine
-    from sculptcam.postproc.cldata import ClPath, job_boxes
-    from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.post import post_options, program_info
+    from sculptcam.pipeline.setup import job_boxes
+    from sculptcam.postproc.cldata import ClPath
     from sculptcam.postproc.process import post_process
 
     (folder / "plane.yaml").write_text(PLANE)
@@ -128,9 +129,9 @@ def _verify_job(folder):
     text = post_process(
         load_machine(job.machine),
         ClPath.from_passes(passes),
-        PostOptions.from_job(job),
+        post_options(job),
         box,
-        ProgramInfo.from_job(job),
+        program_info(job),
         clearance_bbox=clear,
     ).program
     return job, text
@@ -138,7 +139,7 @@ def _verify_job(folder):
 
 def test_the_collision_check_alongside_gives_the_in_process_report(tmp_path, monkeypatch):
     job, text = _verify_job(tmp_path)
-    settings = VerifySettings.from_job(job, max_blades=20_000, obstacle_spacing=1.0)
+    settings = verify_settings(job, max_blades=20_000, obstacle_spacing=1.0)
     forked = []
     real = Background.__init__
 
@@ -164,7 +165,7 @@ def test_the_collision_check_alongside_gives_the_in_process_report(tmp_path, mon
 
 def test_an_error_of_the_collision_check_alongside_is_the_same_error(tmp_path, monkeypatch):
     job, text = _verify_job(tmp_path)
-    settings = VerifySettings.from_job(job, max_blades=20_000, obstacle_spacing=1.0)
+    settings = verify_settings(job, max_blades=20_000, obstacle_spacing=1.0)
 
     def broken(*_args):
         raise InputError("cannot read the mesh", "bar.stl")
@@ -195,7 +196,7 @@ def first(tmp_path_factory):
 
 
 def _small(job):
-    return VerifySettings.from_job(job, max_blades=20_000)
+    return verify_settings(job, max_blades=20_000)
 
 
 def _seeded(first, out):
@@ -221,7 +222,7 @@ def _left_over(out):
 
 
 def test_pictures_drawn_alongside_are_the_pictures_drawn_here(first, tmp_path, monkeypatch):
-    import sculptcam.run as run
+    import sculptcam.pipeline.run as run
 
     job, folder = first
     files, reports, started = {}, {}, []
@@ -304,7 +305,7 @@ def test_the_same_failure_drawn_here_is_the_same_error(first, tmp_path, capsys, 
 
 def _spy_pictures(monkeypatch) -> list:
     """The `run._ForkedPictures` made from now on, in order."""
-    import sculptcam.run as run
+    import sculptcam.pipeline.run as run
 
     started = []
     real = run._ForkedPictures.__init__
@@ -334,7 +335,7 @@ def _run_broken(first, tmp_path, monkeypatch, module, attr, message):
 
 
 def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
-    import sculptcam.verify.stage as stage
+    import sculptcam.pipeline.verify as stage
 
     started, out = _run_broken(
         first, tmp_path, monkeypatch, stage, "verify_program", "line 3: G2 is not supported"
@@ -409,7 +410,7 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
 
 
 def test_a_failed_paths_stage_stops_the_maps_worker(first, tmp_path, monkeypatch):
-    from sculptcam.toolpath import stage as tp_stage
+    from sculptcam.pipeline import paths as tp_stage
 
     started, out = _run_broken(first, tmp_path, monkeypatch, tp_stage, "paths_for", "no passes")
     (maps,) = started

@@ -15,12 +15,12 @@ import trimesh
 
 from sculptcam.cli import main
 from sculptcam.job import load_job
-from sculptcam.machine import load_machine
-from sculptcam.postproc.cldata import ClPath, job_boxes
-from sculptcam.postproc.dialects import ProgramInfo
-from sculptcam.postproc.post import PostOptions
+from sculptcam.machine.spec import load_machine
+from sculptcam.pipeline.post import post_options, program_info
+from sculptcam.pipeline.setup import job_boxes
+from sculptcam.pipeline.verify import verify_program, verify_settings
+from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.process import post_process
-from sculptcam.verify.stage import VerifySettings, verify_program
 
 R = 3.0  # ball-end radius
 W = 1.0  # step-over
@@ -69,7 +69,7 @@ def program(job, cl):
     machine = load_machine(job.machine)
     box, clear = job_boxes(job)
     return post_process(
-        machine, cl, PostOptions.from_job(job), box, ProgramInfo.from_job(job), clearance_bbox=clear
+        machine, cl, post_options(job), box, program_info(job), clearance_bbox=clear
     ).program
 
 
@@ -82,7 +82,7 @@ def exact_settings(job, **kw):
     # Δs = 2 √(ε (2ρ − ε)), ρ = R − h (h = the job's scallop, 0.05)
     rho = R - 0.05
     eps = (rho - math.sqrt(rho * rho - ds * ds / 4.0)) * (1.0 + 1e-9)
-    return VerifySettings.from_job(job, spacing=0.05, substep_eps=eps, **kw)
+    return verify_settings(job, spacing=0.05, substep_eps=eps, **kw)
 
 
 @pytest.fixture
@@ -133,7 +133,7 @@ def test_holder_through_an_obstacle_is_found(tmp_path):
     name = box_stl(tmp_path, "bar.stl", [4.0, 2.5, 32.0], [6.0, 3.5, 34.0])
     job = write_job(tmp_path, [name])
     text = program(job, zigzag())
-    settings = VerifySettings.from_job(job, max_blades=20_000, obstacle_spacing=1.0)
+    settings = verify_settings(job, max_blades=20_000, obstacle_spacing=1.0)
     v = verify_program(job, text, settings=settings)
     r = v.report
     assert r["collisions"] > 0 and not v.safe
@@ -150,7 +150,7 @@ def test_an_obstacle_over_the_holder_hits_the_spindle(tmp_path):
     name = box_stl(tmp_path, "roof.stl", [4.0, 2.5, 55.0], [6.0, 3.5, 57.0])
     job = write_job(tmp_path, [name])
     text = program(job, zigzag())
-    settings = VerifySettings.from_job(job, max_blades=20_000, obstacle_spacing=1.0)
+    settings = verify_settings(job, max_blades=20_000, obstacle_spacing=1.0)
     r = verify_program(job, text, settings=settings).report
     spindle = [c for c in r["collision_examples"] if c["tool"] == "spindle"]
     assert spindle and all(55.0 - 1e-9 <= c["point"][2] <= 57.0 + 1e-9 for c in spindle)
@@ -161,7 +161,7 @@ def test_obstacle_out_of_reach_is_no_collision(tmp_path):
     name = box_stl(tmp_path, "far.stl", [60.0, 60.0, 0.0], [70.0, 70.0, 10.0])
     job = write_job(tmp_path, [name])
     v = verify_program(
-        job, program(job, zigzag()), settings=VerifySettings.from_job(job, max_blades=20_000)
+        job, program(job, zigzag()), settings=verify_settings(job, max_blades=20_000)
     )
     assert v.report["collisions"] == 0 and v.report["obstacle_points"] > 0 and v.safe
 
@@ -171,7 +171,7 @@ def test_a_beyond_its_limit_is_found_with_its_line(job):
     at = next(i for i, s in enumerate(lines) if s.startswith("G0 Z15") and i > 30)
     lines[at + 1 : at + 1] = ["G0 A-120", "G0 A0"]
     text = "\n".join(lines) + "\n"
-    v = verify_program(job, text, settings=VerifySettings.from_job(job, max_blades=20_000))
+    v = verify_program(job, text, settings=verify_settings(job, max_blades=20_000))
     r = v.report
     assert r["axis_limit_violations"] == 1 and not v.safe
     ex = r["axis_limit_examples"][0]
@@ -182,8 +182,8 @@ def test_a_beyond_its_limit_is_found_with_its_line(job):
 def test_program_without_part_origin_uses_the_job_setup(job):
     text = program(job, zigzag())
     stripped = "\n".join(s for s in text.splitlines() if not s.startswith("(PART_ORIGIN"))
-    a = verify_program(job, text, settings=VerifySettings.from_job(job, max_blades=20_000))
-    b = verify_program(job, stripped, settings=VerifySettings.from_job(job, max_blades=20_000))
+    a = verify_program(job, text, settings=verify_settings(job, max_blades=20_000))
+    b = verify_program(job, stripped, settings=verify_settings(job, max_blades=20_000))
     assert a.report["max_scallop_mm"] == b.report["max_scallop_mm"]
     assert np.array_equal(a.remaining, b.remaining)
 
@@ -224,7 +224,7 @@ def test_rs274_parser_reads_the_same_motion(job, tmp_path):
     fails here instead of skipping."""
     path = tmp_path / "p.ngc"
     path.write_text(program(job, zigzag(dip=(1, 0.02))))
-    settings = VerifySettings.from_job(job, max_blades=5_000)
+    settings = verify_settings(job, max_blades=5_000)
     own = verify_program(job, path.read_text(), settings=settings, path=path)
     ref = verify_program(job, path.read_text(), settings=settings, path=path, parser="rs274")
     # rs274 starts from all axes at 0, our reader from "unknown" until each is named

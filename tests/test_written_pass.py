@@ -17,7 +17,7 @@ from sculptcam.geometry.cutter import Cutter, cl_point, signed_distance
 from sculptcam.job import Tolerances
 from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import plan as P
-from sculptcam.toolpath import stage
+from sculptcam.toolpath import planner as stage
 from sculptcam.toolpath.posture import axes_from_local, carried_frames, local_angles
 
 # ---------------------------------------------------------------------------

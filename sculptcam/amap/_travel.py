@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sculptcam.postproc.kinematics import LIMIT_EPS
+from sculptcam.machine.kinematics import LIMIT_EPS
 
 TWO_PI = 2.0 * math.pi
 

@@ -78,7 +78,7 @@ def theta_grid(bins: int) -> np.ndarray:
 class MachineReach:
     """The machine's linear and rotary travel for one part setup (the ML check's second half).
 
-    machine : `sculptcam.machine.Machine`
+    machine : `sculptcam.machine.spec.Machine`
     part_origin : (3,) float, mm: the part frame's origin in the table frame
         (`post.part_origin`, or the automatic setup: `postproc.cldata.auto_part_origin`)
     z_room : float, mm: the tip must stay this far below the top of the Z travel,
@@ -109,7 +109,7 @@ class MachineReach:
 
         tips, axes : (..., 3) float, part frame (tool tip = CL point, unit tool axis)
         """
-        from sculptcam.postproc.kinematics import LIMIT_EPS, inverse
+        from sculptcam.machine.kinematics import LIMIT_EPS, inverse
 
         lo, hi = self.limits()
         ok = []

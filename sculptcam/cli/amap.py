@@ -47,17 +47,13 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
 
     Example: sculptcam amap samples/chair_seat/job.yaml -o out/seat --at 0.2,0.8 --plot a.png
     """
-    from sculptcam.amap.stage import (
-        amap_at,
-        amap_for,
-        describe_region,
-        inaccessible_report,
-        parse_at,
-        plot_point,
-    )
+    from sculptcam.amap.plots import plot_point
+    from sculptcam.amap.regions import describe_region, inaccessible_report
     from sculptcam.errors import InputError
     from sculptcam.job import load_job
-    from sculptcam.pipeline import ARTIFACTS, output_dir, samples_for
+    from sculptcam.pipeline.amap import amap_at, amap_for, parse_at
+    from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir
+    from sculptcam.pipeline.sample import samples_for
 
     job = load_job(job_file)
     progress = Progress(quiet)

@@ -50,9 +50,9 @@ def command(job_file, output, as_json, force, quiet):
     Example: sculptcam compare samples/chair_seat/job.yaml --json
     """
     from sculptcam.job import load_job
-    from sculptcam.sampling import job_surface
+    from sculptcam.pipeline.paths import job_context, paths_for
+    from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
-    from sculptcam.toolpath.stage import job_context, paths_for
 
     job = load_job(job_file)
     surface = job_surface(job)
@@ -61,8 +61,8 @@ def command(job_file, output, as_json, force, quiet):
     result = {}
     floors = {}
     for strategy in ("amap", "isoplanar"):
-        from sculptcam.pipeline import is_current, output_dir
-        from sculptcam.toolpath.stage import artifact
+        from sculptcam.pipeline.artifacts import is_current, output_dir
+        from sculptcam.pipeline.paths import artifact
 
         name, key = artifact(job, strategy)
         if context is None and (force or not is_current(output_dir(job, output) / name, key)):

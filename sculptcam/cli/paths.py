@@ -48,7 +48,7 @@ def command(job_file, output, strategy, plot, as_json, force, quiet):
     Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
     """
     from sculptcam.job import load_job
-    from sculptcam.toolpath.stage import paths_for
+    from sculptcam.pipeline.paths import paths_for
 
     job = load_job(job_file)
     progress = Progress(quiet)
@@ -61,7 +61,7 @@ def command(job_file, output, strategy, plot, as_json, force, quiet):
         f"{'reused' if reused else 'written'}: {path}"
     )
     if plot:
-        from sculptcam.sampling import job_surface
+        from sculptcam.pipeline.sample import job_surface
         from sculptcam.toolpath.plots import plot_paths
 
         surface = job_surface(job)

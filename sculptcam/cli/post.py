@@ -51,10 +51,10 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
 
     from sculptcam.errors import InputError
     from sculptcam.job import load_job
-    from sculptcam.machine import load_machine
-    from sculptcam.postproc.cldata import job_boxes, job_clearance_points, read_paths
-    from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.post import post_options, program_info
+    from sculptcam.pipeline.setup import job_boxes, job_clearance_points
+    from sculptcam.postproc.cldata import read_paths
     from sculptcam.postproc.process import post_process
 
     progress = Progress(quiet)
@@ -70,12 +70,12 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
     bbox, clearance_bbox = job_boxes(job)
-    info = ProgramInfo.from_job(job)
+    info = program_info(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
     result = post_process(
         machine,
         cl,
-        PostOptions.from_job(job),
+        post_options(job),
         bbox,
         info,
         clearance_bbox=clearance_bbox,

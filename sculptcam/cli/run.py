@@ -47,7 +47,7 @@ def command(job_file, output, strategy, keep_unsafe, force, as_json, quiet):
     Example: sculptcam run samples/chair_seat/job.yaml -o out/seat --strategy both
     """
     from sculptcam.job import load_job
-    from sculptcam.run import run_job
+    from sculptcam.pipeline.run import run_job
 
     progress = Progress(quiet)
     job = load_job(job_file)

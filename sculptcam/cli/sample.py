@@ -31,7 +31,8 @@ def command(job_file, output, as_json, force, quiet):
     Example: sculptcam sample samples/chair_seat/job.yaml -o out/seat --json
     """
     from sculptcam.job import load_job
-    from sculptcam.pipeline import ARTIFACTS, output_dir, samples_for
+    from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir
+    from sculptcam.pipeline.sample import samples_for
     from sculptcam.sampling import summary
 
     job = load_job(job_file)

@@ -30,10 +30,10 @@ def command(job_file, tools_file, workers, as_json, quiet):
 
     Example: sculptcam select-cutter samples/chair_seat/job.yaml --tools tools.yaml --json
     """
-    from sculptcam.amap.select import load_tools, select_cutter
-    from sculptcam.amap.stage import describe_region
+    from sculptcam.amap.regions import describe_region
     from sculptcam.errors import UnsafeError
     from sculptcam.job import load_job
+    from sculptcam.pipeline.select import load_tools, select_cutter
 
     job = load_job(job_file)
     tools = load_tools(tools_file)

@@ -42,11 +42,11 @@ def command(job_file, output, at, plot, as_json, quiet):
     """
     import numpy as np
 
-    from sculptcam.amap.stage import parse_at
     from sculptcam.job import load_job
-    from sculptcam.sampling import job_surface
+    from sculptcam.pipeline.amap import parse_at
+    from sculptcam.pipeline.paths import job_context
+    from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.smap import smap_at
-    from sculptcam.toolpath.stage import job_context
 
     job = load_job(job_file)
     s, t = parse_at(at)

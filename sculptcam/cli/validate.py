@@ -21,8 +21,8 @@ def command(job_file, as_json, quiet):
     """
     from sculptcam.geometry.scene import load_obstacle
     from sculptcam.job import load_job
-    from sculptcam.machine import load_machine
-    from sculptcam.sampling import job_surface
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.sample import job_surface
 
     job = load_job(job_file)
     surface = job_surface(job)

@@ -57,15 +57,15 @@ def command(job_file, program, parser, max_blades, output, as_json, quiet):
     """
     from sculptcam.errors import UnsafeError
     from sculptcam.job import load_job
-    from sculptcam.pipeline import output_dir
+    from sculptcam.pipeline.artifacts import output_dir
+    from sculptcam.pipeline.verify import verify_file, verify_settings
     from sculptcam.verify.plots import remaining_map
     from sculptcam.verify.report import build_report, write_report
-    from sculptcam.verify.stage import VerifySettings, verify_file
 
     progress = Progress(quiet)
     job = load_job(job_file)
     overrides = {"max_blades": max_blades} if max_blades else {}
-    settings = VerifySettings.from_job(job, **overrides)
+    settings = verify_settings(job, **overrides)
     result = verify_file(job, program, settings=settings, parser=parser, progress=progress.stage)
     out = output_dir(job, output)
     stem = Path(program).stem

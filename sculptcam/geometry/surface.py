@@ -626,3 +626,16 @@ def load_surface(path, index: int = 0) -> NurbsSurface:
         path,
         "(file)",
     )
+
+
+def grid_uv(surface: NurbsSurface, domain, nu: int, nv: int) -> np.ndarray:
+    """Knot-domain parameters of an ``nu × nv`` grid over a normalised sub-rectangle.
+
+    Returns
+    -------
+    uv : (nu * nv, 2) float, u-major (index ``i * nv + j``)
+    """
+    (s0, s1), (t0, t1) = domain
+    s, t = np.meshgrid(np.linspace(s0, s1, nu), np.linspace(t0, t1, nv), indexing="ij")
+    u, v = surface.from_normalized(s.ravel(), t.ravel())
+    return np.column_stack([u, v])

@@ -31,9 +31,9 @@ import math
 
 import numpy as np
 
-from sculptcam.machine import Machine
+from sculptcam.machine.kinematics import forward
+from sculptcam.machine.spec import Machine
 from sculptcam.postproc.dialects import ProgramInfo, fmt
-from sculptcam.postproc.kinematics import forward
 from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop
 
 #: degrees of A or C between the poses written for a reorientation (the chords

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.machine import Machine
+from sculptcam.machine.spec import Machine
 from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop, Switch, blend_tolerance
 
 DIALECTS = ("linuxcnc",)
@@ -35,11 +35,6 @@ class ProgramInfo:
     profile_tol: float
     scallop_tol: float
 
-    @classmethod
-    def from_job(cls, job) -> ProgramInfo:
-        c = job.cutter
-        t = job.tolerances
-        return cls(job.name, c.radius, c.corner_radius, c.length, t.profile, t.scallop)
 
 
 def fmt(value: float, decimals: int) -> str:

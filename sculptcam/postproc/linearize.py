@@ -14,14 +14,14 @@ import math
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.machine import Machine
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     azimuth,
     forward,
     joints_from_angles,
     solve_near,
     unwind,
 )
+from sculptcam.machine.spec import Machine
 
 #: interior check points per block
 CHECKS = 7

@@ -15,9 +15,7 @@ import numpy as np
 
 from sculptcam.errors import InputError, UnsafeError
 from sculptcam.geometry.scene import sample_margin
-from sculptcam.machine import AXIS_TOL_DEG, Machine
-from sculptcam.postproc.cldata import ClearancePoints, ClPath, auto_part_origin
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     LIMIT_EPS,
     bridge_branches,
     forward,
@@ -26,6 +24,9 @@ from sculptcam.postproc.kinematics import (
     plan_pass,
     within_limits,
 )
+from sculptcam.machine.setup import ClearancePoints, auto_part_origin
+from sculptcam.machine.spec import AXIS_TOL_DEG, Machine
+from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.linearize import linearize
 
 #: interior poses checked at least in each TCP block
@@ -38,7 +39,7 @@ TCP_CHUNK = 200_000
 
 @dataclass(frozen=True)
 class PostOptions:
-    """What the post needs from the job (`PostOptions.from_job`).
+    """What the post needs from the job (`pipeline.post.post_options`).
 
     tcp : bool, tool-centre-point output (else identity kinematics, joints)
     feed : mm/min, tip feed of cutting moves
@@ -61,21 +62,6 @@ class PostOptions:
     profile_tol: float = 0.1
     job_file: str | None = None
 
-    @classmethod
-    def from_job(cls, job) -> PostOptions:
-        p = job.post
-        return cls(
-            tcp=p.tcp,
-            feed=p.feed,
-            spindle=p.spindle,
-            tool=p.tool,
-            clearance=p.clearance,
-            coolant=p.coolant,
-            linearize_tol=job.linearize_tol,
-            part_origin=p.part_origin,
-            profile_tol=job.tolerances.profile,
-            job_file=str(job.path),
-        )
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sculptcam.machine import Machine
+from sculptcam.machine.spec import Machine
 from sculptcam.postproc.apt import apt_text
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.dialects import ProgramInfo, linuxcnc
@@ -41,7 +41,7 @@ def post_process(
     ----------
     machine : Machine
     cl : ClPath, tool tips and axes in the part frame
-    options : PostOptions (`PostOptions.from_job`)
+    options : PostOptions (`pipeline.post.post_options`)
     part_bbox : (2, 3) float, mm, part frame: min and max corner of the part
         (the setup for ``part_origin: auto``; `cldata.job_boxes`' first box)
     info : ProgramInfo, header words

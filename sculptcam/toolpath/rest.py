@@ -66,7 +66,7 @@ def job_scallop(ctx: PlanContext) -> float:
 
 def _grid(ctx: PlanContext, h: float):
     """The blade grid over the machining rectangle: uv (nu, nv, 2), points, normals."""
-    from sculptcam.verify.simulate import grid_spacing
+    from sculptcam.cutsim.simulate import grid_spacing
 
     lo, hi = ctx.patch.lo, ctx.patch.hi
     probe = np.stack(
@@ -90,7 +90,7 @@ def _grid(ctx: PlanContext, h: float):
 def pass_poses(ctx: PlanContext, p: dict, h: float):
     """One written pass's poses (tips, axes), sub-stepped to h/10 as `verify` does
     (each move on its own), and ``at``: the index of each written point among them."""
-    from sculptcam.verify import simulate as sim
+    from sculptcam.cutsim import simulate as sim
 
     smp = ctx.field.samples
     kappa = float(np.max(np.abs(np.concatenate([smp.k_max, smp.k_min]))))
@@ -116,7 +116,7 @@ class Cut:
     the new passes only; `height` refines the highest maxima with every pose."""
 
     def __init__(self, ctx: PlanContext, h: float):
-        from sculptcam.verify import simulate as sim
+        from sculptcam.cutsim import simulate as sim
 
         self.ctx, self.h = ctx, h
         self.uv, pts, nrm, self.spacing = _grid(ctx, h)
@@ -131,7 +131,7 @@ class Cut:
         self.fine_cut: dict[int, tuple[np.ndarray, int]] = {}
 
     def add(self, passes: list[dict]) -> None:
-        from sculptcam.verify import simulate as sim
+        from sculptcam.cutsim import simulate as sim
 
         tips, axes = _poses(self.ctx, passes, self.h)
         cut = sim.simulate(self.ctx.cutter, self.blades, tips, axes)
@@ -141,7 +141,7 @@ class Cut:
     def height(self) -> np.ndarray:
         """The coarse heights (nu, nv) with the highest maxima refined (as `verify`
         does: a cell whose patch holds a blade higher counts at that height)."""
-        from sculptcam.verify import simulate as sim
+        from sculptcam.cutsim import simulate as sim
 
         fine = sim.grid_spacing(self.ctx.cutter, self.h)
         if not len(self.tips) or self.spacing <= fine * (1 + 1e-9):
@@ -184,7 +184,7 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None, cut=None):
     """
     from scipy.ndimage import maximum_filter
 
-    from sculptcam.verify import simulate as sim
+    from sculptcam.cutsim import simulate as sim
 
     nu, nv = height.shape
     peak = (height >= maximum_filter(height, size=3, mode="nearest")) & (height > REFINE_ABOVE * h)

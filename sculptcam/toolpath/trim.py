@@ -68,8 +68,8 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
     """
     from scipy.spatial import cKDTree
 
+    from sculptcam.cutsim import simulate as sim
     from sculptcam.toolpath import rest
-    from sculptcam.verify import simulate as sim
 
     length = PIECE if length is None else length
     _, pts, nrm, spacing = rest._grid(ctx, h)

@@ -1,6 +1,6 @@
 """What the machine does with a program: how it moves between blocks, limits, steps, time.
 
-The blocks come from a program reader (`sculptcam.postproc.reader`): every
+The blocks come from a program reader (`sculptcam.verify.reader`): every
 motion block's end pose in machine joints and in the part frame, with the
 kinematics mode it ran in. Between two blocks the controller moves
 
@@ -29,15 +29,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sculptcam.machine import AXES, Machine
-from sculptcam.postproc.kinematics import (
+from sculptcam.machine.kinematics import (
     axis_from_angles,
     forward,
     joints_from_angles,
     limit_violation,
     within_limits,
 )
-from sculptcam.postproc.reader import ProgramMoves
+from sculptcam.machine.spec import AXES, Machine
+from sculptcam.verify.reader import ProgramMoves
 
 #: at most this many examples of each problem kind are listed in a report
 EXAMPLES = 5

@@ -20,7 +20,7 @@ side wall of its segment, or a bottom, top or step face where that face is
 exposed (a step face between segments of radii a < b is exposed for a < ρ ≤ b).
 
 Two kernels give the same records: ``compiled`` (default) walks a kd-tree of
-the points per pose (`sculptcam.verify._kernels.holder_hits`: nodes outside
+the points per pose (`sculptcam.cutsim._kernels.holder_hits`: nodes outside
 every piece skipped, nodes inside one piece counted whole), so a holder
 buried in an obstacle costs about its boundary, not the thousands of points
 inside it; ``numpy`` (`_hits_numpy`) tests every point near the stack and is
@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sculptcam.cutsim.simulate import _axis_angles, subdivide
 from sculptcam.geometry.cutter import Cutter
-from sculptcam.verify.simulate import _axis_angles, subdivide
 
 SHANK = -1
 """``segment`` value of a hit on the tool body (the ``shank_from`` option)."""
@@ -123,7 +123,7 @@ def _deepest(group_a, group_b, depth, pt, count):
 
 @dataclass(frozen=True)
 class PointTree:
-    """Points in the compiled kernel's kd-tree (`sculptcam.verify._kernels.build_tree`).
+    """Points in the compiled kernel's kd-tree (`sculptcam.cutsim._kernels.build_tree`).
 
     Build once with :func:`point_tree` and pass as ``tree`` to reuse it
     between calls on the same points.
@@ -141,7 +141,7 @@ class PointTree:
 
 def point_tree(points) -> PointTree:
     """A :class:`PointTree` over points (n, 3) float, mm."""
-    from sculptcam.verify import _kernels as kn
+    from sculptcam.cutsim import _kernels as kn
 
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
     ordered, perm, lo, hi, centre, radius, first = kn.build_tree(points, kn.LEAF)
@@ -161,7 +161,7 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk
         return _hits_numpy(cutter, tips, axes, points, tree, clearance, shank_from)
     if kernel != "compiled":
         raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
-    from sculptcam.verify import _kernels as kn
+    from sculptcam.cutsim import _kernels as kn
 
     rad, z0, z1 = _stack(cutter, clearance)
     i64 = np.zeros(0, np.int64)
@@ -490,3 +490,10 @@ def mesh_surface_points(mesh, spacing: float) -> np.ndarray:
         )
         out.append(pts.reshape(-1, 3))
     return np.vstack(out)
+
+
+def part_name(cutter: Cutter, segment: int, job_cutter: Cutter) -> str:
+    """Words for holder segment ``segment`` of `job_tool`'s cutter: the spindle is the last."""
+    if len(cutter.holder) > len(job_cutter.holder) and segment == len(cutter.holder) - 1:
+        return "spindle"
+    return f"holder segment {segment}"

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.machine import load_machine
+from sculptcam.machine.kinematics import forward, within_limits
+from sculptcam.machine.spec import load_machine
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.dialects import ProgramInfo
-from sculptcam.postproc.kinematics import forward, within_limits
 from sculptcam.postproc.linearize import point_segment_distance
-from sculptcam.postproc.reader import parse_rs274, read_program, run_rs274
+from sculptcam.verify.reader import parse_rs274, read_program, run_rs274
 
 HERE = Path(__file__).parent
 INI = HERE / "xyzac-trt.ini"

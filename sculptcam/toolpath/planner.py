@@ -1,4 +1,4 @@
-"""The paths stage: plan with a strategy, write ``paths.json``, reuse it when current.
+"""The planners: a strategy over a planning context → `ToolPaths`.
 
 Strategies:
 
@@ -22,26 +22,19 @@ keeps the tool poses, and so the coverage, path length and PCR, and makes the
 links short. A link joins the CL
 point ending one pass to the CL point starting the next (its length is
 ``link_length_mm``; the post-processor adds the retract).
-
-Artifacts: the job's own strategy writes ``DIR/paths.json`` with
-``inputs_key = pipeline.stage_keys(job)["paths"]``. A strategy given on the
-command line that differs from the job's writes ``DIR/paths.<strategy>.json``
-with the key of the job *as if* it named that strategy (so each file is reused
-exactly when current, and ``paths.json`` always means the job's own plan).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 
+from sculptcam.errors import InputError
 from sculptcam.toolpath.adjacent import Coverage, both_sides, edge_passes
 from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.isoplanar import isoplanar_paths
-from sculptcam.toolpath.paths import ToolPaths, read_paths, write_paths
+from sculptcam.toolpath.paths import ToolPaths
 from sculptcam.toolpath.plan import PlanContext, remember_pieces, written_pieces
 from sculptcam.toolpath.posture import posture_field
 from sculptcam.toolpath.rest import rest_passes
@@ -73,6 +66,7 @@ def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
 
 #: mm of link distance one degree of axis turn counts as in `nearest_end_order`
 LINK_TURN_MM = 1.0
+
 
 #: keys of a written pass whose rows follow the cutting order (`plan.finish_pass`)
 PASS_ROWS = ("cc", "normal", "axis", "cl", "uv")
@@ -198,63 +192,7 @@ def plan(ctx: PlanContext, strategy: str, progress=None) -> ToolPaths:
         return plan_amap(ctx, progress)
     if strategy == "isoplanar":
         return plan_isoplanar(ctx, progress)
-    raise ValueError(f"unknown strategy {strategy!r} (expected one of {', '.join(STRATEGIES)})")
-
-
-def artifact(job, strategy: str | None = None) -> tuple[str, str]:
-    """(file name, inputs key) of the paths artifact for ``strategy`` (default: the job's)."""
-    from sculptcam.pipeline import ARTIFACTS, stage_keys
-
-    strategy = strategy or job.strategy
-    if strategy == job.strategy:
-        return ARTIFACTS["paths"], stage_keys(job)["paths"]
-    other = dataclasses.replace(job, strategy=strategy)
-    stem, dot, ext = ARTIFACTS["paths"].rpartition(".")
-    return f"{stem}.{strategy}{dot}{ext}", stage_keys(other)["paths"]
-
-
-def job_context(job, out_dir=None, *, force: bool = False, progress=None) -> PlanContext:
-    """Samples and A-map of the job (reused when current), checked accessible."""
-    from sculptcam.amap.stage import amap_for, require_accessible
-    from sculptcam.pipeline import output_dir, samples_for
-    from sculptcam.sampling import job_surface
-
-    out = output_dir(job, out_dir)
-    samples, _ = samples_for(job, out)
-    amap, _ = amap_for(job, out, force=False, progress=progress)
-    require_accessible(amap, samples)
-    return make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
-
-
-def paths_for(
-    job,
-    out_dir=None,
-    *,
-    strategy: str | None = None,
-    force: bool = False,
-    progress=None,
-    context: PlanContext | None = None,
-) -> tuple[ToolPaths, bool, Path]:
-    """The job's tool paths: reuse the artifact when current, else plan and write it.
-
-    Returns
-    -------
-    (ToolPaths, reused, path)
-    """
-    from sculptcam.pipeline import is_current, output_dir
-
-    strategy = strategy or job.strategy
-    name, key = artifact(job, strategy)
-    path = output_dir(job, out_dir) / name
-    if not force and is_current(path, key):
-        return read_paths(path), True, path
-    ctx = context if context is not None else job_context(job, out_dir, progress=None)
-    tp = plan(ctx, strategy, progress)
-    write_paths(
-        path,
-        tp,
-        cutter=job.cutter.as_dict(),
-        tolerances=dataclasses.asdict(job.tolerances),
-        inputs_key=key,
+    raise InputError(
+        f"unknown strategy {strategy!r} (expected one of {', '.join(STRATEGIES)})",
+        field="strategy",
     )
-    return read_paths(path), False, path

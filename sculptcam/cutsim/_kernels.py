@@ -12,7 +12,7 @@ that can matter:
   cutter solid exceeds its radius plus the blade length (the distance is
   1-Lipschitz, so no blade segment of the node can meet the solid); the
   blades of the other leaves get the same remaining-segment screen and exact
-  line/cutter interval as :func:`sculptcam.verify.simulate.simulate`, one pose
+  line/cutter interval as :func:`sculptcam.cutsim.simulate.simulate`, one pose
   at a time against the heights left by all earlier poses.
 * holder check: a node whose bounding ball lies outside every grown holder
   piece is skipped; one that lies inside exactly one piece (and outside the

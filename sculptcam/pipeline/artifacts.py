@@ -106,23 +106,3 @@ def require_current(path: Path, key: str, stage: str) -> None:
         )
 
 
-def samples_for(job: Job, out_dir=None, *, force: bool = False, write: bool = True):
-    """The job's samples: reuse ``samples.npz`` when current, else compute (and write).
-
-    Returns
-    -------
-    (Samples, bool)
-        The samples and whether they were reused from disk.
-    """
-    from sculptcam.fileio import write_npz
-    from sculptcam.samples import load_samples, to_arrays
-    from sculptcam.sampling import sample_job
-
-    key = stage_keys(job)["samples"]
-    path = output_dir(job, out_dir) / ARTIFACTS["samples"]
-    if not force and is_current(path, key):
-        return load_samples(path), True
-    samples = sample_job(job, key=key)
-    if write:
-        write_npz(path, **to_arrays(samples))
-    return samples, False

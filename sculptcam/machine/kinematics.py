@@ -22,7 +22,7 @@ import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.geometry.frames import slerp_rows
-from sculptcam.machine import AXES, Machine
+from sculptcam.machine.spec import AXES, Machine
 
 TWO_PI = 2.0 * math.pi
 #: limit slack for round-off, in mm and rad

@@ -58,21 +58,6 @@ class RunResult:
     reused: dict = field(default_factory=dict)
 
 
-class MissingStageError(SculptcamError):
-    """A stage the run needs is not part of this build (exit 1)."""
-
-
-def _import_stage(name: str, module: str):
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise MissingStageError(
-            f"the {name} stage ({module}) is not available in this build: {exc}"
-        ) from exc
-
-
 def names_for(job, strategy: str) -> dict:
     """File names of one strategy's outputs (the job's own strategy: the plain names)."""
     tag = "" if strategy == job.strategy else f".{strategy}"
@@ -138,11 +123,11 @@ class _PlanAhead:
 def _plan_ahead(queue, job, out, strategy, force, context):
     import os
 
-    from sculptcam.toolpath import stage as tp_stage
+    from sculptcam.pipeline.paths import paths_for
 
     t0 = time.perf_counter()
     try:
-        tp_stage.paths_for(job, out, strategy=strategy, force=force, context=context)
+        paths_for(job, out, strategy=strategy, force=force, context=context)
     except BaseException:  # the run plans it again and reports the error itself
         os._exit(1)
     queue.put(time.perf_counter() - t0)
@@ -194,7 +179,8 @@ def _map_pictures(job, out, names, samples, amap, context) -> dict:
     from sculptcam.verify import plots
 
     def amap_png(path):
-        from sculptcam.amap.stage import amap_at, plot_point
+        from sculptcam.amap.plots import plot_point
+        from sculptcam.pipeline.amap import amap_at
 
         (s0, s1), (t0, t1) = job.surface.domain
         u, v = 0.5 * (s0 + s1), 0.5 * (t0 + t1)
@@ -396,20 +382,19 @@ def _post_and_verify(
     here after the verification); ``maps_ahead``: the one drawing the A-map and
     S-map pictures (when ``write_maps``), or None (``pictures_ahead`` draws them)."""
     from sculptcam.fileio import write_text
-    from sculptcam.postproc.cldata import job_clearance_points
-    from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
+    from sculptcam.pipeline.post import post_options, program_info
+    from sculptcam.pipeline.setup import job_clearance_points
+    from sculptcam.pipeline.verify import verify_program
     from sculptcam.postproc.process import post_process
     from sculptcam.verify.report import build_report
-    from sculptcam.verify.stage import verify_program
 
     def do_post():
         res = post_process(
             machine,
             cl,
-            PostOptions.from_job(job),
+            post_options(job),
             boxes[0],
-            ProgramInfo.from_job(job),
+            program_info(job),
             clearance_bbox=boxes[1],
             clearance_points=job_clearance_points(job),
         )
@@ -550,30 +535,30 @@ def run_job(
     UnsafeError
         After writing the reports, when a strategy's program is unsafe (or its
         points are inaccessible).
-    MissingStageError
-        When a stage module is missing from this build.
     """
-    from sculptcam.machine import load_machine
-    from sculptcam.pipeline import is_current, output_dir, samples_for, stage_keys
-    from sculptcam.postproc.cldata import ClPath, job_boxes
-    from sculptcam.sampling import job_surface
-    from sculptcam.tool import job_tool
+    from sculptcam.amap.regions import require_accessible
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.pipeline.amap import amap_for
+    from sculptcam.pipeline.artifacts import is_current, output_dir, stage_keys
+    from sculptcam.pipeline.paths import artifact, paths_for
+    from sculptcam.pipeline.sample import job_surface, samples_for
+    from sculptcam.pipeline.setup import job_boxes, job_tool
+    from sculptcam.pipeline.verify import verify_settings
+    from sculptcam.postproc.cldata import ClPath
+    from sculptcam.toolpath.planner import STRATEGIES, make_context
     from sculptcam.verify.background import can_fork
     from sculptcam.verify.report import write_report
-    from sculptcam.verify.stage import VerifySettings
 
     say = progress or (lambda _m: None)
-    amap_stage = _import_stage("A-map", "sculptcam.amap.stage")
-    tp_stage = _import_stage("paths", "sculptcam.toolpath.stage")
     strategies = list(strategies or [job.strategy])
     for s in strategies:
-        if s not in tp_stage.STRATEGIES:
+        if s not in STRATEGIES:
             raise SculptcamError(
-                f"unknown strategy {s!r} (expected {', '.join(tp_stage.STRATEGIES)})"
+                f"unknown strategy {s!r} (expected {', '.join(STRATEGIES)})"
             )
     out = output_dir(job, out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    settings = settings or VerifySettings.from_job(job)
+    settings = settings or verify_settings(job)
     machine = load_machine(job.machine)
     clock = _Clock(say)
     reused = {}
@@ -589,12 +574,12 @@ def run_job(
     samples = clock.stage("sample", do_samples)
 
     def do_amap():
-        a, r = amap_stage.amap_for(job, out, force=force, progress=None, surface=surface)
+        a, r = amap_for(job, out, force=force, progress=None, surface=surface)
         reused["amap"] = r
         return a, f"{'reused' if r else 'wrote'} amap.npz ({a.m} points)"
 
     amap = clock.stage("amap", do_amap)
-    amap_stage.require_accessible(amap, samples)
+    require_accessible(amap, samples)
     base_times = dict(clock.times)
     first = names_for(job, job.strategy)
     maps = not reused["amap"] or not all(
@@ -606,11 +591,11 @@ def run_job(
     context = None
     # plans still to make: with two, the second is planned in a second process
     # while this one plans the first (much of the paths stage is one process)
-    artifacts = {s: tp_stage.artifact(job, s) for s in strategies}
+    artifacts = {s: artifact(job, s) for s in strategies}
     todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
     if todo:  # the planning context (made once; the S-map picture reads its posture field)
-        context = tp_stage.make_context(surface, samples, amap, job.cutter, job.tolerances)
+        context = make_context(surface, samples, amap, job.cutter, job.tolerances)
     # the A-map and S-map pictures need only the samples and the A-map: drawn
     # alongside from here on (the paths stage has long stretches on one core)
     maps_ahead = None
@@ -633,7 +618,7 @@ def run_job(
                         force_here, note = False, f", planned alongside in {seconds:.1f} s"
                 # (context is None only when every plan was current; `paths_for`
                 # makes its own if a file changed since)
-                tp, r, path = tp_stage.paths_for(
+                tp, r, path = paths_for(
                     job, out, strategy=strategy, force=force_here, context=context
                 )
                 run_reused["paths"] = r and not note
@@ -698,7 +683,7 @@ def run_job(
     for res in results:
         names = names_for(job, res.strategy)
         others = {}
-        for other in tp_stage.STRATEGIES:
+        for other in STRATEGIES:
             if other == res.strategy:
                 continue
             found = next((r.report for r in results if r.strategy == other), None)
@@ -706,7 +691,7 @@ def run_job(
                 cand = _read_json(out / names_for(job, other)["report"])
                 if (
                     isinstance(cand, dict)
-                    and cand.get("paths_key") == tp_stage.artifact(job, other)[1]
+                    and cand.get("paths_key") == artifact(job, other)[1]
                 ):
                     found = cand
             if found is not None:

@@ -736,7 +736,7 @@ def simulate(
     batch_span : float, optional
         Motion (mm) covered by one batch of poses; default R (numpy kernel).
     kernel : 'compiled' | 'numpy'
-        'compiled' (default): the numba loops of `sculptcam.verify._kernels`,
+        'compiled' (default): the numba loops of `sculptcam.cutsim._kernels`,
         one pose at a time over a tree of the blade points; 'numpy': the
         vectorised reference described below. Both give the unculled
         minimum to 1e-9 mm.
@@ -857,7 +857,7 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     misses a ball around its blades' *remaining* segments (`_kernels.cut`).
     Each chunk of poses is taken coarse to fine (`_coarse_to_fine`).
     """
-    from sculptcam.verify import _kernels as kn
+    from sculptcam.cutsim import _kernels as kn
 
     pts = blades.points
     height = np.full(pts.shape[0], blades.above)

@@ -1,14 +1,15 @@
-"""The verify stage: judge a program for a job by re-simulating it.
+"""Judge a program by re-simulating it.
 
-``verify_program(job, text)`` reads the G-code (our reader, or LinuxCNC's
+``verify_program(text, part, machine, settings)`` reads the G-code (our reader, or LinuxCNC's
 ``rs274``), interpolates every move the way the controller does
 (`check.interpolate`), cuts a blade grid on the design surface with the
 resulting poses (`simulate.simulate`), checks the holder against the part and
 the whole tool (cutter body, holder) against every obstacle over all moves,
 links and rapids included (`collide.segment_collisions`), checks the machine
 (`check.machine_check`) and returns the report dict and the arrays behind it.
-It uses the job's surface, cutter, obstacles and machine, never the planner:
-any program for that job's machine can be checked, hand-edited or not.
+It uses the part (`Part`: the design surface, the cutter, the tool with its
+holder and spindle, the obstacles, the setup) and the machine, never the planner:
+any program for that machine can be checked, hand-edited or not.
 
 Choices (documented here and in the report's ``settings``):
 
@@ -33,7 +34,7 @@ Choices (documented here and in the report's ``settings``):
   (reach ``hypot(L, R)``) and ``Δs`` = `simulate.substep_length` for an
   error ``eps = h / 10`` with the cusp-flank rule (tool section r_f − h; ``2 eps``
   for a flat end), κ_max the largest |κ| of the surface on the blade grid.
-* **Collisions.** The tool is `tool.job_tool`'s: the holder continued upward
+* **Collisions.** The tool is `Part.tool`: the holder continued upward
   by the spindle (as wide as the holder's top, reaching across the scene).
   Part: the holder and spindle (there is no separate non-cutting shank:
   the whole 0…L counts as cutting, and a flank that touches the part is a
@@ -59,20 +60,19 @@ import re
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sculptcam.cutsim import simulate as sim
 from sculptcam.errors import InputError
-from sculptcam.geometry.frames import local_geometry, normal_sign
-from sculptcam.machine import load_machine
-from sculptcam.tool import job_tool, part_name
+from sculptcam.geometry.cutter import Cutter
+from sculptcam.geometry.frames import local_geometry
 from sculptcam.verify import check
-from sculptcam.verify import simulate as sim
 from sculptcam.verify.collide import (
     SHANK,
     mesh_surface_points,
+    part_name,
     point_tree,
     segment_collisions,
     segment_samples,
@@ -116,9 +116,9 @@ class VerifySettings:
     substep_eps: float | None = None
 
     @classmethod
-    def from_job(cls, job, **overrides) -> VerifySettings:
-        h = float(job.tolerances.scallop)
-        base = cls(scallop=h, stock=max(0.5, 5.0 * h))
+    def for_scallop(cls, h: float, **overrides) -> VerifySettings:
+        """The settings for a scallop height h (mm): the stock allowance max(0.5, 5 h)."""
+        base = cls(scallop=float(h), stock=max(0.5, 5.0 * float(h)))
         return cls(**{**asdict(base), **overrides})
 
     @property
@@ -160,16 +160,30 @@ class Verification:
 # reading
 
 
-def _setup_origin(job, machine) -> np.ndarray:
-    """W of the job's setup (post.part_origin, or 'auto' from the surface box)."""
-    if job.post.part_origin is not None:
-        return np.asarray(job.post.part_origin, dtype=float)
-    from sculptcam.postproc.cldata import auto_part_origin, job_boxes
+@dataclass(frozen=True)
+class Part:
+    """What a program is judged against, in the part frame.
 
-    return auto_part_origin(job_boxes(job)[0], machine.rot_point)
+    surface : NurbsSurface, the design surface
+    sign : float, ±1, the normal's side (`geometry.frames.normal_sign`)
+    domain : ((s0, s1), (t0, t1)), the machined rectangle, normalised
+    cutter : Cutter, the cutter and holder as the job names them
+    tool : Cutter, ``cutter`` with the spindle above its holder (`Cutter.with_spindle`)
+    obstacles : tuple of (name, trimesh.Trimesh), every obstacle mesh
+    origin : (3,) float, mm, W: the part origin in the table frame, for a program
+        that does not state its own ``(PART_ORIGIN …)``
+    """
+
+    surface: object
+    sign: float
+    domain: tuple
+    cutter: Cutter
+    tool: Cutter
+    obstacles: tuple = ()
+    origin: tuple = (0.0, 0.0, 0.0)
 
 
-def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
+def read_moves(text: str, machine, origin, *, parser: str = "own", path=None):
     """The program's motion blocks (`ProgramMoves`).
 
     Parameters
@@ -179,13 +193,13 @@ def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
         then the program file)
     path : the program file, for messages (and for rs274)
 
-    A program without a ``(PART_ORIGIN …)`` line is read with the job's setup.
+    A program without a ``(PART_ORIGIN …)`` line is read with ``origin`` (W, (3,) mm).
     With rs274, the interpreter starts from all axes at 0 (ours: unknown until
     named) and a report's ``line`` is rs274's canonical-call number.
     Arcs, canned cycles and probing moves are refused (InputError naming the
     line): their motion is not simulated.
     """
-    from sculptcam.postproc.reader import parse_rs274, part_origin_of, read_program, run_rs274
+    from sculptcam.verify.reader import parse_rs274, part_origin_of, read_program, run_rs274
 
     for number, raw in enumerate(text.splitlines(), start=1):
         body = re.sub(r"\([^)]*\)", "", raw).upper()
@@ -201,7 +215,7 @@ def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
         origin = part_origin_of(text)
         has_origin = True
     except InputError:
-        origin = _setup_origin(job, machine)
+        origin = np.asarray(origin, dtype=float)
         has_origin = False
     if parser == "rs274":
         if shutil.which("rs274") is None:
@@ -210,7 +224,7 @@ def read_moves(job, machine, text: str, *, parser: str = "own", path=None):
             )
         if path is None:
             raise InputError("the rs274 parser needs the program as a file", None)
-        from sculptcam.postproc.reader import Rs274Error
+        from sculptcam.verify.reader import Rs274Error
 
         try:
             out = run_rs274(path, machine)
@@ -374,20 +388,18 @@ def tool_reach(cutter, clearance: float = 0.0) -> float:
     return math.hypot(top, rad)
 
 
-def _collisions(job, cutter, poses, part_points, settings, progress):
+def _collisions(part, poses, part_points, settings, progress):
     """Collision records (sorted by block) and the obstacle point count.
 
     ``poses`` are interpolated like the machine with steps of at most
     ``COLLISION_STEP`` for every tool point; each object is checked only along
     the runs of moves that can reach its bounding box.
     """
-    from sculptcam.geometry.scene import load_obstacle
-
+    cutter = part.tool
     objects = [("part", part_points, None)]
-    for p in job.obstacles:
-        mesh = load_obstacle(p)
+    for label, mesh in part.obstacles:
         objects.append(
-            (f"obstacle {Path(p).name}", mesh_surface_points(mesh, settings.obstacle_spacing), 0.0)
+            (f"obstacle {label}", mesh_surface_points(mesh, settings.obstacle_spacing), 0.0)
         )
     radius = tool_reach(cutter, settings.collision_tol) + COLLISION_STEP
     found = {}
@@ -428,7 +440,7 @@ def _collisions(job, cutter, poses, part_points, settings, progress):
                     what = (
                         "tool body"
                         if h["segment"] == SHANK
-                        else part_name(cutter, h["segment"], job.cutter)
+                        else part_name(cutter, h["segment"], part.cutter)
                     )
                     key = (block, what, name)
                     if key not in found or h["depth"] > found[key]["depth_mm"]:
@@ -483,31 +495,27 @@ def _gouge_examples(cutter, blades, height, idx, poses, moves, limit):
 
 
 def verify_program(
-    job,
     text: str,
+    part: Part,
+    machine,
+    settings: VerifySettings,
     *,
-    settings: VerifySettings | None = None,
     parser: str = "own",
     path=None,
-    machine=None,
     progress=None,
-    surface=None,
-    tool=None,
     on_heights=None,
 ) -> Verification:
-    """Verify a program's G-code for a job (see the module docstring).
+    """Verify a program's G-code against a part on a machine (see the module docstring).
 
     Parameters
     ----------
-    job : Job
     text : str, the program
-    settings : VerifySettings, default `VerifySettings.from_job(job)`
+    part : Part, the design surface, the cutter and tool, the obstacles, the setup
+    machine : Machine
+    settings : VerifySettings
     parser : 'own' | 'rs274'
     path : the program file (messages; required for rs274)
-    machine : Machine, default the job's
     progress : callable(str), optional, one line per step
-    surface : the job's surface (`sampling.job_surface`) if the caller has it
-    tool : the job's tool (`tool.job_tool`) if the caller has it
     on_heights : callable(blades, remaining, grid, moves), optional, called
         once the coarse heights are known (before the refinement and the
         collision check finish): the arrays the Verification will hold
@@ -520,35 +528,29 @@ def verify_program(
     check in a forked worker (`background.Background`) while the cut simulation
     runs here: the same function on the same inputs, so the same records.
     """
-    from sculptcam.sampling import job_surface
     from sculptcam.verify.background import Background
 
     say = progress or (lambda _msg: None)
-    settings = settings or VerifySettings.from_job(job)
-    machine = machine or load_machine(job.machine)
-    cutter = job.cutter
+    cutter = part.cutter
     times = {}
     t0 = time.perf_counter()
-    moves = read_moves(job, machine, text, parser=parser, path=path)
+    moves = read_moves(text, machine, part.origin, parser=parser, path=path)
     if moves.kind.size == 0:
         raise InputError("the program has no motion blocks", path)
     times["read_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    surface = surface if surface is not None else job_surface(job)
-    sign = normal_sign(surface, job.surface.normal)
+    surface, sign = part.surface, part.sign
     spacing_req = sim.grid_spacing(cutter, settings.scallop)
     blades, grid, weights, area, kappa = design_blades(
-        surface, job.surface.domain, sign, spacing_req, settings
+        surface, part.domain, sign, spacing_req, settings
     )
     times["blades_s"] = time.perf_counter() - t0
 
     # the collision check needs only the moves and the blade points: alongside
-    tool = tool if tool is not None else job_tool(job)  # the holder plus the spindle above it
     collide = Background(
         _collide_stage,
-        job,
-        tool,
+        part,
         machine,
         moves,
         blades.points,
@@ -671,22 +673,12 @@ def verify_program(
         collide.cancel()  # only if it still runs: an error here stopped the verification
 
 
-def _collide_stage(job, tool, machine, moves, points, settings):
+def _collide_stage(part, machine, moves, points, settings):
     """Collision records, obstacle points, collision poses, seconds and progress lines."""
     t0 = time.perf_counter()
-    far = tool_reach(tool, settings.collision_tol)
+    far = tool_reach(part.tool, settings.collision_tol)
     c_counts = np.ceil(check.move_reach(machine, moves, far) / COLLISION_STEP - 1e-12)
     c_poses = check.interpolate(machine, moves, np.maximum(1, c_counts).astype(np.int64))
     lines = []
-    collisions, n_obstacle = _collisions(job, tool, c_poses, points, settings, lines.append)
+    collisions, n_obstacle = _collisions(part, c_poses, points, settings, lines.append)
     return collisions, n_obstacle, c_poses.count, time.perf_counter() - t0, lines
-
-
-def verify_file(job, program, **kwargs) -> Verification:
-    """`verify_program` on a program file (InputError when it cannot be read)."""
-    path = Path(program)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the program ({exc})", path) from exc
-    return verify_program(job, text, path=path, **kwargs)

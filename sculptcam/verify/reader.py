@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from sculptcam.errors import InputError
-from sculptcam.machine import Machine
-from sculptcam.postproc.kinematics import forward, joints_from_angles
+from sculptcam.machine.kinematics import forward, joints_from_angles
+from sculptcam.machine.spec import Machine
 
 
 @dataclass(frozen=True)

@@ -105,9 +105,10 @@ def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
         ``bounds`` (`stage.inaccessible_report`).
     """
     from sculptcam.amap.amap import compute_amap
-    from sculptcam.amap.stage import inaccessible_report, job_inputs
-    from sculptcam.pipeline import samples_for
-    from sculptcam.tool import gc_tool
+    from sculptcam.amap.regions import inaccessible_report
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import samples_for
+    from sculptcam.pipeline.setup import gc_tool
 
     samples, _ = samples_for(job, None)
     order = sorted(tools, key=lambda nt: size_key(nt[1]))

@@ -1,0 +1,232 @@
+"""LinuxCNC in the loop: run posted programs on the real xyzac-trt simulator, as JSON.
+
+Usage:
+  python benchmarks/bench_linuxcnc.py --program out/program.ngc [--program P2.ngc ...]
+      [--machine configs/machines/xyzac-trt.yaml] [--job JOB.yaml | --tool-length MM]
+      [--lines A:B [--lines A:B ...]] [--repeat N] [--timeout S] [--keep]
+
+For every program (or its slice ``--lines A:B``, one per program or one for
+all), writes a temporary headless LinuxCNC configuration (the sample
+``xyzac-trt.ini`` with the machine file's limits and velocities, tool T1 of
+the given length), runs ``linuxcnc`` with ``benchmarks/linuxcnc/display.py``
+as its only UI, and reports: completion, every error-channel message (with
+its line, mapped back to the original program), the controller's machine
+time (servo-thread time) against the program's own estimate, and tracking:
+polled tool tip (part frame) to the commanded CL polyline, polled tool axis
+to the commanded axis (p50 / p99 / max). One JSON object on stdout, progress
+on stderr. LinuxCNC runs one instance per machine: runs are sequential.
+
+Tool length: ``--tool-length``, else the job's ``cutter.length`` (``--job``),
+else the program's ``gauge length N mm`` comment. See
+``benchmarks/linuxcnc/README.md`` for the environment LinuxCNC needs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks" / "linuxcnc"))
+
+import lcnc  # noqa: E402
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def parse_lines(spec: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", spec)
+    if not m:
+        raise argparse.ArgumentTypeError(f"--lines {spec!r}: expected A:B (1-based, inclusive)")
+    a, b = int(m.group(1)), int(m.group(2))
+    if a > b:
+        raise argparse.ArgumentTypeError(f"--lines {spec!r}: A must be <= B")
+    return a, b
+
+
+def tool_from(args, prog_path: Path) -> tuple[float, float, str]:
+    """(length, diameter, source) of T1."""
+    dia = args.tool_diameter
+    if args.job:
+        import yaml
+
+        job = yaml.safe_load(Path(args.job).read_text())
+        cut = job.get("cutter", {})
+        if dia is None and "radius" in cut:
+            dia = 2.0 * float(cut["radius"])
+        if args.tool_length is None and "length" in cut:
+            return float(cut["length"]), dia or 0.0, f"{args.job}: cutter.length"
+    if args.tool_length is not None:
+        return args.tool_length, dia or 0.0, "--tool-length"
+    text = prog_path.read_text(errors="replace")[:4000]
+    m = re.search(r"gauge length\s+([\d.]+)\s*mm", text)
+    d = re.search(r"\bD([\d.]+)\b", text)
+    if dia is None and d:
+        dia = float(d.group(1))
+    if m:
+        return float(m.group(1)), dia or 0.0, f"{prog_path.name}: 'gauge length' comment"
+    return 35.0, dia or 0.0, "default 35 mm"
+
+
+def estimate(prog_path: Path, prog: lcnc.Program, machine: dict, a: int, b: int) -> dict:
+    """The program's own time statements and the nominal time of lines a..b."""
+    blocks = [bl for bl in prog.blocks if a <= bl.line <= b]
+    out = {
+        "program_comments": prog.time_comments,
+        "nominal_lines": lcnc.nominal_time(blocks, machine),
+        "nominal_whole_program": lcnc.nominal_time(prog.blocks, machine),
+    }
+    rep = prog_path.with_name(
+        "report" + prog_path.name[len("program") : -len(".ngc")] + ".json"
+        if prog_path.name.startswith("program")
+        else "report.json"
+    )
+    if rep.exists():
+        try:
+            r = json.loads(rep.read_text())
+            out["report_json"] = {
+                "file": str(rep),
+                **{k: r[k] for k in ("machining_time_min", "cutting_time_min", "rapid_time_min")
+                   if k in r},
+            }
+        except (OSError, json.JSONDecodeError):
+            pass
+    return out
+
+
+def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None, rep: int) -> dict:
+    prog = lcnc.parse_program(prog_path, machine)
+    length, dia, src = tool_from(args, prog_path)
+    work = Path(tempfile.mkdtemp(prefix="lcnc_bench_"))
+    try:
+        cfg = lcnc.write_config(work / "config", machine, tool_length=length, tool_diameter=dia)
+        if lines:
+            a, b = lines
+            b = min(b, len(prog.lines))
+            run_path = work / f"slice_{a}_{b}.ngc"
+            sl = lcnc.slice_program(prog, a, b, machine, run_path)
+            line_map = sl["line_map"]
+        else:
+            a, b = 1, len(prog.lines)
+            run_path = work / prog_path.name
+            shutil.copy(prog_path, run_path)
+            line_map = None
+        log(f"run: {prog_path.name} lines {a}:{b}, T1 length {length} mm ({src}), repeat {rep}")
+        t0 = time.monotonic()
+        rr = lcnc.run_linuxcnc(cfg, run_path, timeout=args.timeout, keep=args.keep, log=log)
+        log(f"run: linuxcnc exit {rr.returncode} after {time.monotonic() - t0:.1f} s")
+        run_prog = lcnc.parse_program(run_path, machine)
+        res = lcnc.analyse(rr.records, run_prog, machine, line_map)
+        for e in res["errors"]:
+            ol = e.get("original_line")
+            if ol:
+                e["original_text"] = prog.lines[ol - 1].strip()
+            elif e.get("line"):
+                e["slice_text"] = run_prog.lines[e["line"] - 1].strip()
+        res.pop("events", None)
+        out = {
+            "program": str(prog_path),
+            "lines": [a, b],
+            "repeat": rep,
+            "tool_length_mm": length,
+            "tool_length_source": src,
+            "tool_diameter_mm": dia,
+            "kind": "tcp" if any(bl.tcp for bl in prog.blocks) else "identity",
+            "linuxcnc_exit": rr.returncode,
+            "hard_timeout": rr.timed_out,
+            "wall_s": rr.wall_s,
+            "leftover_pids_killed": rr.killed,
+            "estimate": estimate(prog_path, prog, machine, a, b),
+            **res,
+        }
+        t = out.get("time", {})
+        est = out["estimate"]["nominal_lines"]["total_s"]
+        if t.get("servo_slice_lines_s") and est:
+            out["controller_over_nominal"] = t["servo_slice_lines_s"] / est
+        elif t.get("servo_motion_s") and est:
+            out["controller_over_nominal"] = t["servo_motion_s"] / est
+        if not rr.records:
+            out["linuxcnc_stdout"] = rr.stdout[-4000:]
+            out["linuxcnc_stderr"] = rr.stderr[-4000:]
+        if args.keep:
+            out["workdir"] = str(work)
+        return out
+    finally:
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--program", action="append", required=True, type=Path, help="G-code file")
+    ap.add_argument("--machine", type=Path, default=ROOT / "configs/machines/xyzac-trt.yaml")
+    ap.add_argument("--job", type=Path, help="job YAML: T1 length = cutter.length")
+    ap.add_argument("--tool-length", type=float, help="T1 length in the tool table, mm")
+    ap.add_argument("--tool-diameter", type=float, help="T1 diameter, mm (default 2 x radius)")
+    ap.add_argument("--lines", action="append", type=parse_lines, help="A:B, one for all or one per program")
+    ap.add_argument("--passes", action="append", type=parse_lines,
+                    help="I:J, passes I..J (the '(pass N' comments) as a line slice")
+    ap.add_argument("--repeat", type=int, default=1, help="run each program N times")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per run")
+    ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
+    args = ap.parse_args(argv)
+    if args.passes and args.lines:
+        ap.error("give --lines or --passes, not both")
+    if args.passes:
+        args.lines = []
+        progs = args.program if len(args.passes) > 1 else args.program[:1] * len(args.passes)
+        for p, (i, j) in zip(progs, args.passes, strict=True):
+            starts = lcnc.pass_starts(lcnc.parse_program(p))
+            if j >= len(starts):
+                ap.error(f"--passes {i}:{j}: {p} has {len(starts)} passes")
+            end = starts[j + 1] - 1 if j + 1 < len(starts) else len(lcnc.parse_program(p).lines)
+            args.lines.append((starts[i], end))
+    lines = args.lines or [None]
+    if len(lines) == 1:
+        lines = lines * len(args.program)
+    if len(lines) != len(args.program):
+        ap.error(f"--lines given {len(args.lines)} times for {len(args.program)} programs")
+    machine = lcnc.load_machine(args.machine)
+    cfg_info = lcnc.write_config(tempfile.mkdtemp(prefix="lcnc_cfginfo_"), machine, 0.0)
+    shutil.rmtree(cfg_info.workdir, ignore_errors=True)
+    runs = []
+    for p, ln in zip(args.program, lines, strict=True):
+        for k in range(args.repeat):
+            runs.append(one_run(args, machine, p, ln, k))
+    out = {
+        "benchmark": "linuxcnc",
+        "linuxcnc": _version(),
+        "machine": str(args.machine),
+        "config": {k: v for k, v in cfg_info.settings.items() if k != "tool"},
+        "runs": runs,
+    }
+    json.dump(out, sys.stdout, indent=1)
+    print()
+    return 0
+
+
+def _version() -> str | None:
+    import subprocess
+
+    try:
+        r = subprocess.run(
+            ["dpkg-query", "-W", "-f", "${Version}", "linuxcnc-uspace"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return r.stdout.strip() or None
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,30 @@
+"""The post stage for a job: its post-processor options and the program's header facts."""
+
+from __future__ import annotations
+
+from sculptcam.postproc.dialects import ProgramInfo
+from sculptcam.postproc.post import PostOptions
+
+
+def post_options(job) -> PostOptions:
+    """What the post-processor needs from the job's ``post`` and ``tolerances``."""
+    p = job.post
+    return PostOptions(
+        tcp=p.tcp,
+        feed=p.feed,
+        spindle=p.spindle,
+        tool=p.tool,
+        clearance=p.clearance,
+        coolant=p.coolant,
+        linearize_tol=job.linearize_tol,
+        part_origin=p.part_origin,
+        profile_tol=job.tolerances.profile,
+        job_file=str(job.path),
+    )
+
+
+def program_info(job) -> ProgramInfo:
+    """The facts the program's header states: job name, cutter, tolerances."""
+    c = job.cutter
+    t = job.tolerances
+    return ProgramInfo(job.name, c.radius, c.corner_radius, c.length, t.profile, t.scallop)

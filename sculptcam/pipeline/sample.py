@@ -1,0 +1,54 @@
+"""The sample stage for a job: its surface, its sample grid, ``samples.npz``."""
+
+from __future__ import annotations
+
+from sculptcam.geometry.surface import NurbsSurface, load_surface
+from sculptcam.job import Job
+from sculptcam.pipeline.artifacts import ARTIFACTS, is_current, output_dir, stage_keys
+from sculptcam.samples import Samples
+from sculptcam.sampling import sample_surface
+
+
+def job_surface(job: Job) -> NurbsSurface:
+    """The job's NURBS surface (InputError naming the surface file when malformed)."""
+    return load_surface(job.surface.file, job.surface.index)
+
+
+def sample_job(job: Job, key: str = "") -> Samples:
+    """Sample the job's surface on its grid; metadata records the input key."""
+    surface = job_surface(job)
+    return sample_surface(
+        surface,
+        job.surface.domain,
+        job.sampling.u,
+        job.sampling.v,
+        job.surface.normal,
+        meta={
+            "key": key,
+            "job": job.name,
+            "surface_file": job.surface.file.name,
+            "surface_index": job.surface.index,
+        },
+    )
+
+
+def samples_for(job: Job, out_dir=None, *, force: bool = False, write: bool = True):
+    """The job's samples: reuse ``samples.npz`` when current, else compute (and write).
+
+    Returns
+    -------
+    (Samples, bool)
+        The samples and whether they were reused from disk.
+    """
+    from sculptcam.fileio import write_npz
+    from sculptcam.pipeline.sample import sample_job
+    from sculptcam.samples import load_samples, to_arrays
+
+    key = stage_keys(job)["samples"]
+    path = output_dir(job, out_dir) / ARTIFACTS["samples"]
+    if not force and is_current(path, key):
+        return load_samples(path), True
+    samples = sample_job(job, key=key)
+    if write:
+        write_npz(path, **to_arrays(samples))
+    return samples, False

@@ -1,0 +1,89 @@
+"""The verify stage for a job: the part it is judged against and the settings.
+
+`job_part` collects what `verify.judge.verify_program` needs from a job (the
+design surface and its machined rectangle, the cutter, the tool with its spindle,
+the obstacle meshes, the setup's part origin); `verify_program` and `verify_file`
+judge a program for a job.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sculptcam.errors import InputError
+from sculptcam.verify.judge import Part, Verification, VerifySettings
+from sculptcam.verify.judge import verify_program as judge
+
+
+def verify_settings(job, **overrides) -> VerifySettings:
+    """The job's verification settings, for h = ``tolerances.scallop``."""
+    return VerifySettings.for_scallop(job.tolerances.scallop, **overrides)
+
+
+def job_part(job, machine, *, surface=None, tool=None, boxes=None) -> Part:
+    """The `Part` a job's programs are judged against.
+
+    ``surface``, ``tool`` and ``boxes`` (`setup.job_boxes`): the job's, if the
+    caller has them already.
+    """
+    from sculptcam.geometry.frames import normal_sign
+    from sculptcam.geometry.scene import load_obstacle
+    from sculptcam.pipeline.sample import job_surface
+    from sculptcam.pipeline.setup import job_boxes, job_tool, part_origin
+
+    surface = surface if surface is not None else job_surface(job)
+    boxes = boxes if boxes is not None else job_boxes(job)
+    tool = tool if tool is not None else job_tool(job, boxes[1])
+    return Part(
+        surface=surface,
+        sign=normal_sign(surface, job.surface.normal),
+        domain=job.surface.domain,
+        cutter=job.cutter,
+        tool=tool,
+        obstacles=tuple((Path(p).name, load_obstacle(p)) for p in job.obstacles),
+        origin=tuple(float(x) for x in part_origin(job, machine, boxes[0])),
+    )
+
+
+def verify_program(
+    job,
+    text: str,
+    *,
+    settings: VerifySettings | None = None,
+    parser: str = "own",
+    path=None,
+    machine=None,
+    progress=None,
+    surface=None,
+    tool=None,
+    on_heights=None,
+) -> Verification:
+    """Judge a program for a job (`verify.judge.verify_program`).
+
+    ``settings`` default to `verify_settings`; ``machine`` to the job's;
+    ``surface`` and ``tool``: the job's, if the caller has them already.
+    """
+    from sculptcam.machine.spec import load_machine
+
+    machine = machine or load_machine(job.machine)
+    part = job_part(job, machine, surface=surface, tool=tool)
+    return judge(
+        text,
+        part,
+        machine,
+        settings or verify_settings(job),
+        parser=parser,
+        path=path,
+        progress=progress,
+        on_heights=on_heights,
+    )
+
+
+def verify_file(job, program, **kwargs) -> Verification:
+    """`verify_program` on a program file (InputError when it cannot be read)."""
+    path = Path(program)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the program ({exc})", path) from exc
+    return verify_program(job, text, path=path, **kwargs)
