@@ -29,11 +29,13 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the brute-force twin lives with the tests
 
 
 def main(argv=None) -> int:
+    from twins.amap_brute import brute_reasons
+
     from sculptcam.amap.amap import BOUND_NAMES, _reasons, compute_amap, make_scene
-    from sculptcam.amap.brute import brute_reasons
     from sculptcam.amap.collision import have_compiled
     from sculptcam.amap.gouge import curvature_tolerance
     from sculptcam.job import load_job

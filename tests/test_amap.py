@@ -4,6 +4,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scenes import CUTTER, TOL, plane_samples, random_scene, trough_samples, wall_points
+from twins.amap_brute import brute_reasons
 
 from sculptcam.amap.amap import (
     BOUND_NAMES,
@@ -18,15 +20,10 @@ from sculptcam.amap.amap import (
     make_scene,
     save_amap,
 )
-from sculptcam.amap.brute import brute_reasons
 from sculptcam.amap.collision import have_compiled
 from sculptcam.amap.gouge import curvature_tolerance, lg_mask, lg_min_tilt_trough
-from sculptcam.amap.scenes import plane_samples, trough_samples, wall_points
 from sculptcam.geometry.cutter import Cutter, HolderSegment
 from sculptcam.job import AmapSettings
-
-CUTTER = Cutter(6.0, 0.5, 35.0, (HolderSegment(10.0, 30.0),))
-TOL = 1e-3
 
 
 def reasons(samples, index, cutter, settings, tilt=(0.0, 100.0), obstacles=None, margin=0.0,
@@ -152,30 +149,6 @@ def test_plane_beside_a_wall_gives_the_lambda_max_of_the_radii():
     assert lmax[0, 36] == 90.0 and BOUND_NAMES[bmax[0, 36]] == "max_tilt"
     assert 30 + CUTTER.torus_radius + 10.0 > 45.0 - margin
     assert lmax[1, 36] == 0.0 and BOUND_NAMES[bmax[1, 36]] == "GC"
-
-
-def random_scene(seed):
-    """A random bicubic patch with a ball-shaped obstacle above it."""
-    import trimesh
-
-    from sculptcam.geometry.scene import sample_margin, sample_mesh
-    from sculptcam.geometry.surface import NurbsSurface
-    from sculptcam.sampling import sample_surface
-
-    rng = np.random.default_rng(seed)
-    n = 6
-    x, y = np.meshgrid(np.linspace(0, 50, n), np.linspace(0, 50, n), indexing="ij")
-    z = rng.uniform(-5, 5, (n, n))
-    ctrl = np.stack([x, y, z], -1)
-    knots = np.concatenate([[0] * 4, np.linspace(0, 1, n - 2)[1:-1], [1] * 4])
-    surf = NurbsSurface(3, 3, knots, knots, ctrl, np.ones((n, n)))
-    smp = sample_surface(surf, ((0, 1), (0, 1)), 26, 26)
-    ball = trimesh.creation.icosphere(subdivisions=2, radius=rng.uniform(4, 8))
-    ball.apply_translation([rng.uniform(10, 40), rng.uniform(10, 40), rng.uniform(20, 45)])
-    spacing = 1.0
-    cutter = Cutter(rng.uniform(3, 6), 0.0, 25.0, (HolderSegment(rng.uniform(5, 9), 15.0),))
-    cutter = dataclasses.replace(cutter, corner_radius=float(rng.choice([0.0, 1.0, cutter.radius])))
-    return smp, cutter, sample_mesh(ball, spacing), sample_margin(spacing)
 
 
 def compare_with_brute(fast, brute):

@@ -163,8 +163,9 @@ def seat():
 
 
 def test_chair_seat_against_the_twin_gc_under_the_arch(seat):
+    from twins.amap_brute import brute_reasons
+
     from sculptcam.amap.amap import BOUND_NAMES, _reasons, bounds, make_scene
-    from sculptcam.amap.brute import brute_reasons
     from sculptcam.amap.gouge import curvature_tolerance
 
     job, samples, inputs, scene = seat

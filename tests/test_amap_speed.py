@@ -380,10 +380,10 @@ def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
 @pytest.mark.parametrize("scene_kind", ["trough", "random"])
 def test_member_box_drops_only_cells_no_member_reaches(scene_kind):
     """The near stage with the members' box bound finds the same cells, labels and blockers."""
+    from scenes import CUTTER, TOL, random_scene, trough_samples
+
     from sculptcam.amap.amap import make_scene
-    from sculptcam.amap.scenes import trough_samples
     from sculptcam.job import AmapSettings
-    from tests.test_amap import CUTTER, TOL, random_scene
 
     if scene_kind == "trough":
         # Concave: near points above the tangent plane, heel (rear) gouges at low tilt.

@@ -1,13 +1,23 @@
-"""Analytic sample sets (exact points, normals, curvatures, frames) for tests and benchmarks.
+"""A-map test scenes: analytic sample sets (exact points, normals, curvatures, frames)
+and seeded random patches with an obstacle, for tests and benchmarks.
 
-They let the A-map be checked against closed forms without a NURBS surface.
+The analytic sets let the A-map be checked against closed forms without a NURBS
+surface; `random_scene` is what the fast map is held to its brute-force twin on
+(`twins/amap_brute.py`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from sculptcam.geometry.cutter import Cutter, HolderSegment
 from sculptcam.samples import Samples
+
+#: the A-map tests' tool (a bull nose with one holder segment) and part tolerance, mm
+CUTTER = Cutter(6.0, 0.5, 35.0, (HolderSegment(10.0, 30.0),))
+TOL = 1e-3
 
 
 def _samples(uv, points, normals, k_max, k_min, frames, shape, name) -> Samples:
@@ -85,3 +95,31 @@ def wall_points(x: float, y_range, z_range, spacing: float) -> np.ndarray:
     zs = np.arange(z_range[0], z_range[1] + 1e-9, spacing)
     Y, Z = np.meshgrid(ys, zs, indexing="ij")
     return np.column_stack([np.full(Y.size, x), Y.ravel(), Z.ravel()])
+
+
+def random_scene(seed):
+    """A random bicubic patch with a ball-shaped obstacle above it.
+
+    Returns (samples on a 26 × 26 grid, a random cutter, the obstacle's points
+    sampled every 1 mm, the matching sample margin).
+    """
+    import trimesh
+
+    from sculptcam.geometry.scene import sample_margin, sample_mesh
+    from sculptcam.geometry.surface import NurbsSurface
+    from sculptcam.sampling import sample_surface
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    x, y = np.meshgrid(np.linspace(0, 50, n), np.linspace(0, 50, n), indexing="ij")
+    z = rng.uniform(-5, 5, (n, n))
+    ctrl = np.stack([x, y, z], -1)
+    knots = np.concatenate([[0] * 4, np.linspace(0, 1, n - 2)[1:-1], [1] * 4])
+    surf = NurbsSurface(3, 3, knots, knots, ctrl, np.ones((n, n)))
+    smp = sample_surface(surf, ((0, 1), (0, 1)), 26, 26)
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=rng.uniform(4, 8))
+    ball.apply_translation([rng.uniform(10, 40), rng.uniform(10, 40), rng.uniform(20, 45)])
+    spacing = 1.0
+    cutter = Cutter(rng.uniform(3, 6), 0.0, 25.0, (HolderSegment(rng.uniform(5, 9), 15.0),))
+    cutter = dataclasses.replace(cutter, corner_radius=float(rng.choice([0.0, 1.0, cutter.radius])))
+    return smp, cutter, sample_mesh(ball, spacing), sample_margin(spacing)
