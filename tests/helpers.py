@@ -1,0 +1,192 @@
+"""Helpers shared by the test modules (the fixtures built on them are in conftest.py).
+
+- paths: ROOT, the committed samples (ANALYTIC, CHAIR);
+- planning on analytic surfaces: `synthetic_amap`, `context`;
+- random directions and frames: `random_unit`, `random_frames`;
+- job files: `plane_yaml`, `write_tiny_job` (test_run's tiny job), `chair_seat_41`;
+- the degenerate surfaces of the fixture catalogue: `collapsed_triangle`,
+  `flat_bicubic`, `paraboloid`, `monkey_saddle`.
+
+Test modules import them as ``from helpers import ...`` (tests/ is on sys.path, as
+for ``rs274.helpers``); benchmarks add tests/ to sys.path first.
+"""
+
+from __future__ import annotations
+
+import types
+from pathlib import Path
+
+import numpy as np
+
+from sculptcam.geometry.surface import NurbsSurface
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the exact analytic surfaces written by samples/make_samples.py
+ANALYTIC = ROOT / "samples" / "analytic"
+CHAIR = ROOT / "samples" / "chair_seat"
+
+
+# --------------------------------------------------------------------------
+# planning on analytic surfaces
+
+
+def synthetic_amap(lam_min_deg, lam_step=1.0):
+    """An A-map whose feasible set at each (point, θ) is λ ≥ λ_min (NaN: empty bin)."""
+    lam_min_deg = np.asarray(lam_min_deg, dtype=float)
+    k = lam_min_deg.shape[1]
+    lam = np.arange(0.0, 90.0 + 1e-9, lam_step)
+    with np.errstate(invalid="ignore"):
+        feas = lam[None, None, :] >= lam_min_deg[..., None]
+    return types.SimpleNamespace(
+        theta_deg=np.arange(k) * 360.0 / k,
+        lambda_deg=lam,
+        feasible=feas & np.isfinite(lam_min_deg)[..., None],
+        lambda_min_deg=lam_min_deg,
+        lambda_max_deg=np.where(np.isfinite(lam_min_deg), 90.0, np.nan),
+    )
+
+
+def context(surface, nu, nv, cutter, tau, h, lam=0.0, **tolerances):
+    """A planning context on ``surface`` sampled ``nu × nv`` over its whole domain, with
+    a synthetic A-map allowing λ ≥ ``lam`` (deg) at 72 θ bins everywhere, and
+    ``Tolerances(tau, h, **tolerances)``."""
+    from sculptcam.job import Tolerances
+    from sculptcam.sampling import sample_surface
+    from sculptcam.toolpath.planner import make_context
+
+    smp = sample_surface(surface, ((0, 1), (0, 1)), nu, nv)
+    amap = synthetic_amap(np.full((smp.m, 72), lam))
+    return make_context(surface, smp, amap, cutter, Tolerances(tau, h, **tolerances))
+
+
+# --------------------------------------------------------------------------
+# random directions and frames
+
+
+def random_unit(rng, n):
+    """``n`` unit vectors, uniform on the sphere, (n, 3)."""
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def random_frames(rng, m):
+    """``m`` random right-handed local frames (rows X_L, Y_L, Z_L), normals facing up."""
+    q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    q[:, 2] *= np.sign(q[:, 2, 2])[:, None]  # normals facing up
+    q[:, 1] = np.cross(q[:, 2], q[:, 0])  # right-handed rows X_L, Y_L, Z_L
+    return q
+
+
+# --------------------------------------------------------------------------
+# job files
+
+
+def plane_yaml(size_x, size_y) -> str:
+    """A surface file: the bilinear plane z = 0 over x ∈ [0, size_x], y ∈ [0, size_y]
+    (mm), knots [0, 1] both ways. The numbers are written as given (20 or 6.0)."""
+    return f"""type: nurbs
+degree_u: 1
+degree_v: 1
+knots_u: [0, 0, 1, 1]
+knots_v: [0, 0, 1, 1]
+control_points:
+  - [[0, 0, 0], [0, {size_y}, 0]]
+  - [[{size_x}, 0, 0], [{size_x}, {size_y}, 0]]
+"""
+
+
+#: the tiny job of test_run: a 20 × 15 mm plane, 13 × 11 samples, 24 θ bins, 5° steps
+TINY_JOB = """name: tiny
+surface: {file: plane.yaml}
+cutter: {radius: 3, corner_radius: 1, length: 25, holder: [{radius: 8, length: 20}]}
+tolerances: {profile: 0.1, scallop: 0.1}
+sampling: {u: 13, v: 11}
+amap: {theta_bins: 24, lambda_step: 5.0, max_tilt: 30.0}
+post: {feed: 1500, clearance: 10}
+output: out
+"""
+
+
+def write_tiny_job(folder: Path) -> Path:
+    """Write the tiny job (``plane.yaml`` and ``job.yaml``, output ``out/``) into
+    ``folder``; returns the job file's path."""
+    (folder / "plane.yaml").write_text(plane_yaml(20, 15))
+    (folder / "job.yaml").write_text(TINY_JOB)
+    return folder / "job.yaml"
+
+
+def chair_seat_41():
+    """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps (a subset of the
+    benchmark): (job, samples, the A-map stage's inputs)."""
+    import dataclasses
+
+    from sculptcam.job import AmapSettings, Sampling, load_job
+    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.sample import sample_job
+
+    job = load_job(CHAIR / "job.yaml")
+    job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))
+    samples = sample_job(job)
+    return job, samples, job_inputs(job, samples)
+
+
+# --------------------------------------------------------------------------
+# degenerate surfaces (exact; their closed forms are checked in test_fixtures.py)
+
+
+def collapsed_triangle(size: float = 10.0) -> NurbsSurface:
+    """The flat triangle (0, 0, 0), (size, 0, 0), (0, size, 0) as a bilinear patch
+    whose v = 1 edge collapses to the apex (0, size, 0): ``Su = 0`` along it.
+    Knot domain [0, 1]²; normal +Z (Su × Sv); κ = 0 everywhere."""
+    apex = [0.0, size, 0.0]
+    cp = np.array([[[0.0, 0.0, 0.0], apex], [[size, 0.0, 0.0], apex]])
+    k = np.array([0.0, 0.0, 1.0, 1.0])
+    return NurbsSurface(1, 1, k, k.copy(), cp, np.ones((2, 2)))
+
+
+def flat_bicubic() -> NurbsSurface:
+    """A rational bicubic patch lying in z = 0 over roughly [0, 30] × [0, 20] mm, its
+    control net wobbled in the plane and its knots non-uniform: a curved
+    parametrisation of a flat patch. Normal +Z; κ_max = κ_min = 0 exactly."""
+    rng = np.random.default_rng(20)
+    x, y = np.meshgrid(np.linspace(0, 30, 5), np.linspace(0, 20, 5), indexing="ij")
+    cp = np.stack([x, y, np.zeros_like(x)], -1)
+    cp[1:-1, 1:-1, :2] += rng.uniform(-1.5, 1.5, (3, 3, 2))
+    k = np.array([0.0] * 4 + [0.3] + [1.0] * 4)
+    return NurbsSurface(3, 3, k, k.copy(), cp, rng.uniform(0.7, 1.4, (5, 5)))
+
+
+def _quadratic_bezier_axis(h):
+    """Bézier control abscissae of t ↦ t and Bézier coefficients of t ↦ t² on [−h, h]."""
+    return np.array([-h, 0.0, h]), np.array([h * h, -h * h, h * h])
+
+
+def paraboloid(a: float, size: float) -> NurbsSurface:
+    """``z = a (x² + y²)`` over ``|x|, |y| ≤ size/2``: an exact biquadratic Bézier patch
+    with ``S(u, v) = (u, v, z)`` (knot domain the square itself). Its only umbilic
+    is the origin, κ_max = κ_min = 2a there (normal +Z)."""
+    h = size / 2
+    x, sq = _quadratic_bezier_axis(h)
+    cp = np.empty((3, 3, 3))
+    cp[..., 0] = x[:, None]
+    cp[..., 1] = x[None, :]
+    cp[..., 2] = a * (sq[:, None] + sq[None, :])
+    k = np.array([-h, -h, -h, h, h, h])
+    return NurbsSurface(2, 2, k, k.copy(), cp, np.ones((3, 3)))
+
+
+def monkey_saddle(c: float, size: float) -> NurbsSurface:
+    """``z = c (x³ − 3 x y²)`` over ``|x|, |y| ≤ size/2``: an exact Bézier patch of degree
+    3 × 2 with ``S(u, v) = (u, v, z)`` (control values from the blossoms). The origin
+    is a flat point: zero slope and κ_max = κ_min = 0 there."""
+    h = size / 2
+    x1 = np.array([-h, -h / 3, h / 3, h])  # blossom of x, degree 3
+    x3 = np.array([-(h**3), h**3, -(h**3), h**3])  # blossom of x³
+    y1, y2 = _quadratic_bezier_axis(h)  # blossoms of y and y², degree 2
+    cp = np.empty((4, 3, 3))
+    cp[..., 0] = x1[:, None]
+    cp[..., 1] = y1[None, :]
+    cp[..., 2] = c * (x3[:, None] - 3 * x1[:, None] * y2[None, :])
+    ku = np.array([-h] * 4 + [h] * 4)
+    kv = np.array([-h] * 3 + [h] * 3)
+    return NurbsSurface(3, 2, ku, kv, cp, np.ones((4, 3)))
