@@ -238,15 +238,15 @@ def test_coverage_test_is_the_per_point_loop():
     assert cov.covered(np.zeros((0, 3)), 0).shape == (0,)
 
 
-def test_remembered_pass_geometry_is_a_fresh_one():
-    from test_posture import synthetic_amap
+def test_remembered_pass_geometry_is_a_fresh_one(saddle):
+    from helpers import synthetic_amap
 
     from sculptcam.job import Tolerances
     from sculptcam.sampling import sample_surface
     from sculptcam.toolpath.plan import pass_geometry, station_index
     from sculptcam.toolpath.planner import make_context
 
-    surf = analytic.saddle(0.01, 30.0)
+    surf = saddle
     smp = sample_surface(surf, ((0, 1), (0, 1)), 17, 17)
     lam = np.random.default_rng(43).choice([2.0, 3.0, 8.0], size=(smp.m, 72))
     amap = synthetic_amap(lam)

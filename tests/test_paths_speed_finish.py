@@ -4,8 +4,8 @@ the same work done fresh on a context that remembers nothing, bit for bit."""
 
 import numpy as np
 import pytest
+from helpers import context
 from test_paths_speed_sides import cylinder_context, spy_sides
-from test_toolpath import context
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter

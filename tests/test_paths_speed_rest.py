@@ -1,8 +1,8 @@
 """The rest step's refinement with remembered fine patches against fresh ones, bit for bit."""
 
 import numpy as np
+from helpers import context
 from scipy.ndimage import maximum_filter
-from test_toolpath import context
 
 from sculptcam.cutsim import simulate as sim
 from sculptcam.geometry import analytic

@@ -5,8 +5,8 @@ import multiprocessing as mp
 
 import numpy as np
 import pytest
+from helpers import context
 from scipy.spatial import cKDTree
-from test_toolpath import context
 
 from sculptcam import parallel
 from sculptcam.geometry import analytic

@@ -1,9 +1,8 @@
 """Posture along a cutting direction (§4.1): the A-map rule and its interpolation."""
 
-import types
-
 import numpy as np
 import pytest
+from helpers import synthetic_amap
 
 from sculptcam.geometry import analytic
 from sculptcam.sampling import sample_surface
@@ -22,26 +21,9 @@ from sculptcam.toolpath.posture import (
 )
 
 
-def synthetic_amap(lam_min_deg, lam_step=1.0):
-    """An A-map whose feasible set at each (point, θ) is λ ≥ λ_min (NaN: empty bin)."""
-    lam_min_deg = np.asarray(lam_min_deg, dtype=float)
-    k = lam_min_deg.shape[1]
-    lam = np.arange(0.0, 90.0 + 1e-9, lam_step)
-    with np.errstate(invalid="ignore"):
-        feas = lam[None, None, :] >= lam_min_deg[..., None]
-    return types.SimpleNamespace(
-        theta_deg=np.arange(k) * 360.0 / k,
-        lambda_deg=lam,
-        feasible=feas & np.isfinite(lam_min_deg)[..., None],
-        lambda_min_deg=lam_min_deg,
-        lambda_max_deg=np.where(np.isfinite(lam_min_deg), 90.0, np.nan),
-    )
-
-
 @pytest.fixture(scope="module")
-def plane_samples():
-    surf = analytic.plane(20.0, 10.0)
-    return sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
+def plane_samples(plane):
+    return sample_surface(plane, ((0, 1), (0, 1)), 21, 11)
 
 
 def test_upright_only_where_no_tilt_is_feasible(plane_samples):
@@ -283,15 +265,14 @@ def test_continuity_keeps_a_smooth_rule_unchanged(plane_samples):
     assert np.array_equal(continuous_axes(field, nearest, rule), rule)
 
 
-def test_pass_geometry_axes_are_continuous(plane_samples):
+def test_pass_geometry_axes_are_continuous(plane_samples, plane):
     from sculptcam.geometry.cutter import Cutter
     from sculptcam.toolpath.plan import PlanContext, pass_geometry
     from sculptcam.toolpath.surfwalk import Patch
 
     field = _two_window_field(plane_samples)
-    surf = analytic.plane(20.0, 10.0)
     ctx = PlanContext(
-        patch=Patch(surf, np.array([[0.0, 20.0], [0.0, 10.0]]), 1.0),
+        patch=Patch(plane, np.array([[0.0, 20.0], [0.0, 10.0]]), 1.0),
         field=field,
         cutter=Cutter(radius=3.0, corner_radius=1.0, length=30.0),
         tau=0.01,

@@ -8,15 +8,12 @@ strip within h (closed form, not the simulation the rest step itself uses).
 
 import numpy as np
 import pytest
-from test_posture import synthetic_amap
+from helpers import context
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter
-from sculptcam.job import Tolerances
-from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import rest
 from sculptcam.toolpath.plan import finish_pass
-from sculptcam.toolpath.planner import make_context
 
 R, H = 2.0, 0.02
 W, L = 1.4, 24.0  # the strip: y ∈ [−0.7, 0.7], x ∈ [−12, 12]
@@ -24,10 +21,7 @@ W, L = 1.4, 24.0  # the strip: y ∈ [−0.7, 0.7], x ∈ [−12, 12]
 
 @pytest.fixture(scope="module")
 def ctx():
-    surf = analytic.plane(L, W)
-    smp = sample_surface(surf, ((0, 1), (0, 1)), 25, 5)
-    amap = synthetic_amap(np.zeros((smp.m, 72)))
-    return make_context(surf, smp, amap, Cutter(R, R, 20.0), Tolerances(0.01, H))
+    return context(analytic.plane(L, W), 25, 5, Cutter(R, R, 20.0), 0.01, H)
 
 
 def _pass_at(ctx, y):

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import random_unit
 from scipy.optimize import brentq
 
 from sculptcam.cutsim import _kernels
@@ -68,11 +69,6 @@ def brute_interval(cutter, tip, axis, o, d, span, n=20001):
         return 0.5 * (t_in + t_out)
 
     return edge(t[k[0]], t[k[0]] - dt), edge(t[k[-1]], t[k[-1]] + dt)
-
-
-def random_unit(rng, n):
-    v = rng.normal(size=(n, 3))
-    return v / np.linalg.norm(v, axis=1)[:, None]
 
 
 def random_lines(rng, cutter, tip, axis, n):

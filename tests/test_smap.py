@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_posture import synthetic_amap
+from helpers import synthetic_amap
 
 from sculptcam.geometry import analytic
 from sculptcam.sampling import sample_surface

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_posture import synthetic_amap
+from helpers import context, synthetic_amap
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter
@@ -13,12 +13,6 @@ from sculptcam.toolpath.correct import smooth_within, step_forward
 from sculptcam.toolpath.initial import trace_initial
 from sculptcam.toolpath.paths import read_paths, round_floats, write_paths
 from sculptcam.toolpath.planner import make_context, plan
-
-
-def context(surface, nu, nv, cutter, tau, h, lam=0.0):
-    smp = sample_surface(surface, ((0, 1), (0, 1)), nu, nv)
-    amap = synthetic_amap(np.full((smp.m, 72), lam))
-    return make_context(surface, smp, amap, cutter, Tolerances(tau, h))
 
 
 @pytest.fixture(scope="module")

@@ -9,17 +9,14 @@ random tables; `simulate.reachable` against an unculled simulation.
 
 import numpy as np
 import pytest
+from helpers import context
 from scipy.spatial import cKDTree
-from test_posture import synthetic_amap
 
 from sculptcam.cutsim import simulate as sim
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter
-from sculptcam.job import Tolerances
-from sculptcam.sampling import sample_surface
 from sculptcam.toolpath import rest, trim
 from sculptcam.toolpath.plan import finish_pass
-from sculptcam.toolpath.planner import make_context
 
 R, H = 2.0, 0.1
 SIDE = 14.0  # the plane: x, y ∈ [−7, 7]; (u, v) = (x + 7, y + 7)
@@ -27,10 +24,7 @@ SIDE = 14.0  # the plane: x, y ∈ [−7, 7]; (u, v) = (x + 7, y + 7)
 
 @pytest.fixture(scope="module")
 def ctx():
-    surf = analytic.plane(SIDE, SIDE)
-    smp = sample_surface(surf, ((0, 1), (0, 1)), 15, 15)
-    amap = synthetic_amap(np.zeros((smp.m, 72)))
-    return make_context(surf, smp, amap, Cutter(R, R, 20.0), Tolerances(0.01, H, outward=0.0))
+    return context(analytic.plane(SIDE, SIDE), 15, 15, Cutter(R, R, 20.0), 0.01, H, outward=0.0)
 
 
 def _line(ctx, a, b, n=15):

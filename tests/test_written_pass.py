@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from test_posture import synthetic_amap
+from helpers import random_unit, synthetic_amap
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.cutter import Cutter, cl_point, signed_distance
@@ -72,11 +72,6 @@ def test_split_at_breaks_without_break_key_is_one_piece():
 
 # ---------------------------------------------------------------------------
 # slerp_rows
-
-
-def random_unit(rng, n):
-    v = rng.normal(size=(n, 3))
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
 def angle(a, b):
