@@ -2,24 +2,15 @@
 
 import numpy as np
 import trimesh
+from helpers import plane_yaml
 
 from sculptcam.job import load_job
 from sculptcam.pipeline.amap import amap_for, job_inputs
 from sculptcam.pipeline.sample import samples_for
 
-PLANE = """type: nurbs
-degree_u: 1
-degree_v: 1
-knots_u: [0, 0, 1, 1]
-knots_v: [0, 0, 1, 1]
-control_points:
-  - [[0, 0, 0], [0, 40, 0]]
-  - [[40, 0, 0], [40, 40, 0]]
-"""
-
 
 def _job(tmp_path, machine=None):
-    (tmp_path / "plane.yaml").write_text(PLANE)
+    (tmp_path / "plane.yaml").write_text(plane_yaml(40, 40))
     # a roof over x, y in 15…25 at 40…42 mm: above the tool's top (20 + 10 mm)
     roof = trimesh.creation.box(bounds=np.array([[15.0, 15.0, 40.0], [25.0, 25.0, 42.0]]))
     roof.export(tmp_path / "roof.stl")
@@ -82,7 +73,7 @@ def test_travel_limits_reject_what_the_tilt_range_allows(tmp_path):
 
 
 def _wall_job(tmp_path, clearance):
-    (tmp_path / "plane.yaml").write_text(PLANE)
+    (tmp_path / "plane.yaml").write_text(plane_yaml(40, 40))
     # a tall wall at x ≥ 46: the samples at x = 40 are 6 mm from it, at x = 30 16 mm
     wall = trimesh.creation.box(bounds=np.array([[46.0, -10.0, -5.0], [60.0, 50.0, 50.0]]))
     wall.export(tmp_path / "wall.stl")

@@ -14,37 +14,15 @@ from sculptcam.pipeline.run import run_job
 from sculptcam.pipeline.verify import verify_settings
 from sculptcam.verify.judge import VerifySettings
 
-PLANE = """type: nurbs
-degree_u: 1
-degree_v: 1
-knots_u: [0, 0, 1, 1]
-knots_v: [0, 0, 1, 1]
-control_points:
-  - [[0, 0, 0], [0, 15, 0]]
-  - [[20, 0, 0], [20, 15, 0]]
-"""
-
-JOB = """name: tiny
-surface: {file: plane.yaml}
-cutter: {radius: 3, corner_radius: 1, length: 25, holder: [{radius: 8, length: 20}]}
-tolerances: {profile: 0.1, scallop: 0.1}
-sampling: {u: 13, v: 11}
-amap: {theta_bins: 24, lambda_step: 5.0, max_tilt: 30.0}
-post: {feed: 1500, clearance: 10}
-output: out
-"""
-
 ARTIFACTS = ("samples.npz", "amap.npz", "paths.json", "cl.apt", "program.ngc")
 REPORTS = ("report.json", "report.md")
 PICTURES = ("remaining.png", "paths.png", "amap.png", "smap.png", "angles.png")
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory):
-    d = tmp_path_factory.mktemp("run")
-    (d / "plane.yaml").write_text(PLANE)
-    (d / "job.yaml").write_text(JOB)
-    return d
+def folder(tiny_job):
+    """The tiny job's folder (conftest.tiny_job: a 20 × 15 mm plane, 13 × 11 samples)."""
+    return tiny_job.parent
 
 
 def seeded(first_folder, out):

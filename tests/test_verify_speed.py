@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 import pytest
-import test_run
+from verify_plane import program, write_job, zigzag
 
 from sculptcam.cli import main
 from sculptcam.errors import InputError, SculptcamError, UnsafeError
@@ -89,52 +89,16 @@ def test_cancel_stops_a_running_worker():
 # --------------------------------------------------------------------------
 # the collision check alongside the simulation
 
-PLANE = """type: nurbs
-degree_u: 1
-degree_v: 1
-knots_u: [0, 0, 1, 1]
-knots_v: [0, 0, 1, 1]
-control_points:
-  - [[0, 0, 0], [0, 4, 0]]
-  - [[6, 0, 0], [6, 4, 0]]
-"""
-
-
 def _verify_job(folder):
+    """The verify tests' plane job with a bar the holder runs through over pass 3
+    and one the spindle hits, and its zigzag program."""
     import trimesh
 
-    from sculptcam.machine.spec import load_machine
-    from sculptcam.pipeline.post import post_options, program_info
-    from sculptcam.pipeline.setup import job_boxes
-    from sculptcam.postproc.cldata import ClPath
-    from sculptcam.postproc.process import post_process
-
-    (folder / "plane.yaml").write_text(PLANE)
-    # a bar the holder runs through over pass 3, and one the spindle hits
     for name, lo, hi in (("bar.stl", 32.0, 34.0), ("roof.stl", 55.0, 57.0)):
         box = trimesh.creation.box(bounds=np.array([[4.0, 2.5, lo], [6.0, 3.5, hi]]))
         box.export(folder / name)
-    (folder / "job.yaml").write_text(
-        "name: plane\nsurface: {file: plane.yaml}\n"
-        "cutter: {radius: 3, corner_radius: 3, length: 30, holder: [{radius: 8, length: 20}]}\n"
-        "tolerances: {profile: 0.1, scallop: 0.05}\npost: {feed: 1500, clearance: 15}\n"
-        "obstacles: [bar.stl, roof.stl]\noutput: out\n"
-    )
-    job = load_job(folder / "job.yaml")
-    passes = []
-    for k, y in enumerate(np.arange(0.0, 4.0 + 1e-9, 1.0)):
-        xs = np.array([0.0, 3.0, 6.0])[:: -1 if k % 2 else 1]
-        passes.append((np.c_[xs, np.full(3, y), np.zeros(3)], np.tile([0.0, 0.0, 1.0], (3, 1))))
-    box, clear = job_boxes(job)
-    text = post_process(
-        load_machine(job.machine),
-        ClPath.from_passes(passes),
-        post_options(job),
-        box,
-        program_info(job),
-        clearance_bbox=clear,
-    ).program
-    return job, text
+    job = write_job(folder, ["bar.stl", "roof.stl"])
+    return job, program(job, zigzag())
 
 
 def test_the_collision_check_alongside_gives_the_in_process_report(tmp_path, monkeypatch):
@@ -185,14 +149,11 @@ BOTH = PICTURES[:3] + tuple(n.replace(".png", ".isoplanar.png") for n in PICTURE
 
 
 @pytest.fixture(scope="module")
-def first(tmp_path_factory):
+def first(tiny_job):
     """A run of the tiny job (its samples, A-map and paths are reused by the tests)."""
-    d = tmp_path_factory.mktemp("speed")
-    (d / "plane.yaml").write_text(test_run.PLANE)  # the tiny job of test_run
-    (d / "job.yaml").write_text(test_run.JOB)
-    job = load_job(d / "job.yaml")
+    job = load_job(tiny_job)
     run_job(job, strategies=["amap", "isoplanar"], settings=_small(job))
-    return job, d / "out"
+    return job, tiny_job.parent / "out"
 
 
 def _small(job):
