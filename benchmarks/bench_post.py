@@ -28,7 +28,7 @@ from rs274.helpers import INFO, machine  # noqa: E402
 
 from sculptcam.pipeline.post import post_options  # noqa: E402
 from sculptcam.postproc.cldata import ClPath  # noqa: E402
-from sculptcam.postproc.post import PostOptions  # noqa: E402
+from sculptcam.postproc.options import PostOptions  # noqa: E402
 from sculptcam.postproc.process import post_process  # noqa: E402
 from sculptcam.verify.reader import parse_rs274, run_rs274  # noqa: E402
 
@@ -51,7 +51,7 @@ def wavy(passes: int, points: int) -> tuple[ClPath, np.ndarray]:
 
 def job_case(paths: str, job_file: str, ref: str | None) -> dict:
     """Time `sculptcam post`'s work on a paths file, link planning apart."""
-    import sculptcam.postproc.post as post
+    import sculptcam.postproc.plan as plan
     from sculptcam.job import load_job
     from sculptcam.machine.spec import load_machine
     from sculptcam.pipeline.post import program_info
@@ -69,7 +69,7 @@ def job_case(paths: str, job_file: str, ref: str | None) -> dict:
     scene = job_clearance_points(job)
     t2 = time.perf_counter()
     links = [0, 0.0]
-    plan_link = post._plan_link
+    plan_link = plan.plan_link
 
     def timed(*a, **k):
         t = time.perf_counter()
@@ -79,11 +79,11 @@ def job_case(paths: str, job_file: str, ref: str | None) -> dict:
             links[0] += 1
             links[1] += time.perf_counter() - t
 
-    post._plan_link = timed
+    plan.plan_link = timed
     try:
-        motion = post.plan_motion(m, cl, post_options(job), box, clear_box, scene)
+        motion = plan.plan_motion(m, cl, post_options(job), box, clear_box, scene)
     finally:
-        post._plan_link = plan_link
+        plan.plan_link = plan_link
     t3 = time.perf_counter()
     info = program_info(job)
     program = linuxcnc(m, motion, info)

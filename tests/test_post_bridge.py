@@ -21,7 +21,8 @@ from sculptcam.machine.kinematics import (
 )
 from sculptcam.machine.setup import ClearancePoints
 from sculptcam.machine.spec import load_machine
-from sculptcam.postproc import post
+from sculptcam.postproc import links
+from sculptcam.postproc.links import LinkSetup
 
 ROOT = Path(__file__).resolve().parents[1]
 M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml")
@@ -140,7 +141,7 @@ def test_bridge_inserts_points_on_the_segment_reachable_on_both_branches():
             assert tn[0] and tp[0]
         else:
             assert neither.any() or width <= 2.0**-DEPTH + 1.0 / (len(ts) - 1)
-            # left as it was: `plan_pass` names the segment
+            # not bridged: `plan_pass` names the segment
             with pytest.raises(UnsafeError, match="cannot stay on one A branch"):
                 plan_pass(M, bt, ba, ORIGIN)
     assert covered >= 20 and bridged >= covered
@@ -197,26 +198,25 @@ def test_low_link_tries_lower_lifts_down_to_the_least(monkeypatch, z_from, clear
         asked.append((h, h < below))
         return h < below
 
-    monkeypatch.setattr(post, "_low_link_clear", clear)
+    monkeypatch.setattr(links, "low_link_clear", clear)
     q_from = np.array([10.0, 5.0, z_from, math.radians(-30.0), 0.3])
     q_to = np.array([12.0, 4.0, z_from - 1.0, math.radians(-32.0), 0.35])
-    top = post._top(M)
+    top = links._top(M)
     lift = min(clearance, top - z_from, top - (z_from - 1.0))
-    least = min(post.MIN_CLEARANCE * clearance, post.SHORT_LIFT)
+    least = min(links.MIN_CLEARANCE * clearance, links.SHORT_LIFT)
     try:
-        zl, way = post._plan_link(
-            M, None, ORIGIN, q_from, q_to, clearance, "test", _far_scene(), True
-        )
+        setup = LinkSetup(M, ORIGIN, None, clearance, _far_scene())
+        zl, way = links.plan_link(setup, q_from, q_to, "test")
     except UnsafeError:
         zl, way = None, None
     # only lifts from the full one down to the least
     hs = [h for h, _ in asked]
     assert all(least - 1e-12 <= h <= lift + 1e-12 for h in hs), (hs, least, lift)
-    assert set(hs) <= {lift, 0.5 * lift, 0.25 * lift, post.SHORT_LIFT}
+    assert set(hs) <= {lift, 0.5 * lift, 0.25 * lift, links.SHORT_LIFT}
     if hs:
         assert hs[0] == lift  # the full lift first
     # every candidate lift ≥ least was asked until one cleared
-    cands = [h for h in (lift, 0.5 * lift, 0.25 * lift, post.SHORT_LIFT) if least <= h <= lift]
+    cands = [h for h in (lift, 0.5 * lift, 0.25 * lift, links.SHORT_LIFT) if least <= h <= lift]
     if any(h < below for h in cands):
         first = next(h for h, ok in asked if ok)
         assert [ok for _, ok in asked] == [False] * (len(asked) - 1) + [True]

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sculptcam.postproc.post as post
 from sculptcam.machine.kinematics import joints_from_angles
-from sculptcam.machine.setup import clearance_points
+from sculptcam.machine.setup import ClearancePoints, clearance_points
+from sculptcam.postproc import lowlink
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import machine  # noqa: E402
@@ -45,11 +45,11 @@ class Cutter:
 def _link(gap, refine=True):
     scene = clearance_points(Cutter, Wall(R + gap), [], 1.0, 11, None)
     if not refine:
-        scene = post.ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
+        scene = ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
     origin = np.zeros(3)
     a = joints_from_angles(M, np.array([[0.0, 0.0, 5.0]]), 0.0, 0.0, origin)[0]
     b = joints_from_angles(M, np.array([[2.0, 0.0, 5.0]]), 0.0, 0.0, origin)[0]
-    return scene, post._low_link_clear(M, scene, origin, a, b, 1.0)
+    return scene, lowlink.low_link_clear(M, scene, origin, a, b, 1.0)
 
 
 def test_the_coarse_samples_alone_refuse_a_one_millimetre_gap():
@@ -62,7 +62,7 @@ def test_dense_samples_accept_the_gap_they_can_resolve():
     assert ok
     # the refined cells' spacing plus the pose step is what the gap must beat
     pts, sigma = scene.grid.refine(np.arange(scene.grid.n**2))
-    assert sigma + post.LOW_LINK_FINE_STEP < 1.0 < scene.spacing
+    assert sigma + lowlink.LOW_LINK_FINE_STEP < 1.0 < scene.spacing
 
 
 @pytest.mark.parametrize("gap", [-0.5, -0.05, 0.0])
@@ -83,11 +83,11 @@ def _mesh_link(gap, refine=True):
     box.apply_translation([0.0, R + gap + 2.0, 20.0])  # its face at y = R + gap
     scene = clearance_points(Cutter, Wall(100.0), [box], 1.0, 11, None)
     if not refine:
-        scene = post.ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
+        scene = ClearancePoints(scene.points, scene.radius, scene.spacing, None, scene.profile)
     origin = np.zeros(3)
     a = joints_from_angles(M, np.array([[0.0, 0.0, 5.0]]), 0.0, 0.0, origin)[0]
     b = joints_from_angles(M, np.array([[2.0, 0.0, 5.0]]), 0.0, 0.0, origin)[0]
-    return post._low_link_clear(M, scene, origin, a, b, 1.0)
+    return lowlink.low_link_clear(M, scene, origin, a, b, 1.0)
 
 
 def test_an_obstacle_face_half_a_millimetre_away():

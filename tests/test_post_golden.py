@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sculptcam.errors import UnsafeError
-from sculptcam.postproc.post import PostOptions
+from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import read_program
 

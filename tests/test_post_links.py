@@ -11,9 +11,13 @@ import pytest
 from sculptcam.errors import UnsafeError
 from sculptcam.machine.kinematics import forward, joints_from_angles
 from sculptcam.machine.setup import ClearancePoints
+from sculptcam.postproc import links, plan
 from sculptcam.postproc.cldata import ClPath
-from sculptcam.postproc.post import PostOptions, _rotation_sweep
+from sculptcam.postproc.lowlink import low_link_clear
+from sculptcam.postproc.motion import Cut
+from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
+from sculptcam.postproc.sweeps import formula_z, rotation_sweep, traverse_sweep
 from sculptcam.verify.reader import parse_rs274, read_program, run_rs274
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -159,11 +163,11 @@ def test_footprint_sweep_bounds_a_point_between_rotation_samples():
     tool = joints_from_angles(M, np.array([r, 0.0, 30.0]), 0.0, ang, origin)
     q0[:2] = q1[:2] = tool[:2]
     scene = ClearancePoints(np.array([[r, 0.0, 30.0]]), 0.05, 0.0)
-    z = _rotation_sweep(M, scene, origin, q0[:2], q0, q1)
+    z = rotation_sweep(M, scene, origin, q0[:2], q0, q1)
     assert z >= tool[2] * M.directions[2]
     # and a point that never comes near is not counted
     scene = ClearancePoints(np.array([[0.0, 0.0, 30.0]]), 1.0, 0.0)
-    assert _rotation_sweep(M, scene, origin, q0[:2], q0, q1) == -np.inf
+    assert rotation_sweep(M, scene, origin, q0[:2], q0, q1) == -np.inf
 
 
 def _pillar(tip, height):
@@ -191,11 +195,9 @@ def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
         pillars.append(_pillar(tip, 30.0))
     pts = np.r_[plate, *pillars]
     # turning over either pass would need the tip above the Z limit
-    from sculptcam.postproc.post import _fit_height, _route_sweep, _routes
-
-    here = _routes(M, a, b, True)[0]  # turn over the end, then go over the start
-    sweep = max(a[2], b[2], _route_sweep(M, _scene(pts), origin, a, here))
-    assert _fit_height(M, sweep, OPT.clearance) is None
+    here = links._routes(M, a, b, True)[0]  # turn over the end, then go over the start
+    sweep = max(a[2], b[2], links._route_sweep(M, _scene(pts), origin, a, here))
+    assert links._fit_height(M, sweep, OPT.clearance) is None
     res, j2, k2, o2 = _post(cl, box, _scene(pts), tmp=tmp_path)
     assert "reorient clear of the scene" in res.program
     assert _brute_force_clear(j2, k2, pts, o2) >= 4
@@ -213,8 +215,6 @@ def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
 
 def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
     """Dense joint-linear poses (≤ 0.02 mm of point motion apart), the exact profile."""
-    from sculptcam.postproc.post import _zk
-
     sign = np.asarray(machine.directions, dtype=float)
     span = np.linalg.norm(qb[:3] - qa[:3]) + (abs(qb[3] - qa[3]) + abs(qb[4] - qa[4])) * 300.0
     n = max(2, int(math.ceil(span / step)))
@@ -223,7 +223,7 @@ def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
         q = qa + s * (qb - qa)
         j = joints_from_angles(machine, points, q[3], q[4], origin) * sign
         d = np.hypot(j[:, 0] - q[0] * sign[0], j[:, 1] - q[1] * sign[1])
-        dz = j[:, 2] - _zk(machine, q)
+        dz = j[:, 2] - formula_z(machine, q)
         for (z0, r), z1 in zip(profile, tops, strict=True):
             if np.any((dz >= z0) & (dz < z1) & (d < r)):
                 return False
@@ -231,8 +231,6 @@ def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
 
 
 def test_low_link_check_is_never_optimistic_against_a_dense_brute_force():
-    from sculptcam.postproc.post import _low_link_clear
-
     rng = np.random.default_rng(21)
     profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))
     origin = np.zeros(3)
@@ -257,7 +255,7 @@ def test_low_link_check_is_never_optimistic_against_a_dense_brute_force():
         tip_part, _ = forward(M, qa, origin)
         pts = pts + [tip_part[0], tip_part[1], tip_part[2]]
         scene = ClearancePoints(pts, 8.0, 0.0, None, profile)
-        fast = _low_link_clear(M, scene, origin, qa, qb, 5.0)
+        fast = low_link_clear(M, scene, origin, qa, qb, 5.0)
         up = np.r_[0, 0, 5.0 * M.directions[2], 0, 0]
         brute = _brute_low_clear(M, pts, origin, qa + up, qb + up, profile)
         assert not (fast and not brute)
@@ -267,10 +265,8 @@ def test_low_link_check_is_never_optimistic_against_a_dense_brute_force():
 
 
 def test_a_link_no_high_route_clears_goes_low(tmp_path, monkeypatch):
-    import sculptcam.postproc.post as post
-
     cl, plate, box = _case()
-    sweep = post._route_sweep
+    sweep = links._route_sweep
 
     def blocked(machine, scene, origin, q_from, route):
         # between the passes no high route clears (the first link and going home do)
@@ -278,7 +274,7 @@ def test_a_link_no_high_route_clears_goes_low(tmp_path, monkeypatch):
             return 1e6
         return sweep(machine, scene, origin, q_from, route)
 
-    monkeypatch.setattr(post, "_route_sweep", blocked)
+    monkeypatch.setattr(links, "_route_sweep", blocked)
     res, joints, kind, origin = _post(cl, box, _scene(plate), tmp=tmp_path)
     assert "low link, 20 mm along the tool axis" in res.program
     assert _brute_force_clear(joints, kind, plate, origin) >= 1
@@ -306,8 +302,6 @@ def _brute_needed(machine, points, origin, q0, q1, xy, profile, samples=2001):
 
 
 def test_profile_aware_sweeps_are_never_below_a_dense_brute_force():
-    from sculptcam.postproc.post import _rotation_sweep, _traverse_sweep
-
     rng = np.random.default_rng(33)
     profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))
     origin = np.zeros(3)
@@ -317,30 +311,28 @@ def test_profile_aware_sweeps_are_never_below_a_dense_brute_force():
         scene = ClearancePoints(pts, 8.0, 0.0, None, profile)
         q0 = np.r_[rng.uniform(-20, 20, 2), 80.0, np.radians(rng.uniform(-30, 0, 2))]
         q1 = q0 + np.r_[0, 0, 0, np.radians(rng.uniform(-10, 10, 2))]
-        fast = _rotation_sweep(M, scene, origin, q0[:2], q0, q1)
+        fast = rotation_sweep(M, scene, origin, q0[:2], q0, q1)
         brute = _brute_needed(M, pts, origin, q0, q1, q0[:2], profile)
         assert fast >= brute - 1e-9
         plain = ClearancePoints(pts, 8.0, 0.0)  # no profile: ρ from the tip
-        lower += fast < _rotation_sweep(M, plain, origin, q0[:2], q0, q1)
+        lower += fast < rotation_sweep(M, plain, origin, q0[:2], q0, q1)
         # a traverse at q1's angles
         q2 = q1 + np.r_[rng.uniform(-30, 30, 2), 0, 0, 0]
-        fast_t = _traverse_sweep(M, scene, origin, q1, q1[:2], q2[:2])
+        fast_t = traverse_sweep(M, scene, origin, q1, q1[:2], q2[:2])
         assert fast_t >= _brute_needed(M, pts, origin, q1, q2, None, profile) - 1e-9
     assert lower >= 6  # the profile lets the tip pass lower than the ρ-column would
 
 
 def test_routes_end_with_levelling_the_table_and_home_has_none():
-    from sculptcam.postproc.post import _routes
-
     q0 = np.array([10.0, -20.0, 50.0, math.radians(-60.0), math.radians(30.0)])
     q1 = np.array([-5.0, 40.0, 10.0, math.radians(-70.0), math.radians(80.0)])
-    routes = _routes(M, q0, q1, True)
+    routes = links._routes(M, q0, q1, True)
     assert len(routes) == 2 + 4 + 1 + 4
     for r in routes:  # every route ends over q1 at its angles
         assert np.allclose(r[-1][0], q1[:2]) and np.allclose(r[-1][1], q1[3:])
     for r in routes[6:]:  # levelled: A = 0 with q0's C, before anything else
         assert np.allclose(r[0][1], [0.0, q0[4]]) and np.allclose(r[0][0], q0[:2])
-    home = _routes(M, q0, np.r_[q0[:3], 0.0, 0.0], False)
+    home = links._routes(M, q0, np.r_[q0[:3], 0.0, 0.0], False)
     assert len(home) == 1 + 4 and all(np.allclose(r[-1][1], 0.0) for r in home)
 
 
@@ -355,27 +347,23 @@ def _three_passes():
 
 def _refusing(monkeypatch, refuse):
     """Links refused from the end of pass a to pass b for every (a, b) in ``refuse``."""
-    import sculptcam.postproc.post as post
-
-    real = post._Builder.link
+    real = plan._Builder.link
 
     def link(self, q_start, where, first):
-        cuts = [step for step in self.steps if isinstance(step, post.Cut)]
+        cuts = [step for step in self.steps if isinstance(step, Cut)]
         to = int(where.split()[3])
         if cuts and (cuts[-1].pass_index, to) in refuse:
-            raise post.LinkError(f"{where}: refused by the test")
+            raise links.LinkError(f"{where}: refused by the test")
         return real(self, q_start, where, first)
 
-    monkeypatch.setattr(post._Builder, "link", link)
+    monkeypatch.setattr(plan._Builder, "link", link)
 
 
 def test_an_impossible_link_cuts_a_later_pass_first(monkeypatch):
-    import sculptcam.postproc.post as post
-
     cl, (_, _, box) = _three_passes(), _case()
     _refusing(monkeypatch, {(0, 1)})
     res = post_process(M, cl, OPT, box, INFO)
-    order = [step.pass_index for step in res.motion.steps if isinstance(step, post.Cut)]
+    order = [step.pass_index for step in res.motion.steps if isinstance(step, Cut)]
     assert order == [0, 2, 1]  # pass 2 first; pass 1 then linked from pass 2's end
     assert "(pass 2 cut before pass 1: no link to pass 1 from here)" in res.program
     assert res.summary["passes"] == 3 and res.summary["segments"] == 3

@@ -15,8 +15,9 @@ from sculptcam.machine.kinematics import (
     limit_violation,
 )
 from sculptcam.postproc.cldata import ClPath
-from sculptcam.postproc.post import TCP_EPS, PostOptions, tcp_samples
+from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
+from sculptcam.postproc.tcp import TCP_EPS, tcp_samples
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import INFO, machine, tilted  # noqa: E402
@@ -147,7 +148,7 @@ def test_a_linearisation_tolerance_the_output_cannot_honour_is_refused(lin, prof
 
 def test_a_link_move_beyond_a_limit_names_the_commanded_axis():
     # X not commanded (NaN) and its range excluding 0: only Z (commanded) is beyond
-    from sculptcam.postproc.post import _Builder
+    from sculptcam.postproc.plan import _Builder
 
     axes = tuple(dataclasses.replace(a, min=10.0) if a.name == "X" else a for a in M.axes)
     m = dataclasses.replace(M, axes=axes)
@@ -159,7 +160,7 @@ def test_a_link_move_beyond_a_limit_names_the_commanded_axis():
 
 def test_tcp_check_in_chunks_finds_the_same_block(monkeypatch):
     # the reviewer's block after a few harmless ones, checked a few poses at a time
-    import sculptcam.postproc.post as post
+    from sculptcam.postproc import tcp
 
     a, c = math.radians(-10.0), np.radians([-60.0, -30.0, 0.0, 30.0, 120.0])
     axes = axis_from_angles(M, np.full(5, a), c)
@@ -168,6 +169,6 @@ def test_tcp_check_in_chunks_finds_the_same_block(monkeypatch):
     box = np.array([[101.6, -1, 0.0], [103.6, 1, 5.0]])
     options = PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0))
     for chunk in (10, 200_000):
-        monkeypatch.setattr(post, "TCP_CHUNK", chunk)
+        monkeypatch.setattr(tcp, "TCP_CHUNK", chunk)
         with pytest.raises(UnsafeError, match=r"^pass 0, point 4: Y = 100\.477 mm beyond"):
             post_process(M, cl, options, box, INFO)

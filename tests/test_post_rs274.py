@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sculptcam.postproc.cldata import ClPath
-from sculptcam.postproc.post import PostOptions
+from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import Rs274Error, run_rs274
 

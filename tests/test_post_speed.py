@@ -1,7 +1,6 @@
 """The link sweeps' cell culling against plain twins that test every sample at every pose.
 
-The twins are the sweeps as they were before the culling (`post` at a9ba735):
-the culled sweeps must give the same floats, to the bit, and the same low-link
+The culled sweeps must give the same floats, to the bit, and the same low-link
 verdicts, on seeded random scenes, on the sample machine and on one with a
 shifted C centre and reversed axis directions.
 """
@@ -14,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sculptcam.postproc.post as post
 from sculptcam.geometry.cells import Cells
 from sculptcam.machine.kinematics import joints_from_angles
 from sculptcam.machine.setup import ClearancePoints
-from sculptcam.postproc.post import _profile_height, _segment_distance, _zk
+from sculptcam.postproc import lowlink, sweeps
+from sculptcam.postproc.sweeps import _profile_height, _segment_distance, formula_z
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import machine  # noqa: E402
@@ -40,12 +39,12 @@ MACHINES = [M, _reversed()]
 
 
 def _plain_rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True, chunk=None):
-    chunk = post.LINK_CHUNK if chunk is None else chunk
+    chunk = sweeps.LINK_CHUNK if chunk is None else chunk
     profile = scene.profile or ((0.0, float(scene.radius)),)
     pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
     da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
-    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / post.LINK_STEP - 1e-9)))
+    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / sweeps.LINK_STEP - 1e-9)))
     r = np.asarray(machine.rot_point, dtype=float)
     d = np.array([0.0, machine.y_offset, machine.z_offset])
     rel = pts + np.asarray(origin, dtype=float) - r
@@ -97,7 +96,7 @@ def _plain_traverse_sweep(machine, scene, origin, q, xy0, xy1):
     near = dist < rho + sigma
     if not near.any():
         return -np.inf
-    z = _zk(machine, j)[near]
+    z = formula_z(machine, j)[near]
     return float((z + sigma - _profile_height(profile, dist[near], sigma)).max())
 
 
@@ -125,10 +124,10 @@ def _plain_low_link_clear(machine, scene, origin, q_from, q_to, clearance):
     if not near.any():
         return True
     pts, reach = pts[near], reach[near]
-    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / post.LOW_LINK_STEP)))
+    n = max(1, int(math.ceil((travel + turn * float(reach.max())) / lowlink.LOW_LINK_STEP)))
     mu = (travel + turn * reach) / n
     s = np.linspace(0.0, 1.0, n + 1)
-    per = max(1, post.LINK_CHUNK // max(1, len(pts)))
+    per = max(1, sweeps.LINK_CHUNK // max(1, len(pts)))
     tops = [z for z, _ in profile[1:]] + [math.inf]
     for i0 in range(0, n + 1, per):
         q = a + s[i0 : i0 + per, None] * (b - a)
@@ -215,24 +214,24 @@ def test_cells_hold_every_point_once_within_their_radius():
 @pytest.mark.parametrize("mach", MACHINES, ids=["xyzac-trt", "reversed"])
 def test_rotation_sweep_equals_the_plain_sweep_to_the_bit(mach, group, monkeypatch):
     rng = np.random.default_rng(17 + group)
-    monkeypatch.setattr(post, "SWEEP_GROUP", group)
+    monkeypatch.setattr(sweeps, "SWEEP_GROUP", group)
     found = 0
     for trial in range(24):
         scene = _scene(rng, profile=trial % 3 != 0, spacing=[0.0, 1.0, 2.5][trial % 3])
         # small chunks: chunk edges, and chunks of one pose (another BLAS routine)
         chunk = len(scene.points) * int(rng.choice([1, 2, 3, 7, 40]))
-        monkeypatch.setattr(post, "LINK_CHUNK", chunk)
+        monkeypatch.setattr(sweeps, "LINK_CHUNK", chunk)
         origin = rng.uniform(-10, 10, 3)
         q0 = _pose(rng)
         turn = np.radians(rng.choice([0.3, 4.0, 20.0, 90.0, 400.0]) * rng.uniform(0.5, 1.0, 2))
         q1 = q0 + np.r_[0.0, 0.0, 0.0, turn * rng.choice([-1, 1], 2)]
         for xy in (q0[:2], rng.uniform(-60, 60, 2)):
-            fast = post._rotation_sweep(mach, scene, origin, xy, q0, q1)
+            fast = sweeps.rotation_sweep(mach, scene, origin, xy, q0, q1)
             plain = _plain_rotation_sweep(mach, scene, origin, xy, q0, q1, chunk=chunk)
             assert fast == plain, (trial, fast, plain)
             found += math.isfinite(plain)
         home = np.zeros(5)
-        fast = post._rotation_sweep(mach, scene, origin, q0[:2], home, home, known_xy=False)
+        fast = sweeps.rotation_sweep(mach, scene, origin, q0[:2], home, home, known_xy=False)
         assert fast == _plain_rotation_sweep(
             mach, scene, origin, q0[:2], home, home, known_xy=False, chunk=chunk
         )
@@ -247,7 +246,7 @@ def test_rotation_sweep_single_samples_and_empty_scenes():
     for pts in (rng.uniform(-5, 5, (1, 3)), rng.uniform(-5, 5, (2, 3))):
         scene = ClearancePoints(pts, 8.0, 0.5)
         for xy in (q0[:2], q0[:2] + 200.0):
-            fast = post._rotation_sweep(M, scene, origin, xy, q0, q1)
+            fast = sweeps.rotation_sweep(M, scene, origin, xy, q0, q1)
             assert fast == _plain_rotation_sweep(M, scene, origin, xy, q0, q1)
     # one lone sample near the tool, the others far: a matrix product of one row
     far = np.c_[rng.uniform(200, 260, (300, 2)), rng.uniform(0, 50, 300)]
@@ -256,16 +255,16 @@ def test_rotation_sweep_single_samples_and_empty_scenes():
         tip = np.r_[rng.uniform(-3, 3, 2), rng.uniform(0, 40)]
         scene = ClearancePoints(np.r_[far, [tip]], 8.0, 0.5, None, ((0.0, 3.0), (20.0, 8.0)))
         q1 = q0 + np.r_[0, 0, 0, rng.uniform(-0.3, 0.3), rng.uniform(-1, 1)]
-        fast = post._rotation_sweep(M, scene, origin, q0[:2], q0, q1)
+        fast = sweeps.rotation_sweep(M, scene, origin, q0[:2], q0, q1)
         met += math.isfinite(fast)
         assert fast == _plain_rotation_sweep(M, scene, origin, q0[:2], q0, q1)
-        fast = post._traverse_sweep(M, scene, origin, q1, q0[:2], q0[:2] + 1.0)
+        fast = sweeps.traverse_sweep(M, scene, origin, q1, q0[:2], q0[:2] + 1.0)
         assert fast == _plain_traverse_sweep(M, scene, origin, q1, q0[:2], q0[:2] + 1.0)
     assert met >= 20
     empty = ClearancePoints(np.zeros((0, 3)), 8.0, 0.5)
-    assert post._rotation_sweep(M, empty, origin, q0[:2], q0, q1) == -np.inf
-    assert post._traverse_sweep(M, empty, origin, q0, q0[:2], q1[:2]) == -np.inf
-    assert post._low_link_clear(M, empty, origin, q0, q1, 5.0)
+    assert sweeps.rotation_sweep(M, empty, origin, q0[:2], q0, q1) == -np.inf
+    assert sweeps.traverse_sweep(M, empty, origin, q0, q0[:2], q1[:2]) == -np.inf
+    assert lowlink.low_link_clear(M, empty, origin, q0, q1, 5.0)
 
 
 @pytest.mark.parametrize("mach", MACHINES, ids=["xyzac-trt", "reversed"])
@@ -278,7 +277,7 @@ def test_traverse_sweep_equals_the_plain_sweep_to_the_bit(mach):
         q = _pose(rng)
         xy0 = rng.uniform(-60, 60, 2)
         xy1 = xy0 if trial % 5 == 0 else rng.uniform(-80, 80, 2)
-        fast = post._traverse_sweep(mach, scene, origin, q, xy0, xy1)
+        fast = sweeps.traverse_sweep(mach, scene, origin, q, xy0, xy1)
         plain = _plain_traverse_sweep(mach, scene, origin, q, xy0, xy1)
         assert fast == plain, (trial, fast, plain)
         found += math.isfinite(plain)
@@ -299,7 +298,7 @@ def test_low_link_verdict_equals_the_plain_check(mach):
         step = [2.0, 5.0, 30.0][trial % 3]
         qb = qa + np.r_[rng.uniform(-step, step, 3), np.radians(rng.uniform(-step, step, 2))]
         lift = float(rng.choice([2.0, 5.0, 20.0]))
-        fast = post._low_link_clear(mach, scene, origin, qa, qb, lift)
+        fast = lowlink.low_link_clear(mach, scene, origin, qa, qb, lift)
         assert fast == _plain_low_link_clear(mach, scene, origin, qa, qb, lift), trial
         verdicts.append(fast)
     assert 5 <= sum(verdicts) <= 25  # both verdicts occur
@@ -308,8 +307,8 @@ def test_low_link_verdict_equals_the_plain_check(mach):
 def test_low_link_verdict_equals_the_plain_check_at_chunk_edges(monkeypatch):
     # blocks of poses much smaller than the link: the early return is taken mid-way
     rng = np.random.default_rng(43)
-    monkeypatch.setattr(post, "LOW_LINK_BLOCK", 3)
-    monkeypatch.setattr(post, "LOW_LINK_GROUP", 2)
+    monkeypatch.setattr(lowlink, "LOW_LINK_BLOCK", 3)
+    monkeypatch.setattr(lowlink, "LOW_LINK_GROUP", 2)
     verdicts = []
     for trial in range(16):
         scene = _scene(rng, n_floor=24, n_posts=14)
@@ -317,7 +316,7 @@ def test_low_link_verdict_equals_the_plain_check_at_chunk_edges(monkeypatch):
         tip = np.r_[rng.uniform(-40, 40, 2), 4.0]
         qa = joints_from_angles(M, tip, math.radians(rng.uniform(-60, 0)), 0.5, origin)
         qb = qa + np.r_[rng.uniform(-4, 4, 3), np.radians(rng.uniform(-8, 8, 2))]
-        fast = post._low_link_clear(M, scene, origin, qa, qb, 5.0)
+        fast = lowlink.low_link_clear(M, scene, origin, qa, qb, 5.0)
         assert fast == _plain_low_link_clear(M, scene, origin, qa, qb, 5.0), trial
         verdicts.append(fast)
     assert 0 < sum(verdicts) < len(verdicts)
@@ -328,7 +327,7 @@ def _plain_needs(machine, scene, origin, xy, q0, q1):
     profile = scene.profile or ((0.0, float(scene.radius)),)
     sigma, rho = float(scene.spacing), float(scene.radius)
     da, dc = q1[3] - q0[3], q1[4] - q0[4]
-    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / post.LINK_STEP - 1e-9)))
+    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / sweeps.LINK_STEP - 1e-9)))
     s = np.linspace(0.0, 1.0, n + 1)
     a, c = (q0[3] + s * da) * machine.directions[3], (q0[4] + s * dc) * machine.directions[4]
     ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
@@ -361,8 +360,8 @@ def test_rotation_cell_bounds_hold_every_sample_at_every_pose(mach):
         q0 = _pose(rng)
         q1 = q0 + np.r_[0, 0, 0, np.radians(rng.uniform(-40, 40, 2))]
         xy = q0[:2] if trial % 3 else rng.uniform(-60, 60, 2)
-        step, rot, shift = post._turn(mach, q0, q1)
-        bound = post._rotation_bounds(mach, scene, origin, xy, step, rot, shift)
+        step, rot, shift = sweeps._turn(mach, q0, q1)
+        bound = sweeps._rotation_bounds(mach, scene, origin, xy, step, rot, shift)
         need, mu = _plain_needs(mach, scene, origin, xy, q0, q1)
         assert need.shape == bound[scene.cells.cell].shape
         cell_bound = bound[scene.cells.cell]  # (points, poses)
@@ -393,11 +392,11 @@ def test_traverse_cell_bounds_hold_every_sample(mach):
         q = _pose(rng)
         sign = mach.directions
         p0, p1 = rng.uniform(-60, 60, 2) * sign[:2], rng.uniform(-60, 60, 2) * sign[:2]
-        bound = post._traverse_bounds(mach, fine, profile, origin, q, p0, p1)
+        bound = sweeps._traverse_bounds(mach, fine, profile, origin, q, p0, p1)
         j = joints_from_angles(mach, fine.points, q[3], q[4], origin)
         dist = _segment_distance(j[:, :2] * sign[:2], p0, p1)
         sigma, rho = fine.spacing, fine.radius
-        need = _zk(mach, j) + sigma - _profile_height(profile, dist, sigma)
+        need = formula_z(mach, j) + sigma - _profile_height(profile, dist, sigma)
         near = dist < rho + sigma
         assert np.all(need[near] <= bound[fine.cells.cell[near]])
         culled.append(np.mean(np.isinf(bound)))
@@ -421,7 +420,7 @@ def _plain_touches(machine, scene, origin, a, b):
     near = np.hypot(j0[:, 0] - t0[0], j0[:, 1] - t0[1]) < rho + sigma + motion
     near &= j0[:, 2] - t0[2] >= -(sigma + motion)
     idx = np.flatnonzero(near)
-    n = max(1, int(math.ceil((travel + turn * float(reach[idx].max())) / post.LOW_LINK_STEP)))
+    n = max(1, int(math.ceil((travel + turn * float(reach[idx].max())) / lowlink.LOW_LINK_STEP)))
     q = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
     mu = (travel + turn * reach[idx]) / n
     tops = [z for z, _ in profile[1:]] + [math.inf]
@@ -443,8 +442,8 @@ def _plain_touches(machine, scene, origin, a, b):
 @pytest.mark.parametrize("mach", MACHINES, ids=["xyzac-trt", "reversed"])
 def test_low_link_batches_cover_every_touching_sample(mach, monkeypatch):
     rng = np.random.default_rng(61)
-    monkeypatch.setattr(post, "LOW_LINK_BLOCK", 16)
-    monkeypatch.setattr(post, "LOW_LINK_GROUP", 4)
+    monkeypatch.setattr(lowlink, "LOW_LINK_BLOCK", 16)
+    monkeypatch.setattr(lowlink, "LOW_LINK_GROUP", 4)
     touched = tested = every = 0
     for trial in range(12):
         scene = _scene(rng, n_floor=24, n_posts=16, fine=trial % 2 == 0)
@@ -456,9 +455,10 @@ def test_low_link_batches_cover_every_touching_sample(mach, monkeypatch):
         a = a + np.r_[0, 0, 5.0 * mach.directions[2], 0, 0]
         b = a + np.r_[rng.uniform(-6, 6, 3), np.radians(rng.uniform(-6, 6, 2))]
         touches, q_all, motions, near = _plain_touches(mach, scene, origin, a, b)
-        assert np.array_equal(post._low_link_near(mach, fine, origin, a, b)[0], near)
+        move = lowlink._Move(mach, origin, profile, a, b)
+        assert np.array_equal(lowlink._near(move, fine)[0], near)
         covered = set()
-        for at, q, rows, mu, _ in post._low_link_batches(mach, fine, profile, origin, a, b):
+        for at, q, rows, mu, _ in lowlink._batches(move, fine):
             assert np.array_equal(q, q_all[at])  # the same poses, to the bit
             assert mu.tolist() == [motions[k] for k in rows.tolist()]
             covered.update((int(i), int(k)) for i in at for k in rows)

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sculptcam.postproc.post import PostOptions, block_time
+from sculptcam.postproc.motion import block_time
+from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import read_program
 

@@ -100,7 +100,7 @@ def test_machining_time_agrees_with_the_post_estimate():
     from rs274.helpers import c_wrap
 
     from sculptcam.postproc.dialects import ProgramInfo
-    from sculptcam.postproc.post import PostOptions
+    from sculptcam.postproc.options import PostOptions
     from sculptcam.postproc.process import post_process
 
     cl, box = c_wrap()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from sculptcam.postproc.dialects import ProgramInfo
-from sculptcam.postproc.post import PostOptions
+from sculptcam.postproc.options import PostOptions
 
 
 def post_options(job) -> PostOptions:

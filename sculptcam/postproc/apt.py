@@ -34,7 +34,7 @@ import numpy as np
 from sculptcam.machine.kinematics import forward
 from sculptcam.machine.spec import Machine
 from sculptcam.postproc.dialects import ProgramInfo, fmt
-from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop
+from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop
 
 #: degrees of A or C between the poses written for a reorientation (the chords
 #: between them stay within r (1 − cos 2.5°) < 0.1 % of r of the machine's arc)
@@ -55,7 +55,7 @@ def apt_text(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
     Parameters
     ----------
     machine : Machine (to follow reorientations through the poses the machine takes)
-    motion : Motion, from `post.plan_motion`
+    motion : Motion, from `plan.plan_motion`
     info : ProgramInfo (name, cutter)
     """
     o = motion.options

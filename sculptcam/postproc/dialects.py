@@ -17,7 +17,8 @@ import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.machine.spec import Machine
-from sculptcam.postproc.post import Cut, Motion, Move, Note, Stop, Switch, blend_tolerance
+from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch
+from sculptcam.postproc.options import blend_tolerance
 
 DIALECTS = ("linuxcnc",)
 #: the interpreter's feed clamp: rate = max(RATE_FLOOR, length × F) under G93
@@ -34,7 +35,6 @@ class ProgramInfo:
     cutter_length: float
     profile_tol: float
     scallop_tol: float
-
 
 
 def fmt(value: float, decimals: int) -> str:

@@ -8,15 +8,23 @@ from sculptcam.machine.spec import Machine
 from sculptcam.postproc.apt import apt_text
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.dialects import ProgramInfo, linuxcnc
-from sculptcam.postproc.post import Motion, PostOptions, plan_motion
+from sculptcam.postproc.motion import Motion
+from sculptcam.postproc.options import PostOptions
+from sculptcam.postproc.plan import plan_motion
 
 
 @dataclass(frozen=True)
 class PostResult:
-    """program : G-code text; apt : CL file text; summary : JSON-ready dict; motion : the plan.
+    """What the post writes, and the plan it came from.
 
-    summary: `plan_motion`'s (passes, segments, links, cl_points, A/C ranges, times,
-    part_origin, tcp) plus lines, blocks (G0/G1 lines of the program) and machine.
+    Attributes
+    ----------
+    program : str, the G-code text
+    apt : str, the APT CL file text
+    summary : dict, JSON-ready: `plan.plan_motion`'s (passes, segments, links,
+        cl_points, A/C ranges, times, part_origin, tcp) plus lines, blocks (G0/G1
+        lines of the program) and machine
+    motion : Motion, the plan
     """
 
     program: str
@@ -43,17 +51,23 @@ def post_process(
     cl : ClPath, tool tips and axes in the part frame
     options : PostOptions (`pipeline.post.post_options`)
     part_bbox : (2, 3) float, mm, part frame: min and max corner of the part
-        (the setup for ``part_origin: auto``; `cldata.job_boxes`' first box)
+        (the setup for ``part_origin: auto``; `pipeline.setup.job_boxes`' first box)
     info : ProgramInfo, header words
     clearance_bbox : (2, 3) float, mm, part frame, keyword, or None: the box links
-        must clear (whole part ∪ obstacles, `cldata.job_boxes`' second box);
-        None uses ``part_bbox``
-    clearance_points : `cldata.ClearancePoints`, keyword, or None: samples of the
-        whole part and the obstacles (`cldata.job_clearance_points`); when given,
-        link heights count only the points under the tool's footprint
+        must clear (whole part ∪ obstacles, `pipeline.setup.job_boxes`' second
+        box); None uses ``part_bbox``
+    clearance_points : `machine.setup.ClearancePoints`, keyword, or None: samples
+        of the whole part and the obstacles (`pipeline.setup.job_clearance_points`);
+        when given, link heights count only the points under the tool's footprint
+
+    Returns
+    -------
+    PostResult
 
     Raises
     ------
+    InputError
+        For a ``post.linearize_tol`` the output cannot honour (`options.check_tolerances`).
     UnsafeError
         When a pass or a link cannot stay inside the machine's limits (named).
     """

@@ -1,0 +1,361 @@
+"""CL data → machine motion: branches, linearisation, links, limits, time.
+
+`plan_motion` turns passes of CL points into a `motion.Motion`: every pass on
+an inverse-kinematics branch (`machine.kinematics.plan_pass`), linearised for
+joint output (`linearize.py`) or checked between points for TCP output
+(`tcp.py`), linked to the next (`links.py`), every target checked against the
+machine's limits. The dialect (`dialects.py`) only formats it. The method and
+its choices are `docs/machines.md`'s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sculptcam.errors import UnsafeError
+from sculptcam.machine.kinematics import (
+    bridge_branches,
+    forward,
+    limit_violation,
+    plan_pass,
+    within_limits,
+)
+from sculptcam.machine.setup import ClearancePoints, auto_part_origin
+from sculptcam.machine.spec import AXIS_TOL_DEG, Machine
+from sculptcam.postproc.cldata import ClPath
+from sculptcam.postproc.linearize import linearize
+from sculptcam.postproc.links import LinkError, LinkSetup, link_height, plan_link, with_z
+from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch, block_time
+from sculptcam.postproc.options import PostOptions, check_tolerances
+from sculptcam.postproc.sweeps import box_corners, formula_z
+from sculptcam.postproc.tcp import check_tcp
+
+#: passes after an unreachable one tried before it (`plan_motion`)
+REORDER_TRIES = 8
+
+
+class _Builder:
+    """Accumulates steps; tracks the current joints and kinematics mode.
+
+    Parameters
+    ----------
+    machine : Machine
+    options : PostOptions
+    origin : (3,) float, mm, W: the part origin in the table frame at A = C = 0
+    corners : (8, 3) float, mm, part frame: the clearance box's corners
+    scene : `machine.setup.ClearancePoints` or None (`links.LinkSetup`)
+    """
+
+    def __init__(self, machine: Machine, options: PostOptions, origin, corners, scene=None):
+        self.m = machine
+        self.o = options
+        self.origin = origin
+        self.links = LinkSetup(machine, origin, corners, options.clearance, scene)
+        self.steps: list = []
+        self.q = None  # current joints (unknown at program start)
+        self.tcp = False
+
+    def switch(self, tcp: bool) -> None:
+        """Switch the kinematics mode when it changes (a `motion.Switch` step)."""
+        if tcp != self.tcp:
+            self.steps.append(Switch(tcp))
+            self.tcp = tcp
+
+    def move(self, kind: str, q, feed_length: float = 0.0) -> None:
+        """Append a move to ``q`` (5,) program joints (NaN: axis not commanded).
+
+        ``kind`` is 'rapid' or 'feed'; ``feed_length`` (mm) the tip travel a
+        feed's time counts.
+
+        Raises
+        ------
+        UnsafeError
+            When a commanded axis is beyond its limit (``link move: ...``).
+        """
+        q = np.asarray(q, dtype=float)
+        known = np.isfinite(q)
+        # axes not commanded stand in at mid-range, so only the commanded ones are judged
+        judged = np.where(known, q, 0.5 * (self.m.lower + self.m.upper))
+        if not within_limits(self.m, judged):
+            raise UnsafeError(f"link move: {limit_violation(self.m, judged)}")
+        tip, axis = forward(self.m, q, self.origin)
+        if self.q is None:
+            t = 0.0
+        else:
+            prev = np.where(np.isfinite(self.q), self.q, q)
+            here = np.where(known, q, prev)
+            here = np.where(np.isfinite(here), here, 0.0)
+            prev = np.where(np.isfinite(prev), prev, here)
+            if kind == "rapid":
+                t = float(block_time(self.m, prev, here, 0.0, None, rapid=True))
+            else:
+                t = float(block_time(self.m, prev, here, feed_length, self.o.feed))
+            q = np.where(known, q, self.q)
+        self.steps.append(Move(kind, q, tip, axis, t, self.tcp))
+        self.q = q
+
+    def link(self, q_start, where: str, first: bool) -> None:
+        """Retract, reorient when clear, rapid at the clearance height, approach.
+
+        ``q_start`` (5,) program joints of the next cutting run's first point;
+        ``where`` names the link in messages; ``first``: the program's first link.
+        """
+        m, clear, links = self.m, self.o.clearance, self.links
+        if first and links.scene is not None:
+            # XY unknown at the start: Z up over everything at A0 C0, X and Y over the
+            # start (still A0 C0), then orient there or where it is clear (`plan_link`)
+            home = np.zeros(5)
+            z_all = link_height(links, home, home, where, known_xy=False)
+            here = np.r_[q_start[:3], 0.0, 0.0]
+            z_turn, route = plan_link(links, here, q_start, where, low=False)
+            zl = max(z_all, z_turn)
+            self.steps.append(Note("safe start from A0 C0: Z up, then X and Y, then A and C"))
+            self.move("rapid", with_z(m, np.full(5, np.nan), zl))
+            self.move("rapid", with_z(m, here, zl))
+            for q in route[:-1]:  # the last waypoint: over the start, below
+                self.move("rapid", with_z(m, q, zl))
+        elif first:
+            # from A0 C0 (the program's assumed start): Z to the height that clears the
+            # part's sweep to the first orientation, then orient, then over the start
+            zl = link_height(links, np.zeros(5), q_start, where)
+            self.steps.append(Note("safe start from A0 C0: Z up, then A and C, then X and Y"))
+            self.move("rapid", with_z(m, np.full(5, np.nan), zl))
+            self.move("rapid", with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
+        else:
+            q_end = self.q
+            zl, route = plan_link(links, q_end, q_start, where)
+            if not math.isfinite(zl):
+                # the low link: along the axis, one joint move, along the new axis
+                lift = float(formula_z(m, route[1]) - formula_z(m, q_start))
+                self.steps.append(Note(f"{where}: low link, {lift:.4g} mm along the tool axis"))
+                self.move("rapid", route[0])
+                self.switch(False)
+                self.move("rapid", route[1])
+                self.switch(self.o.tcp)
+                self.move("feed", q_start, feed_length=lift)
+                return
+            self.move("rapid", with_z(m, q_end, zl))  # retract along the tool axis
+            self.switch(False)
+            if len(route) > 2 or not np.allclose(route[0][:2], q_end[:2]):
+                self.steps.append(Note(f"{where}: reorient clear of the scene"))
+            for q in route[:-1]:  # reorient (the last waypoint: over the start, below)
+                self.move("rapid", q)
+        self.move("rapid", with_z(m, q_start, zl))  # over the start at the clearance height
+        self.switch(self.o.tcp)
+        z0 = formula_z(m, q_start)
+        if zl > z0 + clear + 1e-9:
+            self.move("rapid", with_z(m, q_start, z0 + clear))
+        length = min(zl - z0, clear)
+        self.move("feed", q_start, feed_length=length)
+
+    def retract_home(self) -> None:
+        """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound).
+
+        The rotaries turn over the last point, or at a parking place when the
+        scene swept there is too high (`links.plan_link`; no low link).
+        """
+        m = self.m
+        home = np.r_[self.q[:3], 0.0, 0.0]
+        zl, route = plan_link(self.links, self.q, home, "end", final_traverse=False)
+        self.move("rapid", with_z(m, self.q, zl))
+        self.switch(False)
+        self.steps.append(Stop())
+        if len(route) > 1:
+            self.steps.append(Note("end: rotaries home clear of the scene"))
+        for q in route:
+            self.move("rapid", q)
+
+
+def _transaction(b: _Builder, fn, *args) -> None:
+    """``fn(*args)`` on the builder, undone (steps, joints, mode) if it raises."""
+    n, q, tcp = len(b.steps), b.q, b.tcp
+    try:
+        fn(*args)
+    except BaseException:
+        del b.steps[n:]
+        b.q, b.tcp = q, tcp
+        raise
+
+
+def plan_motion(
+    machine: Machine,
+    cl: ClPath,
+    options: PostOptions,
+    part_bbox,
+    clearance_bbox=None,
+    clearance_points: ClearancePoints | None = None,
+) -> Motion:
+    """Plan the whole program's motion.
+
+    Parameters
+    ----------
+    machine : Machine
+    cl : ClPath, part frame
+    options : PostOptions
+    part_bbox : (2, 3) float, mm, part frame: the part's bounding box (the setup
+        for ``part_origin`` 'auto')
+    clearance_bbox : (2, 3) float, mm, part frame, or None: everything links must
+        clear (the whole part ∪ the obstacles, `pipeline.setup.job_boxes`); None:
+        ``part_bbox``
+    clearance_points : `machine.setup.ClearancePoints` or None: samples (part
+        frame) of the whole part and the obstacles with the tool's radius; when
+        given, link heights count only the points under the tool's footprint
+        (`links.plan_link`) instead of the clearance box's corners
+
+    Returns
+    -------
+    Motion
+
+    Raises
+    ------
+    InputError
+        For a linearize_tol the output resolution or the profile tolerance
+        cannot honour (`options.check_tolerances`).
+    UnsafeError
+        Naming the pass and point (or link) when something cannot stay inside
+        the machine's limits.
+    """
+    check_tolerances(machine, options)
+    box = np.asarray(part_bbox, dtype=float).reshape(2, 3)
+    clear_box = box if clearance_bbox is None else np.asarray(clearance_bbox, dtype=float)
+    clear_box = clear_box.reshape(2, 3)
+    if options.part_origin is None:
+        origin = auto_part_origin(box, machine.rot_point)
+    else:
+        origin = np.asarray(options.part_origin, dtype=float)
+    b = _Builder(machine, options, origin, box_corners(clear_box), clearance_points)
+
+    def emit(k: int) -> None:
+        """Link to pass k and cut it (all its segments)."""
+        sl = cl.pass_slice(k)
+        tips, axes = cl.tips[sl], cl.axes[sl]
+        c_now = 0.0 if b.q is None else float(b.q[4])
+        # points where the pass can change A branch, if it has to (kinematics)
+        tips, axes, source = bridge_branches(machine, tips, axes, origin)
+        segments = plan_pass(machine, tips, axes, origin, c_now, k)
+        for si, seg in enumerate(segments):
+            st, sp = seg.start, seg.stop
+            p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
+            if options.tcp:
+                src = np.arange(st, sp + 1, dtype=float)
+                check_tcp(machine, p, q, origin, k, src)
+            else:
+                p, v, q, src = linearize(
+                    machine, p, v, q, options.linearize_tol, origin, pass_index=k, first_index=st
+                )
+                src = src + st
+            # back to the pass's own CL point numbering (bridging points are fractional)
+            src = np.interp(src, np.arange(len(source), dtype=float), source)
+            _check_axes(machine, q, v, k, src)
+            if not options.tcp:
+                ok = within_limits(machine, q)
+                if not ok.all():
+                    i = int(np.argmin(ok))
+                    raise UnsafeError(
+                        f"pass {k}, point {int(src[i])}: {limit_violation(machine, q[i])} "
+                        "between CL points (linearised block)"
+                    )
+            where = f"link to pass {k}" + (f" (segment {si})" if si else "")
+            if si == 0:
+                b.steps.append(Note(f"pass {k}: CL points 0-{int(source[-1])}"))
+            else:
+                at = f"{source[st]:g}"
+                b.steps.append(Note(f"pass {k} split at CL point {at}: other A branch"))
+            b.link(q[0], where, first=b.q is None)
+            length = np.r_[0.0, np.linalg.norm(np.diff(p, axis=0), axis=1)]
+            times = np.r_[0.0, block_time(machine, q[:-1], q[1:], length[1:], options.feed)]
+            b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp))
+            b.q = q[-1]
+
+    # passes in their order; where the link to one is impossible, the next few
+    # passes after it are tried first (the impossible one comes right after them)
+    todo = list(range(cl.passes))
+    while todo:
+        k = todo[0]
+        try:
+            _transaction(b, emit, k)
+            todo.pop(0)
+            continue
+        except LinkError as err:
+            if len(todo) < 2:
+                raise
+            first_error = err
+        for pos in range(1, min(len(todo), 1 + REORDER_TRIES)):
+            n0 = len(b.steps)
+            b.steps.append(
+                Note(f"pass {todo[pos]} cut before pass {k}: no link to pass {k} from here")
+            )
+            try:
+                _transaction(b, emit, todo[pos])
+            except LinkError:
+                del b.steps[n0:]
+                continue
+            todo.pop(pos)
+            break
+        else:
+            raise first_error
+    n_segments = sum(isinstance(step, Cut) for step in b.steps)
+    cl_points = len(cl.tips)
+    b.retract_home()
+    motion = Motion(b.steps, origin, box, options, clear_box)
+    motion.summary.update(_summary(motion, cl.passes, n_segments, cl_points))
+    return motion
+
+
+def _check_axes(machine, joints, axes, pass_index, src) -> None:
+    """Every pose's tool axis within AXIS_TOL_DEG of the wanted one (held C in the cone).
+
+    Parameters
+    ----------
+    joints : (k, 5) float, program joints (mm, rad)
+    axes : (k, 3) float, unit, the CL axes, part frame
+    pass_index : int; src : (k,) float, CL point numbers, for messages
+
+    Raises
+    ------
+    UnsafeError
+        Naming the pass and point (or the CL points it lies between) and the error.
+    """
+    _, got = forward(machine, joints)
+    cos = np.clip(np.einsum("ij,ij->i", got, axes), -1.0, 1.0)
+    err = np.degrees(np.arccos(cos))
+    if err.max() > AXIS_TOL_DEG:
+        i = int(np.argmax(err))
+        where = (
+            f"point {src[i]:g}" if src[i] == int(src[i]) else f"between CL points near {src[i]:.2f}"
+        )
+        raise UnsafeError(
+            f"pass {pass_index}, {where}: the tool axis is {err[i]:.3f}° off the CL axis "
+            f"(at most {AXIS_TOL_DEG:g}°; singularity cone {machine.singularity_cone:g}°)"
+        )
+
+
+def _summary(motion: Motion, passes: int, segments: int, cl_points: int) -> dict:
+    """The plan's JSON-ready facts: counts, A/C ranges (deg), times (min), setup."""
+    a_all, c_all, t_total, t_cut = [], [], 0.0, 0.0
+    for step in motion.steps:
+        if isinstance(step, Cut):
+            a_all.append(step.joints[:, 3])
+            c_all.append(step.joints[:, 4])
+            t_cut += float(step.times.sum())
+        elif isinstance(step, Move):
+            t_total += step.time
+            if step.joints is not None and np.isfinite(step.joints[3]):
+                a_all.append(step.joints[3:4])
+                c_all.append(step.joints[4:5])
+    a = np.degrees(np.concatenate(a_all))
+    c = np.degrees(np.concatenate(c_all))
+    return {
+        "passes": passes,
+        "segments": segments,
+        "links": segments - 1,
+        "cl_points": cl_points,
+        "a_range": [round(float(a.min()), 4), round(float(a.max()), 4)],
+        "c_range": [round(float(c.min()), 4), round(float(c.max()), 4)],
+        "time_min": round(t_total + t_cut, 4),
+        "cut_time_min": round(t_cut, 4),
+        "part_origin": [round(float(x), 4) + 0.0 for x in motion.part_origin],
+        "tcp": motion.options.tcp,
+    }
