@@ -57,6 +57,10 @@ def apt_text(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
     machine : Machine (to follow reorientations through the poses the machine takes)
     motion : Motion, from `plan.plan_motion`
     info : ProgramInfo (name, cutter)
+
+    Returns
+    -------
+    str
     """
     o = motion.options
     name = "".join(ch if ch.isprintable() else " " for ch in info.name).upper()[:66]

@@ -27,7 +27,14 @@ RATE_FLOOR = 0.1
 
 @dataclass(frozen=True)
 class ProgramInfo:
-    """Words for the header: job name, cutter, tolerances (mm)."""
+    """Words for the header.
+
+    Attributes
+    ----------
+    name : str, the job's name
+    cutter_radius, corner_radius, cutter_length : float, mm, R, r_f and L
+    profile_tol, scallop_tol : float, mm, the job's τ and h
+    """
 
     name: str
     cutter_radius: float
@@ -210,7 +217,24 @@ class _Writer:
 
 
 def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
-    """The whole program as text (``%``-wrapped, M2-terminated, Unix newlines)."""
+    """The whole program as text (``%``-wrapped, M2-terminated, Unix newlines).
+
+    Parameters
+    ----------
+    machine : Machine
+    motion : Motion, from `plan.plan_motion`
+    info : ProgramInfo, header words
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    UnsafeError
+        Naming the program line of a G93 block the interpreter's rate clamp
+        would slow down (`_Writer`).
+    """
     o = motion.options
     w = _Writer(machine, motion)
     W = motion.part_origin
