@@ -1,7 +1,6 @@
 """The amap stage and commands: artifact, reuse, one-point view, plot, inaccessible
 points, cutter selection; and the chair seat against the brute-force twin."""
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -12,7 +11,6 @@ from sculptcam.cli import main
 from sculptcam.errors import UnsafeError
 from sculptcam.geometry.surface import NurbsSurface, save_surface
 
-ROOT = Path(__file__).resolve().parents[1]
 CUTTER = "{radius: 6.0, corner_radius: 0.5, length: 35.0, holder: [{radius: 10.0, length: 30.0}]}"
 
 
@@ -145,17 +143,11 @@ def test_select_cutter_reports_the_largest_accessible_and_why_others_fail(tmp_pa
 
 
 @pytest.fixture(scope="module")
-def seat():
+def seat(chair_seat_41_inputs):
     """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps (a subset of the benchmark)."""
     from sculptcam.amap.amap import make_scene
-    from sculptcam.job import AmapSettings, Sampling, load_job
-    from sculptcam.pipeline.amap import job_inputs
-    from sculptcam.pipeline.sample import sample_job
 
-    job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
-    job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))
-    samples = sample_job(job)
-    inputs = job_inputs(job, samples)
+    job, samples, inputs = chair_seat_41_inputs
     scene = make_scene(job.cutter, job.amap, samples.points, inputs["obstacle_points"],
                        tol=inputs["tol"], margin=inputs["margin"],
                        refine_points=inputs["refine"])  # fmt: skip

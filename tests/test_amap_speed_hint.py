@@ -12,7 +12,6 @@ is checked against a KD-tree nearest-point twin.
 """
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +29,6 @@ from sculptcam.amap.gouge import curvature_tolerance
 from sculptcam.geometry.cutter import Cutter, HolderSegment
 from sculptcam.job import AmapSettings
 
-ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-3
 
 
@@ -154,16 +152,10 @@ def test_a_holder_low_enough_to_reach_near_points_turns_the_hint_off():
 
 
 @pytest.fixture(scope="module")
-def seat():
+def seat(chair_seat_41_inputs):
     """The chair seat on a 41 × 41 grid, 24 θ bins, 3° steps, as in test_amap_cli."""
-    from sculptcam.job import Sampling, load_job
-    from sculptcam.pipeline.amap import job_inputs
-    from sculptcam.pipeline.sample import sample_job
-
-    job = load_job(ROOT / "samples" / "chair_seat" / "job.yaml")
-    job = dataclasses.replace(job, sampling=Sampling(41, 41), amap=AmapSettings(24, 3.0, 90.0))
-    samples = sample_job(job)
-    inputs = {"cutter": job.cutter, "reach": None, **job_inputs(job, samples)}
+    job, samples, inputs = chair_seat_41_inputs
+    inputs = {"cutter": job.cutter, "reach": None, **inputs}
     cutter = inputs["cutter"]
     scene = make_scene(cutter, job.amap, samples.points, inputs["obstacle_points"],
                        tol=inputs["tol"], margin=inputs["margin"],

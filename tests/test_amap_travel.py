@@ -10,6 +10,7 @@ from sculptcam.geometry.cutter import Cutter, axis_from_posture, cl_point
 from sculptcam.machine.kinematics import forward, inverse, within_limits
 
 sys.path.insert(0, str(Path(__file__).parent))
+from helpers import random_frames as _random_frames  # noqa: E402
 from rs274.helpers import machine  # noqa: E402
 
 M = machine()
@@ -46,13 +47,6 @@ def test_reachable_postures_have_a_solution_that_reproduces_them():
     assert np.array_equal(ok, inside)
     # and the tilt beyond A's reach on both branches (> 100°) never counts
     assert not travel_mask(reach, CUTTER, points[:3], frames[:3], np.radians([120.0]), theta).any()
-
-
-def _random_frames(rng, m):
-    q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
-    q[:, 2] *= np.sign(q[:, 2, 2])[:, None]  # normals facing up
-    q[:, 1] = np.cross(q[:, 2], q[:, 0])  # right-handed rows X_L, Y_L, Z_L
-    return q
 
 
 def test_compiled_travel_mask_equals_the_numpy_reference():

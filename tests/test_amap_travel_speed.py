@@ -21,6 +21,7 @@ from sculptcam.geometry.cutter import Cutter, axis_from_posture, cl_point, conta
 from sculptcam.machine.kinematics import inverse
 
 sys.path.insert(0, str(Path(__file__).parent))
+from helpers import random_frames as _random_frames  # noqa: E402
 from rs274.helpers import machine  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,13 +37,6 @@ def _with_axes(machine_, **changes):
         dataclasses.replace(a, **changes[a.name]) if a.name in changes else a for a in machine_.axes
     )
     return dataclasses.replace(machine_, axes=axes)
-
-
-def _random_frames(rng, m):
-    q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
-    q[:, 2] *= np.sign(q[:, 2, 2])[:, None]  # normals facing up
-    q[:, 1] = np.cross(q[:, 2], q[:, 0])  # right-handed rows X_L, Y_L, Z_L
-    return q
 
 
 def _rotation(axis, angle):

@@ -65,11 +65,10 @@ def test_sphere_cap_outside_is_convex_and_umbilic():
     assert_frames_ok(g)
 
 
-def test_sphere_pole_is_degenerate_with_a_finite_fallback():
+def test_sphere_pole_is_degenerate_with_a_finite_fallback(pole):
     rho = 20.0
-    s = analytic.sphere_cap(rho, 60.0)
-    v = np.linspace(0.0, 4.0, 9)
-    g = local_geometry(s, np.zeros_like(v), v)
+    s, u, v = pole  # sphere_cap(ρ, 60°) at u = 0, v = 0, 0.5, …, 4
+    g = local_geometry(s, u, v)
     assert g.degenerate.all()
     assert np.allclose(g.points, [0, 0, rho], atol=1e-12)
     assert np.allclose(g.normals, [0, 0, 1], atol=1e-12)
@@ -125,9 +124,9 @@ def test_torus_curvatures_and_signs():
     assert_frames_ok(g)
 
 
-def test_torus_frames_do_not_flip_between_neighbours():
+def test_torus_frames_do_not_flip_between_neighbours(torus_patch):
     # rotate the patch to φ ∈ [5°, 95°]: X_L = ±e_φ never ⟂ +X there, so no switch
-    s = analytic.torus_patch(30.0, 8.0, 90.0, 120.0)
+    s = torus_patch
     c, si = np.cos(np.radians(50)), np.sin(np.radians(50))
     rot = np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]])
     s = NurbsSurface(2, 2, s.knots_u, s.knots_v, s.control_points @ rot.T, s.weights)
@@ -140,9 +139,9 @@ def test_torus_frames_do_not_flip_between_neighbours():
     assert np.all(X[..., 0] > 0)  # the documented sign rule
 
 
-def test_sign_rule_switch_and_align_frames():
+def test_sign_rule_switch_and_align_frames(torus_patch):
     # centred patch, φ ∈ [−45°, 45°]: X_L = e_φ is ⟂ +X at φ = 0, where the rule switches
-    s = analytic.torus_patch(30.0, 8.0, 90.0, 120.0)
+    s = torus_patch
     u = np.linspace(0.0, 1.0, 41)  # φ increases with u; u = 0.5 is φ = 0
     g = local_geometry(s, u, np.full_like(u, 0.5), 1.0)
     X = g.frames[:, 0]

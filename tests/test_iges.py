@@ -108,11 +108,13 @@ def test_round_trip_is_exact(tmp_path):
     assert np.array_equal(back.evaluate(u, v), s.evaluate(u, v))
 
 
-def test_index_picks_among_entity_128_in_file_order_and_agrees_with_pyiges(tmp_path):
+def test_index_picks_among_entity_128_in_file_order_and_agrees_with_pyiges(
+    tmp_path, torus_patch
+):
     import pyiges
 
     rng = np.random.default_rng(2)
-    s0, s1 = random_rational(rng), analytic.torus_patch(30.0, 8.0, 90.0, 120.0)
+    s0, s1 = random_rational(rng), torus_patch
     path = write_iges(
         tmp_path / "b.iges", [LINE_110, (128, entity_128(s0), 0), (128, entity_128(s1), 0)]
     )

@@ -78,8 +78,8 @@ def test_closest_point_is_never_worse_than_brute_force():
     assert np.all(np.abs(cu[~on_u]) < 1e-8) and np.all(np.abs(cv[~on_v]) < 1e-8)
 
 
-def test_closest_point_on_plane_clamps_exactly_and_accepts_start():
-    s = analytic.plane(20.0, 10.0)
+def test_closest_point_on_plane_clamps_exactly_and_accepts_start(plane):
+    s = plane  # z = 0 over [−10, 10] × [−5, 5], (u, v) = (x + 10, y + 5)
     P = np.array([[3.0, 2.0, 5.0], [15.0, 2.0, -1.0], [-30.0, -8.0, 0.5]])
     uv, foot, dist = closest_point(s, P)
     assert np.allclose(foot, [[3, 2, 0], [10, 2, 0], [-10, -5, 0]], atol=1e-12)
@@ -89,9 +89,9 @@ def test_closest_point_on_plane_clamps_exactly_and_accepts_start():
     assert uv2.shape == (1, 2) and np.allclose(uv2[0], [13, 7], atol=1e-12)
 
 
-def test_closest_point_on_sphere_cap():
+def test_closest_point_on_sphere_cap(sphere_cap):
     rng = np.random.default_rng(12)
-    s = analytic.sphere_cap(20.0, 60.0)
+    s = sphere_cap  # radius 20 about the origin, within 60° of +Z
     d = rng.normal(size=(100, 3))
     d[:, 2] = np.abs(d[:, 2]) + 2.5  # directions within the cap
     d /= np.linalg.norm(d, axis=1, keepdims=True)

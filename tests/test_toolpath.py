@@ -42,10 +42,10 @@ def test_step_forward_on_a_cylinder_is_the_sagitta_chord():
     assert np.allclose(out[[0, -1]], uv[[0, -1]])  # the ends stay
 
 
-def test_initial_path_steps_on_a_cylinder_and_ends_on_the_boundary():
+def test_initial_path_steps_on_a_cylinder_and_ends_on_the_boundary(cylinder_trough):
     """With V = n the smoothest direction is along the rulings (PCR 0); a path started
     on a circular edge runs straight along X to the far edge in 2R steps."""
-    surf = analytic.cylinder(30.0, 40.0, 120.0)
+    surf = cylinder_trough  # ρ 30, 40 mm long, 120°
     ctx = context(surf, 41, 41, Cutter(3.0, 0.5, 30.0), 0.1, 0.1)
     (u0, u1), (v0, v1) = surf.domain
     uv = trace_initial(ctx, np.array([u0, 0.5 * (v0 + v1)]), np.array([1.0, 0.0]))

@@ -407,8 +407,8 @@ def test_a_break_splits_the_gap_so_the_pieces_meet():
 # lean_off_bound
 
 
-def test_a_posture_on_the_lower_bound_leans_a_margin_more():
-    surf = analytic.plane(20.0, 10.0)
+def test_a_posture_on_the_lower_bound_leans_a_margin_more(plane):
+    surf = plane
     smp = sample_surface(surf, ((0, 1), (0, 1)), 21, 11)
     amap = synthetic_amap(np.full((smp.m, 72), 10.0))  # λ ≥ 10° at every θ
     amap.feasible[:, 36:, 11:] = False  # θ ≥ 180°: only λ = 10° itself
