@@ -154,6 +154,7 @@ def seat(chair_seat_41_inputs):
     return job, samples, inputs, scene
 
 
+@pytest.mark.slow
 def test_chair_seat_against_the_twin_gc_under_the_arch(seat):
     from twins.amap_brute import brute_reasons
 

@@ -1,6 +1,7 @@
 """The A-map stage's tool: the spindle above the holder (sculptcam.tool) and ML's travel."""
 
 import numpy as np
+import pytest
 import trimesh
 from helpers import plane_yaml
 
@@ -87,6 +88,7 @@ def _wall_job(tmp_path, clearance):
     return load_job(tmp_path / "job.yaml")
 
 
+@pytest.mark.slow
 def test_holder_clearance_keeps_the_holder_that_far_from_a_wall(tmp_path):
     # upright, the holder (radius 5) is 1 mm from the wall at x = 40: allowed with no
     # clearance, refused with 2 mm; 16 mm away (x = 30) both allow it

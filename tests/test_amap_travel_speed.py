@@ -63,6 +63,7 @@ def chair():
     return job, samples, job_inputs(job, samples)
 
 
+@pytest.mark.slow
 def test_chair_seat_travel_equals_the_reference_under_the_arch_and_at_the_limits(chair):
     job, samples, inp = chair
     reach, cutter = inp["reach"], inp.get("cutter", job.cutter)

@@ -253,6 +253,7 @@ CUTTERS = [
 
 @pytest.mark.parametrize("shank_from", [None, 0.0, 8.0])
 @pytest.mark.parametrize("cutter", CUTTERS, ids=["two", "flat", "neck"])
+@pytest.mark.slow
 def test_compiled_holder_check_equals_numpy(cutter, shank_from):
     # the tree walk decides whole nodes at once; the per-point reference tests
     # every point: same records (pose, segment, count, deepest point and depth)
@@ -269,6 +270,7 @@ def test_compiled_holder_check_equals_numpy(cutter, shank_from):
         assert holder_collisions(cutter, tips, axes, pts, tree=tree, **kw) == got
 
 
+@pytest.mark.slow
 def test_buried_holder_counts_every_point():
     # a holder deep inside a dense box at every pose: counts are the plain
     # per-pose test of every point (naive_depths), however many points are inside
@@ -292,6 +294,7 @@ def test_buried_holder_counts_every_point():
                 assert rec[0]["depth"] == pytest.approx(max(inside), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_compiled_segment_check_equals_numpy():
     rng = np.random.default_rng(17)
     pts, tips, axes = random_scene(rng, 25)

@@ -346,6 +346,7 @@ def _mutate(lines, rng):
     return lines
 
 
+@pytest.mark.slow
 def test_fuzzed_files_give_a_surface_or_an_input_error(tmp_path):
     """Seeded mutations of a valid file (sub-range, transformation): never another exception."""
     s = random_rational(np.random.default_rng(6))

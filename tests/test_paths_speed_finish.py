@@ -47,6 +47,7 @@ def _fresh_sides(uv0):
     return fresh, right, propagate(fresh, uv0, +1, cov, 0)
 
 
+@pytest.mark.slow
 def test_sides_with_a_worker_writing_are_the_sequential_sides(planned, monkeypatch):
     ctx, uv0, right, left = planned
     fresh, r2, l2 = _fresh_sides(uv0)
@@ -59,6 +60,7 @@ def test_sides_with_a_worker_writing_are_the_sequential_sides(planned, monkeypat
     _same_pieces(got, written_pieces(fresh, ordered))
 
 
+@pytest.mark.slow
 def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypatch):
     """`_left_worker` run here: its side, then the initial pass, its side's passes and
     the right side's passes from the inbox, until the last one is written (stop)."""
@@ -125,6 +127,7 @@ def test_remembered_pieces_are_the_written_ones(monkeypatch):
     _same_pieces(written_pieces(ctx, uvs), want)
 
 
+@pytest.mark.slow
 def test_remembered_discs_build_the_fresh_coverage(planned):
     ctx, uv0, right, left = planned
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
@@ -140,6 +143,7 @@ def test_remembered_discs_build_the_fresh_coverage(planned):
     assert [uv.tobytes() for uv in got] == [uv.tobytes() for uv in want]
 
 
+@pytest.mark.slow
 def test_the_workers_side_and_writing_when_its_log_replays(monkeypatch):
     """`planned` on a context where the replay agrees: the worker's left side is kept
     (not planned again here), and the passes it wrote are the fresh ones."""

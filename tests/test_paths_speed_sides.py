@@ -90,6 +90,7 @@ def _same(a, b):
 
 
 @pytest.mark.parametrize("agree", [True, False], ids=["replayed", "planned-again"])
+@pytest.mark.slow
 def test_both_sides_at_once_are_the_sequential_sides(saddle_ctx, agree, monkeypatch):
     ctx, uv0, (want_r, want_l, want_cov) = saddle_ctx
     forked = parallel.workers() == 2
@@ -112,6 +113,7 @@ def test_both_sides_at_once_are_the_sequential_sides(saddle_ctx, agree, monkeypa
         assert np.array_equal(mine, theirs)
 
 
+@pytest.mark.slow
 def test_both_sides_serially_are_the_sequential_sides(saddle_ctx, monkeypatch):
     ctx, uv0, (want_r, want_l, _) = saddle_ctx
     monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
@@ -154,6 +156,7 @@ def cylinder_ctx():
     return ctx, uv0, _sequential(ctx, uv0)
 
 
+@pytest.mark.slow
 def test_both_sides_take_the_workers_side_when_its_log_replays(cylinder_ctx, monkeypatch):
     """The branch that keeps the worker's left side: the replay agrees, the left side
     is not planned again here, and the plan and coverage are the sequential ones."""

@@ -105,6 +105,7 @@ def _disjoint_pairs(seed, count):
 PAIRS = _disjoint_pairs(21, 40)
 
 
+@pytest.mark.slow
 def test_bridge_inserts_points_on_the_segment_reachable_on_both_branches():
     bridged = covered = 0
     for tips, axes in PAIRS:

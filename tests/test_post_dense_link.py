@@ -90,6 +90,7 @@ def _mesh_link(gap, refine=True):
     return lowlink.low_link_clear(M, scene, origin, a, b, 1.0)
 
 
+@pytest.mark.slow
 def test_an_obstacle_face_half_a_millimetre_away():
     # mesh samples 1 mm apart (margin 0.58 mm) refuse it; its faces cut to 0.1 mm do not
     assert not _mesh_link(0.5, refine=False)

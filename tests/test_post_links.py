@@ -99,6 +99,7 @@ def _link_z(joints, kind):
     return [a[2] * M.directions[2] for a, _ in _air_pairs(joints, kind)]
 
 
+@pytest.mark.slow
 def test_a_wide_obstacle_far_from_the_footprint_no_longer_raises_the_link(tmp_path):
     cl, plate, box = _case()
     wall = _wall()
@@ -230,6 +231,7 @@ def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
     return True
 
 
+@pytest.mark.slow
 def test_low_link_check_is_never_optimistic_against_a_dense_brute_force():
     rng = np.random.default_rng(21)
     profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))
@@ -301,6 +303,7 @@ def _brute_needed(machine, points, origin, q0, q1, xy, profile, samples=2001):
     return need
 
 
+@pytest.mark.slow
 def test_profile_aware_sweeps_are_never_below_a_dense_brute_force():
     rng = np.random.default_rng(33)
     profile = ((0.0, 3.0), (20.0, 6.0), (35.0, 8.0))

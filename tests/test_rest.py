@@ -35,6 +35,7 @@ def ball_height(y, ys):
     return h.min(axis=1)
 
 
+@pytest.mark.slow
 def test_one_rest_pass_fills_the_island_between_two_passes(ctx):
     passes = [_pass_at(ctx, -0.5), _pass_at(ctx, 0.5)]
     y = np.linspace(-W / 2, W / 2, 281)

@@ -18,6 +18,8 @@ ARTIFACTS = ("samples.npz", "amap.npz", "paths.json", "cl.apt", "program.ngc")
 REPORTS = ("report.json", "report.md")
 PICTURES = ("remaining.png", "paths.png", "amap.png", "smap.png", "angles.png")
 
+pytestmark = pytest.mark.slow  # every test runs, or reruns, the tiny job end to end
+
 
 @pytest.fixture(scope="module")
 def folder(tiny_job):

@@ -31,6 +31,7 @@ def _builder():
     return module
 
 
+@pytest.mark.slow
 def test_committed_samples_are_current(tmp_path):
     report = _builder().build(tmp_path)
     assert report["max_deviation_mm"] <= 0.005

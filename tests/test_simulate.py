@@ -104,6 +104,7 @@ def random_lines(rng, cutter, tip, axis, n):
     [BALL, FLAT, FILLET, FAT_FILLET, SHORT_BALL],
     ids=lambda c: f"R{c.radius}r{c.corner_radius}L{c.length}",
 )
+@pytest.mark.slow
 def test_line_cutter_interval_matches_brute_force(cutter):
     rng = np.random.default_rng(12345)
     n_poses, n_lines = 3, 45
@@ -541,6 +542,7 @@ def test_deliberate_gouge_has_its_depth(cutter):
     assert simulate(cutter, blades, tips, axes).min() > -1e-12
 
 
+@pytest.mark.slow
 def test_the_simulation_split_over_both_cores_is_the_whole_grids(monkeypatch):
     """Large jobs are cut in two halves of the poses on forked workers: every blade's
     height is the whole program's (to the screen's 1e-9 mm), forked or not."""

@@ -73,6 +73,7 @@ def test_ball_end_step_over_on_a_plane_is_closed_form(plane_ctx):
 
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+@pytest.mark.slow
 def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(
     plane_ctx, plane_plans, strategy
 ):
@@ -103,6 +104,7 @@ def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(
 
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+@pytest.mark.slow
 def test_paths_stay_inside_the_domain_and_end_on_its_boundary(plane_ctx, plane_plans, strategy):
     tp = plane_plans[strategy]
     lo, hi = plane_ctx.patch.lo, plane_ctx.patch.hi
@@ -112,6 +114,7 @@ def test_paths_stay_inside_the_domain_and_end_on_its_boundary(plane_ctx, plane_p
             assert np.min(np.abs(np.concatenate([end - lo, end - hi]))) < 1e-6
 
 
+@pytest.mark.slow
 def test_paths_json_is_byte_identical_and_reads_back(tmp_path, plane_ctx, plane_plans):
     tp = plane_plans["amap"]
     kw = {"cutter": {"radius": 2.0}, "tolerances": {"profile": 0.01}, "inputs_key": "k"}
@@ -224,6 +227,7 @@ BALL_REACH = np.sqrt(2 * 2.0 * 0.02 - 0.02**2)  # R = 2, h = 0.02: half the step
 
 
 @pytest.mark.parametrize("beta_deg", [25.0, 160.0])
+@pytest.mark.slow
 def test_oblique_isoplanar_passes_leave_no_boundary_gap(plane_ctx, beta_deg):
     """Coverage with the exact criterion of a ball end on a plane: the material within
     h of the plane is removed exactly within √(2Rh − h²) of the contact path, so every
@@ -300,6 +304,7 @@ def ramp_plan(ramp_ctx):
     return plan(ramp_ctx, "amap")
 
 
+@pytest.mark.slow
 def test_the_initial_pass_is_the_written_initial_path_after_trimming(ramp_ctx, ramp_plan):
     """`plan_amap` keeps the initial path whole through the trim and points at it."""
     from sculptcam.toolpath.initial import initial_path
@@ -312,6 +317,7 @@ def test_the_initial_pass_is_the_written_initial_path_after_trimming(ramp_ctx, r
     assert np.array_equal(got, own["cc"]) or np.array_equal(got, own["cc"][::-1])
 
 
+@pytest.mark.slow
 def test_plan_amap_fixes_the_initial_path_and_follows_its_index_through_the_trim(
     ramp_ctx, monkeypatch
 ):
@@ -341,6 +347,7 @@ def test_plan_amap_fixes_the_initial_path_and_follows_its_index_through_the_trim
     assert np.array_equal(got, own["cc"]) or np.array_equal(got, own["cc"][::-1])
 
 
+@pytest.mark.slow
 def test_oblique_amap_plan_covers_the_domain(ramp_plan):
     """Exact ball-end-on-a-plane criterion as above. The one allowance: in a corner
     beyond the outermost pass, the triangle it leaves with the two edge passes has an
@@ -420,6 +427,7 @@ def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
 
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
+@pytest.mark.slow
 def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strategy, monkeypatch):
     import os
 
@@ -435,6 +443,7 @@ def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strat
     assert serial.metrics() == forked.metrics()
 
 
+@pytest.mark.slow
 def test_strip_length_floor_on_a_plane_is_the_area_over_the_ball_end_step_over(
     plane_ctx, plane_plans
 ):

@@ -11,6 +11,9 @@ from sculptcam.toolpath.metrics import KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# the A-map and paths of a small flat job are computed for real, once per command
+pytestmark = pytest.mark.slow
+
 JOB = """\
 name: flat
 surface: {{file: {surface}}}

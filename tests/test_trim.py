@@ -68,6 +68,7 @@ def _grid_points(n=141):
     return np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
+@pytest.mark.slow
 def test_the_ends_the_band_cuts_are_trimmed_and_the_plane_stays_within_h(ctx):
     passes = _plan(ctx)
     pts = _grid_points()
@@ -120,6 +121,7 @@ def test_pieces_run_from_end_to_end_sharing_their_ends():
     assert trim.pieces(cc, 2.5) == [(0, 1), (1, 2), (2, 3), (3, 6)]
 
 
+@pytest.mark.slow
 def test_a_pass_the_others_cover_goes_whole_unless_fixed(ctx):
     passes = _plan(ctx)
     # a second copy of an X pass: one of the two goes whole, the first one met
@@ -168,6 +170,7 @@ def _check_choice(spans, blade, piece, height, n, limit_h, above, fixed=()):
     return alive
 
 
+@pytest.mark.slow
 def test_choose_against_brute_force_on_the_plane(ctx):
     passes = _plan(ctx)
     spans, blade, piece, height, n = trim.piece_cuts(ctx, passes, H)

@@ -182,6 +182,7 @@ def _left_over(out):
     return sorted(p.name for p in out.iterdir() if p.name.startswith("."))
 
 
+@pytest.mark.slow
 def test_pictures_drawn_alongside_are_the_pictures_drawn_here(first, tmp_path, monkeypatch):
     import sculptcam.pipeline.run as run
 
@@ -237,6 +238,7 @@ def _picture_failure(monkeypatch, how):
         ("die", 1, "sculptcam: pictures: the worker process ended without a result (exit code 9)"),
     ],
 )
+@pytest.mark.slow
 def test_a_failing_picture_worker_is_a_clean_error(
     first, tmp_path, capsys, monkeypatch, how, code, message
 ):
@@ -252,6 +254,7 @@ def test_a_failing_picture_worker_is_a_clean_error(
     assert _left_over(out) == []
 
 
+@pytest.mark.slow
 def test_the_same_failure_drawn_here_is_the_same_error(first, tmp_path, capsys, monkeypatch):
 
     job, folder = first
@@ -295,6 +298,7 @@ def _run_broken(first, tmp_path, monkeypatch, module, attr, message):
     return started, out
 
 
+@pytest.mark.slow
 def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeypatch):
     import sculptcam.pipeline.verify as stage
 
@@ -306,6 +310,7 @@ def test_a_failed_verification_stops_the_picture_worker(first, tmp_path, monkeyp
     assert _left_over(out) == [] and not any(out.glob("*.png"))
 
 
+@pytest.mark.slow
 def test_an_unsafe_program_is_withheld_with_pictures_drawn_alongside(first, tmp_path, monkeypatch):
     import dataclasses
     import re
@@ -342,6 +347,7 @@ def test_an_unsafe_program_is_withheld_with_pictures_drawn_alongside(first, tmp_
 # the collision check's samples shared between objects
 
 
+@pytest.mark.slow
 def test_shared_samples_give_the_records_of_samples_made_per_object():
     from sculptcam.geometry.cutter import Cutter, HolderSegment
     from sculptcam.verify.collide import segment_collisions, segment_samples
@@ -370,6 +376,7 @@ def test_shared_samples_give_the_records_of_samples_made_per_object():
     assert segment_samples(cutter, tips[:1], axes[:1], tol=0.05) is None
 
 
+@pytest.mark.slow
 def test_a_failed_paths_stage_stops_the_maps_worker(first, tmp_path, monkeypatch):
     from sculptcam.pipeline import paths as tp_stage
 

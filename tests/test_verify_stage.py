@@ -142,6 +142,7 @@ def test_arcs_are_refused_with_their_line(job):
         verify_program(job, text)
 
 
+@pytest.mark.slow
 def test_verify_cli_writes_the_report_and_exits_3_on_a_gouge(job, tmp_path, capsys):
     import json
 
