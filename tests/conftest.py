@@ -4,6 +4,9 @@ Surfaces are exact NURBS (`sculptcam.geometry.analytic`, `helpers`), immutable
 (`NurbsSurface` arrays are read-only), so they are built once per session. Each
 docstring gives the numbers; test_fixtures.py holds every fixture to its closed form.
 Plain helper functions (and the builders behind these fixtures) are in helpers.py.
+
+Tests over ~1.5 s carry the ``slow`` marker (pyproject.toml): ``python -m pytest -q
+-m "not slow"`` is the quick loop, ``python -m pytest -q`` runs everything.
 """
 
 from __future__ import annotations
