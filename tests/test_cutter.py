@@ -284,3 +284,132 @@ def test_with_spindle_continues_the_top_segment():
     assert bare.holder == (HolderSegment(3.0, 50.0),)
     with pytest.raises(ValueError):
         c.with_spindle(0.0)
+
+
+# ---------------------------------------------------------------------------
+# The compiled profile (`geometry._profile`) against its numpy twins
+
+
+def _compiled_profile(rho, z, cut):
+    """Every scalar profile function of `_profile` at each (ρ, z): (6, n) float."""
+    from numba import njit
+
+    from sculptcam.geometry import _profile as P
+
+    @njit
+    def run(rho, z, cut):
+        out = np.empty((6, rho.size))
+        for i in range(rho.size):
+            out[0, i] = P.cutter_sd(rho[i], z[i], cut)
+            out[1, i] = P.tool_sd(rho[i], z[i], cut)
+            out[2, i] = P.outside_distance(rho[i], z[i], cut)
+            out[3, i] = P.width_at(z[i], cut)
+            out[4, i] = P.height_at(rho[i], cut)
+            out[5, i] = P.inside_cutter(rho[i], z[i], cut)
+        return out
+
+    return run(rho, z, cut)
+
+
+@pytest.mark.parametrize("cutter", CUTTERS, ids=["fillet", "ball", "flat", "two-holders"])
+def test_compiled_profile_is_the_numpy_profile_to_the_bit(cutter):
+    from sculptcam.geometry.cutter import (
+        height_at,
+        inside_cutter,
+        outside_distance,
+        tool_profile_sd,
+        width_at,
+    )
+
+    rng = np.random.default_rng(31)
+    top = cutter.total_length + 5.0
+    rho = rng.uniform(0, 1.5 * max([cutter.radius] + [h.radius for h in cutter.holder]), 20000)
+    z = rng.uniform(-3.0, top, 20000)
+    # and exactly on the section's corners and seams
+    R, r, L = cutter.radius, cutter.corner_radius, cutter.length
+    rho[:6] = [0.0, R - r, R, R, R - r, R]
+    z[:6] = [0.0, 0.0, r, L, r, 0.0]
+    got = _compiled_profile(rho, z, cutter.record())
+    want = [
+        cutter_profile_sd(cutter, rho, z),
+        tool_profile_sd(cutter, rho, z),
+        outside_distance(cutter, rho, z),
+        width_at(cutter, z),
+        height_at(cutter, rho),
+        inside_cutter(cutter, rho, z),
+    ]
+    for row, ref in zip(got, want, strict=True):
+        np.testing.assert_array_equal(row, ref)
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:3], ids=["fillet", "ball", "flat"])
+def test_height_and_width_trace_the_profile_boundary(cutter):
+    from sculptcam.geometry.cutter import height_at, outside_distance, width_at
+
+    R, r, L = cutter.radius, cutter.corner_radius, cutter.length
+    rho = np.linspace(0.0, R, 401)
+    h = height_at(cutter, rho)
+    # on the boundary: the signed distance vanishes, the outside distance too
+    np.testing.assert_allclose(cutter_profile_sd(cutter, rho, h), 0.0, atol=1e-9)
+    np.testing.assert_allclose(outside_distance(cutter, rho, h), 0.0, atol=1e-12)
+    assert np.isinf(height_at(cutter, R + 1e-9))
+    z = np.linspace(0.0, L, 401)
+    w = width_at(cutter, z)
+    np.testing.assert_allclose(cutter_profile_sd(cutter, w, z), 0.0, atol=1e-9)
+    # the width at the height at a radius is that radius (where the corner is strictly rising)
+    band = (rho > R - r + 1e-3) & (rho < R - 1e-3)
+    np.testing.assert_allclose(width_at(cutter, h[band]), rho[band], atol=1e-9)
+
+
+@pytest.mark.parametrize("cutter", CUTTERS[:3], ids=["fillet", "ball", "flat"])
+def test_compiled_line_interval_and_support_match_the_numpy_twins(cutter):
+    from numba import njit
+
+    from sculptcam.geometry import _profile as P
+    from sculptcam.geometry.cutter import line_interval, support_points
+
+    @njit
+    def lines(tips, axes, o, d, cut):
+        out = np.empty((2, o.shape[0]))
+        for i in range(o.shape[0]):
+            out[0, i], out[1, i] = P.line_interval(tips[i], axes[i], o[i], d[i], cut)
+        return out
+
+    @njit
+    def supports(tips, axes, w, cut):
+        out = np.empty_like(w)
+        for i in range(w.shape[0]):
+            out[i, 0], out[i, 1], out[i, 2] = P.support(w[i, 0], w[i, 1], w[i, 2], tips[i],
+                                                        axes[i], cut)  # fmt: skip
+        return out
+
+    rng = np.random.default_rng(32)
+    n = 4000
+    tips = rng.uniform(-3, 3, (n, 3))
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    o = rng.uniform(-10, 10, (n, 3)) + tips
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    got = lines(tips, axes, o, d, cutter.record())
+    want = line_interval(cutter, tips, axes, o, d)
+    np.testing.assert_array_equal(np.isnan(got[0]), np.isnan(want[0]))
+    assert (~np.isnan(want[0])).sum() > n // 10
+    np.testing.assert_allclose(got, np.asarray(want), rtol=0, atol=1e-9, equal_nan=True)
+    w = d
+    w[:5] = axes[:5]  # straight along the axis: the support is the bottom's centre or the top
+    got = supports(tips, axes, w, cutter.record())
+    np.testing.assert_array_equal(got, support_points(cutter, tips, axes, w[:, None, :])[:, 0])
+    # the support point lies on the cutter and no solid point reaches farther along w
+    rel_h = np.einsum("ij,ij->i", got - tips, axes)
+    rel_r = np.linalg.norm(got - tips - rel_h[:, None] * axes, axis=1)
+    np.testing.assert_allclose(cutter_profile_sd(cutter, rel_r, rel_h), 0.0, atol=1e-9)
+    bnd = _profile_boundary(cutter, 200)
+    for i in range(20):
+        e1 = np.cross(axes[i], [1.0, 0, 0] if abs(axes[i, 0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axes[i], e1)
+        phi = np.linspace(0, 2 * np.pi, 180, endpoint=False)
+        ring = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+        pts = bnd[:, :1, None] * ring[None] + bnd[:, 1:, None] * axes[i]
+        assert (pts.reshape(-1, 3) @ w[i]).max() <= (got[i] - tips[i]) @ w[i] + 1e-9
