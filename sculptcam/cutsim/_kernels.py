@@ -1,35 +1,45 @@
-"""Compiled (numba) twins of the cut simulation and the holder check — same math, in loops.
+"""Compiled (numba) cut simulation and holder check, over a k-d tree of the points.
 
-Why: on a chair-seat program (~170 k poses, ~120 k blades) the numpy
+Why: on a chair-seat program (~356 000 poses, ~122 000 blades) the numpy
 simulation spends its time in ~20 000 small vectorised calls (screens and
 Newton iterations over a few hundred pairs each), and the numpy holder check
 lists every point inside the holder through Python lists (a holder buried in
 an obstacle holds ~8 000 samples at each of ~30 000 poses: minutes). Here
-each pose walks a point tree (:func:`build_tree`) and tests only the nodes
-that can matter:
+each pose walks a point tree (`build_tree`, `KdTree`) and tests only the
+nodes that can matter:
 
-* cut simulation: a node is skipped when the distance from its centre to the
-  cutter solid exceeds its radius plus the blade length (the distance is
-  1-Lipschitz, so no blade segment of the node can meet the solid); the
-  blades of the other leaves get the same remaining-segment screen and exact
-  line/cutter interval as :func:`sculptcam.cutsim.simulate.simulate`, one pose
-  at a time against the heights left by all earlier poses.
-* holder check: a node whose bounding ball lies outside every grown holder
-  piece is skipped; one that lies inside exactly one piece (and outside the
-  others) adds all its points to that piece's count at once, and is opened
-  only while its depth bound can still beat the deepest point found so far.
-  Counts, deepest depths and deepest points are those of the per-point
-  definition (``collide._hits_numpy``); ties go to the lowest point index.
+* cut simulation (`cut`): a node is skipped when the cutting part's outside
+  distance from its centre exceeds its radius plus the blade length (the
+  distance is 1-Lipschitz, so no blade segment of the node can meet the
+  solid); the blades of the other leaves get the remaining-segment screen
+  and exact line/cutter interval of `cut_blade`, one pose at a time against
+  the heights left by all earlier poses.
+* holder check (`holder_hits`): a node whose bounding ball lies outside
+  every grown holder piece is skipped; one that lies inside exactly one
+  piece (and outside the others) adds all its points to that piece's count
+  at once, and is opened only while its depth bound can still beat the
+  deepest point found so far. Counts, deepest depths and deepest points are
+  those of the per-point definition (``collide._hits_numpy``); ties go to
+  the lowest point index.
 
-The numpy implementations stay as the references the tests compare these to.
+The cutter's profile (outside distance, line interval, axial coordinates)
+is `geometry._profile`'s, shared with the other kernels. The kernels take
+records: `KdTree` (the tree), `Blades` (the blades' state), `Stack` (the
+holder pieces) and the cutter's `CutterRecord`. The numpy implementations
+(`simulate.simulate` with ``kernel="numpy"``, ``collide._hits_numpy``) are
+the references the tests compare these to.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from sculptcam.geometry import _profile as P
+from sculptcam.geometry.cutter import CutterRecord
 
 #: points per leaf of the point tree
 LEAF = 8
@@ -37,6 +47,55 @@ LEAF = 8
 #: far above the rounding of the per-point test, far below any sampling step
 _NODE_EPS = 1e-9
 _STACK = 256
+
+
+class KdTree(NamedTuple):
+    """A balanced k-d tree of points in implicit layout (`build_tree`).
+
+    points : (n, 3) float, mm, the points in tree order
+    perm : (n,) int64, tree order → index of the point as given
+    lo, hi : (nodes,) int64, each node's range of tree-order points
+    centre : (nodes, 3) float, mm, radius : (nodes,) float, mm: a ball holding
+        the node's points (radius −1: an empty node)
+    first_leaf : int, index of the first leaf (node k has children 2k + 1, 2k + 2)
+    """
+
+    points: np.ndarray
+    perm: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    first_leaf: int
+
+
+def kd_tree(points) -> KdTree:
+    """The `KdTree` of points (n, 3) float, mm, with `LEAF` points per leaf."""
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    ordered, perm, lo, hi, centre, radius, first = build_tree(points, LEAF)
+    return KdTree(ordered, perm, lo, hi, centre, radius, int(first))
+
+
+class Blades(NamedTuple):
+    """The blades' state in `cut`, in the tree's order.
+
+    normals : (n, 3) float, unit
+    height : (n,) float, mm, lowest cut so far along each blade (updated)
+    nbar, sigma : (leaves, 3), (leaves,) float, per leaf (`leaf_normals`)
+    leaf_top : (leaves,) float, mm, per leaf an upper bound of
+        ``height − height_tol`` (updated)
+    below, above : float, mm, the blade's ends along its normal
+    height_tol : float, mm, a pose that would lower a blade by less may be skipped
+    """
+
+    normals: np.ndarray
+    height: np.ndarray
+    nbar: np.ndarray
+    sigma: np.ndarray
+    leaf_top: np.ndarray
+    below: float
+    above: float
+    height_tol: float
 
 
 # --------------------------------------------------------------------------
@@ -188,174 +247,26 @@ def build_tree(points, leaf):
 
 
 # --------------------------------------------------------------------------
-# exact line / cutter intersection (scalar twins of simulate.py)
+# a blade through the cutting part (`geometry._profile` has the line interval)
 
 
-@njit(cache=True)
-def _cyl(z0, dz, a, b, c, radius, z_lo, z_hi):
-    lo = -np.inf
-    hi = np.inf
-    cc = c - radius * radius
-    if a <= 1e-300:
-        if cc > 0.0:
-            return np.nan, np.nan
-    else:
-        disc = b * b - a * cc
-        if disc < 0.0:
-            return np.nan, np.nan
-        sq = math.sqrt(disc)
-        q = -(b + math.copysign(sq, b))
-        r1 = q / a
-        r2 = r1 if q == 0.0 else cc / q
-        lo = min(r1, r2)
-        hi = max(r1, r2)
-    if dz == 0.0:
-        if z0 < z_lo or z0 > z_hi:
-            return np.nan, np.nan
-    else:
-        s1 = (z_lo - z0) / dz
-        s2 = (z_hi - z0) / dz
-        lo = max(lo, min(s1, s2))
-        hi = min(hi, max(s1, s2))
-    if lo > hi:
-        return np.nan, np.nan
-    return lo, hi
-
-
-@njit(cache=True)
-def _ball(z0, dz, a, b, c, r):
-    zc = z0 - r
-    bb = b + zc * dz
-    cc = c + zc * zc - r * r
-    disc = bb * bb - cc
-    if disc < 0.0:
-        return np.nan, np.nan
-    sq = math.sqrt(disc)
-    q = -(bb + math.copysign(sq, bb))
-    r2 = 0.0 if q == 0.0 else cc / q
-    lo = min(q, r2)
-    hi = max(q, r2)
-    if dz > 0.0:
-        hi = min(hi, (r - z0) / dz)
-    elif dz < 0.0:
-        lo = max(lo, (r - z0) / dz)
-    elif z0 > r:
-        return np.nan, np.nan
-    if lo > hi:
-        return np.nan, np.nan
-    return lo, hi
-
-
-@njit(cache=True)
-def _puck_entry(s, s_end, z0c, dz, a, b, c, rp, r):
-    for _ in range(200):
-        zc = z0c + s * dz
-        rho = math.sqrt(max(a * s * s + 2.0 * b * s + c, 0.0))
-        e = max(rho - rp, 0.0)
-        dist = math.hypot(zc, e)
-        f = dist - r
-        if f <= 0.0:
-            return s
-        drho = (a * s + b) / rho if e > 0.0 else 0.0
-        df = (zc * dz + e * drho) / dist
-        if df >= 0.0:
-            return np.nan
-        step = -f / df
-        s_new = s + step
-        if s_new > s_end:
-            return np.nan
-        if abs(step) <= 1e-13 * (1.0 + abs(s)):
-            return s_new
-        s = s_new
-    return np.nan
-
-
-@njit(cache=True)
-def _torus(z0, dz, a, b, c, rp, r, radius):
-    lo, hi = _cyl(z0, dz, a, b, c, radius, 0.0, r)
-    if math.isnan(lo):
-        return np.nan, np.nan
-    rho2_lo = a * lo * lo + 2.0 * b * lo + c
-    rho2_hi = a * hi * hi + 2.0 * b * hi + c
-    if rho2_lo <= rp * rp and rho2_hi <= rp * rp:
-        return lo, hi
-    z0c = z0 - r
-    ent = _puck_entry(lo, hi, z0c, dz, a, b, c, rp, r)
-    ext = -_puck_entry(-hi, -lo, z0c, -dz, a, -b, c, rp, r)
-    if math.isnan(ent) or math.isnan(ext):
-        return np.nan, np.nan
-    return ent, ext
-
-
-@njit(cache=True)
-def line_interval(tip, axis, o, d, big_r, r, rp, length):
-    """Entry and exit of the line ``o + t d`` through the cutter solid (NaN: miss)."""
-    w0 = o[0] - tip[0]
-    w1 = o[1] - tip[1]
-    w2 = o[2] - tip[2]
-    t0 = -(w0 * d[0] + w1 * d[1] + w2 * d[2])
-    w0 += t0 * d[0]
-    w1 += t0 * d[1]
-    w2 += t0 * d[2]
-    z0 = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
-    dz = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2]
-    u0 = w0 - z0 * axis[0]
-    u1 = w1 - z0 * axis[1]
-    u2 = w2 - z0 * axis[2]
-    v0 = d[0] - dz * axis[0]
-    v1 = d[1] - dz * axis[1]
-    v2 = d[2] - dz * axis[2]
-    a = v0 * v0 + v1 * v1 + v2 * v2
-    b = u0 * v0 + u1 * v1 + u2 * v2
-    c = u0 * u0 + u1 * u1 + u2 * u2
-    lo, hi = _cyl(z0, dz, a, b, c, big_r, r, length)
-    if r > 0.0:
-        if rp == 0.0:
-            lo2, hi2 = _ball(z0, dz, a, b, c, r)
-        else:
-            lo2, hi2 = _torus(z0, dz, a, b, c, rp, r, big_r)
-        if math.isnan(lo):
-            lo = lo2
-        elif not math.isnan(lo2):
-            lo = min(lo, lo2)
-        if math.isnan(hi):
-            hi = hi2
-        elif not math.isnan(hi2):
-            hi = max(hi, hi2)
-    return lo + t0, hi + t0
-
-
-@njit(cache=True)
-def _cut_to(tip, axis, o, d, big_r, r, rp, length, below, above):
+@njit(cache=True, error_model="numpy")
+def _cut_to(tip, axis, o, d, cut, below, above):
     """Height a blade ``o + t d``, ``t ∈ [-below, above]``, is cut to by one pose; NaN: not cut.
 
-    :func:`line_interval`'s entry, ``max(t_in, -below)`` where the solid
+    `_profile.line_interval`'s entry, ``max(t_in, -below)`` where the solid
     overlaps the blade. The exit is only needed when the entry lies below the
     blade (``t_in < -below``: does the solid still reach ``-below``?), so the
     torus exit is solved only then.
     """
-    w0 = o[0] - tip[0]
-    w1 = o[1] - tip[1]
-    w2 = o[2] - tip[2]
-    t0 = -(w0 * d[0] + w1 * d[1] + w2 * d[2])
-    w0 += t0 * d[0]
-    w1 += t0 * d[1]
-    w2 += t0 * d[2]
-    z0 = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
-    dz = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2]
-    u0 = w0 - z0 * axis[0]
-    u1 = w1 - z0 * axis[1]
-    u2 = w2 - z0 * axis[2]
-    v0 = d[0] - dz * axis[0]
-    v1 = d[1] - dz * axis[1]
-    v2 = d[2] - dz * axis[2]
-    a = v0 * v0 + v1 * v1 + v2 * v2
-    b = u0 * v0 + u1 * v1 + u2 * v2
-    c = u0 * u0 + u1 * u1 + u2 * u2
-    lo, hi = _cyl(z0, dz, a, b, c, big_r, r, length)
+    big_r = cut.radius
+    r = cut.corner_radius
+    rp = cut.torus_radius
+    t0, z0, dz, a, b, c = P.line_frame(tip, axis, o, d)
+    lo, hi = P.cylinder_interval(z0, dz, a, b, c, big_r, r, cut.length)
     if r > 0.0 and rp > 0.0:
         # torus: the entry by Newton from the slab chord's start; the exit only if needed
-        slo, shi = _cyl(z0, dz, a, b, c, big_r, 0.0, r)
+        slo, shi = P.cylinder_interval(z0, dz, a, b, c, big_r, 0.0, r)
         ent = np.nan
         inner = False
         if not math.isnan(slo):
@@ -365,7 +276,7 @@ def _cut_to(tip, axis, o, d, big_r, r, rp, length, below, above):
             if inner:
                 ent = slo
             else:
-                ent = _puck_entry(slo, shi, z0 - r, dz, a, b, c, rp, r)
+                ent = P.puck_entry(slo, shi, z0 - r, dz, a, b, c, rp, r)
         t_in = lo if math.isnan(ent) else (ent if math.isnan(lo) else min(lo, ent))
         if math.isnan(t_in):
             return np.nan
@@ -379,13 +290,13 @@ def _cut_to(tip, axis, o, d, big_r, r, rp, length, below, above):
             if inner:
                 ext = shi
             else:
-                ext = -_puck_entry(-shi, -slo, z0 - r, -dz, a, -b, c, rp, r)
+                ext = -P.puck_entry(-shi, -slo, z0 - r, -dz, a, -b, c, rp, r)
         t_out = hi if math.isnan(ext) else (ext if math.isnan(hi) else max(hi, ext))
         if math.isnan(t_out) or t_out + t0 < -below:
             return np.nan
         return -below
     if r > 0.0:
-        lo2, hi2 = _ball(z0, dz, a, b, c, r)
+        lo2, hi2 = P.ball_interval(z0, dz, a, b, c, r)
         if math.isnan(lo):
             lo = lo2
         elif not math.isnan(lo2):
@@ -401,37 +312,15 @@ def _cut_to(tip, axis, o, d, big_r, r, rp, length, below, above):
     return np.nan
 
 
-@njit(cache=True)
-def line_intervals(tips, axes, origins, dirs, big_r, r, rp, length):
-    """:func:`line_interval` over rows (for the tests)."""
+@njit(cache=True, error_model="numpy")
+def line_intervals(tips, axes, origins, dirs, cut):
+    """`_profile.line_interval` over rows (for the tests): (t_in, t_out), (n,) each."""
     n = origins.shape[0]
     t_in = np.empty(n)
     t_out = np.empty(n)
     for i in range(n):
-        t_in[i], t_out[i] = line_interval(
-            tips[i], axes[i], origins[i], dirs[i], big_r, r, rp, length
-        )
+        t_in[i], t_out[i] = P.line_interval(tips[i], axes[i], origins[i], dirs[i], cut)
     return t_in, t_out
-
-
-@njit(cache=True)
-def _frame(x0, x1, x2, tip, axis):
-    """(ρ, z) of a point in the tool frame (radial vector itself, as numpy's)."""
-    w0 = x0 - tip[0]
-    w1 = x1 - tip[1]
-    w2 = x2 - tip[2]
-    z = w0 * axis[0] + w1 * axis[1] + w2 * axis[2]
-    w0 -= z * axis[0]
-    w1 -= z * axis[1]
-    w2 -= z * axis[2]
-    return math.sqrt(w0 * w0 + w1 * w1 + w2 * w2), z
-
-
-@njit(cache=True)
-def _outside_distance(z, rho, big_r, r, rp, length):
-    if z >= r:
-        return math.hypot(max(rho - big_r, 0.0), max(z - length, 0.0))
-    return max(math.hypot(max(rho - rp, 0.0), z - r) - r, 0.0)
 
 
 # --------------------------------------------------------------------------
@@ -467,41 +356,74 @@ def leaf_normals(nrm, lo, hi, first_leaf):
     return nbar, sigma
 
 
-@njit(cache=True)
-def cut(
-    tips,
-    axes,
-    pts,
-    nrm,
-    height,
-    lo,
-    hi,
-    centre,
-    radius,
-    first_leaf,
-    nbar,
-    sigma,
-    leaf_top,
-    below,
-    above,
-    big_r,
-    r,
-    rp,
-    length,
-    height_tol,
-):
-    """Lower ``height`` (tree order) by every pose in turn; returns the exact tests made.
+@njit(cache=True, inline="always", error_model="numpy")
+def cut_blade(j, tip, axis, pts, blades, cut):
+    """One pose against blade j: screen, then the exact cut; 0 screened out, 1 not lower, 2 lower.
 
-    ``leaf_top`` (per leaf, updated here): an upper bound of ``height - height_tol``
-    over the leaf's blades. A leaf's remaining blade segments ``p_j + t n_j``,
-    ``t ∈ [-below, top]``, lie in the ball around ``c + n̄ (top - below) / 2``
-    of radius ``ρ + (top + below) / 2 + σ max(below, |top|)`` (ρ the leaf's
-    ball, n̄ and σ from `leaf_normals`); a leaf whose ball the solid misses is
-    skipped whole, as every blade in it would fail the screen.
+    The blade's remaining segment ``[-below, h - height_tol]`` (h its height
+    so far) can only meet the cutting part if the part's outside distance
+    from its midpoint is at most its half-length (+1e-10 mm); a pose that
+    fails could lower h by at most ``height_tol``. Otherwise `_cut_to`
+    lowers ``blades.height[j]`` where it cuts deeper.
     """
-    reach = max(below, above)
+    height = blades.height
+    nrm = blades.normals
+    below = blades.below
+    top = height[j] - blades.height_tol
+    if top <= -below:
+        return 0
+    half = 0.5 * (top + below)
+    off = 0.5 * (top - below)
+    m0 = pts[j, 0] + off * nrm[j, 0]
+    m1 = pts[j, 1] + off * nrm[j, 1]
+    m2 = pts[j, 2] + off * nrm[j, 2]
+    rho, z = P.axial(m0, m1, m2, tip, axis)
+    if P.outside_distance(rho, z, cut) > half + 1e-10:
+        return 0
+    v = _cut_to(tip, axis, pts[j], nrm[j], cut, below, blades.above)
+    if v < height[j]:  # False for NaN: not cut
+        height[j] = v
+        return 2
+    return 1
+
+
+@njit(cache=True, error_model="numpy")
+def cut(tips, axes, tree, blades, cut):
+    """Lower ``blades.height`` (tree order) by every pose in turn; returns the exact tests made.
+
+    Parameters
+    ----------
+    tips, axes : (p, 3) float, mm and unit: the poses, in the order they cut
+    tree : KdTree of the blade points
+    blades : Blades (tree order), ``height`` and ``leaf_top`` updated here
+    cut : CutterRecord
+
+    Notes
+    -----
+    A node is skipped when the outside distance from its centre exceeds its
+    radius plus ``max(below, above)`` (the distance is 1-Lipschitz, so no
+    blade segment of the node can meet the solid). ``leaf_top`` (per leaf):
+    an upper bound of ``height - height_tol`` over the leaf's blades. A
+    leaf's remaining blade segments ``p_j + t n_j``, ``t ∈ [-below, top]``,
+    lie in the ball around ``c + n̄ (top - below) / 2`` of radius
+    ``ρ + (top + below) / 2 + σ max(below, |top|)`` (ρ the leaf's ball, n̄
+    and σ from `leaf_normals`); a leaf whose ball the solid misses is skipped
+    whole, as every blade in it would fail `cut_blade`'s screen.
+    """
+    pts = tree.points
+    lo = tree.lo
+    hi = tree.hi
+    centre = tree.centre
+    radius = tree.radius
+    first_leaf = tree.first_leaf
+    height = blades.height
+    nbar = blades.nbar
+    sigma = blades.sigma
+    leaf_top = blades.leaf_top
+    below = blades.below
+    height_tol = blades.height_tol
+    reach = max(below, blades.above)
     stack = np.empty(_STACK, np.int64)
-    mid = np.empty(3)
     n_exact = 0
     for p in range(tips.shape[0]):
         tip = tips[p]
@@ -514,8 +436,8 @@ def cut(
             if radius[k] < 0.0:
                 continue
             if k < first_leaf:
-                rho, z = _frame(centre[k, 0], centre[k, 1], centre[k, 2], tip, axis)
-                if _outside_distance(z, rho, big_r, r, rp, length) > radius[k] + reach:
+                rho, z = P.axial(centre[k, 0], centre[k, 1], centre[k, 2], tip, axis)
+                if P.outside_distance(rho, z, cut) > radius[k] + reach:
                     continue
                 stack[top_s] = 2 * k + 1
                 stack[top_s + 1] = 2 * k + 2
@@ -526,7 +448,7 @@ def cut(
             if lt <= -below:
                 continue
             off = 0.5 * (lt - below)
-            rho, z = _frame(
+            rho, z = P.axial(
                 centre[k, 0] + off * nbar[li, 0],
                 centre[k, 1] + off * nbar[li, 1],
                 centre[k, 2] + off * nbar[li, 2],
@@ -534,25 +456,13 @@ def cut(
                 axis,
             )
             ball = radius[k] + 0.5 * (lt + below) + sigma[li] * max(below, abs(lt))
-            if _outside_distance(z, rho, big_r, r, rp, length) > ball + 1e-10:
+            if P.outside_distance(rho, z, cut) > ball + 1e-10:
                 continue
             changed = False
             for j in range(lo[k], hi[k]):
-                top = height[j] - height_tol
-                if top <= -below:
-                    continue
-                half = 0.5 * (top + below)
-                off = 0.5 * (top - below)
-                for d in range(3):
-                    mid[d] = pts[j, d] + off * nrm[j, d]
-                rho, z = _frame(mid[0], mid[1], mid[2], tip, axis)
-                if _outside_distance(z, rho, big_r, r, rp, length) > half + 1e-10:
-                    continue
-                n_exact += 1
-                v = _cut_to(tip, axis, pts[j], nrm[j], big_r, r, rp, length, below, above)
-                if v < height[j]:  # False for NaN: not cut
-                    height[j] = v
-                    changed = True
+                done = cut_blade(j, tip, axis, pts, blades, cut)
+                n_exact += done > 0
+                changed |= done == 2
             if changed:
                 lt = -np.inf
                 for j in range(lo[k], hi[k]):
@@ -565,9 +475,35 @@ def cut(
 # holder check
 
 
-@njit(cache=True)
-def _point_depth(rho, z, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, flat):
+class Stack(NamedTuple):
+    """The pieces `holder_hits` tests, grown by the clearance (mm, heights from the tip).
+
+    hrad, hz0, hz1 : (k,) float, holder segments (radius, bottom, top), grown
+    shank : bool, also the tool body (piece -1)
+    s_rad, s_lo, s_len : float, the body's radius (R + c), its bottom and top (L)
+    cut : CutterRecord, the cutter (its corner for the body's rounded bottom)
+    clearance : float, c
+    flat : bool, the body's flat bottom face is exposed (a flat end checked from the tip)
+    """
+
+    hrad: np.ndarray
+    hz0: np.ndarray
+    hz1: np.ndarray
+    shank: bool
+    s_rad: float
+    s_lo: float
+    s_len: float
+    cut: CutterRecord
+    clearance: float
+    flat: bool
+
+
+@njit(cache=True, error_model="numpy")
+def _point_depth(rho, z, st):
     """Depth and piece of one point, as collide._holder_depth and _shank_depth."""
+    hrad = st.hrad
+    hz0 = st.hz0
+    hz1 = st.hz1
     best = -np.inf
     seg = -2
     k = hrad.size
@@ -583,13 +519,15 @@ def _point_depth(rho, z, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, fl
             if d > best:
                 best = d
                 seg = i
-    if shank:
-        if z >= s_lo and z <= s_len:
+    if st.shank:
+        r = st.cut.corner_radius
+        c = st.clearance
+        if z >= st.s_lo and z <= st.s_len:
             if z >= r or r <= 0.0:
-                ds = s_rad - rho
+                ds = st.s_rad - rho
             else:
-                ds = r + c - math.hypot(max(rho - rp, 0.0), z - r)
-            if flat:
+                ds = r + c - P.tube_distance(rho, z, st.cut)
+            if st.flat:
                 ds = min(ds, z + c)
             if ds > best:
                 best = ds
@@ -597,35 +535,35 @@ def _point_depth(rho, z, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, fl
     return best, seg
 
 
-@njit(cache=True)
-def holder_hits(
-    tips,
-    axes,
-    pts,
-    perm,
-    lo,
-    hi,
-    centre,
-    radius,
-    first_leaf,
-    hrad,
-    hz0,
-    hz1,
-    shank,
-    s_rad,
-    s_lo,
-    s_len,
-    r,
-    rp,
-    c,
-    flat,
-):
+@njit(cache=True, error_model="numpy")
+def holder_hits(tips, axes, tree, st):
     """Per (pose, piece) with points inside: pose, piece, deepest point, depth, count.
 
-    Pieces: holder segments 0…k-1 (grown ``hrad, hz0, hz1``) and, with
-    ``shank``, the tool body (piece -1). Rows sorted by pose, then piece
-    (-1 first), as ``collide._hits_numpy``.
+    Parameters
+    ----------
+    tips, axes : (p, 3) float, mm and unit: the poses
+    tree : KdTree of the points
+    st : Stack, the pieces: holder segments 0…k-1 and, with ``st.shank``, the
+        tool body (piece -1)
+
+    Returns
+    -------
+    pose, piece, point, depth, count : (rows,) arrays, sorted by pose, then
+        piece (-1 first), as ``collide._hits_numpy``; ``point`` indexes the
+        points as given to `kd_tree`
     """
+    pts = tree.points
+    perm = tree.perm
+    lo = tree.lo
+    hi = tree.hi
+    centre = tree.centre
+    radius = tree.radius
+    first_leaf = tree.first_leaf
+    hrad = st.hrad
+    hz0 = st.hz0
+    hz1 = st.hz1
+    shank = st.shank
+    r = st.cut.corner_radius
     k = hrad.size
     n_piece = k + (1 if shank else 0)
     # piece q: holder segment q for q < k, the body for q == k
@@ -639,10 +577,10 @@ def holder_hits(
         p_hi[q] = hz1[q]
         in_lo[q] = hz0[q]
     if shank:
-        p_rad[k] = s_rad
-        p_lo[k] = s_lo
-        p_hi[k] = s_len
-        in_lo[k] = max(s_lo, r)  # the rounded bottom is never decided whole
+        p_rad[k] = st.s_rad
+        p_lo[k] = st.s_lo
+        p_hi[k] = st.s_len
+        in_lo[k] = max(st.s_lo, r)  # the rounded bottom is never decided whole
     n_pose = tips.shape[0]
     out_pose = np.empty(n_pose * n_piece, np.int64)
     out_seg = np.empty(n_pose * n_piece, np.int64)
@@ -670,7 +608,7 @@ def holder_hits(
             h = radius[nd]
             if h < 0.0:
                 continue
-            rho, z = _frame(centre[nd, 0], centre[nd, 1], centre[nd, 2], tip, axis)
+            rho, z = P.axial(centre[nd, 0], centre[nd, 1], centre[nd, 2], tip, axis)
             n_touch = 0
             inside = -1
             for q in range(n_piece):
@@ -697,8 +635,8 @@ def holder_hits(
                 # open the child nearer the axis first: deeper points raise the bound early
                 c1 = 2 * nd + 1
                 c2 = 2 * nd + 2
-                r1, _ = _frame(centre[c1, 0], centre[c1, 1], centre[c1, 2], tip, axis)
-                r2, _ = _frame(centre[c2, 0], centre[c2, 1], centre[c2, 2], tip, axis)
+                r1, _ = P.axial(centre[c1, 0], centre[c1, 1], centre[c1, 2], tip, axis)
+                r2, _ = P.axial(centre[c2, 0], centre[c2, 1], centre[c2, 2], tip, axis)
                 if r1 < r2:
                     stack[top_s] = c2
                     stack[top_s + 1] = c1
@@ -708,10 +646,8 @@ def holder_hits(
                 top_s += 2
                 continue
             for i in range(lo[nd], hi[nd]):
-                rr, zz = _frame(pts[i, 0], pts[i, 1], pts[i, 2], tip, axis)
-                d, seg = _point_depth(
-                    rr, zz, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, r, rp, c, flat
-                )
+                rr, zz = P.axial(pts[i, 0], pts[i, 1], pts[i, 2], tip, axis)
+                d, seg = _point_depth(rr, zz, st)
                 if not d >= 0.0:
                     continue
                 q = k if seg == -1 else seg

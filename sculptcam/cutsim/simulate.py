@@ -4,12 +4,14 @@ A blade is a line segment along the design-surface normal through a surface
 point ``p``: parameter ``t`` (mm) runs along the normal ``n`` from ``-below``
 (under the design surface) to ``+above`` (the stock allowance). Every tool pose
 cuts each blade it meets in one interval ``[t_in, t_out]`` (the cutter solid is
-convex, FORMULAS.md "Point-vector cut simulation"); the blade's remaining height
-is the lowest cut entry, ``min t_in`` over all poses. Positive = material left
-above the design surface (scallop, uncut), negative = gouge.
+convex, `docs/conventions.md`, "Point-vector simulation"); the blade's remaining
+height is the lowest cut entry, ``min t_in`` over all poses. Positive = material
+left above the design surface (scallop, uncut), negative = gouge.
 
 The cutter solid (tool frame: axial height ``z`` from the tip along the unit
-axis ``V``, radial distance ``ρ`` from the axis), DESIGN.md §3:
+axis ``V``, radial distance ``ρ`` from the axis; `docs/conventions.md`, "The
+cutter"), whose profile and line interval are `geometry.cutter`'s (numpy) and
+`geometry._profile`'s (compiled, `_kernels`):
 
 * lower part, ``0 ≤ z ≤ r_f``: the Minkowski sum of the disc of radius
   ``R' = R - r_f`` (perpendicular to ``V``, centred at ``tip + r_f V``) and a
@@ -36,14 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sculptcam.geometry.cutter import Cutter
+from sculptcam.geometry.cutter import Cutter, outside_distance
+from sculptcam.geometry.cutter import line_interval as line_cutter_interval
 
-# Newton on the convex distance function: stop when the step is below this
-# (mm); a hard cap on iterations catches nothing in practice (monotone
-# convergence, linear at worst — tangency — so 200 halvings are far more than
-# double precision can use).
-_NEWTON_STEP_TOL = 1e-13
-_NEWTON_MAX_ITER = 200
 # (blade, pose) pairs screened at once in simulate(): bounds temporary memory
 _PAIR_CHUNK = 1 << 20
 # poses screened together against the same blade heights
@@ -52,238 +49,6 @@ _POSE_CHUNK = 4
 _HEIGHT_TOL = 1e-9
 # the compiled simulation takes each chunk's poses coarse to fine (every 16th first)
 _ORDER_LEVELS = 4
-
-
-# --------------------------------------------------------------------------
-# exact line / cutter intersection
-
-
-def _line_frame(tip, axis, origins, dirs):
-    """Line coordinates in the tool frame, re-based at the closest approach.
-
-    Returns ``(t0, z0, dz, a, b, c)`` with, for ``x(s) = o + (t0 + s) d``:
-    axial height ``z(s) = z0 + s dz`` and squared radial distance
-    ``ρ(s)² = a s² + 2 b s + c`` (``a = |d⊥|²``, ``b = u0·d⊥``, ``c = |u0|²``).
-    Re-basing at the point nearest to the tip keeps ``ρ²`` free of
-    cancellation for origins far from the cutter.
-    """
-    w = origins - tip
-    t0 = -np.einsum("ij,ij->i", w, dirs)
-    w = w + t0[:, None] * dirs
-    z0 = np.einsum("ij,ij->i", w, axis)
-    dz = np.einsum("ij,ij->i", dirs, axis)
-    u0 = w - z0[:, None] * axis
-    ud = dirs - dz[:, None] * axis
-    a = np.einsum("ij,ij->i", ud, ud)
-    b = np.einsum("ij,ij->i", u0, ud)
-    c = np.einsum("ij,ij->i", u0, u0)
-    return t0, z0, dz, a, b, c
-
-
-def _cylinder_interval(z0, dz, a, b, c, radius, z_lo, z_hi):
-    """Interval of ``s`` with ``ρ(s) ≤ radius`` and ``z_lo ≤ z(s) ≤ z_hi``.
-
-    Closed form (a quadratic and a slab); ``(nan, nan)`` where empty.
-    """
-    n = z0.shape[0]
-    lo = np.full(n, -np.inf)
-    hi = np.full(n, np.inf)
-    # radial: a s² + 2 b s + (c - radius²) ≤ 0, stable root pair
-    cc = c - radius * radius
-    disc = b * b - a * cc
-    par = a <= 1e-300  # line parallel to the axis: ρ constant
-    ok = ~par & (disc >= 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sq = np.sqrt(np.where(ok, disc, 0.0))
-        q = -(b + np.copysign(sq, b))
-        r1 = q / a
-        r2 = cc / q
-    r2 = np.where(q == 0.0, r1, r2)
-    lo = np.where(ok, np.minimum(r1, r2), lo)
-    hi = np.where(ok, np.maximum(r1, r2), hi)
-    miss = (~par & (disc < 0.0)) | (par & (cc > 0.0))
-    # axial slab
-    flat = dz == 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1 = (z_lo - z0) / dz
-        s2 = (z_hi - z0) / dz
-    lo = np.where(flat, lo, np.maximum(lo, np.minimum(s1, s2)))
-    hi = np.where(flat, hi, np.minimum(hi, np.maximum(s1, s2)))
-    miss |= flat & ((z0 < z_lo) | (z0 > z_hi))
-    miss |= lo > hi
-    lo[miss] = np.nan
-    hi[miss] = np.nan
-    return lo, hi
-
-
-def _ball_interval(z0, dz, a, b, c, r):
-    """Ball-end lower part: ball of radius r centred at height r, cut at z = r."""
-    # |x - centre|² = ρ² + (z - r)²: a quadratic with leading coefficient 1
-    zc = z0 - r
-    bb = b + zc * dz
-    cc = c + zc * zc - r * r
-    disc = bb * bb - cc
-    ok = disc >= 0.0
-    sq = np.sqrt(np.where(ok, disc, 0.0))
-    q = -(bb + np.copysign(sq, bb))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r2 = np.where(q == 0.0, 0.0, cc / q)
-    lo = np.minimum(q, r2)
-    hi = np.maximum(q, r2)
-    # half-space z ≤ r
-    up = dz > 0.0
-    down = dz < 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (r - z0) / dz
-    hi = np.where(up, np.minimum(hi, s), hi)
-    lo = np.where(down, np.maximum(lo, s), lo)
-    miss = ~ok | (lo > hi) | ((dz == 0.0) & (z0 > r))
-    lo[miss] = np.nan
-    hi[miss] = np.nan
-    return lo, hi
-
-
-def _puck_f(s, z0c, dz, a, b, c, rp, r):
-    """Distance from x(s) to the tube-centre disc minus r, and its s-derivative."""
-    zc = z0c + s * dz
-    rho2 = np.maximum(a * s * s + 2.0 * b * s + c, 0.0)
-    rho = np.sqrt(rho2)
-    e = np.maximum(rho - rp, 0.0)
-    dist = np.hypot(zc, e)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        drho = np.where(e > 0.0, (a * s + b) / rho, 0.0)
-        df = (zc * dz + e * drho) / dist
-    return dist - r, df
-
-
-def _puck_entry(s, s_end, z0c, dz, a, b, c, rp, r):
-    """First s ≥ s_start where the line enters the puck (disc ⊕ ball), or nan.
-
-    ``f(s) = dist(x(s), disc) - r`` is convex in ``s`` (distance to a convex
-    set along a line) and C¹ outside the puck. Newton from a point outside
-    moves monotonically toward the entry and never overshoots (a convex
-    function lies above its tangents), so no bracketing is needed: if the
-    iterate reaches a point where ``f > 0`` and ``f' ≥ 0`` the minimum of
-    ``f`` is positive (a miss), and past ``s_end`` the entry lies outside the
-    bounding slab (a miss for the lower part).
-    """
-    s = s.copy()
-    out = np.full(s.shape, np.nan)
-    idx = np.arange(s.shape[0])
-    for _ in range(_NEWTON_MAX_ITER):
-        if idx.size == 0:
-            break
-        f, df = _puck_f(s, z0c, dz, a, b, c, rp, r)
-        inside = f <= 0.0
-        miss = ~inside & (df >= 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(inside | miss, 0.0, -f / df)
-        s_new = s + step
-        miss |= s_new > s_end
-        done = inside | (np.abs(step) <= _NEWTON_STEP_TOL * (1.0 + np.abs(s)))
-        done &= ~miss
-        out[idx[done]] = np.where(inside[done], s[done], s_new[done])
-        keep = ~(done | miss)
-        idx = idx[keep]
-        s = s_new[keep]
-        s_end = s_end[keep]
-        z0c, dz, a, b, c = z0c[keep], dz[keep], a[keep], b[keep], c[keep]
-    return out
-
-
-def _torus_interval(z0, dz, a, b, c, rp, r, radius):
-    """Fillet-end lower part (0 ≤ z ≤ r): Newton from both ends of its slab."""
-    lo, hi = _cylinder_interval(z0, dz, a, b, c, radius, 0.0, r)
-    hit = ~np.isnan(lo)
-    out_lo = np.full(z0.shape, np.nan)
-    out_hi = np.full(z0.shape, np.nan)
-    if not hit.any():
-        return out_lo, out_hi
-    # chords whose both ends lie within ρ ≤ R' stay there (ρ² is convex along
-    # the line): inside the flat-bottom cylinder, no iteration needed
-    lo0, hi0 = np.where(hit, lo, 0.0), np.where(hit, hi, 0.0)
-    rho2_lo = a * lo0 * lo0 + 2.0 * b * lo0 + c
-    rho2_hi = a * hi0 * hi0 + 2.0 * b * hi0 + c
-    inner = hit & (rho2_lo <= rp * rp) & (rho2_hi <= rp * rp)
-    out_lo[inner] = lo[inner]
-    out_hi[inner] = hi[inner]
-    i = np.flatnonzero(hit & ~inner)
-    z0c = z0[i] - r
-    # entry: forward from lo; exit: backward from hi (reverse the line: s → -s)
-    ent = _puck_entry(lo[i], hi[i], z0c, dz[i], a[i], b[i], c[i], rp, r)
-    ext = -_puck_entry(-hi[i], -lo[i], z0c, -dz[i], a[i], -b[i], c[i], rp, r)
-    both = ~np.isnan(ent) & ~np.isnan(ext)
-    out_lo[i[both]] = ent[both]
-    out_hi[i[both]] = ext[both]
-    return out_lo, out_hi
-
-
-def line_cutter_interval(cutter: Cutter, tip, axis, origins, dirs):
-    """Exact entry and exit parameters of lines through the cutter solid.
-
-    Parameters
-    ----------
-    cutter : Cutter
-        The cutting part ``0 ≤ z ≤ L`` is used; the holder is not.
-    tip : (3,) or (n, 3) float, mm, part frame
-        CL point(s) (tool tip).
-    axis : (3,) or (n, 3) float, unit, part frame
-        Tool axis, tip → spindle.
-    origins : (n, 3) float, mm
-        Line origins ``o``.
-    dirs : (n, 3) float, unit
-        Line directions ``d``; the lines are ``x(t) = o + t d``.
-
-    Returns
-    -------
-    t_in, t_out : (n,) float, mm
-        ``x(t)`` is in the solid exactly for ``t_in ≤ t ≤ t_out``; NaN where
-        the line misses.
-
-    Notes
-    -----
-    The solid is the union of two convex pieces (the cylinder ``ρ ≤ R``,
-    ``r_f ≤ z ≤ L``, and the lower part ``z ≤ r_f``) whose union is convex, so
-    the line meets it in the hull of the two piece intervals. Cylinder pieces
-    and the ball-end lower part are closed forms (stable quadratic roots). The
-    torus part uses Newton on the convex 1-D function ``dist(x(t), disc) -
-    r_f`` started from both ends of the line's chord through the slab
-    ``ρ ≤ R, 0 ≤ z ≤ r_f``: the iteration is monotone (never overshoots, no
-    bracketing or root selection as with the quartic's four roots, no
-    ill-conditioned companion matrices near tangency), converges
-    quadratically on transversal hits and stays convergent (linearly) at
-    tangency, and a miss is detected by the sign of the derivative.
-    """
-    origins = np.atleast_2d(np.asarray(origins, dtype=float))
-    dirs = np.atleast_2d(np.asarray(dirs, dtype=float))
-    n = origins.shape[0]
-    tip = np.broadcast_to(np.asarray(tip, dtype=float), (n, 3))
-    axis = np.broadcast_to(np.asarray(axis, dtype=float), (n, 3))
-    big_r = float(cutter.radius)
-    r = float(cutter.corner_radius)
-    rp = float(cutter.torus_radius)
-    length = float(cutter.length)
-
-    t0, z0, dz, a, b, c = _line_frame(tip, axis, origins, dirs)
-    lo, hi = _cylinder_interval(z0, dz, a, b, c, big_r, r, length)
-    if r > 0.0:
-        if rp == 0.0:
-            lo2, hi2 = _ball_interval(z0, dz, a, b, c, r)
-        else:
-            lo2, hi2 = _torus_interval(z0, dz, a, b, c, rp, r, big_r)
-        lo = np.fmin(lo, lo2)
-        hi = np.fmax(hi, hi2)
-    return lo + t0, hi + t0
-
-
-def _outside_distance(z, rho, cutter):
-    """Distance (≥ 0, 0 inside) from points at (ρ, z) in the tool frame to the solid."""
-    big_r = cutter.radius
-    r = cutter.corner_radius
-    rp = cutter.torus_radius
-    upper = np.hypot(np.maximum(rho - big_r, 0.0), np.maximum(z - cutter.length, 0.0))
-    lower = np.maximum(np.hypot(np.maximum(rho - rp, 0.0), z - r) - r, 0.0)
-    return np.where(z >= r, upper, lower)
 
 
 # --------------------------------------------------------------------------
@@ -441,7 +206,7 @@ def substeps(cutter: Cutter, tips, axes, kappa_surface_max, eps, scallop_h=None)
     """Sub-steps per program segment so discrete poses stay within eps.
 
     Between tool instances Δs apart the false ridge is
-    ``(Δs²/8)(κ_T - κ_S)`` (FORMULAS.md). The tool curvature along any
+    ``(Δs²/8)(κ_T - κ_S)`` (`docs/conventions.md`). The tool curvature along any
     direction is at most ``1/r_f`` (meridian of the torus; ``1/R`` for a
     ball end) and the surface is taken as convex with ``κ_S = -κ_max``, the
     worst case, so ``Δs ≤ √(8 ε / (1/r_f + κ_max))``. A flat end
@@ -613,7 +378,7 @@ def _thin_matmul(a, b, rows=64):
     """``a @ b`` for tall ``a`` (k, 4) and thin ``b`` (4, B), as stacked small products.
 
     One large product with a tiny inner dimension makes a threaded BLAS spin
-    up all its threads; on a loaded machine that was 70× slower than the same
+    up all its threads; on a loaded machine that is 70× slower than the same
     work as a stack of (64, 4) products, which stay single-threaded.
     """
     k = a.shape[0]
@@ -631,7 +396,7 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     current height h only if the cutter meets the remaining segment
     ``[-below, h - _HEIGHT_TOL]``, and it can only meet that segment if the
     distance from the segment's midpoint to the solid (closed form of
-    _outside_distance) is at most its half-length. Pairs that fail cannot
+    `outside_distance`) is at most its half-length. Pairs that fail cannot
     lower the height by more than _HEIGHT_TOL; the rest get the exact
     line/cutter interval.
     """
@@ -649,7 +414,7 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     tip_o = bt - origin
     # Coarse screen of every (blade, pose) pair in float32: z = (m - tip)·V
     # and X = |m - tip|² - |m|² from two matrix products, then the closed-form
-    # distance of _outside_distance against the half-length plus a margin.
+    # distance of `outside_distance` against the half-length plus a margin.
     # With M = max|m| + max|tip| (relative to the batch) and u = 2⁻²⁴, ρ² is
     # off by at most ~16 u M², so ρ by at most 4 √u M (|√(x+ε) - √x| ≤ √ε)
     # and z by ~8 u M; the distance is 1-Lipschitz in (ρ, z), so the margin
@@ -699,7 +464,7 @@ def _cut_batch(cutter, blades, height, cand, pts_c, nrm_c, bt, ba):
     w = mid_o[jj] - tip_o[ii]
     zz = np.einsum("ij,ij->i", w, ba[ii])
     w -= zz[:, None] * ba[ii]
-    dist = _outside_distance(zz, np.sqrt(np.einsum("ij,ij->i", w, w)), cutter)
+    dist = outside_distance(cutter, np.sqrt(np.einsum("ij,ij->i", w, w)), zz)
     keep = dist <= half[jj] + 1e-10
     jj, ii = jj[keep], ii[keep]
     if jj.size == 0:
@@ -864,38 +629,34 @@ def _simulate_compiled(cutter, blades, tips, axes, progress=None, chunk=4096):
     p = tips.shape[0]
     if p == 0 or pts.shape[0] == 0:
         return height, 0
-    tp, perm, lo, hi, centre, radius, first_leaf = kn.build_tree(pts, kn.LEAF)
-    tn = np.ascontiguousarray(blades.normals[perm])
-    th = height[perm]
-    nbar, sigma = kn.leaf_normals(tn, lo, hi, first_leaf)
-    leaf_top = np.full(nbar.shape[0], blades.above - _HEIGHT_TOL)
+    tree = kn.kd_tree(pts)
+    state = blade_state(tree, blades)
+    cut = cutter.record()
     n_exact = 0
     for c0 in range(0, p, chunk):
         c1 = min(c0 + chunk, p)
         order = c0 + _coarse_to_fine(c1 - c0, _ORDER_LEVELS)
-        n_exact += kn.cut(
-            tips[order],
-            axes[order],
-            tp,
-            tn,
-            th,
-            lo,
-            hi,
-            centre,
-            radius,
-            first_leaf,
-            nbar,
-            sigma,
-            leaf_top,
-            float(blades.below),
-            float(blades.above),
-            float(cutter.radius),
-            float(cutter.corner_radius),
-            float(cutter.torus_radius),
-            float(cutter.length),
-            _HEIGHT_TOL,
-        )
+        n_exact += kn.cut(tips[order], axes[order], tree, state, cut)
         if progress is not None:
             progress(c1, p)
-    height[perm] = th
+    height[tree.perm] = state.height
     return height, int(n_exact)
+
+
+def blade_state(tree, blades: BladeGrid):
+    """The compiled kernel's `_kernels.Blades` for ``blades`` over their `_kernels.KdTree`:
+    uncut (heights ``above``), in the tree's order."""
+    from sculptcam.cutsim import _kernels as kn
+
+    normals = np.ascontiguousarray(blades.normals[tree.perm])
+    nbar, sigma = kn.leaf_normals(normals, tree.lo, tree.hi, tree.first_leaf)
+    return kn.Blades(
+        normals,
+        np.full(normals.shape[0], float(blades.above)),
+        nbar,
+        sigma,
+        np.full(nbar.shape[0], blades.above - _HEIGHT_TOL),
+        float(blades.below),
+        float(blades.above),
+        _HEIGHT_TOL,
+    )

@@ -1,14 +1,14 @@
 """Holder (and shank) collisions with the part and obstacles, over every pose and move.
 
 The holder is a stack of coaxial cylinders from height L upward along the tool
-axis (DESIGN.md §3). It must never touch anything: the part surface or any
-obstacle. Surfaces are represented by dense point samples (the part's own
-surface samples, :func:`mesh_surface_points` for obstacle meshes); a sample
-inside a holder cylinder is a collision. A holder that ends up buried in an
-obstacle without any surface sample inside it must have crossed the
-obstacle's surface on the way in, and :func:`segment_collisions` over every
-move of the program (links and rapids included) finds that crossing, provided
-the program starts clear.
+axis (`docs/conventions.md`, "The cutter"). It must never touch anything: the
+part surface or any obstacle. Surfaces are represented by dense point samples
+(the part's own surface samples, :func:`mesh_surface_points` for obstacle
+meshes); a sample inside a holder cylinder is a collision. A holder that ends
+up buried in an obstacle without any surface sample inside it must have
+crossed the obstacle's surface on the way in, and :func:`segment_collisions`
+over every move of the program (links and rapids included) finds that
+crossing, provided the program starts clear.
 
 Clearance ``c`` grows every cylinder by ``c`` radially and axially, a
 conservative stand-in for the true c-offset (its edges are sharp instead of
@@ -19,23 +19,40 @@ nearest boundary face of the stack measured perpendicular to that face — the
 side wall of its segment, or a bottom, top or step face where that face is
 exposed (a step face between segments of radii a < b is exposed for a < ρ ≤ b).
 
-Two kernels give the same records: ``compiled`` (default) walks a kd-tree of
+Two kernels give the same records: ``compiled`` (default) walks a k-d tree of
 the points per pose (`sculptcam.cutsim._kernels.holder_hits`: nodes outside
 every piece skipped, nodes inside one piece counted whole), so a holder
 buried in an obstacle costs about its boundary, not the thousands of points
 inside it; ``numpy`` (`_hits_numpy`) tests every point near the stack and is
 the reference the tests compare to.
+
+Why a collision engine of its own: sculptcam has three, on purpose. The
+A-map's global-collision test (`amap.collision`) decides which postures are
+feasible before any path exists: it works on posture cones, closed-form λ
+intervals per (θ, λ) cell of the A-map, with clusters culled against grown
+cylinders. The post-processor's link sweeps (`postproc`) are the link
+planner's own test: the tool as a ρ-column swept through the machine's
+rotary moves at a chosen height. This module checks the program as written:
+the poses the controller moves through, sampled along every move, with an
+engine independent of the planner's (only the cutter's profile,
+`geometry._profile`, is common), so that a bug in one is caught by the
+other. Merged, the verification would agree with the planner by
+construction.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from sculptcam.cutsim.simulate import _axis_angles, subdivide
 from sculptcam.geometry.cutter import Cutter
+
+if TYPE_CHECKING:
+    from sculptcam.cutsim._kernels import KdTree
 
 SHANK = -1
 """``segment`` value of a hit on the tool body (the ``shank_from`` option)."""
@@ -123,20 +140,14 @@ def _deepest(group_a, group_b, depth, pt, count):
 
 @dataclass(frozen=True)
 class PointTree:
-    """Points in the compiled kernel's kd-tree (`sculptcam.cutsim._kernels.build_tree`).
+    """Points in the compiled kernel's k-d tree (`sculptcam.cutsim._kernels.KdTree`).
 
     Build once with :func:`point_tree` and pass as ``tree`` to reuse it
     between calls on the same points.
     """
 
     points: np.ndarray
-    ordered: np.ndarray
-    perm: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    centre: np.ndarray
-    radius: np.ndarray
-    first_leaf: int
+    kd: KdTree
 
 
 def point_tree(points) -> PointTree:
@@ -144,8 +155,7 @@ def point_tree(points) -> PointTree:
     from sculptcam.cutsim import _kernels as kn
 
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
-    ordered, perm, lo, hi, centre, radius, first = kn.build_tree(points, kn.LEAF)
-    return PointTree(points, ordered, perm, lo, hi, centre, radius, int(first))
+    return PointTree(points, kn.kd_tree(points))
 
 
 def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk=1 << 16):
@@ -182,33 +192,24 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk
     s_lo = (shank_from if shank_from > 0.0 else -clearance) if shank else 0.0
     r = float(cutter.corner_radius)
     # plain Python scalars: numpy ones would compile another specialisation
-    flat = bool(shank and shank_from <= 0.0 and r == 0.0)
-    args = (
-        tree.ordered,
-        tree.perm,
-        tree.lo,
-        tree.hi,
-        tree.centre,
-        tree.radius,
-        int(tree.first_leaf),
+    stack = kn.Stack(
         np.ascontiguousarray(rad, dtype=float),
         np.ascontiguousarray(z0, dtype=float),
         np.ascontiguousarray(z1, dtype=float),
-        shank,
+        bool(shank),
         float(cutter.radius + clearance),
         float(s_lo),
         float(cutter.length),
-        r,
-        float(cutter.torus_radius),
+        cutter.record(),
         float(clearance),
-        flat,
+        bool(shank and shank_from <= 0.0 and r == 0.0),
     )
     tips = np.ascontiguousarray(tips)
     axes = np.ascontiguousarray(axes)
     # chunks of poses bound the kernel's output buffers (one row per pose and piece)
     parts = []
     for c0 in range(0, tips.shape[0], chunk):
-        g = kn.holder_hits(tips[c0 : c0 + chunk], axes[c0 : c0 + chunk], *args)
+        g = kn.holder_hits(tips[c0 : c0 + chunk], axes[c0 : c0 + chunk], tree.kd, stack)
         parts.append((g[0] + c0, *g[1:]))
     pose, seg, pt, depth, count = (np.concatenate(x) for x in zip(*parts, strict=True))
     if index is not None:
