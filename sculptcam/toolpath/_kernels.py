@@ -4,7 +4,8 @@ Why: `stripwidth.widths` traces the cutter's outline at 97 angles and bisects
 24 times per side; numpy does each of those steps as ~20 small array calls, and
 the planners call it ~3 000 times on a chair-seat plan with a few dozen points
 each (10–15 s of call overhead). Here each point is traced in one loop
-(`crossings`). Likewise the A-map cell test `posture._feasible_one`, ~46 000
+(`crossings`; the cutter's outline is `geometry._profile.support`, the support
+point every kernel shares). Likewise the A-map cell test `posture._feasible_one`, ~46 000
 calls of ~40 small array operations each, after its angles (`feasible_cells`).
 What stays in numpy: ``arccos`` and ``arctan2``, whose float64 ufuncs here are
 SIMD implementations that differ from libm's in the last bit.
@@ -14,8 +15,8 @@ numpy's order of operations, including its sums over three components, which
 numpy's reduction over a short last axis adds left to right, ``(a0 + a1) + a2``;
 ``math.cos``/``math.sin`` are the libm functions numpy's float64 ufuncs call;
 numba does not contract ``a * b + c`` into a fused multiply-add without
-``fastmath``. tests/test_paths_speed.py compares each
-kernel with the numpy code it replaces, bit for bit.
+``fastmath``. tests/test_paths_speed.py compares each kernel with the numpy
+code it replaces, bit for bit.
 """
 
 from __future__ import annotations
@@ -25,11 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True, inline="always")
-def _sum3(a0, a1, a2):
-    # numpy's add.reduce over a short last axis: element by element, left to right
-    return (a0 + a1) + a2
+from sculptcam.geometry._profile import sum3, support
+from sculptcam.geometry.cutter import CutterRecord
 
 
 @njit(cache=True)
@@ -41,41 +39,16 @@ def _height_minus(x, y, kappa, scallop):
 
 
 @njit(cache=True)
-def _outline_xy(c, s, xh, yh, tip, ax, r, R, Rp, L):
+def _outline_xy(c, s, xh, yh, tip, ax, cut):
     """Section coordinates (x, y) of the support point of one cutter (tip, axis ``ax``)
-    in direction ``c · xh + s · yh`` (`stripwidth._outline`, then the two projections)."""
+    in direction ``c · xh + s · yh`` (`stripwidth._outline`, then the two projections);
+    the support point is `geometry._profile.support`'s."""
     w0 = c * xh[0] + s * yh[0]
     w1 = c * xh[1] + s * yh[1]
     w2 = c * xh[2] + s * yh[2]
-    v0, v1, v2 = ax[0], ax[1], ax[2]
-    wv = _sum3(w0 * v0, w1 * v1, w2 * v2)
-    p0 = w0 - wv * v0
-    p1 = w1 - wv * v1
-    p2 = w2 - wv * v2
-    nperp = math.sqrt(_sum3(p0 * p0, p1 * p1, p2 * p2))
-    if nperp > 1e-12:
-        u0, u1, u2 = p0 / nperp, p1 / nperp, p2 / nperp
-    else:
-        u0, u1, u2 = 0.0, 0.0, 0.0
-    lc0 = tip[0] + r * v0
-    lc1 = tip[1] + r * v1
-    lc2 = tip[2] + r * v2
-    low_h = _sum3(lc0 * w0, lc1 * w1, lc2 * w2) + Rp * nperp + r
-    t = r if wv < 0 else L
-    cc0 = tip[0] + t * v0
-    cc1 = tip[1] + t * v1
-    cc2 = tip[2] + t * v2
-    cyl_h = _sum3(cc0 * w0, cc1 * w1, cc2 * w2) + R * nperp
-    if cyl_h > low_h + 1e-12:
-        q0 = cc0 + R * u0
-        q1 = cc1 + R * u1
-        q2 = cc2 + R * u2
-    else:
-        q0 = lc0 + Rp * u0 + r * w0
-        q1 = lc1 + Rp * u1 + r * w1
-        q2 = lc2 + Rp * u2 + r * w2
-    x = _sum3(q0 * xh[0], q1 * xh[1], q2 * xh[2])
-    y = _sum3(q0 * yh[0], q1 * yh[1], q2 * yh[2])
+    q0, q1, q2 = support(w0, w1, w2, tip, ax, cut)
+    x = sum3(q0 * xh[0], q1 * xh[1], q2 * xh[2])
+    y = sum3(q0 * yh[0], q1 * yh[1], q2 * yh[2])
     return x, y
 
 
@@ -84,13 +57,14 @@ def crossings(xh, yh, tip, axes, kappa, psi, cos_psi, sin_psi, scallop, r, R, L,
     """Where each cutter's outline, traced over the angles ``psi`` (K,) from the contact,
     first rises more than ``scallop`` above the osculating circle (`stripwidth.widths`:
     the first coarse angle above, ``bisect`` halvings of its bracket, then the linear
-    interpolation of the heights at the bracket's ends).
+    interpolation of the heights at the bracket's ends). The cutter: corner radius
+    ``r``, radius ``R``, length ``L`` (mm).
 
     Returns (xq, yq) : (N,) float each, the crossing in section coordinates.
     """
     n = xh.shape[0]
     k = psi.size
-    Rp = R - r
+    cut = CutterRecord(R, r, R - r, L, np.empty((0, 3)))
     xq = np.empty(n)
     yq = np.empty(n)
     for i in range(n):
@@ -100,28 +74,26 @@ def crossings(xh, yh, tip, axes, kappa, psi, cos_psi, sin_psi, scallop, r, R, L,
         first = k - 1
         found = False
         for j in range(k):
-            x, y = _outline_xy(cos_psi[j], sin_psi[j], xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+            x, y = _outline_xy(cos_psi[j], sin_psi[j], xh[i], yh[i], tip[i], axes[i], cut)
             if _height_minus(x, y, kb, scallop) > 0:
                 first = j
                 found = True
                 break
         if first < 1:
             first = 1
-            x, y = _outline_xy(cos_psi[1], sin_psi[1], xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+            x, y = _outline_xy(cos_psi[1], sin_psi[1], xh[i], yh[i], tip[i], axes[i], cut)
             found = _height_minus(x, y, kb, scallop) > 0
         lo = psi[first - 1]
         hi = psi[first]
         for _ in range(bisect):
             mid = 0.5 * (lo + hi)
-            x, y = _outline_xy(
-                math.cos(mid), math.sin(mid), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L
-            )
+            x, y = _outline_xy(math.cos(mid), math.sin(mid), xh[i], yh[i], tip[i], axes[i], cut)
             if _height_minus(x, y, kb, scallop) > 0:
                 hi = mid
             else:
                 lo = mid
-        xl, yl = _outline_xy(math.cos(lo), math.sin(lo), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
-        xu, yu = _outline_xy(math.cos(hi), math.sin(hi), xh[i], yh[i], tip[i], axes[i], r, R, Rp, L)
+        xl, yl = _outline_xy(math.cos(lo), math.sin(lo), xh[i], yh[i], tip[i], axes[i], cut)
+        xu, yu = _outline_xy(math.cos(hi), math.sin(hi), xh[i], yh[i], tip[i], axes[i], cut)
         dl = _height_minus(xl, yl, kb, scallop)
         du = _height_minus(xu, yu, kb, scallop)
         span = du - dl
