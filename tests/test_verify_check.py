@@ -82,14 +82,15 @@ def test_move_reach_bounds_every_tool_point_between_sub_steps(name):
     assert bound[1:].max() > 0
 
 
-def test_unknown_start_is_counted_not_interpolated():
+def test_the_start_is_every_axis_at_zero_and_the_move_into_block_0_is_not_interpolated():
     moves = moves_of("c_wrap.ngc")
-    k = check.known_blocks(moves)
-    assert not k[0]  # "G0 Z…" before X, Y, A, C are known
+    assert check.known_blocks(moves).all()
+    # "G0 Z…" names Z only: X, Y, A and C are the start position's 0
+    assert moves.words[0].tolist() == [0.0, 0.0, moves.words[0, 2], 0.0, 0.0]
     poses = check.interpolate(MACHINE, moves, np.ones(moves.kind.size, dtype=int))
-    assert poses.count == int(k.sum())
+    assert poses.count == moves.kind.size and poses.chains.tolist() == [0, poses.count]
     report = check.machine_check(MACHINE, moves, poses)
-    assert report["unknown_moves"] == int(np.count_nonzero(~check.known_moves(moves)[1:]))
+    assert report["unknown_moves"] == 0
 
 
 def test_machining_time_agrees_with_the_post_estimate():
@@ -110,8 +111,18 @@ def test_machining_time_agrees_with_the_post_estimate():
     moves = read_program(res.program, MACHINE)
     poses = check.interpolate(MACHINE, moves, np.ones(moves.kind.size, dtype=int))
     report = check.machine_check(MACHINE, moves, poses)
+    # the post's estimate starts once its safe start has named every axis ("G0 Z…",
+    # "G0 A… C…", "G0 X… Y…"): the moves before, from the start position's 0, are not in it
+    lines = res.program.splitlines()
+    named, k = set(), 0
+    while len(named) < 5:
+        named |= {a for a in "XYZAC" if a in lines[moves.line[k] - 1]}
+        k += 1
+    xyz = np.linalg.norm(np.diff(moves.joints[:, :3], axis=0), axis=1)
+    start = check.block_times(MACHINE, moves, np.r_[0.0, xyz])[:k].sum()
+    assert start > 0
     # the post rounds to 1e-4 min; its cut time leaves out the plunges (G1, counted here)
-    assert report["machining_time_min"] == pytest.approx(res.summary["time_min"], abs=1e-4)
+    assert report["machining_time_min"] - start == pytest.approx(res.summary["time_min"], abs=1e-4)
     assert report["cutting_time_min"] >= res.summary["cut_time_min"] - 1e-4
     assert report["machining_time_min"] > report["cutting_time_min"] > 0
     assert report["a_range_deg"] == pytest.approx(res.summary["a_range"], abs=1e-4)
