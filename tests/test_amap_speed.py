@@ -6,13 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from sculptcam.amap import _kernel as kernel  # numba is a dependency: no skip
+from sculptcam.amap import _kcells, _knear, _kprofile, _kturn  # numba is a dependency: no skip
 from sculptcam.amap.collision import Rect, cell_ranges, rect_intervals
 from sculptcam.amap.limits import ml_mask
-from sculptcam.geometry.cutter import axis_from_posture
+from sculptcam.geometry._profile import cutter_sd, tool_sd
+from sculptcam.geometry.cutter import Cutter, axis_from_posture
 
 R, RF, L = 6.0, 0.5, 35.0
 RP = R - RF
+CUT = Cutter(R, RF, L).record()
 
 
 def _numpy_tilt_range(frames, lam, theta, tilt_range_deg):
@@ -65,7 +67,7 @@ def test_arc_box_holds_the_whole_arc_and_no_more():
         lam = np.linspace(l0, l1, 4001)
         x = a * np.cos(lam) - c * np.sin(lam)
         y = a * np.sin(lam) + c * np.cos(lam)
-        box = kernel._arc_box(a, c, np.cos(l0), np.sin(l0), np.cos(l1), np.sin(l1))
+        box = _kturn.arc_box(a, c, np.cos(l0), np.sin(l0), np.cos(l1), np.sin(l1))
         xlo, xhi, ylo, yhi = box
         assert xlo <= x.min() and xhi >= x.max() and ylo <= y.min() and yhi >= y.max()
         # Tight: within the chord sagitta of the samples (plus the padding).
@@ -75,8 +77,8 @@ def test_arc_box_holds_the_whole_arc_and_no_more():
 
 
 def test_run_test_passes_wherever_one_bin_of_the_run_would():
-    # `_arcs_may_hit` over a range of a (a run of θ bins) must be true whenever
-    # `_arc_may_hit` is for some a in the range, any b, any envelope inside.
+    # `arcs_may_hit` over a range of a (a run of θ bins) must be true whenever
+    # `arc_may_hit` is for some a in the range, any b, any envelope inside.
     rng = np.random.default_rng(12)
     rects = np.array([[R, 0.0, L - RF], [11.0, L - RF, 348.0]])
     lam = np.radians(np.arange(91.0))
@@ -90,7 +92,7 @@ def test_run_test_passes_wherever_one_bin_of_the_run_would():
         first = int(rng.integers(0, 2))
         E0 = int(rng.integers(1, 91))
         E1 = int(rng.integers(E0, 91))
-        run = kernel._arcs_may_hit(
+        run = _kturn.arcs_may_hit(
             a0, a1, c, grow, first, rects, RP, cosl[E0], sinl[E0], cosl[E1], sinl[E1]
         )
         rejected += not run
@@ -98,7 +100,7 @@ def test_run_test_passes_wherever_one_bin_of_the_run_would():
             b = rng.uniform(-17, 17) * rng.choice([0.01, 1.0])
             e0 = int(rng.integers(E0, E1 + 1))
             e1 = int(rng.integers(e0, E1 + 1))
-            one = kernel._arc_may_hit(
+            one = _kturn.arc_may_hit(
                 a, c, b, grow, first, rects, RP, cosl[e0], sinl[e0], cosl[e1], sinl[e1]
             )
             met += one
@@ -116,7 +118,7 @@ def test_theta_window_covers_every_bin_with_a_small_lateral_offset():
     for _ in range(2000):
         x, y = rng.uniform(-300, 300, 2) * rng.choice([0.02, 0.2, 1.0])
         W = rng.uniform(0.5, 25.0)
-        count = kernel._bins(x, y, W, k, True, segs)
+        count = _kcells.bins(x, y, W, k, True, segs)
         got = np.zeros(k, bool)
         for u in range(count):
             assert 0 <= segs[u, 0] <= segs[u, 1] < k
@@ -129,7 +131,7 @@ def test_theta_window_covers_every_bin_with_a_small_lateral_offset():
         if math.hypot(x, y) > 4 * W:
             assert not got.all()
     assert partial > 500
-    assert kernel._bins(100.0, 0.0, 1.0, k, False, segs) == 1 and tuple(segs[0]) == (0, k - 1)
+    assert _kcells.bins(100.0, 0.0, 1.0, k, False, segs) == 1 and tuple(segs[0]) == (0, k - 1)
 
 
 @pytest.mark.parametrize("shrink", [1e-3, -0.35])
@@ -142,9 +144,9 @@ def test_corner_band_reject_never_skips_a_point_the_exact_distance_cuts(shrink):
         dr = rng.uniform(-R - 1, R + 1)
         qb = rng.uniform(-R - 1, R + 1)
         cp = rng.uniform(-RF - 1, RF + 1)
-        if kernel._corner_miss(dr, qb, cp, RP, rr2):
+        if _kprofile.corner_miss(dr, qb, cp, RP, rr2):
             skipped += 1
-            assert kernel._cutter_sd(math.hypot(dr, qb), cp + RF, R, RF, L) >= -shrink
+            assert cutter_sd(math.hypot(dr, qb), cp + RF, CUT) >= -shrink
     assert skipped > 1000
     # Points right at the boundary of the reject, both sides.
     for ang in np.linspace(-np.pi, -0.01, 50):
@@ -152,8 +154,8 @@ def test_corner_band_reject_never_skips_a_point_the_exact_distance_cuts(shrink):
             dx, cp = (rr + eps) * np.cos(ang), (rr + eps) * np.sin(ang)
             if dx <= 0:
                 continue
-            hit = kernel._cutter_sd(RP + dx, cp + RF, R, RF, L) < -shrink
-            assert not (kernel._corner_miss(RP + dx, 0.0, cp, RP, rr2) and hit)
+            hit = cutter_sd(RP + dx, cp + RF, CUT) < -shrink
+            assert not (_kprofile.corner_miss(RP + dx, 0.0, cp, RP, rr2) and hit)
 
 
 def test_rect_cells_shortcuts_keep_the_numpy_closed_form_cells():
@@ -174,7 +176,7 @@ def test_rect_cells_shortcuts_keep_the_numpy_closed_form_cells():
         i0, i1 = cell_ranges(lo, hi, step, n)
         for q in range(s.size):
             ref = {i for u in range(4) for i in range(i0[q, u], i1[q, u] + 1)}
-            m = kernel._rect_cells(
+            m = _kturn.rect_cells(
                 s[q], phi[q], b[q], grow[q], rect.radius, rect.c0, rect.c1, RP, lam_hi, step, n,
                 out, 0,
             )  # fmt: skip
@@ -186,30 +188,27 @@ def test_rect_cells_shortcuts_keep_the_numpy_closed_form_cells():
 
 
 def _near_stage(scene, P, F, boxed):
-    """`_kernel._near_stage` alone at (P, F), every cell open: settled, rg, gc, who, stats."""
-    from sculptcam.amap.collision import _kernel_inputs, near_radius
+    """`_knear.near_stage` alone at (P, F), every cell open: settled, rg, gc, who, stats."""
+    from sculptcam.amap._records import Cells, Work
+    from sculptcam.amap.collision import clusters_in_reach, kernel_record
 
-    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
-    ct, st = np.cos(scene.theta), np.sin(scene.theta)
-    args = _kernel_inputs(scene, np.asarray(P, float), np.asarray(F, float), r_near, ct, st)
-    P, F, ct, st, lam, R_, r, L_, rects = args[:9]
-    near = args[12:21]
-    k, n = ct.size, lam.size
-    settled = np.zeros((k, n), bool)
-    rg, gc = np.zeros((k, n), bool), np.zeros((k, n), bool)
-    who = np.full((k, n), -1, np.int64)
-    stats = np.zeros(8, np.int64)
-    kernel._near_stage(
-        P, F, ct, st, lam, np.cos(lam), np.sin(lam), R_, r, L_, r_near, True, *near,
-        settled, rg, gc, who, stats, np.empty(k, np.int64), np.empty(k, np.int64),
-        np.empty((8 * (rects.shape[0] + 1), 2), np.int64), np.empty((4, 2), np.int64),
-        np.empty(n, np.int64), boxed,
-    )  # fmt: skip
-    return settled, rg, gc, who, stats
+    kr = kernel_record(scene)
+    P, F = np.asarray(P, float), np.asarray(F, float)
+    near1, _ = clusters_in_reach(kr, P, F)
+    k, n = scene.theta.size, scene.lam.size
+    cells = Cells(np.zeros((k, n), bool), np.zeros((k, n), bool), np.zeros((k, n), bool),
+                  np.full((k, n), -1, np.int64))  # fmt: skip
+    work = Work(np.empty(k, np.int64), np.empty(k, np.int64),
+                np.empty((8 * (kr.rects.shape[0] + 1), 2), np.int64), np.empty((4, 2), np.int64),
+                np.empty(n, np.int64), np.empty(n, np.int64))  # fmt: skip
+    before = kr.stats.copy()
+    lam = scene.lam
+    _knear.near_stage(kr, P, F, np.cos(lam), np.sin(lam), True, near1, cells, work, boxed)
+    return (*cells, kr.stats - before)
 
 
 def test_turned_range_holds_the_turned_point_and_is_tight():
-    """`_kernel._turned_range` (the near stage's halving bound) against dense λ samples."""
+    """`_kturn.turned_range` (the near stage's halving bound) against dense λ samples."""
     rng = np.random.default_rng(12)
     for _ in range(2000):
         a, c = rng.normal(0.0, 6.0, 2)
@@ -219,7 +218,7 @@ def test_turned_range_holds_the_turned_point_and_is_tight():
         lam = np.linspace(l0, l1, 4001)
         cp = a * np.sin(lam) + c * np.cos(lam)
         ap = a * np.cos(lam) - c * np.sin(lam)
-        cp_lo, cp_hi, ap_lo, ap_hi = kernel._turned_range(
+        cp_lo, cp_hi, ap_lo, ap_hi = _kturn.turned_range(
             a, c, s, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1)
         )
         pad = 1e-12 * s + 1e-12
@@ -233,12 +232,12 @@ def test_turned_range_holds_the_turned_point_and_is_tight():
 
 @pytest.mark.parametrize("shrink", [1e-3, -0.35])
 def test_corner_band_run_only_where_no_cell_of_the_run_is_cut(shrink):
-    """`_kernel._corner_band_run` (a near member's run skipped whole) against dense λ samples.
+    """`_kprofile.corner_band_run` (a near member's run skipped whole) against dense λ samples.
 
     Members near the tube centre (inside and outside the tube), ahead of it
     and behind the axis, turned over random runs: where it says the run is in
     the corner band, the exact distance cuts the member at no sampled λ and
-    `_corner_miss` holds at each.
+    `corner_miss` holds at each.
     """
     rng = np.random.default_rng(21)
     rr = RF - shrink + 1e-9
@@ -263,28 +262,28 @@ def test_corner_band_run_only_where_no_cell_of_the_run_is_cut(shrink):
         if qa < -RP and rng.random() < 0.5:
             l0, l1 = 0.0, rng.uniform(0.0, 0.02)  # the heel is behind the axis at low tilts
         qs = math.hypot(qa, qc)
-        cp_lo, cp_hi, ap_lo, ap_hi = kernel._turned_range(
+        cp_lo, cp_hi, ap_lo, ap_hi = _kturn.turned_range(
             qa, qc, qs, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1)
         )
         gq = 1e-9 + 1e-12 * qs
         far = qs * qs > rr2 + 1e-9
-        if not kernel._corner_band_run(ap_lo - gq, ap_hi + gq, cp_hi + gq, far, rr2, RP):
+        if not _kprofile.corner_band_run(ap_lo - gq, ap_hi + gq, cp_hi + gq, far, rr2, RP):
             continue
         said["ahead" if ap_lo > 0.0 else "behind"] += 1
         for lam in np.linspace(l0, l1, 200):
             ap = qa * math.cos(lam) - qc * math.sin(lam)
             cp = qa * math.sin(lam) + qc * math.cos(lam)
-            assert kernel._cutter_sd(math.hypot(ap + RP, qb), cp + RF, R, RF, L) >= -shrink
-            assert kernel._corner_miss(ap + RP, qb, cp, RP, rr2)
+            assert cutter_sd(math.hypot(ap + RP, qb), cp + RF, CUT) >= -shrink
+            assert _kprofile.corner_miss(ap + RP, qb, cp, RP, rr2)
     assert said["ahead"] > 300 and said["behind"] > 50
 
 
 def test_reach_radius_drops_only_cylinders_with_no_cell():
-    """`_kernel._reach_radius` (pass 1's θ bins): the bins it leaves out have no closed-form cell.
+    """`_kturn.reach_radius` (pass 1's θ bins): the bins it leaves out have no closed-form cell.
 
     Balls around the tube centre, some reaching the holder's start only by
     their radius and growth: wherever |b| is beyond the radius it gives,
-    `_rect_cells` finds no cell in any cylinder from ``first`` on.
+    `rect_cells` finds no cell in any cylinder from ``first`` on.
     """
     rng = np.random.default_rng(22)
     rects = np.array([[R, 0.0, L - RF], [12.0, L - RF, 350.0]])
@@ -300,7 +299,7 @@ def test_reach_radius_drops_only_cylinders_with_no_cell():
         x, y, c = d * u / np.linalg.norm(u)
         grow = rng.uniform(-0.2, 6.0)
         first = int(rng.integers(0, 2))
-        rho = kernel._reach_radius(x, y, c, grow, first, rects)
+        rho = _kturn.reach_radius(x, y, c, grow, first, rects)
         narrow += 0.0 < rho < 12.0
         for th in theta:
             b = -x * math.sin(th) + y * math.cos(th)
@@ -309,7 +308,7 @@ def test_reach_radius_drops_only_cylinders_with_no_cell():
             a = x * math.cos(th) + y * math.sin(th)
             s, phi = math.hypot(a, c), math.atan2(c, a)
             for t in range(first, 2):
-                m = kernel._rect_cells(
+                m = _kturn.rect_cells(
                     s, phi, b, grow, rects[t, 0], rects[t, 1], rects[t, 2], RP, lam_hi, step, n,
                     out, 0,
                 )  # fmt: skip
@@ -319,7 +318,7 @@ def test_reach_radius_drops_only_cylinders_with_no_cell():
 
 
 def test_sine_below_only_when_the_whole_range_is_below():
-    """`_kernel._sine_below` (the near stage's envelope checks) against dense λ samples."""
+    """`_kturn.sine_below` (the near stage's envelope checks) against dense λ samples."""
     rng = np.random.default_rng(13)
     said = 0
     for _ in range(3000):
@@ -329,7 +328,7 @@ def test_sine_below_only_when_the_whole_range_is_below():
         l1 = min(l0 + rng.random() * 1.6, 0.5 * math.pi)
         lam = np.linspace(l0, l1, 2001)
         f = A * np.sin(lam) + B * np.cos(lam)
-        below = kernel._sine_below(A, B, C, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1))
+        below = _kturn.sine_below(A, B, C, math.cos(l0), math.sin(l0), math.cos(l1), math.sin(l1))
         if below:
             said += 1
             assert f.max() < C
@@ -340,7 +339,7 @@ def test_sine_below_only_when_the_whole_range_is_below():
 
 
 def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
-    """`_kernel._collect` (sorts the ranges, sweeps without branches) against sets.
+    """`_kcells.collect` (sorts the ranges, sweeps without branches) against sets.
 
     Ranges as the closed forms give them (up to 12, unsorted, overlapping,
     some outside the envelope, some empty) and the sorted disjoint runs pass 2
@@ -368,7 +367,7 @@ def test_collect_gives_the_unsettled_cells_of_the_ranges_sorted_once():
         r0 = int(rng.integers(0, 3))
         buf[r0 : r0 + m] = ranges
         cells = np.full(n, -1, np.int64)
-        count = kernel._collect(buf, r0, m, settled, j, e0, e1, cells)
+        count = _kcells.collect(buf, r0, m, settled, j, e0, e1, cells)
         want = sorted(
             {i for a, b in ranges for i in range(max(a, e0), min(b, e1) + 1) if not settled[j, i]}
         )
@@ -415,7 +414,7 @@ def test_member_box_drops_only_cells_no_member_reaches(scene_kind):
 
 def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
     # Thin patches (a surface's clusters) and fat blobs (a mesh corner): wherever
-    # `_inside` finds one of the cluster's points in a grown cylinder, the disc
+    # `inside` finds one of the cluster's points in a grown cylinder, the disc
     # bound keeps the cell; and for thin patches it drops cells the ball keeps.
     from sculptcam.amap.collision import disc_bounds
 
@@ -441,7 +440,7 @@ def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
         a, b, c = ctr[0], ctr[1], ctr[2] - RF
         cells = np.arange(1, 91, dtype=np.int64)
         keep = cells.copy()
-        count = kernel._disc_cells(
+        count = _kturn.disc_cells(
             keep, keep.size, a, b, c, *normal[0], radius[0], half[0], grow, first, rects, RP,
             cosl, sinl,
         )  # fmt: skip
@@ -449,8 +448,8 @@ def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
         for i in cells:
             inside = False
             for p in pts:
-                if kernel._half_widths(rects, grow, p[1], first, hw):
-                    inside |= kernel._inside(p[0], p[2] - RF, grow, cosl[i], sinl[i], rects, hw, RP)
+                if _kturn.half_widths(rects, grow, p[1], first, hw):
+                    inside |= _kturn.inside(p[0], p[2] - RF, grow, cosl[i], sinl[i], rects, hw, RP)
             entered += inside
             assert kept or not inside
             assert i in kept or not inside
@@ -470,16 +469,17 @@ def test_disc_keeps_every_cell_a_point_of_the_disc_enters():
 
 
 def test_upright_bound_never_exceeds_the_tools_signed_distance():
-    # `_upright_far` lets the λ = 0 test skip `_tool_sd`: it must be a lower bound,
+    # `upright_far` lets the λ = 0 test skip `tool_sd`: it must be a lower bound,
     # inside the tool and out, and skip most far points.
     rng = np.random.default_rng(8)
     holders = np.array([[11.0, L, 348.0], [8.0, 348.0, 400.0]])
+    cut = Cutter(R, RF, L).record(holders)
     skipped = 0
     for _ in range(20000):
         rho = rng.uniform(0, 60) * rng.choice([0.1, 1.0])
         h = rng.uniform(-20, 420) * rng.choice([0.05, 1.0])
-        low = kernel._upright_far(rho, h, R, holders)
-        sd = kernel._tool_sd(rho, h, R, RF, L, holders)
+        low = _kprofile.upright_far(rho, h, cut)
+        sd = tool_sd(rho, h, cut)
         assert low <= sd + 1e-12
         skipped += low >= 1.0
     assert skipped > 5000

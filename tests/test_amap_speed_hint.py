@@ -7,7 +7,7 @@ points, an obstacle ball above or on the surface, with and without the
 refined near grid) and on chair-seat points under the arch and in front.
 With the hint, a cell inside a blocked run may be labelled GC where the
 plain kernel says RG (only the labels that reach the output are
-recomputed: `_kernel._relabel`). The carried hint (`collision.carry_hint`)
+recomputed: `_knear.relabel`). The carried hint (`collision.carry_hint`)
 is checked against a KD-tree nearest-point twin.
 """
 
@@ -241,8 +241,8 @@ def test_carried_hint_on_a_plane_is_the_nearest_grid_point(du, dv):
 
 
 def test_compiled_late_cells_equal_the_numpy_ones():
-    """`_kernel.late_cells` against `amap._late_cells` on seeded random reasons."""
-    from sculptcam.amap._kernel import late_cells
+    """`_khint.late_cells` against `amap._late_cells` on seeded random reasons."""
+    from sculptcam.amap._khint import late_cells
     from sculptcam.amap.amap import _late_cells
 
     rng = np.random.default_rng(5)
@@ -254,8 +254,8 @@ def test_compiled_late_cells_equal_the_numpy_ones():
 
 
 def test_clusters_in_reach_equal_the_kd_queries():
-    """`_kernel.within` / `within2` against cKDTree ball queries (sorted, seeded random clouds)."""
-    from sculptcam.amap._kernel import within, within2
+    """`_kcells.within` / `within2` against cKDTree ball queries (sorted, seeded random clouds)."""
+    from sculptcam.amap._kcells import within, within2
     from sculptcam.amap.collision import build_cloud
 
     rng = np.random.default_rng(9)

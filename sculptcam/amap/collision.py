@@ -6,7 +6,8 @@ For λ > 0 the tool of posture (θ, λ) at a contact P is the *upright* tool
 U_θ — axis n, tip at ``P − (R − r_f) m`` — turned by λ about the line
 through the tube centre ``C = P + r_f n`` along ``p = n × m`` (m = the tilt
 direction). Check: the turn keeps C (it is on the line) and takes n to V; the
-tip lands on the CL point of DESIGN.md §3 (tests/test_cutter.py checks it).
+tip lands on the CL point of `docs/conventions.md` (tests/test_cutter.py
+checks it).
 So a point q with coordinates (a, b, c) about C in (m, p, n) is inside the tool
 at λ iff its turn back, ``(a', c') = s (cos(φ + λ), sin(φ + λ))`` with
 ``(a, c) = s (cos φ, sin φ)``, lies in the meridian-plane section of U_θ at b.
@@ -35,13 +36,33 @@ every point.
 ``sd < margin`` for obstacle points (``margin`` covers the gaps between mesh
 samples: a mesh face entering the tool has a sample within ``margin`` of the
 entry, so the test never misses it).
+
+The compiled kernel
+-------------------
+`point_blocked` runs the compiled kernel (`_kernel`, over the stages
+`_kfar`, `_knear`, `_khint`) when numba is there, and the numpy code below
+otherwise; the two give the same cells. The kernels read the scene as one
+record (`kernel_record`: `_records.Kernel`), made the first time it is needed
+and kept, with the kernel's counters and the hint's scratch, in the scene's
+own `KernelState` (``Scene.state``), so two scenes never share them.
+
+Why this is not the verification's collision check
+--------------------------------------------------
+sculptcam has three collision engines and keeps them apart. This one
+decides feasibility before any path exists: it works on posture cones,
+closed-form λ intervals of every point per θ bin over the (θ, λ) cells of
+the A-map, which no per-pose test could afford at 6 552 cells per sample.
+The post-processor's link sweeps (`postproc`) are the ρ-column of the link
+planner: the tool's radius profile swept through the machine's rotary moves.
+`verify.collide` checks the program's own moves, pose by pose, with an
+engine independent of this one on purpose, so that a bug in one is caught
+by the other.
 """
 
 from __future__ import annotations
 
 import functools
-import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -412,9 +433,32 @@ def build_cloud(
 # The per-point kernel
 
 
+class KernelState:
+    """What the compiled kernel keeps for one scene in one process: its record, its counters.
+
+    ``stats`` (8,) int64: the work counters `_kernel.point_kernel` accumulates
+    (`scene_stats`); ``record``: the scene as the kernels take it
+    (`_records.Kernel`, with the carry memo), built the first time a compiled
+    kernel runs (`kernel_record`). A pickled copy starts empty: each worker
+    process builds its own.
+    """
+
+    def __init__(self):
+        self.stats = np.zeros(8, np.int64)
+        self.record = None
+
+    def __reduce__(self):
+        return (KernelState, ())
+
+
 @dataclass(frozen=True)
 class Scene:
-    """What the per-point kernel reads (angles in radians, lengths in mm)."""
+    """What the per-point kernel reads (angles in radians, lengths in mm), and its state.
+
+    ``state`` (`KernelState`, not an argument) belongs to this scene: the
+    compiled kernel's arrays and counters, made when first needed; a scene
+    made anew (`dataclasses.replace`) gets its own.
+    """
 
     cutter: Cutter
     cloud: Cloud
@@ -426,6 +470,9 @@ class Scene:
     theta_deg: np.ndarray | None = None
     lam_deg: np.ndarray | None = None
     near_cloud: Cloud | None = None
+    state: KernelState = field(
+        default_factory=KernelState, init=False, repr=False, compare=False
+    )
 
     @property
     def near(self) -> Cloud:
@@ -484,7 +531,7 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
 
     nc = scene.near
     if scene.compiled and len(cloud.levels) == 2 and len(nc.levels) == 2:
-        _compiled(scene, P, F, r_near, settled, rg, gc, ct, st)
+        _compiled(scene, P, F, settled, rg, gc)
         return rg, gc
     near = np.asarray(nc.tree.query_ball_point(P, r_near), dtype=np.int64)
     near.sort()
@@ -530,12 +577,12 @@ def point_blocked(scene: Scene, P, F, settled=None) -> tuple[np.ndarray, np.ndar
     return rg, gc
 
 
-_STATS: dict = {}
+def scene_stats(scene: Scene) -> np.ndarray:
+    """(8,) int64: the compiled kernel's work counters for this scene in this process.
 
-
-def scene_stats(scene) -> np.ndarray:
-    """Work counters of the compiled kernel for this process (see `_kernel.point_kernel`)."""
-    return _per_cloud(_STATS, scene.cloud, lambda _: np.zeros(8, np.int64))
+    See `_kernel.point_kernel`; they live in the scene's `KernelState`.
+    """
+    return scene.state.stats
 
 
 def box_inside(cutter: Cutter, rho, z, grow):
@@ -575,60 +622,107 @@ def have_compiled() -> bool:
     return True
 
 
-@functools.lru_cache(maxsize=64)
-def _kernel_tool(cutter: Cutter, lam_top: float):
-    """The kernel's tool arrays (rects, holders), reach and lowest height, once per cutter."""
+def _record_level(lv: Level):
+    """A cluster level as the kernels take it (`_records.Level`)."""
+    from sculptcam.amap._records import Level as LevelRecord
+
+    return LevelRecord(
+        lv.centres, lv.radii, lv.rep, lv.shrink, lv.offsets, lv.children, lv.disc_normal,
+        lv.disc_radius, lv.disc_half,
+    )  # fmt: skip
+
+
+def _record_cloud(cloud: Cloud, grid: tuple):
+    """A two-level cloud as the kernels take it (`_records.Cloud`), with its ``grid``."""
+    from sculptcam.amap._records import Cloud as CloudRecord
+
+    top, fine = cloud.levels
+    return CloudRecord(
+        cloud.points, cloud.shrink, cloud.obstacle, _record_level(top), _record_level(fine),
+        *grid,
+    )  # fmt: skip
+
+
+def _grids(scene: Scene):
+    """((grid, grid_at, gu, gv) of the far cloud, of the near cloud, (nfu, nfv)) for the hint.
+
+    Without the sample grid (`make_scene` ``grid_shape``) the hint is not
+    carried and every grid is one node with no point; a near cloud off any
+    grid has no node for any point.
+    """
+    cloud, near = scene.cloud, scene.near
+    if cloud.grid is None:
+        none = (np.full(1, -1, np.int64), np.full(1, -1, np.int64), 1, 1)
+        return none, none, (1, 1)
+    gu, gv = cloud.grid_shape
+    if near.grid is not None:
+        ngrid = (near.grid, near.grid_at, *near.grid_shape)
+    else:
+        ngrid = (np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64), 1, 1)
+    ngu, ngv = ngrid[2], ngrid[3]
+    nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
+    nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
+    return (cloud.grid, cloud.grid_at, gu, gv), ngrid, (int(nfu), int(nfv))
+
+
+def kernel_record(scene: Scene):
+    """The scene as the compiled kernels take it (`_records.Kernel`), made once per process.
+
+    The tool (the cutter with its holder rows joined, `merged_spans`; the
+    flank and holder cylinders, `tool_rects`), the grids, both clouds with
+    their clusters and sample grids, the cluster-query radii (level-0 centres
+    around the tube centre, the near cloud's two levels around P, each with
+    1e-9 mm of rounding room), `_far_rg_free`, and the scene's state (the
+    counters, the carry memo). Kept in ``scene.state``.
+    """
+    state = scene.state
+    if state.record is not None:
+        return state.record
+    from sculptcam.amap._records import Grid, Kernel
+
+    cutter, cloud, near = scene.cutter, scene.cloud, scene.near
+    r_near = near_radius(cutter, max(scene.tol, scene.margin))
     rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
     holders = np.array(merged_spans(cutter), float).reshape(-1, 3)
-    return rects, holders, reach(cutter), lowest_height(cutter, lam_top)
-
-
-def _kernel_scene(scene, r_near, ct, st):
-    """What `_kernel.point_kernel` takes that is the same at every contact.
-
-    Returns (head, radii, near, far, top, fine): the tool and grids (the
-    arguments before ``near1``); the radii of the cluster queries (level-0
-    centres around the tube centre, the near cloud's two levels around P, each
-    with 1e-9 mm of rounding room); the near cloud's points and fine clusters
-    (after ``near1``); the far cloud's points (before ``nodes0``); its level-0
-    clusters (after ``nodes0``); its level-1 clusters and both levels' discs.
-    """
-    cutter, cloud, nc = scene.cutter, scene.cloud, scene.near
-    rects, holders, tool_reach, h_low = _kernel_tool(cutter, scene.lam_hi)
-    l0, l1 = cloud.levels
-    n0, n1 = nc.levels
-    head = (
-        ct, st, scene.lam, cutter.radius, cutter.corner_radius, cutter.length, rects, holders,
-        r_near, h_low,
-    )  # fmt: skip
-    radii = (
-        tool_reach + l0.max_radius + scene.margin + 1e-9,
-        r_near + n1.max_radius + n0.max_radius + 1e-9,
-        r_near + n1.max_radius + 1e-9,
+    l0, _ = cloud.levels
+    n0, n1 = near.levels
+    far_grid, near_grid, (nfu, nfv) = _grids(scene)
+    size = 2 * max(cloud.points.shape[0], near.points.shape[0]) + 2
+    state.record = Kernel(
+        cutter.record(holders),
+        rects,
+        Grid(np.cos(scene.theta), np.sin(scene.theta), scene.lam),
+        _record_cloud(near, near_grid),
+        _record_cloud(cloud, far_grid),
+        float(r_near),
+        float(lowest_height(cutter, scene.lam_hi)),
+        float(reach(cutter) + l0.max_radius + scene.margin + 1e-9),
+        float(r_near + n1.max_radius + n0.max_radius + 1e-9),
+        float(r_near + n1.max_radius + 1e-9),
+        bool(_far_rg_free(scene, r_near)),
+        nfu,
+        nfv,
+        state.stats,
+        np.full(size, -1, np.int64),
     )
-    near = (nc.points, nc.shrink, nc.obstacle, n1.centres, n1.radii, n1.shrink, n1.offsets,
-            n1.children)  # fmt: skip
-    far = (cloud.points, cloud.shrink, cloud.obstacle)
-    top = (l0.centres, l0.radii, l0.rep, l0.shrink, l0.offsets, l0.children)
-    fine = (
-        l1.centres, l1.radii, l1.rep, l1.shrink, l1.offsets, l1.children,
-        l0.disc_normal, l0.disc_radius, l0.disc_half, l1.disc_normal, l1.disc_radius, l1.disc_half,
-    )  # fmt: skip
-    return head, radii, near, far, top, fine
+    return state.record
 
 
-def _kernel_inputs(scene, P, F, r_near, ct, st):
-    """`_kernel.point_kernel`'s arguments before ``settled`` (the culled clusters)."""
-    from sculptcam.amap._kernel import within, within2
+def clusters_in_reach(kr, P, F) -> tuple[np.ndarray, np.ndarray]:
+    """(near1, nodes0): the clusters `_kernel.point_kernel` is given at contact P (frame F).
 
-    head, (r0, rn0, rn1), near, far, top, fine = _kernel_scene(scene, r_near, ct, st)
-    n0 = scene.near.levels[0]
-    # Every cluster within the radii (brute force over the coarse centres,
-    # sorted): the kernel culls each one it is given, so the boundary's
-    # rounding (1e-9 mm) only adds clusters that find nothing.
-    nodes0 = within(scene.cloud.levels[0].centres, P + scene.cutter.corner_radius * F[2], r0)
-    near1 = within2(n0.centres, n0.offsets, n0.children, near[3], P, rn0, rn1)
-    return (P, F, *head, near1, *near, *far, nodes0, *top, *fine)
+    ``kr`` the scene's `_records.Kernel`. Every cluster within the radii
+    (brute force over the coarse centres, sorted): the near cloud's fine
+    clusters around P, the far cloud's level-0 clusters around the tube
+    centre. The kernel culls each one it is given, so the boundary's
+    rounding (1e-9 mm) only adds clusters that find nothing.
+    """
+    from sculptcam.amap._kcells import within, within2
+
+    n0 = kr.near.top
+    nodes0 = within(kr.far.top.centres, P + kr.cutter.corner_radius * F[2], kr.radius0)
+    near1 = within2(n0.centres, n0.offsets, n0.children, kr.near.fine.centres, P, kr.rn0, kr.rn1)
+    return near1, nodes0
 
 
 def _far_rg_free(scene: Scene, r_near: float) -> bool:
@@ -640,52 +734,32 @@ def _far_rg_free(scene: Scene, r_near: float) -> bool:
     start grown by the part points' growth (−tol). `_kernel.point_kernel`
     then labels every far-stage hit GC, which a hint needs.
     """
-    rects, _, _, _ = _kernel_tool(scene.cutter, scene.lam_hi)
-    g_max = _part_growth(scene.cloud)
-    if rects.shape[0] < 2 or g_max is None:
+    rects = tool_rects(scene.cutter)
+    part = ~scene.cloud.obstacle
+    if len(rects) < 2 or not part.any():
         return True
-    lowest = float(rects[1:, 1].min()) - g_max
+    g_max = float(-scene.cloud.shrink[part].min())
+    lowest = float(min(rc.c0 for rc in rects[1:])) - g_max
     return lowest > r_near + scene.cutter.corner_radius + 1e-6
 
 
-def _per_cloud(cache: dict, cloud: Cloud, make):
-    """``make(cloud)``, made once per cloud in this process (``cache``: id → (weak ref, value))."""
-    hit = cache.get(id(cloud))
-    if hit is not None and hit[0]() is cloud:
-        return hit[1]
-    value = make(cloud)
-    cache[id(cloud)] = (weakref.ref(cloud), value)
-    return value
-
-
-_GROWTH: dict = {}
-
-
-def _part_growth(cloud: Cloud):
-    """The largest growth (−shrink) of the cloud's part points, None without any; once per cloud."""
-
-    def make(cloud):
-        part = ~cloud.obstacle
-        return float(-cloud.shrink[part].min()) if part.any() else None
-
-    return _per_cloud(_GROWTH, cloud, make)
-
-
-def _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who=None, hint=None, late=None):
+def _compiled(scene, P, F, settled, rg, gc, who=None, hint=None, late=None):
+    """`_kernel.point_kernel` at contact P (frame F) on these cells, from ``hint`` if given."""
     from sculptcam.amap._kernel import point_kernel
+    from sculptcam.amap._records import Cells
 
+    kr = kernel_record(scene)
     if who is None:
         who = np.full(settled.shape, -1, np.int64)
     has_hint = hint is not None
     if not has_hint:
         hint = np.empty((0, 0), np.int64)
-    far_free = has_hint and _far_rg_free(scene, r_near)
-    args = _kernel_inputs(scene, P, F, r_near, ct, st)
     if late is None:
         late = np.zeros((0, 0), np.bool_)
-    point_kernel(
-        *args, settled, rg, gc, who, hint, has_hint, far_free, scene_stats(scene), late
-    )  # fmt: skip
+    near1, nodes0 = clusters_in_reach(kr, P, F)
+    far_free = has_hint and kr.far_free
+    point_kernel(kr, P, F, near1, nodes0, Cells(settled, rg, gc, who), hint, has_hint, far_free,
+                 late)  # fmt: skip
 
 
 def can_hint(scene: Scene) -> bool:
@@ -725,58 +799,25 @@ def point_blocked_hinted(scene: Scene, P, F, settled, hint, late=None):
     rg = np.zeros((k, n), bool)
     gc = np.zeros((k, n), bool)
     who = np.full((k, n), -1, np.int64)
-    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
-    ct, st = np.cos(scene.theta), np.sin(scene.theta)
     P = np.asarray(P, float)
     F = np.asarray(F, float)
-    _compiled(scene, P, F, r_near, settled, rg, gc, ct, st, who, hint, late)
+    _compiled(scene, P, F, settled, rg, gc, who, hint, late)
     return rg, gc, who
 
 
-_MEMO: dict = {}
-
-
-def _memo(scene: Scene) -> np.ndarray:
-    """`_kernel.carry_hint`'s memo for this scene's clouds (all −1), one per process."""
-    size = 2 * max(scene.cloud.points.shape[0], scene.near.points.shape[0]) + 2
-    return _per_cloud(_MEMO, scene.cloud, lambda _: np.full(size, -1, np.int64))
-
-
-_NEAR_GRID: dict = {}
-
-
-def _near_grid(near: Cloud) -> tuple:
-    """(grid, grid_at, gu, gv) of the near cloud for `carry_hint` (none known: all −1)."""
-
-    def make(near):
-        if near.grid is not None:
-            return near.grid, near.grid_at, *near.grid_shape
-        return np.full(near.points.shape[0], -1, np.int64), np.full(1, -1, np.int64), 1, 1
-
-    return _per_cloud(_NEAR_GRID, near, make)
-
-
 def carry_hint(scene: Scene, hint, Pp, Fp, P, F, du: int, dv: int) -> np.ndarray:
-    """A neighbour's ``who`` carried to this contact (`_kernel.carry_hint`): the next hint.
+    """A neighbour's ``who`` carried to this contact (`_khint.carry_hint`): the next hint.
 
     (Pp, Fp): the neighbour, (du, dv) sample-grid nodes before (P, F). Without
     the sample grid (`make_scene` ``grid_shape``) the hint is returned as it is.
     """
-    from sculptcam.amap._kernel import carry_hint as _carry
+    from sculptcam.amap._khint import carry_hint as _carry
 
-    cloud, near = scene.cloud, scene.near
-    if cloud.grid is None:
+    if scene.cloud.grid is None:
         return hint
-    gu, gv = cloud.grid_shape
-    ngrid, ngrid_at, ngu, ngv = _near_grid(near)
-    nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
-    nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
-    memo = _memo(scene)
     return _carry(
-        np.ascontiguousarray(hint, np.int64), memo, np.asarray(Pp, float), np.asarray(Fp, float),
-        np.asarray(P, float), np.asarray(F, float), int(du), int(dv),
-        near.points, ngrid, ngrid_at, ngu, ngv, nfu, nfv,
-        cloud.points, cloud.grid, cloud.grid_at, gu, gv,
+        kernel_record(scene), np.ascontiguousarray(hint, np.int64), np.asarray(Pp, float),
+        np.asarray(Fp, float), np.asarray(P, float), np.asarray(F, float), int(du), int(dv),
     )  # fmt: skip
 
 
@@ -913,7 +954,7 @@ def _mark_ranges(cloud, idx, dist, j, i0, i1, settled, mark, r_near):
 def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, gc_code=4) -> None:
     """`amap._reasons`' hinted loop (`can_hint`) over a chunk in one compiled call.
 
-    The same per-point steps as `carry_hint`, `_kernel.late_cells` and
+    The same per-point steps as `carry_hint`, `_khint.late_cells` and
     `point_blocked_hinted` called point by point (`_kernel.chunk_reasons`):
     ``reason`` (c, k, n) int8 gets ``rg_code`` / ``gc_code`` at the open cells
     they block. ``index``: the points' sample indices (neighbours' blockers
@@ -921,30 +962,11 @@ def chunk_blocked(scene: Scene, points, frames, reason, index=None, rg_code=3, g
     """
     from sculptcam.amap._kernel import chunk_reasons
 
-    cloud, near = scene.cloud, scene.near
-    r_near = near_radius(scene.cutter, max(scene.tol, scene.margin))
-    head, radii, near_arrays, far, top, fine = _kernel_scene(
-        scene, r_near, np.cos(scene.theta), np.sin(scene.theta)
-    )
-    n0 = near.levels[0]
     points = np.ascontiguousarray(points, float)
     frames = np.ascontiguousarray(frames, float)
-    carry = index is not None and cloud.grid is not None
+    carry = index is not None and scene.cloud.grid is not None
     index = np.arange(points.shape[0]) if index is None else np.asarray(index, np.int64)
-    if cloud.grid is not None:
-        gu, gv = cloud.grid_shape
-        ngrid, ngrid_at, ngu, ngv = _near_grid(near)
-        nfu = (ngu - 1) // (gu - 1) if gu > 1 else 1
-        nfv = (ngv - 1) // (gv - 1) if gv > 1 else 1
-        grid, grid_at = cloud.grid, cloud.grid_at
-    else:
-        gu = gv = ngu = ngv = nfu = nfv = 1
-        ngrid = grid = np.full(1, -1, np.int64)
-        ngrid_at = grid_at = np.full(1, -1, np.int64)
     chunk_reasons(
-        points, frames, index, bool(carry), reason, int(rg_code), int(gc_code),
-        *head, *radii, _far_rg_free(scene, r_near), n0.centres, n0.offsets, n0.children,
-        *near_arrays, *far, *top, *fine,
-        scene_stats(scene), _memo(scene), ngrid, ngrid_at, int(ngu), int(ngv), int(nfu), int(nfv),
-        grid, grid_at, int(gu), int(gv),
+        kernel_record(scene), points, frames, index, bool(carry), reason, int(rg_code),
+        int(gc_code),
     )  # fmt: skip
