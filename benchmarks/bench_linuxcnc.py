@@ -94,8 +94,11 @@ def estimate(prog_path: Path, prog: lcnc.Program, machine: dict, a: int, b: int)
             r = json.loads(rep.read_text())
             out["report_json"] = {
                 "file": str(rep),
-                **{k: r[k] for k in ("machining_time_min", "cutting_time_min", "rapid_time_min")
-                   if k in r},
+                **{
+                    k: r[k]
+                    for k in ("machining_time_min", "cutting_time_min", "rapid_time_min")
+                    if k in r
+                },
             }
         except (OSError, json.JSONDecodeError):
             pass
@@ -107,7 +110,13 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
     length, dia, src = tool_from(args, prog_path)
     work = Path(tempfile.mkdtemp(prefix="lcnc_bench_"))
     try:
-        cfg = lcnc.write_config(work / "config", machine, tool_length=length, tool_diameter=dia)
+        cfg = lcnc.write_config(
+            work / "config",
+            machine,
+            tool_length=length,
+            tool_diameter=dia,
+            accel_scale=args.accel_scale,
+        )
         if lines:
             a, b = lines
             b = min(b, len(prog.lines))
@@ -119,9 +128,23 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
             run_path = work / prog_path.name
             shutil.copy(prog_path, run_path)
             line_map = None
+        (work / "run.json").write_text(
+            json.dumps(
+                {
+                    "program": str(prog_path.resolve()),
+                    "run_program": str(run_path),
+                    "lines": [a, b],
+                    "line_map": line_map,
+                    "tool_length": length,
+                    "machine": str(args.machine.resolve()),
+                }
+            )
+        )
         log(f"run: {prog_path.name} lines {a}:{b}, T1 length {length} mm ({src}), repeat {rep}")
         t0 = time.monotonic()
-        rr = lcnc.run_linuxcnc(cfg, run_path, timeout=args.timeout, keep=args.keep, log=log)
+        rr = lcnc.run_linuxcnc(
+            cfg, run_path, timeout=args.timeout, keep=args.keep, log=log, poll=args.poll
+        )
         log(f"run: linuxcnc exit {rr.returncode} after {time.monotonic() - t0:.1f} s")
         run_prog = lcnc.parse_program(run_path, machine)
         res = lcnc.analyse(rr.records, run_prog, machine, line_map)
@@ -139,12 +162,14 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
             "tool_length_mm": length,
             "tool_length_source": src,
             "tool_diameter_mm": dia,
+            "accel_scale": args.accel_scale,
             "kind": "tcp" if any(bl.tcp for bl in prog.blocks) else "identity",
             "linuxcnc_exit": rr.returncode,
             "hard_timeout": rr.timed_out,
             "wall_s": rr.wall_s,
             "leftover_pids_killed": rr.killed,
             "estimate": estimate(prog_path, prog, machine, a, b),
+            "offline_limit_check": lcnc.limit_check(run_prog, machine, length),
             **res,
         }
         t = out.get("time", {})
@@ -164,20 +189,61 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
             shutil.rmtree(work, ignore_errors=True)
 
 
+def reanalyse(work: Path) -> dict:
+    """Analyse a kept run folder again (``--keep``; ``run.json`` + ``config/display.jsonl``)."""
+    info = json.loads((work / "run.json").read_text())
+    machine = lcnc.load_machine(info["machine"])
+    prog = lcnc.parse_program(info["program"], machine)
+    run_prog = lcnc.parse_program(info["run_program"], machine)
+    lm = {int(k): v for k, v in (info["line_map"] or {}).items()} or None
+    res = lcnc.analyse(lcnc.read_log(work / "config" / "display.jsonl"), run_prog, machine, lm)
+    res.pop("events", None)
+    a, b = info["lines"]
+    est = estimate(Path(info["program"]), prog, machine, a, b)
+    return {"workdir": str(work), **info, "line_map": None, "estimate": est, **res}
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--program", action="append", required=True, type=Path, help="G-code file")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--program", action="append", type=Path, help="G-code file")
+    ap.add_argument("--reanalyse", type=Path, nargs="+", help="kept run folders (--keep)")
     ap.add_argument("--machine", type=Path, default=ROOT / "configs/machines/xyzac-trt.yaml")
     ap.add_argument("--job", type=Path, help="job YAML: T1 length = cutter.length")
     ap.add_argument("--tool-length", type=float, help="T1 length in the tool table, mm")
     ap.add_argument("--tool-diameter", type=float, help="T1 diameter, mm (default 2 x radius)")
-    ap.add_argument("--lines", action="append", type=parse_lines, help="A:B, one for all or one per program")
-    ap.add_argument("--passes", action="append", type=parse_lines,
-                    help="I:J, passes I..J (the '(pass N' comments) as a line slice")
+    ap.add_argument(
+        "--lines", action="append", type=parse_lines, help="A:B, one for all or one per program"
+    )
+    ap.add_argument(
+        "--passes",
+        action="append",
+        type=parse_lines,
+        help="I:J, passes I..J (the '(pass N' comments) as a line slice",
+    )
     ap.add_argument("--repeat", type=int, default=1, help="run each program N times")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per run")
+    ap.add_argument(
+        "--poll",
+        type=float,
+        default=0.005,
+        help="display poll interval, s (stat updates every 10 ms task cycle)",
+    )
+    ap.add_argument(
+        "--accel-scale",
+        type=float,
+        default=1.0,
+        help="multiply every acceleration (experiment: is the time acceleration-bound?)",
+    )
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
     args = ap.parse_args(argv)
+    if args.reanalyse:
+        json.dump({"reanalysed": [reanalyse(w) for w in args.reanalyse]}, sys.stdout, indent=1)
+        print()
+        return 0
+    if not args.program:
+        ap.error("--program is required")
     if args.passes and args.lines:
         ap.error("give --lines or --passes, not both")
     if args.passes:
@@ -195,7 +261,9 @@ def main(argv=None) -> int:
     if len(lines) != len(args.program):
         ap.error(f"--lines given {len(args.lines)} times for {len(args.program)} programs")
     machine = lcnc.load_machine(args.machine)
-    cfg_info = lcnc.write_config(tempfile.mkdtemp(prefix="lcnc_cfginfo_"), machine, 0.0)
+    cfg_info = lcnc.write_config(
+        tempfile.mkdtemp(prefix="lcnc_cfginfo_"), machine, 0.0, accel_scale=args.accel_scale
+    )
     shutil.rmtree(cfg_info.workdir, ignore_errors=True)
     runs = []
     for p, ln in zip(args.program, lines, strict=True):
