@@ -44,14 +44,17 @@ from sculptcam.cli.options import (
 def command(job_file, program, parser, max_blades, output, as_json, quiet):
     """Check a program against the job: cut simulation, collisions, machine limits.
 
-    Reads the G-code itself (G0/G1, G93/G94, G10 L2, M428/M429 TCP switch),
-    moves the tool the way the controller does (joint-linear in joint mode),
-    cuts the job's design surface (remaining height: scallop, gouge), checks
-    the holder against the part and the whole tool against every obstacle over
-    all moves, and the axis limits, steps and rotary rates. Writes
-    PROGRAM.report.json, PROGRAM.report.md and PROGRAM.remaining.png into the
-    output folder. Exit 3 when the program gouges beyond 0.005 mm, collides or
-    leaves the axis limits (the report says where).
+    Reads the G-code as LinuxCNC does (a strict subset: G0/G1, units,
+    incremental moves, parameters, expressions, work and tool offsets, the TCP
+    switch; anything else is refused with its line, exit 2), checks every move
+    against the axis limits, moves the tool the way the controller does
+    (joint-linear in joint mode), cuts the job's design surface (remaining
+    height: scallop, gouge), checks the holder against the part and the whole
+    tool against every obstacle over all moves, and the steps and rotary rates.
+    Writes PROGRAM.report.json, PROGRAM.report.md and PROGRAM.remaining.png
+    into the output folder. Exit 3 unless every check holds: a program that
+    leaves the axis limits (then nothing is simulated), gouges beyond 0.005 mm,
+    leaves more than h, collides or ends without M2/M30 (the report says where).
 
     Example: sculptcam verify samples/chair_seat/job.yaml --program out/program.ngc --json
     """
@@ -70,29 +73,37 @@ def command(job_file, program, parser, max_blades, output, as_json, quiet):
     out = output_dir(job, output)
     stem = Path(program).stem
     picture = f"{stem}.remaining.png"
-    remaining_map(
-        out / picture,
-        result.blades.points,
-        result.remaining,
-        result.grid,
-        h=settings.scallop,
-        gouge_tol=settings.gouge_tol,
-        title=f"{job.name}: {Path(program).name}",
-    )
+    simulated = result.report.get("simulated", True)
+    if simulated:
+        remaining_map(
+            out / picture,
+            result.blades.points,
+            result.remaining,
+            result.grid,
+            h=settings.scallop,
+            gouge_tol=settings.gouge_tol,
+            title=f"{job.name}: {Path(program).name}",
+        )
+    else:  # nothing was cut: no picture, and none left from an earlier run
+        (out / picture).unlink(missing_ok=True)
     report = build_report(
         result.report,
         job_name=job.name,
         strategy=None,
         program=str(Path(program).name),
         stage_times={"verify": sum(result.report["verify_times_s"].values())},
-        pictures=[picture],
+        pictures=[picture] if simulated else [],
     )
     j, _ = write_report(out, report, json_name=f"{stem}.report.json", md_name=f"{stem}.report.md")
     r = report
-    progress.stage(
-        f"verify: scallop max {r['max_scallop_mm']:.4f} mm, gouge max {r['max_gouge_mm']:.4f} mm, "
-        f"{r['collisions']} collisions, {r['axis_limit_violations']} limit violations → {j}"
-    )
+    if simulated:
+        progress.stage(
+            f"verify: scallop max {r['max_scallop_mm']:.4f} mm, gouge max "
+            f"{r['max_gouge_mm']:.4f} mm, {r['collisions']} collisions, "
+            f"{r['axis_limit_violations']} limit violations → {j}"
+        )
+    else:
+        progress.stage(f"verify: {r['skipped']} → {j}")
     if as_json:
         echo_json(report)
     if not result.safe:

@@ -10,33 +10,43 @@ kinematics mode it ran in. Between two blocks the controller moves
 
 `interpolate` reproduces that motion at sub-steps small enough for the cut
 simulation and the collision check (`move_reach` bounds how far any point of
-the tool moves during a move). `machine_check` judges the program against the
-machine file: axis limits (every block end, and the interior of TCP moves,
-where the joints are not linear), the largest per-move axis steps, the largest
-A and C change per mm of cutting, and the machining time from the feeds and
-the axis velocity limits.
+the tool moves during a move). `block_limit_violations` checks the axis limits
+before anything is sub-stepped, with memory bounded whatever the program says;
+`machine_check` judges the program against the machine file: axis limits (every
+block end, and the interior of TCP moves, where the joints are not linear), the
+largest per-move axis steps, the largest A and C change per mm of cutting, and
+the machining time from the feeds and the axis velocity limits.
 
-A program starts from an unknown machine position: the first blocks usually
-name only some axes (``G0 Z15`` before XY are known). A move is *known* when
-both its start and end poses have all five axes; unknown moves are counted and
-reported, never interpolated.
+Limits apply where LinuxCNC applies them: the joint limits to the joints with
+Z at the spindle's gauge line (the tip's joint Z plus the tool length: the tool
+is vertical in the machine frame of a table-tilting machine), and in TCP mode
+the axis limits to the world position too (the tip in the table frame, i.e. the
+program position plus the work offsets, with the tool length added to Z).
+
+The readers start every axis at the machine's start position, so every block
+is known. The move into the first block starts wherever the machine stands
+before the program and is not interpolated. A block with a non-finite axis
+(from a reader that could not place it) counts as unknown: its moves are
+counted and reported, never interpolated.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from sculptcam.machine.kinematics import (
+    LIMIT_EPS,
     axis_from_angles,
     forward,
     joints_from_angles,
-    limit_violation,
     within_limits,
 )
 from sculptcam.machine.spec import AXES, Machine
+from sculptcam.machine.timing import controller_limits, program_time
 from sculptcam.verify.reader import ProgramMoves
 
 #: at most this many examples of each problem kind are listed in a report
@@ -196,39 +206,196 @@ def interpolate(machine: Machine, moves: ProgramMoves, counts) -> Poses:
     return Poses(all_tips, all_axes, all_joints, block, frac, chains, feed)
 
 
-def limit_violations(machine: Machine, moves: ProgramMoves, poses: Poses | None = None) -> list:
+def _gauge(machine: Machine, joints: np.ndarray, tool_length: float) -> np.ndarray:
+    """Joints with Z moved from the tip to the spindle's gauge line (program values)."""
+    if tool_length == 0.0:
+        return joints
+    out = np.array(joints, dtype=float, copy=True)
+    out[..., 2] = out[..., 2] + tool_length
+    return out
+
+
+def _world(moves: ProgramMoves, tips: np.ndarray, tool_length: float) -> np.ndarray:
+    """World XYZ of TCP poses: the tip in the table frame plus the tool length along Z."""
+    w = tips + moves.part_origin
+    w[..., 2] += tool_length
+    return w
+
+
+def _words(machine: Machine, joint, world=None, tool_length: float = 0.0) -> str:
+    """The first axis of a pose outside its limits, in words ('' when inside).
+
+    ``joint`` (5,) the gauge-line joints; ``world`` (3,) the TCP world position or None.
+    """
+    lo, hi = machine.lower, machine.upper
+    eps = LIMIT_EPS
+    for k, name in enumerate(AXES):
+        v = float(joint[k])
+        if not math.isfinite(v):
+            return f"{name} = NaN (not a number)"
+        if v < lo[k] - eps or v > hi[k] + eps:
+            ax = machine.axis(name)
+            shown = math.degrees(v) if k >= 3 else v
+            unit = "°" if k >= 3 else " mm"
+            text = f"{shown:.3f}" if abs(shown) < 1e9 else f"{shown:.6g}"
+            gauge = (
+                f" (spindle gauge line: tip + tool length {tool_length:g} mm)"
+                if k == 2 and tool_length != 0.0
+                else ""
+            )
+            return f"{name} = {text}{unit}{gauge} beyond the {name} limit {ax.min:g}…{ax.max:g}"
+    if world is not None:
+        for k, name in enumerate(AXES[:3]):
+            v = float(world[k])
+            if v < lo[k] - eps or v > hi[k] + eps:
+                ax = machine.axis(name)
+                text = f"{v:.3f}" if abs(v) < 1e9 else f"{v:.6g}"
+                return (
+                    f"world {name} = {text} mm (TCP: tip in the table frame"
+                    f"{' + tool length' if k == 2 and tool_length != 0.0 else ''}) beyond "
+                    f"the {name} limit {ax.min:g}…{ax.max:g}"
+                )
+    return ""
+
+
+def _inside(machine: Machine, joints, world=None) -> np.ndarray:
+    ok = within_limits(machine, joints)
+    if world is not None:
+        lo, hi = machine.lower[:3], machine.upper[:3]
+        ok &= np.all((world >= lo - LIMIT_EPS) & (world <= hi + LIMIT_EPS), axis=-1)
+    return ok
+
+
+#: largest tip travel (mm) and A + C turn (degrees) between the samples of a TCP
+#: move in `block_limit_violations`; samples per chunk of work
+TCP_STEP_MM = 1.0
+TCP_STEP_DEG = 0.5
+CHUNK = 1 << 16
+
+
+def _tcp_samples(machine, moves, i, f):
+    """Joints and tips of TCP moves ``i`` (block i - 1 → i) at fractions ``f``."""
+    q0, q1 = moves.joints[i - 1], moves.joints[i]
+    t0, t1 = moves.tips[i - 1], moves.tips[i]
+    tips = t0 + f[:, None] * (t1 - t0)
+    a = q0[:, 3] + f * (q1[:, 3] - q0[:, 3])
+    c = q0[:, 4] + f * (q1[:, 4] - q0[:, 4])
+    return joints_from_angles(machine, tips, a, c, moves.part_origin), tips
+
+
+def block_limit_violations(machine: Machine, moves: ProgramMoves, tool_length: float = 0.0):
+    """Blocks outside the axis limits, found without sub-stepping the program.
+
+    Block end poses are checked at once (joints with the gauge line; TCP blocks
+    their world position too). Inside a joint move nothing more is needed: the
+    joints are linear, so the move stays in the limit box iff its ends do, and a
+    TCP move's world position is linear too. The joints of a TCP move are not:
+    each TCP move whose ends are inside is sampled every ``TCP_STEP_MM`` of tip
+    travel and ``TCP_STEP_DEG`` of A + C turn, ``CHUNK`` samples at a time, so
+    the memory is bounded whatever the program (its ends inside the limits bound
+    the sample count too). The move into the first block is checked at its end.
+
+    Parameters
+    ----------
+    tool_length : float, mm, gauge length of the tool: Z limits apply to the
+        joint Z + tool length (0: to the tip)
+
+    Returns
+    -------
+    list of dict (as `limit_violations`), one per offending block, in block order
+    """
+    out = {}
+    b = moves.kind.shape[0]
+    if b == 0:
+        return []
+    tcp = moves.tcp
+    gauge = _gauge(machine, moves.joints, tool_length)
+    world = np.where(tcp[:, None], _world(moves, moves.tips, tool_length), 0.0)
+    ends_ok = _inside(machine, gauge, np.where(tcp[:, None], world, machine.lower[:3]))
+    for i in np.flatnonzero(~ends_ok):
+        out[int(i)] = {
+            "block": int(i),
+            "line": int(moves.line[i]),
+            "what": _words(machine, gauge[i], world[i] if tcp[i] else None, tool_length),
+            "interior": False,
+        }
+    # TCP moves with both ends inside: their joints at bounded samples
+    i = np.flatnonzero(tcp[1:] & ends_ok[1:] & ends_ok[:-1]) + 1
+    if i.size:
+        travel = np.linalg.norm(moves.tips[i] - moves.tips[i - 1], axis=1)
+        dq = np.abs(moves.joints[i, 3:] - moves.joints[i - 1, 3:]).sum(axis=1)
+        n = np.maximum(
+            np.ceil(travel / TCP_STEP_MM), np.ceil(np.degrees(dq) / TCP_STEP_DEG)
+        ).astype(np.int64)
+        n = np.maximum(n, 1)
+        inner = n - 1  # samples strictly inside each move
+        keep = inner > 0
+        i, n, inner = i[keep], n[keep], inner[keep]
+        stop = np.cumsum(inner)
+        start = stop - inner
+        total = int(stop[-1]) if stop.size else 0
+        for s0 in range(0, total, CHUNK):
+            s = np.arange(s0, min(total, s0 + CHUNK))
+            j = np.searchsorted(stop, s, side="right")
+            f = (s - start[j] + 1) / n[j]
+            joints, tips = _tcp_samples(machine, moves, i[j], f)
+            g = _gauge(machine, joints, tool_length)
+            w = _world(moves, tips, tool_length)
+            bad = np.flatnonzero(~_inside(machine, g, w))
+            for k in bad:
+                blk = int(i[j[k]])
+                if blk not in out:
+                    out[blk] = {
+                        "block": blk,
+                        "line": int(moves.line[blk]),
+                        "what": _words(machine, g[k], w[k], tool_length) + " (inside the TCP move)",
+                        "interior": True,
+                    }
+    return [out[k] for k in sorted(out)]
+
+
+def limit_violations(
+    machine: Machine, moves: ProgramMoves, poses: Poses | None = None, tool_length: float = 0.0
+) -> list:
     """Blocks (and TCP-move interior poses) outside the machine's axis limits.
 
     Under joint interpolation the joints between two in-limit ends stay inside
     the (box-shaped) limits, so block ends suffice; TCP moves are checked at
-    their interpolated poses too.
+    their interpolated poses too. Z limits apply to the gauge line (joint Z +
+    ``tool_length``), and TCP poses' world positions to the X Y Z limits.
 
     Returns
     -------
     list of dict, one per offending block: ``block``, ``line``, ``what``
-        (``limit_violation``'s words), ``interior`` (True when only an
+        (the axis, its value and the limit), ``interior`` (True when only an
         interpolated pose of a TCP move is outside).
     """
     out = {}
     kb = known_blocks(moves)
-    bad = kb & ~within_limits(machine, np.where(np.isfinite(moves.joints), moves.joints, 0.0))
+    tcp = moves.tcp
+    q = np.where(np.isfinite(moves.joints), moves.joints, 0.0)
+    gauge = _gauge(machine, q, tool_length)
+    world = _world(moves, np.where(np.isfinite(moves.tips), moves.tips, 0.0), tool_length)
+    world = np.where(tcp[:, None], world, machine.lower[:3])
+    bad = kb & ~_inside(machine, gauge, world)
     for i in np.flatnonzero(bad):
         out[int(i)] = {
             "block": int(i),
             "line": int(moves.line[i]),
-            "what": limit_violation(machine, moves.joints[i]),
+            "what": _words(machine, gauge[i], world[i] if tcp[i] else None, tool_length),
             "interior": False,
         }
     if poses is not None and poses.count:
-        inner = moves.tcp[poses.block] & (poses.frac < 1.0)
-        bad_p = inner & ~within_limits(machine, poses.joints)
-        for j in np.flatnonzero(bad_p):
-            i = int(poses.block[j])
+        inner = np.flatnonzero(tcp[poses.block] & (poses.frac < 1.0))
+        g = _gauge(machine, poses.joints[inner], tool_length)
+        w = _world(moves, poses.tips[inner], tool_length)
+        for j in np.flatnonzero(~_inside(machine, g, w)):
+            i = int(poses.block[inner[j]])
             if i not in out:
                 out[i] = {
                     "block": i,
                     "line": int(moves.line[i]),
-                    "what": limit_violation(machine, poses.joints[j]) + " (inside the TCP move)",
+                    "what": _words(machine, g[j], w[j], tool_length) + " (inside the TCP move)",
                     "interior": True,
                 }
     return [out[k] for k in sorted(out)]
@@ -265,8 +432,67 @@ def block_times(machine: Machine, moves: ProgramMoves, lengths) -> np.ndarray:
     return t
 
 
-def machine_check(machine: Machine, moves: ProgramMoves, poses: Poses) -> dict:
+_PATH_MODE = re.compile(r"G0*6(1(?:\.1)?|4)(?![0-9.])(?:P([0-9]*\.?[0-9]+))?")
+
+
+def program_blend_tolerance(text: str) -> float | None:
+    """The first path-control mode of a program: ``G64 P`` in mm (0: no P), None for G61, G61.1.
+
+    Comments are skipped; a program without G61 or G64 blends (LinuxCNC's
+    default mode, no tolerance): 0.
+    """
+    for raw in text.splitlines():
+        line = re.sub(r"\([^)]*\)|;.*", "", raw).upper().replace(" ", "")
+        m = _PATH_MODE.search(line)
+        if m:
+            return float(m.group(2) or 0.0) if m.group(1) == "4" else None
+    return 0.0
+
+
+def controller_times(
+    machine: Machine, moves: ProgramMoves, blend_tolerance: float | None = 0.0
+) -> np.ndarray:
+    """Minutes per move as the controller's trajectory planner runs it (`machine.timing`).
+
+    The planner's coordinates are the joints under identity kinematics and the
+    tool tip (part frame) under TCP, A and C in degrees; ``blend_tolerance`` is
+    the program's ``G64 P`` in mm (0: ``G64`` without P; None: exact stop).
+    Unknown moves count 0.
+    """
+    ok = known_moves(moves)
+    tcp = moves.tcp[:, None]
+    ac = np.degrees(moves.joints[:, 3:])
+    end = np.c_[np.where(tcp, moves.tips, moves.joints[:, :3]), ac]
+    # a move starts from the previous pose in its own mode's coordinates
+    tips0 = np.r_[moves.tips[:1], moves.tips[:-1]]
+    joints0 = np.r_[moves.joints[:1, :3], moves.joints[:-1, :3]]
+    start = np.c_[np.where(tcp, tips0, joints0), np.r_[ac[:1], ac[:-1]]]
+    start = np.where(ok[:, None], start, end)
+    timing = program_time(
+        start,
+        end,
+        moves.kind == 0,
+        moves.inverse_time,
+        np.where(np.isfinite(moves.feed), moves.feed, 0.0),
+        controller_limits(machine),
+        blend_tolerance,
+    )
+    return timing.seconds / 60.0
+
+
+def machine_check(
+    machine: Machine,
+    moves: ProgramMoves,
+    poses: Poses,
+    tool_length: float = 0.0,
+    violations: list | None = None,
+    blend_tolerance: float | None = 0.0,
+) -> dict:
     """Axis limits, steps, rotary rates and time of a program (JSON-ready).
+
+    ``tool_length`` (mm) as in `limit_violations`; ``violations`` replaces the
+    limit check with a list the caller has (`block_limit_violations`);
+    ``blend_tolerance`` (mm) is the program's ``G64 P`` (`controller_times`).
 
     Returns
     -------
@@ -278,10 +504,17 @@ def machine_check(machine: Machine, moves: ProgramMoves, poses: Poses) -> dict:
         (largest |ΔA| and |ΔC| per mm of tip travel over feed moves that move
         the tip at least 1 µm, with their lines), ``a_range_deg``,
         ``c_range_deg``, ``machining_time_min``, ``cutting_time_min``,
-        ``rapid_time_min``, ``feed_length_mm`` (tip path in the part frame),
-        ``blocks``, ``unknown_moves`` (moves from a position not fully known).
+        ``rapid_time_min`` (programmed times held to the velocity limits),
+        ``controller_time_min``, ``controller_feed_time_min``,
+        ``controller_rapid_time_min`` (the controller's trajectory planner with
+        the machine's accelerations, `controller_times`),
+        ``feed_length_mm`` (tip path in the part frame),
+        ``blocks``, ``unknown_moves`` (moves from a block with a non-finite axis;
+        0 from both readers).
     """
-    viol = limit_violations(machine, moves, poses)
+    if violations is None:
+        violations = limit_violations(machine, moves, poses, tool_length)
+    viol = violations
     ok = known_moves(moves)
     i = np.flatnonzero(ok)
     q = moves.joints
@@ -308,6 +541,7 @@ def machine_check(machine: Machine, moves: ProgramMoves, poses: Poses) -> dict:
     if i.size:
         xyz_len[i] = np.linalg.norm(q[i, :3] - q[i - 1, :3], axis=1)
     times = block_times(machine, moves, xyz_len)
+    ctrl = controller_times(machine, moves, blend_tolerance)
     feed = ok & (moves.kind == 1)
     fi = np.flatnonzero(feed & (seg_len >= 1e-3))
     rates = {}
@@ -332,6 +566,9 @@ def machine_check(machine: Machine, moves: ProgramMoves, poses: Poses) -> dict:
         "machining_time_min": float(times.sum()),
         "cutting_time_min": float(times[feed].sum()),
         "rapid_time_min": float(times[ok & (moves.kind == 0)].sum()),
+        "controller_time_min": float(ctrl.sum()),
+        "controller_feed_time_min": float(ctrl[feed].sum()),
+        "controller_rapid_time_min": float(ctrl[ok & (moves.kind == 0)].sum()),
         "feed_length_mm": float(seg_len[feed].sum()),
         "blocks": int(q.shape[0]),
         "unknown_moves": int(np.count_nonzero(~ok[1:])) if q.shape[0] > 1 else 0,

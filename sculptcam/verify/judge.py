@@ -51,6 +51,19 @@ Choices (documented here and in the report's ``settings``):
 * **Pose culling.** The cut simulation gets only the poses whose tip lies
   within ``hypot(L, R)`` plus the blade length of the blades' bounding box:
   the others cannot touch a blade (high rapids, retracts).
+* **Limits first.** Before anything is sub-stepped, every block is checked
+  against the axis limits (`check.block_limit_violations`: block ends, and TCP
+  moves at bounded samples), with Z at the spindle's gauge line
+  (``tool_length``). A program that leaves them is judged at once: the report
+  names the first violating line, and the cut simulation and the collision
+  check are skipped (``simulated: false``), so no absurd coordinate can make the
+  sub-steps allocate without bound.
+
+**Safe** means every check holds: no axis-limit violation, no gouge beyond
+``gouge_tol``, a remaining height of at most h (``scallop``) everywhere on the
+blade grids (an untouched blade stands at the stock height, so uncut surface
+fails it too), no collision, and a program that ends with M2/M30 or ``%``.
+Each failed check is one line of ``problems``.
 """
 
 from __future__ import annotations
@@ -92,7 +105,8 @@ BACKGROUND_BLADES = 20_000
 #: check (mm); it samples finer itself (``collision_tol``), the machine's joint
 #: interpolation between such poses differs from their lerp/slerp by < 0.01 mm
 COLLISION_STEP = 1.0
-#: G-codes a program may use; other motion (arcs, canned cycles) is refused
+#: motion rs274 would interpolate itself (arcs, canned cycles, probing): refused
+#: with its program line before rs274 runs (our own reader refuses it by itself)
 _UNSUPPORTED = re.compile(r"\bG0*(2|3|5|5\.1|5\.2|12|13|33|38\.\d|73|76|8[1-9])(?![0-9.])")
 
 
@@ -101,7 +115,9 @@ class VerifySettings:
     """How a program is judged (mm). See the module docstring for each choice.
 
     ``spacing`` overrides the coarse blade spacing (None: `grid_spacing`, capped
-    at ``max_blades``); ``substep_eps`` the sub-step error (None: h / 10).
+    at ``max_blades``); ``substep_eps`` the sub-step error (None: h / 10);
+    ``tool_length`` the tool's gauge length (mm), for the Z limits of the
+    spindle's gauge line (0: the limits apply to the tip).
     """
 
     scallop: float
@@ -114,6 +130,7 @@ class VerifySettings:
     obstacle_spacing: float = 0.5
     spacing: float | None = None
     substep_eps: float | None = None
+    tool_length: float = 0.0
 
     @classmethod
     def for_scallop(cls, h: float, **overrides) -> VerifySettings:
@@ -133,11 +150,12 @@ class Verification:
 
     report : dict, JSON-ready (see `sculptcam.verify.report`)
     blades : BladeGrid, the coarse grid (u-major, ``grid`` = (nu, nv))
-    remaining : (n,) float, mm, remaining height per coarse blade
+    remaining : (n,) float, mm, remaining height per coarse blade (the stock
+        height everywhere when the simulation was skipped)
     grid : (nu, nv)
     fine_points, fine_remaining : (f, 3), (f,) the refined patches
     moves : ProgramMoves
-    poses : check.Poses
+    poses : check.Poses (the block end poses only when the simulation was skipped)
     problems : list of str, one line per reason the program is unsafe
     """
 
@@ -153,6 +171,7 @@ class Verification:
 
     @property
     def safe(self) -> bool:
+        """Every check holds (see the module docstring)."""
         return not self.problems
 
 
@@ -183,63 +202,64 @@ class Part:
     origin: tuple = (0.0, 0.0, 0.0)
 
 
-def read_moves(text: str, machine, origin, *, parser: str = "own", path=None):
+def read_moves(text: str, machine, origin, *, parser: str = "own", path=None, tool_lengths=None):
     """The program's motion blocks (`ProgramMoves`).
 
     Parameters
     ----------
-    parser : 'own' (sculptcam's reader of G0/G1/G93/G94/G10 L2/TCP M-codes) or
-        'rs274' (LinuxCNC's interpreter, which must be installed; ``path`` is
+    parser : 'own' (sculptcam's interpreter of a G-code subset, `reader.read_program`)
+        or 'rs274' (LinuxCNC's interpreter, which must be installed; ``path`` is
         then the program file)
     path : the program file, for messages (and for rs274)
+    tool_lengths : {tool: length mm}, optional, for the own reader's G43
 
     A program without a ``(PART_ORIGIN …)`` line is read with ``origin`` (W, (3,) mm).
-    With rs274, the interpreter starts from all axes at 0 (ours: unknown until
-    named) and a report's ``line`` is rs274's canonical-call number.
-    Arcs, canned cycles and probing moves are refused (InputError naming the
-    line): their motion is not simulated.
+    Both readers start from every axis at 0; with rs274 a report's ``line`` is
+    rs274's canonical-call number. Anything a reader cannot map is an InputError
+    naming the line (own) or the call (rs274): arcs, canned cycles and probing
+    are refused before rs274 runs, with their program line.
     """
-    from sculptcam.verify.reader import parse_rs274, part_origin_of, read_program, run_rs274
+    from sculptcam.verify.reader import (
+        Rs274Error,
+        parse_rs274,
+        part_origin_of,
+        read_program,
+        run_rs274,
+    )
 
+    try:
+        origin = part_origin_of(text)
+    except InputError:  # the setup's W as a PART_ORIGIN line would state it (1e-6 mm)
+        origin = np.array([float(f"{float(x):.6f}") for x in origin])
+    if parser == "own":
+        return read_program(text, machine, tool_lengths, origin=origin, path=path)
+    if parser != "rs274":
+        raise InputError(f"unknown parser {parser!r} (expected own or rs274)", path)
     for number, raw in enumerate(text.splitlines(), start=1):
         body = re.sub(r"\([^)]*\)", "", raw).upper()
         body = body.split(";", 1)[0]
         m = _UNSUPPORTED.search(body)
         if m:
             raise InputError(
-                f"line {number}: {m.group(0)} is not supported (verify simulates G0 and G1 "
-                "moves only); post the program with straight moves",
+                f"{m.group(0)} is not supported (verify simulates G0 and G1 moves only); "
+                "post the program with straight moves",
                 path,
+                f"line {number}",
             )
+    if shutil.which("rs274") is None:
+        raise InputError(
+            "--parser rs274 needs LinuxCNC's rs274 (Debian package linuxcnc-uspace)", path
+        )
+    if path is None:
+        raise InputError("the rs274 parser needs the program as a file", None)
     try:
-        origin = part_origin_of(text)
-        has_origin = True
-    except InputError:
-        origin = np.asarray(origin, dtype=float)
-        has_origin = False
-    if parser == "rs274":
-        if shutil.which("rs274") is None:
-            raise InputError(
-                "--parser rs274 needs LinuxCNC's rs274 (Debian package linuxcnc-uspace)", path
-            )
-        if path is None:
-            raise InputError("the rs274 parser needs the program as a file", None)
-        from sculptcam.verify.reader import Rs274Error
-
-        try:
-            out = run_rs274(path, machine)
-        except Rs274Error as exc:
-            raise InputError(f"rs274 rejected the program: {exc}", path) from exc
+        out = run_rs274(path, machine)
+    except Rs274Error as exc:
+        raise InputError(f"rs274 rejected the program: {exc}", path) from exc
+    try:
         return parse_rs274(out, machine, origin)
-    if parser != "own":
-        raise InputError(f"unknown parser {parser!r} (expected own or rs274)", path)
-    if has_origin:
-        return read_program(text, machine)
-    o = origin
-    header = f"(PART_ORIGIN X{o[0]:.6f} Y{o[1]:.6f} Z{o[2]:.6f})\n"
-    moves = read_program(header + text, machine)
-    # line numbers of the program as given
-    return type(moves)(**{**moves.__dict__, "line": moves.line - 1})
+    except InputError as exc:
+        raise InputError(exc.problem, path, exc.field) from None
 
 
 # --------------------------------------------------------------------------
@@ -332,7 +352,7 @@ def refine_patches(surface, sign, blades, grid, centres, spacing_req, settings):
     """Fine blades (spacing ``spacing_req``) over ±1 coarse cell around ``centres``."""
     nu, nv = grid
     uv = blades.uv.reshape(nu, nv, 2)
-    pts_all, nrm_all = [], []
+    pts_all, nrm_all, uv_all = [], [], []
     for c in centres:
         i, j = divmod(int(c), nv)
         i0, i1 = max(i - 1, 0), min(i + 1, nu - 1)
@@ -345,6 +365,7 @@ def refine_patches(surface, sign, blades, grid, centres, spacing_req, settings):
         p, n, _ = _surface_points(surface, sign, u.ravel(), v.ravel())
         pts_all.append(p)
         nrm_all.append(n)
+        uv_all.append(np.column_stack([u.ravel(), v.ravel()]))
     if not pts_all:
         return None
     return sim.blade_grid(
@@ -353,6 +374,7 @@ def refine_patches(surface, sign, blades, grid, centres, spacing_req, settings):
         settings.below,
         settings.stock,
         spacing=spacing_req,
+        uv=np.concatenate(uv_all),
     )
 
 
@@ -539,6 +561,13 @@ def verify_program(
         raise InputError("the program has no motion blocks", path)
     times["read_s"] = time.perf_counter() - t0
 
+    # the axis limits before anything is sub-stepped (bounded memory)
+    t0 = time.perf_counter()
+    violations = check.block_limit_violations(machine, moves, settings.tool_length)
+    times["limits_s"] = time.perf_counter() - t0
+    if violations:
+        return _limits_failed(part, machine, settings, moves, violations, times, parser, on_heights)
+
     t0 = time.perf_counter()
     surface, sign = part.surface, part.sign
     spacing_req = sim.grid_spacing(cutter, settings.scallop)
@@ -591,16 +620,17 @@ def verify_program(
         centres = np.concatenate([maxima, minima])
         fine_pts = np.zeros((0, 3))
         fine_h = np.zeros(0)
+        fine_uv = np.zeros((0, 2))
         if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
             fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
             fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes)
-            fine_pts = fine.points
+            fine_pts, fine_uv = fine.points, fine.uv
         else:
             centres = centres[:0]
         times["refine_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        mc = check.machine_check(machine, moves, poses)
+        mc = check.machine_check(machine, moves, poses, settings.tool_length)
         times["machine_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -620,8 +650,11 @@ def verify_program(
         examples = _gouge_examples(cutter, blades, height, deepest, poses, moves, check.EXAMPLES)
         uncut = weights[height > settings.scallop].sum()
         max_gouge = max(0.0, float(-all_h.min()))
+        highest = _highest(blades, height, fine_pts, fine_h, fine_uv)
         report = {
+            "simulated": True,
             "max_scallop_mm": float(max(0.0, all_h.max())),
+            "max_scallop_at": highest,
             "p99_scallop_mm": float(max(0.0, np.percentile(height, 99))),
             "max_gouge_mm": max_gouge,
             "gouge_points": int(np.count_nonzero(gouge_mask))
@@ -646,31 +679,137 @@ def verify_program(
             "obstacle_points": n_obstacle,
             "kappa_max_per_mm": kappa,
             "parser": parser,
+            "program_end": moves.end.as_dict() if moves.end is not None else None,
             "settings": asdict(settings),
             "verify_times_s": {k: round(v, 3) for k, v in times.items()},
         }
         problems = []
+        if mc["axis_limit_violations"]:
+            problems.append(_limit_problem(mc))
         if max_gouge > settings.gouge_tol:
             where = examples[0] if examples else None
             at = f" at {where['point']} (line {where['line']})" if where else ""
             problems.append(f"gouge {max_gouge:.4f} mm > {settings.gouge_tol:g} mm{at}")
+        if report["max_scallop_mm"] > settings.scallop:
+            problems.append(_scallop_problem(report["max_scallop_mm"], highest, settings))
         if collisions:
             c = collisions[0]
             problems.append(
                 f"{len(collisions)} collision(s): first {c['tool']} touches the {c['object']} "
                 f"at {c['point']} (line {c['line']})"
             )
-        if mc["axis_limit_violations"]:
-            e = mc["axis_limit_examples"][0]
-            problems.append(
-                f"{mc['axis_limit_violations']} axis-limit violation(s): first at line "
-                f"{e['line']}: {e['what']}"
-            )
+        if moves.end is not None and not moves.end.ended:
+            problems.append(moves.end.problem())
         report["safe"] = not problems
         report["problems"] = problems
         return Verification(report, blades, height, grid, fine_pts, fine_h, moves, poses, problems)
     finally:
         collide.cancel()  # only if it still runs: an error here stopped the verification
+
+
+def _highest(blades, height, fine_points, fine_h, fine_uv) -> dict:
+    """Where the remaining height is highest: point and uv of that blade (coarse or fine)."""
+    if fine_h.size and fine_h.max() > height.max():
+        k = int(np.argmax(fine_h))
+        point, uv = fine_points[k], fine_uv[k] if fine_uv.size else None
+    else:
+        k = int(np.argmax(height))
+        point = blades.points[k]
+        uv = blades.uv[k] if blades.uv is not None else None
+    return {
+        "point": [round(float(x), 4) for x in point],
+        "uv": None if uv is None else [round(float(x), 6) for x in uv],
+    }
+
+
+def _scallop_problem(value: float, at: dict, settings: VerifySettings) -> str:
+    """The report's line for a remaining height above h."""
+    what = "uncut stock (no move reaches it)" if value >= settings.stock - 1e-9 else ""
+    where = f"at {at['point']} (uv {at['uv']})"
+    return (
+        f"remaining height {value:.4f} mm > h = {settings.scallop:g} mm (max scallop must be "
+        f"≤ h) {where}{'; ' + what if what else ''}"
+    )
+
+
+def _limit_problem(mc: dict) -> str:
+    e = mc["axis_limit_examples"][0]
+    return (
+        f"{mc['axis_limit_violations']} axis-limit violation(s): first at line "
+        f"{e['line']}: {e['what']}"
+    )
+
+
+#: report keys of the cut simulation and the collision check, None when skipped
+_SIMULATION_KEYS = (
+    "max_scallop_mm",
+    "max_scallop_at",
+    "p99_scallop_mm",
+    "max_gouge_mm",
+    "gouge_points",
+    "uncut_area_pct",
+    "uncut_blades",
+    "collisions",
+    "fine_blades",
+    "refined_patches",
+    "cutting_poses",
+    "collision_poses",
+    "substep_mm",
+    "obstacle_points",
+    "kappa_max_per_mm",
+)
+
+
+def _limits_failed(part, machine, settings, moves, violations, times, parser, on_heights):
+    """The Verification of a program that leaves the axis limits: judged without simulation.
+
+    The machine check runs on the block end poses only (bounded); the cut
+    simulation and the collision check are skipped, their report keys are None
+    and ``simulated`` is False. The blade grid is built (for the pictures) and
+    every blade stands at the stock height, as no move has been simulated.
+    """
+    t0 = time.perf_counter()
+    spacing_req = sim.grid_spacing(part.cutter, settings.scallop)
+    blades, grid, _, area, _ = design_blades(
+        part.surface, part.domain, part.sign, spacing_req, settings
+    )
+    remaining = np.full(blades.points.shape[0], float(settings.stock))
+    times["blades_s"] = time.perf_counter() - t0
+    if on_heights is not None:
+        on_heights(blades, remaining, grid, moves)
+    t0 = time.perf_counter()
+    poses = check.interpolate(machine, moves, np.ones(moves.kind.size, dtype=np.int64))
+    mc = check.machine_check(machine, moves, poses, settings.tool_length, violations=violations)
+    times["machine_s"] = time.perf_counter() - t0
+    first = violations[0]
+    report = {
+        "simulated": False,
+        "skipped": (
+            f"line {first['line']} leaves the axis limits: the cut simulation and the "
+            "collision check did not run"
+        ),
+        **{k: None for k in _SIMULATION_KEYS},
+        "gouge_examples": [],
+        "collision_examples": [],
+        **mc,
+        "surface_area_mm2": area,
+        "blades": int(blades.points.shape[0]),
+        "blade_grid": [int(grid[0]), int(grid[1])],
+        "blade_spacing_mm": float(blades.spacing),
+        "blade_spacing_required_mm": float(spacing_req),
+        "poses": poses.count,
+        "parser": parser,
+        "program_end": moves.end.as_dict() if moves.end is not None else None,
+        "settings": asdict(settings),
+        "verify_times_s": {k: round(v, 3) for k, v in times.items()},
+    }
+    problems = [_limit_problem(mc) + " (cut simulation and collision check skipped)"]
+    if moves.end is not None and not moves.end.ended:
+        problems.append(moves.end.problem())
+    report["safe"] = False
+    report["problems"] = problems
+    empty = np.zeros((0, 3)), np.zeros(0)
+    return Verification(report, blades, remaining, grid, *empty, moves, poses, problems)
 
 
 def _collide_stage(part, machine, moves, points, settings):

@@ -2,9 +2,15 @@
 
 ``report.json`` keys (mm, degrees, minutes, seconds):
 
-* verdict: ``safe`` (bool), ``problems`` (one line per reason it is unsafe),
-  ``program`` (file name written, or null when withheld), ``strategy``, ``job``
-* cut simulation: ``max_scallop_mm``, ``p99_scallop_mm`` (99th percentile of
+* verdict: ``safe`` (bool: every check holds), ``problems`` (one line per
+  reason it is unsafe), ``program`` (file name written, or null when
+  withheld), ``strategy``, ``job``, ``program_end`` (``code`` M2/M30/% or null,
+  ``line``, ``spindle``, ``coolant`` when the program stops)
+* ``simulated`` (false when the program leaves the axis limits: then
+  ``skipped`` says why, and the keys of the cut simulation and the collision
+  check are null)
+* cut simulation: ``max_scallop_mm`` and ``max_scallop_at`` (point and uv of
+  the highest blade), ``p99_scallop_mm`` (99th percentile of
   the coarse grid's remaining height), ``max_gouge_mm`` (≥ 0),
   ``gouge_points`` (blades deeper than ``settings.gouge_tol``),
   ``gouge_examples`` (point, uv, depth, program line of the pose that cut
@@ -144,38 +150,11 @@ def markdown(report: dict, others: dict | None = None) -> str:
         lines.append(f"- {p}")
     if report.get("problems"):
         lines.append("")
-    lines += [
-        "## Cut simulation",
-        "",
-        f"- Max scallop: {report['max_scallop_mm']:.4f} mm (tolerance h = {h:g} mm); "
-        f"99th percentile {report['p99_scallop_mm']:.4f} mm",
-        f"- Area left higher than h: {report['uncut_area_pct']:.3f} % of "
-        f"{report['surface_area_mm2']:.0f} mm²; blades never touched: {report['uncut_blades']}",
-        f"- Max gouge: {report['max_gouge_mm']:.4f} mm (allowed {tol:g} mm); "
-        f"blades deeper than that: {report['gouge_points']}",
-    ]
-    for g in report.get("gouge_examples", []):
-        lines.append(
-            f"  - {g['depth_mm']:.4f} mm at {g['point']} (uv {g.get('uv')}), "
-            f"cut by line {g['line']}"
-        )
-    lines += [
-        f"- Resolution: {report['blades']} blades on a {report['blade_grid'][0]} × "
-        f"{report['blade_grid'][1]} grid at {report['blade_spacing_mm']:.4f} mm "
-        f"(required for h/10: {report['blade_spacing_required_mm']:.4f} mm; "
-        f"{report['fine_blades']} fine blades in {report['refined_patches']} refined patches "
-        f"around the extremes), {report['poses']} tool poses at ≤ {report['substep_mm']:.3f} mm",
-        "",
-        "## Collisions",
-        "",
-        f"- Collisions: {report['collisions']} (holder vs part; cutter body and holder vs "
-        f"obstacles, {report['obstacle_points']} obstacle points; all moves, links and rapids)",
-    ]
-    for c in report.get("collision_examples", []):
-        lines.append(
-            f"  - line {c['line']}: {c['tool']} touches the {c['object']} at {c['point']} "
-            f"(depth {c['depth_mm']:.3f} mm)"
-        )
+    if report.get("simulated", True):
+        lines += _simulation_lines(report, h, tol)
+    else:
+        lines += ["## Cut simulation and collisions", "", f"- Skipped: {report.get('skipped')}"]
+    end = report.get("program_end")
     step = report["max_axis_step"]
     ra, rc = report["max_a_deg_per_mm"], report["max_c_deg_per_mm"]
     lines += [
@@ -186,6 +165,13 @@ def markdown(report: dict, others: dict | None = None) -> str:
     ]
     for e in report.get("axis_limit_examples", []):
         lines.append(f"  - line {e['line']}: {e['what']}")
+    if end and end["code"]:
+        lines.append(f"- Program end: {end['code']} at line {end['line']}")
+    elif end:
+        lines.append(
+            f"- Program end: none (no M2/M30/%): the text stops at line {end['line']}, "
+            f"spindle {end['spindle']}, coolant {end['coolant']}"
+        )
     lines += [
         f"- A range {report['a_range_deg'][0]:.2f}…{report['a_range_deg'][1]:.2f}°, "
         f"C range {report['c_range_deg'][0]:.2f}…{report['c_range_deg'][1]:.2f}°",
@@ -219,6 +205,45 @@ def markdown(report: dict, others: dict | None = None) -> str:
         lines += ["", "## Stage times (s)", ""]
         lines += [f"- {k}: {v:.2f}" for k, v in times.items()]
     return "\n".join(lines) + "\n"
+
+
+def _simulation_lines(report: dict, h, tol) -> list:
+    """The cut simulation and collision sections of ``report.md``."""
+    at = report.get("max_scallop_at") or {}
+    where = f" at {at.get('point')} (uv {at.get('uv')})" if at else ""
+    lines = [
+        "## Cut simulation",
+        "",
+        f"- Max scallop: {report['max_scallop_mm']:.4f} mm{where} (tolerance h = {h:g} mm); "
+        f"99th percentile {report['p99_scallop_mm']:.4f} mm",
+        f"- Area left higher than h: {report['uncut_area_pct']:.3f} % of "
+        f"{report['surface_area_mm2']:.0f} mm²; blades never touched: {report['uncut_blades']}",
+        f"- Max gouge: {report['max_gouge_mm']:.4f} mm (allowed {tol:g} mm); "
+        f"blades deeper than that: {report['gouge_points']}",
+    ]
+    for g in report.get("gouge_examples", []):
+        lines.append(
+            f"  - {g['depth_mm']:.4f} mm at {g['point']} (uv {g.get('uv')}), "
+            f"cut by line {g['line']}"
+        )
+    lines += [
+        f"- Resolution: {report['blades']} blades on a {report['blade_grid'][0]} × "
+        f"{report['blade_grid'][1]} grid at {report['blade_spacing_mm']:.4f} mm "
+        f"(required for h/10: {report['blade_spacing_required_mm']:.4f} mm; "
+        f"{report['fine_blades']} fine blades in {report['refined_patches']} refined patches "
+        f"around the extremes), {report['poses']} tool poses at ≤ {report['substep_mm']:.3f} mm",
+        "",
+        "## Collisions",
+        "",
+        f"- Collisions: {report['collisions']} (holder vs part; cutter body and holder vs "
+        f"obstacles, {report['obstacle_points']} obstacle points; all moves, links and rapids)",
+    ]
+    for c in report.get("collision_examples", []):
+        lines.append(
+            f"  - line {c['line']}: {c['tool']} touches the {c['object']} at {c['point']} "
+            f"(depth {c['depth_mm']:.3f} mm)"
+        )
+    return lines
 
 
 def write_report(folder, report: dict, *, json_name: str, md_name: str, others=None):
