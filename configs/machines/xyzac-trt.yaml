@@ -11,12 +11,13 @@ pivot:
 axes:
   # direction +1: the program value is the angle of KINEMATICS.md's formulas
   # (this build: +A = Rx(+A) of the table, +C = Rz(+C)); -1 reverses it.
-  # Velocities from the INI's MAX_VELOCITY (20 mm/s, 30 deg/s).
-  X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
-  Y: {min: -100, max: 100, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
-  Z: {min: -120, max: 120, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
-  A: {min: -100, max: 50, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
-  C: {min: -36000, max: 36000, direction: 1, feed_velocity: 1800, rapid_velocity: 1800}
+  # Velocities from the INI's MAX_VELOCITY (20 mm/s, 30 deg/s); accelerations (mm/s^2,
+  # deg/s^2) from its MAX_ACCELERATION, the same 300 in AXIS_X..AXIS_C and JOINT_0..JOINT_4.
+  X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
+  Y: {min: -100, max: 100, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
+  Z: {min: -120, max: 120, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
+  A: {min: -100, max: 50, direction: 1, feed_velocity: 1800, rapid_velocity: 1800, acceleration: 300}
+  C: {min: -36000, max: 36000, direction: 1, feed_velocity: 1800, rapid_velocity: 1800, acceleration: 300}
 preferred_a_sign: negative   # N (A <= 0) reaches 100 deg of tilt, P only 50
 singularity_cone: 0.005      # deg, also the most allowed: inside it C is held (axis error <= 2 x cone = 0.01 deg)
 controller:

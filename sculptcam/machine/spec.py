@@ -10,7 +10,8 @@ Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
       y_offset: 20                  # A-axis centre relative to the C centre
       z_offset: 10
     axes:                           # all five: X Y Z A C
-      X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200}
+      X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200,
+          acceleration: 300}          # acceleration optional: mm/s² (XYZ), deg/s² (A, C)
       ...
     preferred_a_sign: negative      # negative | positive (solution at pass start)
     singularity_cone: 0.005         # deg around A = 0 where C is held; default and max 0.005
@@ -56,6 +57,8 @@ class AxisSpec:
     direction: int
     feed_velocity: float
     rapid_velocity: float
+    #: mm/s² or deg/s², the controller's acceleration limit; None: not given
+    acceleration: float | None = None
 
 
 @dataclass(frozen=True)
@@ -246,7 +249,10 @@ def load_machine(path) -> Machine:
         a = _mapping(axes_raw[ax], path, f"axes.{ax}")
         where = f"axes.{ax}."
         _reject_unknown(
-            a, ("min", "max", "direction", "feed_velocity", "rapid_velocity"), path, where
+            a,
+            ("min", "max", "direction", "feed_velocity", "rapid_velocity", "acceleration"),
+            path,
+            where,
         )
         lo = _number(a, "min", where, path)
         hi = _number(a, "max", where, path)
@@ -257,7 +263,10 @@ def load_machine(path) -> Machine:
             raise InputError(f"expected 1 or -1, got {direction!r}", path, f"{where}direction")
         feed = _number(a, "feed_velocity", where, path, positive=True)
         rapid = _number(a, "rapid_velocity", where, path, default=feed, positive=True)
-        axes.append(AxisSpec(ax, lo, hi, int(direction), feed, rapid))
+        accel = None
+        if a.get("acceleration") is not None:
+            accel = _number(a, "acceleration", where, path, positive=True)
+        axes.append(AxisSpec(ax, lo, hi, int(direction), feed, rapid, accel))
     a_axis = axes[3]
     if not (a_axis.min <= 0.0 <= a_axis.max):
         raise InputError(
