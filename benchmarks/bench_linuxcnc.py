@@ -11,7 +11,9 @@ all), writes a temporary headless LinuxCNC configuration (the sample
 the given length), runs ``linuxcnc`` with ``benchmarks/linuxcnc/display.py``
 as its only UI, and reports: completion, every error-channel message (with
 its line, mapped back to the original program), the controller's machine
-time (servo-thread time) against the program's own estimate, and tracking:
+time (servo-thread time) against the program's own estimate and against the
+planner time model (``sculptcam.machine.timing``, run with the written
+configuration's limits), and tracking:
 polled tool tip (part frame) to the commanded CL polyline, polled tool axis
 to the commanded axis (p50 / p99 / max). One JSON object on stdout, progress
 on stderr. LinuxCNC runs one instance per machine: runs are sequential.
@@ -76,13 +78,66 @@ def tool_from(args, prog_path: Path) -> tuple[float, float, str]:
     return 35.0, dia or 0.0, "default 35 mm"
 
 
-def estimate(prog_path: Path, prog: lcnc.Program, machine: dict, a: int, b: int) -> dict:
-    """The program's own time statements and the nominal time of lines a..b."""
+def model_limits(settings: dict) -> dict:
+    """The limits of a written configuration (``Config.settings``), JSON-ready."""
+    axes = settings["axes"]
+    return {
+        "velocity": [axes[ax]["max_velocity"] for ax in lcnc.AXES],
+        "acceleration": [axes[ax]["max_acceleration"] for ax in lcnc.AXES],
+        "linear_velocity": settings["traj"]["MAX_LINEAR_VELOCITY"],
+        "cycle_time": settings["servo_period_ns"] * 1e-9,
+        # the stand-still at a kinematics switch: two task cycles (measured, docs/machines.md)
+        "sync_pause": 2.0 * settings["task_cycle_time_s"],
+    }
+
+
+def model_time(blocks: list[lcnc.Block], limits: dict, tolerance: float | None) -> dict:
+    """The planner model's seconds for blocks (program coordinates, as the planner sees them)."""
+    import numpy as np
+
+    from sculptcam.machine.timing import Limits, program_time
+
+    if not blocks:
+        return {"total_s": 0.0, "feed_s": 0.0, "rapid_s": 0.0}
+    lim = Limits(
+        np.asarray(limits["velocity"], float),
+        np.asarray(limits["acceleration"], float),
+        float(limits["linear_velocity"]),
+        float(limits["cycle_time"]),
+        sync_pause=float(limits.get("sync_pause", 0.02)),
+    )
+    rapid = np.array([bl.motion == 0 for bl in blocks])
+    tcp = np.array([bl.tcp for bl in blocks])
+    t = program_time(
+        np.array([bl.start for bl in blocks]),
+        np.array([bl.end for bl in blocks]),
+        rapid,
+        np.array([bl.inverse_time for bl in blocks]),
+        np.array([bl.feed if bl.feed is not None else np.nan for bl in blocks]),
+        lim,
+        tolerance,
+        stop_after=np.r_[tcp[1:] != tcp[:-1], False],  # M428 / M429 wait for motion to end
+    )
+    return {
+        "total_s": t.total,
+        "feed_s": float(t.seconds[~rapid].sum()),
+        "rapid_s": float(t.seconds[rapid].sum()),
+    }
+
+
+def estimate(
+    prog_path: Path, prog: lcnc.Program, machine: dict, a: int, b: int, limits: dict
+) -> dict:
+    """The program's own time statements, the nominal and the model time of lines a..b."""
     blocks = [bl for bl in prog.blocks if a <= bl.line <= b]
     out = {
         "program_comments": prog.time_comments,
         "nominal_lines": lcnc.nominal_time(blocks, machine),
         "nominal_whole_program": lcnc.nominal_time(prog.blocks, machine),
+        "model_blend_tolerance_mm": prog.blend_tolerance,
+        "model_limits": limits,
+        "model_lines": model_time(blocks, limits, prog.blend_tolerance),
+        "model_whole_program": model_time(prog.blocks, limits, prog.blend_tolerance),
     }
     rep = prog_path.with_name(
         "report" + prog_path.name[len("program") : -len(".ngc")] + ".json"
@@ -137,6 +192,7 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
                     "line_map": line_map,
                     "tool_length": length,
                     "machine": str(args.machine.resolve()),
+                    "model_limits": model_limits(cfg.settings),
                 }
             )
         )
@@ -168,16 +224,11 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
             "hard_timeout": rr.timed_out,
             "wall_s": rr.wall_s,
             "leftover_pids_killed": rr.killed,
-            "estimate": estimate(prog_path, prog, machine, a, b),
+            "estimate": estimate(prog_path, prog, machine, a, b, model_limits(cfg.settings)),
             "offline_limit_check": lcnc.limit_check(run_prog, machine, length),
             **res,
         }
-        t = out.get("time", {})
-        est = out["estimate"]["nominal_lines"]["total_s"]
-        if t.get("servo_slice_lines_s") and est:
-            out["controller_over_nominal"] = t["servo_slice_lines_s"] / est
-        elif t.get("servo_motion_s") and est:
-            out["controller_over_nominal"] = t["servo_motion_s"] / est
+        out.update(_ratios(out.get("time", {}), out["estimate"]))
         if not rr.records:
             out["linuxcnc_stdout"] = rr.stdout[-4000:]
             out["linuxcnc_stderr"] = rr.stderr[-4000:]
@@ -199,8 +250,26 @@ def reanalyse(work: Path) -> dict:
     res = lcnc.analyse(lcnc.read_log(work / "config" / "display.jsonl"), run_prog, machine, lm)
     res.pop("events", None)
     a, b = info["lines"]
-    est = estimate(Path(info["program"]), prog, machine, a, b)
-    return {"workdir": str(work), **info, "line_map": None, "estimate": est, **res}
+    limits = info.get("model_limits")
+    if limits is None:  # a folder kept before the limits were stored: the config as now
+        cfg = lcnc.write_config(tempfile.mkdtemp(prefix="lcnc_cfginfo_"), machine, 0.0)
+        shutil.rmtree(cfg.workdir, ignore_errors=True)
+        limits = model_limits(cfg.settings)
+    est = estimate(Path(info["program"]), prog, machine, a, b, limits)
+    out = {"workdir": str(work), **info, "line_map": None, "estimate": est, **res}
+    out.update(_ratios(res.get("time", {}), est))
+    return out
+
+
+def _ratios(t: dict, est: dict) -> dict:
+    """Controller time over the nominal and over the model estimate of the same lines."""
+    ctrl = t.get("servo_slice_lines_s") or t.get("servo_motion_s")
+    out = {}
+    for key, name in (("nominal_lines", "nominal"), ("model_lines", "model")):
+        value = est[key]["total_s"]
+        if ctrl and value:
+            out[f"controller_over_{name}"] = ctrl / value
+    return out
 
 
 def main(argv=None) -> int:

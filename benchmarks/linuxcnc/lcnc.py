@@ -578,6 +578,7 @@ class Program:
     time_comments: list[str]
     tool_number: int | None
     has_g43: bool
+    blend_tolerance: float | None = 0.0  # first G64 P (0: G64 without P), None: G61/G61.1
 
 
 def _strip(line: str) -> str:
@@ -614,6 +615,8 @@ def parse_program(path: str | os.PathLike, machine: dict | None = None) -> Progr
     times = []
     tool = None
     g43 = False
+    blend: float | None = 0.0
+    mode_seen = False
     for i, raw in enumerate(lines, start=1):
         m = re.search(r"\(PART_ORIGIN\s+X\s*([-\d.]+)\s+Y\s*([-\d.]+)\s+Z\s*([-\d.]+)\)", raw)
         if m:
@@ -636,6 +639,10 @@ def parse_program(path: str | os.PathLike, machine: dict | None = None) -> Progr
             continue
         if 43 in gs:
             g43 = True
+        if not mode_seen and any(g in gs for g in (61, 61.1, 64)):
+            mode_seen = True
+            pw = [v for w, v in words if w == "P"]
+            blend = (pw[-1] if pw else 0.0) if 64 in gs else None
         for w, v in words:
             if w == "T":
                 tool = int(v)
@@ -689,6 +696,7 @@ def parse_program(path: str | os.PathLike, machine: dict | None = None) -> Progr
         time_comments=times,
         tool_number=tool,
         has_g43=g43,
+        blend_tolerance=blend,
     )
 
 
