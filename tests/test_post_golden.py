@@ -18,7 +18,7 @@ from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import read_program
 
 sys.path.insert(0, str(Path(__file__).parent))
-from rs274.helpers import CASES, INFO, beyond_limits, machine  # noqa: E402
+from rs274.helpers import CASES, INFO, beyond_limits, commanded_axes, machine  # noqa: E402
 
 GOLDEN = Path(__file__).parent / "golden"
 M = machine()
@@ -149,7 +149,7 @@ def test_apt_links_are_the_programs_links(name, tcp):
     result, cl = make(name, tcp)
     rapid, poses = _apt_moves(result.apt)
     moves = read_program(result.program, M)
-    known = (moves.kind == 0) & np.isfinite(moves.tips).all(axis=1)
+    known = (moves.kind == 0) & commanded_axes(result.program).all(axis=1)
     want = np.c_[moves.tips[known], moves.axes[known]]
     got = poses[rapid]
     j = 0  # every program rapid is an APT rapid, in order

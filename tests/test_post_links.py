@@ -21,7 +21,7 @@ from sculptcam.postproc.sweeps import formula_z, rotation_sweep, traverse_sweep
 from sculptcam.verify.reader import parse_rs274, read_program, run_rs274
 
 sys.path.insert(0, str(Path(__file__).parent))
-from rs274.helpers import INFO, INI, check_program, machine, tilted  # noqa: E402
+from rs274.helpers import INFO, INI, check_program, commanded_axes, machine, tilted  # noqa: E402
 
 M = machine()
 RHO = 10.0
@@ -83,15 +83,17 @@ def _brute_force_clear(joints, kind, points, origin, rho=RHO, step_deg=0.1):
 
 
 def _post(cl, box, scene=None, bbox=None, tmp=None):
+    """The program and its blocks' joints (NaN where not commanded yet) and kinds."""
     res = post_process(M, cl, OPT, box, INFO, clearance_bbox=bbox, clearance_points=scene)
     own = read_program(res.program, M)
+    moves = own
     if tmp is not None and shutil.which("rs274"):
         path = tmp / "prog.ngc"
         path.write_text(res.program)
         check_program(path, res.program, M, cl, OPT.linearize_tol, False)
         moves = parse_rs274(run_rs274(path, M, INI), M, own.part_origin)
-        return res, moves.joints, moves.kind, own.part_origin
-    return res, own.joints, own.kind, own.part_origin
+    joints = np.where(commanded_axes(res.program), moves.joints, np.nan)
+    return res, joints, moves.kind, own.part_origin
 
 
 def _link_z(joints, kind):

@@ -13,7 +13,7 @@ from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import read_program
 
 sys.path.insert(0, str(Path(__file__).parent))
-from rs274.helpers import CASES, INFO, machine  # noqa: E402
+from rs274.helpers import CASES, INFO, commanded_axes, machine  # noqa: E402
 
 M = machine()
 
@@ -37,7 +37,7 @@ def test_summary_time_is_the_programs_own_time():
     moves = read_program(result.program, M)
     feed = moves.kind == 1
     programmed = float(np.sum(1.0 / moves.feed[feed]))  # G93: F = 1/minutes
-    known = np.isfinite(moves.joints).all(axis=1)
+    known = commanded_axes(result.program).all(axis=1)
     rapid = 0.0
     for i in np.flatnonzero((moves.kind == 0) & known):
         if i > 0 and known[i - 1]:

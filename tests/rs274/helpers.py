@@ -166,3 +166,23 @@ def tilt_of(axes) -> np.ndarray:
 
 def deg(x) -> float:
     return math.degrees(float(x))
+
+
+def commanded_axes(program: str) -> np.ndarray:
+    """Which axes the program has commanded by each of its motion blocks.
+
+    The readers start every axis at 0 (LinuxCNC's start state); the post's
+    programs assume A0 C0 but leave X, Y and Z unknown until they command them,
+    so a test that replays the air moves must leave out what came before.
+
+    Returns
+    -------
+    (b, 5) bool: X Y Z A C commanded on some G0/G1 line up to block b
+    """
+    seen, rows = set(), []
+    for line in program.splitlines():
+        words = line.split()
+        if words and words[0] in ("G0", "G1"):
+            seen.update(w[0] for w in words[1:] if w[0] in "XYZAC")
+            rows.append([axis in seen for axis in "XYZAC"])
+    return np.array(rows, dtype=bool).reshape(-1, 5)
