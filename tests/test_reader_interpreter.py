@@ -76,8 +76,8 @@ AGREE = {
         3e-3,
     ),
     "feeds and TCP": (
-        "G10 L2 P1 X1 Y2 Z3\nG54\nG94 F100 G1 X1 Z30\nG93 G1 X2 F2\nG94\nG1 X3 F50\nM428\n"
-        "G1 Y4 A-10 C30 F200\nG1 X-5 Z25 A-20 C-40\nM429\nG0 Z50\nM2\n",
+        "G10 L2 P1 X1 Y2 Z3\nG54\nG94 F100 G1 X1 Z30\nG93 G1 X2 F2\nG1 A10 F3\nG94\n"
+        "G1 X3 F50\nM428\nG1 Y4 A-10 C30 F200\nG1 X-5 Z25 A-20 C-40\nM429\nG0 Z50\nM2\n",
         1e-4,
     ),
     "comments, spaces and case": (
@@ -110,6 +110,8 @@ def test_the_reader_moves_as_rs274_does(name, tmp_path):
     assert np.abs(own.words[:, 3:] - rs.words[:, 3:]).max() <= 2e-6
     assert np.abs(own.joints[:, :3] - rs.joints[:, :3]).max() <= tol
     assert np.abs(own.joints[:, 3:] - rs.joints[:, 3:]).max() <= 2e-6
+    # feeds: G94 in mm/min (inches scaled), G93 the inverse time rs274's rate / length gives
+    assert np.allclose(own.feed, rs.feed, rtol=2e-4, atol=1e-3, equal_nan=True)
     assert own.end.code == rs.end.code
 
 

@@ -1151,6 +1151,24 @@ _QUIET_CALLS = frozenset(
 _RS274_LENGTH_TOL = 0.003
 
 
+def _rs274_feed(rate: float, inverse: bool, scale: float, moved, feed: bool) -> float:
+    """The F of a move from rs274's printed rate (``ProgramMoves.feed``: 1/min or mm/min).
+
+    rs274 prints a G94 rate in the units in force (per minute, degrees for a move
+    of A and C only) and a G93 rate as ``max(0.1, length × F)`` with LinuxCNC's
+    length (the X Y Z travel in program units when any moves by more than 1e-7,
+    else the A C travel): the inverse time of the move as the controller runs it
+    is that rate over the length.
+    """
+    if not feed:
+        return math.nan
+    linear = max(moved[:3]) > 1e-7
+    if inverse:
+        length = math.hypot(*moved[:3]) if linear else math.hypot(moved[3], moved[4])
+        return rate / length if length > 0.0 else rate
+    return rate * scale if linear else rate
+
+
 def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
     """Motion blocks from rs274's canonical calls (angles printed in degrees).
 
@@ -1175,6 +1193,7 @@ def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
     loaded, tlo = 0, 0.0
     spindle, mist, flood = "off", False, False
     end_code, end_line = None, 0
+    last = [0.0] * 5  # the machine position (mm, degrees) before the next move
     out = _Blocks()
 
     def refuse(number, problem):
@@ -1241,7 +1260,7 @@ def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
             elif text == machine.tcp_off:
                 tcp = False
         elif name == "SET_FEED_RATE":
-            rate = float(args) * (scale if not inv else 1.0)
+            rate = numbers(args, number)[0]
         elif name == "START_SPINDLE_CLOCKWISE":
             spindle = "M3"
         elif name == "START_SPINDLE_COUNTERCLOCKWISE":
@@ -1287,10 +1306,21 @@ def parse_rs274(output: str, machine: Machine, part_origin) -> ProgramMoves:
             # rs274 prints program coordinates in the units in force
             p = [x * scale, y * scale, z * scale, a, c]
             point = [(p[k] + g5x[k]) + g92[k] for k in range(5)]
+            gauge = [point[0], point[1], point[2] + tlo, point[3], point[4]]
+            moved = [abs(gauge[k] - last[k]) / (scale if k < 3 else 1.0) for k in range(5)]
+            last = gauge
             point[2] = point[2] + delta
             point[3], point[4] = math.radians(point[3]), math.radians(point[4])
             words = [p[0], p[1], p[2], math.radians(a), math.radians(c)]
-            out.add(int(feed), tcp, words, point, rate if feed else math.nan, inv, number)
+            out.add(
+                int(feed),
+                tcp,
+                words,
+                point,
+                _rs274_feed(rate, inv, scale, moved, feed),
+                inv,
+                number,
+            )
         else:
             raise refuse(number, f"{name} cannot be verified (only straight moves can)")
     coolant = " ".join(c for c, f in (("M7", mist), ("M8", flood)) if f) or "off"
