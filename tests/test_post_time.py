@@ -43,5 +43,5 @@ def test_summary_time_is_the_programs_own_time():
         if i > 0 and known[i - 1]:
             rapid += float(block_time(M, moves.joints[i - 1], moves.joints[i], 0, None, True))
     # rounded F words (5 digits) and the unknown start position: within 0.5 %
-    assert result.summary["time_min"] == pytest.approx(programmed + rapid, rel=5e-3)
-    assert result.summary["cut_time_min"] < programmed
+    assert result.summary["nominal_time_min"] == pytest.approx(programmed + rapid, rel=5e-3)
+    assert result.summary["nominal_cut_time_min"] < programmed

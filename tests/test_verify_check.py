@@ -122,8 +122,9 @@ def test_machining_time_agrees_with_the_post_estimate():
     start = check.block_times(MACHINE, moves, np.r_[0.0, xyz])[:k].sum()
     assert start > 0
     # the post rounds to 1e-4 min; its cut time leaves out the plunges (G1, counted here)
-    assert report["machining_time_min"] - start == pytest.approx(res.summary["time_min"], abs=1e-4)
-    assert report["cutting_time_min"] >= res.summary["cut_time_min"] - 1e-4
+    nominal = res.summary["nominal_time_min"]
+    assert report["machining_time_min"] - start == pytest.approx(nominal, abs=1e-4)
+    assert report["cutting_time_min"] >= res.summary["nominal_cut_time_min"] - 1e-4
     assert report["machining_time_min"] > report["cutting_time_min"] > 0
     assert report["a_range_deg"] == pytest.approx(res.summary["a_range"], abs=1e-4)
 

@@ -24,11 +24,12 @@ from sculptcam.machine.kinematics import (
 )
 from sculptcam.machine.setup import ClearancePoints, auto_part_origin
 from sculptcam.machine.spec import AXIS_TOL_DEG, Machine
+from sculptcam.machine.timing import controller_limits, program_time
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.linearize import linearize
 from sculptcam.postproc.links import LinkError, LinkSetup, link_height, plan_link, with_z
 from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch, block_time
-from sculptcam.postproc.options import PostOptions, check_tolerances
+from sculptcam.postproc.options import PostOptions, blend_tolerance, check_tolerances
 from sculptcam.postproc.sweeps import box_corners, formula_z
 from sculptcam.postproc.tcp import check_tcp
 
@@ -301,6 +302,7 @@ def plan_motion(
     b.retract_home()
     motion = Motion(b.steps, origin, box, options, clear_box)
     motion.summary.update(_summary(motion, cl.passes, n_segments, cl_points))
+    motion.summary.update(_controller_time(machine, motion))
     return motion
 
 
@@ -354,8 +356,73 @@ def _summary(motion: Motion, passes: int, segments: int, cl_points: int) -> dict
         "cl_points": cl_points,
         "a_range": [round(float(a.min()), 4), round(float(a.max()), 4)],
         "c_range": [round(float(c.min()), 4), round(float(c.max()), 4)],
-        "time_min": round(t_total + t_cut, 4),
-        "cut_time_min": round(t_cut, 4),
+        "nominal_time_min": round(t_total + t_cut, 4),
+        "nominal_cut_time_min": round(t_cut, 4),
         "part_origin": [round(float(x), 4) + 0.0 for x in motion.part_origin],
         "tcp": motion.options.tcp,
+    }
+
+
+def _controller_time(machine: Machine, motion: Motion) -> dict:
+    """The controller's time for the plan (`machine.timing`), in minutes, by block kind.
+
+    Every target becomes a block in the coordinates the controller plans in:
+    joints under identity kinematics, the tool tip (part frame) under TCP, A and
+    C in degrees; cutting and link feeds run at their G93 times (identity) or the
+    feed (TCP, G94), blended at the program's ``G64 P``. Returns ``time_min``
+    (the whole program), ``cut_time_min`` (the cutting runs), ``link_time_min``
+    (the links' feed moves) and ``rapid_time_min``. A kinematics switch stops
+    the machine (the remapped M-code waits for motion to end).
+    """
+    o = motion.options
+    start, end, rapid, inverse, feed, kinds, waits = [], [], [], [], [], [], []
+    here = None  # (identity words, TCP words) of the last target
+
+    def words(joints, tip):
+        ac = np.degrees(np.asarray(joints, dtype=float)[3:])
+        return np.r_[np.asarray(joints, dtype=float)[:3], ac], np.r_[np.asarray(tip), ac]
+
+    def block(target, tcp, is_rapid, minutes, kind):
+        nonlocal here
+        if here is not None:
+            start.append(here[1] if tcp else here[0])
+            end.append(target[1] if tcp else target[0])
+            rapid.append(is_rapid)
+            inverse.append(not o.tcp)
+            feed.append(o.feed if o.tcp else 1.0 / max(minutes, 1e-12))
+            kinds.append(kind)
+            waits.append(False)
+        here = target
+
+    for step in motion.steps:
+        if isinstance(step, Switch) and waits:
+            waits[-1] = True  # the remapped M-code waits for motion to end
+        elif isinstance(step, Move):
+            kind = "rapid" if step.kind == "rapid" else "link"
+            block(words(step.joints, step.tip), step.tcp, kind == "rapid", step.time, kind)
+        elif isinstance(step, Cut):
+            here = words(step.joints[0], step.tips[0])
+            for i in range(1, len(step.joints)):
+                target = words(step.joints[i], step.tips[i])
+                block(target, step.tcp, False, float(step.times[i]), "cut")
+    if not start:
+        return {"time_min": 0.0, "cut_time_min": 0.0, "link_time_min": 0.0, "rapid_time_min": 0.0}
+    timing = program_time(
+        np.array(start),
+        np.array(end),
+        np.array(rapid),
+        np.array(inverse),
+        np.array(feed),
+        controller_limits(machine),
+        blend_tolerance(machine, o),
+        stop_after=np.array(waits),
+    )
+    kinds = np.array(kinds)
+    minutes = timing.seconds / 60.0
+    return {
+        "time_min": round(float(minutes.sum()), 4),
+        **{
+            f"{k}_time_min": round(float(minutes[kinds == k].sum()), 4)
+            for k in ("cut", "link", "rapid")
+        },
     }
