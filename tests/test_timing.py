@@ -201,6 +201,33 @@ def test_a_wait_stops_the_blend_and_pauses():
     assert t.total == pytest.approx(t.seconds[0] + 2 * math.sqrt(L / A))
 
 
+def test_the_post_and_the_verification_report_the_same_controller_time():
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from rs274.helpers import CASES, INFO, machine
+
+    from sculptcam.postproc.options import PostOptions
+    from sculptcam.postproc.process import post_process
+    from sculptcam.verify import check
+    from sculptcam.verify.reader import read_program
+
+    m = machine()
+    cl, box = CASES["two_passes"]()
+    res = post_process(m, cl, PostOptions(), box, INFO)
+    moves = read_program(res.program, m)
+    assert check.program_blend_tolerance(res.program) == pytest.approx(0.01)
+    ctrl = check.controller_times(m, moves, check.program_blend_tolerance(res.program))
+    # the post's estimate starts once its safe start has named every axis (3 moves)
+    s = res.summary
+    assert ctrl[3:].sum() == pytest.approx(s["time_min"], abs=2e-4)
+    assert s["time_min"] == pytest.approx(
+        s["cut_time_min"] + s["link_time_min"] + s["rapid_time_min"], abs=2e-4
+    )
+    # the accelerations cost time: above the programmed time at the velocity limits
+    assert s["time_min"] > s["nominal_time_min"]
+
+
 def test_rapid_to_feed_stops():
     p = np.array([[0, 0, 0, 0, 0], [0, 0, 10, 0, 0], [0, 0, 0, 0, 0]], float)
     t = program_time(p[:-1], p[1:], [True, False], False, [np.nan, 600.0], LIM, 0.002)

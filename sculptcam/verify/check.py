@@ -33,6 +33,7 @@ counted and reported, never interpolated.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,7 @@ from sculptcam.machine.kinematics import (
     within_limits,
 )
 from sculptcam.machine.spec import AXES, Machine
+from sculptcam.machine.timing import controller_limits, program_time
 from sculptcam.verify.reader import ProgramMoves
 
 #: at most this many examples of each problem kind are listed in a report
@@ -430,17 +432,69 @@ def block_times(machine: Machine, moves: ProgramMoves, lengths) -> np.ndarray:
     return t
 
 
+_PATH_MODE = re.compile(r"G0*6(1(?:\.1)?|4)(?![0-9.])(?:P([0-9]*\.?[0-9]+))?")
+
+
+def program_blend_tolerance(text: str) -> float | None:
+    """The first path-control mode of a program: ``G64 P`` in mm (0: no P), None for G61, G61.1.
+
+    Comments are skipped; a program without G61 or G64 blends (LinuxCNC's
+    default mode, no tolerance): 0.
+    """
+    for raw in text.splitlines():
+        line = re.sub(r"\([^)]*\)|;.*", "", raw).upper().replace(" ", "")
+        m = _PATH_MODE.search(line)
+        if m:
+            return float(m.group(2) or 0.0) if m.group(1) == "4" else None
+    return 0.0
+
+
+def controller_times(
+    machine: Machine, moves: ProgramMoves, blend_tolerance: float | None = 0.0
+) -> np.ndarray:
+    """Minutes per move as the controller's trajectory planner runs it (`machine.timing`).
+
+    The planner's coordinates are the joints under identity kinematics and the
+    tool tip (part frame) under TCP, A and C in degrees; ``blend_tolerance`` is
+    the program's ``G64 P`` in mm (0: ``G64`` without P; None: exact stop). A
+    kinematics switch (the remapped M-code waits for motion to end) stops the
+    machine. Unknown moves count 0.
+    """
+    ok = known_moves(moves)
+    tcp = moves.tcp[:, None]
+    ac = np.degrees(moves.joints[:, 3:])
+    end = np.c_[np.where(tcp, moves.tips, moves.joints[:, :3]), ac]
+    # a move starts from the previous pose in its own mode's coordinates
+    tips0 = np.r_[moves.tips[:1], moves.tips[:-1]]
+    joints0 = np.r_[moves.joints[:1, :3], moves.joints[:-1, :3]]
+    start = np.c_[np.where(tcp, tips0, joints0), np.r_[ac[:1], ac[:-1]]]
+    start = np.where(ok[:, None], start, end)
+    timing = program_time(
+        start,
+        end,
+        moves.kind == 0,
+        moves.inverse_time,
+        np.where(np.isfinite(moves.feed), moves.feed, 0.0),
+        controller_limits(machine),
+        blend_tolerance,
+        stop_after=np.r_[moves.tcp[1:] != moves.tcp[:-1], False],
+    )
+    return timing.seconds / 60.0
+
+
 def machine_check(
     machine: Machine,
     moves: ProgramMoves,
     poses: Poses,
     tool_length: float = 0.0,
     violations: list | None = None,
+    blend_tolerance: float | None = 0.0,
 ) -> dict:
     """Axis limits, steps, rotary rates and time of a program (JSON-ready).
 
     ``tool_length`` (mm) as in `limit_violations`; ``violations`` replaces the
-    limit check with a list the caller has (`block_limit_violations`).
+    limit check with a list the caller has (`block_limit_violations`);
+    ``blend_tolerance`` (mm) is the program's ``G64 P`` (`controller_times`).
 
     Returns
     -------
@@ -452,7 +506,11 @@ def machine_check(
         (largest |ΔA| and |ΔC| per mm of tip travel over feed moves that move
         the tip at least 1 µm, with their lines), ``a_range_deg``,
         ``c_range_deg``, ``machining_time_min``, ``cutting_time_min``,
-        ``rapid_time_min``, ``feed_length_mm`` (tip path in the part frame),
+        ``rapid_time_min`` (programmed times held to the velocity limits),
+        ``controller_time_min``, ``controller_feed_time_min``,
+        ``controller_rapid_time_min`` (the controller's trajectory planner with
+        the machine's accelerations, `controller_times`),
+        ``feed_length_mm`` (tip path in the part frame),
         ``blocks``, ``unknown_moves`` (moves from a block with a non-finite axis;
         0 from both readers).
     """
@@ -485,6 +543,7 @@ def machine_check(
     if i.size:
         xyz_len[i] = np.linalg.norm(q[i, :3] - q[i - 1, :3], axis=1)
     times = block_times(machine, moves, xyz_len)
+    ctrl = controller_times(machine, moves, blend_tolerance)
     feed = ok & (moves.kind == 1)
     fi = np.flatnonzero(feed & (seg_len >= 1e-3))
     rates = {}
@@ -509,6 +568,9 @@ def machine_check(
         "machining_time_min": float(times.sum()),
         "cutting_time_min": float(times[feed].sum()),
         "rapid_time_min": float(times[ok & (moves.kind == 0)].sum()),
+        "controller_time_min": float(ctrl.sum()),
+        "controller_feed_time_min": float(ctrl[feed].sum()),
+        "controller_rapid_time_min": float(ctrl[ok & (moves.kind == 0)].sum()),
         "feed_length_mm": float(seg_len[feed].sum()),
         "blocks": int(q.shape[0]),
         "unknown_moves": int(np.count_nonzero(~ok[1:])) if q.shape[0] > 1 else 0,

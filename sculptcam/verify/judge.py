@@ -630,7 +630,13 @@ def verify_program(
         times["refine_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        mc = check.machine_check(machine, moves, poses, settings.tool_length)
+        mc = check.machine_check(
+            machine,
+            moves,
+            poses,
+            settings.tool_length,
+            blend_tolerance=check.program_blend_tolerance(text),
+        )
         times["machine_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
