@@ -2,7 +2,7 @@
 
 A `Samples` holds m = nu × nv surface points in u-major order (index
 ``i * nv + j`` is the i-th u and j-th v value), each with its local frame
-(DESIGN.md §3).
+(docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -74,18 +74,43 @@ def to_arrays(samples: Samples) -> dict:
     return out
 
 
+#: the trailing shape of each array (after the leading m)
+_WIDTHS = {"uv": (2,), "points": (3,), "normals": (3,), "k_max": (), "k_min": (), "frames": (3, 3)}
+
+
 def load_samples(path) -> Samples:
-    """Read ``samples.npz``; InputError naming the file if it is not one."""
+    """Read ``samples.npz``; InputError naming the file if it is not a whole one.
+
+    Raises
+    ------
+    InputError
+        When the file cannot be read (truncated, damaged: `fileio.read_npz`), or
+        its arrays do not fit together: ``shape`` is (nu, nv) with every array
+        holding m = nu·nv rows of its width, floats, and ``meta`` is a JSON
+        mapping.
+    """
     import json
 
+    from sculptcam.fileio import read_npz
+
     path = Path(path)
+    arrays = read_npz(path, (*ARRAYS, "shape", "meta"))
+    shape = arrays["shape"]
+    if shape.shape != (2,) or shape.dtype.kind not in "iu" or shape.min() < 1:
+        raise InputError(f"not a sculptcam samples file (shape {shape.tolist()!r})", path)
+    nu, nv = (int(x) for x in shape)
+    for name, width in _WIDTHS.items():
+        a = arrays[name]
+        if a.shape != (nu * nv, *width) or a.dtype.kind != "f":
+            raise InputError(
+                f"{name} is {a.dtype} {a.shape}, expected float {(nu * nv, *width)} "
+                f"for a {nu} × {nv} grid",
+                path,
+            )
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in (*ARRAYS, "shape", "meta")}
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"not a sculptcam samples file ({exc})", path) from exc
-    return Samples(
-        **{name: arrays[name] for name in ARRAYS},
-        shape=tuple(int(x) for x in arrays["shape"]),
-        meta=json.loads(str(arrays["meta"])),
-    )
+        meta = json.loads(str(arrays["meta"]))
+    except ValueError as exc:
+        raise InputError(f"its metadata is not JSON ({exc})", path) from exc
+    if not isinstance(meta, dict):
+        raise InputError("its metadata is not a mapping", path)
+    return Samples(**{name: arrays[name] for name in ARRAYS}, shape=(nu, nv), meta=meta)

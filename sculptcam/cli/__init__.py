@@ -3,14 +3,20 @@
 Only this package imports click. Each command lives in its own module and is
 registered on the group here. Errors: a `SculptcamError` prints one line on
 stderr and exits with its code (2 bad input, 3 unsafe to machine); a usage
-error prints one line and exits 2. A traceback is a bug.
+error prints one line and exits 2. SIGTERM is handled like Ctrl-C (`Terminated`):
+the command unwinds, its workers are stopped and its output folder let go. A
+traceback is a bug.
 """
 
 from __future__ import annotations
 
+import errno
+import logging
+import signal
 import sys
 
 import click
+from click.utils import PacifyFlushWrapper
 
 from sculptcam import __version__
 from sculptcam.errors import SculptcamError
@@ -43,11 +49,57 @@ def _register() -> None:
             cli.add_command(command)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C: every ``finally`` runs (workers
+    stopped, staging folders removed, the output folder's lock let go)."""
+
+
+def _on_sigterm(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends it at once
+    raise Terminated()
+
+
+class _StderrLog(logging.Handler):
+    """Warnings of the library (logger ``sculptcam``: a stale artifact recomputed) as
+    ``sculptcam: message`` lines on the current stderr."""
+
+    def emit(self, record):
+        click.echo(f"sculptcam: {' '.join(record.getMessage().split())}", err=True)
+
+
+def _attach_log() -> None:
+    logger = logging.getLogger("sculptcam")
+    if not any(isinstance(h, _StderrLog) for h in logger.handlers):
+        logger.addHandler(_StderrLog(logging.WARNING))
+        logger.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point; returns (and exits with) the process exit code."""
+    """Console entry point; returns (and exits with) the process exit code.
+
+    Exit codes: 0 done; 1 a library error (`ArgumentError`) or Ctrl-D; 2 bad input
+    (`InputError`, a usage error, a file that cannot be read or written); 3 unsafe
+    to machine (`UnsafeError`); 130 Ctrl-C; 143 SIGTERM. Every failure is one line
+    on stderr.
+    """
     _register()
+    _attach_log()
+    args = sys.argv[1:] if argv is None else list(argv)
     try:
-        rv = cli.main(args=argv, prog_name="sculptcam", standalone_mode=False)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: no handler to install
+        previous = None
+    try:
+        return _run(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: list[str]) -> int:
+    try:
+        with cli.make_context("sculptcam", args) as ctx:
+            rv = cli.invoke(ctx)
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except click.exceptions.Abort:
@@ -55,14 +107,28 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except click.UsageError as exc:
         where = exc.ctx.command_path if exc.ctx is not None else "sculptcam"
-        click.echo(f"{where}: {exc.format_message()} (see --help)", err=True)
+        click.echo(f"{where}: {' '.join(exc.format_message().split())} (see --help)", err=True)
         return 2
     except click.ClickException as exc:
         click.echo(f"sculptcam: {exc.format_message()}", err=True)
         return exc.exit_code
     except SculptcamError as exc:
-        click.echo(f"sculptcam: {exc}", err=True)
+        click.echo(f"sculptcam: {' '.join(str(exc).split())}", err=True)
         return exc.exit_code
+    except Terminated:
+        click.echo("sculptcam: terminated (SIGTERM)", err=True)
+        return 143
+    except KeyboardInterrupt:
+        click.echo("sculptcam: interrupted", err=True)
+        return 130
+    except OSError as exc:
+        if exc.errno == errno.EPIPE:  # the reader of stdout went away: nothing to say
+            sys.stdout = PacifyFlushWrapper(sys.stdout)
+            sys.stderr = PacifyFlushWrapper(sys.stderr)
+            return 1
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"sculptcam: {where}{exc.strerror or exc}", err=True)
+        return 2
     return rv if isinstance(rv, int) else 0
 
 

@@ -4,7 +4,7 @@ Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
 
     name: xyzac-trt                 # optional, default: the file stem
     description: text               # optional
-    kinematics: xyzac-trt           # the only type so far (KINEMATICS.md)
+    kinematics: xyzac-trt           # the only type so far
     pivot:
       rot_point: [x, y, z]          # C-axis centre relative to machine zero
       y_offset: 20                  # A-axis centre relative to the C centre
@@ -33,9 +33,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from sculptcam.errors import InputError
+from sculptcam.yamlsafe import kind, load_yaml, show
 
 AXES = ("X", "Y", "Z", "A", "C")
 #: degrees: most a programmed tool axis may differ from the CL axis
@@ -151,9 +151,15 @@ class Machine:
 
 
 def _kind(value: Any) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
-        type(value), type(value).__name__
-    )
+    return kind(value)
+
+
+def _float(value) -> float:
+    """A real number as a float; an integer beyond the float range is infinite."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
 
 
 def _number(data: dict, key: str, where: str, file, default=None, positive=False) -> float:
@@ -163,8 +169,8 @@ def _number(data: dict, key: str, where: str, file, default=None, positive=False
         return float(default)
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"expected a number, got {_kind(value)} {value!r}", file, f"{where}{key}")
-    value = float(value)
+        raise InputError(f"expected a number, got {_kind(value)}", file, f"{where}{key}")
+    value = _float(value)
     if not math.isfinite(value):
         raise InputError(f"expected a finite number, got {value}", file, f"{where}{key}")
     if positive and not value > 0:
@@ -195,11 +201,7 @@ def load_machine(path) -> Machine:
     path = Path(path)
     if not path.is_file():
         raise InputError("machine file not found", path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid YAML: {exc}", path) from exc
-    data = _mapping(data, path, None)
+    data = _mapping(load_yaml(path), path, None)
     _reject_unknown(
         data,
         (
@@ -217,14 +219,14 @@ def load_machine(path) -> Machine:
     )
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
-        raise InputError(f"expected a non-empty string, got {name!r}", path, "name")
+        raise InputError(f"expected a non-empty string, got {show(name)}", path, "name")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise InputError(f"expected a string, got {_kind(description)}", path, "description")
     kin = data.get("kinematics")
     if kin not in KINEMATICS:
         raise InputError(
-            f"expected one of {', '.join(KINEMATICS)}, got {kin!r}", path, "kinematics"
+            f"expected one of {', '.join(KINEMATICS)}, got {show(kin)}", path, "kinematics"
         )
 
     pivot = _mapping(data.get("pivot"), path, "pivot")
@@ -234,9 +236,11 @@ def load_machine(path) -> Machine:
         not isinstance(rot, list)
         or len(rot) != 3
         or any(isinstance(x, bool) or not isinstance(x, int | float) for x in rot)
-        or not all(math.isfinite(x) for x in rot)
+        or not all(math.isfinite(_float(x)) for x in rot)
     ):
-        raise InputError(f"expected [x, y, z] in mm, got {rot!r}", path, "pivot.rot_point")
+        raise InputError(
+            f"expected [x, y, z] of finite numbers in mm, got {show(rot)}", path, "pivot.rot_point"
+        )
     y_offset = _number(pivot, "y_offset", "pivot.", path)
     z_offset = _number(pivot, "z_offset", "pivot.", path)
 
@@ -260,7 +264,7 @@ def load_machine(path) -> Machine:
             raise InputError(f"must be < max ({hi:g}), got {lo:g}", path, f"{where}min")
         direction = a.get("direction", 1)
         if direction not in (1, -1) or isinstance(direction, bool):
-            raise InputError(f"expected 1 or -1, got {direction!r}", path, f"{where}direction")
+            raise InputError(f"expected 1 or -1, got {show(direction)}", path, f"{where}direction")
         feed = _number(a, "feed_velocity", where, path, positive=True)
         rapid = _number(a, "rapid_velocity", where, path, default=feed, positive=True)
         accel = None
@@ -278,7 +282,7 @@ def load_machine(path) -> Machine:
     sign = data.get("preferred_a_sign", "negative")
     if sign not in A_SIGNS:
         raise InputError(
-            f"expected one of {', '.join(A_SIGNS)}, got {sign!r}", path, "preferred_a_sign"
+            f"expected one of {', '.join(A_SIGNS)}, got {show(sign)}", path, "preferred_a_sign"
         )
     cone = _number(data, "singularity_cone", "", path, default=0.005, positive=True)
     if cone > MAX_SINGULARITY_CONE:
@@ -298,14 +302,16 @@ def load_machine(path) -> Machine:
         value = ctrl.get(key, default)
         if not isinstance(value, str) or value[:1] not in ("M", "m") or not value[1:].isdigit():
             raise InputError(
-                f"expected an M-code like M428, got {value!r}", path, f"controller.{key}"
+                f"expected an M-code like M428, got {show(value)}", path, f"controller.{key}"
             )
         codes[key] = value.upper()
     decimals = {}
     for key in ("linear_decimals", "angular_decimals"):
         value = ctrl.get(key, 4)
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 6:
-            raise InputError(f"expected an integer 1…6, got {value!r}", path, f"controller.{key}")
+            raise InputError(
+                f"expected an integer 1…6, got {show(value)}", path, f"controller.{key}"
+            )
         decimals[key] = value
 
     return Machine(
