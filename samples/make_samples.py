@@ -15,6 +15,10 @@ maximum deviation (checked on a 1601 × 1401 grid) goes into ``fit.json``.
 
 Arch: a tube of radius 6 mm along x = 80 + 110 cos t, y = 105, z = 70 sin t,
 t ∈ [0, π], closed with flat caps at z = 0 (both ends stand outside the seat).
+
+Analytic surfaces (`sculptcam.geometry.analytic`), each with a job
+(``analytic/NAME.job.yaml``) that machines it with the chair seat's cutter and
+tolerances and no obstacle.
 """
 
 from __future__ import annotations
@@ -138,6 +142,29 @@ output: out
 """
 
 
+ANALYTIC_JOB = """\
+# {title}.
+# Written by samples/make_samples.py: the chair seat's cutter and tolerances, no obstacle.
+name: {name}
+surface: {{file: {name}.surface.yaml, index: 0, normal: auto}}
+cutter: {{radius: 6.0, corner_radius: 0.5, length: 35.0, holder: [{{radius: 10.0, length: 30.0}}]}}
+tolerances: {{profile: 0.1, scallop: 0.1}}
+sampling: {{u: 101, v: 101}}
+amap: {{theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}}
+strategy: amap
+machine: xyzac-trt
+output: out/{name}
+"""
+
+ANALYTIC_TITLES = {
+    "plane": "A flat 100 × 80 mm plate",
+    "cylinder": "A rational cylinder trough, radius 40 mm, 100 mm long, 120°",
+    "sphere_cap": "A sphere cap, radius 50 mm, 60° from the pole (its u = 0 edge is the pole)",
+    "torus_patch": "A torus patch, radii 60 and 20 mm, 90° × 90°",
+    "saddle": "A saddle z = 0.005 (x² − y²) over 100 × 100 mm",
+}
+
+
 def analytic_surfaces() -> dict[str, NurbsSurface]:
     """The exact analytic test surfaces (see sculptcam.geometry.analytic for their geometry)."""
     return {
@@ -163,6 +190,8 @@ def build(root: Path = HERE) -> dict:
     analytic_dir.mkdir(parents=True, exist_ok=True)
     for name, surf in analytic_surfaces().items():
         save_surface(analytic_dir / f"{name}.surface.yaml", surf)
+        job = ANALYTIC_JOB.format(name=name, title=ANALYTIC_TITLES[name])
+        (analytic_dir / f"{name}.job.yaml").write_text(job)
     return report
 
 
