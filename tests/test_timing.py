@@ -251,11 +251,12 @@ def test_without_accelerations_the_time_is_the_nominal_one(tmp_path):
     m = load_machine(path)
     assert all(a.acceleration is None for a in m.axes)
     lim = controller_limits(m)
-    pts = [[0, 0, 0, 0, 0], [10, 0, 0, 0, 30], [10, 5, 0, 0, 30]]
+    pts = [[0, 0, 0, 0, 0], [10, 0, 0, 0, 30], [10, 5, 0, 0, 30], [10, 5, 5, 0, 30]]
     t = run(pts, inverse_time=True, feed=100.0, limits=lim, tolerance=0.002)
     assert t.total == pytest.approx(t.nominal.sum())
     assert t.nominal[0] == pytest.approx(1.0)  # C: 30° at 30°/s
     assert t.nominal[1] == pytest.approx(0.6)  # 1/F min
+    assert t.nominal[2] == pytest.approx(0.6)  # an XYZ-only corner costs nothing
 
 
 @pytest.mark.parametrize("value", [0, -300, "fast", True])

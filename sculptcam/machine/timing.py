@@ -171,6 +171,7 @@ def _segments(start, end, rapid, inverse_time, feed, limits: Limits):
     acc : (b,) units/s², the segment's acceleration limit
     nominal : (b,) s, programmed time held to the velocity limits
     unit : (b, 3) the XYZ direction ((1, 0, 0) when XYZ do not move)
+    moving : (b,) bool, the segment has a length
     """
     delta = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
     delta = np.where(np.isfinite(delta), delta, 0.0)
@@ -236,6 +237,8 @@ def _xyz_junction(i, length, vel, acc, unit, limits, tolerance):
     cos_dir = float(np.dot(u0, u1))
     if 1.0 + cos_dir < math.radians(SHARP_CORNER_DEG) ** 2:
         return STOP, 0.0, 0.0
+    if not (math.isfinite(acc[i]) and math.isfinite(acc[i + 1])):
+        return STOP, 0.0, 0.0  # no acceleration limit: the junction costs nothing
     v_max = min(vel[i], vel[i + 1])
     a_inst = v_max / limits.cycle_time + acc[i + 1]
     bound = limits.acceleration[:3]
