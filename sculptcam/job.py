@@ -11,19 +11,20 @@ import hashlib
 import importlib.resources
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from sculptcam.errors import InputError
 from sculptcam.geometry.cutter import Cutter, HolderSegment
+from sculptcam.yamlsafe import describe, kind, load_yaml, show
 
 STRATEGIES = ("amap", "isoplanar")
 NORMAL_POLICIES = ("auto", "keep", "flip")
 DIALECTS = ("linuxcnc",)
 COOLANTS = ("flood", "mist", "off")
+POSTURES = ("rule", "smooth")
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Tolerances:
     outward: float | None = None
 
     @property
-    def stand_off(self) -> float:
+    def outward_resolved(self) -> float:
         """The written chords' outward bound, mm (``outward`` or its default)."""
         if self.outward is not None:
             return float(self.outward)
@@ -84,6 +85,22 @@ class AmapSettings:
     lambda_step: float = 1.0
     max_tilt: float = 90.0
     holder_clearance: float = 1.0
+
+
+@dataclass(frozen=True)
+class ComputeSettings:
+    """memory_limit_gb : GiB, the most memory the job's arrays may need
+    (`memory_estimate`); a larger job is refused when it is read."""
+
+    memory_limit_gb: float = 8.0
+
+
+@dataclass(frozen=True)
+class PathSettings:
+    """postures : how the paths stage chooses the written postures: ``rule`` (§4.1,
+    point by point) or ``smooth`` (each pass's postures together, docs/toolpaths.md)."""
+
+    postures: str = "rule"
 
 
 @dataclass(frozen=True)
@@ -123,6 +140,8 @@ class Job:
     machine: Path = Path()
     post: PostSettings = field(default_factory=PostSettings)
     output: Path = Path()
+    compute: ComputeSettings = field(default_factory=ComputeSettings)
+    paths: PathSettings = field(default_factory=PathSettings)
     raw: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -175,10 +194,10 @@ class _Reader:
         if value is None:
             return None
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(key, f"expected a number, got {_kind(value)} {value!r}")
+            raise self.error(key, f"expected a number, got {describe(value)}")
+        if finite_float(value) is None:
+            raise self.error(key, f"expected a finite number, got {show(value)}")
         value = float(value)
-        if not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {value}")
         if positive and not value > 0:
             raise self.error(key, f"must be > 0, got {value:g}")
         if minimum is not None and value < minimum:
@@ -188,27 +207,27 @@ class _Reader:
     def integer(self, key, default=None, *, minimum=None):
         value = self.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {_kind(value)} {value!r}")
+            raise self.error(key, f"expected an integer, got {describe(value)}")
         if minimum is not None and value < minimum:
-            raise self.error(key, f"must be ≥ {minimum}, got {value}")
+            raise self.error(key, f"must be ≥ {minimum}, got {show(value)}")
         return value
 
     def boolean(self, key, default):
         value = self.get(key, default)
         if not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {_kind(value)} {value!r}")
+            raise self.error(key, f"expected true or false, got {describe(value)}")
         return value
 
     def choice(self, key, options, default):
         value = self.get(key, default)
         if value not in options:
-            raise self.error(key, f"expected one of {', '.join(options)}, got {value!r}")
+            raise self.error(key, f"expected one of {', '.join(options)}, got {show(value)}")
         return value
 
     def string(self, key, default=None, *, required=False):
         value = self.get(key, default, required)
         if value is not None and not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_kind(value)} {value!r}")
+            raise self.error(key, f"expected a string, got {describe(value)}")
         return value
 
     def sub(self, key) -> _Reader:
@@ -216,21 +235,62 @@ class _Reader:
 
     def existing_file(self, key, value=None) -> Path:
         raw = self.string(key, required=True) if value is None else value
+        if "\0" in raw or not raw:
+            raise self.error(key, f"expected a file name, got {show(raw)}")
         path = (self.file.parent / raw).resolve()
         if not path.is_file():
             raise self.error(key, f"file not found: {raw} (looked at {path})")
         return path
 
 
+def finite_float(value: Any) -> float | None:
+    """``value`` as a float if it is a finite real number (not a boolean), else None
+    (an integer beyond the float range is not finite)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        value = float(value)
+    except OverflowError:
+        return None
+    return value if math.isfinite(value) else None
+
+
 def _kind(value: Any) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
-        type(value), type(value).__name__
-    )
+    return kind(value)
+
+
+#: a machine name: letters, digits, '_', '-' and inner dots (a file stem under configs/machines/)
+_MACHINE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+MACHINE_SUFFIXES = (".yaml", ".yml")
 
 
 def machine_path(name: str, job_file: Path, field_name: str = "machine") -> Path:
-    """Resolve a machine name (under configs/machines/) or a path (relative to the job file)."""
-    if name.endswith((".yaml", ".yml")) or "/" in name:
+    """Resolve ``machine``: a bare name is a shipped machine file, anything else a path.
+
+    A bare name (no ``/`` and no ``.yaml``/``.yml`` suffix: ``xyzac-trt``) is
+    looked up only under the shipped ``configs/machines/`` (package data
+    ``sculptcam.configs``). A path (``./my.yaml``, ``machines/big.yaml``,
+    ``/abs/m.yml``; relative to the job file) must name a ``.yaml``/``.yml``
+    file, so no other file is read as a machine.
+
+    Raises
+    ------
+    InputError
+        Naming the job file and ``field_name``: an unknown name (with the known
+        ones), a path without the suffix, a missing file.
+    """
+    if "\0" in name:
+        raise InputError(
+            "expected a machine name or path, got a NUL character", job_file, field_name
+        )
+    if name.endswith(MACHINE_SUFFIXES) or "/" in name:
+        if not name.endswith(MACHINE_SUFFIXES):
+            raise InputError(
+                f"a machine file must end in .yaml or .yml, got {show(name)} (a name without '/' "
+                "is a machine under configs/machines/)",
+                job_file,
+                field_name,
+            )
         path = (job_file.parent / name).resolve()
         if not path.is_file():
             raise InputError(
@@ -238,15 +298,15 @@ def machine_path(name: str, job_file: Path, field_name: str = "machine") -> Path
             )
         return path
     folder = importlib.resources.files("sculptcam.configs").joinpath("machines")
-    candidate = folder.joinpath(f"{name}.yaml")
-    if not candidate.is_file():
-        known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    if not _MACHINE_NAME.fullmatch(name) or name not in known:
         raise InputError(
-            f"unknown machine {name!r} (known: {', '.join(known) or 'none'}; or give a path)",
+            f"unknown machine {show(name)} (known: {', '.join(known) or 'none'}; or give a path "
+            "to a .yaml file)",
             job_file,
             field_name,
         )
-    return Path(str(candidate))
+    return Path(str(folder.joinpath(f"{name}.yaml")))
 
 
 def _range01(r: _Reader, key: str) -> tuple[float, float]:
@@ -254,10 +314,10 @@ def _range01(r: _Reader, key: str) -> tuple[float, float]:
     if (
         not isinstance(value, list)
         or len(value) != 2
-        or any(isinstance(x, bool) or not isinstance(x, int | float) for x in value)
+        or any(finite_float(x) is None for x in value)
     ):
-        raise r.error(key, f"expected [start, end] with two numbers, got {value!r}")
-    a, b = float(value[0]), float(value[1])
+        raise r.error(key, f"expected [start, end] with two numbers, got {show(value)}")
+    a, b = finite_float(value[0]), finite_float(value[1])
     if not (0.0 <= a < b <= 1.0):
         raise r.error(key, f"expected 0 ≤ start < end ≤ 1 (normalised), got [{a:g}, {b:g}]")
     return (a, b)
@@ -321,15 +381,13 @@ def _read_post(r: _Reader) -> PostSettings:
     elif (
         isinstance(origin, list)
         and len(origin) == 3
-        and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in origin
-        )
+        and all(finite_float(x) is not None for x in origin)
     ):
-        part_origin = tuple(float(x) for x in origin)
+        part_origin = tuple(finite_float(x) for x in origin)
     else:
         raise p.error(
-            "part_origin", f"expected auto or [x, y, z] of finite numbers in mm, got {origin!r}"
+            "part_origin",
+            f"expected auto or [x, y, z] of finite numbers in mm, got {show(origin)}",
         )
     return PostSettings(
         dialect=p.choice("dialect", DIALECTS, "linuxcnc"),
@@ -356,7 +414,63 @@ TOP_KEYS = (
     "machine",
     "post",
     "output",
+    "compute",
+    "paths",
 )
+
+#: memory a job needs, bytes: per sample point (samples, frames, the refine grid, the
+#: planner's per-point arrays), per point and θ bin (λ bounds, posture field), and per
+#: A-map cell (point × θ bin × λ step: the feasibility mask, its packed and unpacked
+#: copies, the planner's usable cells); measured on `sculptcam run` (`memory_estimate`)
+BYTES_PER_POINT = 4096
+BYTES_PER_BIN = 64
+BYTES_PER_CELL = 16
+GIB = 2**30
+
+
+def lambda_count(lambda_step: float, max_tilt: float) -> int:
+    """How many tilts the A-map's λ grid has (`amap.limits.lambda_grid`, not built)."""
+    steps = min(max_tilt, 90.0) / lambda_step
+    return int(math.floor(steps + 1e-9)) + 1 if steps < 1e18 else 10**18
+
+
+def memory_estimate(sampling: Sampling, amap: AmapSettings) -> int:
+    """Bytes the job's largest arrays need: sample points × (per point + θ bins ×
+    (per bin + λ steps × per cell)), with the constants above."""
+    m = sampling.u * sampling.v
+    n = lambda_count(amap.lambda_step, amap.max_tilt)
+    return m * (BYTES_PER_POINT + amap.theta_bins * (BYTES_PER_BIN + n * BYTES_PER_CELL))
+
+
+def _size(nbytes: float) -> str:
+    for unit, scale in (("TiB", 2**40), ("GiB", GIB), ("MiB", 2**20)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit}"
+    return f"{nbytes / 2**20:.2g} MiB"
+
+
+def _check_memory(r: _Reader, sampling: Sampling, amap: AmapSettings, limit_gb: float) -> None:
+    """InputError naming the field furthest above its default when the job would need
+    more than ``limit_gb`` GiB (`memory_estimate`)."""
+    need = memory_estimate(sampling, amap)
+    if need <= limit_gb * GIB:
+        return
+    n = lambda_count(amap.lambda_step, amap.max_tilt)
+    default = Sampling(), AmapSettings()
+    growth = {
+        "sampling": sampling.u * sampling.v / (default[0].u * default[0].v),
+        "amap.theta_bins": amap.theta_bins / default[1].theta_bins,
+        "amap.lambda_step": n / lambda_count(default[1].lambda_step, default[1].max_tilt),
+    }
+    culprit = max(growth, key=growth.get)
+    raise InputError(
+        f"sampling {show(sampling.u)} × {show(sampling.v)} with {show(amap.theta_bins)} "
+        f"θ bins × {show(n)} λ steps "
+        f"needs ~{_size(need)} for the samples, the A-map and the plans, above the "
+        f"{limit_gb:g} GiB limit (compute.memory_limit_gb)",
+        r.file,
+        culprit,
+    )
 
 
 def load_job(path) -> Job:
@@ -370,12 +484,7 @@ def load_job(path) -> Job:
     path = Path(path).resolve()
     if not path.is_file():
         raise InputError("job file not found", path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        where = f" at line {line + 1}" if line is not None else ""
-        raise InputError(f"not valid YAML{where}: {getattr(exc, 'problem', exc)}", path) from exc
+    data = load_yaml(path)
     r = _Reader(data, path, "")
     r.reject_unknown(TOP_KEYS)
 
@@ -401,7 +510,7 @@ def load_job(path) -> Job:
         t.number("inward", 0.002, positive=True),
         t.number("outward", None, positive=True),
     )
-    if tolerances.stand_off >= tolerances.scallop:
+    if tolerances.outward_resolved >= tolerances.scallop:
         raise t.error(
             "outward",
             f"must be less than tolerances.scallop ({tolerances.scallop:g}): the strips "
@@ -427,10 +536,21 @@ def load_job(path) -> Job:
             "lambda_step", f"must be ≤ max_tilt ({amap.max_tilt:g}), got {amap.lambda_step:g}"
         )
 
+    c = r.sub("compute")
+    c.reject_unknown(("memory_limit_gb",))
+    compute = ComputeSettings(c.number("memory_limit_gb", 8.0, positive=True))
+    _check_memory(r, sampling, amap, compute.memory_limit_gb)
+
     strategy = r.choice("strategy", STRATEGIES, "amap")
+    ps = r.sub("paths")
+    ps.reject_unknown(("postures",))
+    paths = PathSettings(ps.choice("postures", POSTURES, "rule"))
     machine = machine_path(r.string("machine", "xyzac-trt"), path)
     post = _read_post(r)
-    output = (path.parent / r.string("output", f"out/{name}")).resolve()
+    output_raw = r.string("output", f"out/{name}")
+    if "\0" in output_raw or not output_raw.strip():
+        raise r.error("output", f"expected a folder name, got {show(output_raw)}")
+    output = (path.parent / output_raw).resolve()
 
     return Job(
         name=name,
@@ -445,6 +565,8 @@ def load_job(path) -> Job:
         machine=machine,
         post=post,
         output=output,
+        compute=compute,
+        paths=paths,
         raw=data,
     )
 

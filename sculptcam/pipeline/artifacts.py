@@ -2,21 +2,25 @@
 
 Every artifact records the key of the inputs it came from (a hash over the job
 fields and input files that stage reads, plus the key of the stage before it).
-A stage reuses its artifact when the key matches, recomputes it when told to
-(`force`), and a reader handed an artifact of other inputs refuses it with a
-`StaleArtifactError` naming the file.
+A stage reuses its artifact when the key matches and the file reads whole with
+arrays that fit the job (`reuse`; otherwise it says so on stderr and
+recomputes it), recomputes it when told to (`force`), and a reader handed an
+artifact of other inputs refuses it with a `StaleArtifactError` naming the file.
+A command that writes into an output folder first claims it (`claim_output`).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
-from sculptcam.errors import StaleArtifactError
+from sculptcam.errors import InputError, StaleArtifactError
+from sculptcam.fileio import FolderLock, check_file, check_folder, read_npz
 from sculptcam.job import Job, digest, file_digest
+
+log = logging.getLogger("sculptcam")
 
 ARTIFACTS = {
     "samples": "samples.npz",
@@ -60,7 +64,10 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.tolerances.inward,
     )
     # paths/6: pass ends that other passes cut already are trimmed (toolpath.trim)
-    paths = digest("paths/6", amap, asdict(job.tolerances), job.strategy)
+    # the written postures' rule (paths.postures) only when it is not the default, so
+    # the keys of the jobs that do not set it stay what they were
+    smooth = () if job.paths.postures == "rule" else ({"postures": job.paths.postures},)
+    paths = digest("paths/6", amap, asdict(job.tolerances), job.strategy, *smooth)
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}
 
@@ -70,21 +77,55 @@ def output_dir(job: Job, override=None) -> Path:
     return Path(override).resolve() if override else job.output
 
 
+def claim_output(folder, files=()) -> FolderLock:
+    """Ready an output folder before any computation; returns its lock, held.
+
+    The folder is created if needed and checked writable (`fileio.check_folder`),
+    so are ``files`` (extra outputs such as ``--plot`` pictures, anywhere:
+    `fileio.check_file`), and the folder's lock (`fileio.FolderLock`) is taken,
+    which also clears what a killed run left there. The caller releases it when
+    its command ends.
+
+    Raises
+    ------
+    InputError
+        Naming the folder or file that cannot be written, or the lock another
+        command holds.
+    """
+    for path in files:
+        if path is not None:
+            check_file(path)
+    return FolderLock(check_folder(folder)).acquire()
+
+
+def _stored_key(path: Path) -> tuple[str | None, str | None]:
+    """(key, None) from an artifact that reads, or (None, why it does not)."""
+    if path.suffix == ".npz":
+        try:
+            meta = json.loads(str(read_npz(path, ("meta",))["meta"]))
+        except InputError as exc:
+            return None, exc.problem
+        except ValueError as exc:
+            return None, f"its metadata is not JSON ({exc})"
+    else:
+        try:
+            meta = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError) as exc:
+            return None, f"cannot read ({type(exc).__name__})"
+    if not isinstance(meta, dict):
+        return None, "its metadata is not a mapping"
+    key = meta.get("key") if path.suffix == ".npz" else meta.get("inputs_key")
+    return (key, None) if isinstance(key, str) else (None, "it records no input key")
+
+
 def npz_key(path: Path) -> str | None:
     """The input key stored in an ``.npz`` artifact's metadata, or None if unreadable."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return json.loads(str(data["meta"])).get("key")
-    except (OSError, KeyError, ValueError):
-        return None
+    return _stored_key(Path(path))[0]
 
 
 def json_key(path: Path) -> str | None:
     """The input key stored in a JSON artifact (``"inputs_key"``), or None."""
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8")).get("inputs_key")
-    except (OSError, ValueError, AttributeError):
-        return None
+    return _stored_key(Path(path))[0]
 
 
 def is_current(path: Path, key: str) -> bool:
@@ -92,8 +133,35 @@ def is_current(path: Path, key: str) -> bool:
     path = Path(path)
     if not path.is_file():
         return False
-    found = npz_key(path) if path.suffix == ".npz" else json_key(path)
-    return found == key
+    return _stored_key(path)[0] == key
+
+
+def reuse(path, key: str, load, check=None):
+    """The artifact at ``path``, loaded, if it is current and whole; else None.
+
+    ``load(path)`` reads it (an `InputError` when it cannot) and ``check(artifact)``
+    returns a problem (str) when its arrays do not fit the job, or None. An
+    artifact that is missing or was made from other inputs is None quietly (its
+    stage computes it); one that cannot be read, or reads but does not fit, is
+    stale: None, and a line on stderr says so (logger ``sculptcam``) before the
+    stage recomputes and overwrites it.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    found, problem = _stored_key(path)
+    if problem is None and found != key:
+        return None
+    if problem is None:
+        try:
+            artifact = load(path)
+            problem = None if check is None else check(artifact)
+        except InputError as exc:
+            problem = exc.problem
+        if problem is None:
+            return artifact
+    log.warning("%s: stale artifact: %s; recomputing it", path, problem)
+    return None
 
 
 def require_current(path: Path, key: str, stage: str) -> None:
@@ -104,5 +172,3 @@ def require_current(path: Path, key: str, stage: str) -> None:
             f"(expected key {key}); rerun `sculptcam {stage}` or pass --force",
             path,
         )
-
-

@@ -5,16 +5,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
 from sculptcam.errors import InputError
 from sculptcam.geometry.cutter import Cutter, HolderSegment
+from sculptcam.job import finite_float
+from sculptcam.yamlsafe import load_yaml, show
+
+#: most cutters a tool list may hold
+MAX_TOOLS = 100
 
 
 def _number(value, file, field, *, minimum=None, positive=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"expected a number, got {value!r}", file, field)
-    value = float(value)
+    number = finite_float(value)
+    if number is None:
+        raise InputError(f"expected a finite number, got {show(value)}", file, field)
+    value = number
     if positive and not value > 0:
         raise InputError(f"must be > 0, got {value:g}", file, field)
     if minimum is not None and value < minimum:
@@ -23,9 +27,9 @@ def _number(value, file, field, *, minimum=None, positive=False) -> float:
 
 
 def load_tools(path) -> list[tuple[str, Cutter]]:
-    """Read a tool list: a YAML list (or ``{tools: [...]}``) of cutters with the
-    fields of a job's ``cutter:`` (radius, corner_radius, length, holder) and an
-    optional ``name``.
+    """Read a tool list: a YAML list (or ``{tools: [...]}``) of at most `MAX_TOOLS`
+    cutters with the fields of a job's ``cutter:`` (radius, corner_radius, length,
+    holder) and an optional ``name``.
 
     Raises
     ------
@@ -34,14 +38,16 @@ def load_tools(path) -> list[tuple[str, Cutter]]:
     path = Path(path)
     if not path.is_file():
         raise InputError("tool list not found", path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise InputError(f"not valid YAML: {exc}", path) from exc
+    data = load_yaml(path)
     if isinstance(data, dict) and set(data) == {"tools"}:
         data = data["tools"]
     if not isinstance(data, list) or not data:
         raise InputError("expected a non-empty list of cutters (or {tools: [...]})", path)
+    if len(data) > MAX_TOOLS:
+        raise InputError(
+            f"{len(data)} cutters, more than the {MAX_TOOLS} a list may have (each costs an A-map)",
+            path,
+        )
     tools = []
     for i, item in enumerate(data):
         where = f"tools[{i}]"
@@ -83,7 +89,10 @@ def load_tools(path) -> list[tuple[str, Cutter]]:
                     _number(seg.get("length"), path, f"{hw}.length", positive=True),
                 )
             )
-        name = item.get("name") or f"R{radius:g} r{corner:g} L{length:g}"
+        name = item.get("name")
+        if name is not None and not isinstance(name, str):
+            raise InputError(f"expected a string, got {show(name)}", path, f"{where}.name")
+        name = name or f"R{radius:g} r{corner:g} L{length:g}"
         tools.append((str(name), Cutter(radius, corner, length, tuple(holder))))
     return tools
 
@@ -93,7 +102,7 @@ def size_key(cutter: Cutter) -> tuple:
     return (-cutter.radius, -cutter.corner_radius, cutter.length)
 
 
-def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
+def select_cutter(job, tools, *, workers: int | None = None, progress=None) -> dict:
     """Evaluate each cutter's A-maps on the job's samples; the largest with none empty wins.
 
     Returns
@@ -102,7 +111,7 @@ def select_cutter(job, tools, *, workers: int = 2, progress=None) -> dict:
         ``selected`` (name or None), ``cutter`` (its fields), and ``tools``:
         one entry per cutter, largest first, with ``accessible`` and, for a
         rejected cutter, the inaccessible ``count``, ``regions`` and
-        ``bounds`` (`stage.inaccessible_report`).
+        ``bounds`` (`amap.regions.inaccessible_report`).
     """
     from sculptcam.amap.amap import compute_amap
     from sculptcam.amap.regions import inaccessible_report
