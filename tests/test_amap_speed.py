@@ -473,13 +473,13 @@ def test_upright_bound_never_exceeds_the_tools_signed_distance():
     # inside the tool and out, and skip most far points.
     rng = np.random.default_rng(8)
     holders = np.array([[11.0, L, 348.0], [8.0, 348.0, 400.0]])
-    cut = Cutter(R, RF, L).record(holders)
+    cut = Cutter(R, RF, L).record()
     skipped = 0
     for _ in range(20000):
         rho = rng.uniform(0, 60) * rng.choice([0.1, 1.0])
         h = rng.uniform(-20, 420) * rng.choice([0.05, 1.0])
-        low = _kprofile.upright_far(rho, h, cut)
-        sd = tool_sd(rho, h, cut)
+        low = _kprofile.upright_far(rho, h, cut, holders)
+        sd = tool_sd(rho, h, cut, holders)
         assert low <= sd + 1e-12
         skipped += low >= 1.0
     assert skipped > 5000

@@ -290,31 +290,33 @@ def test_with_spindle_continues_the_top_segment():
 # The compiled profile (`geometry._profile`) against its numpy twins
 
 
-def _compiled_profile(rho, z, cut):
+def _compiled_profile(rho, z, cut, holders):
     """Every scalar profile function of `_profile` at each (ρ, z): (6, n) float."""
     from numba import njit
 
     from sculptcam.geometry import _profile as P
 
     @njit
-    def run(rho, z, cut):
+    def run(rho, z, cut, holders):
         out = np.empty((6, rho.size))
         for i in range(rho.size):
             out[0, i] = P.cutter_sd(rho[i], z[i], cut)
-            out[1, i] = P.tool_sd(rho[i], z[i], cut)
+            out[1, i] = P.tool_sd(rho[i], z[i], cut, holders)
             out[2, i] = P.outside_distance(rho[i], z[i], cut)
             out[3, i] = P.width_at(z[i], cut)
             out[4, i] = P.height_at(rho[i], cut)
             out[5, i] = P.inside_cutter(rho[i], z[i], cut)
         return out
 
-    return run(rho, z, cut)
+    return run(rho, z, cut, holders)
 
 
 @pytest.mark.parametrize("cutter", CUTTERS, ids=["fillet", "ball", "flat", "two-holders"])
 def test_compiled_profile_is_the_numpy_profile_to_the_bit(cutter):
     from sculptcam.geometry.cutter import (
         height_at,
+        holder_rows,
+        holder_spans,
         inside_cutter,
         outside_distance,
         tool_profile_sd,
@@ -329,7 +331,7 @@ def test_compiled_profile_is_the_numpy_profile_to_the_bit(cutter):
     R, r, L = cutter.radius, cutter.corner_radius, cutter.length
     rho[:6] = [0.0, R - r, R, R, R - r, R]
     z[:6] = [0.0, 0.0, r, L, r, 0.0]
-    got = _compiled_profile(rho, z, cutter.record())
+    got = _compiled_profile(rho, z, cutter.record(), holder_rows(holder_spans(cutter)))
     want = [
         cutter_profile_sd(cutter, rho, z),
         tool_profile_sd(cutter, rho, z),

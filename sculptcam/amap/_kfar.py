@@ -58,6 +58,7 @@ def upright(kr, P, F, near1, nodes0, cells):
     there too).
     """
     cut = kr.cutter
+    holders = kr.holders
     r_near = kr.r_near
     npoints = kr.near.points
     nshrink = kr.near.shrink
@@ -100,9 +101,9 @@ def upright(kr, P, F, near1, nodes0, cells):
                     continue
                 rho = math.hypot(x, y)
                 g = -nshrink[q]
-                if upright_far(rho, h, cut) >= max(g, 0.0) + 1e-9:
+                if upright_far(rho, h, cut, holders) >= max(g, 0.0) + 1e-9:
                     continue
-                if tool_hit(rho, h, cut, g):
+                if tool_hit(rho, h, cut, holders, g):
                     if not nobstacle[q]:
                         hit_rg = True
                         break
@@ -114,21 +115,21 @@ def upright(kr, P, F, near1, nodes0, cells):
                 rho = math.hypot(x, y)
                 g = -sh0[i0]
                 if (
-                    upright_far(rho, h, cut)
+                    upright_far(rho, h, cut, holders)
                     >= rad0[i0] + (g * math.sqrt(2.0) if g > 0.0 else g) + 1e-9
                 ):
                     continue
-                if not ball_may_hit(rho, h, cut, rad0[i0], g):
+                if not ball_may_hit(rho, h, cut, holders, rad0[i0], g):
                     continue
                 for u in range(off0[i0], off0[i0 + 1]):
                     i1 = kids0[u]
                     x, y, h = local(P, F, c1[i1])
-                    if not ball_may_hit(math.hypot(x, y), h, cut, rad1[i1], -sh1[i1]):
+                    if not ball_may_hit(math.hypot(x, y), h, cut, holders, rad1[i1], -sh1[i1]):
                         continue
                     for w in range(off1[i1], off1[i1 + 1]):
                         q = kids1[w]
                         x, y, h = local(P, F, points[q])
-                        if tool_hit(math.hypot(x, y), h, cut, -shrink[q]):
+                        if tool_hit(math.hypot(x, y), h, cut, holders, -shrink[q]):
                             d = math.sqrt(x * x + y * y + h * h)
                             if (not obstacle[q]) and d <= r_near:
                                 hit_rg = True

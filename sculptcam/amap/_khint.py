@@ -45,14 +45,25 @@ def seed_cells(kr, P, F, hint, near, cells, tent, late, which):
     bool, or (0, 0) for none); far-stage hits are ``tent`` unless ``which``
     is 2.
     """
+    cut = kr.cutter
+    rects = kr.rects
+    r_near = kr.r_near
+    ct = kr.grid.ct
+    st = kr.grid.st
     lam = kr.grid.lam
+    npoints = kr.near.points
+    nshrink = kr.near.shrink
+    nobstacle = kr.near.obstacle
+    points = kr.far.points
+    shrink = kr.far.shrink
+    obstacle = kr.far.obstacle
     settled = cells.settled
     rg = cells.rg
     gc = cells.gc
     who = cells.who
-    k = kr.grid.ct.shape[0]
+    k = ct.shape[0]
     n = lam.shape[0]
-    hw = np.empty(kr.rects.shape[0])
+    hw = np.empty(rects.shape[0])
     # As point_kernel takes them (np.cos of the array: the same bits).
     cosl = np.cos(lam)
     sinl = np.sin(lam)
@@ -85,7 +96,10 @@ def seed_cells(kr, P, F, hint, near, cells, tent, late, which):
                     code = hint[j + 1 if j + 1 < k else 0, i]
                 if code < 0 or (code & 1) != near or (t > 0 and code == own):
                     continue
-                kind = hint_kind(kr, code, j, i, P, F, cosl, sinl, hw)
+                kind = hint_kind(
+                    code, j, i, P, F, cosl, sinl, ct, st, cut, r_near, rects, hw,
+                    npoints, nshrink, nobstacle, points, shrink, obstacle,
+                )  # fmt: skip
                 if kind == 0:
                     continue
                 settled[j, i] = True
@@ -102,27 +116,23 @@ def seed_cells(kr, P, F, hint, near, cells, tent, late, which):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def hint_kind(kr, code, j, i, P, F, cosl, sinl, hw):
+def hint_kind(
+    code, j, i, P, F, cosl, sinl, ct, st, cut, r_near, rects, hw,
+    npoints, nshrink, nobstacle, points, shrink, obstacle,
+):  # fmt: skip
     """Whether hint point ``code`` blocks cell (j, i) as `point_kernel` tests it.
 
-    ``cosl``, ``sinl`` (n,): cos λ, sin λ; ``hw`` (T,): scratch. Returns 0
-    (no), 1 (RG) or 2 (GC).
+    ``cosl``, ``sinl`` (n,): cos λ, sin λ; ``ct``, ``st`` (k,): cos θ, sin θ;
+    ``cut``, ``r_near``, ``rects``: the scene's (`_records.Kernel`), ``hw``
+    (T,) scratch; the near cloud's and the far cloud's points, shrinks and
+    obstacle flags. Returns 0 (no), 1 (RG) or 2 (GC). Inlined in
+    `seed_cells`' loop, which takes these arrays out of the record once:
+    taking them out at every call would cost a reference count each.
     """
-    cut = kr.cutter
     R = cut.radius
     r = cut.corner_radius
     L = cut.length
     Rp = R - r
-    rects = kr.rects
-    r_near = kr.r_near
-    ct = kr.grid.ct
-    st = kr.grid.st
-    npoints = kr.near.points
-    nshrink = kr.near.shrink
-    nobstacle = kr.near.obstacle
-    points = kr.far.points
-    shrink = kr.far.shrink
-    obstacle = kr.far.obstacle
     q = code >> 1
     cl = cosl[i]
     sl = sinl[i]

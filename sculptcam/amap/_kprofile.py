@@ -19,18 +19,17 @@ from sculptcam.geometry._profile import tool_sd
 
 
 @njit(cache=True, error_model="numpy")
-def tool_hit(rho, z, cut, grow):
+def tool_hit(rho, z, cut, holders, grow):
     """Does the point (ρ, z) count as hit, with growth ``grow`` (mm)? (`collision.tool_hit`)
 
     ``tool_sd < grow``, or inside a cylinder of the tool (the flank from r_f
-    to L, each holder row; ``cut`` a `CutterRecord`) grown by ``grow`` in
-    radius and at both ends.
+    to L, each holder row; ``cut`` a `CutterRecord`, ``holders`` (h, 3)
+    rows) grown by ``grow`` in radius and at both ends.
     """
     R = cut.radius
     r = cut.corner_radius
     L = cut.length
-    holders = cut.holders
-    if tool_sd(rho, z, cut) < grow:
+    if tool_sd(rho, z, cut, holders) < grow:
         return True
     if rho <= R + grow and z >= r - grow and z <= L + grow and R + grow > 0.0:
         return True
@@ -43,7 +42,7 @@ def tool_hit(rho, z, cut, grow):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def upright_far(rho, h, cut):
+def upright_far(rho, h, cut, holders):
     """A lower bound on `tool_sd` (ρ, h): the least over the tool's parts of their box bounds.
 
     The cutter lies in ρ ≤ R, z ≥ 0 (bound max(ρ − R, −h)); a holder segment
@@ -51,7 +50,6 @@ def upright_far(rho, h, cut):
     part's signed distance is at least its bound, inside and out, and
     `tool_sd` is their least.
     """
-    holders = cut.holders
     low = max(rho - cut.radius, -h)
     for t in range(holders.shape[0]):
         low = min(low, max(rho - holders[t, 0], holders[t, 1] - h))
@@ -59,14 +57,14 @@ def upright_far(rho, h, cut):
 
 
 @njit(cache=True, error_model="numpy")
-def ball_may_hit(rho, z, cut, radius, grow):
+def ball_may_hit(rho, z, cut, holders, radius, grow):
     """May a ball (centre (ρ, z), radius mm) hold a point that `tool_hit` with ``grow``?
 
     Conservative (`collision.ball_may_hit`): ``tool_sd < radius + slack``,
     the slack √2·grow covering the grown cylinders' corners.
     """
     slack = grow * math.sqrt(2.0) if grow > 0.0 else grow
-    return tool_sd(rho, z, cut) < radius + slack
+    return tool_sd(rho, z, cut, holders) < radius + slack
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -4,7 +4,9 @@
 kernels (`_kernel`, `_kfar`, `_knear`, `_khint`) read their inputs from it
 instead of taking fifty arrays each. numba passes a named tuple as its
 fields: reading one is free, and a record built in compiled code (`Cells`,
-`Work`) costs nothing either. Lengths in mm, angles in radians.
+`Work`) costs nothing either. Taking an array out of a record costs a
+reference count, so the kernels take their arrays out once, at the top, and
+hand them to the helpers in their hot loops. Lengths in mm, angles in radians.
 """
 
 from __future__ import annotations
@@ -77,7 +79,9 @@ class Cloud(NamedTuple):
 class Kernel(NamedTuple):
     """Everything the per-point kernel reads that is the same at every contact, and its state.
 
-    cutter : CutterRecord, the cutter, holder rows merged (`collision.merged_spans`)
+    cutter : CutterRecord, the cutter
+    holders : (h, 3) float, its holder rows (radius, z0, z1), segments of one
+        radius merged (`collision.merged_spans`)
     rects : (T, 3) float, the flank and holder cylinders (radius, c0, c1),
         heights from the tube centre (`collision.tool_rects`)
     grid : Grid
@@ -94,6 +98,7 @@ class Kernel(NamedTuple):
     """
 
     cutter: CutterRecord
+    holders: np.ndarray
     rects: np.ndarray
     grid: Grid
     near: Cloud

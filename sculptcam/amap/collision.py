@@ -67,7 +67,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sculptcam.geometry.cutter import Cutter, cutter_profile_sd, holder_spans, tool_profile_sd
+from sculptcam.geometry.cutter import (
+    Cutter,
+    cutter_profile_sd,
+    holder_rows,
+    holder_spans,
+    tool_profile_sd,
+)
 
 TWO_PI = 2.0 * np.pi
 
@@ -683,13 +689,13 @@ def kernel_record(scene: Scene):
     cutter, cloud, near = scene.cutter, scene.cloud, scene.near
     r_near = near_radius(cutter, max(scene.tol, scene.margin))
     rects = np.array([[rc.radius, rc.c0, rc.c1] for rc in tool_rects(cutter)], float)
-    holders = np.array(merged_spans(cutter), float).reshape(-1, 3)
     l0, _ = cloud.levels
     n0, n1 = near.levels
     far_grid, near_grid, (nfu, nfv) = _grids(scene)
     size = 2 * max(cloud.points.shape[0], near.points.shape[0]) + 2
     state.record = Kernel(
-        cutter.record(holders),
+        cutter.record(),
+        holder_rows(merged_spans(cutter)),
         rects,
         Grid(np.cos(scene.theta), np.sin(scene.theta), scene.lam),
         _record_cloud(near, near_grid),

@@ -2,8 +2,8 @@
 
 The cutter's curvature tensor at the contact, minus the surface shape
 operator in the same tangent basis, must be positive semidefinite
-(FORMULAS.md "Tool at a contact"). In the local frame the shape operator is
-diag(κ_max, κ_min); the tool tensor is ``κ_m m mᵀ + κ_p p pᵀ`` with
+(`docs/conventions.md`, "Local gouging"). In the local frame the shape
+operator is diag(κ_max, κ_min); the tool tensor is ``κ_m m mᵀ + κ_p p pᵀ`` with
 m = (cos θ, sin θ), p = (−sin θ, cos θ). At λ = 0 a cutter with R − r_f > 0
 touches with its flat bottom (tensor 0).
 
@@ -84,7 +84,8 @@ def lg_mask(
 def lg_min_tilt_trough(cutter: Cutter, rho: float) -> float:
     """Closed form: smallest tilt along a concave cylinder's axis, radius ρ (radians).
 
-    ``sin λ = (R − r_f) / (ρ − r_f)`` (FORMULAS.md); NaN when no tilt works.
+    ``sin λ = (R − r_f) / (ρ − r_f)`` (`docs/conventions.md`, "Local gouging"); NaN
+    when no tilt works.
     """
     q = cutter.torus_radius / (rho - cutter.corner_radius)
     return float(np.arcsin(q)) if 0 <= q <= 1 else float("nan")

@@ -12,7 +12,7 @@ nodes that can matter:
   distance from its centre exceeds its radius plus the blade length (the
   distance is 1-Lipschitz, so no blade segment of the node can meet the
   solid); the blades of the other leaves get the remaining-segment screen
-  and exact line/cutter interval of `cut_blade`, one pose at a time against
+  and the exact line/cutter interval (`_cut_to`), one pose at a time against
   the heights left by all earlier poses.
 * holder check (`holder_hits`): a node whose bounding ball lies outside
   every grown holder piece is skipped; one that lies inside exactly one
@@ -356,37 +356,6 @@ def leaf_normals(nrm, lo, hi, first_leaf):
     return nbar, sigma
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def cut_blade(j, tip, axis, pts, blades, cut):
-    """One pose against blade j: screen, then the exact cut; 0 screened out, 1 not lower, 2 lower.
-
-    The blade's remaining segment ``[-below, h - height_tol]`` (h its height
-    so far) can only meet the cutting part if the part's outside distance
-    from its midpoint is at most its half-length (+1e-10 mm); a pose that
-    fails could lower h by at most ``height_tol``. Otherwise `_cut_to`
-    lowers ``blades.height[j]`` where it cuts deeper.
-    """
-    height = blades.height
-    nrm = blades.normals
-    below = blades.below
-    top = height[j] - blades.height_tol
-    if top <= -below:
-        return 0
-    half = 0.5 * (top + below)
-    off = 0.5 * (top - below)
-    m0 = pts[j, 0] + off * nrm[j, 0]
-    m1 = pts[j, 1] + off * nrm[j, 1]
-    m2 = pts[j, 2] + off * nrm[j, 2]
-    rho, z = P.axial(m0, m1, m2, tip, axis)
-    if P.outside_distance(rho, z, cut) > half + 1e-10:
-        return 0
-    v = _cut_to(tip, axis, pts[j], nrm[j], cut, below, blades.above)
-    if v < height[j]:  # False for NaN: not cut
-        height[j] = v
-        return 2
-    return 1
-
-
 @njit(cache=True, error_model="numpy")
 def cut(tips, axes, tree, blades, cut):
     """Lower ``blades.height`` (tree order) by every pose in turn; returns the exact tests made.
@@ -408,7 +377,7 @@ def cut(tips, axes, tree, blades, cut):
     lie in the ball around ``c + n̄ (top - below) / 2`` of radius
     ``ρ + (top + below) / 2 + σ max(below, |top|)`` (ρ the leaf's ball, n̄
     and σ from `leaf_normals`); a leaf whose ball the solid misses is skipped
-    whole, as every blade in it would fail `cut_blade`'s screen.
+    whole, as every blade in it would fail the per-blade screen.
     """
     pts = tree.points
     lo = tree.lo
@@ -416,13 +385,15 @@ def cut(tips, axes, tree, blades, cut):
     centre = tree.centre
     radius = tree.radius
     first_leaf = tree.first_leaf
+    nrm = blades.normals
     height = blades.height
     nbar = blades.nbar
     sigma = blades.sigma
     leaf_top = blades.leaf_top
     below = blades.below
+    above = blades.above
     height_tol = blades.height_tol
-    reach = max(below, blades.above)
+    reach = max(below, above)
     stack = np.empty(_STACK, np.int64)
     n_exact = 0
     for p in range(tips.shape[0]):
@@ -460,9 +431,30 @@ def cut(tips, axes, tree, blades, cut):
                 continue
             changed = False
             for j in range(lo[k], hi[k]):
-                done = cut_blade(j, tip, axis, pts, blades, cut)
-                n_exact += done > 0
-                changed |= done == 2
+                # The blade's remaining segment [-below, h - height_tol] can only
+                # meet the cutting part if the part's outside distance from its
+                # midpoint is at most its half-length (+1e-10 mm); a pose that
+                # fails could lower h by at most height_tol. Written out here:
+                # as a call, passing the arrays costs more than the screen.
+                top = height[j] - height_tol
+                if top <= -below:
+                    continue
+                half = 0.5 * (top + below)
+                off = 0.5 * (top - below)
+                rho, z = P.axial(
+                    pts[j, 0] + off * nrm[j, 0],
+                    pts[j, 1] + off * nrm[j, 1],
+                    pts[j, 2] + off * nrm[j, 2],
+                    tip,
+                    axis,
+                )
+                if P.outside_distance(rho, z, cut) > half + 1e-10:
+                    continue
+                n_exact += 1
+                v = _cut_to(tip, axis, pts[j], nrm[j], cut, below, above)
+                if v < height[j]:  # False for NaN: not cut
+                    height[j] = v
+                    changed = True
             if changed:
                 lt = -np.inf
                 for j in range(lo[k], hi[k]):
@@ -499,11 +491,12 @@ class Stack(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
-def _point_depth(rho, z, st):
-    """Depth and piece of one point, as collide._holder_depth and _shank_depth."""
-    hrad = st.hrad
-    hz0 = st.hz0
-    hz1 = st.hz1
+def _point_depth(rho, z, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, cut, c, flat):
+    """Depth and piece of one point, as collide._holder_depth and _shank_depth.
+
+    The `Stack`'s fields, which `holder_hits` takes out of it once (a record
+    passed per point costs more than the test), and ``cut`` its CutterRecord.
+    """
     best = -np.inf
     seg = -2
     k = hrad.size
@@ -519,15 +512,14 @@ def _point_depth(rho, z, st):
             if d > best:
                 best = d
                 seg = i
-    if st.shank:
-        r = st.cut.corner_radius
-        c = st.clearance
-        if z >= st.s_lo and z <= st.s_len:
+    if shank:
+        r = cut.corner_radius
+        if z >= s_lo and z <= s_len:
             if z >= r or r <= 0.0:
-                ds = st.s_rad - rho
+                ds = s_rad - rho
             else:
-                ds = r + c - P.tube_distance(rho, z, st.cut)
-            if st.flat:
+                ds = r + c - P.tube_distance(rho, z, cut)
+            if flat:
                 ds = min(ds, z + c)
             if ds > best:
                 best = ds
@@ -563,7 +555,13 @@ def holder_hits(tips, axes, tree, st):
     hz0 = st.hz0
     hz1 = st.hz1
     shank = st.shank
-    r = st.cut.corner_radius
+    s_rad = st.s_rad
+    s_lo = st.s_lo
+    s_len = st.s_len
+    cut = st.cut
+    clearance = st.clearance
+    flat = st.flat
+    r = cut.corner_radius
     k = hrad.size
     n_piece = k + (1 if shank else 0)
     # piece q: holder segment q for q < k, the body for q == k
@@ -577,10 +575,10 @@ def holder_hits(tips, axes, tree, st):
         p_hi[q] = hz1[q]
         in_lo[q] = hz0[q]
     if shank:
-        p_rad[k] = st.s_rad
-        p_lo[k] = st.s_lo
-        p_hi[k] = st.s_len
-        in_lo[k] = max(st.s_lo, r)  # the rounded bottom is never decided whole
+        p_rad[k] = s_rad
+        p_lo[k] = s_lo
+        p_hi[k] = s_len
+        in_lo[k] = max(s_lo, r)  # the rounded bottom is never decided whole
     n_pose = tips.shape[0]
     out_pose = np.empty(n_pose * n_piece, np.int64)
     out_seg = np.empty(n_pose * n_piece, np.int64)
@@ -647,7 +645,9 @@ def holder_hits(tips, axes, tree, st):
                 continue
             for i in range(lo[nd], hi[nd]):
                 rr, zz = P.axial(pts[i, 0], pts[i, 1], pts[i, 2], tip, axis)
-                d, seg = _point_depth(rr, zz, st)
+                d, seg = _point_depth(
+                    rr, zz, hrad, hz0, hz1, shank, s_rad, s_lo, s_len, cut, clearance, flat
+                )
                 if not d >= 0.0:
                     continue
                 q = k if seg == -1 else seg

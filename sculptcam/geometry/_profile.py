@@ -6,7 +6,8 @@ from the axis, z the height above the tip) the cutting part is the flat
 bottom ρ ≤ R' = R − r_f at z = 0, the corner arc of radius r_f about
 (R', r_f), the flank ρ = R up to z = L; the holder rows are solid cylinders
 stacked from L upward. The functions take the cutter as a `CutterRecord`
-(`geometry.cutter.Cutter.record`), scalars and (3,) arrays, so the A-map's
+(`geometry.cutter.Cutter.record`, four numbers), the holder rows as a (h, 3)
+array, scalars and (3,) arrays, so the A-map's
 kernels (`amap`), the cut simulation and holder check (`cutsim._kernels`) and
 the strip-width tracer (`toolpath._kernels`) all run the same code:
 
@@ -126,14 +127,14 @@ def cutter_sd(rho, z, cut):
 
 
 @njit(cache=True, error_model="numpy")
-def tool_sd(rho, z, cut):
+def tool_sd(rho, z, cut, holders):
     """Signed distance (mm) to the cutting part and the holder rows, the least of the parts.
 
-    ``cut.holders`` rows (radius, z0, z1): solid cylinders. Exact outside;
-    inside, minus the depth in the deepest part (`geometry.cutter.tool_profile_sd`).
+    ``holders`` (h, 3) rows (radius, z0, z1): solid cylinders
+    (`geometry.cutter.holder_rows`). Exact outside; inside, minus the depth
+    in the deepest part (`geometry.cutter.tool_profile_sd`).
     """
     sd = cutter_sd(rho, z, cut)
-    holders = cut.holders
     for h in range(holders.shape[0]):
         qx = rho - holders[h, 0]
         qz = abs(z - 0.5 * (holders[h, 1] + holders[h, 2])) - 0.5 * (holders[h, 2] - holders[h, 1])

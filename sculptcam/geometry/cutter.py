@@ -20,7 +20,12 @@ import numpy as np
 
 
 class CutterRecord(NamedTuple):
-    """A cutter as the compiled kernels take it (`geometry._profile`).
+    """A cutter as the compiled kernels take it (`geometry._profile`): four numbers.
+
+    Scalars only, so a kernel reads it anywhere for free (a record holding an
+    array costs a reference count each time the array is taken out); the
+    holder rows a kernel tests travel beside it as a (h, 3) array
+    (`holder_rows`).
 
     Attributes
     ----------
@@ -28,14 +33,12 @@ class CutterRecord(NamedTuple):
     corner_radius : float, mm, r_f
     torus_radius : float, mm, R' = R − r_f
     length : float, mm, L
-    holders : (h, 3) float, mm, solid cylinders (radius, z0, z1), heights from the tip
     """
 
     radius: float
     corner_radius: float
     torus_radius: float
     length: float
-    holders: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -108,25 +111,13 @@ class Cutter:
             (*self.holder, HolderSegment(top, float(reach))),
         )
 
-    def record(self, holders=None) -> CutterRecord:
-        """This cutter for the compiled kernels.
-
-        Parameters
-        ----------
-        holders : (h, 3) float or None, mm: the holder rows (radius, z0, z1)
-            the kernel tests; None: `holder_spans`, one row per segment
-
-        Returns
-        -------
-        CutterRecord
-        """
-        rows = holder_spans(self) if holders is None else holders
+    def record(self) -> CutterRecord:
+        """This cutter for the compiled kernels (`geometry._profile`)."""
         return CutterRecord(
             float(self.radius),
             float(self.corner_radius),
             float(self.torus_radius),
             float(self.length),
-            np.ascontiguousarray(np.asarray(rows, dtype=float).reshape(-1, 3)),
         )
 
     def as_dict(self) -> dict:
@@ -258,6 +249,14 @@ def holder_spans(cutter: Cutter) -> list[tuple[float, float, float]]:
         spans.append((seg.radius, z, z + seg.length))
         z += seg.length
     return spans
+
+
+def holder_rows(spans) -> np.ndarray:
+    """Holder cylinders (radius, z0, z1) as the compiled kernels take them: (h, 3) float, mm.
+
+    ``spans``: `holder_spans` or any list of such rows (`amap.collision.merged_spans`).
+    """
+    return np.ascontiguousarray(np.asarray(spans, dtype=float).reshape(-1, 3))
 
 
 def _segment_distance(rho, z, p0, p1):

@@ -64,7 +64,7 @@ def crossings(xh, yh, tip, axes, kappa, psi, cos_psi, sin_psi, scallop, r, R, L,
     """
     n = xh.shape[0]
     k = psi.size
-    cut = CutterRecord(R, r, R - r, L, np.empty((0, 3)))
+    cut = CutterRecord(R, r, R - r, L)
     xq = np.empty(n)
     yq = np.empty(n)
     for i in range(n):
