@@ -9,15 +9,15 @@ wall clock includes waiting for the CPU). Two measurements:
   (10° lead toward the feed, CL points from the exact contact formula), posted
   in TCP mode by the real post-processor and verified with the default
   settings. Reports blades, poses and the verify stage times.
-* ``run`` — ``sculptcam.run.run_job`` on the job (default the chair seat) into
+* ``run`` — ``sculptcam.pipeline.run.run_job`` on the job (default the chair seat) into
   a fresh folder, for the job's strategy or both; reports the stage times and
   the report numbers. Skipped with ``--verify-only``.
 * ``tail`` (``--tail DIR``) — the run after the A-map and the paths: a fresh
   folder seeded with DIR's ``samples.npz``, ``amap.npz`` and paths files (reused
   as current), so the post, the verification, the pictures and the writing run;
-  ``--serial`` also runs it with every forked worker refused
-  (``SCULPTCAM_SERIAL``: collision check and pictures in-process, the cut
-  simulation on one core) for a like-for-like comparison at the same load.
+  ``--serial`` also runs it with one worker (``workers=1``: collision check and
+  pictures in-process, the cut simulation on one core) for a like-for-like
+  comparison at the same load.
   Wall seconds, CPU seconds of this process and of its (joined) workers.
 
     python benchmarks/bench_run.py [--job samples/chair_seat/job.yaml] [--both] [--verify-only]
@@ -167,7 +167,7 @@ def bench_run(job, both: bool):
     return out
 
 
-def _tail_once(job, seed_dir, strategies):
+def _tail_once(job, seed_dir, strategies, workers=None):
     import os
     import resource
     import shutil
@@ -181,7 +181,7 @@ def _tail_once(job, seed_dir, strategies):
                 shutil.copy(seed / name, Path(tmp) / name)
         kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0, c0 = time.perf_counter(), time.process_time()
-        results = run_job(job, tmp, strategies=strategies)
+        results = run_job(job, tmp, strategies=strategies, workers=workers)
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
         kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     workers = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
@@ -203,7 +203,6 @@ def _tail_once(job, seed_dir, strategies):
 def bench_tail(job, seed_dir, both: bool, serial: bool, repeat: int):
     """The run with the A-map and the paths reused (module docstring), alternating
     forked and serial runs when ``serial``."""
-    import os
 
     strategies = [job.strategy]
     if both:
@@ -214,11 +213,7 @@ def bench_tail(job, seed_dir, both: bool, serial: bool, repeat: int):
     for _ in range(repeat):
         out["forked"].append(_tail_once(job, seed_dir, strategies))
         if serial:
-            os.environ["SCULPTCAM_SERIAL"] = "1"
-            try:
-                out["serial"].append(_tail_once(job, seed_dir, strategies))
-            finally:
-                del os.environ["SCULPTCAM_SERIAL"]
+            out["serial"].append(_tail_once(job, seed_dir, strategies, workers=1))
     return out
 
 

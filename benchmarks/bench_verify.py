@@ -209,18 +209,14 @@ def chair_seat(job_path, program, obstacles=True, serial=False):
     r = v.report
     out = {}
     if serial:
-        os.environ["SCULPTCAM_SERIAL"] = "1"
-        try:
-            t1, c1 = time.perf_counter(), time.process_time()
-            again = verify_program(job, text).report
-            out["serial"] = {
-                "verify_s": round(time.perf_counter() - t1, 3),
-                "verify_cpu_s": round(time.process_time() - c1, 3),
-                "verify_times_s": again["verify_times_s"],
-                "same_report": {**again, "verify_times_s": None} == {**r, "verify_times_s": None},
-            }
-        finally:
-            del os.environ["SCULPTCAM_SERIAL"]
+        t1, c1 = time.perf_counter(), time.process_time()
+        again = verify_program(job, text, workers=1).report
+        out["serial"] = {
+            "verify_s": round(time.perf_counter() - t1, 3),
+            "verify_cpu_s": round(time.process_time() - c1, 3),
+            "verify_times_s": again["verify_times_s"],
+            "same_report": {**again, "verify_times_s": None} == {**r, "verify_times_s": None},
+        }
     out["collide_alone"] = _collide_alone(job, text)
     return {
         **out,

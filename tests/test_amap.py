@@ -201,6 +201,16 @@ def test_compute_amap_is_independent_of_workers_and_round_trips(tmp_path):
         assert data["bound_min"].dtype == np.int8
 
 
+def test_the_amap_file_is_the_same_for_one_two_and_three_workers(tmp_path):
+    smp = trough_samples(30.0, 40.0, 90.0, 12, 10)
+    settings = AmapSettings(12, 5.0, 90.0)
+    files = []
+    for workers in (1, 2, 3):
+        amap = compute_amap(smp, CUTTER, settings, (0.0, 100.0), workers=workers, chunk=16)
+        files.append(save_amap(tmp_path / f"amap{workers}.npz", amap).read_bytes())
+    assert files[0] == files[1] == files[2]
+
+
 @pytest.mark.parametrize("compiled", KERNELS, ids=lambda c: "compiled" if c else "numpy")
 def test_refinement_points_find_thin_rear_gouges_and_match_the_twin(compiled):
     """A coarse trough grid misses heel interference that a 3× finer grid finds."""

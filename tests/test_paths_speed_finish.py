@@ -2,6 +2,8 @@
 `plan.remember_pieces`) and remembered coverage discs (`adjacent.pass_discs`) against
 the same work done fresh on a context that remembers nothing, bit for bit."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers import context
@@ -16,8 +18,9 @@ from sculptcam.toolpath.initial import initial_path
 from sculptcam.toolpath.plan import known_station_geometry, remember_pieces, written_pieces
 
 
-def _ctx():
-    return context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+def _ctx(workers=None):
+    ctx = context(analytic.saddle(0.01, 30.0), 17, 17, Cutter(2.0, 2.0, 20.0), 0.05, 0.05)
+    return dataclasses.replace(ctx, workers=workers)
 
 
 def _same_pieces(a, b):
@@ -56,8 +59,7 @@ def test_sides_with_a_worker_writing_are_the_sequential_sides(planned, monkeypat
     assert [uv.tobytes() for _, uv in l2] == [uv.tobytes() for _, uv in left]
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     got = written_pieces(ctx, ordered)  # what the worker wrote, if anything, and the rest
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
-    _same_pieces(got, written_pieces(fresh, ordered))
+    _same_pieces(got, written_pieces(dataclasses.replace(fresh, workers=1), ordered))
 
 
 @pytest.mark.slow
@@ -67,9 +69,8 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
     import queue
     import threading
 
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
     _, uv0, right, left = planned
-    ctx = _ctx()
+    ctx = _ctx(workers=1)
     cov = Coverage()
     cov.add(ctx, uv0, 0)
     inbox, stop = queue.Queue(), threading.Event()
@@ -86,10 +87,11 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
         if uv is right[-1][1]:
             stop.set()
 
-    monkeypatch.setattr(adjacent, "_SIDE", (ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop))
     monkeypatch.setattr(adjacent, "_NICE", 0)  # run here: keep this process's priority
     # (its side is planned without the right side's passes: the replay decides later)
-    got_left, log, memo, taken = adjacent._left_worker()
+    got_left, log, memo, taken = adjacent._left_worker(
+        ctx, uv0, cov.copy(), 0, meanwhile, inbox, stop
+    )
     assert len(got_left) >= 2 and log and taken == len(right)
     assert len(done) == 1 + len(got_left) + len(right) and inbox.empty()
     ordered = [uv for _, uv in reversed(got_left)] + [uv0] + [uv for _, uv in right]
@@ -104,7 +106,7 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
     monkeypatch.setattr(plan_mod, "finish_pass", lambda *a: 1 / 0)
     got = written_pieces(ctx, ordered)
     monkeypatch.setattr(plan_mod, "finish_pass", real)
-    fresh = _ctx()
+    fresh = _ctx(workers=1)
     _same_pieces(got, written_pieces(fresh, ordered))
     # what is handed out is a copy: writing into it leaves the remembered pass alone
     again = written_pieces(ctx, ordered)
@@ -113,17 +115,16 @@ def test_the_worker_writes_the_passes_it_is_sent_as_fresh_ones(planned, monkeypa
 
 
 def test_remembered_pieces_are_the_written_ones(monkeypatch):
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
-    ctx = _ctx()
+    ctx = _ctx(workers=1)
     rng = np.random.default_rng(71)
     uvs = [
         np.column_stack([np.linspace(a, b, 9), np.full(9, v)])
         for a, b, v in rng.uniform(0.05, 0.95, size=(4, 3))
     ]
-    want = written_pieces(_ctx(), uvs)
+    want = written_pieces(_ctx(workers=1), uvs)
     for uv in uvs[1::2]:
         remember_pieces(ctx, uv)
-    assert sum(1 for k in ctx._memo if k[0] == "written_pieces") == 2
+    assert sum(1 for k in ctx.memo if k[0] == "written_pieces") == 2
     _same_pieces(written_pieces(ctx, uvs), want)
 
 
@@ -167,5 +168,4 @@ def test_the_workers_side_and_writing_when_its_log_replays(monkeypatch):
         assert x.tobytes() == y.tobytes()
     ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
     got = written_pieces(ctx, ordered)
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
-    _same_pieces(got, written_pieces(fresh, ordered))
+    _same_pieces(got, written_pieces(dataclasses.replace(fresh, workers=1), ordered))

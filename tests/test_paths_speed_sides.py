@@ -1,7 +1,7 @@
 """The A-map plan's two sides planned at once (`adjacent.both_sides`) against the
 sequential plan, bit for bit, and the coverage log's replay against a direct check."""
 
-import multiprocessing as mp
+import dataclasses
 
 import numpy as np
 import pytest
@@ -93,7 +93,7 @@ def _same(a, b):
 @pytest.mark.slow
 def test_both_sides_at_once_are_the_sequential_sides(saddle_ctx, agree, monkeypatch):
     ctx, uv0, (want_r, want_l, want_cov) = saddle_ctx
-    forked = parallel.workers() == 2
+    forked = parallel.can_fork(ctx.workers)
     assert len(want_r) >= 2 and len(want_l) >= 2
     calls = []
     real = adjacent.replay
@@ -114,9 +114,9 @@ def test_both_sides_at_once_are_the_sequential_sides(saddle_ctx, agree, monkeypa
 
 
 @pytest.mark.slow
-def test_both_sides_serially_are_the_sequential_sides(saddle_ctx, monkeypatch):
+def test_both_sides_serially_are_the_sequential_sides(saddle_ctx):
     ctx, uv0, (want_r, want_l, _) = saddle_ctx
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
+    ctx = dataclasses.replace(ctx, workers=1)
     cov = Coverage()
     cov.add(ctx, uv0, 0)
     right, left = both_sides(ctx, uv0, cov, 0)
@@ -132,7 +132,7 @@ def spy_sides(monkeypatch):
     """Plan the sides at once even on one core (forking needs no second one), and record
     this process's replays (log length, answer) and `propagate` sides (the worker's
     calls are its own); returns (replays, sides, the real propagate)."""
-    monkeypatch.setattr(parallel, "workers", lambda: 1 if mp.current_process().daemon else 2)
+    monkeypatch.setattr(parallel, "default_workers", lambda: 2)  # a worker forks no further
     replays, sides = [], []
     real_replay, real_propagate = adjacent.replay, adjacent.propagate
 

@@ -12,7 +12,6 @@ from sculptcam.errors import UnsafeError
 from sculptcam.job import load_job
 from sculptcam.pipeline.run import run_job
 from sculptcam.pipeline.verify import verify_settings
-from sculptcam.verify.judge import VerifySettings
 
 ARTIFACTS = ("samples.npz", "amap.npz", "paths.json", "cl.apt", "program.ngc")
 REPORTS = ("report.json", "report.md")
@@ -85,6 +84,29 @@ def test_second_run_reuses_every_stage(first, folder):
     assert (folder / "out" / "report.json").read_text() == before
 
 
+def test_an_edited_report_is_verified_again_not_reused(first, folder, tmp_path):
+    """A report a person edited (its digest no longer matches) is never trusted: the
+    next run derives the verdict from the program again and writes the real numbers."""
+    job, _, _ = first
+    out = seeded(folder, tmp_path / "edited")
+    run_job(job, out, settings=small(job))
+    path = out / "report.json"
+    report = json.loads(path.read_text())
+    real = report["max_gouge_mm"]
+    report["max_gouge_mm"] = 123.0
+    path.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    lines = []
+    (res,) = run_job(job, out, settings=small(job), progress=lines.append)
+    assert res.reused["verify"] is False
+    assert not any(s.startswith("verify: reused") for s in lines)
+    again = json.loads(path.read_text())
+    assert again["max_gouge_mm"] == pytest.approx(real) and again["safe"]
+    assert "123" not in (out / "report.md").read_text()
+    # and an intact report is still reused
+    (res,) = run_job(job, out, settings=small(job))
+    assert res.reused["verify"] is True
+
+
 def gouging_post(monkeypatch, depth=0.05):
     """Make the post-processor's program plunge ``depth`` mm into the part once: the
     first feed move with a Z word ends ``depth`` lower (a post or planner bug)."""
@@ -131,11 +153,11 @@ def test_unsafe_program_is_withheld_and_kept_only_on_request(first, folder, tmp_
 def test_cli_run_both_strategies_and_exit_3(first, folder, tmp_path, capsys, monkeypatch):
     job, _, _ = first
     out = seeded(folder, tmp_path / "both")
-    real = VerifySettings.from_job.__func__
+    from sculptcam.pipeline import verify as pverify
+
+    real = pverify.verify_settings
     monkeypatch.setattr(
-        VerifySettings,
-        "from_job",
-        classmethod(lambda cls, j, **kw: real(cls, j, **{"max_blades": 20_000, **kw})),
+        pverify, "verify_settings", lambda j, **kw: real(j, **{"max_blades": 20_000, **kw})
     )
     code = main(["run", str(job.path), "-o", str(out), "--strategy", "both", "--json", "-q"])
     assert code == 0

@@ -313,10 +313,7 @@ def test_compiled_line_interval_equals_numpy(cutter):
             np.tile(axis, (200, 1)),
             o,
             d,
-            cutter.radius,
-            cutter.corner_radius,
-            cutter.torus_radius,
-            cutter.length,
+            cutter.record(),
         )
         for g, w in zip(got, want, strict=True):
             np.testing.assert_array_equal(np.isnan(g), np.isnan(w))
@@ -338,10 +335,7 @@ def test_compiled_cut_height_follows_the_interval(cutter):
         below, above = rng.uniform(0.05, 1.0, 2) * cutter.radius
         t_in, t_out = line_cutter_interval(cutter, tip, axis, o, d)
         for i in range(o.shape[0]):
-            got = _kernels._cut_to(
-                tip, axis, o[i], d[i], cutter.radius, cutter.corner_radius,
-                cutter.torus_radius, cutter.length, below, above,
-            )  # fmt: skip
+            got = _kernels._cut_to(tip, axis, o[i], d[i], cutter.record(), below, above)
             if np.isnan(t_in[i]) or t_in[i] > above or t_out[i] < -below:
                 assert np.isnan(got)
                 kinds["miss"] += 1
@@ -543,10 +537,10 @@ def test_deliberate_gouge_has_its_depth(cutter):
 
 
 @pytest.mark.slow
-def test_the_simulation_split_over_both_cores_is_the_whole_grids(monkeypatch):
-    """Large jobs are cut in two halves of the poses on forked workers: every blade's
-    height is the whole program's (to the screen's 1e-9 mm), forked or not."""
-    from sculptcam import parallel
+def test_the_simulation_split_over_both_cores_is_the_whole_grids():
+    """Large jobs are cut in two halves of the poses, on forked workers where there
+    are two: every blade's height is the whole program's (to the screen's 1e-9 mm),
+    and the same to the bit for 1, 2 and 3 workers."""
     from sculptcam.cutsim import simulate as sim
 
     rng = np.random.default_rng(7)
@@ -558,9 +552,8 @@ def test_the_simulation_split_over_both_cores_is_the_whole_grids(monkeypatch):
     axes = random_unit(rng, n) * 0.2 + [0.0, 0.0, 1.0]
     axes /= np.linalg.norm(axes, axis=1)[:, None]
     whole = sim._simulate_compiled(FILLET, blades, tips, axes)[0]
-    split = simulate(FILLET, blades, tips, axes)  # split when two workers are there
+    split = simulate(FILLET, blades, tips, axes, workers=2)
     np.testing.assert_allclose(split, whole, rtol=0, atol=1e-9)
     assert (whole < 0).sum() > 1000 and (whole >= blades.above).sum() > 1000  # cut and uncut
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
-    assert parallel.workers() == 1
-    np.testing.assert_array_equal(simulate(FILLET, blades, tips, axes), whole)
+    for workers in (1, 3):
+        np.testing.assert_array_equal(simulate(FILLET, blades, tips, axes, workers=workers), split)

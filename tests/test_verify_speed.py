@@ -1,6 +1,6 @@
 """Work moved to forked workers gives the same results and the same errors.
 
-`verify.background.Background` against the plain call; the collision check run
+`parallel.Background` against the plain call; the collision check run
 alongside the cut simulation against the one run in-process; `run`'s pictures
 drawn in a forked worker against those drawn in-process (byte for byte); a
 picture worker that raises, or dies, surfaces as the clean error of the
@@ -17,17 +17,16 @@ import numpy as np
 import pytest
 from verify_plane import program, write_job, zigzag
 
+from sculptcam import parallel
 from sculptcam.cli import main
 from sculptcam.errors import InputError, SculptcamError, UnsafeError
 from sculptcam.job import load_job
-from sculptcam.pipeline import verify as vstage
+from sculptcam.parallel import Background
 from sculptcam.pipeline.run import run_job
 from sculptcam.pipeline.verify import verify_program, verify_settings
-from sculptcam.verify import background
-from sculptcam.verify.background import Background
-from sculptcam.verify.judge import VerifySettings
+from sculptcam.verify import judge as vstage
 
-pytestmark = pytest.mark.skipif(not background.can_fork(), reason="needs fork and two cores")
+pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="needs fork and two cores")
 
 
 # --------------------------------------------------------------------------
@@ -170,16 +169,19 @@ def _seeded(first, out):
 
 
 def _small_settings(monkeypatch):
-    real = VerifySettings.from_job.__func__
+    from sculptcam.pipeline import verify as pverify
+
+    real = pverify.verify_settings
     monkeypatch.setattr(
-        VerifySettings,
-        "from_job",
-        classmethod(lambda cls, j, **kw: real(cls, j, **{"max_blades": 20_000, **kw})),
+        pverify, "verify_settings", lambda j, **kw: real(j, **{"max_blades": 20_000, **kw})
     )
 
 
 def _left_over(out):
-    return sorted(p.name for p in out.iterdir() if p.name.startswith("."))
+    """Hidden files a run left in its folder, besides the folder's lock file (kept)."""
+    return sorted(
+        p.name for p in out.iterdir() if p.name.startswith(".") and p.name != ".sculptcam.lock"
+    )
 
 
 @pytest.mark.slow
@@ -197,13 +199,15 @@ def test_pictures_drawn_alongside_are_the_pictures_drawn_here(first, tmp_path, m
     monkeypatch.setattr(run._ForkedPictures, "__init__", spy)
     for label in ("forked", "here"):
         if label == "here":
-            monkeypatch.setattr(background, "can_fork", lambda: False)
+            monkeypatch.setattr(parallel, "can_fork", lambda *_: False)
         out = _seeded(folder, tmp_path / label)
         results = run_job(job, out, strategies=["amap", "isoplanar"], settings=_small(job))
         files[label] = {n: (out / n).read_bytes() for n in PICTURES + BOTH[3:]}
         files[label].update({n: (out / n).read_bytes() for n in ("program.ngc", "cl.apt")})
         reports[label] = [
-            {**r.report, "stage_times_s": None, "verify_times_s": None} for r in results
+            # the times differ from run to run, and so does the seal over them
+            {**r.report, "stage_times_s": None, "verify_times_s": None, "digest": None}
+            for r in results
         ]
         assert _left_over(out) == []
     # the maps' worker, one per strategy; none when fork is refused
@@ -260,7 +264,7 @@ def test_the_same_failure_drawn_here_is_the_same_error(first, tmp_path, capsys, 
     job, folder = first
     _small_settings(monkeypatch)
     _picture_failure(monkeypatch, "raise")
-    monkeypatch.setattr(background, "can_fork", lambda: False)
+    monkeypatch.setattr(parallel, "can_fork", lambda *_: False)
     out = _seeded(folder, tmp_path / "here")
     assert main(["run", str(job.path), "-o", str(out), "-q"]) == 2
     assert capsys.readouterr().err.strip() == "sculptcam: paths.png: cannot draw"

@@ -21,8 +21,6 @@ are the constraint that rejects most of its cells, and both λ are NaN.
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +40,7 @@ from sculptcam.amap.gouge import curvature_tolerance, lg_mask
 from sculptcam.amap.limits import lambda_grid, ml_mask, theta_grid, travel_mask
 from sculptcam.errors import InputError
 from sculptcam.geometry.cutter import Cutter
+from sculptcam.parallel import pmap
 
 BOUND_NAMES = ("none", "ML", "LG", "RG", "GC", "max_tilt")
 NONE, ML, LG, RG, GC, MAX_TILT = range(6)
@@ -120,16 +119,23 @@ def save_amap(path, amap: AccessMap) -> Path:
 
 
 def load_amap(path) -> AccessMap:
-    """Read ``amap.npz``; InputError naming the file if it is not one."""
+    """Read ``amap.npz``; InputError naming the file if it is not a whole one.
+
+    Whole: it reads (`fileio.read_npz`), and with k θ bins and n λ values the
+    packed ``feasible`` is (m, k, ⌈n/8⌉) bytes, the λ bounds (m, k) floats, the
+    bound codes (m, k) int8 codes into ``bound_names``.
+    """
+    from sculptcam.fileio import read_npz
+
     path = Path(path)
     names = ("theta_deg", "lambda_deg", "feasible", "lambda_min_deg", "lambda_max_deg")
+    arrays = read_npz(path, (*names, "bound_min", "bound_max", "meta"))
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in (*names, "bound_min", "bound_max", "meta")}
         meta = json.loads(str(arrays["meta"]))
         n = int(meta["lambda_count"])
-    except (OSError, KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"not a sculptcam amap file ({exc})", path) from exc
+    _check_shapes(arrays, n, path)
     feasible = np.unpackbits(arrays["feasible"], axis=-1, count=n).view(bool)  # 0/1 bytes
     return AccessMap(
         arrays["theta_deg"],
@@ -142,6 +148,34 @@ def load_amap(path) -> AccessMap:
         tuple(meta.get("bound_names", BOUND_NAMES)),
         meta,
     )
+
+
+def _check_shapes(arrays: dict, n: int, path) -> None:
+    """InputError naming ``path`` unless the arrays of an ``amap.npz`` fit together."""
+    theta, packed = arrays["theta_deg"], arrays["feasible"]
+    k = theta.shape[0] if theta.ndim == 1 else -1
+    m = packed.shape[0] if packed.ndim == 3 else -1
+    want = {
+        "theta_deg": ((k,), "f"),
+        "lambda_deg": ((n,), "f"),
+        "feasible": ((m, k, (n + 7) // 8), "u"),
+        "lambda_min_deg": ((m, k), "f"),
+        "lambda_max_deg": ((m, k), "f"),
+        "bound_min": ((m, k), "i"),
+        "bound_max": ((m, k), "i"),
+    }
+    for name, (shape, kind) in want.items():
+        a = arrays[name]
+        if k < 1 or m < 0 or a.shape != shape or a.dtype.kind != kind:
+            raise InputError(
+                f"not a sculptcam amap file ({name} is {a.dtype} {a.shape}, expected "
+                f"{shape} for {n} λ values)",
+                path,
+            )
+    for name in ("bound_min", "bound_max"):
+        codes = arrays[name]
+        if codes.size and (codes.min() < 0 or codes.max() >= len(BOUND_NAMES)):
+            raise InputError(f"not a sculptcam amap file ({name} has unknown codes)", path)
 
 
 def bounds(reason: np.ndarray, lambda_deg: np.ndarray):
@@ -348,37 +382,20 @@ def _reasons(
     return reason
 
 
-_WORKER: dict = {}
-
-
-def _init_worker(scene, points, frames, k_max, k_min, tilt_range, kappa_tol, reach=None):
-    # Process-local: each worker receives the scene once, not per chunk.
-    _WORKER.update(
-        scene=scene,
-        points=points,
-        frames=frames,
-        k_max=k_max,
-        k_min=k_min,
-        tilt_range=tilt_range,
-        kappa_tol=kappa_tol,
-        reach=reach,
-    )
-
-
-def _run_chunk(i0: int, i1: int):
-    w = _WORKER
+def _run_chunk(scene, samples, tilt_range, kappa_tol, reach, i0: int, i1: int):
+    """The A-maps of samples i0…i1: (i0, feasible bit-packed along λ, `bounds`)."""
     reason = _reasons(
-        w["scene"],
-        w["points"][i0:i1],
-        w["frames"][i0:i1],
-        w["k_max"][i0:i1],
-        w["k_min"][i0:i1],
-        w["tilt_range"],
-        w["kappa_tol"],
-        w["reach"],
+        scene,
+        samples.points[i0:i1],
+        samples.frames[i0:i1],
+        samples.k_max[i0:i1],
+        samples.k_min[i0:i1],
+        tilt_range,
+        kappa_tol,
+        reach,
         index=np.arange(i0, i1),
     )
-    return i0, np.packbits(reason == 0, axis=-1), bounds(reason, w["scene"].lam_deg)
+    return i0, np.packbits(reason == 0, axis=-1), bounds(reason, scene.lam_deg)
 
 
 def compute_amap(
@@ -391,7 +408,7 @@ def compute_amap(
     refine=None,
     tol: float = 1e-3,
     margin: float = 0.0,
-    workers: int = 2,
+    workers: int | None = None,
     progress=None,
     chunk: int = 128,
     meta: dict | None = None,
@@ -417,7 +434,8 @@ def compute_amap(
     margin : float, mm, obstacle sampling margin (`scene.sample_mesh`)
     reach : `limits.MachineReach` or None: also require the machine's axis
         travel at every posture's CL point (ML)
-    workers : int, processes (chunks of points; results do not depend on it)
+    workers : int or None, processes over chunks of points (None: every core; the
+        maps do not depend on it, `sculptcam.parallel.pmap`)
     progress : callable (done, total) or None
 
     Returns
@@ -435,20 +453,10 @@ def compute_amap(
     lmax = np.full((m, k), np.nan)
     bmin = np.zeros((m, k), np.int8)
     bmax = np.zeros((m, k), np.int8)
-    args = (
-        scene,
-        samples.points,
-        samples.frames,
-        samples.k_max,
-        samples.k_min,
-        tuple(tilt_range_deg),
-        kappa_tol,
-        reach,
-    )
     starts = list(range(0, m, chunk))
     done = 0
 
-    def store(result):
+    def store(_index, result):
         nonlocal done
         i0, bits, (a, b, c, d) = result
         i1 = i0 + bits.shape[0]
@@ -457,17 +465,15 @@ def compute_amap(
         if progress is not None:
             progress(done, m)
 
-    workers = max(1, min(int(workers), os.cpu_count() or 1, len(starts)))
-    if workers == 1:
-        _init_worker(*args)
-        for i0 in starts:
-            store(_run_chunk(i0, min(i0 + chunk, m)))
-        _WORKER.clear()
-    else:
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=args) as pool:
-            futures = [pool.submit(_run_chunk, i0, min(i0 + chunk, m)) for i0 in starts]
-            for fut in as_completed(futures):
-                store(fut.result())
+    tilt_range = tuple(tilt_range_deg)
+    pmap(
+        lambda i0: _run_chunk(scene, samples, tilt_range, kappa_tol, reach, i0, min(i0 + chunk, m)),
+        starts,
+        workers=workers,
+        min_items=2,
+        on_result=store,
+        first_here=True,
+    )
     feasible = np.unpackbits(packed, axis=-1, count=n).view(bool)  # 0/1 bytes: no copy
     info = {
         "units": {"angles": "deg", "lengths": "mm"},

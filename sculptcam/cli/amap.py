@@ -8,12 +8,14 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     force_option,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 
@@ -28,7 +30,7 @@ from sculptcam.cli.options import (
     default=None,
     help="With --at: draw the A-map in the (θ, λ) plane to this PNG.",
 )
-@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@workers_option
 @json_option
 @force_option
 @quiet_option
@@ -59,9 +61,10 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
     progress = Progress(quiet)
     if plot and not at:
         raise InputError("--plot needs --at U,V", field="--plot")
+    out = claim_output(output_dir(job, output), plot)
     if at:
         u, v = parse_at(at)
-        info, detail = amap_at(job, u, v, output)
+        info, detail = amap_at(job, u, v, out)
         if plot:
             plot_point(info, detail, plot)
             progress.stage(f"amap: plot written: {plot}")
@@ -71,7 +74,6 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
             free = sum(sum(row) for row in info["feasible"])
             click.echo(f"amap at u={u:g} v={v:g}: {free} feasible postures")
         return 0
-    out = output_dir(job, output)
     start = time.perf_counter()
     amap, reused = amap_for(job, out, force=force, progress=progress.bar("amap"), workers=workers)
     seconds = time.perf_counter() - start

@@ -6,12 +6,14 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     force_option,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 ROWS = (
@@ -28,10 +30,11 @@ ROWS = (
 @click.command("compare")
 @job_argument
 @output_option
+@workers_option
 @json_option
 @force_option
 @quiet_option
-def command(job_file, output, as_json, force, quiet):
+def command(job_file, output, workers, as_json, force, quiet):
     """Plan both strategies on the same A-map and print the Table-1 analogue.
 
     Rows: passes, CC points, path length, link length, average and maximum PCR,
@@ -50,11 +53,13 @@ def command(job_file, output, as_json, force, quiet):
     Example: sculptcam compare samples/chair_seat/job.yaml --json
     """
     from sculptcam.job import load_job
+    from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.paths import job_context, paths_for
     from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
 
     job = load_job(job_file)
+    output = claim_output(output_dir(job, output))
     surface = job_surface(job)
     progress = Progress(quiet)
     context = None
@@ -66,9 +71,15 @@ def command(job_file, output, as_json, force, quiet):
 
         name, key = artifact(job, strategy)
         if context is None and (force or not is_current(output_dir(job, output) / name, key)):
-            context = job_context(job, output)
+            context = job_context(job, output, workers=workers)
         tp, reused, path = paths_for(
-            job, output, strategy=strategy, force=force, progress=progress.stage, context=context
+            job,
+            output,
+            strategy=strategy,
+            force=force,
+            progress=progress.stage,
+            context=context,
+            workers=workers,
         )
         progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
         result[strategy] = {k: tp.metrics()[k] for k in KEYS}
@@ -98,7 +109,7 @@ def command(job_file, output, as_json, force, quiet):
             f"amap floor / isoplanar average PCR = {floors['amap'] / iso:.3f}"
         )
     if context is None:
-        context = job_context(job, output)
+        context = job_context(job, output, workers=workers)
     floor = strip_length_floor(context, job.tolerances.scallop)
     length = result["isoplanar"]["path_length_mm"]
     click.echo(

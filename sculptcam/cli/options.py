@@ -21,6 +21,23 @@ output_option = click.option(
 json_option = click.option("--json", "as_json", is_flag=True, help="Print a JSON summary.")
 quiet_option = click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 force_option = click.option("--force", is_flag=True, help="Recompute even when current.")
+workers_option = click.option(
+    "--workers",
+    type=click.IntRange(1, 4096),
+    default=None,
+    help="Processes to compute with (default: every core; the results do not depend on it).",
+)
+
+
+def claim_output(folder, *files):
+    """Check ``folder`` and ``files`` can be written and lock the folder for this command
+    (`pipeline.artifacts.claim_output`; released when the command ends). Returns the
+    folder."""
+    from sculptcam.pipeline.artifacts import claim_output as claim
+
+    lock = claim(folder, files)
+    click.get_current_context().call_on_close(lock.release)
+    return lock.folder
 
 
 def echo_json(data) -> None:

@@ -6,12 +6,14 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     force_option,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 
@@ -31,10 +33,11 @@ from sculptcam.cli.options import (
     default=None,
     help="Draw the passes (top and 3-D views, initial path in black, tool axes) to this PNG.",
 )
+@workers_option
 @json_option
 @force_option
 @quiet_option
-def command(job_file, output, strategy, plot, as_json, force, quiet):
+def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     """Five-axis finishing tool paths → DIR/paths.json.
 
     amap (the paper's §5): an initial path along the minimum-PCR directions
@@ -48,12 +51,14 @@ def command(job_file, output, strategy, plot, as_json, force, quiet):
     Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
     """
     from sculptcam.job import load_job
+    from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.paths import paths_for
 
     job = load_job(job_file)
     progress = Progress(quiet)
+    output = claim_output(output_dir(job, output), plot)
     tp, reused, path = paths_for(
-        job, output, strategy=strategy, force=force, progress=progress.stage
+        job, output, strategy=strategy, force=force, progress=progress.stage, workers=workers
     )
     m = tp.metrics()
     progress.stage(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from sculptcam.cli.options import Progress, echo_json, json_option, quiet_option
+from sculptcam.cli.options import Progress, claim_output, echo_json, json_option, quiet_option
 
 
 @click.command("post")
@@ -67,6 +67,7 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
             None,
             "--apt",
         )
+    claim_output(program_path.parent.resolve(), program_path, apt_path)
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
     bbox, clearance_bbox = job_boxes(job)

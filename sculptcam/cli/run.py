@@ -6,12 +6,14 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     force_option,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 
@@ -31,9 +33,10 @@ from sculptcam.cli.options import (
     help="Write a program that fails verification as program.UNSAFE.ngc.",
 )
 @force_option
+@workers_option
 @json_option
 @quiet_option
-def command(job_file, output, strategy, keep_unsafe, force, as_json, quiet):
+def command(job_file, output, strategy, keep_unsafe, force, workers, as_json, quiet):
     """Sample, A-map, paths, CL, post and verify the job; write the verified program.
 
     Writes samples.npz, amap.npz, paths.json, cl.apt, program.ngc, report.json,
@@ -47,10 +50,12 @@ def command(job_file, output, strategy, keep_unsafe, force, as_json, quiet):
     Example: sculptcam run samples/chair_seat/job.yaml -o out/seat --strategy both
     """
     from sculptcam.job import load_job
+    from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.run import run_job
 
     progress = Progress(quiet)
     job = load_job(job_file)
+    output = claim_output(output_dir(job, output))
     if strategy == "job":
         chosen = [job.strategy]
     elif strategy == "both":
@@ -62,6 +67,7 @@ def command(job_file, output, strategy, keep_unsafe, force, as_json, quiet):
         output,
         strategies=chosen,
         force=force,
+        workers=workers,
         keep_unsafe=keep_unsafe,
         progress=progress.stage,
     )

@@ -6,6 +6,7 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     force_option,
     job_argument,
@@ -37,7 +38,7 @@ def command(job_file, output, as_json, force, quiet):
 
     job = load_job(job_file)
     progress = Progress(quiet)
-    out = output_dir(job, output)
+    out = claim_output(output_dir(job, output))
     samples, reused = samples_for(job, out, force=force)
     path = out / ARTIFACTS["samples"]
     progress.stage(f"sample: {samples.m} points {'reused' if reused else 'written'}: {path}")

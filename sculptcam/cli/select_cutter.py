@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import click
 
-from sculptcam.cli.options import Progress, echo_json, job_argument, json_option, quiet_option
+from sculptcam.cli.options import (
+    Progress,
+    claim_output,
+    echo_json,
+    job_argument,
+    json_option,
+    quiet_option,
+    workers_option,
+)
 
 
 @click.command("select-cutter")
@@ -16,7 +24,7 @@ from sculptcam.cli.options import Progress, echo_json, job_argument, json_option
     type=click.Path(dir_okay=False, path_type=str),
     help="YAML list of cutters (fields of the job's `cutter:`, optional `name`).",
 )
-@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@workers_option
 @json_option
 @quiet_option
 def command(job_file, tools_file, workers, as_json, quiet):
@@ -37,6 +45,7 @@ def command(job_file, tools_file, workers, as_json, quiet):
 
     job = load_job(job_file)
     tools = load_tools(tools_file)
+    claim_output(job.output)  # its samples.npz
     progress = Progress(quiet)
     result = select_cutter(
         job, tools, workers=workers, progress=lambda name: progress.bar(f"amap {name}")

@@ -6,11 +6,13 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 
@@ -25,9 +27,10 @@ from sculptcam.cli.options import (
     default=None,
     help="Draw the polar S-map (as the paper's Fig. 2 / 8c) to this PNG.",
 )
+@workers_option
 @json_option
 @quiet_option
-def command(job_file, output, at, plot, as_json, quiet):
+def command(job_file, output, at, plot, workers, as_json, quiet):
     """The S-map at a surface point: PCR (1/mm) along every cutting direction β.
 
     U,V are normalised over the surface's knot domain (like surface.domain).
@@ -44,14 +47,16 @@ def command(job_file, output, at, plot, as_json, quiet):
 
     from sculptcam.job import load_job
     from sculptcam.pipeline.amap import parse_at
+    from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.paths import job_context
     from sculptcam.pipeline.sample import job_surface
     from sculptcam.toolpath.smap import smap_at
 
     job = load_job(job_file)
     s, t = parse_at(at)
+    output = claim_output(output_dir(job, output), plot)
     progress = Progress(quiet)
-    ctx = job_context(job, output)
+    ctx = job_context(job, output, workers=workers)
     surface = job_surface(job)
     u, v = surface.from_normalized(s, t)
     g = ctx.patch.local(np.array([[float(u), float(v)]]))

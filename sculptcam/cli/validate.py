@@ -14,12 +14,16 @@ from sculptcam.cli.options import echo_json, job_argument, json_option, quiet_op
 def command(job_file, as_json, quiet):
     """Check a job file and the surface, obstacle and machine files it names.
 
+    Also checks what every command would refuse before computing: the memory
+    the job's grids need (compute.memory_limit_gb), the obstacle meshes' sample
+    counts, and that the output folder can be written (nothing is created).
     Exits 0 and prints "ok" when everything reads; otherwise one line naming the
     file and field, exit code 2.
 
     Example: sculptcam validate samples/chair_seat/job.yaml
     """
-    from sculptcam.geometry.scene import load_obstacle
+    from sculptcam.fileio import check_folder
+    from sculptcam.geometry.scene import check_obstacle_size, load_obstacle, obstacle_spacing
     from sculptcam.job import load_job
     from sculptcam.machine.spec import load_machine
     from sculptcam.pipeline.sample import job_surface
@@ -27,7 +31,11 @@ def command(job_file, as_json, quiet):
     job = load_job(job_file)
     surface = job_surface(job)
     meshes = [load_obstacle(p) for p in job.obstacles]
+    spacing = obstacle_spacing(job.cutter.radius, job.cutter.length, job.amap.lambda_step)
+    for path, mesh in zip(job.obstacles, meshes, strict=True):
+        check_obstacle_size(mesh, spacing, path)
     machine = load_machine(job.machine)
+    check_folder(job.output, create=False)
     info = {
         "job": str(job.path),
         "name": job.name,

@@ -8,11 +8,13 @@ import click
 
 from sculptcam.cli.options import (
     Progress,
+    claim_output,
     echo_json,
     job_argument,
     json_option,
     output_option,
     quiet_option,
+    workers_option,
 )
 
 
@@ -39,9 +41,10 @@ from sculptcam.cli.options import (
     help="Cap of the coarse blade grid (default 120000).",
 )
 @output_option
+@workers_option
 @json_option
 @quiet_option
-def command(job_file, program, parser, max_blades, output, as_json, quiet):
+def command(job_file, program, parser, max_blades, output, workers, as_json, quiet):
     """Check a program against the job: cut simulation, collisions, machine limits.
 
     Reads the G-code as LinuxCNC does (a strict subset: G0/G1, units,
@@ -67,10 +70,12 @@ def command(job_file, program, parser, max_blades, output, as_json, quiet):
 
     progress = Progress(quiet)
     job = load_job(job_file)
+    out = claim_output(output_dir(job, output))
     overrides = {"max_blades": max_blades} if max_blades else {}
     settings = verify_settings(job, **overrides)
-    result = verify_file(job, program, settings=settings, parser=parser, progress=progress.stage)
-    out = output_dir(job, output)
+    result = verify_file(
+        job, program, settings=settings, parser=parser, progress=progress.stage, workers=workers
+    )
     stem = Path(program).stem
     picture = f"{stem}.remaining.png"
     simulated = result.report.get("simulated", True)

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.cutter import Cutter, outside_distance
 from sculptcam.geometry.cutter import line_interval as line_cutter_interval
 
@@ -99,21 +100,21 @@ def blade_grid(points, normals, below, above, *, spacing=None, uv=None) -> Blade
     points = np.ascontiguousarray(points, dtype=float)
     normals = np.asarray(normals, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or normals.shape != points.shape:
-        raise ValueError(
+        raise ArgumentError(
             f"points and normals must both be (n, 3), got {points.shape} and {normals.shape}"
         )
     nn = np.linalg.norm(normals, axis=1)
     if np.any(~(nn > 1e-12)):
-        raise ValueError("normals must be non-zero and finite")
+        raise ArgumentError("normals must be non-zero and finite")
     normals = np.ascontiguousarray(normals / nn[:, None])
     if not below >= 0.0:
-        raise ValueError(f"below must be >= 0, got {below}")
+        raise ArgumentError(f"below must be >= 0, got {below}")
     if not above > 0.0:
-        raise ValueError(f"above must be > 0, got {above}")
+        raise ArgumentError(f"above must be > 0, got {above}")
     if uv is not None:
         uv = np.asarray(uv, dtype=float)
         if uv.shape != (points.shape[0], 2):
-            raise ValueError(f"uv must be ({points.shape[0]}, 2), got {uv.shape}")
+            raise ArgumentError(f"uv must be ({points.shape[0]}, 2), got {uv.shape}")
     if spacing is None:
         if points.shape[0] > 1:
             d, _ = cKDTree(points).query(points, k=2)
@@ -148,7 +149,7 @@ def grid_spacing(cutter: Cutter, scallop_h: float) -> float:
     """
     h = float(scallop_h)
     if not h > 0.0:
-        raise ValueError(f"scallop_h must be > 0, got {scallop_h}")
+        raise ArgumentError(f"scallop_h must be > 0, got {scallop_h}")
     m = _cusp_slope(cutter, h)
     if m is None:
         # the cusp is steeper than 45°; fall back to the height itself
@@ -181,7 +182,7 @@ def substep_length(cutter: Cutter, kappa_surface_max, eps, scallop_h=None) -> fl
     the tool over a plane; the second-order rule above is 1 % short there).
     """
     if not eps > 0.0:
-        raise ValueError(f"eps must be > 0, got {eps}")
+        raise ArgumentError(f"eps must be > 0, got {eps}")
     ks = abs(float(kappa_surface_max))
     r = cutter.corner_radius
     if r <= 0.0:
@@ -485,6 +486,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     batch_span: float | None = None,
     kernel: str = "compiled",
+    workers: int | None = None,
 ) -> np.ndarray:
     """Remaining height per blade after every pose of the program.
 
@@ -505,6 +507,8 @@ def simulate(
         one pose at a time over a tree of the blade points; 'numpy': the
         vectorised reference described below. Both give the unculled
         minimum to 1e-9 mm.
+    workers : int or None, processes the compiled kernel may use (None: every
+        core); the heights do not depend on it (`_simulate_split`)
 
     Returns
     -------
@@ -534,11 +538,13 @@ def simulate(
     tips = np.ascontiguousarray(tips, dtype=float).reshape(-1, 3)
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 3)
     if axes.shape != tips.shape:
-        raise ValueError(f"tips and axes must have the same shape, got {tips.shape}, {axes.shape}")
+        raise ArgumentError(
+            f"tips and axes must have the same shape, got {tips.shape}, {axes.shape}"
+        )
     if kernel == "compiled":
-        return _simulate_split(cutter, blades, tips, axes, progress)
+        return _simulate_split(cutter, blades, tips, axes, progress, workers)
     if kernel != "numpy":
-        raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
+        raise ArgumentError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
     pts = blades.points
     below, above = blades.below, blades.above
     height = np.full(pts.shape[0], above)
@@ -589,23 +595,25 @@ SPLIT_BLADES = 20_000
 SPLIT_POSES = 20_000
 
 
-def _simulate_split(cutter, blades, tips, axes, progress=None):
+def _simulate_split(cutter, blades, tips, axes, progress=None, workers=None):
     """`_simulate_compiled`'s heights, the poses split in two interleaved halves
-    (every other pose: the same work each) cut by forked workers
-    (`sculptcam.parallel.pmap`) when the job is large and no progress is asked
-    for: the heights are a minimum over poses, so the minimum of the two halves'
-    is the whole program's (to the 1e-9 mm of the screen; tests/test_simulate.py
-    compares the two). Splitting the blades instead was slower: the kd-tree walk
-    per pose is most of the cost."""
-    from sculptcam.parallel import pmap, workers
+    (every other pose: the same work each) when the job is large and no progress
+    is asked for, the halves cut by forked workers (`sculptcam.parallel.pmap`)
+    where ``workers`` allows: the heights are a minimum over poses, so the
+    minimum of the two halves' is the whole program's (to the 1e-9 mm of the
+    screen; tests/test_simulate.py compares the two). The split does not depend
+    on the worker count, so neither do the heights. Splitting the blades instead
+    is slower: the kd-tree walk per pose is most of the cost."""
+    from sculptcam.parallel import pmap
 
     p = len(tips)
     n = blades.points.shape[0]
-    if progress is not None or n < SPLIT_BLADES or p < SPLIT_POSES or workers() < 2:
+    if progress is not None or n < SPLIT_BLADES or p < SPLIT_POSES:
         return _simulate_compiled(cutter, blades, tips, axes, progress)[0]
     parts = pmap(
         lambda k: _simulate_compiled(cutter, blades, tips[k::2], axes[k::2])[0],
         [0, 1],
+        workers=workers,
         min_items=2,
     )
     return np.minimum(parts[0], parts[1])

@@ -18,9 +18,11 @@ written. ``keep_unsafe`` writes the program as ``program.UNSAFE.ngc``.
 
 Reuse: samples, A-map and paths are reused by their stages when current. The
 post always runs (deterministic, about a second) and the verification is
-reused when ``report.json`` records the same ``inputs_key`` — a hash of the
-post stage's key, the program text and the verify settings — and every file
-it lists is present. ``force`` recomputes every stage.
+reused when ``report.json`` is intact (its ``digest``, `report_digest`, matches
+its content: an edited report is never trusted), records the same
+``inputs_key`` — a hash of the post stage's key, the program text and the
+verify settings — and every file it lists is present. ``force`` recomputes
+every stage.
 """
 
 from __future__ import annotations
@@ -86,51 +88,55 @@ def verify_key(post_key: str, program: str, settings) -> str:
 def _read_json(path: Path):
     try:
         return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # unreadable, or nested too deep
         return None
+
+
+def report_digest(report: dict) -> str:
+    """The seal of a report: sha256 of its JSON text (as `fileio.write_json` writes it)
+    without the ``digest`` field. A report is reused only when its ``digest`` is this:
+    a hand-edited report (a verdict, a number) no longer matches and is derived again
+    from the program instead of being trusted."""
+    body = {k: v for k, v in report.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, indent=2, sort_keys=True).encode("utf-8")).hexdigest()
+
+
+def _sealed(report) -> bool:
+    """Whether ``report`` (a report.json's content, or None) is intact (`report_digest`)."""
+    return isinstance(report, dict) and report.get("digest") == report_digest(report)
 
 
 class _PlanAhead:
     """One strategy's paths planned in a forked process (`run_job`): its artifact is
-    written by the same `toolpath.stage.paths_for` call, so the result is the same
-    file. Where the process fails or fork is not available, `wait` returns None and
-    the run plans it itself (and reports any error the usual way)."""
+    written by the same `pipeline.paths.paths_for` call, so the result is the same
+    file. Where the worker fails, `wait` returns None and the run plans it itself
+    (and reports any error the usual way)."""
 
     def __init__(self, job, out, strategy, force, context):
-        import multiprocessing as mp
+        from sculptcam.parallel import Background
 
         self.strategy = strategy
-        self.proc = None
-        if "fork" not in mp.get_all_start_methods():
-            return
-        ctx = mp.get_context("fork")
-        self.queue = ctx.SimpleQueue()
-        self.proc = ctx.Process(
-            target=_plan_ahead, args=(self.queue, job, out, strategy, force, context), daemon=True
+        self.worker = Background(
+            _plan_ahead, job, out, strategy, force, context, what=f"paths: {strategy}"
         )
-        self.proc.start()
 
     def wait(self):
-        """Seconds the process took, or None when it did not write the plan."""
-        if self.proc is None:
+        """Seconds the worker took, or None when it did not write the plan."""
+        if not self.worker.forked:
+            self.worker.cancel()
             return None
-        self.proc.join()
-        if self.proc.exitcode != 0 or self.queue.empty():
+        try:
+            return self.worker.result()
+        except SculptcamError:  # the run plans it again and reports the error itself
             return None
-        return self.queue.get()
 
 
-def _plan_ahead(queue, job, out, strategy, force, context):
-    import os
-
+def _plan_ahead(job, out, strategy, force, context):
     from sculptcam.pipeline.paths import paths_for
 
     t0 = time.perf_counter()
-    try:
-        paths_for(job, out, strategy=strategy, force=force, context=context)
-    except BaseException:  # the run plans it again and reports the error itself
-        os._exit(1)
-    queue.put(time.perf_counter() - t0)
+    paths_for(job, out, strategy=strategy, force=force, context=context)
+    return time.perf_counter() - t0
 
 
 class _Clock:
@@ -316,13 +322,14 @@ class _ForkedPictures:
     verification run here (`_picture_worker`): into a hidden staging folder of
     the output folder, then moved into place by `commit` at the point of the run
     where they are drawn in-process, so a run that fails or withholds leaves the
-    same files as before. The same functions on the same arrays draw them."""
+    same files as one that draws them in-process. The same functions on the same
+    arrays draw them."""
 
     def __init__(self, out, early, late=None):
         import multiprocessing as mp
         import tempfile
 
-        from sculptcam.verify.background import Background
+        from sculptcam.parallel import Background
 
         self.staging = Path(tempfile.mkdtemp(prefix=".pictures-", dir=out))
         recv = self.send = None
@@ -336,7 +343,6 @@ class _ForkedPictures:
             recv,
             self.send,
             what="pictures",
-            fork=True,
         )
         if recv is not None:
             recv.close()
@@ -371,16 +377,60 @@ class _ForkedPictures:
         shutil.rmtree(self.staging, ignore_errors=True)
 
 
-def _post_and_verify(
-    job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap, context,
-    settings, machine, boxes, surface, tool, write_maps, force, keep_unsafe, clock, say,
-    run_reused, pictures_ahead, maps_ahead, failures,
-):  # fmt: skip
+@dataclass
+class _Run:
+    """What every strategy of one `run_job` shares: the job, the output folder, the
+    settings, what was loaded once, and the failures so far."""
+
+    job: object
+    out: Path
+    settings: object
+    machine: object
+    boxes: tuple
+    surface: object
+    tool: object
+    samples: object
+    amap: object
+    clock: _Clock
+    say: object
+    force: bool
+    keep_unsafe: bool
+    workers: int | None
+    context: object = None
+    failures: list = field(default_factory=list)
+
+
+@dataclass
+class _Plan:
+    """One strategy's paths on their way to a program (`_post_and_verify`).
+
+    ``pictures_ahead``: the `_ForkedPictures` drawing this strategy's pictures
+    alongside, or None (drawn here after the verification); ``maps_ahead``: the one
+    drawing the A-map and S-map pictures (when ``write_maps``), or None
+    (``pictures_ahead`` draws them).
+    """
+
+    strategy: str
+    names: dict
+    keys: dict
+    old: object
+    tp: object
+    cl: object
+    paths_path: Path
+    write_maps: bool
+    reused: dict
+    pictures_ahead: object = None
+    maps_ahead: object = None
+
+
+def _post_and_verify(run: _Run, plan: _Plan):
     """One strategy from the post on (`run_job`): its RunResult, or None when the
-    post refused (the reason appended to ``failures``). ``pictures_ahead``: the
-    `_ForkedPictures` drawing this strategy's pictures alongside, or None (drawn
-    here after the verification); ``maps_ahead``: the one drawing the A-map and
-    S-map pictures (when ``write_maps``), or None (``pictures_ahead`` draws them)."""
+    post refused (the reason appended to ``run.failures``)."""
+    job, out, machine, boxes = run.job, run.out, run.machine, run.boxes
+    clock, say = run.clock, run.say
+    names, strategy, old, tp, cl = plan.names, plan.strategy, plan.old, plan.tp, plan.cl
+    settings, force, keys = run.settings, run.force, plan.keys
+    pictures_ahead, maps_ahead, write_maps = plan.pictures_ahead, plan.maps_ahead, plan.write_maps
     from sculptcam.fileio import write_text
     from sculptcam.pipeline.post import post_options, program_info
     from sculptcam.pipeline.setup import job_clearance_points
@@ -408,20 +458,20 @@ def _post_and_verify(
         # the post refuses (limits): no program to verify; go on with the next plan
         say(f"post: {strategy}: refused: {exc}")
         (out / names["program"]).unlink(missing_ok=True)  # never leave a stale one
-        failures.append(f"{strategy}: post-processor refused: {exc}")
+        run.failures.append(f"{strategy}: post-processor refused: {exc}")
         return None
     program = post.program
     vkey = verify_key(keys["post"], program, settings)
     reuse = (
         not force
-        and isinstance(old, dict)
+        and _sealed(old)
         and old.get("inputs_key") == vkey
         and all((out / f).is_file() for f in old.get("pictures", []))
     )
     if reuse:
         # the files a fresh run would leave: the program, or only on request its unsafe copy
         expected = names["program"] if old.get("safe") else None
-        if not old.get("safe") and keep_unsafe:
+        if not old.get("safe") and run.keep_unsafe:
             expected = names["unsafe"]
         reuse = old.get("program") == expected and (
             expected is None
@@ -439,7 +489,7 @@ def _post_and_verify(
         files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
         if old.get("program"):
             files.append(old["program"])
-        return RunResult(strategy, report, files, safe, {**run_reused, "verify": True})
+        return RunResult(strategy, report, files, safe, {**plan.reused, "verify": True})
 
     def do_verify():
         v = verify_program(
@@ -448,13 +498,20 @@ def _post_and_verify(
             settings=settings,
             machine=machine,
             progress=None,
-            surface=surface,
-            tool=tool,
+            surface=run.surface,
+            tool=run.tool,
             on_heights=pictures_ahead.heights if pictures_ahead is not None else None,
+            workers=run.workers,
         )
         r = v.report
+        verdict = "SAFE" if v.safe else "UNSAFE"
+        if not r.get("simulated", True):  # a block beyond the limits: nothing was cut
+            return v, (
+                f"{verdict}: {r['axis_limit_violations']} limit violations "
+                f"({r.get('skipped', 'cut simulation skipped')})"
+            )
         note = (
-            f"{'SAFE' if v.safe else 'UNSAFE'}: scallop max {r['max_scallop_mm']:.4f} mm, "
+            f"{verdict}: scallop max {r['max_scallop_mm']:.4f} mm, "
             f"gouge max {r['max_gouge_mm']:.4f} mm, {r['collisions']} collisions, "
             f"{r['axis_limit_violations']} limit violations; {r['blades']} blades, "
             f"{r['poses']} poses"
@@ -472,7 +529,8 @@ def _post_and_verify(
         pictures = order + _existing_maps(out, names, draw_maps)
     else:
         pictures = _pictures(
-            job, out, names, samples, amap, context, tp, ver, settings, machine, draw_maps
+            job, out, names, run.samples, run.amap, run.context, tp, ver, settings, machine,
+            draw_maps,
         )
     clock.times["pictures"] = time.perf_counter() - t0
     files = [names["apt"], *pictures]
@@ -484,7 +542,7 @@ def _post_and_verify(
     else:
         stale.unlink(missing_ok=True)
         written = None
-        if keep_unsafe:
+        if run.keep_unsafe:
             write_text(out / names["unsafe"], program)
             written = names["unsafe"]
     if written:
@@ -499,9 +557,9 @@ def _post_and_verify(
         inputs_key=vkey,
         pictures=pictures,
     )
-    report["paths_file"] = paths_path.name
+    report["paths_file"] = plan.paths_path.name
     report["paths_key"] = keys["paths"]
-    return RunResult(strategy, report, files, ver.safe, {**run_reused, "verify": False})
+    return RunResult(strategy, report, files, ver.safe, {**plan.reused, "verify": False})
 
 
 def run_job(
@@ -513,6 +571,7 @@ def run_job(
     keep_unsafe: bool = False,
     progress=None,
     settings=None,
+    workers: int | None = None,
 ) -> list[RunResult]:
     """Run every stage for the job and write all outputs (module docstring).
 
@@ -525,6 +584,8 @@ def run_job(
     keep_unsafe : write an unsafe program as ``program.UNSAFE.ngc``
     progress : callable(str), one line per stage
     settings : VerifySettings, default from the job
+    workers : int or None, processes the stages may use (None: every core); the
+        outputs do not depend on it
 
     Returns
     -------
@@ -538,6 +599,7 @@ def run_job(
     """
     from sculptcam.amap.regions import require_accessible
     from sculptcam.machine.spec import load_machine
+    from sculptcam.parallel import can_fork
     from sculptcam.pipeline.amap import amap_for
     from sculptcam.pipeline.artifacts import is_current, output_dir, stage_keys
     from sculptcam.pipeline.paths import artifact, paths_for
@@ -546,7 +608,6 @@ def run_job(
     from sculptcam.pipeline.verify import verify_settings
     from sculptcam.postproc.cldata import ClPath
     from sculptcam.toolpath.planner import STRATEGIES, make_context
-    from sculptcam.verify.background import can_fork
     from sculptcam.verify.report import write_report
 
     say = progress or (lambda _m: None)
@@ -574,7 +635,7 @@ def run_job(
     samples = clock.stage("sample", do_samples)
 
     def do_amap():
-        a, r = amap_for(job, out, force=force, progress=None, surface=surface)
+        a, r = amap_for(job, out, force=force, progress=None, surface=surface, workers=workers)
         reused["amap"] = r
         return a, f"{'reused' if r else 'wrote'} amap.npz ({a.m} points)"
 
@@ -587,7 +648,10 @@ def run_job(
     )
 
     results = []
-    failures = []
+    run = _Run(
+        job, out, settings, machine, boxes, surface, tool, samples, amap, clock, say, force,
+        keep_unsafe, workers,
+    )  # fmt: skip
     context = None
     # plans still to make: with two, the second is planned in a second process
     # while this one plans the first (much of the paths stage is one process)
@@ -595,13 +659,17 @@ def run_job(
     todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
     if todo:  # the planning context (made once; the S-map picture reads its posture field)
-        context = make_context(surface, samples, amap, job.cutter, job.tolerances)
+        context = make_context(
+            surface, samples, amap, job.cutter, job.tolerances, workers,
+            postures=job.paths.postures,
+        )  # fmt: skip
+        run.context = context
     # the A-map and S-map pictures need only the samples and the A-map: drawn
     # alongside from here on (the paths stage has long stretches on one core)
     maps_ahead = None
-    if maps and can_fork():
+    if maps and can_fork(workers):
         maps_ahead = _ForkedPictures(out, _map_pictures(job, out, first, samples, amap, context))
-    if len(todo) >= 2:
+    if len(todo) >= 2 and can_fork(workers):
         ahead = _PlanAhead(job, out, todo[1], force, context)
 
     try:
@@ -619,8 +687,9 @@ def run_job(
                 # (context is None only when every plan was current; `paths_for`
                 # makes its own if a file changed since)
                 tp, r, path = paths_for(
-                    job, out, strategy=strategy, force=force_here, context=context
-                )
+                    job, out, strategy=strategy, force=force_here, context=context,
+                    workers=workers,
+                )  # fmt: skip
                 run_reused["paths"] = r and not note
                 verb = "reused" if r and not note else "wrote"
                 return (tp, path), f"{verb} {path.name} ({tp.passes} passes{note})"
@@ -642,7 +711,7 @@ def run_job(
             # the verification (unless this strategy's report is likely to be reused)
             maps_here = maps_ahead if write_maps else None
             pictures_ahead = None
-            if can_fork() and not (
+            if can_fork(workers) and not (
                 not force
                 and isinstance(old, dict)
                 and old.get("paths_key") == keys["paths"]
@@ -663,11 +732,11 @@ def run_job(
                     functools.partial(_late_pictures, job, names, tp, settings, machine),
                 )
             try:
-                result = _post_and_verify(
-                    job, out, names, strategy, keys, old, tp, cl, paths_path, samples, amap,
-                    context, settings, machine, boxes, surface, tool, write_maps, force,
-                    keep_unsafe, clock, say, run_reused, pictures_ahead, maps_here, failures,
+                plan = _Plan(
+                    strategy, names, keys, old, tp, cl, paths_path, write_maps, run_reused,
+                    pictures_ahead, maps_here,
                 )  # fmt: skip
+                result = _post_and_verify(run, plan)
             finally:
                 # whatever was not committed is dropped: nothing left behind
                 for worker in (pictures_ahead, maps_here):
@@ -689,20 +758,18 @@ def run_job(
             found = next((r.report for r in results if r.strategy == other), None)
             if found is None:
                 cand = _read_json(out / names_for(job, other)["report"])
-                if (
-                    isinstance(cand, dict)
-                    and cand.get("paths_key") == artifact(job, other)[1]
-                ):
+                if _sealed(cand) and cand.get("paths_key") == artifact(job, other)[1]:
                     found = cand
             if found is not None:
                 others[other] = found
+        res.report["digest"] = report_digest(res.report)
         write_report(
             out, res.report, json_name=names["report"], md_name=names["report_md"], others=others
         )
         if names["report"] not in res.files:
             res.files.extend([names["report"], names["report_md"]])
     unsafe = [r for r in results if not r.safe]
-    if unsafe or failures:
+    if unsafe or run.failures:
         lines = [
             f"{r.strategy}: program not written"
             + (f" (kept as {r.report['program']})" if r.report.get("program") else "")
@@ -711,5 +778,5 @@ def run_job(
             + f" — see {names_for(job, r.strategy)['report_md']}"
             for r in unsafe
         ]
-        raise UnsafeError(" | ".join(failures + lines))
+        raise UnsafeError(" | ".join(run.failures + lines))
     return results

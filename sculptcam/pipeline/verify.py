@@ -57,11 +57,13 @@ def verify_program(
     surface=None,
     tool=None,
     on_heights=None,
+    workers=None,
 ) -> Verification:
     """Judge a program for a job (`verify.judge.verify_program`).
 
     ``settings`` default to `verify_settings`; ``machine`` to the job's;
-    ``surface`` and ``tool``: the job's, if the caller has them already.
+    ``surface`` and ``tool``: the job's, if the caller has them already;
+    ``workers``: processes it may use (None: every core).
     """
     from sculptcam.machine.spec import load_machine
 
@@ -76,6 +78,7 @@ def verify_program(
         path=path,
         progress=progress,
         on_heights=on_heights,
+        workers=workers,
     )
 
 

@@ -526,6 +526,7 @@ def verify_program(
     path=None,
     progress=None,
     on_heights=None,
+    workers: int | None = None,
 ) -> Verification:
     """Verify a program's G-code against a part on a machine (see the module docstring).
 
@@ -541,16 +542,18 @@ def verify_program(
     on_heights : callable(blades, remaining, grid, moves), optional, called
         once the coarse heights are known (before the refinement and the
         collision check finish): the arrays the Verification will hold
+    workers : int or None, processes the verification may use (None: every core);
+        the report does not depend on it
 
     Returns
     -------
     Verification
 
     Large jobs (≥ ``BACKGROUND_BLADES`` blades, two cores) run the collision
-    check in a forked worker (`background.Background`) while the cut simulation
+    check in a forked worker (`parallel.Background`) while the cut simulation
     runs here: the same function on the same inputs, so the same records.
     """
-    from sculptcam.verify.background import Background
+    from sculptcam.parallel import Background, can_fork
 
     say = progress or (lambda _msg: None)
     cutter = part.cutter
@@ -585,7 +588,7 @@ def verify_program(
         blades.points,
         settings,
         what="verify: collision check",
-        fork=None if blades.points.shape[0] >= BACKGROUND_BLADES else False,
+        fork=can_fork(workers) and blades.points.shape[0] >= BACKGROUND_BLADES,
     )
     try:  # the sub-steps on (the collision check runs in ``collide``)
         t0 = time.perf_counter()
@@ -607,7 +610,7 @@ def verify_program(
         cut_reach = reach + max(blades.below, blades.above)
         live = _box_distance(poses.tips, lo, hi) <= cut_reach
         sim_tips, sim_axes = poses.tips[live], poses.axes[live]
-        height = sim.simulate(cutter, blades, sim_tips, sim_axes)
+        height = sim.simulate(cutter, blades, sim_tips, sim_axes, workers=workers)
         times["simulate_s"] = time.perf_counter() - t0
         if on_heights is not None:
             on_heights(blades, height, grid, moves)
@@ -623,7 +626,7 @@ def verify_program(
         fine_uv = np.zeros((0, 2))
         if centres.size and blades.spacing > spacing_req * (1 + 1e-9):
             fine = refine_patches(surface, sign, blades, grid, centres, spacing_req, settings)
-            fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes)
+            fine_h = sim.simulate(cutter, fine, sim_tips, sim_axes, workers=workers)
             fine_pts, fine_uv = fine.points, fine.uv
         else:
             centres = centres[:0]
