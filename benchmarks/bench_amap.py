@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     inputs = job_inputs(job, samples)
     t_inputs = time.perf_counter() - t0
-    # The stage's tool (spindle, holder clearance: `tool.gc_tool`) and travel
+    # The stage's tool (spindle, holder clearance: `pipeline.setup.gc_tool`) and travel
     # (`limits.MachineReach`), or the job's cutter alone with --as-before.
     if args.as_before:
         inputs = {**inputs, "cutter": job.cutter, "reach": None}

@@ -127,7 +127,7 @@ def main(argv=None) -> int:
             )
             t["sides_seconds"] = time.perf_counter() - t0
         # passes the sides' worker wrote while the right side was planned (both_sides)
-        ahead = sum(1 for k in ctx._memo if k[0] == "written_pieces")
+        ahead = sum(1 for k in ctx.memo if k[0] == "written_pieces")
         t0 = time.perf_counter()
         ordered = [uv for _, uv in reversed(left)] + [uv0] + [uv for _, uv in right]
         edges = edge_passes(ctx, ordered)

@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         passes, fixed, _ = written_amap(ctx)
     else:
         passes, fixed = written_pieces(ctx, isoplanar_paths(ctx)[0]), []
-    h = rest.job_scallop(ctx)
+    h = ctx.scallop
     t0 = time.perf_counter()
     spans, blade, piece, height, n = trim.piece_cuts(ctx, passes, h)
     t1 = time.perf_counter()

@@ -2,9 +2,9 @@
 
 Simulates the cut of a ``paths.json`` (its CL points and tool axes, cut from the
 first to the last point of every pass, poses interpolated in the part frame:
-tip lerp, axis slerp, sub-steps from `verify.simulate.substeps` at h/10) with
+tip lerp, axis slerp, sub-steps from `cutsim.simulate.substeps` at h/10) with
 the verification's point-vector simulation on the design surface's blade grid
-(`verify.stage.design_blades`, refined around the highest coarse maxima), and
+(`verify.judge.design_blades`, refined around the highest coarse maxima), and
 prints JSON: the largest remaining height (scallop or uncut stock), where it
 is (uv, normalised), the area left above h, and the same split into the four
 edge strips (within R of each edge) and the interior. Links are not cut (the
@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def surface_following(job, paths, step: float = 0.25):
     """The plan's passes with the tool kept on the surface between CC points: each
     (u, v) segment subdivided to ≤ ``step`` mm, CC point and normal evaluated there,
-    axis slerped between the CC points' axes, CL point from DESIGN.md §3. Cutting
+    axis slerped between the CC points' axes, CL point from docs/conventions.md. Cutting
     these isolates the scallop between passes from the chord deviation τ.
 
     Returns a list of (tips (k, 3), axes (k, 3)) per pass.

@@ -34,7 +34,7 @@ def test_defaults(tmp_path):
     assert job.tolerances.profile == 0.1 and job.tolerances.scallop == 0.1
     assert job.tolerances.inward == 0.002
     assert job.tolerances.outward is None
-    assert job.tolerances.stand_off == pytest.approx(0.02)  # min(τ, h / 5)
+    assert job.tolerances.outward_resolved == pytest.approx(0.02)  # min(τ, h / 5)
     assert (job.sampling.u, job.sampling.v) == (201, 201)
     assert (job.amap.theta_bins, job.amap.lambda_step, job.amap.max_tilt) == (72, 1.0, 90.0)
     assert job.strategy == "amap"
@@ -112,12 +112,12 @@ def test_stage_keys_follow_their_inputs(tmp_path):
     assert all(k4[s] != keys[s] for s in keys)
 
 
-def test_stand_off_is_given_or_the_smaller_of_tau_and_a_fifth_of_h(tmp_path):
+def test_outward_is_given_or_the_smaller_of_tau_and_a_fifth_of_h(tmp_path):
     job = dict(MINIMAL, tolerances={"profile": 0.01, "scallop": 0.1})
-    assert load_job(write(tmp_path, job)).tolerances.stand_off == pytest.approx(0.01)
+    assert load_job(write(tmp_path, job)).tolerances.outward_resolved == pytest.approx(0.01)
     job = dict(MINIMAL, tolerances={"profile": 0.1, "scallop": 0.1, "outward": 0.03})
     loaded = load_job(write(tmp_path, job))
-    assert loaded.tolerances.stand_off == pytest.approx(0.03)
+    assert loaded.tolerances.outward_resolved == pytest.approx(0.03)
     # a changed stand-off re-plans the paths
     from sculptcam.pipeline.artifacts import stage_keys
 

@@ -265,7 +265,7 @@ def test_remembered_pass_geometry_is_a_fresh_one(saddle):
         with pytest.raises(ValueError):
             again[key][0] = 0.0  # remembered arrays are read-only
     assert not same_bits(other["feed"], first["feed"])
-    assert len(ctx._memo) == 2
+    assert len(ctx.memo) == 2
 
 
 @pytest.mark.parametrize("fault", ["raises", "wrong-values", "none"])

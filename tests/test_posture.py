@@ -275,7 +275,7 @@ def test_pass_geometry_axes_are_continuous(plane_samples, plane):
         patch=Patch(plane, np.array([[0.0, 20.0], [0.0, 10.0]]), 1.0),
         field=field,
         cutter=Cutter(radius=3.0, corner_radius=1.0, length=30.0),
-        tau=0.01,
+        profile=0.01,
         scallop=0.01,
     )
     uv = np.column_stack([np.linspace(1.0, 19.0, 37), np.full(37, 5.3)])

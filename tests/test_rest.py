@@ -40,7 +40,7 @@ def test_one_rest_pass_fills_the_island_between_two_passes(ctx):
     passes = [_pass_at(ctx, -0.5), _pass_at(ctx, 0.5)]
     y = np.linspace(-W / 2, W / 2, 281)
     assert ball_height(y, [-0.5, 0.5]).max() > 3 * H  # the island: the test can fail
-    assert rest.job_scallop(ctx) == pytest.approx(H)
+    assert ctx.scallop == pytest.approx(H)
     new, info = rest.rest_passes(ctx, passes)
     assert info["rounds"][0]["islands"] == 1 and info["rest_passes"] == len(new) >= 1
     assert info["rounds"][-1]["islands"] == 0

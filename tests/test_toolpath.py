@@ -57,14 +57,14 @@ def test_initial_path_steps_on_a_cylinder_and_ends_on_the_boundary(cylinder_trou
     assert len(steps) == 7
 
 
-def test_strips_are_planned_for_the_scallop_less_the_stand_off(plane_ctx):
+def test_strips_are_planned_for_the_scallop_less_the_outward_bound(plane_ctx):
     # job h = 0.02, τ = 0.01: the written tool may stand off min(τ, h / 5) = 0.004
-    assert plane_ctx.tau_out == pytest.approx(0.004)
-    assert plane_ctx.scallop == pytest.approx(0.02 - 0.004)
+    assert plane_ctx.outward == pytest.approx(0.004)
+    assert plane_ctx.strip_scallop == pytest.approx(0.02 - 0.004)
 
 
 def test_ball_end_step_over_on_a_plane_is_closed_form(plane_ctx):
-    R, h = 2.0, plane_ctx.scallop  # the strips' h (job h less the stand-off)
+    R, h = 2.0, plane_ctx.strip_scallop  # the strips' h (job h less the stand-off)
     uv = np.array([[0.0, 6.0], [24.0, 6.0]])
     st = stations(plane_ctx, uv)
     for side in (+1, -1):
@@ -78,7 +78,7 @@ def test_plane_passes_are_spaced_by_the_step_over_and_cover_the_domain(
     plane_ctx, plane_plans, strategy
 ):
     tp = plane_plans[strategy]
-    h = plane_ctx.scallop  # the strips' h
+    h = plane_ctx.strip_scallop  # the strips' h
     stepover = 2 * np.sqrt(2 * 2.0 * h - h**2)
     # coverage: every point of the rectangle is within half a step-over of a pass
     xs, ys = np.meshgrid(np.linspace(-12, 12, 97), np.linspace(-6, 6, 97))
@@ -405,10 +405,10 @@ def test_nearest_end_order_keeps_every_pose_and_shortens_the_links():
 def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
     """An arc of radius ρ sampled densely: the chord of a circle lies inside it, so on a
     convex arc (normals outward) it passes below the surface and the longest step is
-    the sagitta chord of tau_in; on a concave one (normals inward) that of τ."""
+    the sagitta chord of inward; on a concave one (normals inward) that of τ."""
     from sculptcam.toolpath.surfwalk import longest_chord
 
-    rho, tau, tau_in = 30.0, 0.1, 0.002
+    rho, tau, inward = 30.0, 0.1, 0.002
     s = np.linspace(0.0, 20.0, 801)
     P = np.column_stack([rho * np.sin(s / rho), rho * np.cos(s / rho), np.zeros_like(s)])
     n = P / rho if convex else -P / rho
@@ -416,8 +416,8 @@ def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
     def endpoint(x):
         return np.array([rho * np.sin(x / rho), rho * np.cos(x / rho), 0.0])
 
-    got = longest_chord(P, s, endpoint, tau, 20.0, normals=n, tau_in=tau_in)
-    tol = tau_in if convex else tau
+    got = longest_chord(P, s, endpoint, tau, 20.0, normals=n, inward=inward)
+    tol = inward if convex else tau
     chord = 2 * np.sqrt(2 * rho * tol - tol * tol)
     assert 2 * rho * np.sin(got / (2 * rho)) == pytest.approx(chord, rel=2e-3)
     # without normals: the symmetric rule, τ on both sides
@@ -428,19 +428,15 @@ def test_signed_chord_holds_the_inward_side_to_its_own_tolerance(convex):
 
 @pytest.mark.parametrize("strategy", ["amap", "isoplanar"])
 @pytest.mark.slow
-def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strategy, monkeypatch):
-    import os
+def test_a_plan_over_both_cores_is_the_serial_plan(plane_ctx, plane_plans, strategy):
+    import dataclasses
 
-    from sculptcam import parallel
-
-    assert parallel.workers() == min(2, os.cpu_count() or 1)
-    monkeypatch.setenv("SCULPTCAM_SERIAL", "1")
-    assert parallel.workers() == 1
-    serial = plan(plane_ctx, strategy)
-    forked = plane_plans[strategy]
-    for key in ("cc", "cl", "axes", "uv", "normals"):
-        assert np.array_equal(getattr(serial, key), getattr(forked, key))
-    assert serial.metrics() == forked.metrics()
+    forked = plane_plans[strategy]  # planned with every core
+    for workers in (1, 3):
+        other = plan(dataclasses.replace(plane_ctx, workers=workers), strategy)
+        for key in ("cc", "cl", "axes", "uv", "normals"):
+            assert np.array_equal(getattr(other, key), getattr(forked, key))
+        assert other.metrics() == forked.metrics()
 
 
 @pytest.mark.slow
@@ -456,6 +452,6 @@ def test_strip_length_floor_on_a_plane_is_the_area_over_the_ball_end_step_over(
     assert strip_length_floor(plane_ctx, h, cells=8, directions=12) == pytest.approx(
         288.0 / w, rel=1e-6
     )
-    floor = strip_length_floor(plane_ctx, plane_ctx.scallop, cells=8, directions=12)
+    floor = strip_length_floor(plane_ctx, plane_ctx.strip_scallop, cells=8, directions=12)
     for tp in plane_plans.values():
         assert floor <= tp.metrics()["path_length_mm"] <= 1.2 * floor

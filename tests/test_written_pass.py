@@ -274,7 +274,7 @@ def test_refine_tips_leaves_a_fine_pass_unchanged():
 def test_refine_tips_stops_at_min_tip_step():
     """With τ_in ≈ 0 every gap dips too far; steps ≤ MIN_TIP_STEP are kept, longer
     ones are halved down to it."""
-    ctx = dataclasses.replace(cyl_context("flip", Cutter(3.0, 3.0, 30.0)), tau_in=1e-12)
+    ctx = dataclasses.replace(cyl_context("flip", Cutter(3.0, 3.0, 30.0)), inward=1e-12)
     src = written_pass(ctx, np.linspace(1.0, 1.008, 5), 5.0)  # ≈ 0.04 mm steps
     steps = np.linalg.norm(np.diff(src["cc"], axis=0), axis=1)
     assert np.all(steps < P.MIN_TIP_STEP) and np.all(steps > 0.5 * P.MIN_TIP_STEP)

@@ -1,13 +1,12 @@
-"""The amap stage: a job → A-maps at its samples (`amap.npz`), reports, one-point views.
+"""The amap stage for a job: A-maps at its samples (`amap.npz`), one-point views.
 
 Choices (the job has no fields for them; they follow from fields it has):
 
-- gouge tolerance ``tol = tolerances.inward / 2`` (0.001 mm by default; it was
-  τ/100, the same number for τ = 0.1, but a posture the A-map accepts is a
-  contact the written chords and joint moves may then pass below by
-  ``inward``, so the tolerance follows that, not τ): a
-  part point more than this inside the tool is cut; it also sets the LG
-  curvature slack (`gouge.curvature_tolerance`).
+- gouge tolerance ``tol = tolerances.inward / 2`` (0.001 mm by default): a
+  posture the A-map accepts is a contact the written chords and joint moves
+  may then pass below by ``inward``, so the tolerance follows ``inward``, not
+  τ. A part point more than ``tol`` inside the tool is cut; it also sets the
+  LG curvature slack (`gouge.curvature_tolerance`).
 - rear-gouge refinement: near the contact (within `collision.near_radius`)
   the cutting part is also tested against the points of a grid ``REFINE``
   times finer in u and v (`refine_points`), so a heel corner (radius r_f)
@@ -49,7 +48,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     """Everything `compute_amap` needs from a job besides its samples.
 
     ``cutter`` is the job's tool with the spindle above it, holder and spindle
-    grown by ``amap.holder_clearance`` (`tool.gc_tool`);
+    grown by ``amap.holder_clearance`` (`setup.gc_tool`);
     ``reach`` the machine's travel for the job's part setup (`limits.MachineReach`:
     ``post.part_origin``, or the automatic one the post-processor uses), with
     room for ``post.clearance`` above the tip and X, Y, Z TRAVEL_MARGIN inside
@@ -83,7 +82,7 @@ def job_inputs(job, samples, surface=None) -> dict:
 
 
 def amap_for(
-    job, out_dir=None, *, force: bool = False, progress=None, workers: int = 2, surface=None
+    job, out_dir=None, *, force: bool = False, progress=None, workers=None, surface=None
 ):
     """The job's A-maps: reuse ``amap.npz`` when current, else compute and write it.
 
@@ -94,14 +93,15 @@ def amap_for(
     (AccessMap, bool)
         The maps and whether they were reused from disk.
     """
-    from sculptcam.pipeline.artifacts import ARTIFACTS, is_current, output_dir, stage_keys
+    from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir, reuse, stage_keys
     from sculptcam.pipeline.sample import samples_for
 
     key = stage_keys(job)["amap"]
     out = output_dir(job, out_dir)
     path = out / ARTIFACTS["amap"]
-    if not force and is_current(path, key):
-        return load_amap(path), True
+    found = None if force else reuse(path, key, load_amap, lambda a: _misfit(job, a))
+    if found is not None:
+        return found, True
     samples, _ = samples_for(job, out)
     inputs = job_inputs(job, samples, surface)
     amap = compute_amap(
@@ -126,6 +126,20 @@ def amap_for(
     amap = AccessMap(**{**amap.__dict__, "meta": {**amap.meta, **_summary(amap)}})
     save_amap(path, amap)
     return amap, False
+
+
+def _misfit(job, amap: AccessMap) -> str | None:
+    """Why an A-map read from disk does not fit the job's grids, or None."""
+    from sculptcam.amap.limits import lambda_grid, theta_grid
+
+    m = job.sampling.u * job.sampling.v
+    theta = theta_grid(job.amap.theta_bins)
+    lam = lambda_grid(job.amap.lambda_step, job.amap.max_tilt)
+    if amap.m != m or not np.array_equal(amap.theta_deg, theta):
+        return f"it has {amap.m} points × {amap.theta_deg.size} θ bins, the job {m} × {theta.size}"
+    if not np.array_equal(amap.lambda_deg, lam):
+        return f"its λ grid has {amap.lambda_deg.size} values, the job's {lam.size}"
+    return None
 
 
 def _summary(amap: AccessMap) -> dict:

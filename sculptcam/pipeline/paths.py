@@ -30,8 +30,10 @@ def artifact(job, strategy: str | None = None) -> tuple[str, str]:
     return f"{stem}.{strategy}{dot}{ext}", stage_keys(other)["paths"]
 
 
-def job_context(job, out_dir=None, *, force: bool = False, progress=None) -> PlanContext:
-    """Samples and A-map of the job (reused when current), checked accessible."""
+def job_context(job, out_dir=None, *, progress=None, workers=None) -> PlanContext:
+    """The planning context of the job: its samples and A-map (reused when current,
+    computed otherwise), checked accessible. ``workers``: processes the A-map and the
+    planner may use (None: every core)."""
     from sculptcam.amap.regions import require_accessible
     from sculptcam.pipeline.amap import amap_for
     from sculptcam.pipeline.artifacts import output_dir
@@ -39,9 +41,12 @@ def job_context(job, out_dir=None, *, force: bool = False, progress=None) -> Pla
 
     out = output_dir(job, out_dir)
     samples, _ = samples_for(job, out)
-    amap, _ = amap_for(job, out, force=False, progress=progress)
+    amap, _ = amap_for(job, out, force=False, progress=progress, workers=workers)
     require_accessible(amap, samples)
-    return make_context(job_surface(job), samples, amap, job.cutter, job.tolerances)
+    return make_context(
+        job_surface(job), samples, amap, job.cutter, job.tolerances, workers,
+        postures=job.paths.postures,
+    )  # fmt: skip
 
 
 def paths_for(
@@ -52,21 +57,26 @@ def paths_for(
     force: bool = False,
     progress=None,
     context: PlanContext | None = None,
+    workers: int | None = None,
 ) -> tuple[ToolPaths, bool, Path]:
     """The job's tool paths: reuse the artifact when current, else plan and write it.
+
+    ``context``: the planning context if the caller has it (`job_context` otherwise);
+    ``workers``: processes it may use (None: every core; the plan does not depend on it).
 
     Returns
     -------
     (ToolPaths, reused, path)
     """
-    from sculptcam.pipeline.artifacts import is_current, output_dir
+    from sculptcam.pipeline.artifacts import output_dir, reuse
 
     strategy = strategy or job.strategy
     name, key = artifact(job, strategy)
     path = output_dir(job, out_dir) / name
-    if not force and is_current(path, key):
-        return read_paths(path), True, path
-    ctx = context if context is not None else job_context(job, out_dir, progress=None)
+    found = None if force else reuse(path, key, read_paths)
+    if found is not None:
+        return found, True, path
+    ctx = context if context is not None else job_context(job, out_dir, workers=workers)
     tp = plan(ctx, strategy, progress)
     write_paths(
         path,

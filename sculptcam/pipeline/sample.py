@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
-from sculptcam.geometry.surface import NurbsSurface, load_surface
+from sculptcam.geometry.surface import NurbsSurface, check_machinable, load_surface
 from sculptcam.job import Job
-from sculptcam.pipeline.artifacts import ARTIFACTS, is_current, output_dir, stage_keys
+from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir, reuse, stage_keys
 from sculptcam.samples import Samples
 from sculptcam.sampling import sample_surface
 
 
 def job_surface(job: Job) -> NurbsSurface:
-    """The job's NURBS surface (InputError naming the surface file when malformed)."""
-    return load_surface(job.surface.file, job.surface.index)
+    """The job's NURBS surface (InputError naming the surface file when malformed, or
+    beyond what a machine can cut: `surface.check_machinable`)."""
+    surface = load_surface(job.surface.file, job.surface.index)
+    check_machinable(surface, job.surface.file)
+    return surface
 
 
 def sample_job(job: Job, key: str = "") -> Samples:
@@ -46,8 +49,14 @@ def samples_for(job: Job, out_dir=None, *, force: bool = False, write: bool = Tr
 
     key = stage_keys(job)["samples"]
     path = output_dir(job, out_dir) / ARTIFACTS["samples"]
-    if not force and is_current(path, key):
-        return load_samples(path), True
+    grid = (job.sampling.u, job.sampling.v)
+
+    def fits(s):
+        return None if s.shape == grid else f"its grid is {s.shape}, the job's {grid}"
+
+    found = None if force else reuse(path, key, load_samples, fits)
+    if found is not None:
+        return found, True
     samples = sample_job(job, key=key)
     if write:
         write_npz(path, **to_arrays(samples))

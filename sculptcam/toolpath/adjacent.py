@@ -26,17 +26,17 @@ remaining stations form runs of consecutive indices; each run is corrected
 (RH/LH, `correct.rh_lh`, from the station of the run's least ΔW_k) with a
 *local* lower bound (ours, documented): at each station the least ΔW_k within
 `LOW_REACH` cutter radii along the pass, not the paper's ΔW_m over the whole
-pass (on the chair seat one narrow spot, the convex bump, throttled loops
-300 mm long: the local bound cut the A-map plan from 7 480 to 6 640 mm and
-its machining time from 30.4 to 26.5 min, PCR 0.0158 → 0.0153); points that
+pass (on the chair seat one narrow spot, the convex bump, would otherwise
+throttle loops 300 mm long to its step-over; docs/toolpaths.md); points that
 would move backward along the feed are dropped, run ends next to the
 boundary are extended along the pass (normal-plane march, `_extend`) until
 the boundary or until ground another pass covers, and the result is
 relocated by the step-forward correction (`correct.step_forward`). Each run
 becomes a pass and a front for the next one; a side is finished when every
-station is done. (The extension used to be capped at 4R: a pass meeting an
-edge at a shallow angle needs ΔW / sin φ more each level, so the ends receded
-level by level and left a 40 × 80 mm corner of the chair seat uncut.)
+station is done. The extension is not capped: a pass meeting an edge at a
+shallow angle needs ΔW / sin φ more each level, and a cap (4R, say) makes the
+ends recede level by level and leave a corner uncut (40 × 80 mm of the chair
+seat at 4R).
 
 Edge passes (`edge_passes`, both strategies): passes that meet an edge
 obliquely leave the ground between their ends on that edge uncut (wedges at
@@ -54,7 +54,7 @@ from itertools import chain
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sculptcam.errors import UnsafeError
+from sculptcam.errors import SculptcamError, UnsafeError
 from sculptcam.toolpath.correct import rh_lh, step_forward
 from sculptcam.toolpath.plan import (
     FEED_REACH,
@@ -108,7 +108,7 @@ def strip_at(ctx: PlanContext, uv, points, normals, feeds, side: int, axes=None)
         axes = axes_at(ctx.field, points, feeds, normals=normals)
     b = unit(cross(normals, feeds))
     kb = ctx.patch.normal_curvature(uv, b)
-    return widths(ctx.cutter, normals, feeds, axes, kb, ctx.scallop, sides=(side,))[0]
+    return widths(ctx.cutter, normals, feeds, axes, kb, ctx.strip_scallop, sides=(side,))[0]
 
 
 def candidates(
@@ -172,8 +172,8 @@ def pass_discs(ctx: PlanContext, uv_pass: np.ndarray):
     plan's coverage and again the edge passes' one)."""
     uv_pass = np.asarray(uv_pass)
     key = ("pass_discs", uv_pass.dtype.str, uv_pass.shape, uv_pass.tobytes())
-    if key in ctx._memo:
-        return ctx._memo[key]
+    if key in ctx.memo:
+        return ctx.memo[key]
     st, _, limit = station_index(ctx, uv_pass)
     discs = None
     if len(st) >= 2:
@@ -183,7 +183,7 @@ def pass_discs(ctx: PlanContext, uv_pass: np.ndarray):
         r = np.minimum(wl, wr)
         r.flags.writeable = False
         discs = (geo["cc"], r)
-    ctx._memo[key] = discs
+    ctx.memo[key] = discs
     return discs
 
 
@@ -459,7 +459,7 @@ def end_reach(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     n, f, V = geo["normal"][idx], geo["feed"][idx], geo["axis"][idx]
     b = unit(cross(n, f))
     kf = ctx.patch.normal_curvature(geo["uv"][idx], f)
-    wl, wr = widths(ctx.cutter, n, b, V, kf, ctx.scallop)
+    wl, wr = widths(ctx.cutter, n, b, V, kf, ctx.strip_scallop)
     return np.minimum(wl, wr)
 
 
@@ -598,8 +598,6 @@ def replay(coverage: Coverage, log: list[tuple]) -> bool:
     return True
 
 
-_SIDE = None
-
 #: seconds the worker waits for the next pass to write (`both_sides`'s ``meanwhile``)
 _POLL = 0.005
 #: niceness the worker adds for ``meanwhile`` (work this process would otherwise do
@@ -607,7 +605,7 @@ _POLL = 0.005
 _NICE = 5
 
 
-def _left_worker():
+def _left_worker(ctx, uv0, coverage, initial_id, meanwhile, inbox, stop):
     """The left side planned on the coverage of the initial pass alone (`both_sides`);
     then ``meanwhile`` applied to the initial pass, the left side's passes and the
     passes the parent sends (with their station geometry, `plan.known_station_geometry`,
@@ -615,13 +613,14 @@ def _left_worker():
     side, the coverage log, the new memory and how many passes it took from the inbox."""
     import os
 
-    ctx, uv0, coverage, initial_id, meanwhile, inbox, stop = _SIDE
-    known = set(ctx._memo)
+    known = set(ctx.memo)
     taken = 0
     rec = _Recording(coverage)
     try:
         left = propagate(ctx, uv0, +1, rec, initial_id)
-    except Exception:  # the sequential plan decides (and raises it, if it is real)
+    except SculptcamError:
+        # planned without the right side's passes, the side may fail where the
+        # sequential plan does not: that plan decides (and raises it, if it is real)
         return None
     if meanwhile is not None:
         try:
@@ -640,12 +639,12 @@ def _left_worker():
                     continue
                 taken += 1
                 if entry is not None:
-                    ctx._memo.setdefault(*entry)
+                    ctx.memo.setdefault(*entry)
                     known.add(entry[0])  # the parent has it
                 meanwhile(uv)
-        except Exception:  # whatever it left undone is done later, in the parent
+        except SculptcamError:  # whatever it left undone is done later, in the parent
             pass
-    memo = {k: v for k, v in ctx._memo.items() if k not in known}
+    memo = {k: v for k, v in ctx.memo.items() if k not in known}
     return left, rec.log, memo, taken
 
 
@@ -671,15 +670,13 @@ def both_sides(
         this process plans it, until the right side is done; what it finished joins
         the context's memory with the geometries. Serially it is not called.
     """
-    from sculptcam.parallel import workers
+    from sculptcam.parallel import Background, can_fork
 
-    global _SIDE
-    if workers() < 2:
+    if not can_fork(ctx.workers):
         right = propagate(ctx, uv0, -1, coverage, initial_id)
         return right, propagate(ctx, uv0, +1, coverage, initial_id)
     fork = mp.get_context("fork")
     inbox, stop = (fork.Queue(), fork.Event()) if meanwhile is not None else (None, None)
-    _SIDE = (ctx, uv0, coverage.copy(), initial_id, meanwhile, inbox, stop)
 
     sent = [0]
 
@@ -688,14 +685,25 @@ def both_sides(
         sent[0] += 1
 
     try:
-        with fork.Pool(1) as pool:
-            job = pool.apply_async(_left_worker)
+        left_side = Background(
+            _left_worker,
+            ctx,
+            uv0,
+            coverage.copy(),
+            initial_id,
+            meanwhile,
+            inbox,
+            stop,
+            what="paths: the left side",
+        )
+        try:
             right = propagate(
                 ctx, uv0, -1, coverage, initial_id, each=None if inbox is None else each
             )
+        finally:
             if stop is not None:
                 stop.set()
-            spec = job.get()
+        spec = left_side.result()
         if inbox is not None:
             # the passes the worker did not take: read here, so that the queue's
             # feeder thread is not left blocked on a full pipe
@@ -705,14 +713,13 @@ def both_sides(
             except queue.Empty:
                 pass
     finally:
-        _SIDE = None
         if inbox is not None:
             inbox.cancel_join_thread()
             inbox.close()
     if spec is not None:
         left, log, memo, _ = spec
         for k, v in memo.items():
-            ctx._memo.setdefault(k, v)
+            ctx.memo.setdefault(k, v)
         trial = coverage.copy()
         if replay(trial, log):
             coverage._take(trial)

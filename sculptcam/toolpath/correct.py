@@ -52,7 +52,7 @@ def _densify(ctx: PlanContext, uv: np.ndarray):
 
 def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     """Relocate CC points along the (u, v) polyline ``uv`` (n, 2): longest τ steps
-    (with ``ctx.tau_in``, the chord's part below the surface is held to that instead).
+    (with ``ctx.inward``, the chord's part below the surface is held to that instead).
 
     Returns
     -------
@@ -64,7 +64,7 @@ def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
     if len(uv) < 2:
         return uv
     uvd, P, s = _densify(ctx, uv)
-    N = ctx.patch.local(uvd)["n"] if ctx.tau_in is not None else None
+    N = ctx.patch.local(uvd)["n"] if ctx.inward is not None else None
     total = float(s[-1])
     last = len(s) - 2
 
@@ -90,7 +90,7 @@ def step_forward(ctx: PlanContext, uv: np.ndarray) -> np.ndarray:
             return ctx.patch.points(uv_at(a + x))
 
         step = longest_chord(
-            dense, s_loc, endpoint, ctx.tau, s_cap - a, normals=normals, tau_in=ctx.tau_in
+            dense, s_loc, endpoint, ctx.profile, s_cap - a, normals=normals, inward=ctx.inward
         )
         step = max(step, min(ctx.trace_step, s_cap - a))  # always progress
         a = a + step

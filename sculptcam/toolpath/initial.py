@@ -92,9 +92,9 @@ def trace_initial(ctx: PlanContext, uv_start: np.ndarray, inward_uv: np.ndarray)
         def endpoint(x, sec=sec):
             return patch.points(sec.at(np.array([x])))[0]
 
-        row_n = patch.local(sec.uv[0][keep])["n"] if ctx.tau_in is not None else None
+        row_n = patch.local(sec.uv[0][keep])["n"] if ctx.inward is not None else None
         step = longest_chord(
-            row_p[keep], row_s[keep], endpoint, ctx.tau, end, normals=row_n, tau_in=ctx.tau_in
+            row_p[keep], row_s[keep], endpoint, ctx.profile, end, normals=row_n, inward=ctx.inward
         )
         step = max(step, min(ctx.trace_step, end))
         uv_next = sec.at(np.array([step]))[0]
@@ -135,7 +135,12 @@ def initial_path(ctx: PlanContext, per_edge: int = START_PER_EDGE):
         length = float(np.linalg.norm(np.diff(geom["cc"], axis=0), axis=1).sum())
         return uv, length, average_pcr(geom)
 
-    paths, lengths, pcrs = (list(x) for x in zip(*pmap(candidate, range(len(starts))), strict=True))
+    paths, lengths, pcrs = (
+        list(x)
+        for x in zip(
+            *pmap(candidate, range(len(starts)), workers=ctx.workers, first_here=True), strict=True
+        )
+    )
     lengths_a, pcrs_a = np.array(lengths), np.array(pcrs)
     on_edge = np.array([len(p) >= 2 and not ctx.patch.inside(p[-1:], tol=-1e-9)[0] for p in paths])
     pcrs_a = np.where(on_edge, pcrs_a, np.inf)  # a start whose path never reaches an edge loses

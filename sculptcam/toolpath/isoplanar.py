@@ -146,7 +146,7 @@ def _edge_width(ctx: PlanContext, beta: float, m, near_mask, right: bool) -> flo
     b0 = unit(cross(smp.normals[near], f0))
     cos2 = np.sum(b0 * smp.frames[near, 0], axis=1) ** 2
     kb0 = smp.k_max[near] * cos2 + smp.k_min[near] * (1 - cos2)
-    wl, wr = widths(ctx.cutter, smp.normals[near], f0, ax0, kb0, ctx.scallop)
+    wl, wr = widths(ctx.cutter, smp.normals[near], f0, ax0, kb0, ctx.strip_scallop)
     return max(float(np.min((wr if right else wl) * np.abs(b0 @ m))), 1e-3)
 
 

@@ -1,6 +1,6 @@
 """Tool-path metrics (the paper's Table 1 and a few more).
 
-Definitions (DESIGN.md §3):
+Definitions (docs/conventions.md):
 
 - ``passes``: number of passes; ``cc_points``: CC points over all passes.
 - ``path_length_mm``: Σ|ΔP| over consecutive CC points of each pass (cutting moves).

@@ -1,6 +1,6 @@
 """Tool paths in memory (`ToolPaths`, ragged) and on disk (``paths.json``).
 
-In memory (STYLE.md): all passes' CC points stacked, ``offsets`` (passes + 1,)
+In memory all passes' CC points stacked, ``offsets`` (passes + 1,)
 giving pass i as rows ``offsets[i]:offsets[i + 1]``, in cutting order. Every
 pass is cut from its first to its last point.
 
@@ -30,6 +30,7 @@ import numpy as np
 
 from sculptcam.errors import InputError
 from sculptcam.fileio import write_json
+from sculptcam.yamlsafe import show
 
 DIGITS = 6
 UNIT_DIGITS = 9
@@ -177,19 +178,28 @@ def read_paths(path) -> ToolPaths:
         item = {}
         for key, width in (("cc", 3), ("normal", 3), ("axis", 3), ("cl", 3), ("uv", 2)):
             try:
-                a = np.asarray(p[key], dtype=float).reshape(-1, width)
+                a = np.asarray(p[key], dtype=float)
             except (KeyError, ValueError, TypeError) as exc:
                 raise InputError(
                     f"expected a list of {width}-vectors ({exc})", path, f"passes[{i}].{key}"
                 ) from exc
+            if a.size == 0:
+                a = a.reshape(0, width)
+            if a.ndim != 2 or a.shape[1] != width or not np.isfinite(a).all():
+                raise InputError(
+                    f"expected a list of finite {width}-vectors, got shape {a.shape}",
+                    path,
+                    f"passes[{i}].{key}",
+                )
             item[key] = a
         n = len(item["cc"])
         if any(len(a) != n for a in item.values()):
             raise InputError("arrays of different lengths", path, f"passes[{i}]")
         passes.append(item)
-    return ToolPaths.from_passes(
-        passes,
-        str(data.get("strategy", "")),
-        int(data.get("initial_pass", -1)),
-        data.get("info", {}),
-    )
+    initial = data.get("initial_pass", -1)
+    if isinstance(initial, bool) or not isinstance(initial, int) or not -1 <= initial < len(passes):
+        raise InputError(f"expected a pass index, got {show(initial)}", path, "initial_pass")
+    info = data.get("info", {})
+    if not isinstance(info, dict):
+        raise InputError("expected a mapping", path, "info")
+    return ToolPaths.from_passes(passes, str(data.get("strategy", "")), initial, info)

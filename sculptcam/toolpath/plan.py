@@ -2,7 +2,7 @@
 the tolerances (`PlanContext`), and turning a pass's parameters into CC points
 with normals, feeds, tool axes and CL points (`finish_pass`).
 
-Internal spacings (conventions, documented in `toolpath.stage` too):
+Internal spacings (conventions, documented in `toolpath.planner` too):
 
 - ``trace_step`` (0.25 mm): arclength step of plane-section marching and of
   the dense sampling the chord-deviation checks use.
@@ -21,9 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.cutter import Cutter, cl_point
 from sculptcam.geometry.frames import slerp_rows
 from sculptcam.parallel import pmap
+from sculptcam.toolpath import smooth
 from sculptcam.toolpath.posture import (
     AROUND,
     CONTINUITY_STEP,
@@ -42,6 +44,11 @@ from sculptcam.toolpath.surfwalk import Patch, cross, subdivide, unit
 
 FEED_REACH = 2  # stations either side for the feed at a station (smooths the planes)
 
+#: how the written postures are chosen (`finish_pass`): ``rule``, the §4.1 rule made
+#: continuous, station by station; ``smooth``, a pass's postures chosen together
+#: (`smooth_station_axes`, an extension beyond the paper)
+POSTURES = ("rule", "smooth")
+
 
 @dataclass(frozen=True)
 class PlanContext:
@@ -50,29 +57,47 @@ class PlanContext:
     patch : Patch (machining rectangle, knot domain; normal sign)
     field : PostureField (samples + A-map)
     cutter : Cutter (geometry.cutter)
-    tau : float, profile tolerance τ (chord deviation above the surface), mm
-    scallop : float, the scallop the strips between passes are planned for, mm
-        (the job's h less ``tau_out``, `stage.make_context`)
-    tau_in : float, the chord's tolerance below the surface (into the material:
+    profile : float, τ, the chord's tolerance above the surface (material left), mm
+    scallop : float, h, the most material the plan may leave anywhere, mm
+    inward : float, the chord's tolerance below the surface (into the material:
         the convex stretches), mm; None means τ (the paper's symmetric rule)
-    tau_out : float, how far the written tool may stand off the surface between
-        two written points (`refine_tips`), mm; None means τ
+    outward : float, how far the written tool may stand off the surface between
+        two written points (`refine_tips`), mm; None means τ, and the strips are
+        then planned for h itself (`strip_scallop`)
+    postures : str, `POSTURES`: how `finish_pass` chooses the written postures
 
-    The context also remembers the pass geometries it has computed
-    (`pass_geometry`: the same pass is measured when it joins the coverage, again
-    for the edge passes' coverage and end reach, and when it is written; its result
-    depends only on the context and the arguments). Forked workers inherit it.
+    ``memo`` is the context's cache of the pass geometries it has computed
+    (`pass_geometry`, `remember_pieces`: the same pass is measured when it joins the
+    coverage, again for the edge passes' coverage and end reach, and when it is
+    written; each entry depends only on the context and its key, so a cached entry
+    is the entry recomputed). Forked workers inherit it and return the entries they
+    add, which the parent merges (`adjacent.both_sides`); a copy of the context
+    (`dataclasses.replace`) starts with an empty cache.
     """
 
     patch: Patch
     field: PostureField
     cutter: Cutter
-    tau: float
+    profile: float
     scallop: float
-    tau_in: float | None = None
-    tau_out: float | None = None
+    inward: float | None = None
+    outward: float | None = None
     trace_step: float = 0.25
-    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    workers: int | None = None
+    postures: str = "rule"
+    memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.postures not in POSTURES:
+            raise ArgumentError(
+                f"unknown postures {self.postures!r} (expected one of {', '.join(POSTURES)})"
+            )
+
+    @property
+    def strip_scallop(self) -> float:
+        """The scallop the strips between passes are planned for: h − ``outward``, mm
+        (the stand-off of the written tool between its points adds to it)."""
+        return self.scallop - (0.0 if self.outward is None else self.outward)
 
     @property
     def max_step(self) -> float:
@@ -109,7 +134,7 @@ def pass_geometry(
     """
     uv = np.asarray(uv)
     key = _geometry_key(uv, reach, max_step, around)
-    known = ctx._memo.get(key)
+    known = ctx.memo.get(key)
     if known is not None:
         return dict(known)
     geo = _pass_geometry(ctx, uv, reach, max_step, around)
@@ -118,7 +143,7 @@ def pass_geometry(
     geo = {k: np.array(v) for k, v in geo.items()}
     for v in geo.values():
         v.flags.writeable = False
-    ctx._memo[key] = geo
+    ctx.memo[key] = geo
     return dict(geo)
 
 
@@ -140,7 +165,7 @@ def known_station_geometry(ctx: PlanContext, uv: np.ndarray):
     pass ``uv``, or None (`adjacent.both_sides` hands it to its worker with the pass)."""
     st, _, limit = station_index(ctx, uv)
     key = _geometry_key(np.asarray(st), FEED_REACH, limit, AROUND)
-    known = ctx._memo.get(key)
+    known = ctx.memo.get(key)
     return None if known is None else (key, known)
 
 
@@ -239,9 +264,17 @@ def finish_pass(ctx: PlanContext, uv: np.ndarray) -> dict:
     (its λ has to rise and fall between two CC points, for instance), the station
     is written too (`posture_rows`): the chord rule spaces CC points for the
     surface, not for the postures the tool needs on the way.
+
+    With ``ctx.postures == "smooth"`` the stations' postures are chosen together
+    (`smooth_station_axes`) before the rows are picked, and every later check holds
+    them to the strips of the planned postures.
     """
     geo, at = station_geometry(ctx, uv, around=AROUND)
-    rows = posture_rows(ctx, geo, at)
+    planned = None
+    if ctx.postures == "smooth" and len(geo["cc"]) >= 2:
+        axes, planned = smooth_station_axes(ctx, geo)
+        geo = dict(geo, axis=axes)
+    rows = posture_rows(ctx, geo, at, planned)
     out = {key: value[rows] for key, value in geo.items()}
     out["cc"] = ctx.patch.points(out["uv"])
     out["cl"] = cl_point(ctx.cutter, out["cc"], out["normal"], out["axis"], lean=out["feed"])
@@ -274,7 +307,7 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     axis turns (slerp). At the CC midpoint (uv halfway along the pass) the tool
     with the halfway axis touches the surface with its tip at ``cl_mid``; the
     machine's tip is at the CL midpoint instead. Their difference along the
-    normal is how far the tool passes into (below ``−tau_in``) or off (above ``tau_out``)
+    normal is how far the tool passes into (below ``−inward``) or off (above ``outward``)
     the surface there: the chord rule measures the CC curve, this measures the
     tool, whose tip path bends where the axis turns (on the chair seat a 3 mm step
     with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
@@ -289,8 +322,8 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     within `CONTINUITY_STEP` of both ends; else, if the ends are more than that
     apart, the gap is marked ``break`` (`split_at_breaks`).
     """
-    tau_in = ctx.tau if ctx.tau_in is None else ctx.tau_in
-    tau_out = ctx.tau if ctx.tau_out is None else ctx.tau_out
+    inward = ctx.profile if ctx.inward is None else ctx.inward
+    outward = ctx.profile if ctx.outward is None else ctx.outward
     k_around = min(AROUND, ctx.field.samples.m)
     rows = [{key: out[key][i] for key in out} for i in range(len(out["cc"]))]
     for r in rows:
@@ -347,7 +380,7 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                         stack.append((p, left))
                         continue
                 dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
-                if -tau_in <= dev <= tau_out:
+                if -inward <= dev <= outward:
                     mid = None
             if mid is None:
                 done.append(q)
@@ -397,25 +430,27 @@ def remember_pieces(ctx: PlanContext, uv) -> None:
     in the context for `written_pieces` (a pure function of the context and ``uv``:
     `adjacent.both_sides`'s worker writes the passes while the right side is planned)."""
     key = _pieces_key(uv)
-    if key not in ctx._memo:
+    if key not in ctx.memo:
         pieces = _write(ctx, uv)
         for piece in pieces:
             for v in piece.values():
                 if isinstance(v, np.ndarray):
                     v.flags.writeable = False
-        ctx._memo[key] = pieces
+        ctx.memo[key] = pieces
 
 
 def written_pieces(ctx: PlanContext, uvs, owners: bool = False):
     """The written pieces of passes given by their CC parameters, in order
-    (`finish_pass`, `split_at_breaks`; over both cores, `sculptcam.parallel.pmap`).
+    (`finish_pass`, `split_at_breaks`; over ``ctx.workers`` cores, `sculptcam.parallel.pmap`).
     Passes written before (`remember_pieces`) are taken from the context (copies).
     With ``owners``, also the index into ``uvs`` of each piece's pass (a pass may
     be written as several pieces, or as none)."""
     uvs = list(uvs)
-    known = [ctx._memo.get(_pieces_key(uv)) for uv in uvs]
+    known = [ctx.memo.get(_pieces_key(uv)) for uv in uvs]
     todo = [i for i, k in enumerate(known) if k is None]
-    fresh = pmap(lambda uv: _write(ctx, uv), [uvs[i] for i in todo])
+    fresh = pmap(
+        lambda uv: _write(ctx, uv), [uvs[i] for i in todo], workers=ctx.workers, first_here=True
+    )
     out, owner = [], []
     fresh = iter(fresh)
     for i, pieces in enumerate(known):
@@ -462,7 +497,7 @@ def _midpoint(ctx, p, q) -> dict:
     return {"uv": uv, "cc": cc, "normal": n, "feed": f, "axis": V, "cl": cl, "break": False}
 
 
-def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
+def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray, planned=None) -> np.ndarray:
     """Station rows to write: the CC rows ``at``, plus every station where the axis
     slerped between the written neighbours (by arclength) leaves the station's A-map
     (`posture._feasible_at` at its nearest sample, in its own frame) or narrows the
@@ -471,11 +506,13 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
     postures: on the chair seat, lens-shaped scallops up to 0.19 mm sat halfway
     along 12 mm steps). A gap with such a station is split at the worst-placed one
     (farthest from both ends), and its two halves are checked in turn; each gap is
-    checked once.
+    checked once. ``planned`` : (2, N) float, mm, the (w_left, w_right) the strips were
+    planned with (default: those of ``geo``'s axes).
     """
     pts, axes, nrm, feeds = geo["cc"], geo["axis"], geo["normal"], geo["feed"]
     kb = ctx.patch.normal_curvature(geo["uv"], unit(cross(nrm, feeds)))
-    planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.scallop))
+    if planned is None:
+        planned = np.array(widths(ctx.cutter, nrm, feeds, axes, kb, ctx.strip_scallop))
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     _, around = ctx.field.tree.query(pts, k=min(AROUND, ctx.field.samples.m))
     around = np.asarray(around).reshape(len(pts), -1)
@@ -491,7 +528,7 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
         t = (s[mid] - s[a]) / max(s[b] - s[a], 1e-12)
         V = slerp_rows(axes[a], axes[b], t)
         bad = ~_feasible_at(ctx.field, around[mid], V, frames[mid])
-        w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.scallop))
+        w = np.array(widths(ctx.cutter, nrm[mid], feeds[mid], V, kb[mid], ctx.strip_scallop))
         bad |= np.any(w < (1.0 - STRIP_SHRINK) * planned[:, mid], axis=0)
         if bad.any():
             tc = t[bad]
@@ -499,3 +536,101 @@ def posture_rows(ctx: PlanContext, geo: dict, at: np.ndarray) -> np.ndarray:
             rows.add(c)
             gaps += [(a, c), (c, b)]
     return np.array(sorted(rows), dtype=int)
+
+
+#: a cell whose second-order strip (`smooth.strip_proxy`) is below this fraction of
+#: the planned posture's is not offered to the optimiser (`smooth_station_axes`)
+PROXY_KEEP = 0.97
+
+#: the optimiser's pull toward the planned posture: cost per radian off it, per station
+PULL = 1e-3
+
+
+def smooth_station_axes(ctx: PlanContext, geo: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A pass's station axes chosen together: the least total turn (`smooth.best_postures`)
+    over the postures each station may be written with.
+
+    A station may take its planned posture (``geo["axis"]``: the §4.1 rule made
+    continuous, the posture the strips and the next passes were planned with) or a
+    (θ, λ) grid cell of its A-maps that
+
+    - is usable in the A-maps of all `posture.AROUND` samples around it, read in the
+      station's carried frame (the written postures' cell test, `posture._feasible_at`),
+      after the lean margin (`lean_off_bound`);
+    - keeps both strip half-widths at least (1 − `STRIP_SHRINK`) of the planned
+      posture's (the scallop between this pass and its neighbours was planned with
+      those; `posture_rows` holds the slerps between written points to the same);
+    - at the pass's first and last station, keeps the cut's reach along the feed
+      likewise (`adjacent.end_reach`: the edge passes were placed with it).
+
+    Cells whose second-order strip is below `PROXY_KEEP` of the planned posture's are
+    skipped before the exact widths (`smooth.strip_proxy`: on both chair-seat plans
+    every cell that keeps its strips exactly has a proxy of at least 0.990 of the
+    planned posture's). The cost is Σ∠ΔV between
+    neighbouring stations, with steps above `smooth.MAX_STEP` penalised, plus `PULL`
+    per radian off the planned posture (among equally smooth choices, the planned
+    one), plus `smooth.TIP_WEIGHT` per mm the tip's offset from the CC point changes
+    between neighbouring stations beyond the larger of their distance and the planned
+    postures' own change there (a lean that swings round at a small λ moves the tip
+    by up to 2(R − r_f), and the straight tip move between them sweeps the flat
+    bottom through the surface). The planned postures are one of the choices, so the
+    chosen axes turn no more than theirs do (in angle, steps above the continuity
+    step and tip moves beyond the allowance counted).
+
+    Returns
+    -------
+    axes : (N, 3) float, unit, the stations' axes
+    planned : (2, N) float, mm, the planned postures' (w_left, w_right)
+    """
+    pts, nrm, feeds, rule = geo["cc"], geo["normal"], geo["feed"], geo["axis"]
+    N = len(pts)
+    h = ctx.strip_scallop
+    kb = ctx.patch.normal_curvature(geo["uv"], unit(cross(nrm, feeds)))
+    planned = np.array(widths(ctx.cutter, nrm, feeds, rule, kb, h))
+    _, near = ctx.field.tree.query(pts, k=min(AROUND, ctx.field.samples.m))
+    near = np.asarray(near).reshape(N, -1)
+    frames = carried_frames(ctx.field, near[:, 0], nrm)
+    cells, point = smooth.free_cells(ctx.field, near, frames)
+    low = PROXY_KEEP * smooth.strip_proxy(ctx.cutter, nrm, feeds, rule, kb, h)
+    proxy = smooth.strip_proxy(ctx.cutter, nrm[point], feeds[point], cells, kb[point], h)
+    cells, point = cells[proxy >= low[point]], point[proxy >= low[point]]
+    cells = lean_off_bound(ctx, near[point], cells, nrm[point])
+    keep = 1.0 - STRIP_SHRINK
+    (left,) = widths(ctx.cutter, nrm[point], feeds[point], cells, kb[point], h, sides=(1,))
+    ok = left >= keep * planned[0, point]
+    i = np.flatnonzero(ok)  # the right side only where the left one holds
+    (right,) = widths(ctx.cutter, nrm[point[i]], feeds[point[i]], cells[i], kb[point[i]], h,
+                      sides=(-1,))  # fmt: skip
+    ok[i] = right >= keep * planned[1, point[i]]
+    for end in (0, N - 1):
+        at = np.flatnonzero(ok & (point == end))
+        if at.size:
+            reach = _end_reach(ctx, geo, end, np.vstack([rule[end], cells[at]]))
+            ok[at[reach[1:] < keep * reach[0]]] = False
+    axes = np.concatenate([rule, cells[ok]])
+    owner = np.concatenate([np.arange(N), point[ok]])
+    order = np.argsort(owner, kind="stable")  # each station's planned posture first
+    axes, owner = axes[order], owner[order]
+    offsets = np.searchsorted(owner, np.arange(N + 1))
+    off = 2.0 * np.arcsin(np.minimum(1.0, 0.5 * np.linalg.norm(axes - rule[owner], axis=1)))
+    tips = cl_point(ctx.cutter, pts[owner], nrm[owner], axes, lean=feeds[owner]) - pts[owner]
+    own = tips[offsets[:-1]]  # the planned postures' tip offsets
+    free = np.maximum(
+        np.linalg.norm(np.diff(pts, axis=0), axis=1), np.linalg.norm(np.diff(own, axis=0), axis=1)
+    )
+    choice, _ = smooth.best_postures(axes, offsets, node_cost=PULL * off, tips=tips, tip_free=free)
+    return axes[offsets[:-1] + choice], planned
+
+
+def _end_reach(ctx: PlanContext, geo: dict, row: int, axes: np.ndarray) -> np.ndarray:
+    """How far the cut reaches along the feed beyond station ``row`` with each of
+    ``axes`` (M, 3), mm (M,) (`adjacent.end_reach`'s measure)."""
+    n, f = geo["normal"][row], geo["feed"][row]
+    m = len(axes)
+    kf = ctx.patch.normal_curvature(geo["uv"][row][None], f[None])
+    b = unit(cross(n[None], f[None]))
+    wl, wr = widths(
+        ctx.cutter, np.tile(n, (m, 1)), np.tile(b, (m, 1)), axes, np.repeat(kf, m),
+        ctx.strip_scallop,
+    )  # fmt: skip
+    return np.minimum(wl, wr)

@@ -44,23 +44,32 @@ from sculptcam.toolpath.trim import trim_passes
 STRATEGIES = ("amap", "isoplanar")
 
 
-def make_context(surface, samples, amap, cutter, tolerances) -> PlanContext:
+def make_context(
+    surface, samples, amap, cutter, tolerances, workers=None, postures: str = "rule"
+) -> PlanContext:
     """The planning context from a surface, its samples (grid over the machining
-    rectangle) and their A-map. ``tolerances`` has ``profile`` (τ), ``scallop`` (h) and,
-    optionally, ``inward`` (the chord's tolerance below the surface; default τ) and
-    ``stand_off`` (the written tool's outward bound, `job.Tolerances`; default τ, the
-    strips then planned for h itself). The strips are planned for h − stand_off."""
+    rectangle) and their A-map.
+
+    ``tolerances`` has ``profile`` (τ), ``scallop`` (h), ``inward`` (the chord's
+    tolerance below the surface) and ``outward_resolved`` (how far the written tool
+    may stand off the surface between its points, its default applied; the strips
+    are planned for h − outward), as a job's tolerances do. ``workers``: processes
+    the planner may use (None: every core; the plan does not depend on it).
+    ``postures``: how the written postures are chosen (`plan.POSTURES`; both
+    strategies use it).
+    """
     bounds = np.column_stack([samples.uv.min(axis=0), samples.uv.max(axis=0)])
     sign = float(samples.meta.get("normal_sign", 1.0))
-    off = getattr(tolerances, "stand_off", None)
     return PlanContext(
         patch=Patch(surface, bounds, sign),
         field=posture_field(samples, amap),
         cutter=cutter,
-        tau=float(tolerances.profile),
-        scallop=float(tolerances.scallop) - (0.0 if off is None else float(off)),
-        tau_in=float(getattr(tolerances, "inward", tolerances.profile)),
-        tau_out=None if off is None else float(off),
+        profile=float(tolerances.profile),
+        scallop=float(tolerances.scallop),
+        inward=float(tolerances.inward),
+        outward=float(tolerances.outward_resolved),
+        workers=workers,
+        postures=postures,
     )
 
 

@@ -1,7 +1,7 @@
 """Cutter posture along a cutting direction (§4.1 of the paper).
 
 Rule at a sample point P (from its A-map): take the θ bin closest to the
-cutting direction's angle in P's local frame (DESIGN.md §3: θ from X_L about
+cutting direction's angle in P's local frame (docs/conventions.md: θ from X_L about
 Z_L), and the smallest allowed λ at that θ (``amap.lambda_min_deg``). Between
 two feasible bins the posture is continuous: θ is the direction's own angle and
 λ the linear interpolation of the two bins' λ_min (so a path whose direction
@@ -70,7 +70,7 @@ cells were refused by one of the four samples around): its strips narrowed from
 
 Directions: a cutting direction is a 3-D vector; at each sample it is projected
 onto the sample's tangent plane. `tangent_from_beta` gives the tangent with a
-given angle β in the part X–Y plane (DESIGN.md §3).
+given angle β in the part X–Y plane (docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sculptcam.errors import UnsafeError
+from sculptcam.errors import ArgumentError, UnsafeError
 from sculptcam.samples import Samples
 from sculptcam.toolpath._kernels import feasible_cells
 from sculptcam.toolpath.surfwalk import cross, unit
@@ -180,12 +180,12 @@ def posture_field(samples: Samples, amap, neighbours: int = NEIGHBOURS) -> Postu
     ------
     UnsafeError
         If a sample point has no feasible posture at all (call
-        `amap.stage.require_accessible` first for a message naming the region).
+        `amap.regions.require_accessible` first for a message naming the region).
     """
     feasible = np.asarray(amap.feasible, dtype=bool)
     lam_grid = np.radians(np.asarray(amap.lambda_deg, dtype=float))
     if feasible.shape[0] != samples.m:
-        raise ValueError(
+        raise ArgumentError(
             f"A-map has {feasible.shape[0]} points, samples have {samples.m}: not the same grid"
         )
     usable = usable_cells(feasible, lam_grid)
@@ -272,7 +272,7 @@ def sample_postures(
 
 
 def axes_from_local(frames: np.ndarray, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Unit tool axes, part frame, from postures in local frames (DESIGN.md §3)."""
+    """Unit tool axes, part frame, from postures in local frames (docs/conventions.md)."""
     sl = np.sin(lam)
     loc = np.stack([sl * np.cos(theta), sl * np.sin(theta), np.cos(lam)], axis=-1)
     return np.einsum("...i,...ij->...j", loc, frames)

@@ -2,11 +2,11 @@
 
 Where fronts of passes meet, at the ends of runs and under the arch, the
 adjacent-path algorithm's conservative coverage model can still leave small
-islands of stock (on the chair seat: 24 islands, 0.065 % of the area, up to
-0.5 mm). The written passes' cut is simulated here with the verification's
-point-vector method (`verify.simulate`: blades along the normals over the
+islands of stock (a fraction of a per cent of the chair seat's area, up to
+0.5 mm high). The written passes' cut is simulated here with the verification's
+point-vector method (`cutsim.simulate`: blades along the normals over the
 machining rectangle, at most `MAX_BLADES`, the `REFINE` highest maxima looked
-at again at `verify.simulate.grid_spacing` as `verify` does; poses sub-stepped
+at again at `cutsim.simulate.grid_spacing` as `verify` does; poses sub-stepped
 to h/10; the tool moved straight between written points in the part frame,
 links not cut). Blades left more than `THRESHOLD` · h are grouped into
 islands (8-connected on the grid); islands that lie in a row (`chains`:
@@ -57,11 +57,6 @@ STRAIGHT = 0.25
 #: above it in units of h (an uncut blade's height)
 BELOW = 0.5
 ABOVE = 5.0
-
-
-def job_scallop(ctx: PlanContext) -> float:
-    """The job's h: the strips' h plus the written tool's stand-off (`stage.make_context`)."""
-    return ctx.scallop + (ctx.tau_out or 0.0)
 
 
 def _grid(ctx: PlanContext, h: float):
@@ -134,7 +129,7 @@ class Cut:
         from sculptcam.cutsim import simulate as sim
 
         tips, axes = _poses(self.ctx, passes, self.h)
-        cut = sim.simulate(self.ctx.cutter, self.blades, tips, axes)
+        cut = sim.simulate(self.ctx.cutter, self.blades, tips, axes, workers=self.ctx.workers)
         self.coarse = np.minimum(self.coarse, cut.reshape(self.coarse.shape))
         self.tips, self.axes = np.vstack([self.tips, tips]), np.vstack([self.axes, axes])
 
@@ -221,7 +216,7 @@ def _refined_maxima(ctx, uv, height, tips, axes, fine, h, known=None, cut=None):
         S = np.concatenate([known[c][0] for c in cells])
         n = np.concatenate([known[c][1] for c in cells])
         blades = sim.blade_grid(S, n, BELOW, ABOVE * h, spacing=fine)
-        fine_h = sim.simulate(ctx.cutter, blades, tips[first:], axes[first:])
+        fine_h = sim.simulate(ctx.cutter, blades, tips[first:], axes[first:], workers=ctx.workers)
         return np.split(fine_h, np.cumsum(sizes)[:-1])
 
     cells = [int(c) for c in idx]
@@ -374,7 +369,7 @@ def rest_passes(ctx: PlanContext, passes: list[dict], progress=None) -> tuple[li
     Returns (new passes, info: islands found per round, rest passes, the largest
     remaining height before and after, mm).
     """
-    h = job_scallop(ctx)
+    h = ctx.scallop
     out: list[dict] = []
     info = {"rounds": [], "rest_passes": 0}
     cut, new = Cut(ctx, h), passes

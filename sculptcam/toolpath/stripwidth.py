@@ -9,7 +9,7 @@ The swept cutter's cross-section in that plane is its silhouette seen along f:
 exact here, as the support-function outline of the convex cutter solid —
 the lower part is the tube-centre disc (radius R' = R − r_f, ⟂ V, at height
 r_f) ⊕ a ball of radius r_f, above it the cylinder of radius R up to the gauge
-length L (FORMULAS.md, "point-vector cut simulation"). `widths` traces that
+length L (docs/conventions.md, "Point-vector cut simulation"). `widths` traces that
 outline from the contact in both directions and stops where it meets the
 surface section offset by h (the scallop tolerance): w_left on the +x side,
 w_right on the −x side (kept apart: with side tilt they differ).
@@ -55,7 +55,7 @@ def arclength_to_foot(x, y, kappa):
 
 
 def contact_to_tip(cutter, normals, axes):
-    """Vector from the CC point to the tool tip (DESIGN.md §3 CL formula), (N, 3), mm."""
+    """Vector from the CC point to the tool tip (docs/conventions.md CL formula), (N, 3), mm."""
     r = cutter.corner_radius
     Rp = cutter.radius - cutter.corner_radius
     side = unit(normals - np.sum(normals * axes, axis=-1, keepdims=True) * axes)

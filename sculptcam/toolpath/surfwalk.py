@@ -4,7 +4,7 @@ Everything here works in the surface's own knot domain, restricted to the
 machining rectangle (the job's ``surface.domain`` mapped to knots). A `Patch`
 wraps any surface object with ``evaluate(u, v)`` and ``derivatives(u, v)``
 (`sculptcam.geometry.surface.NurbsSurface`) plus that rectangle and the normal
-sign (DESIGN.md §3: the normal points toward the tool).
+sign (docs/conventions.md: the normal points toward the tool).
 
 The tool-path algorithms of §5 of the paper all move along *plane sections*
 of the surface: the normal plane along a cutting direction (initial path, RH
@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from sculptcam.geometry.frames import DEGENERATE_TOL, local_geometry
 
 
 def unit(a: np.ndarray) -> np.ndarray:
@@ -138,7 +140,8 @@ class _SplineCalls:
                 np.array_equal(np.reshape(a, -1), np.reshape(b, -1))
                 for a, b in zip(got, want, strict=True)
             )
-        except Exception:  # noqa: BLE001 - any failure: the slow, public way
+        except (TypeError, ValueError, AttributeError, IndexError):
+            # scipy's private call takes other arguments here: the slow, public way
             return False
 
     def _flat(self, uv):
@@ -232,15 +235,30 @@ class Patch:
                 got = self.surface.first_derivatives(uv[..., 0], uv[..., 1])
             if got is not None:
                 S, Su, Sv = got
-                return {"S": S, "Su": Su, "Sv": Sv, "n": unit(cross(Su, Sv)) * self.sign}
+                return {"S": S, "Su": Su, "Sv": Sv, "n": self._normals(uv, Su, Sv)}
         d = self.surface.derivatives(uv[..., 0], uv[..., 1])
-        n = unit(cross(d.Su, d.Sv)) * self.sign
+        n = self._normals(uv, d.Su, d.Sv)
         out = {"S": d.S, "Su": d.Su, "Sv": d.Sv, "n": n}
         if second:
             out["L"] = np.add.reduce(d.Suu * n, axis=-1)
             out["M"] = np.add.reduce(d.Suv * n, axis=-1)
             out["N"] = np.add.reduce(d.Svv * n, axis=-1)
         return out
+
+    def _normals(self, uv: np.ndarray, Su: np.ndarray, Sv: np.ndarray) -> np.ndarray:
+        """Unit normals toward the tool; where Su × Sv vanishes (a pole, a collapsed
+        edge: |Su × Sv| ≤ `frames.DEGENERATE_TOL` · (|Su|² + |Sv|²) / 2, whose direction
+        is rounding noise) the limit normal there (`frames.local_geometry`)."""
+        c = cross(Su, Sv)
+        n = unit(c) * self.sign
+        size = np.add.reduce(Su * Su, axis=-1) + np.add.reduce(Sv * Sv, axis=-1)
+        scale = 0.5 * DEGENERATE_TOL * size
+        bad = ~(np.add.reduce(c * c, axis=-1) > scale * scale)
+        if not bad.any():
+            return n
+        n = np.array(n, dtype=float)
+        n[bad] = local_geometry(self.surface, uv[bad][:, 0], uv[bad][:, 1], self.sign).normals
+        return n
 
     def to_uv_direction(self, g: dict, t: np.ndarray) -> np.ndarray:
         """Parameter direction ``duv`` whose image ``Su du + Sv dv`` best matches ``t``."""
@@ -492,10 +510,10 @@ def _refined_max(d: np.ndarray) -> float:
     return best
 
 
-def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
+def chord_ratio(points, normals, a, b, profile: float, inward: float) -> float:
     """Largest deviation of ``points`` (k, 3) from the segment ``a``–``b`` as a fraction
-    of its tolerance: ``tau`` where the chord passes above the curve (along the
-    ``normals`` (k, 3), material left), ``tau_in`` where it passes below (into the
+    of its tolerance: ``profile`` where the chord passes above the curve (along the
+    ``normals`` (k, 3), material left), ``inward`` where it passes below (into the
     material). Parabolic refinement of the maximum as in `chord_deviation`."""
     if len(points) == 0:
         return 0.0
@@ -504,43 +522,43 @@ def chord_ratio(points, normals, a, b, tau: float, tau_in: float) -> float:
     t = _CLIP((points - a) @ ab / L2, 0.0, 1.0) if L2 >= 1e-300 else np.zeros(len(points))
     gap = (a + t[:, None] * ab) - points
     d = _norm(gap, 1)
-    return _refined_max(d / np.where(np.add.reduce(gap * normals, axis=1) < 0.0, tau_in, tau))
+    return _refined_max(d / np.where(np.add.reduce(gap * normals, axis=1) < 0.0, inward, profile))
 
 
 def longest_chord(
     dense: np.ndarray,
     s_dense: np.ndarray,
     endpoint,
-    tau: float,
+    profile: float,
     s_max: float,
     *,
     normals: np.ndarray | None = None,
-    tau_in: float | None = None,
+    inward: float | None = None,
     iterations: int = 40,
 ) -> float:
     """The largest arclength ``s ≤ s_max`` whose chord from ``dense[0]`` to ``endpoint(s)``
-    keeps every curve point within ``tau``.
+    keeps every curve point within ``profile``.
 
     Parameters
     ----------
     dense : (K, 3) float, curve points at arclengths ``s_dense`` (K,), ``s_dense[0] = 0``
     endpoint : callable ``s -> (3,)`` exact curve point at arclength ``s``
-    tau : float, profile tolerance, mm
+    profile : float, profile tolerance, mm
     s_max : float, largest admissible step (the curve's end or a cap), mm
-    normals, tau_in : (K, 3) unit surface normals at ``dense`` and the tolerance
-        below the surface (mm): with them, ``tau`` bounds the chord only where it
-        passes above the curve and ``tau_in`` where it passes below (`chord_ratio`)
+    normals, inward : (K, 3) unit surface normals at ``dense`` and the tolerance
+        below the surface (mm): with them, ``profile`` bounds the chord only where it
+        passes above the curve and ``inward`` where it passes below (`chord_ratio`)
     """
     a = dense[0]
-    signed = normals is not None and tau_in is not None
+    signed = normals is not None and inward is not None
     if signed:
         normals = np.asarray(normals, dtype=float)
 
     def dev(s: float) -> float:
         inner = (s_dense > 1e-12) & (s_dense < s - 1e-12)
         if signed:
-            return chord_ratio(dense[inner], normals[inner], a, endpoint(s), tau, tau_in)
-        return chord_deviation(dense[inner], a, endpoint(s)) / tau
+            return chord_ratio(dense[inner], normals[inner], a, endpoint(s), profile, inward)
+        return chord_deviation(dense[inner], a, endpoint(s)) / profile
 
     if dev(s_max) <= 1.0:
         return float(s_max)
@@ -558,9 +576,9 @@ def longest_chord(
         d = _norm(gap, 2)
         if signed:
             below = np.einsum("kjd,jd->kj", gap, normals[sel]) < 0.0
-            d = d / np.where(below, tau_in, tau)
+            d = d / np.where(below, inward, profile)
         else:
-            d = d / tau
+            d = d / profile
         before = np.arange(nodes.size)[None, :] < np.arange(nodes.size)[:, None]
         dev_nodes = np.where(before, d, 0.0).max(axis=1)
         over = np.flatnonzero(dev_nodes > 1.0)

@@ -5,10 +5,10 @@ have cut already: the adjacent-path algorithm drops a station only when its
 whole strip is covered *at the time it is planned* (`adjacent.Coverage`), and
 passes planned later (the other side, the edge passes) cover more. Here the
 written passes' cut is simulated piece by piece on the rest step's blade grid
-(`rest.Cut`'s grid: `verify.simulate`, poses sub-stepped to h/10, the tool
+(`rest.Cut`'s grid: `cutsim.simulate`, poses sub-stepped to h/10, the tool
 moved straight between written points): each pass is cut into pieces of about
 `PIECE` mm between written points, and each piece's remaining heights are kept
-for the blades it can reach (`verify.simulate.reachable`). Then, pass by pass
+for the blades it can reach (`cutsim.simulate.reachable`). Then, pass by pass
 in order, a piece at either end of a pass is dropped while no blade it reaches
 would then stand above ``max(KEEP · h, its height with every piece)``, the
 minimum over the pieces left (a whole pass goes when all its pieces do);
@@ -84,7 +84,7 @@ def piece_cuts(ctx: PlanContext, passes: list[dict], h: float, length: float | N
             tips[-1], axes[-1] = p["cl"][b], p["axis"][b]
             near = sim.reachable(ctx.cutter, tree, tips, axes, max(below, above))
             sub = sim.blade_grid(pts[near], nrm[near], below, above, spacing=spacing)
-            cut = sim.simulate(ctx.cutter, sub, tips, axes)
+            cut = sim.simulate(ctx.cutter, sub, tips, axes, workers=ctx.workers)
             low = cut < above
             blade.append(near[low])
             height.append(cut[low])
@@ -169,7 +169,7 @@ def trim_passes(ctx: PlanContext, passes: list[dict], fixed=(), h: float | None 
     """The written ``passes`` with the ends other passes cut already trimmed off.
 
     fixed : indices of passes left whole (the initial path's pieces).
-    h : the scallop (default the job's, `rest.job_scallop`).
+    h : the scallop (default the job's, ``ctx.scallop``).
 
     Returns
     -------
@@ -179,7 +179,7 @@ def trim_passes(ctx: PlanContext, passes: list[dict], fixed=(), h: float | None 
     """
     from sculptcam.toolpath import rest
 
-    h = rest.job_scallop(ctx) if h is None else h
+    h = ctx.scallop if h is None else h
     if not passes:
         return [], [], {"trimmed_mm": 0.0, "passes_removed": 0}
     spans, blade, piece, height, n = piece_cuts(ctx, passes, h)
