@@ -3,7 +3,10 @@
 `InputError` (exit code 2) is bad input: a job, surface, mesh, machine file or
 command line that is malformed. `UnsafeError` (exit code 3) is a valid job that
 cannot be machined safely: inaccessible points, a gouge, a collision, an axis
-limit. The CLI prints ``str(error)`` as one line and exits with ``error.exit_code``.
+limit. `ArgumentError` (exit code 1) is a library function called with arguments
+it cannot take: arrays of the wrong shape, a policy name it does not know; it is
+also a `ValueError`, as numpy's and scipy's are. The CLI prints ``str(error)`` as
+one line and exits with ``error.exit_code``.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ class UnsafeError(SculptcamError):
     """A valid job that cannot be machined safely; the message names where."""
 
     exit_code = 3
+
+
+class ArgumentError(SculptcamError, ValueError):
+    """A library function called with arguments it cannot take (shapes, options)."""
 
 
 class StaleArtifactError(InputError):

@@ -1,6 +1,6 @@
 # LinuxCNC sample configuration sim/axis/vismach/5axis/table-rotary-tilting/xyzac-trt.ini
 # (linuxcnc-uspace 2.9.0~pre1, xyzac-trt-kins with sparm=identityfirst).
-# Units: mm, degrees, mm/min, deg/min. See /work/shared/KINEMATICS.md.
+# Units: mm, degrees, mm/min, deg/min. See docs/conventions.md.
 name: xyzac-trt
 description: LinuxCNC sim xyzac-trt (table rotary/tilting, switchable kinematics)
 kinematics: xyzac-trt
@@ -9,7 +9,7 @@ pivot:
   y_offset: 20           # HAL y-offset: A-axis centre relative to the C centre
   z_offset: 10           # HAL z-offset
 axes:
-  # direction +1: the program value is the angle of KINEMATICS.md's formulas
+  # direction +1: the program value is the angle of the formulas in docs/conventions.md
   # (this build: +A = Rx(+A) of the table, +C = Rz(+C)); -1 reverses it.
   # Velocities from the INI's MAX_VELOCITY (20 mm/s, 30 deg/s); accelerations (mm/s^2,
   # deg/s^2) from its MAX_ACCELERATION, the same 300 in AXIS_X..AXIS_C and JOINT_0..JOINT_4.

@@ -61,7 +61,7 @@ def lambda_grid(lambda_step_deg: float, max_tilt_deg: float) -> np.ndarray:
     """λ_i = i · step (degrees) up to min(max_tilt, 90°).
 
     Beyond 90° the contact would leave the torus for the flank, where the CL
-    formula of DESIGN.md §3 no longer holds; the grid stops there and that
+    formula of docs/conventions.md no longer holds; the grid stops there and that
     limit is reported as ``max_tilt``.
     """
     top = min(float(max_tilt_deg), 90.0)
@@ -80,7 +80,7 @@ class MachineReach:
 
     machine : `sculptcam.machine.spec.Machine`
     part_origin : (3,) float, mm: the part frame's origin in the table frame
-        (`post.part_origin`, or the automatic setup: `postproc.cldata.auto_part_origin`)
+        (`post.part_origin`, or the automatic setup: `machine.setup.auto_part_origin`)
     z_room : float, mm: the tip must stay this far below the top of the Z travel,
         so the post-processor can retract along the tool axis (`post.clearance`)
     margin : float, mm: X, Y and Z must also stay this far inside their travel,

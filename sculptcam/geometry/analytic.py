@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.surface import NurbsSurface
 
 
@@ -28,7 +29,7 @@ def circular_arc(angle: float, start: float = 0.0):
     weights : (2m + 1,) float
     """
     if not 0 < angle <= 2 * math.pi + 1e-12:
-        raise ValueError(f"arc angle must be in (0, 2π], got {angle}")
+        raise ArgumentError(f"arc angle must be in (0, 2π], got {angle}")
     m = max(1, math.ceil(angle / (math.pi / 2) - 1e-12))
     half = angle / m / 2
     points, weights = [], []

@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sculptcam.errors import ArgumentError
+
 
 class CutterRecord(NamedTuple):
     """A cutter as the compiled kernels take it (`geometry._profile`): four numbers.
@@ -72,13 +74,13 @@ class Cutter:
 
     def __post_init__(self):
         if not self.radius > 0:
-            raise ValueError(f"radius must be > 0, got {self.radius}")
+            raise ArgumentError(f"radius must be > 0, got {self.radius}")
         if not 0 <= self.corner_radius <= self.radius:
-            raise ValueError(
+            raise ArgumentError(
                 f"corner_radius must be in [0, radius={self.radius}], got {self.corner_radius}"
             )
         if not self.length > self.corner_radius:
-            raise ValueError(
+            raise ArgumentError(
                 f"length must exceed corner_radius={self.corner_radius}, got {self.length}"
             )
 
@@ -102,7 +104,7 @@ class Cutter:
         along the tool axis from any feasible posture is then free.
         """
         if not reach > 0:
-            raise ValueError(f"spindle reach must be > 0, got {reach}")
+            raise ArgumentError(f"spindle reach must be > 0, got {reach}")
         top = self.holder[-1].radius if self.holder else self.radius
         return Cutter(
             self.radius,
@@ -668,7 +670,7 @@ def silhouette(cutter: Cutter, axis, view, up, n: int = 256) -> np.ndarray:
     up = np.asarray(up, float)
     y_axis = up - np.dot(up, view) * view
     if np.linalg.norm(y_axis) < 1e-12:
-        raise ValueError("up must not be parallel to view")
+        raise ArgumentError("up must not be parallel to view")
     y_axis = _unit(y_axis)
     x_axis = np.cross(y_axis, view)
     ang = 2.0 * np.pi * np.arange(n) / n

@@ -1,4 +1,4 @@
-"""Normals, principal curvatures and local frames (DESIGN.md §3).
+"""Normals, principal curvatures and local frames (docs/conventions.md).
 
 Conventions
 -----------
@@ -12,7 +12,7 @@ Conventions
 Choices
 -------
 - Curvatures come from the symmetric shape operator in an orthonormal
-  tangent basis (FORMULAS.md); its eigen-pair is taken in closed form,
+  tangent basis (docs/conventions.md); its eigen-pair is taken in closed form,
   ``k = m ± hypot((a − c)/2, b)``, direction angle ``½ atan2(2b, a − c)``, which
   is stable (no ``H² − K``).
 - Umbilic/flat: a point is treated as umbilic when
@@ -46,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.surface import NurbsSurface, SurfaceDerivatives
 
 DEGENERATE_TOL = 1e-9
@@ -100,7 +101,7 @@ def normal_sign(surface: NurbsSurface, policy: str) -> float:
     if policy == "flip":
         return -1.0
     if policy != "auto":
-        raise ValueError(f"normal policy must be one of 'keep', 'flip', 'auto', got {policy!r}")
+        raise ArgumentError(f"normal policy must be one of 'keep', 'flip', 'auto', got {policy!r}")
     s = (np.arange(32) + 0.5) / 32
     u, v = surface.from_normalized(*np.meshgrid(s, s, indexing="ij"))
     d = surface.derivatives(u, v)
@@ -224,7 +225,7 @@ def local_geometry(
     LocalGeometry with arrays of the broadcast shape of ``u, v``
     """
     if sign not in (1.0, -1.0):
-        raise ValueError(f"sign must be +1 or -1, got {sign!r}")
+        raise ArgumentError(f"sign must be +1 or -1, got {sign!r}")
     u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
     d, normals, degenerate = _raw(surface, u, v, sign)
     e1, e2, K = shape_operator(d, normals)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sculptcam.errors import ArgumentError, SculptcamError
 from sculptcam.geometry.surface import NurbsSurface
 
 _REL = 1e-12
@@ -158,7 +159,7 @@ def _unit_or_raise(a):
     a = np.asarray(a, dtype=float)
     n = np.linalg.norm(a)
     if not n > 0:
-        raise ValueError(f"zero vector {a.tolist()}")
+        raise ArgumentError(f"zero vector {a.tolist()}")
     return a / n
 
 
@@ -170,7 +171,7 @@ def _curve_tangent(surface, uv, m):
     t3 = tuv[0] * Su + tuv[1] * Sv
     speed = np.linalg.norm(t3)
     if not speed > 1e-14 * max(1.0, np.linalg.norm(Su) * np.linalg.norm(Sv)):
-        raise ValueError(
+        raise ArgumentError(
             f"the plane is tangent to the surface (or the surface is degenerate) at uv "
             f"{uv.tolist()}: the section curve has no direction there"
         )
@@ -293,13 +294,13 @@ def _chord_step(surface, uv, S, tuv, t3, h, p0, m, lo, hi, width):
                 return "boundary", boundary, None, h
             # a Newton overshoot, not a real exit: retry shorter
         h *= 0.5
-    raise ValueError(f"plane section marching failed near uv {uv.tolist()}")
+    raise SculptcamError(f"plane section marching failed near uv {uv.tolist()}")
 
 
 def _march(surface, uv_start, p0, m, direction, step, max_length, stop_chord=None):
     lo, hi, width = _bounds(surface)
     if not step > 0:
-        raise ValueError(f"step must be > 0, got {step}")
+        raise ArgumentError(f"step must be > 0, got {step}")
     uv = _onto_plane(surface, uv_start, p0, m, lo, hi)
     S0 = surface.evaluate(uv[0], uv[1])
     close_tol = 1e3 * _REL * max(1.0, np.linalg.norm(S0))  # "back at the start", mm
@@ -424,9 +425,9 @@ def point_on_plane_curve(
         boundary (or closes on itself) before getting that far.
     """
     if not distance > 0:
-        raise ValueError(f"distance must be > 0, got {distance}")
+        raise ArgumentError(f"distance must be > 0, got {distance}")
     if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        raise ArgumentError(f"substeps must be an integer >= 1, got {substeps!r}")
     p0 = np.asarray(plane_point, dtype=float)
     m = _unit_or_raise(plane_normal)
     lo, hi, width = _bounds(surface)

@@ -2,7 +2,7 @@
 
 A `NurbsSurface` is a clamped tensor-product rational B-spline in the part
 frame (mm). Evaluation uses `scipy.interpolate.NdBSpline` on the homogeneous
-coordinates ``(w·P, w)`` and the quotient rule of FORMULAS.md, vectorised over
+coordinates ``(w·P, w)`` and the quotient rule (docs/conventions.md), vectorised over
 any broadcast shape of ``(u, v)``.
 
 Parameters are in the surface's own knot domain ``((u0, u1), (v0, v1))``,
@@ -27,7 +27,7 @@ homogeneous coordinates that are evaluated).
 
 Surface files
 -------------
-``.yaml``/``.yml``/``.json`` hold the DESIGN.md §4 mapping (``type: nurbs``
+``.yaml``/``.yml``/``.json`` hold the docs/conventions.md mapping (``type: nurbs``
 optional, ``weights`` optional — all 1 — and ``units`` optional but ``mm`` if
 given; any other key is an error, since it is usually a typo). A file may
 instead hold several surfaces as a list under the single key ``surfaces:``;
@@ -39,24 +39,23 @@ entity-128 surfaces in file order).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.interpolate import NdBSpline
 
-from sculptcam.errors import InputError
+from sculptcam.errors import ArgumentError, InputError
 from sculptcam.fileio import write_text
+from sculptcam.yamlsafe import kind, load_json, load_yaml, show
 
 DOMAIN_SLACK = 1e-12  # relative; see the module docstring
 
 _KEYS = ("type", "degree_u", "degree_v", "knots_u", "knots_v", "control_points", "weights", "units")
 
 
-class SurfaceFieldError(ValueError):
+class SurfaceFieldError(ArgumentError):
     """A surface definition is invalid; ``field`` names the offending field."""
 
     def __init__(self, field: str, problem: str):
@@ -154,9 +153,9 @@ def check_surface(degree_u, degree_v, knots_u, knots_v, control_points, weights)
     """
     for name, d in (("degree_u", degree_u), ("degree_v", degree_v)):
         if isinstance(d, bool) or not isinstance(d, int | np.integer):
-            raise SurfaceFieldError(name, f"expected an integer, got {d!r}")
+            raise SurfaceFieldError(name, f"expected an integer, got {show(d)}")
         if d < 1:
-            raise SurfaceFieldError(name, f"must be >= 1, got {d}")
+            raise SurfaceFieldError(name, f"must be >= 1, got {show(d)}")
     ku = check_knots(knots_u, int(degree_u), "knots_u")
     kv = check_knots(knots_v, int(degree_v), "knots_v")
     nu = ku.size - degree_u - 1
@@ -295,7 +294,7 @@ class NurbsSurface:
             k = int(np.argwhere(bad)[0][-1])
             got = xi[..., k][bad[..., k]].flat[0]
             bounds = f"[{_num(lo[k])}, {_num(hi[k])}]"
-            raise ValueError(f"{'uv'[k]} = {_num(got)} is outside the knot domain {bounds}")
+            raise ArgumentError(f"{'uv'[k]} = {_num(got)} is outside the knot domain {bounds}")
         return np.minimum(np.maximum(xi, lo), hi)
 
     def evaluate(self, u, v) -> np.ndarray:
@@ -406,7 +405,7 @@ def _restrict_axis(knots, degree, ctrl, a, b, name):
     """Knots and control rows (axis 0) of the curve family restricted to [a, b]."""
     lo, hi = float(knots[0]), float(knots[-1])
     if not (lo <= a < b <= hi):
-        raise ValueError(f"{name} range [{_num(a)}, {_num(b)}] is not an increasing range "
+        raise ArgumentError(f"{name} range [{_num(a)}, {_num(b)}] is not an increasing range "
                          f"inside the knot domain [{_num(lo)}, {_num(hi)}]")  # fmt: skip
     p = degree
     for x in (a, b):
@@ -431,12 +430,16 @@ def _nested_numbers(value, field: str, depth: int, points: bool = False):
     """
     if depth == 0:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise SurfaceFieldError(field, f"expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise SurfaceFieldError(field, f"must be finite, got {value!r}")
-        return float(value)
+            raise SurfaceFieldError(field, f"expected a number, got {show(value)}")
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range
+            number = math.inf
+        if not math.isfinite(number):
+            raise SurfaceFieldError(field, f"must be finite, got {show(value)}")
+        return number
     if not isinstance(value, list | tuple):
-        raise SurfaceFieldError(field, f"expected a list, got {value!r}")
+        raise SurfaceFieldError(field, f"expected a list, got {show(value)}")
     rows = [_nested_numbers(x, f"{field}[{i}]", depth - 1, points) for i, x in enumerate(value)]
     if points and depth == 1 and len(rows) != 3:
         raise SurfaceFieldError(field, f"expected [x, y, z], got {len(rows)} numbers")
@@ -451,7 +454,7 @@ def _nested_numbers(value, field: str, depth: int, points: bool = False):
 
 
 def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
-    """Build a surface from a DESIGN.md §4 mapping.
+    """Build a surface from a docs/conventions.md mapping.
 
     Raises
     ------
@@ -460,7 +463,7 @@ def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
     """
     try:
         if not isinstance(data, dict):
-            raise SurfaceFieldError("(surface)", f"expected a mapping, got {type(data).__name__}")
+            raise SurfaceFieldError("(surface)", f"expected a mapping, got {kind(data)}")
         unknown = sorted(str(k) for k in data if k not in _KEYS)
         if unknown:
             raise SurfaceFieldError(
@@ -470,9 +473,9 @@ def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
             if key not in data:
                 raise SurfaceFieldError(key, "missing")
         if data.get("type", "nurbs") != "nurbs":
-            raise SurfaceFieldError("type", f"expected 'nurbs', got {data['type']!r}")
+            raise SurfaceFieldError("type", f"expected 'nurbs', got {show(data['type'])}")
         if data.get("units", "mm") != "mm":
-            raise SurfaceFieldError("units", f"must be 'mm', got {data['units']!r}")
+            raise SurfaceFieldError("units", f"must be 'mm', got {show(data['units'])}")
         ku = _nested_numbers(data["knots_u"], "knots_u", 1)
         kv = _nested_numbers(data["knots_v"], "knots_v", 1)
         cp = _nested_numbers(data["control_points"], "control_points", 3, points=True)
@@ -491,7 +494,7 @@ def surface_from_mapping(data, prefix: str = "") -> NurbsSurface:
 
 
 def surface_to_mapping(surface: NurbsSurface) -> dict:
-    """The DESIGN.md §4 mapping of a surface (plain Python floats)."""
+    """The docs/conventions.md mapping of a surface (plain Python floats)."""
     return {
         "type": "nurbs",
         "degree_u": surface.degree_u,
@@ -517,7 +520,7 @@ def _flow(values) -> str:
 
 
 def save_surface(path, surface: NurbsSurface) -> None:
-    """Write ``surface`` as a DESIGN.md §4 YAML file, atomically.
+    """Write ``surface`` as a docs/conventions.md YAML file, atomically.
 
     Floats are written as their exact ``repr``, so `load_surface` gives the
     identical arrays back.
@@ -539,40 +542,22 @@ def save_surface(path, surface: NurbsSurface) -> None:
     write_text(path, "\n".join(lines) + "\n")
 
 
-def _yaml_load(text: str):
-    """``yaml.safe_load`` by libyaml's parser where PyYAML has it.
-
-    A surface file is large (the chair seat's 48 kB: 0.2 s in the pure-Python
-    parser, 0.016 s in libyaml's; the values are the same, built by the same
-    safe constructor). A text libyaml refuses is parsed again by the
-    pure-Python parser, so a bad file's error message is the usual one.
-    """
-    loader = getattr(yaml, "CSafeLoader", None)
-    if loader is not None:
-        try:
-            return yaml.load(text, Loader=loader)  # CSafeLoader: the safe loader, by libyaml
-        except yaml.YAMLError:
-            pass
-    return yaml.safe_load(text)
+def _read_mapping(path: Path):
+    """The file's data by the bounded readers (`sculptcam.yamlsafe`: no YAML anchors or
+    aliases, nothing nested deeper than its MAX_DEPTH); an error without a line names
+    ``(file)``."""
+    try:
+        if path.suffix.lower() == ".json":
+            return load_json(path)
+        return load_yaml(path)
+    except InputError as exc:
+        if exc.field is not None:
+            raise
+        raise InputError(exc.problem, path, "(file)") from exc
 
 
 def _load_mapping_file(path: Path, index: int) -> NurbsSurface:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", path, "(file)") from exc
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            data = _yaml_load(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg}", path, f"line {exc.lineno}") from exc
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "(file)"
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise InputError(f"not valid YAML: {problem}", path, where) from exc
+    data = _read_mapping(path)
     if isinstance(data, dict) and "surfaces" in data:
         extra = sorted(str(k) for k in data if k != "surfaces")
         if extra:
@@ -598,8 +583,71 @@ def _load_mapping_file(path: Path, index: int) -> NurbsSurface:
         raise InputError(exc.problem, path, exc.field) from exc
 
 
+#: mm: the largest |coordinate| a control point (or an obstacle vertex) may have; no
+#: machine is 100 m long, and squares of such numbers stay far from overflow
+MAX_COORDINATE = 1e5
+#: most the largest weight may exceed the smallest by, as a factor
+WEIGHT_RATIO = 1e12
+#: points per side of the grid the regularity check evaluates the normal on
+REGULAR_GRID = 17
+#: relative size of |Su × Sv| below which a point is degenerate (`frames.DEGENERATE_TOL`)
+_DEGENERATE_TOL = 1e-9
+
+
+def check_area(surface: NurbsSurface, path) -> None:
+    """InputError naming the file when the surface has (numerically) no area.
+
+    That is when its normal Su × Sv vanishes (relative to |Su|² + |Sv|², as in
+    `frames`) at every point of a `REGULAR_GRID`² grid over its whole domain: every
+    control point the same point, or all on one line. A surface degenerate only
+    at some points (a pole, a collapsed edge) has an area: `frames` gives those
+    points the limit normal.
+    """
+    n = REGULAR_GRID
+    s, t = np.meshgrid(np.linspace(0.0, 1.0, n), np.linspace(0.0, 1.0, n), indexing="ij")
+    u, v = surface.from_normalized(s.ravel(), t.ravel())
+    with np.errstate(all="ignore"):
+        _, su, sv = surface.first_derivatives(u, v)
+        size = np.linalg.norm(np.cross(su, sv), axis=-1)
+        scale = 0.5 * (np.einsum("...i,...i", su, su) + np.einsum("...i,...i", sv, sv))
+        regular = np.isfinite(size) & (size > _DEGENERATE_TOL * scale) & (scale > 0)
+    if not regular.any():
+        raise InputError(
+            f"the surface has no area: its normal Su × Sv vanishes at all {n} × {n} points of "
+            "a grid over its domain (are the control points all one point, or on one line?)",
+            path,
+            "control_points",
+        )
+
+
+def check_machinable(surface: NurbsSurface, path) -> None:
+    """InputError naming the file and field for a surface no machine can cut.
+
+    - a control point with a coordinate beyond ±`MAX_COORDINATE` mm;
+    - weights spread more than `WEIGHT_RATIO` apart (their ratios underflow).
+    """
+    cp = surface.control_points
+    big = np.abs(cp) > MAX_COORDINATE
+    if big.any():
+        i, j, c = (int(x) for x in np.argwhere(big)[0])
+        raise InputError(
+            f"coordinate {_num(cp[i, j, c])} mm is beyond ±{MAX_COORDINATE:g} mm",
+            path,
+            f"control_points[{i}][{j}]",
+        )
+    w = surface.weights
+    if float(w.max()) > WEIGHT_RATIO * float(w.min()):
+        i, j = (int(x) for x in np.unravel_index(np.argmin(w), w.shape))
+        raise InputError(
+            f"weight {_num(w[i, j])} is more than {WEIGHT_RATIO:g} times smaller than the "
+            f"largest ({_num(w.max())})",
+            path,
+            f"weights[{i}][{j}]",
+        )
+
+
 def load_surface(path, index: int = 0) -> NurbsSurface:
-    """Read a surface file (YAML/JSON per DESIGN.md §4, or IGES entity 128).
+    """Read a surface file (YAML/JSON per docs/conventions.md, or IGES entity 128).
 
     Parameters
     ----------
@@ -611,16 +659,21 @@ def load_surface(path, index: int = 0) -> NurbsSurface:
     Raises
     ------
     InputError
-        Naming the file and the field for every problem.
+        Naming the file and the field for every problem, including a surface
+        without area (`check_area`).
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml", ".json"):
-        return _load_mapping_file(path, index)
+        surface = _load_mapping_file(path, index)
+        check_area(surface, path)
+        return surface
     if suffix in (".igs", ".iges"):
         from sculptcam.geometry.io_iges import load_iges_surface
 
-        return load_iges_surface(path, index)
+        surface = load_iges_surface(path, index)
+        check_area(surface, path)
+        return surface
     raise InputError(
         f"unknown surface file type {path.suffix!r} (expected .yaml, .yml, .json, .igs, .iges)",
         path,

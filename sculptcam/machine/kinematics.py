@@ -1,6 +1,6 @@
 """Table-rotary-tilting A/C kinematics (LinuxCNC ``xyzac-trt``), vectorised.
 
-Frames and formulas are KINEMATICS.md's. ``joints`` are program values
+Frames and formulas are those of docs/conventions.md. ``joints`` are program values
 ``(X, Y, Z, A, C)`` in mm and radians: XYZ the tool-tip joint coordinates
 under identity kinematics (G43 active), A and C with the machine file's
 direction signs applied (program = direction × formula value). ``tip`` and
@@ -156,7 +156,7 @@ def unwind(c, c_ref):
 def _branch_angles(tilt, phi, c_ref=0.0):
     """Both inverse solutions' formula angles, C unwound to ``c_ref`` (rad, broadcast).
 
-    KINEMATICS.md: N = (−tilt, φ), P = (+tilt, φ + π), with φ = `azimuth`; C is
+    docs/conventions.md: N = (−tilt, φ), P = (+tilt, φ + π), with φ = `azimuth`; C is
     the 2πk turn nearest ``c_ref`` (0: C in [−π, π]).
 
     Returns

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.cells import Cells
 
 
@@ -70,9 +71,11 @@ class ClearancePoints:
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=float).reshape(-1, 3)
         if not np.all(np.isfinite(pts)):
-            raise ValueError("clearance points must be finite")
+            raise ArgumentError("clearance points must be finite")
         if not (self.radius > 0 and self.spacing >= 0):
-            raise ValueError(f"need radius > 0 and spacing ≥ 0, got {self.radius}, {self.spacing}")
+            raise ArgumentError(
+                f"need radius > 0 and spacing ≥ 0, got {self.radius}, {self.spacing}"
+            )
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "cells", Cells.of(pts))
 

@@ -1,19 +1,20 @@
 """CL data the post-processor reads: the paths file's ``passes[].cl`` and ``passes[].axis``.
 
-In memory a tool path is ragged (STYLE.md): ``tips (n, 3)``, ``axes (n, 3)``
-and ``offsets (passes + 1,)``; pass k is ``tips[offsets[k]:offsets[k + 1]]``.
+In memory the passes of a tool path are one ragged array: ``tips (n, 3)``,
+``axes (n, 3)`` and ``offsets (passes + 1,)``; pass k is
+``tips[offsets[k]:offsets[k + 1]]``.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sculptcam.errors import InputError
+from sculptcam.errors import ArgumentError, InputError
+from sculptcam.yamlsafe import load_json
 
 #: how far from 1 an axis length may be before it is an error
 UNIT_TOL = 1e-6
@@ -28,6 +29,12 @@ class ClPath:
     tips : (n, 3) float, mm, tool tip (CL point), part frame
     axes : (n, 3) float, unit, tool axis tip → spindle, part frame
     offsets : (passes + 1,) int, pass k is rows offsets[k]:offsets[k+1]
+
+    Raises
+    ------
+    ArgumentError
+        When tips and axes are not both (n, 3), offsets do not run from 0 to n,
+        or a pass has fewer than 2 points.
     """
 
     tips: np.ndarray
@@ -35,18 +42,31 @@ class ClPath:
     offsets: np.ndarray
 
     def __post_init__(self):
-        if self.tips.shape != self.axes.shape or self.tips.ndim != 2 or self.tips.shape[1] != 3:
-            raise ValueError(f"tips and axes must both be (n, 3), got {self.tips.shape}")
-        if self.offsets[0] != 0 or self.offsets[-1] != len(self.tips):
-            raise ValueError("offsets must start at 0 and end at n")
-        if np.any(np.diff(self.offsets) < 2):
-            raise ValueError("every pass needs at least 2 CL points")
+        tips, axes, offsets = self.tips, self.axes, self.offsets
+        if tips.shape != axes.shape or tips.ndim != 2 or tips.shape[1] != 3:
+            raise ArgumentError(
+                f"ClPath: tips and axes must both be (n, 3), got {tips.shape} and {axes.shape}"
+            )
+        if offsets[0] != 0 or offsets[-1] != len(tips):
+            raise ArgumentError(
+                f"ClPath: offsets must run from 0 to n = {len(tips)}, "
+                f"got {offsets[0]}…{offsets[-1]}"
+            )
+        short = np.flatnonzero(np.diff(offsets) < 2)
+        if short.size:
+            k = int(short[0])
+            raise ArgumentError(
+                f"ClPath: pass {k} has {int(offsets[k + 1] - offsets[k])} CL points, "
+                "expected at least 2"
+            )
 
     @property
     def passes(self) -> int:
+        """The number of passes."""
         return len(self.offsets) - 1
 
     def pass_slice(self, k: int) -> slice:
+        """The rows of pass ``k``."""
         return slice(int(self.offsets[k]), int(self.offsets[k + 1]))
 
     @classmethod
@@ -99,10 +119,7 @@ def read_paths(path, cutter=None) -> ClPath:
     path = Path(path)
     if not path.is_file():
         raise InputError("paths file not found", path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON: {exc}", path) from exc
+    data = load_json(path)  # bounded: nothing nested deeper than yamlsafe.MAX_DEPTH
     if not isinstance(data, dict):
         raise InputError("expected a JSON object", path)
     units = data.get("units", "mm")
@@ -142,5 +159,3 @@ def read_paths(path, cutter=None) -> ClPath:
             raise InputError("a pass needs at least 2 CL points, got 1", path, f"passes[{k}].cl")
         pairs.append((cl, ax))
     return ClPath.from_passes(pairs)
-
-

@@ -49,6 +49,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sculptcam.cutsim.simulate import _axis_angles, subdivide
+from sculptcam.errors import ArgumentError
 from sculptcam.geometry.cutter import Cutter
 
 if TYPE_CHECKING:
@@ -170,7 +171,7 @@ def _hits(cutter, tips, axes, points, tree, clearance, shank_from, kernel, chunk
             tree = cKDTree(points)
         return _hits_numpy(cutter, tips, axes, points, tree, clearance, shank_from)
     if kernel != "compiled":
-        raise ValueError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
+        raise ArgumentError(f"kernel must be 'compiled' or 'numpy', got {kernel!r}")
     from sculptcam.cutsim import _kernels as kn
 
     rad, z0, z1 = _stack(cutter, clearance)
@@ -380,7 +381,7 @@ def segment_collisions(
         all samples of the move).
     """
     if not tol > 0.0:
-        raise ValueError(f"tol must be > 0, got {tol}")
+        raise ArgumentError(f"tol must be > 0, got {tol}")
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     if samples is None:
         samples = segment_samples(cutter, tips, axes, tol=tol, clearance=clearance)
@@ -463,7 +464,7 @@ def mesh_surface_points(mesh, spacing: float) -> np.ndarray:
         Samples (mesh vertices included; points on shared edges repeat).
     """
     if not spacing > 0.0:
-        raise ValueError(f"spacing must be > 0, got {spacing}")
+        raise ArgumentError(f"spacing must be > 0, got {spacing}")
     tri = np.asarray(mesh.triangles, dtype=float)
     if tri.size == 0:
         return np.zeros((0, 3))

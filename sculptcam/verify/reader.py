@@ -70,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sculptcam.errors import InputError
+from sculptcam.errors import InputError, SculptcamError
 from sculptcam.machine.kinematics import forward, joints_from_angles
 from sculptcam.machine.spec import Machine
 
@@ -222,7 +222,7 @@ class _Blocks:
 # the interpreter: lines → words → LinuxCNC's order of execution
 
 
-class _Refused(Exception):
+class _Refused(SculptcamError):
     """A line outside the subset (or one LinuxCNC rejects); the message names the word."""
 
 
@@ -1061,7 +1061,7 @@ def read_program(
 # LinuxCNC's rs274
 
 
-class Rs274Error(Exception):
+class Rs274Error(SculptcamError):
     """`rs274 -g` rejected a program (its message and offending line)."""
 
 
