@@ -13,6 +13,7 @@ import errno
 import fcntl
 import io
 import json
+import logging
 import os
 import re
 import shutil
@@ -193,6 +194,12 @@ class FolderLock:
         except OSError as exc:
             holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
             os.close(fd)
+            if exc.errno in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                # a file system without locks (some network mounts): go on unlocked
+                logging.getLogger("sculptcam").warning(
+                    "%s: cannot lock (%s); going on without the lock", self.path, _reason(exc)
+                )
+                return self
             if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
                 raise InputError(f"cannot lock: {_reason(exc)}", self.path) from exc
             who = f" (pid {holder})" if holder.isdigit() else ""

@@ -33,16 +33,28 @@ def _builder():
 
 @pytest.mark.slow
 def test_committed_samples_are_current(tmp_path):
+    """`samples/make_samples.py` rebuilds the committed samples: every file to the byte
+    but the chair seat's fitted surface, whose least-squares control points depend in
+    their last digits on the BLAS build (1.7e-13 mm on one machine): those agree to
+    1e-9 mm, its knots, degrees and weights exactly."""
+    import yaml
+
     report = _builder().build(tmp_path)
     assert report["max_deviation_mm"] <= 0.005
+    fitted = "chair_seat/chair_seat.surface.yaml"
     for rel in [
-        "chair_seat/chair_seat.surface.yaml",
         "chair_seat/arch.stl",
         "chair_seat/fit.json",
         "chair_seat/job.yaml",
         *(f"analytic/{p.name}" for p in (ROOT / "samples/analytic").iterdir()),
     ]:
         assert (tmp_path / rel).read_bytes() == (ROOT / "samples" / rel).read_bytes(), rel
+    new = yaml.safe_load((tmp_path / fitted).read_text())
+    old = yaml.safe_load((ROOT / "samples" / fitted).read_text())
+    assert {k: v for k, v in new.items() if k != "control_points"} == {
+        k: v for k, v in old.items() if k != "control_points"
+    }
+    np.testing.assert_allclose(new["control_points"], old["control_points"], rtol=0, atol=1e-9)
 
 
 def test_fit_report_is_honest():

@@ -336,27 +336,28 @@ def test_file_level_errors(tmp_path):
 
 
 def test_libyaml_reads_a_surface_file_as_the_pure_python_parser_does(tmp_path, monkeypatch):
-    """The fast parser gives the same mapping; a bad file gets the pure parser's message."""
+    """The fast parser gives the same mapping; a bad file gets the pure parser's line."""
     from pathlib import Path
 
     import yaml
 
-    from sculptcam.geometry import surface as surface_mod
+    from sculptcam import yamlsafe
 
     seat = (
         Path(__file__).resolve().parents[1] / "samples" / "chair_seat" / "chair_seat.surface.yaml"
     )
     text = seat.read_text(encoding="utf-8")
-    assert surface_mod._yaml_load(text) == yaml.safe_load(text)
+    assert yamlsafe.load_yaml(seat, text) == yaml.safe_load(text)
     bad = "degree_u: [1\n"
     with pytest.raises(yaml.YAMLError) as pure:
         yaml.safe_load(bad)
-    with pytest.raises(yaml.YAMLError) as fast:
-        surface_mod._yaml_load(bad)
-    assert str(fast.value) == str(pure.value)
+    with pytest.raises(InputError) as fast:
+        yamlsafe.load_yaml("bad.yaml", bad)
+    assert fast.value.field == f"line {pure.value.problem_mark.line + 1}"
+    assert pure.value.problem in fast.value.problem
     # Without libyaml the pure parser reads it, to the same surface.
     fast_surface = load_surface(seat)
-    monkeypatch.delattr(yaml, "CSafeLoader")
+    monkeypatch.setattr(yamlsafe, "CBoundedLoader", None)
     slow_surface = load_surface(seat)
     np.testing.assert_array_equal(fast_surface.control_points, slow_surface.control_points)
     np.testing.assert_array_equal(fast_surface.weights, slow_surface.weights)
