@@ -158,8 +158,11 @@ def cut_candidates(tips, axes, order, batch, ptr, cand, pts, blades, cut):
     return n_exact
 
 
-def run_ckdtree(cutter, blades, tips, axes):
-    """cKDTree candidates per batch of poses, the same per-blade test: heights, tests, seconds."""
+def run_ckdtree(cutter, blades, tips, axes, span=1.0):
+    """cKDTree candidates per batch of poses, the same per-blade test: heights, tests, seconds.
+
+    A batch is a run of consecutive poses whose motion stays within ``span`` R.
+    """
     from scipy.spatial import cKDTree
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -174,7 +177,7 @@ def run_ckdtree(cutter, blades, tips, axes):
     lists = []
     for s0 in range(0, tips.shape[0], CHUNK):
         s1 = min(s0 + CHUNK, tips.shape[0])
-        for b0, b1 in sim._batches(cutter, tips[s0:s1], axes[s0:s1], cutter.radius, 1024):
+        for b0, b1 in sim._batches(cutter, tips[s0:s1], axes[s0:s1], span * cutter.radius, 1024):
             batch[s0 + b0 : s0 + b1] = len(lists)
             bt, ba = tips[s0 + b0 : s0 + b1], axes[s0 + b0 : s0 + b1]
             lists.append(sim._candidates(tree, mask, cutter, bt, ba, reach))
@@ -201,6 +204,7 @@ def run_ckdtree(cutter, blades, tips, axes):
         "build": build,
         "query": query,
         "cut": loop,
+        "batch_span_R": span,
         "batches": len(lists),
         "candidates_per_batch_mean": round(float(sizes.mean()), 1) if sizes.size else 0.0,
         "candidate_pose_pairs": int(np.sum(sizes[batch])),
@@ -231,20 +235,28 @@ def main(argv=None) -> int:
     ap.add_argument("--job", default=str(ROOT / "samples" / "chair_seat" / "job.yaml"))
     ap.add_argument("--program", default=None, help="program to verify (see the module notes)")
     ap.add_argument("--repeat", type=int, default=1, help="time each way this many times")
+    ap.add_argument(
+        "--spans",
+        default="0.25,0.5,1",
+        help="batch spans of the cKDTree search, in R (the fastest is reported, each in spans)",
+    )
     args = ap.parse_args(argv)
 
     cutter, blades, tips, axes, what = capture(args.job, args.program)
     # compile (or load from numba's cache) both loops on a few poses first
     run_tree(cutter, blades, tips[:8], axes[:8])
     run_ckdtree(cutter, blades, tips[:8], axes[:8])
-    runs = []
+    spans = [float(x) for x in args.spans.split(",")]
+    trees, kds = [], {span: [] for span in spans}
     for _ in range(max(1, args.repeat)):
-        h_tree, n_tree, t_tree = run_tree(cutter, blades, tips, axes)
-        h_kd, n_kd, t_kd = run_ckdtree(cutter, blades, tips, axes)
-        runs.append((h_tree, n_tree, t_tree, h_kd, n_kd, t_kd))
-    # the fastest of the repeats (the machine may be shared)
-    h_tree, n_tree, t_tree = min((r[:3] for r in runs), key=lambda r: _wall(r[2]))
-    h_kd, n_kd, t_kd = min((r[3:] for r in runs), key=lambda r: _wall(r[2]))
+        trees.append(run_tree(cutter, blades, tips, axes))
+        for span in spans:
+            kds[span].append(run_ckdtree(cutter, blades, tips, axes, span))
+    # the fastest of the repeats (the machine may be shared), and of the spans
+    h_tree, n_tree, t_tree = min(trees, key=lambda r: _wall(r[2]))
+    by_span = {span: min(runs, key=lambda r: _wall(r[2])) for span, runs in kds.items()}
+    h_kd, n_kd, t_kd = min(by_span.values(), key=lambda r: _wall(r[2]))
+    same = all(np.array_equal(h_tree, r[0]) for runs in kds.values() for r in runs)
     info_kd = {k: v for k, v in t_kd.items() if k not in STAGES}
     out = {
         "job": args.job,
@@ -262,8 +274,9 @@ def main(argv=None) -> int:
             "seconds": _seconds({k: t_kd[k] for k in STAGES}),
             "exact_tests": n_kd,
             **info_kd,
+            "wall_seconds_by_span": {str(k): round(_wall(v[2]), 3) for k, v in by_span.items()},
         },
-        "same_heights": bool(np.array_equal(h_tree, h_kd)),
+        "same_heights": bool(same and n_kd == n_tree),
         "max_abs_height_diff_mm": float(np.max(np.abs(h_tree - h_kd))) if h_tree.size else 0.0,
     }
     tt = out["tree"]["seconds"]["total"]["wall"]

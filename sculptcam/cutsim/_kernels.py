@@ -28,6 +28,20 @@ records: `KdTree` (the tree), `Blades` (the blades' state), `Stack` (the
 holder pieces) and the cutter's `CutterRecord`. The numpy implementations
 (`simulate.simulate` with ``kernel="numpy"``, ``collide._hits_numpy``) are
 the references the tests compare these to.
+
+Why a tree of its own rather than scipy's cKDTree: benchmarks/bench_tree.py
+cuts the chair-seat verification's blades (122 430; the 282 573 of its
+356 440 poses that can reach one) both ways, the poses in the same order. On
+the two-core VM (load 4): the tree 3.5 s wall, 2.9 s CPU; a cKDTree
+candidate search (``query_ball_point`` over each batch of poses' reach,
+then the same per-blade screen and exact cut for every candidate) 4.6 s
+wall, 4.4 s CPU (0.5 s of queries, 3.9 s testing 279 million candidate
+pairs; the best of batches moving 0.25, 0.5 and 1 R), with the same heights
+to the bit and the same 2 302 006 exact tests. The tree stays: it culls its
+nodes by the cutting part's own outside distance, not the reach's capsule
+around the whole axis, and the holder check needs its whole-node counts (a
+holder buried in an obstacle holds thousands of points, which a candidate
+list would test one by one).
 """
 
 from __future__ import annotations
