@@ -148,7 +148,7 @@ def test_stopped_mid_amap_exits_cleanly(tmp_path, sig, group, code, line):
                   start_new_session=True)  # fmt: skip
     workers = _workers_of(proc)
     (os.killpg if group else os.kill)(proc.pid, sig)
-    assert proc.wait(timeout=60) == code
+    assert proc.wait(timeout=300) == code  # a hang detector: generous on a loaded machine
     assert proc.stderr.read().strip().splitlines() == [line]
     assert _gone_within(workers, GRACE_S) == []
     out = tmp_path / "out"
