@@ -675,22 +675,8 @@ def silhouette(cutter: Cutter, axis, view, up, n: int = 256) -> np.ndarray:
     x_axis = np.cross(y_axis, view)
     ang = 2.0 * np.pi * np.arange(n) / n
     e = np.cos(ang)[:, None] * x_axis + np.sin(ang)[:, None] * y_axis
-    R, r, L = cutter.radius, cutter.corner_radius, cutter.length
-    ev = e @ V
-    eperp = e - ev[:, None] * V
-    nperp = np.linalg.norm(eperp, axis=1)
-    radial = np.divide(
-        eperp, nperp[:, None], out=np.zeros_like(eperp), where=nperp[:, None] > 1e-12
-    )
-    # Cylinder support point: rim at the top (e_V > 0) or at the bottom of the flank.
-    zc = np.where(ev > 0, L, r)
-    p_cyl = zc[:, None] * V + R * radial
-    h_cyl = R * nperp + zc * ev
-    # Lower part: disc support + r_f e.
-    p_low = r * V + (R - r) * radial + r * e
-    h_low = r * ev + (R - r) * nperp + r
-    use_low = (ev <= 0) & (h_low >= h_cyl)
-    pts = np.where(use_low[:, None], p_low, p_cyl)
+    # the support point in each direction, relative to the tip (`support_points`)
+    pts = support_points(cutter, np.zeros((1, 3)), V[None], e[None])[0]
     return np.column_stack([pts @ x_axis, pts @ y_axis])
 
 
