@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from sculptcam.geometry.cutter import Cutter
+from sculptcam.geometry.cutter import Cutter, support_points
 from sculptcam.toolpath.stripwidth import (
-    _outline,
     arclength_to_foot,
     contact_to_tip,
     height_above,
@@ -90,7 +89,7 @@ def test_fast_outline_agrees_with_polygon_twin():
         x_hat, y_hat = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])  # n × f, n
         wdir = np.cos(psi)[:, None] * x_hat + np.sin(psi)[:, None] * y_hat
         tip = contact_to_tip(c, UP, V)
-        pts = _outline(c, tip, V, wdir[None])[0]
+        pts = support_points(c, tip, V, wdir[None])[0]
         poly = np.column_stack([pts @ x_hat, pts @ y_hat])
         wl_p, wr_p = widths_from_polygon(poly, (0.0, 0.0), kappa, h)
         wl, wr = widths(c, UP, FEED, V, kappa, h)

@@ -41,7 +41,7 @@ def _height_minus(x, y, kappa, scallop):
 @njit(cache=True)
 def _outline_xy(c, s, xh, yh, tip, ax, cut):
     """Section coordinates (x, y) of the support point of one cutter (tip, axis ``ax``)
-    in direction ``c · xh + s · yh`` (`stripwidth._outline`, then the two projections);
+    in direction ``c · xh + s · yh`` (`geometry.cutter.support_points`, then the two projections);
     the support point is `geometry._profile.support`'s."""
     w0 = c * xh[0] + s * yh[0]
     w1 = c * xh[1] + s * yh[1]

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sculptcam.geometry.cutter import support_points
 from sculptcam.toolpath._kernels import crossings
 from sculptcam.toolpath.surfwalk import cross, unit
 
@@ -60,27 +61,6 @@ def contact_to_tip(cutter, normals, axes):
     Rp = cutter.radius - cutter.corner_radius
     side = unit(normals - np.sum(normals * axes, axis=-1, keepdims=True) * axes)
     return r * (normals - axes) + Rp * side
-
-
-def _outline(cutter, tip, axes, wdir):
-    """Support points of the cutter solid (tip (N,3), axes (N,3)) in directions wdir (N,…,3)."""
-    r = cutter.corner_radius
-    R = cutter.radius
-    Rp = R - r
-    V = axes[:, None, :]
-    O = tip[:, None, :]
-    wv = np.sum(wdir * V, axis=-1, keepdims=True)
-    wperp = wdir - wv * V
-    nperp = np.linalg.norm(wperp, axis=-1, keepdims=True)
-    uperp = np.divide(wperp, nperp, out=np.zeros_like(wperp), where=nperp > 1e-12)
-    low_c = O + r * V
-    low_pt = low_c + Rp * uperp + r * wdir
-    low_h = np.sum(low_c * wdir, axis=-1) + Rp * nperp[..., 0] + r
-    t = np.where(wv[..., 0] < 0, r, cutter.length)[..., None]
-    cyl_c = O + t * V
-    cyl_pt = cyl_c + R * uperp
-    cyl_h = np.sum(cyl_c * wdir, axis=-1) + R * nperp[..., 0]
-    return np.where((cyl_h > low_h + 1e-12)[..., None], cyl_pt, low_pt)
 
 
 def widths(cutter, normals, feeds, axes, kappa_b, scallop, sides=(+1, -1)):
@@ -163,7 +143,7 @@ def _crossings_numpy(cutter, xh, yh, tip, axes, kappa_b, scallop, side):
             np.cos(psi_arr)[..., None] * xh[:, None, :]
             + np.sin(psi_arr)[..., None] * yh[:, None, :]
         )
-        p = _outline(cutter, tip, axes, w)
+        p = support_points(cutter, tip, axes, w)
         return np.sum(p * xh[:, None, :], axis=-1), np.sum(p * yh[:, None, :], axis=-1)
 
     grid = np.broadcast_to(psi, (n_pts, psi.size))
