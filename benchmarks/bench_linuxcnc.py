@@ -18,8 +18,9 @@ polled tool tip (part frame) to the commanded CL polyline, polled tool axis
 to the commanded axis (p50 / p99 / max). One JSON object on stdout, progress
 on stderr. LinuxCNC runs one instance per machine: runs are sequential.
 
-Tool length: ``--tool-length``, else the job's ``cutter.length`` (``--job``),
-else the program's ``gauge length N mm`` comment. See
+Tool length (the tool table's T1 length): ``--tool-length``, else the
+program's ``(tool length: T1 N mm ...)`` header line, else the job's cutter
+length plus holder stack or ``post.tool_length`` (``--job``). See
 ``benchmarks/linuxcnc/README.md`` for the environment LinuxCNC needs.
 """
 
@@ -64,18 +65,23 @@ def tool_from(args, prog_path: Path) -> tuple[float, float, str]:
         cut = job.get("cutter", {})
         if dia is None and "radius" in cut:
             dia = 2.0 * float(cut["radius"])
-        if args.tool_length is None and "length" in cut:
-            return float(cut["length"]), dia or 0.0, f"{args.job}: cutter.length"
     if args.tool_length is not None:
         return args.tool_length, dia or 0.0, "--tool-length"
     text = prog_path.read_text(errors="replace")[:4000]
-    m = re.search(r"gauge length\s+([\d.]+)\s*mm", text)
+    m = re.search(r"\(tool length: T\d+ ([\d.]+) mm", text)
     d = re.search(r"\bD([\d.]+)\b", text)
     if dia is None and d:
         dia = float(d.group(1))
     if m:
-        return float(m.group(1)), dia or 0.0, f"{prog_path.name}: 'gauge length' comment"
-    return 35.0, dia or 0.0, "default 35 mm"
+        return float(m.group(1)), dia or 0.0, f"{prog_path.name}: 'tool length' header"
+    if args.job:
+        post = job.get("post") or {}
+        if post.get("tool_length") is not None:
+            return float(post["tool_length"]), dia or 0.0, f"{args.job}: post.tool_length"
+        if "length" in cut:
+            total = float(cut["length"]) + sum(float(h["length"]) for h in cut.get("holder", []))
+            return total, dia or 0.0, f"{args.job}: cutter length + holder"
+    raise SystemExit(f"{prog_path}: no tool length: give --tool-length or --job")
 
 
 def model_limits(settings: dict) -> dict:

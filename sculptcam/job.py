@@ -111,6 +111,10 @@ class PostSettings:
         lowest point on the table), else (x, y, z) of the part origin in the
         table frame at A = C = 0, mm.
     linearize_tol : mm; None means min(tolerances.profile / 10, tolerances.inward).
+    tool_length : mm, the tool table's length of the tool (spindle gauge line to
+        tip); None means the cutter's length plus its holder stack
+        (``Cutter.total_length``). Machine limits at the gauge line hold for the
+        tip's Z plus this length.
     """
 
     dialect: str = "linuxcnc"
@@ -122,6 +126,7 @@ class PostSettings:
     coolant: str = "flood"
     part_origin: tuple[float, float, float] | None = None
     linearize_tol: float | None = None
+    tool_length: float | None = None
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,14 @@ class Job:
             return self.post.linearize_tol
         # a joint move may stray to either side: no further than the inward tolerance
         return min(self.tolerances.profile / 10.0, self.tolerances.inward)
+
+    @property
+    def tool_length(self) -> float:
+        """The tool length (spindle gauge line to tip, mm): ``post.tool_length`` or
+        the cutter and its holder stack."""
+        if self.post.tool_length is not None:
+            return self.post.tool_length
+        return self.cutter.total_length
 
 
 # ---------------------------------------------------------------------------
@@ -373,6 +386,7 @@ def _read_post(r: _Reader) -> PostSettings:
             "coolant",
             "part_origin",
             "linearize_tol",
+            "tool_length",
         )
     )
     origin = p.get("part_origin", "auto")
@@ -399,6 +413,7 @@ def _read_post(r: _Reader) -> PostSettings:
         coolant=p.choice("coolant", COOLANTS, "flood"),
         part_origin=part_origin,
         linearize_tol=p.number("linearize_tol", None, positive=True),
+        tool_length=p.number("tool_length", None, positive=True),
     )
 
 
@@ -547,6 +562,12 @@ def load_job(path) -> Job:
     paths = PathSettings(ps.choice("postures", POSTURES, "rule"))
     machine = machine_path(r.string("machine", "xyzac-trt"), path)
     post = _read_post(r)
+    if post.tool_length is not None and post.tool_length < cutter.total_length - 1e-9:
+        raise r.sub("post").error(
+            "tool_length",
+            f"must be ≥ the cutter's length plus its holder stack ({cutter.total_length:g} mm; "
+            f"the spindle starts where the holder ends), got {post.tool_length:g}",
+        )
     output_raw = r.string("output", f"out/{name}")
     if "\0" in output_raw or not output_raw.strip():
         raise r.error("output", f"expected a folder name, got {show(output_raw)}")

@@ -22,10 +22,15 @@ def test_sample_configuration_values():
     assert limits == {
         "X": (-200, 200),
         "Y": (-100, 100),
-        "Z": (-120, 120),
+        "Z": (-55, 185),  # at the gauge line: the sample's -120…120 for a 65 mm tool's tip
         "A": (-100, 50),
         "C": (-36000, 36000),
     }
+    assert (m.limits_at, m.retract_margin) == ("gauge_line", 0.5)
+    tip = m.for_tool(65.0)
+    assert (tip.axis("Z").min, tip.axis("Z").max, tip.limits_at) == (-120, 120, "tip")
+    assert tip.for_tool(30.0) is tip  # limits already at the tip stay
+    assert [a.min for a in tip.axes if a.name != "Z"] == [a.min for a in m.axes if a.name != "Z"]
     assert m.directions.tolist() == [1, 1, 1, 1, 1]
     assert m.preferred_a_sign == "negative"
     assert (m.tcp_on, m.tcp_off) == ("M428", "M429")
@@ -110,7 +115,9 @@ def test_machine_file_mirrors_the_linuxcnc_sample_ini():
     ini = configparser.ConfigParser(strict=False, interpolation=None)
     ini.read_string(SAMPLE_INI.read_text())
     m = load_machine(MACHINE)
-    for ax in m.axes:
+    # the sample's limits, for the tip of the 65 mm tool the shipped Z travel is made for
+    tip = m.for_tool(65.0)
+    for ax in tip.axes:
         section = ini[f"AXIS_{ax.name}"]
         assert float(section["MIN_LIMIT"]) == ax.min
         assert float(section["MAX_LIMIT"]) == ax.max

@@ -25,7 +25,8 @@ from sculptcam.postproc import links
 from sculptcam.postproc.links import LinkSetup
 
 ROOT = Path(__file__).resolve().parents[1]
-M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml")
+# limits for the tip of the 65 mm tool the shipped Z travel is made for (-120…120)
+M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml").for_tool(65.0)
 ORIGIN = np.array([5.0, -10.0, 20.0])
 DEPTH = 12
 

@@ -18,7 +18,15 @@ from sculptcam.postproc.process import post_process
 from sculptcam.verify.reader import read_program
 
 sys.path.insert(0, str(Path(__file__).parent))
-from rs274.helpers import CASES, INFO, beyond_limits, commanded_axes, machine  # noqa: E402
+from rs274.helpers import (  # noqa: E402
+    CASES,
+    INFO,
+    TOOL_LENGTH,
+    beyond_limits,
+    commanded_axes,
+    machine,
+    machine_file,
+)
 
 GOLDEN = Path(__file__).parent / "golden"
 M = machine()
@@ -32,8 +40,8 @@ def golden_name(name, tcp):
 
 def make(name, tcp):
     cl, box = CASES[name]()
-    options = PostOptions(tcp=tcp, part_origin=ORIGINS.get(name))
-    return post_process(M, cl, options, box, INFO), cl
+    options = PostOptions(tcp=tcp, part_origin=ORIGINS.get(name), tool_length=TOOL_LENGTH)
+    return post_process(machine_file(), cl, options, box, INFO), cl
 
 
 def compare(path: Path, text: str):

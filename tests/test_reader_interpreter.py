@@ -23,7 +23,8 @@ from sculptcam.machine.spec import load_machine
 from sculptcam.verify.reader import Rs274Error, parse_rs274, read_program, run_rs274
 
 ROOT = Path(__file__).resolve().parents[1]
-M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml")
+# limits for the tip of the 65 mm tool the shipped Z travel is made for (-120…120)
+M = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml").for_tool(65.0)
 ORIGIN = np.array([1.0, -2.0, 3.0])
 
 needs_rs274 = pytest.mark.skipif(

@@ -15,7 +15,8 @@ from sculptcam.verify.reader import read_program
 
 ROOT = Path(__file__).parent.parent
 GOLDEN = Path(__file__).parent / "golden"
-MACHINE = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml")
+# limits for the tip of the 65 mm tool the shipped Z travel is made for (-120…120)
+MACHINE = load_machine(ROOT / "configs" / "machines" / "xyzac-trt.yaml").for_tool(65.0)
 
 
 def moves_of(name):

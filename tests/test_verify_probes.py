@@ -164,20 +164,26 @@ def test_a_huge_coordinate_costs_no_memory(job):
 
 
 def test_the_z_limit_applies_to_the_gauge_line(job):
-    """A block 100 mm up is inside Z ≤ 120 for the tip, outside for the gauge line of a
-    35 mm tool (135 mm)."""
-    text = HEAD + raster(1.0) + "G0 Z100\n" + TAIL
+    """A block at Z 150 is inside the machine's Z ≤ 185 for the tip, outside for the gauge
+    line of the job's 50 mm tool (a 30 mm cutter in a 20 mm holder): 200 mm."""
+    text = HEAD + raster(1.0) + "G0 Z150\n" + TAIL
     line = HEAD_LINES + raster(1.0).count("\n") + 1
     machine = load_machine(job.machine)
+    assert machine.limits_at == "gauge_line" and machine.axis("Z").max == 185.0
+    assert job.tool_length == 50.0
     moves = read_program(text, machine)
     assert check.block_limit_violations(machine, moves) == []
-    found = check.block_limit_violations(machine, moves, tool_length=35.0)
+    found = check.block_limit_violations(machine, moves, tool_length=50.0)
     assert [e["line"] for e in found] == [line]
-    assert found[0]["what"].startswith("Z = 135.000 mm (spindle gauge line")
-    settings = verify_settings(job, max_blades=5_000, tool_length=35.0)
+    assert found[0]["what"].startswith("Z = 200.000 mm (spindle gauge line")
+    settings = verify_settings(job, max_blades=5_000)  # the job's tool length
+    assert settings.tool_length == 50.0
     v = verify_program(job, text, settings=settings)
     assert not v.safe and v.report["simulated"] is False
-    assert v.problems[0].startswith(f"1 axis-limit violation(s): first at line {line}: Z = 135")
+    assert v.problems[0].startswith(f"1 axis-limit violation(s): first at line {line}: Z = 200")
+    # the same block on a machine whose limits hold for the tip: inside
+    tip_settings = verify_settings(job, max_blades=5_000, tool_length=0.0)
+    assert verify_program(job, text, settings=tip_settings).report["axis_limit_violations"] == 0
 
 
 def test_a_tcp_move_is_checked_inside_with_bounded_samples():

@@ -15,9 +15,14 @@ axes:
   # deg/s^2) from its MAX_ACCELERATION, the same 300 in AXIS_X..AXIS_C and JOINT_0..JOINT_4.
   X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
   Y: {min: -100, max: 100, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
-  Z: {min: -120, max: 120, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
+  # Z travel at the spindle gauge line (limits_at below). The sample INI's -120…120
+  # is moved up by 65 mm, the chair seat's tool (35 mm cutter in a 30 mm holder), so
+  # that tool's tip keeps the sample's -120…120.
+  Z: {min: -55, max: 185, direction: 1, feed_velocity: 1200, rapid_velocity: 1200, acceleration: 300}
   A: {min: -100, max: 50, direction: 1, feed_velocity: 1800, rapid_velocity: 1800, acceleration: 300}
   C: {min: -36000, max: 36000, direction: 1, feed_velocity: 1800, rapid_velocity: 1800, acceleration: 300}
+limits_at: gauge_line        # X Y Z limits hold for the spindle's gauge line, as LinuxCNC applies them
+retract_margin: 0.5          # mm: planned retracts and links stay this far below the Z limit
 preferred_a_sign: negative   # N (A <= 0) reaches 100 deg of tilt, P only 50
 singularity_cone: 0.005      # deg, also the most allowed: inside it C is held (axis error <= 2 x cone = 0.01 deg)
 controller:

@@ -2,7 +2,7 @@
 
 Conventions (`docs/conventions.md`, "The cutter"): R is the outer radius, r_f
 the corner radius (0 ≤ r_f ≤ R; r_f = R ball-end, r_f = 0 flat-end), L the
-gauge length from the tool tip (centre of the bottom face, the CL point) to
+length from the tool tip (centre of the bottom face, the CL point) to
 the holder. Holder cylinders stack upward from height L along the tool axis.
 
 The profile functions here (signed distances, outside distance, widths and
@@ -62,7 +62,7 @@ class Cutter:
     corner_radius : float, mm
         Corner (fillet) radius r_f, 0 ≤ r_f ≤ R.
     length : float, mm
-        Gauge length L from the tip to the bottom of the holder.
+        Length L from the tip to the bottom of the holder.
     holder : tuple of HolderSegment
         Cylinders stacked upward from height L, bottom first.
     """

@@ -249,7 +249,8 @@ def limit_violation(machine: Machine, joint: np.ndarray) -> str:
             shown = math.degrees(v) if k >= 3 else v
             unit = "°" if k >= 3 else " mm"
             text = f"{shown:.3f}" if abs(shown) < 1e9 else f"{shown:.6g}"
-            return f"{name} = {text}{unit} beyond the {name} limit {ax.min:g}…{ax.max:g}"
+            limits = machine.z_words() if k == 2 else f"{ax.min:g}…{ax.max:g}"
+            return f"{name} = {text}{unit} beyond the {name} limit {limits}"
     return ""
 
 

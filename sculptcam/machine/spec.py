@@ -13,6 +13,8 @@ Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
       X: {min: -200, max: 200, direction: 1, feed_velocity: 1200, rapid_velocity: 1200,
           acceleration: 300}          # acceleration optional: mm/s² (XYZ), deg/s² (A, C)
       ...
+    limits_at: gauge_line           # where the X Y Z limits apply: gauge_line | tip
+    retract_margin: 0.5             # mm, planned retracts stay this far inside the Z limit
     preferred_a_sign: negative      # negative | positive (solution at pass start)
     singularity_cone: 0.005         # deg around A = 0 where C is held; default and max 0.005
     controller:                     # optional
@@ -23,12 +25,22 @@ Schema (units: mm, degrees, mm/min, deg/min; unknown keys are an error)::
 
 ``direction`` (+1 or -1) maps the formulas' coordinate onto the program word:
 program value = direction × kinematic value. Limits are program values.
+
+``limits_at`` says which point of the tool the X Y Z limits hold for.
+``gauge_line`` (the default, as LinuxCNC applies them): the spindle's gauge
+line, where the tool table's length is measured from; a program that applies
+the tool length (``G43``) moves that point to the program position plus the
+tool length in Z. ``tip``: the tool tip itself. Every check of a tool's poses
+goes through `Machine.for_tool`, which turns the file's limits into the tip's
+for a tool length. ``retract_margin`` keeps the heights the post plans for
+retracts and links that far below the top of the Z travel, so that rounding
+and the controller's own arithmetic never put them on the limit.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +50,9 @@ from sculptcam.errors import InputError
 from sculptcam.yamlsafe import kind, load_yaml, show
 
 AXES = ("X", "Y", "Z", "A", "C")
+LIMIT_POINTS = ("gauge_line", "tip")
+#: mm, default margin of planned retract heights below the top of the Z travel
+RETRACT_MARGIN = 0.5
 #: degrees: most a programmed tool axis may differ from the CL axis
 AXIS_TOL_DEG = 0.01
 #: degrees: widest singularity cone. Inside it any axis is within the cone of the
@@ -74,6 +89,10 @@ class Machine:
     axes : tuple of 5 AxisSpec, order X Y Z A C
     preferred_a_sign : 'negative' | 'positive'
     singularity_cone : float, degrees
+    limits_at : 'gauge_line' | 'tip', the tool point the X Y Z limits hold for
+    retract_margin : float, mm, planned retracts stay this far below the Z limit
+    tool_length : float, mm, the tool length `for_tool` turned gauge-line limits
+        into the tip's with (0 for a machine as read from its file)
     tcp_on, tcp_off : str, M-codes
     linear_decimals, angular_decimals : int
     path : Path or None, the file it came from
@@ -93,6 +112,45 @@ class Machine:
     angular_decimals: int = 4
     description: str = ""
     path: Path | None = None
+    limits_at: str = "gauge_line"
+    retract_margin: float = RETRACT_MARGIN
+    tool_length: float = 0.0
+
+    def for_tool(self, tool_length: float) -> Machine:
+        """This machine with its limits holding for the tip of a tool ``tool_length`` long.
+
+        Limits at the gauge line (``limits_at: gauge_line``) hold for the program's
+        Z plus the tool length (``G43``), so the tip's Z limits are the file's less
+        the tool length; limits at the tip stay. The result has ``limits_at:
+        tip`` and remembers ``tool_length`` for messages.
+        """
+        if self.limits_at == "tip":
+            return self
+        length = float(tool_length)
+        z = self.axes[2]
+        shifted = replace(z, min=z.min - length, max=z.max - length)
+        return replace(
+            self,
+            axes=(*self.axes[:2], shifted, *self.axes[3:]),
+            limits_at="tip",
+            tool_length=length,
+        )
+
+    def limit_offset(self, tool_length: float) -> float:
+        """mm added to the tip's program Z where the limits hold (0 for ``limits_at: tip``)."""
+        return float(tool_length) if self.limits_at == "gauge_line" else 0.0
+
+    def z_words(self) -> str:
+        """The Z limits in words, with where they hold (for messages)."""
+        z = self.axes[2]
+        text = f"{z.min:g}…{z.max:g}"
+        if self.tool_length:
+            text += (
+                f" (the tip's, for the limits {z.min + self.tool_length:g}…"
+                f"{z.max + self.tool_length:g} at the gauge line and tool length "
+                f"{self.tool_length:g} mm)"
+            )
+        return text
 
     def axis(self, name: str) -> AxisSpec:
         """The axis called ``name`` (X, Y, Z, A or C)."""
@@ -213,6 +271,8 @@ def load_machine(path) -> Machine:
             "preferred_a_sign",
             "singularity_cone",
             "controller",
+            "limits_at",
+            "retract_margin",
         ),
         path,
         "",
@@ -293,6 +353,21 @@ def load_machine(path) -> Machine:
             "singularity_cone",
         )
 
+    limits_at = data.get("limits_at", "gauge_line")
+    if limits_at not in LIMIT_POINTS:
+        raise InputError(
+            f"expected one of {', '.join(LIMIT_POINTS)}, got {show(limits_at)}", path, "limits_at"
+        )
+    margin = _number(data, "retract_margin", "", path, default=RETRACT_MARGIN)
+    z_travel = axes[2].max - axes[2].min
+    if not 0.0 <= margin < z_travel / 2.0:
+        raise InputError(
+            f"expected a number of mm from 0 to below half the Z travel ({z_travel / 2.0:g}), "
+            f"got {margin:g}",
+            path,
+            "retract_margin",
+        )
+
     ctrl = _mapping(data.get("controller", {}) or {}, path, "controller")
     _reject_unknown(
         ctrl, ("tcp_on", "tcp_off", "linear_decimals", "angular_decimals"), path, "controller."
@@ -329,4 +404,6 @@ def load_machine(path) -> Machine:
         angular_decimals=decimals["angular_decimals"],
         description=description,
         path=path.resolve(),
+        limits_at=limits_at,
+        retract_margin=margin,
     )

@@ -64,7 +64,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     spacing = obstacle_spacing(cutter.radius, cutter.length, job.amap.lambda_step)
     surface = job_surface(job) if surface is None else surface
     nu, nv = job.sampling.u, job.sampling.v
-    machine = load_machine(job.machine)
+    machine = load_machine(job.machine).for_tool(job.tool_length)  # limits for the tip
     part_box, clearance_box = job_boxes(job)  # surface and obstacles read once
     origin = part_origin(job, machine, part_box)
     return {

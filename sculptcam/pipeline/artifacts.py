@@ -49,11 +49,11 @@ def stage_keys(job: Job) -> dict[str, str]:
         surface.domain,
         asdict(job.sampling),
     )
-    # amap/4: the spindle above the holder (sculptcam.tool) and ML's axis travel,
-    # which depends on the part setup (post.part_origin) and leaves room to
-    # retract (post.clearance)
+    # the A-map's spindle above the holder and ML's axis travel, which depends on the
+    # part setup (post.part_origin), the tool length (the machine's limits hold at the
+    # gauge line) and leaves room to retract (post.clearance)
     amap = digest(
-        "amap/5",  # 5: its gouge tolerance (tolerances.inward / 2) in the key
+        "amap/6",
         samples,
         job.cutter.as_dict(),
         asdict(job.amap),
@@ -62,6 +62,7 @@ def stage_keys(job: Job) -> dict[str, str]:
         job.post.part_origin,
         job.post.clearance,
         job.tolerances.inward,
+        job.tool_length,
     )
     # paths/6: pass ends that other passes cut already are trimmed (toolpath.trim)
     # the written postures' rule (paths.postures) only when it is not the default, so

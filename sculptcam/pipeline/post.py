@@ -20,6 +20,7 @@ def post_options(job) -> PostOptions:
         part_origin=p.part_origin,
         profile_tol=job.tolerances.profile,
         job_file=str(job.path),
+        tool_length=job.tool_length,
     )
 
 

@@ -16,8 +16,11 @@ from sculptcam.verify.judge import verify_program as judge
 
 
 def verify_settings(job, **overrides) -> VerifySettings:
-    """The job's verification settings, for h = ``tolerances.scallop``."""
-    return VerifySettings.for_scallop(job.tolerances.scallop, **overrides)
+    """The job's verification settings, for h = ``tolerances.scallop`` and the
+    job's tool length (``Job.tool_length``)."""
+    return VerifySettings.for_scallop(
+        job.tolerances.scallop, **{"tool_length": job.tool_length, **overrides}
+    )
 
 
 def job_part(job, machine, *, surface=None, tool=None, boxes=None) -> Part:

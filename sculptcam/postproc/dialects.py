@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sculptcam.errors import UnsafeError
-from sculptcam.machine.spec import Machine
+from sculptcam.machine.kinematics import LIMIT_EPS, joints_from_angles
+from sculptcam.machine.spec import AXES, Machine
 from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch
 from sculptcam.postproc.options import blend_tolerance
 
@@ -70,7 +71,7 @@ def _cutter_words(info: ProgramInfo) -> str:
     kind = "ball-end" if rf >= r else ("flat-end" if rf == 0 else "fillet-end")
     return (
         f"cutter: {kind} D{fmt(2 * r, 4)} corner R{fmt(rf, 4)} "
-        f"gauge length {fmt(info.cutter_length, 4)} mm"
+        f"length {fmt(info.cutter_length, 4)} mm below the holder"
     )
 
 
@@ -108,6 +109,14 @@ class _Writer:
         self.offset = motion.part_origin if self.tcp_program else np.zeros(3)
         self.last = [None] * 5  # last emitted values (rounded), current mode's coordinates
         self.last_text = [None] * 5
+        self.tcp = False  # the kinematics mode in force
+        # the words' limits, both modes: XYZ words plus the G54 offset (the joints under
+        # M429, the world position under M428) inside the X Y Z limits; A, C in degrees
+        lo, hi = machine.lower.copy(), machine.upper.copy()
+        lo[:3] -= self.offset
+        hi[:3] -= self.offset
+        lo[3:], hi[3:] = np.degrees(lo[3:]), np.degrees(hi[3:])
+        self.lo, self.hi = lo, hi
         self.lines: list[str] = []
         self.g93 = False
         self.feed_set = False
@@ -138,14 +147,67 @@ class _Writer:
             if k < 3:
                 if self.last[k] is not None and abs(v - self.last[k]) < self.res and not force:
                     continue  # snap: no sub-resolution XYZ change
-                text = fmt(v, self.lin)
+                text = self._inside(k, v, self.lin)
             else:
-                text = fmt(v, self.ang)
+                text = self._inside(k, v, self.ang)
             if text == self.last_text[k] and not force:
                 continue
             texts[k] = text
             out_vals[k] = float(text)
         return texts, out_vals
+
+    def _inside(self, k: int, v: float, decimals: int) -> str:
+        """Word k's text for value ``v``, rounded into the limits.
+
+        A value inside its limit (or beyond it by the limit checks' slack) whose
+        rounding would cross the limit is written one step inside it instead;
+        one beyond that is written as it is (`_check` then refuses the block).
+        """
+        text = fmt(v, decimals)
+        scale = 10.0**decimals
+        if float(text) > self.hi[k] and v <= self.hi[k] + LIMIT_EPS:
+            text = fmt(math.floor(self.hi[k] * scale + 1e-6) / scale, decimals)
+        elif float(text) < self.lo[k] and v >= self.lo[k] - LIMIT_EPS:
+            text = fmt(math.ceil(self.lo[k] * scale - 1e-6) / scale, decimals)
+        return text
+
+    def _check(self, code: str, parts, vals) -> None:
+        """Refuse a block whose rounded words leave the limits (UnsafeError naming its line).
+
+        The words as written: under M429 the joints (plus the G54 offset); under
+        M428 the world position (the tip plus the G54 offset) and the joints the
+        controller computes from the rounded tip and angles.
+        """
+        known = [k for k in range(5) if vals[k] is not None]
+        where = f"program line {len(self.lines) + 1} ({' '.join([code, *parts])})"
+        for k in known:
+            if not self.lo[k] - LIMIT_EPS <= vals[k] <= self.hi[k] + LIMIT_EPS:
+                limits = self._limit_words(k)
+                frame = "world " if self.tcp and k < 3 else ""
+                raise UnsafeError(
+                    f"{where}: {frame}{AXES[k]} {vals[k] + (self.offset[k] if k < 3 else 0.0):g} "
+                    f"beyond the {AXES[k]} limit {limits}"
+                )
+        if self.tcp and len(known) == 5:
+            q = joints_from_angles(
+                self.m,
+                np.asarray(vals[:3], dtype=float),
+                math.radians(vals[3]),
+                math.radians(vals[4]),
+                self.motion.part_origin,
+            )
+            lo, hi = self.m.lower, self.m.upper
+            for k in range(3):
+                if not lo[k] - LIMIT_EPS <= q[k] <= hi[k] + LIMIT_EPS:
+                    limits = self._limit_words(k)
+                    raise UnsafeError(
+                        f"{where}: joint {AXES[k]} {q[k]:.7g} (from the rounded TCP words) "
+                        f"beyond the {AXES[k]} limit {limits}"
+                    )
+
+    def _limit_words(self, k: int) -> str:
+        ax = self.m.axes[k]
+        return self.m.z_words() if k == 2 else f"{ax.min:g}…{ax.max:g}"
 
     def _changed(self, texts, force: bool) -> list[int]:
         return [
@@ -180,6 +242,7 @@ class _Writer:
             elif not self.feed_set:
                 parts.append(f"F{fmt_feed(self.motion.options.feed)}")
                 self.feed_set = True
+        self._check(code, parts, vals)
         self.lines.append(" ".join([code, *parts]))
         self.last, self.last_text = list(vals), list(texts)
         return True
@@ -216,14 +279,17 @@ class _Writer:
         return True
 
 
-def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
+def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) -> str:
     """The whole program as text (``%``-wrapped, M2-terminated, Unix newlines).
 
     Parameters
     ----------
-    machine : Machine
+    machine : Machine, with its limits for the tip (`Machine.for_tool` of the
+        options' tool length), as the motion was planned with
     motion : Motion, from `plan.plan_motion`
     info : ProgramInfo, header words
+    gauge : Machine or None, the machine as its file states it, for the
+        header's words on where the Z limits hold (None: ``machine``)
 
     Returns
     -------
@@ -247,16 +313,27 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
     L.append(_comment(f"{_cutter_words(info)}, tool T{o.tool}"))
     L.append(
         _comment(
+            f"tool length: T{o.tool} {fmt(o.tool_length, 4)} mm from the spindle gauge line to "
+            f"the tip, for the tool table; G43 H{o.tool} applies it"
+        )
+    )
+    L.append(
+        _comment(
             f"tolerances: profile {fmt(info.profile_tol, 4)} mm, scallop "
             f"{fmt(info.scallop_tol, 4)} mm, linearisation {fmt(tol, 4)} mm, "
             f"blending G64 P{fmt(blend, machine.linear_decimals)} mm"
         )
     )
-    a_ax, c_ax = machine.axis("A"), machine.axis("C")
+    a_ax, c_ax, z_ax = machine.axis("A"), machine.axis("C"), machine.axis("Z")
+    gauge = gauge if gauge is not None else machine
+    z_file = gauge.axis("Z")
+    where = "spindle gauge line" if gauge.limits_at == "gauge_line" else "tool tip"
     L.append(
         _comment(
             f"machine: {machine.name}, kinematics {machine.kinematics}, A {fmt(a_ax.min, 3)} to "
-            f"{fmt(a_ax.max, 3)} deg, C {fmt(c_ax.min, 3)} to {fmt(c_ax.max, 3)} deg"
+            f"{fmt(a_ax.max, 3)} deg, C {fmt(c_ax.min, 3)} to {fmt(c_ax.max, 3)} deg, "
+            f"Z {fmt(z_file.min, 4)} to {fmt(z_file.max, 4)} mm at the {where}, "
+            f"tip Z {fmt(z_ax.min, 4)} to {fmt(z_ax.max, 4)} mm with this tool"
         )
     )
     if o.tcp:
@@ -301,6 +378,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo) -> str:
             L.append(_comment(step.text))
         elif isinstance(step, Switch):
             tcp = step.tcp
+            w.tcp = tcp
             L.append(machine.tcp_on if tcp else machine.tcp_off)
             w.last = [None] * 5
             w.last_text = [None] * 5

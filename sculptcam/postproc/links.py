@@ -64,9 +64,15 @@ class LinkError(UnsafeError):
 
 
 def _top(machine) -> float:
-    """Formula Z (mm) of the highest tip position the Z axis reaches."""
+    """Formula Z (mm) of the highest tip position a link is planned at.
+
+    The top of the Z travel less the machine's ``retract_margin``: a link planned
+    exactly on the limit could leave it by a rounding step (or, under TCP, by the
+    controller's own arithmetic from the rounded words).
+    """
     z_axis = machine.axis("Z")
-    return z_axis.max if machine.directions[2] > 0 else -z_axis.min
+    margin = machine.retract_margin
+    return z_axis.max - margin if machine.directions[2] > 0 else -(z_axis.min + margin)
 
 
 def _least_clearance(clearance: float) -> float:
@@ -91,12 +97,13 @@ def _fit_height(machine, sweep, clearance):
 
 def _height_error(machine, where, sweep, what, clearance) -> LinkError:
     """The error for a link whose swept ``what`` (mm) leaves no height below the Z limit."""
-    z_axis = machine.axis("Z")
     least = _least_clearance(clearance)
+    margin = machine.retract_margin
+    margin = f" less the retract margin {margin:g} mm" if margin else ""
     return LinkError(
         f"{where}: reorienting needs the tip at Z ≥ {sweep + least:.1f} "
         f"({what} swept to {sweep:.1f} plus {least:g} mm), "
-        f"beyond the Z limit {z_axis.min:g}…{z_axis.max:g}"
+        f"beyond the Z limit {machine.z_words()}{margin}"
     )
 
 

@@ -33,6 +33,9 @@ class PostOptions:
     profile_tol : float, mm, the job's profile tolerance τ: linearisation plus the
         controller's blending (G64 P, `blend_tolerance`) stay within it
     job_file : str or None, the job file, named by errors in these settings
+    tool_length : float, mm, the tool table's length of the tool (gauge line to
+        tip): the post plans with the machine's limits for the tip of that tool
+        (`Machine.for_tool`) and states it in the program's header
     """
 
     tcp: bool = False
@@ -45,6 +48,7 @@ class PostOptions:
     part_origin: tuple[float, float, float] | None = None
     profile_tol: float = 0.1
     job_file: str | None = None
+    tool_length: float = 0.0
 
 
 def check_tolerances(machine: Machine, options: PostOptions) -> None:

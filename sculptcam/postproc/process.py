@@ -47,7 +47,8 @@ def post_process(
 
     Parameters
     ----------
-    machine : Machine
+    machine : Machine, as read from its file (limits where ``limits_at`` says;
+        the post plans with `Machine.for_tool` of ``options.tool_length``)
     cl : ClPath, tool tips and axes in the part frame
     options : PostOptions (`pipeline.post.post_options`)
     part_bbox : (2, 3) float, mm, part frame: min and max corner of the part
@@ -71,8 +72,10 @@ def post_process(
     UnsafeError
         When a pass or a link cannot stay inside the machine's limits (named).
     """
+    gauge = machine
+    machine = machine.for_tool(options.tool_length)  # every check below is for the tip
     motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox, clearance_points)
-    program = linuxcnc(machine, motion, info)
+    program = linuxcnc(machine, motion, info, gauge)
     apt = apt_text(machine, motion, info)
     summary = dict(motion.summary)
     summary["lines"] = program.count("\n")

@@ -54,7 +54,8 @@ Choices (documented here and in the report's ``settings``):
 * **Limits first.** Before anything is sub-stepped, every block is checked
   against the axis limits (`check.block_limit_violations`: block ends, and TCP
   moves at bounded samples), with Z at the spindle's gauge line
-  (``tool_length``). A program that leaves them is judged at once: the report
+  (the tip's Z plus ``tool_length``) where the machine file's limits hold for
+  it (``limits_at: gauge_line``, `Machine.limit_offset`). A program that leaves them is judged at once: the report
   names the first violating line, and the cut simulation and the collision
   check are skipped (``simulated: false``), so no absurd coordinate can make the
   sub-steps allocate without bound.
@@ -116,8 +117,9 @@ class VerifySettings:
 
     ``spacing`` overrides the coarse blade spacing (None: `grid_spacing`, capped
     at ``max_blades``); ``substep_eps`` the sub-step error (None: h / 10);
-    ``tool_length`` the tool's gauge length (mm), for the Z limits of the
-    spindle's gauge line (0: the limits apply to the tip).
+    ``tool_length`` the tool length (mm, gauge line to tip: the tool table's),
+    for the Z limits of the spindle's gauge line on a machine whose limits hold
+    there (0: the limits apply to the tip).
     """
 
     scallop: float
@@ -566,7 +568,9 @@ def verify_program(
 
     # the axis limits before anything is sub-stepped (bounded memory)
     t0 = time.perf_counter()
-    violations = check.block_limit_violations(machine, moves, settings.tool_length)
+    violations = check.block_limit_violations(
+        machine, moves, machine.limit_offset(settings.tool_length)
+    )
     times["limits_s"] = time.perf_counter() - t0
     if violations:
         return _limits_failed(part, machine, settings, moves, violations, times, parser, on_heights)
@@ -637,7 +641,7 @@ def verify_program(
             machine,
             moves,
             poses,
-            settings.tool_length,
+            machine.limit_offset(settings.tool_length),
             blend_tolerance=check.program_blend_tolerance(text),
         )
         times["machine_s"] = time.perf_counter() - t0
@@ -788,7 +792,9 @@ def _limits_failed(part, machine, settings, moves, violations, times, parser, on
         on_heights(blades, remaining, grid, moves)
     t0 = time.perf_counter()
     poses = check.interpolate(machine, moves, np.ones(moves.kind.size, dtype=np.int64))
-    mc = check.machine_check(machine, moves, poses, settings.tool_length, violations=violations)
+    mc = check.machine_check(
+        machine, moves, poses, machine.limit_offset(settings.tool_length), violations=violations
+    )
     times["machine_s"] = time.perf_counter() - t0
     first = violations[0]
     report = {

@@ -19,10 +19,19 @@ INI = HERE / "xyzac-trt.ini"
 ROOT = HERE.parent.parent
 MACHINE_FILE = ROOT / "configs" / "machines" / "xyzac-trt.yaml"
 INFO = ProgramInfo("golden", 3.0, 1.0, 30.0, 0.1, 0.1)
+#: mm, the tool length the shipped machine's Z travel is made for (the chair seat's
+#: 35 mm cutter in a 30 mm holder): its tip keeps the sample INI's Z -120…120
+TOOL_LENGTH = 65.0
+
+
+def machine_file():
+    """The shipped machine as its file states it (Z limits at the gauge line)."""
+    return load_machine(MACHINE_FILE)
 
 
 def machine():
-    return load_machine(MACHINE_FILE)
+    """The shipped machine with its limits for the tip of a TOOL_LENGTH tool."""
+    return machine_file().for_tool(TOOL_LENGTH)
 
 
 def tilted(theta_deg, azimuth_deg):
