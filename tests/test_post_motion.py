@@ -10,14 +10,13 @@ import pytest
 
 from sculptcam.errors import InputError, UnsafeError
 from sculptcam.machine.kinematics import (
-    axis_from_angles,
     joints_from_angles,
     limit_violation,
 )
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
-from sculptcam.postproc.tcp import TCP_EPS, tcp_samples
+from sculptcam.postproc.tcp import TCP_EPS, check_tcp, tcp_samples
 
 sys.path.insert(0, str(Path(__file__).parent))
 from rs274.helpers import INFO, machine, tilted  # noqa: E402
@@ -25,21 +24,21 @@ from rs274.helpers import INFO, machine, tilted  # noqa: E402
 M = machine()
 
 
-def _tcp_block(rho):
-    a, c0, c1 = math.radians(-10.0), math.radians(30.0), math.radians(120.0)
-    axes = axis_from_angles(M, np.array([a, a]), np.array([c0, c1]))
-    tips = np.array([[rho, 0.0, 5.0], [rho, 0.0, 5.0]])
-    return ClPath.from_passes([(tips, axes)]), np.array([[rho - 1, -1, 0.0], [rho + 1, 1, 5.0]])
+def _tcp_block(rho, c_deg=(30.0, 120.0)):
+    """Tips (k, 3) and joints (k, 5) of TCP blocks at A −10° turning C, the tip ρ out."""
+    c = np.radians(c_deg)
+    tips = np.tile([rho, 0.0, 5.0], (len(c), 1))
+    return tips, joints_from_angles(M, tips, np.full(len(c), math.radians(-10.0)), c)
 
 
 def test_tcp_block_whose_joint_arc_leaves_a_limit_between_samples_is_refused():
     # A −10°, C 30° → 120° with the tip 102.6 mm out: joint Y peaks at 100.477 mid-block
     # (the ends are inside); three interior samples missed it
-    cl, box = _tcp_block(102.6)
+    tips, q = _tcp_block(102.6)
     with pytest.raises(UnsafeError, match=r"^pass 0, point 1: Y = 100\.477 mm beyond the Y limit"):
-        post_process(M, cl, PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0)), box, INFO)
-    cl, box = _tcp_block(102.0)  # peaks at 99.886: fine
-    post_process(M, cl, PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0)), box, INFO)
+        check_tcp(M, tips, q, np.zeros(3), 0, np.arange(2.0))
+    tips, q = _tcp_block(102.0)  # peaks at 99.886: fine
+    check_tcp(M, tips, q, np.zeros(3), 0, np.arange(2.0))
 
 
 def test_tcp_samples_bound_the_excess_between_them():
@@ -162,13 +161,8 @@ def test_tcp_check_in_chunks_finds_the_same_block(monkeypatch):
     # the reviewer's block after a few harmless ones, checked a few poses at a time
     from sculptcam.postproc import tcp
 
-    a, c = math.radians(-10.0), np.radians([-60.0, -30.0, 0.0, 30.0, 120.0])
-    axes = axis_from_angles(M, np.full(5, a), c)
-    tips = np.tile([102.6, 0.0, 5.0], (5, 1))
-    cl = ClPath.from_passes([(tips, axes)])
-    box = np.array([[101.6, -1, 0.0], [103.6, 1, 5.0]])
-    options = PostOptions(tcp=True, part_origin=(0.0, 0.0, 0.0))
+    tips, q = _tcp_block(102.6, (-60.0, -30.0, 0.0, 30.0, 120.0))
     for chunk in (10, 200_000):
         monkeypatch.setattr(tcp, "TCP_CHUNK", chunk)
         with pytest.raises(UnsafeError, match=r"^pass 0, point 4: Y = 100\.477 mm beyond"):
-            post_process(M, cl, options, box, INFO)
+            check_tcp(M, tips, q, np.zeros(3), 0, np.arange(5.0))

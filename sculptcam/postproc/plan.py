@@ -2,10 +2,11 @@
 
 `plan_motion` turns passes of CL points into a `motion.Motion`: every pass on
 an inverse-kinematics branch (`machine.kinematics.plan_pass`), linearised for
-joint output (`linearize.py`) or checked between points for TCP output
-(`tcp.py`), linked to the next (`links.py`), every target checked against the
-machine's limits. The dialect (`dialects.py`) only formats it. The method and
-its choices are `docs/machines.md`'s.
+joint output (`linearize.py`) or subdivided and checked between points for TCP
+output (`tcp.py`), linked to the next (`links.py`; in joint coordinates in
+either mode), every target checked against the machine's limits. The dialect
+(`dialects.py`) only formats it. The method and its choices are
+`docs/machines.md`'s.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from sculptcam.postproc.links import LinkError, LinkSetup, link_height, plan_lin
 from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch, block_time
 from sculptcam.postproc.options import PostOptions, blend_tolerance, check_tolerances
 from sculptcam.postproc.sweeps import box_corners, formula_z
-from sculptcam.postproc.tcp import check_tcp
+from sculptcam.postproc.tcp import check_tcp, subdivide_tcp, world_violation
 
 #: passes after an unreachable one tried before it (`plan_motion`)
 REORDER_TRIES = 8
@@ -64,6 +65,19 @@ class _Builder:
             self.steps.append(Switch(tcp))
             self.tcp = tcp
 
+    def switch_back(self) -> None:
+        """Back to the program's kinematics mode before an approach, where the controller can.
+
+        A TCP program's links move in joint coordinates; it switches back to TCP
+        before the approach feed when the pose there has its world position (the
+        tip in the table frame) inside the limits, else at the approach's end.
+        """
+        if self.o.tcp and self.q is not None:
+            tip, _ = forward(self.m, self.q, self.origin)
+            if world_violation(self.m, tip, self.origin) is not None:
+                return
+        self.switch(self.o.tcp)
+
     def move(self, kind: str, q, feed_length: float = 0.0) -> None:
         """Append a move to ``q`` (5,) program joints (NaN: axis not commanded).
 
@@ -73,7 +87,8 @@ class _Builder:
         Raises
         ------
         UnsafeError
-            When a commanded axis is beyond its limit (``link move: ...``).
+            When a commanded axis is beyond its limit, or under TCP the world
+            position (``link move: ...``).
         """
         q = np.asarray(q, dtype=float)
         known = np.isfinite(q)
@@ -82,6 +97,10 @@ class _Builder:
         if not within_limits(self.m, judged):
             raise UnsafeError(f"link move: {limit_violation(self.m, judged)}")
         tip, axis = forward(self.m, q, self.origin)
+        if self.tcp:
+            outside = world_violation(self.m, tip, self.origin)
+            if outside is not None:
+                raise UnsafeError(f"link move: {outside[1]}")
         if self.q is None:
             t = 0.0
         else:
@@ -131,25 +150,29 @@ class _Builder:
                 # the low link: along the axis, one joint move, along the new axis
                 lift = float(formula_z(m, route[1]) - formula_z(m, q_start))
                 self.steps.append(Note(f"{where}: low link, {lift:.4g} mm along the tool axis"))
+                self.switch(False)  # under TCP the world position could leave the limits
                 self.move("rapid", route[0])
-                self.switch(False)
                 self.move("rapid", route[1])
-                self.switch(self.o.tcp)
+                self.switch_back()
                 self.move("feed", q_start, feed_length=lift)
+                self.switch(self.o.tcp)
                 return
-            self.move("rapid", with_z(m, q_end, zl))  # retract along the tool axis
+            # retract along the tool axis, in joint coordinates also in a TCP program (the
+            # same straight move; under TCP the controller checks its world position too)
             self.switch(False)
+            self.move("rapid", with_z(m, q_end, zl))
             if len(route) > 2 or not np.allclose(route[0][:2], q_end[:2]):
                 self.steps.append(Note(f"{where}: reorient clear of the scene"))
             for q in route[:-1]:  # reorient (the last waypoint: over the start, below)
                 self.move("rapid", q)
         self.move("rapid", with_z(m, q_start, zl))  # over the start at the clearance height
-        self.switch(self.o.tcp)
         z0 = formula_z(m, q_start)
         if zl > z0 + clear + 1e-9:
             self.move("rapid", with_z(m, q_start, z0 + clear))
+        self.switch_back()
         length = min(zl - z0, clear)
         self.move("feed", q_start, feed_length=length)
+        self.switch(self.o.tcp)
 
     def retract_home(self) -> None:
         """Retract along the axis, spindle and coolant off, rotaries back to A0 C0 (C unwound).
@@ -160,8 +183,8 @@ class _Builder:
         m = self.m
         home = np.r_[self.q[:3], 0.0, 0.0]
         zl, route = plan_link(self.links, self.q, home, "end", final_traverse=False)
-        self.move("rapid", with_z(m, self.q, zl))
         self.switch(False)
+        self.move("rapid", with_z(m, self.q, zl))
         self.steps.append(Stop())
         if len(route) > 1:
             self.steps.append(Note("end: rotaries home clear of the scene"))
@@ -240,17 +263,19 @@ def plan_motion(
             st, sp = seg.start, seg.stop
             p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
             if options.tcp:
-                src = np.arange(st, sp + 1, dtype=float)
-                check_tcp(machine, p, q, origin, k, src)
+                # the controller's A/C interpolation kept to the CL path's axis
+                p, v, q, src = subdivide_tcp(machine, p, v, q, origin, pass_index=k, first_index=st)
             else:
                 p, v, q, src = linearize(
                     machine, p, v, q, options.linearize_tol, origin, pass_index=k, first_index=st
                 )
-                src = src + st
+            src = src + st
             # back to the pass's own CL point numbering (bridging points are fractional)
             src = np.interp(src, np.arange(len(source), dtype=float), source)
             _check_axes(machine, q, v, k, src)
-            if not options.tcp:
+            if options.tcp:
+                check_tcp(machine, p, q, origin, k, src)
+            else:
                 ok = within_limits(machine, q)
                 if not ok.all():
                     i = int(np.argmin(ok))

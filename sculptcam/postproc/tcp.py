@@ -1,23 +1,37 @@
-"""TCP blocks' limit check: the poses the controller passes through between two points.
+"""TCP blocks: subdivided until the controller follows the CL path, checked against the limits.
 
 Under TCP kinematics (M428) the controller moves the tip straight in the part
-frame and A, C linearly, so the joints' XYZ follow an arc between two written
-points. `check_tcp` checks each block at enough poses (`tcp_samples`) that a
-limit excess between them stays below TCP_EPS.
+frame and A, C linearly between two written points, all on one parameter. The
+CL path between two CL points is the tip lerp with the axis slerp (the
+reference `linearize` and `machine.kinematics.bridge_branches` use). The tip
+stays on it by construction; the tool axis does not: linear A and C bow away
+from the great circle. `subdivide_tcp` inserts CL-path points until the
+controller's axis stays within TCP_AXIS_TOL_DEG of the CL axis everywhere
+(`axis_error_bound`). The joints' XYZ follow an arc between two written points,
+so `check_tcp` checks each block at enough poses (`tcp_samples`) that a limit
+excess between them stays below TCP_EPS, and the world position (the tip in
+the table frame, which the controller checks against the axis limits too) at
+every written point: it is linear in a block.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from sculptcam.errors import UnsafeError
 from sculptcam.machine.kinematics import (
     LIMIT_EPS,
+    axis_from_angles,
+    azimuth,
     joints_from_angles,
     limit_violation,
+    solve_near,
+    unwind,
     within_limits,
 )
-from sculptcam.machine.spec import Machine
+from sculptcam.machine.spec import AXES, AXIS_TOL_DEG, Machine
 
 #: interior poses checked at least in each TCP block
 TCP_CHECKS = 3
@@ -25,6 +39,230 @@ TCP_CHECKS = 3
 TCP_EPS = 1e-6
 #: poses checked at once (memory bound)
 TCP_CHUNK = 200_000
+#: degrees: most the controller's tool axis may stray from the CL path's axis inside a
+#: TCP block: twice the axis tolerance of a written point (AXIS_TOL_DEG, which the C
+#: hold in the singularity cone uses up), so bisection converges there too
+TCP_AXIS_TOL_DEG = 2.0 * AXIS_TOL_DEG
+#: bisection rounds before giving up (`subdivide_tcp`)
+MAX_ROUNDS = 30
+#: most blocks one CL segment may be split into before giving up (`subdivide_tcp`)
+MAX_PIECES = 4096
+
+
+def slerp(a, b, t) -> np.ndarray:
+    """Row-wise great-circle interpolation of unit vectors (the CL path's axis).
+
+    Parameters
+    ----------
+    a, b : (k, 3) float, unit (a ≠ −b)
+    t : (k,) float, fractions
+
+    Returns
+    -------
+    (k, 3) float, unit
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    t = np.asarray(t, dtype=float)[:, None]
+    omega = np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0))[:, None]
+    sin = np.sin(omega)
+    far = sin > 1e-9
+    safe = np.where(far, sin, 1.0)
+    v = np.where(
+        far,
+        (np.sin((1.0 - t) * omega) * a + np.sin(t * omega) * b) / safe,
+        (1.0 - t) * a + t * b,
+    )
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def axis_error_bound(machine: Machine, joints, axes) -> np.ndarray:
+    """Upper bound of the angle between the controller's and the CL path's axis in each block.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : (k + 1, 5) float, program joints of the written points (mm, rad)
+    axes : (k + 1, 3) float, unit, part frame: the CL axes at those points
+
+    Returns
+    -------
+    (k,) float, rad
+
+    Notes
+    -----
+    At s ∈ [0, 1] of a block the controller's axis is u(s) = axis(A(s), C(s)),
+    A and C linear, the CL axis w(s) = slerp(v0, v1, s). With α = |ΔA|, γ = |ΔC|
+    and θ = ∠(v0, v1), |u''| ≤ (α + γ)² (u_AA = −u, |u_AC| = |cos A|,
+    |u_CC| = |sin A|) and |w''| = θ², so d = u − w has |d''| ≤ M = (α + γ)² + θ²:
+    between samples h apart |d| exceeds the larger sampled |d| by at most
+    M h² / 8. The samples (``n`` per block, ends included) are as many as keep
+    that term below a quarter of TCP_AXIS_TOL_DEG's chord; the bound is the
+    largest sampled chord plus it, as an angle.
+    """
+    q = np.asarray(joints, dtype=float)
+    v = np.asarray(axes, dtype=float)
+    k = len(q) - 1
+    if k < 1:
+        return np.zeros(0)
+    turn = np.abs(np.diff(q[:, 3])) + np.abs(np.diff(q[:, 4]))
+    theta = np.arccos(np.clip(np.einsum("ij,ij->i", v[:-1], v[1:]), -1.0, 1.0))
+    curv = turn**2 + theta**2
+    eta = 0.25 * 2.0 * math.sin(0.5 * math.radians(TCP_AXIS_TOL_DEG))
+    n = np.ceil(np.sqrt(curv / (8.0 * eta))).astype(np.int64) + 1
+    n = np.maximum(n, 2)
+    block = np.repeat(np.arange(k), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    s = (np.arange(block.size) - first) / (n[block] - 1.0)
+    a = q[block, 3] + s * (q[block + 1, 3] - q[block, 3])
+    c = q[block, 4] + s * (q[block + 1, 4] - q[block, 4])
+    u = axis_from_angles(machine, a, c)
+    w = slerp(v[block], v[block + 1], s)
+    chord = np.zeros(k)
+    np.maximum.at(chord, block, np.linalg.norm(u - w, axis=1))
+    h = 1.0 / (n - 1.0)
+    total = chord + curv * h**2 / 8.0
+    return 2.0 * np.arcsin(np.minimum(1.0, 0.5 * total))
+
+
+def _mid_joints(machine: Machine, p_mid, v_mid, q0, q1, origin) -> np.ndarray:
+    """Joints of CL-path points between two written points, on their branch.
+
+    As in `linearize`: nearest in joint space to the lerped joints; where both
+    ends and the new axis are outside the singularity cone on one A sign, that
+    branch (C its azimuth unwound to the lerped C); where both ends are in the
+    cone at one held C, that C with A lerped.
+    """
+    s = machine.directions
+    cone = math.radians(machine.singularity_cone)
+    q_lerp = 0.5 * (q0 + q1)
+    q_mid = solve_near(machine, p_mid, v_mid, q_lerp, origin)
+    a0, a1 = q0[:, 3] * s[3], q1[:, 3] * s[3]
+    tilt = np.arccos(np.clip(v_mid[:, 2], -1.0, 1.0))
+    same = (np.abs(a0) >= cone) & (np.abs(a1) >= cone) & (tilt >= cone)
+    same &= np.sign(a0) == np.sign(a1)
+    if same.any():
+        sign = np.sign(a0[same])
+        phi = azimuth(v_mid[same]) + np.where(sign > 0, math.pi, 0.0)
+        c = unwind(phi, q_lerp[same, 4] * s[4])
+        q_mid[same] = joints_from_angles(
+            machine, p_mid[same], sign * tilt[same] * s[3], c * s[4], origin
+        )
+    held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (q0[:, 4] == q1[:, 4])
+    if held.any():
+        q_mid[held] = joints_from_angles(
+            machine, p_mid[held], q_lerp[held, 3], q_lerp[held, 4], origin
+        )
+    return q_mid
+
+
+def subdivide_tcp(
+    machine: Machine,
+    tips,
+    axes,
+    joints,
+    part_origin=(0.0, 0.0, 0.0),
+    tol_deg: float = TCP_AXIS_TOL_DEG,
+    *,
+    pass_index: int = 0,
+    first_index: int = 0,
+):
+    """Bisect a run of TCP blocks until the controller's axis follows the CL path within tol.
+
+    Every block whose `axis_error_bound` exceeds ``tol_deg`` gets its CL-path
+    midpoint (tip lerp, axis slerp), with joints on the block's branch
+    (`_mid_joints`); rounds repeat until every block is within. The tip needs
+    nothing: the controller moves it straight along the CL segment, and every
+    written point lies on it.
+
+    Parameters
+    ----------
+    tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
+    joints : (m, 5) float, program joints at those points (one branch)
+    part_origin : (3,) float, mm, W
+    tol_deg : float, degrees
+    pass_index, first_index : int, for messages: the pass and the CL index of row 0
+
+    Returns
+    -------
+    tips, axes : (k, 3) float, k ≥ m, the CL points plus inserted ones
+    joints : (k, 5) float
+    source : (k,) float, CL index + fraction along the CL segment of each point
+
+    Raises
+    ------
+    UnsafeError
+        Naming the pass and CL segment when bisection does not converge within
+        MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment.
+    """
+    tips = np.asarray(tips, dtype=float)
+    axes = np.asarray(axes, dtype=float)
+    joints = np.asarray(joints, dtype=float)
+    m = len(tips)
+    src = np.arange(m, dtype=float)
+    tol = math.radians(tol_deg)
+    for rnd in range(MAX_ROUNDS + 1):
+        err = axis_error_bound(machine, joints, axes)
+        bad = np.flatnonzero(err > tol)
+        if bad.size == 0:
+            return tips, axes, joints, src
+        owner = np.minimum(np.floor(src[:-1]).astype(int), m - 2)
+        pieces = np.bincount(owner, minlength=m - 1)
+        worst = int(np.argmax(pieces[owner[bad]]))
+        if pieces[owner[bad[worst]]] * 2 > MAX_PIECES or rnd == MAX_ROUNDS:
+            i = int(owner[bad[worst]])
+            raise UnsafeError(
+                f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
+                f"TCP subdivision to a tool axis within {tol_deg:g}° of the CL path did not "
+                f"converge ({pieces[i]} blocks, {math.degrees(err[bad[worst]]):.4f}° off)"
+            )
+        p_mid = 0.5 * (tips[bad] + tips[bad + 1])
+        v_mid = axes[bad] + axes[bad + 1]
+        v_mid /= np.linalg.norm(v_mid, axis=1, keepdims=True)
+        q_mid = _mid_joints(machine, p_mid, v_mid, joints[bad], joints[bad + 1], part_origin)
+        s_mid = 0.5 * (src[bad] + src[bad + 1])
+        order = np.argsort(np.concatenate([src, s_mid]), kind="stable")
+        tips = np.concatenate([tips, p_mid])[order]
+        axes = np.concatenate([axes, v_mid])[order]
+        joints = np.concatenate([joints, q_mid])[order]
+        src = np.concatenate([src, s_mid])[order]
+    raise AssertionError("unreachable")  # the loop returns or raises
+
+
+def world_violation(machine: Machine, tips, part_origin):
+    """The first TCP pose whose world position is outside the X Y Z limits.
+
+    Under TCP kinematics LinuxCNC checks the world position too: the tip in
+    the table frame (the program position plus the work offset W; the gauge
+    line is the tool length above it, which the machine's limits for the tip
+    already count). It is linear along a TCP block, so the written points
+    suffice.
+
+    Parameters
+    ----------
+    machine : Machine, with the limits of the tool's tip
+    tips : (k, 3) float, mm, part frame
+    part_origin : (3,) float, mm, W
+
+    Returns
+    -------
+    (index, words) of the first pose outside, or None
+    """
+    world = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
+    lo, hi = machine.lower[:3], machine.upper[:3]
+    out = (world < lo - LIMIT_EPS) | (world > hi + LIMIT_EPS)
+    rows = np.flatnonzero(out.reshape(-1, 3).any(axis=1))
+    if rows.size == 0:
+        return None
+    i = int(rows[0])
+    w = world.reshape(-1, 3)[i]
+    k = int(np.argmax(out.reshape(-1, 3)[i]))
+    name = AXES[k]
+    ax = machine.axes[k]
+    return i, (
+        f"world {name} = {w[k]:.3f} mm (TCP: tip in the table frame) beyond "
+        f"the {name} limit {ax.min:g}…{ax.max:g}"
+    )
 
 
 def tcp_samples(machine: Machine, tips, joints, eps: float = TCP_EPS) -> np.ndarray:
@@ -68,14 +306,16 @@ def tcp_samples(machine: Machine, tips, joints, eps: float = TCP_EPS) -> np.ndar
 
 
 def check_tcp(machine: Machine, tips, joints, origin, pass_index: int, src) -> None:
-    """Check the poses between the points of a TCP run against the limits.
+    """Check a TCP run against the limits as the controller does: world position and joints.
 
-    Sampled densely enough (`tcp_samples`) that a limit excess between samples
-    is below TCP_EPS; blocks are taken in chunks of at most TCP_CHUNK poses.
+    The world position (`world_violation`) at every written point; the joints
+    at poses between the points sampled densely enough (`tcp_samples`) that a
+    limit excess between samples is below TCP_EPS; blocks are taken in chunks
+    of at most TCP_CHUNK poses.
 
     Parameters
     ----------
-    machine : Machine
+    machine : Machine, with the limits of the tool's tip
     tips : (k + 1, 3) float, mm, part frame
     joints : (k + 1, 5) float, program joints (mm, rad)
     origin : (3,) float, mm, W: the part origin in the table frame at A = C = 0
@@ -85,11 +325,16 @@ def check_tcp(machine: Machine, tips, joints, origin, pass_index: int, src) -> N
     Raises
     ------
     UnsafeError
-        Naming the pass and the CL point a block ends at, and the axis beyond
-        its limit at the block's worst pose.
+        Naming the pass and the CL point (a point outside in the world) or the
+        CL point a block ends at, and the axis beyond its limit at the block's
+        worst pose.
     """
     tips = np.asarray(tips, dtype=float)
     joints = np.asarray(joints, dtype=float)
+    outside = world_violation(machine, tips, origin)
+    if outside is not None:
+        i, words = outside
+        raise UnsafeError(f"pass {pass_index}, {_point(src[i])}: {words} (TCP block)")
     counts = tcp_samples(machine, tips, joints)
     ends = np.cumsum(counts)
     b0 = 0
@@ -104,10 +349,16 @@ def check_tcp(machine: Machine, tips, joints, origin, pass_index: int, src) -> N
             i = int(block[bad[0]])
             worst = _worst_pose(machine, q[bad[block[bad] == i]])
             raise UnsafeError(
-                f"pass {pass_index}, point {int(src[i + 1])}: "
+                f"pass {pass_index}, {_point(src[i + 1])}: "
                 f"{limit_violation(machine, worst)} between CL points (TCP block)"
             )
         b0 = b1
+
+
+def _point(src: float) -> str:
+    """A written point in messages: its CL point number, or where between two it lies."""
+    src = float(src)
+    return f"point {src:g}" if src == int(src) else f"between CL points near {src:.2f}"
 
 
 def _block_poses(machine, tips, joints, origin, counts, blocks):
