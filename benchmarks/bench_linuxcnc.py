@@ -209,7 +209,7 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
         )
         log(f"run: linuxcnc exit {rr.returncode} after {time.monotonic() - t0:.1f} s")
         run_prog = lcnc.parse_program(run_path, machine)
-        res = lcnc.analyse(rr.records, run_prog, machine, line_map)
+        res = lcnc.analyse(rr.records, run_prog, machine, line_map, _passes(args.paths))
         for e in res["errors"]:
             ol = e.get("original_line")
             if ol:
@@ -246,14 +246,21 @@ def one_run(args, machine: dict, prog_path: Path, lines: tuple[int, int] | None,
             shutil.rmtree(work, ignore_errors=True)
 
 
-def reanalyse(work: Path) -> dict:
+def _passes(path):
+    """The ``passes`` of a paths file, or None."""
+    return json.loads(Path(path).read_text())["passes"] if path else None
+
+
+def reanalyse(work: Path, paths=None) -> dict:
     """Analyse a kept run folder again (``--keep``; ``run.json`` + ``config/display.jsonl``)."""
     info = json.loads((work / "run.json").read_text())
     machine = lcnc.load_machine(info["machine"])
     prog = lcnc.parse_program(info["program"], machine)
     run_prog = lcnc.parse_program(info["run_program"], machine)
     lm = {int(k): v for k, v in (info["line_map"] or {}).items()} or None
-    res = lcnc.analyse(lcnc.read_log(work / "config" / "display.jsonl"), run_prog, machine, lm)
+    res = lcnc.analyse(
+        lcnc.read_log(work / "config" / "display.jsonl"), run_prog, machine, lm, _passes(paths)
+    )
     res.pop("events", None)
     a, b = info["lines"]
     limits = info.get("model_limits")
@@ -285,7 +292,12 @@ def main(argv=None) -> int:
     ap.add_argument("--program", action="append", type=Path, help="G-code file")
     ap.add_argument("--reanalyse", type=Path, nargs="+", help="kept run folders (--keep)")
     ap.add_argument("--machine", type=Path, default=ROOT / "configs/machines/xyzac-trt.yaml")
-    ap.add_argument("--job", type=Path, help="job YAML: T1 length = cutter.length")
+    ap.add_argument("--job", type=Path, help="job YAML: T1 length = cutter + holder")
+    ap.add_argument(
+        "--paths",
+        type=Path,
+        help="the programs' paths file: also track the tip along the surface normal",
+    )
     ap.add_argument("--tool-length", type=float, help="T1 length in the tool table, mm")
     ap.add_argument("--tool-diameter", type=float, help="T1 diameter, mm (default 2 x radius)")
     ap.add_argument(
@@ -314,7 +326,9 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
     args = ap.parse_args(argv)
     if args.reanalyse:
-        json.dump({"reanalysed": [reanalyse(w) for w in args.reanalyse]}, sys.stdout, indent=1)
+        json.dump(
+            {"reanalysed": [reanalyse(w, args.paths) for w in args.reanalyse]}, sys.stdout, indent=1
+        )
         print()
         return 0
     if not args.program:

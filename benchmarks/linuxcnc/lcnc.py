@@ -1018,10 +1018,60 @@ def reversals(prog: Program, machine: dict) -> dict:
     return {"count": n, "first_lines": lines[:10]}
 
 
+def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.1):
+    """Signed distance of ``points`` from the CL polylines along the surface normal.
+
+    ``passes``: a paths file's ``passes`` (``cl`` tips and ``normal`` surface
+    normals per CL point, part frame). Each point is matched to its nearest
+    point on a CL segment (candidates from a k-d tree of samples every
+    ``spacing`` mm, then the exact projection on those segments and their
+    neighbours); the normal there is the normalised lerp of the segment's end
+    normals. Returns (deviation (n,) mm, + away from the material, − into it;
+    distance to the polyline (n,) mm).
+    """
+    from scipy.spatial import cKDTree
+
+    P0 = np.concatenate([np.asarray(p["cl"], float)[:-1] for p in passes if len(p["cl"]) > 1])
+    P1 = np.concatenate([np.asarray(p["cl"], float)[1:] for p in passes if len(p["cl"]) > 1])
+    N0 = np.concatenate([np.asarray(p["normal"], float)[:-1] for p in passes if len(p["cl"]) > 1])
+    N1 = np.concatenate([np.asarray(p["normal"], float)[1:] for p in passes if len(p["cl"]) > 1])
+    seglen = np.linalg.norm(P1 - P0, axis=1)
+    k = np.maximum(1, np.ceil(seglen / spacing).astype(int))
+    si = np.repeat(np.arange(len(P0)), k)
+    frac = (np.arange(si.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    tree = cKDTree(P0[si] + frac[:, None] * (P1[si] - P0[si]))
+    _, idx = tree.query(points, k=6)
+    best = np.full(len(points), np.inf)
+    dev = np.zeros(len(points))
+    for j in range(idx.shape[1]):
+        for off in (-1, 0, 1):
+            s = np.clip(si[idx[:, j]] + off, 0, len(P0) - 1)
+            d = P1[s] - P0[s]
+            dd = np.einsum("ij,ij->i", d, d)
+            t = np.einsum("ij,ij->i", points - P0[s], d) / np.where(dd > 0, dd, 1.0)
+            t = np.clip(np.where(dd > 0, t, 0.0), 0.0, 1.0)
+            foot = P0[s] + t[:, None] * d
+            dist = np.linalg.norm(points - foot, axis=1)
+            n = N0[s] + t[:, None] * (N1[s] - N0[s])
+            n /= np.linalg.norm(n, axis=1)[:, None]
+            better = dist < best
+            best[better] = dist[better]
+            dev[better] = np.einsum("ij,ij->i", points - foot, n)[better]
+    return dev, best
+
+
 def analyse(
-    records: list[dict], prog: Program, machine: dict, line_map: dict | None = None
+    records: list[dict],
+    prog: Program,
+    machine: dict,
+    line_map: dict | None = None,
+    passes: list[dict] | None = None,
 ) -> dict:
-    """Completion, errors, controller time and tracking from the display's log."""
+    """Completion, errors, controller time and tracking from the display's log.
+
+    ``passes`` (a paths file's, optional): the tip's deviation from the CL path
+    along the surface normal too (`normal_deviation`).
+    """
     polls = [r for r in records if r.get("kind") == "poll"]
     errors = [r for r in records if r.get("kind") == "error"]
     events = [r for r in records if r.get("kind") == "event"]
@@ -1156,6 +1206,14 @@ def analyse(
                 "worst_tip_line": int(segl[int(np.argmax(dist))]),
                 "worst_axis_line": int(segl[int(np.argmax(ang))]),
             }
+            if passes:
+                dev, _ = normal_deviation(tips[sel], passes)
+                into = np.maximum(-dev, 0.0)
+                res["tracking"]["normal_into_surface_mm"] = _pct(into)
+                res["tracking"]["normal_away_mm"] = _pct(np.maximum(dev, 0.0))
+                res["tracking"]["worst_normal_line"] = int(
+                    np.array([p.get("motion_line", 0) for p in run])[sel][int(np.argmax(into))]
+                )
             # the same against the executing block's neighbourhood only
             ml_sel = np.array([p.get("motion_line", 0) for p in run])[sel]
             dl, acl, okl = nearest_local(tips[sel], ml_sel, polys)

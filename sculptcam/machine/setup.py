@@ -36,7 +36,7 @@ def surface_bbox(surface, domain=((0.0, 1.0), (0.0, 1.0)), n: int = 101) -> np.n
 
 @dataclass(frozen=True)
 class ClearancePoints:
-    """Scene samples for footprint-aware link heights (`post.plan_motion`).
+    """Scene samples for footprint-aware link heights (`postproc.plan.plan_motion`).
 
     Attributes
     ----------
@@ -46,7 +46,7 @@ class ClearancePoints:
     spacing : float, mm: every scene point is within ``spacing`` of a sample
 
     fine : ClearancePoints or None: a denser sampling of the same scene, for the
-        low links' close-range test (`post._low_link_clear`)
+        low links' close-range test (`postproc.lowlink.low_link_clear`)
     profile : ((z0, radius), ...) or None: the tool's radius from height z0 (mm
         along the axis from the tip) up to the next entry; the last one goes on
         without end (the spindle). None: ρ = ``radius`` all the way up.
@@ -57,7 +57,7 @@ class ClearancePoints:
     cells : `cells.Cells` of ``points`` (made here): the link sweeps skip the
         cells that cannot come near the tool
     grid : `SurfaceGrid` or None: when the first ``grid.n²`` points are the
-        surface's grid, what refines it locally (`post._low_link_clear`)
+        surface's grid, what refines it locally (`postproc.lowlink.low_link_clear`)
     """
 
     points: np.ndarray
