@@ -47,16 +47,21 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     isoplanar: parallel vertical planes along the direction of least average
     PCR, spaced per pass for h. Reuses the file when current unless --force;
     --json prints the metrics (passes, CC points, lengths, PCR, axis steps).
+    A sampling grid too coarse for the surface's curvature is named on stderr
+    with the spacing it needs (docs/toolpaths.md, "Sampling"); the exit code
+    does not change.
 
     Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
     """
     from sculptcam.job import load_job
     from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.paths import paths_for
+    from sculptcam.pipeline.sample import samples_for
 
     job = load_job(job_file)
     progress = Progress(quiet)
     output = claim_output(output_dir(job, output), plot)
+    warn_sampling(job, samples_for(job, output)[0])
     tp, reused, path = paths_for(
         job, output, strategy=strategy, force=force, progress=progress.stage, workers=workers
     )
@@ -75,6 +80,23 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
         progress.stage(f"paths: plot written: {plot}")
     if as_json:
         echo_json({"file": str(path), "reused": reused, "strategy": tp.strategy, "metrics": m})
+
+
+def warn_sampling(job, samples) -> None:
+    """One ``sculptcam: JOB: sampling: …`` line on stderr when the job's sampling grid is
+    coarser than the surface's curvature or the A-map's holder clearance allows
+    (`toolpath.spacing.sampling_check`, for the verification's gouge limit less
+    ``tolerances.inward``, and ``amap.holder_clearance`` when the job has obstacles);
+    the exit code does not change."""
+    import math
+
+    from sculptcam.toolpath.spacing import chord_budget, sampling_check
+    from sculptcam.verify.judge import GOUGE_TOL
+
+    clearance = job.amap.holder_clearance if job.obstacles else math.inf
+    check = sampling_check(samples, chord_budget(GOUGE_TOL, job.tolerances.inward), clearance)
+    if check.coarse:
+        click.echo(f"sculptcam: {job.path}: {check.message()}", err=True)
 
 
 def _surface_grid(surface, domain, n: int = 41):

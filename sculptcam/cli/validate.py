@@ -18,15 +18,18 @@ def command(job_file, as_json, quiet):
     the job's grids need (compute.memory_limit_gb), the obstacle meshes' sample
     counts, and that the output folder can be written (nothing is created).
     Exits 0 and prints "ok" when everything reads; otherwise one line naming the
-    file and field, exit code 2.
+    file and field, exit code 2. A sampling grid too coarse for the surface's
+    curvature is named on stderr with the spacing it needs (docs/toolpaths.md,
+    "Sampling"); the exit code does not change.
 
     Example: sculptcam validate samples/chair_seat/job.yaml
     """
+    from sculptcam.cli.paths import warn_sampling
     from sculptcam.fileio import check_folder
     from sculptcam.geometry.scene import check_obstacle_size, load_obstacle, obstacle_spacing
     from sculptcam.job import load_job
     from sculptcam.machine.spec import load_machine
-    from sculptcam.pipeline.sample import job_surface
+    from sculptcam.pipeline.sample import job_surface, sample_job
 
     job = load_job(job_file)
     surface = job_surface(job)
@@ -36,6 +39,7 @@ def command(job_file, as_json, quiet):
         check_obstacle_size(mesh, spacing, path)
     machine = load_machine(job.machine)
     check_folder(job.output, create=False)
+    warn_sampling(job, sample_job(job))
     info = {
         "job": str(job.path),
         "name": job.name,
