@@ -123,3 +123,40 @@ def random_scene(seed):
     cutter = Cutter(rng.uniform(3, 6), 0.0, 25.0, (HolderSegment(rng.uniform(5, 9), 15.0),))
     cutter = dataclasses.replace(cutter, corner_radius=float(rng.choice([0.0, 1.0, cutter.radius])))
     return smp, cutter, sample_mesh(ball, spacing), sample_margin(spacing)
+
+
+# --------------------------------------------------------------------------
+# the bridge: a wavy surface under a fixture that spans it
+
+
+def bridge_module():
+    """``samples/bridge/make_bridge.py`` as a module (the surface, the fixture mesh
+    and the job of the bridge sample)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "samples" / "bridge" / "make_bridge.py"
+    spec = importlib.util.spec_from_file_location("make_bridge", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_bridge_job(folder, *, height=None, nu=66, nv=44, theta_bins=36, lambda_step=2.0):
+    """A small bridge job in ``folder``: the bridge sample's wave and cutter under its
+    fixture with the beam's underside at ``height`` mm (default the sample's), on an
+    ``nu × nv`` grid with the given A-map resolution; output ``out/``. Returns the
+    job file's path."""
+    from sculptcam.geometry.surface import save_surface
+
+    mb = bridge_module()
+    save_surface(folder / "bridge.surface.yaml", mb.wavy_surface())
+    mb.bridge_mesh(mb.BRIDGE_HEIGHT if height is None else height).export(folder / "bridge.stl")
+    job = mb.JOB.replace("sampling: {u: 113, v: 76}", f"sampling: {{u: {nu}, v: {nv}}}")
+    job = job.replace(
+        "amap: {theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}",
+        f"amap: {{theta_bins: {theta_bins}, lambda_step: {lambda_step}, max_tilt: 90.0}}",
+    )
+    assert f"u: {nu}" in job and f"theta_bins: {theta_bins}" in job
+    (folder / "job.yaml").write_text(job)
+    return folder / "job.yaml"
