@@ -288,8 +288,19 @@ STRIP_SHRINK = 0.01
 #: halfway posture against the A-maps (rad)
 CHECK_TURN = np.radians(2.0)
 
-#: shortest CC step `refine_tips` halves, mm
+#: shortest CC step `refine_tips` halves, mm, unless the axis turns by more than
+#: `MIN_TIP_TURN` across it
 MIN_TIP_STEP = 0.05
+
+#: axis turn across a gap above which `refine_tips` halves it however short its CC
+#: step (rad): where a pass pivots about a CC point (a tilted tool's lean changing by
+#: 10° over 0.04 mm at a pass end) the tip moves on an arc about the contact and the
+#: machine's straight tip move cuts inside it (0.014 mm deep on the bridge sample at
+#: a 10° turn, 5 mm from the contact)
+MIN_TIP_TURN = np.radians(0.5)
+
+#: most times `refine_tips` halves one gap (a gap 2⁻²⁰ of a step is a point)
+MAX_TIP_DEPTH = 20
 
 #: how far (rad) the halfway lean may fall below both ends' leans before
 #: `refine_tips` checks it against the A-maps, however little the axis turns (where
@@ -311,7 +322,8 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
     the surface there: the chord rule measures the CC curve, this measures the
     tool, whose tip path bends where the axis turns (on the chair seat a 3 mm step
     with a 1.8° turn at λ = 1° dipped 0.0055 mm between two exact poses). Such a
-    gap is split at its midpoint, recursively, down to `MIN_TIP_STEP`.
+    gap is split at its midpoint, recursively, down to `MIN_TIP_STEP` (and, where the
+    axis turns across it by more than `MIN_TIP_TURN`, further: a pivot).
 
     Where the axis turns more than `CHECK_TURN`, or the halfway lean falls more
     than `LEAN_DIP` below both ends' (a pivot), and the halfway axis is outside
@@ -330,15 +342,18 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
         r["break"] = False
     result = [rows[0]]
     for target in rows[1:]:
-        stack = [(result[-1], target)]
+        stack = [(result[-1], target, 0)]
         done = []
         while stack:
-            p, q = stack.pop()
+            p, q, depth = stack.pop()
             if p is None:  # a break's first point: written as it is
                 done.append(q)
                 continue
             mid = None
-            if np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP:
+            if depth < MAX_TIP_DEPTH and (
+                np.linalg.norm(q["cc"] - p["cc"]) > MIN_TIP_STEP
+                or float(p["axis"] @ q["axis"]) < np.cos(MIN_TIP_TURN)
+            ):
                 mid = _midpoint(ctx, p, q)
                 turned = (
                     float(p["axis"] @ q["axis"]) < np.cos(CHECK_TURN)
@@ -363,8 +378,8 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                         and float(rule @ q["axis"]) >= cos_step
                     ):
                         mid = _with_axis(ctx, mid, rule)
-                        stack.append((mid, q))
-                        stack.append((p, mid))
+                        stack.append((mid, q, depth + 1))
+                        stack.append((p, mid, depth + 1))
                         continue
                     if float(p["axis"] @ q["axis"]) < cos_step:
                         # the pass breaks between p and q: the piece before ends at
@@ -375,21 +390,49 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                         left = _posture_near(ctx, mid, p["axis"], near, frame)
                         right = dict(_posture_near(ctx, mid, q["axis"], near, frame))
                         right["break"] = True
-                        stack.append((right, q))
-                        stack.append((None, right))
-                        stack.append((p, left))
+                        stack.append((right, q, depth + 1))
+                        stack.append((None, right, depth + 1))
+                        stack.append((p, left, depth + 1))
                         continue
-                dev = float((0.5 * (p["cl"] + q["cl"]) - mid["cl"]) @ mid["normal"])
-                if -inward <= dev <= outward:
+                if _tip_within(ctx, mid, 0.5 * (p["cl"] + q["cl"]), inward, outward):
                     mid = None
+            elif depth >= MAX_TIP_DEPTH and float(p["axis"] @ q["axis"]) < np.cos(MIN_TIP_TURN):
+                # a turn on the spot the halving cannot resolve (the postures on
+                # either side of one CC point fall apart): the pass breaks here
+                # instead of swinging the tool about the point
+                q = dict(q, **{"break": True})
             if mid is None:
                 done.append(q)
             else:
-                stack.append((mid, q))
-                stack.append((p, mid))
+                stack.append((mid, q, depth + 1))
+                stack.append((p, mid, depth + 1))
         # ``done`` holds the points in pass order (left halves are popped first)
         result.extend(done)
     return {key: np.array([r[key] for r in result]) for key in [*out, "break"]}
+
+
+def _tip_within(ctx, mid: dict, tip: np.ndarray, inward: float, outward: float) -> bool:
+    """Whether the machine's tool at ``tip`` with ``mid``'s axis (the halfway pose of a
+    gap: straight tip move, slerped axis) stays within ``inward`` of the surface below
+    and ``outward`` above, against the tool touching it at ``mid`` (a `_midpoint`).
+
+    The machine's tool is the touching one moved by δ = tip − ``mid["cl"]``. Along the
+    normal that moves it off (δ·n > 0) or into the surface. Across it, the flat
+    bottom, tilted by the lean λ, comes down by up to |δ_t| tan λ over the ground
+    near the contact, where its edge stands r_f (1 − cos λ) above the tangent plane.
+    A lean of 4° whose side swings while the CC point stays put moves the tip 3 mm
+    along a chord of its circle about the contact, 0.27 mm inside the circle, and
+    the bottom cut the bridge sample 0.05 mm deep; so that drop counts against
+    ``inward`` too.
+    """
+    n = mid["normal"]
+    delta = tip - mid["cl"]
+    dev = float(delta @ n)
+    across = float(np.linalg.norm(delta - dev * n))
+    lean = min(_lean(mid), np.radians(89.0))
+    edge = ctx.cutter.corner_radius * (1.0 - np.cos(lean))
+    drop = max(0.0, across * np.tan(lean) - edge)
+    return -inward <= dev - drop and dev <= outward
 
 
 def split_at_breaks(out: dict) -> list[dict]:
