@@ -31,17 +31,20 @@ POSTURES = ("rule", "smooth")
 class SurfaceSpec:
     """Which surface to machine and how.
 
-    file : resolved path of the surface file (.yaml/.json/.igs/.iges)
-    index : which entity-128 surface of an IGES file (file order), or which
-        surface of a multi-surface YAML/JSON file (0 for a single one)
+    file : resolved path of the surface file (.yaml/.json/.igs/.iges/.step/.stp)
+    index : which entity-128 surface of an IGES file (file order), which
+        surface of a multi-surface YAML/JSON file (0 for a single one), or which
+        face of a STEP file (the same number as ``face``)
     normal : 'auto' | 'keep' | 'flip'
     domain : ((u0, u1), (v0, v1)) normalised sub-rectangle of [0, 1]²
+    face : the STEP face (``surface.face``; `sculptcam faces` numbers them), or None
     """
 
     file: Path
     index: int = 0
     normal: str = "auto"
     domain: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 1.0), (0.0, 1.0))
+    face: int | None = None
 
 
 @dataclass(frozen=True)
@@ -338,13 +341,37 @@ def _range01(r: _Reader, key: str) -> tuple[float, float]:
 
 def _read_surface(r: _Reader) -> SurfaceSpec:
     s = r.sub("surface")
-    s.reject_unknown(("file", "index", "normal", "domain"))
+    s.reject_unknown(("file", "index", "face", "faces", "normal", "domain"))
     path = s.existing_file("file")
-    index = s.integer("index", 0, minimum=0)
+    step = path.suffix.lower() in (".step", ".stp")
+    if s.has("faces"):
+        raise s.error(
+            "faces",
+            "machining several faces as one region is not implemented; name one face by "
+            "surface.face",
+        )
+    if step:
+        if s.has("index"):
+            raise s.error("index", "a STEP file's faces are picked by surface.face, not index")
+        if not s.has("face"):
+            raise s.error("face", "missing required field for a STEP file (`sculptcam faces "
+                          "FILE` lists its faces)")  # fmt: skip
+        face = s.integer("face", minimum=0)
+        index = face
+    else:
+        if s.has("face"):
+            raise s.error(
+                "face",
+                "surface.face picks a face of a STEP file (.step, .stp); an IGES surface is "
+                "picked by surface.index (`sculptcam faces FILE` gives each IGES face's "
+                "entity-128 index)",
+            )
+        face = None
+        index = s.integer("index", 0, minimum=0)
     normal = s.choice("normal", NORMAL_POLICIES, "auto")
     d = s.sub("domain")
     d.reject_unknown(("u", "v"))
-    return SurfaceSpec(path, index, normal, (_range01(d, "u"), _range01(d, "v")))
+    return SurfaceSpec(path, index, normal, (_range01(d, "u"), _range01(d, "v")), face)
 
 
 def _read_cutter(r: _Reader) -> Cutter:

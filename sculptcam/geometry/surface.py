@@ -34,7 +34,9 @@ instead hold several surfaces as a list under the single key ``surfaces:``;
 ``index`` picks one (a single-surface file is index 0 only). Fields inside a
 list are named ``surfaces[i].field``. ``.igs``/``.iges`` files are read by
 `sculptcam.geometry.io_iges` (entity 128, ``index`` among the file's
-entity-128 surfaces in file order).
+entity-128 surfaces in file order). ``.step``/``.stp`` files are read by
+`sculptcam.geometry.io_step` (``index`` is the face; only an untrimmed face is
+a surface to machine).
 """
 
 from __future__ import annotations
@@ -647,14 +649,16 @@ def check_machinable(surface: NurbsSurface, path) -> None:
 
 
 def load_surface(path, index: int = 0) -> NurbsSurface:
-    """Read a surface file (YAML/JSON per docs/conventions.md, or IGES entity 128).
+    """Read a surface file (YAML/JSON per docs/conventions.md, IGES entity 128, or a
+    STEP face).
 
     Parameters
     ----------
-    path : path-like, ``.yaml``, ``.yml``, ``.json``, ``.igs`` or ``.iges``
+    path : path-like, ``.yaml``, ``.yml``, ``.json``, ``.igs``, ``.iges``, ``.step`` or ``.stp``
     index : int
-        Which surface: among ``surfaces:`` of a YAML/JSON file, or among the
-        entity-128 surfaces of an IGES file in file order.
+        Which surface: among ``surfaces:`` of a YAML/JSON file, among the
+        entity-128 surfaces of an IGES file in file order, or the face of a STEP
+        file (`sculptcam.geometry.io_step`; a trimmed face is refused).
 
     Raises
     ------
@@ -674,8 +678,15 @@ def load_surface(path, index: int = 0) -> NurbsSurface:
         surface = load_iges_surface(path, index)
         check_area(surface, path)
         return surface
+    if suffix in (".step", ".stp"):
+        from sculptcam.geometry.io_step import load_step_surface
+
+        surface = load_step_surface(path, index)
+        check_area(surface, path)
+        return surface
     raise InputError(
-        f"unknown surface file type {path.suffix!r} (expected .yaml, .yml, .json, .igs, .iges)",
+        f"unknown surface file type {path.suffix!r} (expected .yaml, .yml, .json, .igs, .iges, "
+        ".step, .stp)",
         path,
         "(file)",
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from sculptcam.errors import InputError
 from sculptcam.geometry.surface import NurbsSurface, check_machinable, load_surface
 from sculptcam.job import Job
 from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir, reuse, stage_keys
@@ -11,9 +12,35 @@ from sculptcam.sampling import sample_surface
 
 def job_surface(job: Job) -> NurbsSurface:
     """The job's NURBS surface (InputError naming the surface file when malformed, or
-    beyond what a machine can cut: `surface.check_machinable`)."""
-    surface = load_surface(job.surface.file, job.surface.index)
+    beyond what a machine can cut: `surface.check_machinable`).
+
+    A STEP face (``surface.face``) that is out of range, trimmed, or converted with an
+    error beyond `io_step.CONVERSION_TOL` is an InputError naming the job file and
+    ``surface.face``.
+    """
+    if job.surface.face is not None:
+        surface = _step_face_surface(job)
+    else:
+        surface = load_surface(job.surface.file, job.surface.index)
     check_machinable(surface, job.surface.file)
+    return surface
+
+
+def _step_face_surface(job: Job) -> NurbsSurface:
+    from sculptcam.geometry.io_step import count_step_faces, load_step_face, machinable_face
+    from sculptcam.geometry.surface import check_area
+
+    file, k = job.surface.file, job.surface.face
+    n = count_step_faces(file)
+    if k >= n:
+        raise InputError(
+            f"out of range: {file.name} has {n} face{'s' if n != 1 else ''} (0 to {n - 1}), "
+            f"got {k}",
+            job.path,
+            "surface.face",
+        )
+    surface = machinable_face(load_step_face(file, k), job.path, "surface.face", file.name)
+    check_area(surface, file)
     return surface
 
 
