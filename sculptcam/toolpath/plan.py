@@ -398,9 +398,14 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
                     mid = None
             elif depth >= MAX_TIP_DEPTH and float(p["axis"] @ q["axis"]) < np.cos(MIN_TIP_TURN):
                 # a turn on the spot the halving cannot resolve (the postures on
-                # either side of one CC point fall apart): the pass breaks here
-                # instead of swinging the tool about the point
-                q = dict(q, **{"break": True})
+                # either side of one CC point fall apart): the tool pivots about the
+                # point through exact poses where the A-maps accept every one of
+                # them, else the pass breaks here instead of swinging the tool
+                pivot = _pivot(ctx, p, q, k_around)
+                if pivot is None:
+                    q = dict(q, **{"break": True})
+                else:
+                    done.extend(pivot)
             if mid is None:
                 done.append(q)
             else:
@@ -409,6 +414,74 @@ def refine_tips(ctx: PlanContext, out: dict) -> dict:
         # ``done`` holds the points in pass order (left halves are popped first)
         result.extend(done)
     return {key: np.array([r[key] for r in result]) for key in [*out, "break"]}
+
+
+#: degrees: the most a turn on the spot (`_pivot`) may lean the tool beyond both ends'
+#: leans to pass round postures the A-maps refuse, and the step it tries them in
+PIVOT_LIFT_DEG = 30.0
+PIVOT_LIFT_STEP_DEG = 1.0
+
+
+def _pivot(ctx, p: dict, q: dict, k_around: int) -> list[dict] | None:
+    """The poses of a turn on the spot from ``p``'s axis to ``q``'s at ``q``'s CC point.
+
+    The tool keeps touching the CC point (each pose has its exact CL point) while
+    its axis turns in steps of at most `MIN_TIP_TURN`, so the straight tip moves
+    between them stay within a negligible sag of the arc the tip turns on. The
+    route is the great circle between the two axes where the A-maps around the
+    point accept every pose on it; else, with the leans λ and azimuths θ of the
+    local frame, to a common lean, round in θ at that lean, and back, at the
+    common lean nearest the ends' (in steps of `PIVOT_LIFT_STEP_DEG`, up to
+    `PIVOT_LIFT_DEG` above the larger end lean or below the smaller) whose every
+    pose the A-maps accept: below the smallest free lean a fillet cutter gouges
+    behind the contact, above the largest the holder meets the scene, and the
+    way round is through the free band between them. None when no route is
+    free: the pass breaks there instead of swinging the tool through refused
+    postures.
+    """
+    turn = float(np.arccos(np.clip(p["axis"] @ q["axis"], -1.0, 1.0)))
+    if turn <= MIN_TIP_TURN:
+        return []
+    _, near = ctx.field.tree.query(q["cc"][None], k=k_around)
+    near = np.asarray(near).reshape(1, -1)
+    frame = carried_frames(ctx.field, near[:, 0], q["normal"][None])
+
+    def free(axes):
+        idx = np.repeat(near, len(axes), axis=0)
+        return bool(np.all(_feasible_at(ctx.field, idx, axes, np.repeat(frame, len(axes), 0))))
+
+    here = dict(q, **{"break": False})
+    k = int(np.ceil(turn / MIN_TIP_TURN))
+    axes = slerp_rows(p["axis"], q["axis"], np.arange(1, k) / k)
+    if free(axes):
+        return [_with_axis(ctx, here, a) for a in axes]
+    x, y, n = frame[0]
+    lean = [float(np.arccos(np.clip(v @ n, -1.0, 1.0))) for v in (p["axis"], q["axis"])]
+    az = [float(np.arctan2(v @ y, v @ x)) for v in (p["axis"], q["axis"])]
+    d_az = (az[1] - az[0] + np.pi) % (2.0 * np.pi) - np.pi
+    steps = np.radians(np.arange(0.0, PIVOT_LIFT_DEG + 1e-9, PIVOT_LIFT_STEP_DEG))
+    # the common lean nearest the ends' first: up from the larger, down from the smaller
+    tops = [t for s in steps for t in (max(lean) + s, min(lean) - s)]
+    for top in tops:
+        if not 0.0 <= top < np.radians(89.0):
+            continue
+        legs = []
+        for a, b, t0, t1 in ((az[0], az[0], lean[0], top), (az[0], az[0] + d_az, top, top),
+                             (az[0] + d_az, az[0] + d_az, top, lean[1])):  # fmt: skip
+            span = abs(t1 - t0) + abs(b - a) * np.sin(top)
+            if span <= 1e-12:
+                continue
+            m = max(1, int(np.ceil(span / MIN_TIP_TURN)))
+            s = np.arange(1, m + 1) / m
+            th, la = a + s * (b - a), t0 + s * (t1 - t0)
+            legs.append(
+                np.sin(la)[:, None] * (np.cos(th)[:, None] * x + np.sin(th)[:, None] * y)
+                + np.cos(la)[:, None] * n
+            )
+        axes = unit(np.concatenate(legs)[:-1])  # the last pose is q's own
+        if free(axes):
+            return [_with_axis(ctx, here, a) for a in axes]
+    return None
 
 
 def _tip_within(ctx, mid: dict, tip: np.ndarray, inward: float, outward: float) -> bool:
