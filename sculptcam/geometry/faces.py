@@ -16,16 +16,20 @@ with a relative tolerance `RECT_TOL` of the domain's size.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import BSpline
 
-from sculptcam.errors import ArgumentError
+from sculptcam.errors import ArgumentError, InputError
 from sculptcam.geometry.surface import NurbsSurface
 
 #: relative tolerance (of the domain's larger side) of the parameter-rectangle test
 RECT_TOL = 1e-7
+#: relative size (of the domain's side) by which a loop box must fall inside the
+#: surface's domain for the surface to be restricted to it
+RESTRICT_TOL = 1e-9
 #: polyline points per non-empty knot span and degree of a trim curve
 POINTS_PER_SPAN = 64
 
@@ -126,6 +130,65 @@ class TrimLoop:
             float(np.linalg.norm(ends[i][1] - ends[(i + 1) % len(ends)][0]))
             for i in range(len(ends))
         )
+
+
+def _shift_loops(loops, shift) -> tuple[TrimLoop, ...]:
+    if not np.any(shift):
+        return loops
+    return tuple(
+        TrimLoop(tuple(TrimCurve(c.degree, c.knots, c.poles + shift, c.weights)
+                       for c in loop.curves), loop.outer)  # fmt: skip
+        for loop in loops
+    )
+
+
+def fit_domain(surface, loops, periods, path, field):
+    """Loops moved by whole periods into the surface's domain, and the surface restricted
+    (exactly) to the loops' parameter box.
+
+    Parameters
+    ----------
+    surface : NurbsSurface
+    loops : tuple of TrimLoop in its parameter space (or one period away)
+    periods : (float, float), the surface's periods in u and v (0: not periodic)
+    path, field : what an InputError names
+
+    Returns
+    -------
+    (NurbsSurface, tuple of TrimLoop)
+
+    Raises
+    ------
+    InputError
+        The loops leave the domain beyond 1e-7 of its size, or enclose no area.
+    """
+    pts = np.concatenate([loop.polyline() for loop in loops])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    dom = np.array(surface.domain)  # ((u0, u1), (v0, v1))
+    size = dom[:, 1] - dom[:, 0]
+    tol = 1e-7 * size
+    shift = np.zeros(2)
+    for k in range(2):
+        if periods[k] and (lo[k] < dom[k, 0] - tol[k] or hi[k] > dom[k, 1] + tol[k]):
+            shift[k] = -math.floor((lo[k] - dom[k, 0] + tol[k]) / periods[k]) * periods[k]
+    lo, hi = lo + shift, hi + shift
+    if np.any(lo < dom[:, 0] - tol) or np.any(hi > dom[:, 1] + tol):
+        raise InputError(
+            f"its trim loops [{lo[0]:.6g}, {hi[0]:.6g}] × [{lo[1]:.6g}, {hi[1]:.6g}] leave "
+            f"the surface's domain [{dom[0, 0]:.6g}, {dom[0, 1]:.6g}] × "
+            f"[{dom[1, 0]:.6g}, {dom[1, 1]:.6g}] (a face across a periodic seam?)",
+            path,
+            field,
+        )
+    loops = _shift_loops(loops, shift)
+    lo, hi = np.maximum(lo, dom[:, 0]), np.minimum(hi, dom[:, 1])
+    snap = RESTRICT_TOL * size
+    lo = np.where(lo - dom[:, 0] <= snap, dom[:, 0], lo)
+    hi = np.where(dom[:, 1] - hi <= snap, dom[:, 1], hi)
+    if np.any(hi - lo <= snap):
+        raise InputError("its trim loops enclose no area of parameter space", path, field)
+    surface = surface.restricted((lo[0], hi[0]), (lo[1], hi[1]))
+    return surface, loops
 
 
 def signed_area(polyline: np.ndarray) -> float:

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from sculptcam.errors import InputError
-from sculptcam.geometry.faces import CadFace, TrimCurve, TrimLoop
+from sculptcam.geometry.faces import CadFace, TrimCurve, TrimLoop, fit_domain
 from sculptcam.geometry.surface import NurbsSurface, SurfaceFieldError
 
 #: mm: the largest conversion error a face taken as a surface to machine may have
@@ -64,9 +64,6 @@ ERROR_GRID = 13
 #: the stated conversion errors are the largest found on that grid times this factor,
 #: for the points between the grid's
 ERROR_MARGIN = 2.0
-#: relative size (of the domain's side) by which a loop box must fall inside the
-#: surface's domain for the surface to be restricted to it
-_RESTRICT_TOL = 1e-9
 
 _KINDS = {
     "GeomAbs_Plane": "plane",
@@ -272,7 +269,8 @@ def _wires(face) -> list:
 
 
 def face_info(path, index: int) -> StepFaceInfo:
-    """Type, area, bounding box and loop count of one face, by OpenCascade."""
+    """Type, area (adaptive integration to a relative 1e-9), bounding box and loop count
+    of one face, by OpenCascade."""
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
@@ -282,7 +280,7 @@ def face_info(path, index: int) -> StepFaceInfo:
     model = read_step(path)
     face = _pick(model, index, "face")
     props = GProp_GProps()
-    BRepGProp.SurfaceProperties_s(face, props)
+    BRepGProp.SurfaceProperties_s(face, props, 1e-9)  # adaptive, relative accuracy 1e-9
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(face, box, False, False)
     lo, hi = box.CornerMin(), box.CornerMax()
@@ -375,48 +373,6 @@ def _loops(face) -> tuple[TrimLoop, ...]:
             explorer.Next()
         loops.append(TrimLoop(tuple(curves), outer=k == 0))
     return tuple(loops)
-
-
-def _shift_loops(loops, shift) -> tuple[TrimLoop, ...]:
-    if not np.any(shift):
-        return loops
-    return tuple(
-        TrimLoop(tuple(TrimCurve(c.degree, c.knots, c.poles + shift, c.weights)
-                       for c in loop.curves), loop.outer)  # fmt: skip
-        for loop in loops
-    )
-
-
-def _fit_domain(surface, loops, periods, path, field):
-    """Loops moved by whole periods into the surface's domain, and the surface restricted
-    to the loops' parameter box."""
-    pts = np.concatenate([loop.polyline() for loop in loops])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    dom = np.array(surface.domain)  # ((u0, u1), (v0, v1))
-    size = dom[:, 1] - dom[:, 0]
-    tol = 1e-7 * size
-    shift = np.zeros(2)
-    for k in range(2):
-        if periods[k] and (lo[k] < dom[k, 0] - tol[k] or hi[k] > dom[k, 1] + tol[k]):
-            shift[k] = -math.floor((lo[k] - dom[k, 0] + tol[k]) / periods[k]) * periods[k]
-    lo, hi = lo + shift, hi + shift
-    if np.any(lo < dom[:, 0] - tol) or np.any(hi > dom[:, 1] + tol):
-        raise InputError(
-            f"its trim loops [{lo[0]:.6g}, {hi[0]:.6g}] × [{lo[1]:.6g}, {hi[1]:.6g}] leave "
-            f"the surface's domain [{dom[0, 0]:.6g}, {dom[0, 1]:.6g}] × "
-            f"[{dom[1, 0]:.6g}, {dom[1, 1]:.6g}] (a face across a periodic seam?)",
-            path,
-            field,
-        )
-    loops = _shift_loops(loops, shift)
-    lo, hi = np.maximum(lo, dom[:, 0]), np.minimum(hi, dom[:, 1])
-    snap = _RESTRICT_TOL * size
-    lo = np.where(lo - dom[:, 0] <= snap, dom[:, 0], lo)
-    hi = np.where(dom[:, 1] - hi <= snap, dom[:, 1], hi)
-    if np.any(hi - lo <= snap):
-        raise InputError("its trim loops enclose no area of parameter space", path, field)
-    surface = surface.restricted((lo[0], hi[0]), (lo[1], hi[1]))
-    return surface, loops
 
 
 def _conversion_error(surface: NurbsSurface, original, n: int = ERROR_GRID):
@@ -516,7 +472,7 @@ def _convert(model: _Model, face, index: int, field: str, path: Path) -> CadFace
         gs.UPeriod() if gs.IsUPeriodic() else 0.0,
         gs.VPeriod() if gs.IsVPeriodic() else 0.0,
     )
-    surface, loops = _fit_domain(surface, loops, periods, path, where)
+    surface, loops = fit_domain(surface, loops, periods, path, where)
     error, normal_error = (0.0, 0.0) if kind == "bspline" else _conversion_error(surface, original)
     return CadFace(
         index=index,
