@@ -5,6 +5,7 @@
 - `collect`, `compact`, `sort_rows`: a pair's open candidate cells, sorted,
   without repeats (branch-free: the settled pattern defeats the branch
   predictor);
+- `block`: a cell settled by the point that blocks it;
 - `within`, `within2`: the clusters in reach of a contact (the cKDTree ball
   queries of the numpy kernel, sorted).
 """
@@ -154,6 +155,22 @@ def collect(rng, r0, m, settled, j, e0, e1, cells):
     return count
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def block(cells, j, i, code, is_rg):
+    """Settle cell (j, i) of ``cells`` (`_records.Cells`), blocked by point ``code``.
+
+    ``code`` is the blocker as ``cells.who`` records it; the cell is RG when
+    ``is_rg``, else GC. A cell is blocked at most once per stage, so taking
+    the arrays out of the record here costs little.
+    """
+    cells.settled[j, i] = True
+    cells.who[j, i] = code
+    if is_rg:
+        cells.rg[j, i] = True
+    else:
+        cells.gc[j, i] = True
+
+
 @njit(cache=True, error_model="numpy")
 def compact(cells, ncell, settled, j):
     """Drop settled cells from the list; returns the new length."""
@@ -165,6 +182,15 @@ def compact(cells, ncell, settled, j):
     return m
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def close_to(centres, i, C, r2):
+    """Whether ``centres[i]`` lies within √r2 of C (the boundary included)."""
+    dx = centres[i, 0] - C[0]
+    dy = centres[i, 1] - C[1]
+    dz = centres[i, 2] - C[2]
+    return dx * dx + dy * dy + dz * dz <= r2
+
+
 @njit(cache=True, error_model="numpy")
 def within(centres, C, radius):
     """Sorted indices of the ``centres`` within ``radius`` of C (the boundary included)."""
@@ -172,10 +198,7 @@ def within(centres, C, radius):
     out = np.empty(centres.shape[0], np.int64)
     m = 0
     for i in range(centres.shape[0]):
-        dx = centres[i, 0] - C[0]
-        dy = centres[i, 1] - C[1]
-        dz = centres[i, 2] - C[2]
-        if dx * dx + dy * dy + dz * dz <= r2:
+        if close_to(centres, i, C, r2):
             out[m] = i
             m += 1
     return out[:m]
@@ -195,10 +218,7 @@ def within2(c0, off0, kids0, c1, C, r0, r1):
         i0 = top[t]
         for u in range(off0[i0], off0[i0 + 1]):
             i1 = kids0[u]
-            dx = c1[i1, 0] - C[0]
-            dy = c1[i1, 1] - C[1]
-            dz = c1[i1, 2] - C[2]
-            if dx * dx + dy * dy + dz * dz <= r2:
+            if close_to(c1, i1, C, r2):
                 out[m] = i1
                 m += 1
     return np.sort(out[:m])

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sculptcam.amap._kcells import bins, collect, compact, envelope, shrink_envelope
+from sculptcam.amap._kcells import bins, block, collect, compact, envelope, shrink_envelope
 from sculptcam.amap._kprofile import ball_may_hit, tool_hit, upright_far
 from sculptcam.amap._kturn import (
     arc_box,
@@ -42,6 +42,44 @@ from sculptcam.amap._kturn import (
     rect_cells,
     turn,
 )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def far_turned(P, F, X, shrink_q, obstacle_q, r_near, cj, sj, r, rects, hw):
+    """A far-cloud point X in θ bin (cj, sj) as the far stage tests it against the cylinders.
+
+    ``shrink_q``, ``obstacle_q``: the point's shrink and obstacle flag. A part
+    point within ``r_near`` of the contact counts as RG and meets the holder
+    rows only (the near stage tested it against the cutting part). Returns
+    whether its half-widths ``hw`` (`_kturn.half_widths`, written) meet any
+    cylinder, its coordinates a along the tilt and c = h − r, its growth −shrink
+    and whether it is RG.
+    """
+    qx, qy, qh = local(P, F, X)
+    is_rg = (not obstacle_q) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
+    qb = -qx * sj + qy * cj
+    g = -shrink_q
+    any_ = half_widths(rects, g, qb, 1 if is_rg else 0, hw)
+    return any_, qx * cj + qy * sj, qh - r, g, is_rg
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def put_local(loc, row, P, F, X, grow):
+    """X's local x, y, h (`_kturn.local`) and ``grow`` into ``loc[row]``; returns ‖(x, y, h)‖."""
+    x, y, h = local(P, F, X)
+    loc[row, 0] = x
+    loc[row, 1] = y
+    loc[row, 2] = h
+    loc[row, 3] = grow
+    return math.sqrt(x * x + y * y + h * h)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def turned_row(loc, row, cj, sj, r):
+    """A ``put_local`` row in θ bin (cj, sj): a along the tilt, b across it, c = h − r, grow."""
+    x = loc[row, 0]
+    y = loc[row, 1]
+    return x * cj + y * sj, -x * sj + y * cj, loc[row, 2] - r, loc[row, 3]
 
 
 @njit(cache=True, error_model="numpy")
@@ -60,27 +98,12 @@ def upright(kr, P, F, near1, nodes0, cells):
     cut = kr.cutter
     holders = kr.holders
     r_near = kr.r_near
-    npoints = kr.near.points
-    nshrink = kr.near.shrink
-    nobstacle = kr.near.obstacle
-    noff1 = kr.near.fine.offsets
-    nkids1 = kr.near.fine.children
-    points = kr.far.points
-    shrink = kr.far.shrink
-    obstacle = kr.far.obstacle
-    c0 = kr.far.top.centres
-    rad0 = kr.far.top.radii
-    sh0 = kr.far.top.shrink
-    off0 = kr.far.top.offsets
-    kids0 = kr.far.top.children
-    c1 = kr.far.fine.centres
-    rad1 = kr.far.fine.radii
-    sh1 = kr.far.fine.shrink
-    off1 = kr.far.fine.offsets
-    kids1 = kr.far.fine.children
+    npoints, nshrink, nobstacle = kr.near[:3]
+    noff1, nkids1 = kr.near.fine[4:6]
+    points, shrink, obstacle = kr.far[:3]
+    c0, rad0, _, sh0, off0, kids0 = kr.far.top[:6]
+    c1, rad1, _, sh1, off1, kids1 = kr.far.fine[:6]
     settled = cells.settled
-    rg = cells.rg
-    gc = cells.gc
     k = settled.shape[0]
     free0 = False
     for j in range(k):
@@ -135,13 +158,13 @@ def upright(kr, P, F, near1, nodes0, cells):
                                 hit_rg = True
                             else:
                                 hit_gc = True
-        for j in range(k):
-            if not settled[j, 0]:
-                if hit_rg:
-                    rg[j, 0] = True
-                    settled[j, 0] = True
-                elif hit_gc:
-                    gc[j, 0] = True
+        if hit_rg or hit_gc:
+            for j in range(k):
+                if not settled[j, 0]:
+                    if hit_rg:
+                        cells.rg[j, 0] = True
+                    else:
+                        cells.gc[j, 0] = True
                     settled[j, 0] = True
 
 
@@ -156,48 +179,18 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
     against the holder rows only (the near stage met it with the whole
     cutting part) and counts as RG. Arguments as `_knear.near_stage`'s.
     """
-    cut = kr.cutter
-    r = cut.corner_radius
-    Rp = cut.radius - r
+    r = kr.cutter.corner_radius
+    Rp = kr.cutter.radius - r
     rects = kr.rects
     r_near = kr.r_near
-    h_floor = kr.h_floor
-    ct = kr.grid.ct
-    st = kr.grid.st
-    lam = kr.grid.lam
-    points = kr.far.points
-    shrink = kr.far.shrink
-    obstacle = kr.far.obstacle
-    c0 = kr.far.top.centres
-    rad0 = kr.far.top.radii
-    rep0 = kr.far.top.rep
-    sh0 = kr.far.top.shrink
-    off0 = kr.far.top.offsets
-    kids0 = kr.far.top.children
-    dnrm0 = kr.far.top.disc_normal
-    drad0 = kr.far.top.disc_radius
-    dhalf0 = kr.far.top.disc_half
-    c1 = kr.far.fine.centres
-    rad1 = kr.far.fine.radii
-    sh1 = kr.far.fine.shrink
-    off1 = kr.far.fine.offsets
-    kids1 = kr.far.fine.children
-    dnrm1 = kr.far.fine.disc_normal
-    drad1 = kr.far.fine.disc_radius
-    dhalf1 = kr.far.fine.disc_half
+    ct, st, lam = kr.grid
+    points, shrink, obstacle = kr.far[:3]
+    c0, rad0, rep0, sh0, off0, kids0, dnrm0, drad0, dhalf0 = kr.far.top
+    c1, rad1, _, sh1, off1, kids1, dnrm1, drad1, dhalf1 = kr.far.fine
     settled = cells.settled
-    rg = cells.rg
-    gc = cells.gc
-    who = cells.who
     stats = kr.stats
-    env_lo = work.env_lo
-    env_hi = work.env_hi
-    buf = work.buf
-    segs = work.segs
-    cells0 = work.cells0
-    cells1 = work.cells1
-    k = ct.shape[0]
-    n = lam.shape[0]
+    env_lo, env_hi, buf, segs, cells0, cells1 = work
+    k, n = settled.shape
     step = lam[1] - lam[0] if n > 1 else 1.0
     lam_hi = lam[n - 1]
     # Far stage: flank and holder cylinders, clusters depth-first. A level-0
@@ -240,7 +233,7 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
         i0 = nodes0[t0]
         x, y, h = local(P, F, c0[i0])
         grow0 = rad0[i0] - sh0[i0]
-        if h + grow0 < h_floor:
+        if h + grow0 < kr.h_floor:
             continue
         near0 = sh0[i0] >= 0.0 and math.sqrt(x * x + y * y + h * h) + rad0[i0] <= r_near
         first0 = 1 if near0 else 0
@@ -345,26 +338,16 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
                 # The representative, exact. A part point near the contact met the
                 # whole cutting part in the near stage already: here only the holder.
                 q = rep0[i0]
-                qx, qy, qh = local(P, F, points[q])
-                is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
-                qb = -qx * st[j] + qy * ct[j]
-                g = -shrink[q]
-                first = 1 if is_rg else 0
-                any_ = half_widths(rects, g, qb, first, hw)
+                any_, qa, qc, g, is_rg = far_turned(
+                    P, F, points[q], shrink[q], obstacle[q], r_near, ct[j], st[j], r, rects, hw
+                )
                 if any_:
-                    qa = qx * ct[j] + qy * st[j]
-                    qc = qh - r
                     hit = False
                     for v in range(n0):
                         i = cells0[v]
                         if inside(qa, qc, g, cosl[i], sinl[i], rects, hw, Rp):
-                            settled[j, i] = True
-                            who[j, i] = 2 * q
+                            block(cells, j, i, 2 * q, is_rg)
                             hit = True
-                            if is_rg:
-                                rg[j, i] = True
-                            else:
-                                gc[j, i] = True
                     if hit:
                         shrink_envelope(settled, j, env_lo, env_hi)
                 # Kept for pass 2: the runs of the cells the disc left (pass 2's
@@ -405,14 +388,8 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
             npt = 0
             for u in range(off0[i0], off0[i0 + 1]):
                 i1 = kids0[u]
-                kx, ky, kh = local(P, F, c1[i1])
-                kid_loc[nk, 0] = kx
-                kid_loc[nk, 1] = ky
-                kid_loc[nk, 2] = kh
-                kid_loc[nk, 3] = rad1[i1] - sh1[i1]
-                kid_near[nk] = (
-                    sh1[i1] >= 0.0 and math.sqrt(kx * kx + ky * ky + kh * kh) + rad1[i1] <= r_near
-                )
+                d = put_local(kid_loc, nk, P, F, c1[i1], rad1[i1] - sh1[i1])
+                kid_near[nk] = sh1[i1] >= 0.0 and d + rad1[i1] <= r_near
                 kid_first[nk] = npt
                 kid_done[nk] = False  # its points' coordinates: when first needed
                 npt += off1[i1 + 1] - off1[i1]
@@ -425,16 +402,10 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
             stats[3] += n0
             # The child ball at the open cells (inline: numba calls
             # with many arrays cost more than this work).
-            kx = kid_loc[u, 0]
-            ky = kid_loc[u, 1]
-            grow = kid_loc[u, 3]
-            b = -kx * sj + ky * cj
             first = 1 if kid_near[u] else 0
-            any_ = half_widths(rects, grow, b, first, hw)
-            if not any_:
+            a, b, c, grow = turned_row(kid_loc, u, cj, sj, r)
+            if not half_widths(rects, grow, b, first, hw):
                 continue
-            a = kx * cj + ky * sj
-            c = kid_loc[u, 2] - r
             e0 = cells0[0]
             e1 = cells0[n0 - 1]
             if not box_may_hit(a, c, grow, rects, hw, Rp, cosl[e0], sinl[e0], cosl[e1], sinl[e1]):
@@ -462,15 +433,9 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
                 npt = kid_first[u]
                 for w in range(off1[i1], off1[i1 + 1]):
                     q = kids1[w]
-                    px, py, ph = local(P, F, points[q])
-                    pt_loc[npt, 0] = px
-                    pt_loc[npt, 1] = py
-                    pt_loc[npt, 2] = ph
-                    pt_loc[npt, 3] = -shrink[q]
+                    d = put_local(pt_loc, npt, P, F, points[q], -shrink[q])
                     pt_q[npt] = q
-                    pt_rg[npt] = (not obstacle[q]) and math.sqrt(
-                        px * px + py * py + ph * ph
-                    ) <= r_near
+                    pt_rg[npt] = (not obstacle[q]) and d <= r_near
                     npt += 1
             for w in range(kid_first[u], kid_first[u + 1]):
                 if n1 == 0:
@@ -478,27 +443,16 @@ def far_stage(kr, P, F, cosl, sinl, uniform, nodes0, cells, work):
                 stats[4] += 1
                 stats[5] += n1
                 # The point, exact.
-                px = pt_loc[w, 0]
-                py = pt_loc[w, 1]
-                g = pt_loc[w, 3]
                 is_rg = pt_rg[w]
-                b = -px * sj + py * cj
                 first = 1 if is_rg else 0
-                any_ = half_widths(rects, g, b, first, hw)
-                if not any_:
+                a, b, c, g = turned_row(pt_loc, w, cj, sj, r)
+                if not half_widths(rects, g, b, first, hw):
                     continue
-                a = px * cj + py * sj
-                c = pt_loc[w, 2] - r
                 m1 = 0
                 for v in range(n1):
                     i = cells1[v]
                     if inside(a, c, g, cosl[i], sinl[i], rects, hw, Rp):
-                        settled[j, i] = True
-                        who[j, i] = 2 * pt_q[w]
-                        if is_rg:
-                            rg[j, i] = True
-                        else:
-                            gc[j, i] = True
+                        block(cells, j, i, 2 * pt_q[w], is_rg)
                     else:
                         cells1[m1] = i
                         m1 += 1

@@ -19,8 +19,10 @@ import math
 import numpy as np
 from numba import njit
 
+from sculptcam.amap._kcells import block
+from sculptcam.amap._kfar import far_turned
 from sculptcam.amap._kprofile import corner_miss
-from sculptcam.amap._kturn import half_widths, inside, local
+from sculptcam.amap._kturn import inside, local
 from sculptcam.geometry._profile import cutter_sd
 
 
@@ -47,22 +49,11 @@ def seed_cells(kr, P, F, hint, near, cells, tent, late, which):
     """
     cut = kr.cutter
     rects = kr.rects
-    r_near = kr.r_near
-    ct = kr.grid.ct
-    st = kr.grid.st
-    lam = kr.grid.lam
-    npoints = kr.near.points
-    nshrink = kr.near.shrink
-    nobstacle = kr.near.obstacle
-    points = kr.far.points
-    shrink = kr.far.shrink
-    obstacle = kr.far.obstacle
+    ct, st, lam = kr.grid
+    npoints, nshrink, nobstacle = kr.near[:3]
+    points, shrink, obstacle = kr.far[:3]
     settled = cells.settled
-    rg = cells.rg
-    gc = cells.gc
-    who = cells.who
-    k = ct.shape[0]
-    n = lam.shape[0]
+    k, n = settled.shape
     hw = np.empty(rects.shape[0])
     # As point_kernel takes them (np.cos of the array: the same bits).
     cosl = np.cos(lam)
@@ -97,18 +88,13 @@ def seed_cells(kr, P, F, hint, near, cells, tent, late, which):
                 if code < 0 or (code & 1) != near or (t > 0 and code == own):
                     continue
                 kind = hint_kind(
-                    code, j, i, P, F, cosl, sinl, ct, st, cut, r_near, rects, hw,
+                    code, j, i, P, F, cosl, sinl, ct, st, cut, kr.r_near, rects, hw,
                     npoints, nshrink, nobstacle, points, shrink, obstacle,
                 )  # fmt: skip
                 if kind == 0:
                     continue
-                settled[j, i] = True
-                who[j, i] = code
+                block(cells, j, i, code, kind == 1)
                 count += 1
-                if kind == 1:
-                    rg[j, i] = True
-                else:
-                    gc[j, i] = True
                 if not near and which != 2:
                     tent[j, i] = True
                 break
@@ -164,17 +150,10 @@ def hint_kind(
             return 2 if nobstacle[q] else 1
         return 0
     # Far stage: flank and holder cylinders (see point_kernel).
-    qx, qy, qh = local(P, F, points[q])
-    is_rg = (not obstacle[q]) and math.sqrt(qx * qx + qy * qy + qh * qh) <= r_near
-    qb = -qx * st[j] + qy * ct[j]
-    g = -shrink[q]
-    first = 1 if is_rg else 0
-    any_ = half_widths(rects, g, qb, first, hw)
-    if not any_:
-        return 0
-    qa = qx * ct[j] + qy * st[j]
-    qc = qh - r
-    if inside(qa, qc, g, cl, sl, rects, hw, Rp):
+    any_, qa, qc, g, is_rg = far_turned(
+        P, F, points[q], shrink[q], obstacle[q], r_near, ct[j], st[j], r, rects, hw
+    )
+    if any_ and inside(qa, qc, g, cl, sl, rects, hw, Rp):
         return 1 if is_rg else 2
     return 0
 
@@ -197,18 +176,6 @@ def carry_hint(kr, hint, Pp, Fp, P, F, du, dv):
     distinct code is carried once (all −1 again on return).
     """
     memo = kr.memo
-    npoints = kr.near.points
-    ngrid = kr.near.grid
-    ngrid_at = kr.near.grid_at
-    ngu = kr.near.gu
-    ngv = kr.near.gv
-    nfu = kr.nfu
-    nfv = kr.nfv
-    points = kr.far.points
-    grid = kr.far.grid
-    grid_at = kr.far.grid_at
-    gu = kr.far.gu
-    gv = kr.far.gv
     k, n = hint.shape
     out = np.empty((k, n), np.int64)
     touched = np.empty(k * n, np.int64)
@@ -224,10 +191,9 @@ def carry_hint(kr, hint, Pp, Fp, P, F, du, dv):
                 continue
             q = code >> 1
             near = code & 1
-            if near:
-                pts, gr, gat, GU, GV, fu, fv = npoints, ngrid, ngrid_at, ngu, ngv, nfu, nfv
-            else:
-                pts, gr, gat, GU, GV, fu, fv = points, grid, grid_at, gu, gv, 1, 1
+            cloud = kr.near if near else kr.far
+            pts, gr, gat, GU, GV = cloud.points, cloud.grid, cloud.grid_at, cloud.gu, cloud.gv
+            fu, fv = (kr.nfu, kr.nfv) if near else (1, 1)
             res = code
             g = gr[q]
             if g >= 0:

@@ -26,7 +26,15 @@ import math
 import numpy as np
 from numba import njit
 
-from sculptcam.amap._kcells import bins, collect, envelope, seg_at, seg_total, shrink_envelope
+from sculptcam.amap._kcells import (
+    bins,
+    block,
+    collect,
+    envelope,
+    seg_at,
+    seg_total,
+    shrink_envelope,
+)
 from sculptcam.amap._kprofile import corner_band_run, corner_miss
 from sculptcam.amap._kturn import arc_may_hit, local, rect_cells, sine_below, turned_range
 from sculptcam.amap._records import Cells
@@ -53,29 +61,13 @@ def near_stage(kr, P, F, cosl, sinl, uniform, near1, cells, work, boxed):
     r = cut.corner_radius
     L = cut.length
     r_near = kr.r_near
-    ct = kr.grid.ct
-    st = kr.grid.st
-    lam = kr.grid.lam
-    npoints = kr.near.points
-    nshrink = kr.near.shrink
-    nobstacle = kr.near.obstacle
-    nc1 = kr.near.fine.centres
-    nrad1 = kr.near.fine.radii
-    nsh1 = kr.near.fine.shrink
-    noff1 = kr.near.fine.offsets
-    nkids1 = kr.near.fine.children
+    ct, st, lam = kr.grid
+    npoints, nshrink, nobstacle = kr.near[:3]
+    nc1, nrad1, _, nsh1, noff1, nkids1 = kr.near.fine[:6]
     settled = cells.settled
-    rg = cells.rg
-    gc = cells.gc
-    who = cells.who
     stats = kr.stats
-    env_lo = work.env_lo
-    env_hi = work.env_hi
-    buf = work.buf
-    segs = work.segs
-    cells0 = work.cells0
-    k = ct.shape[0]
-    n = lam.shape[0]
+    env_lo, env_hi, buf, segs, cells0 = work[:5]
+    k, n = settled.shape
     Rp = R - r
     step = lam[1] - lam[0] if n > 1 else 1.0
     lam_hi = lam[n - 1]
@@ -347,13 +339,8 @@ def near_stage(kr, P, F, cosl, sinl, uniform, near1, cells, work, boxed):
                             continue
                         stats[7] += 1
                         if cutter_sd(math.hypot(ap + Rp, qb), cp + r, cut) < -sh:
-                            settled[j, i] = True
-                            who[j, i] = 2 * mem_q[w] + 1
+                            block(cells, j, i, 2 * mem_q[w] + 1, not obst)
                             near_hit = True
-                            if obst:
-                                gc[j, i] = True
-                            else:
-                                rg[j, i] = True
             if near_hit:
                 shrink_envelope(settled, j, env_lo, env_hi)
 
@@ -371,10 +358,7 @@ def relabel(kr, P, F, cosl, sinl, uniform, near1, cells, tent, work):
     stage now, alone, and become RG where it blocks them. Arguments as
     `near_stage`'s; ``tent`` (k, n) bool.
     """
-    settled = cells.settled
-    rg = cells.rg
-    gc = cells.gc
-    who = cells.who
+    settled, rg, gc, who = cells
     lam = kr.grid.lam
     k, n = settled.shape
     shut = np.ones((k, n), np.bool_)  # the near stage's ``settled``: only these cells open

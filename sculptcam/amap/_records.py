@@ -6,7 +6,11 @@ instead of taking fifty arrays each. numba passes a named tuple as its
 fields: reading one is free, and a record built in compiled code (`Cells`,
 `Work`) costs nothing either. Taking an array out of a record costs a
 reference count, so the kernels take their arrays out once, at the top, and
-hand them to the helpers in their hot loops. Lengths in mm, angles in radians.
+hand them to the helpers in their hot loops. They unpack a record by position
+(``ct, st, lam = kr.grid``, ``points, shrink, obstacle = kr.far[:3]``), so the
+order of the fields is part of the records. `collision.Level` is a `Level`
+itself, with its voxel size and k-d tree beside the fields. Lengths in mm,
+angles in radians.
 """
 
 from __future__ import annotations

@@ -67,6 +67,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sculptcam.amap._records import Level as LevelRecord
 from sculptcam.geometry.cutter import (
     Cutter,
     cutter_profile_sd,
@@ -250,34 +251,30 @@ def expand_cells(i0, i1):
 # Point clouds and clusters
 
 
-@dataclass(frozen=True)
-class Level:
+class Level(LevelRecord):
     """One level of the cluster hierarchy (voxels of one size).
 
-    centres, radii : (c, 3), (c,) balls holding every point below a cluster
-    rep : (c,) a point of the cluster near its centre (index into the cloud)
-    shrink : (c,) the shrink of the cluster's points (one kind per cluster)
-    offsets, children : the cluster's children in the next level (or its
-        points, in the last level) are ``children[offsets[c]:offsets[c + 1]]``
-    tree : cKDTree over centres
-    disc_normal, disc_radius, disc_half : (c, 3), (c,), (c,) a disc holding
-        every point below a cluster: each point's offset from the centre is
-        at most ``disc_half`` along the unit ``disc_normal`` and at most
-        ``disc_radius`` across it (`disc_bounds`; the part's clusters are thin
-        patches of the surface, much thinner than their balls)
+    The arrays the kernels take (`_records.Level`: each cluster's ball
+    ``centres``, ``radii``, its representative ``rep`` near the centre, its
+    points' ``shrink``, its children ``children[offsets[c]:offsets[c + 1]]``
+    in the next level, or its points in the last, and the disc holding its
+    points: each point's offset from the centre is at most ``disc_half``
+    along the unit ``disc_normal`` and at most ``disc_radius`` across it,
+    `disc_bounds`; the part's clusters are thin patches of the surface, much
+    thinner than their balls), with
+
+    size : float, the voxel edge, mm
+    tree : cKDTree over ``centres``
     """
 
-    size: float
-    centres: np.ndarray
-    radii: np.ndarray
-    rep: np.ndarray
-    shrink: np.ndarray
-    offsets: np.ndarray
-    children: np.ndarray
-    tree: cKDTree
-    disc_normal: np.ndarray | None = None
-    disc_radius: np.ndarray | None = None
-    disc_half: np.ndarray | None = None
+    def __new__(cls, size: float, tree: cKDTree, *arrays: np.ndarray) -> Level:
+        self = super().__new__(cls, *arrays)
+        self.size = size
+        self.tree = tree
+        return self
+
+    def __getnewargs__(self):  # pickling (the scene goes to worker processes)
+        return (self.size, self.tree, *self)
 
     @property
     def max_radius(self) -> float:
@@ -409,13 +406,13 @@ def build_cloud(
         levels.append(
             Level(
                 size,
+                cKDTree(centres),
                 centres,
                 radii,
                 rep,
                 shrink[rep],
                 offsets,
                 children,
-                cKDTree(centres),
                 *disc_bounds(points, inverse, centres),
             )  # fmt: skip
         )
@@ -628,24 +625,13 @@ def have_compiled() -> bool:
     return True
 
 
-def _record_level(lv: Level):
-    """A cluster level as the kernels take it (`_records.Level`)."""
-    from sculptcam.amap._records import Level as LevelRecord
-
-    return LevelRecord(
-        lv.centres, lv.radii, lv.rep, lv.shrink, lv.offsets, lv.children, lv.disc_normal,
-        lv.disc_radius, lv.disc_half,
-    )  # fmt: skip
-
-
 def _record_cloud(cloud: Cloud, grid: tuple):
     """A two-level cloud as the kernels take it (`_records.Cloud`), with its ``grid``."""
     from sculptcam.amap._records import Cloud as CloudRecord
 
     top, fine = cloud.levels
     return CloudRecord(
-        cloud.points, cloud.shrink, cloud.obstacle, _record_level(top), _record_level(fine),
-        *grid,
+        cloud.points, cloud.shrink, cloud.obstacle, LevelRecord(*top), LevelRecord(*fine), *grid,
     )  # fmt: skip
 
 
