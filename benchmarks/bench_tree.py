@@ -12,9 +12,9 @@ of 4096 poses, each coarse to fine):
 * ``ckdtree``: scipy's cKDTree, ``query_ball_point`` over the reach of each
   batch of consecutive poses (motion within R, `simulate._candidates`: the
   blades within R + max(below, above) of any of the batch's axes), then the
-  same compiled per-blade screen and exact cut (`cut_candidates`, the same
-  lines as `_kernels.cut`'s) for each pose and each of its batch's
-  candidates.
+  same compiled per-blade screen and exact cut (`cut_candidates`:
+  `_kernels.cut_blades`, which `_kernels.cut` runs on each pose's leaves)
+  for each pose and each of its batch's candidates.
 
 Both must give the same heights, to the bit (``same_heights``). Prints the
 wall and CPU seconds of each (tree or cKDTree build, candidate queries, the
@@ -43,7 +43,6 @@ from numba import njit
 
 from sculptcam.cutsim import _kernels as kn
 from sculptcam.cutsim import simulate as sim
-from sculptcam.geometry import _profile as P
 
 ROOT = Path(__file__).resolve().parent.parent
 CHUNK = 4096  # poses per coarse-to-fine chunk, as `simulate._simulate_compiled`
@@ -62,15 +61,10 @@ def capture(job_path, program):
     if program is None:
         default = Path(job_path).parent / "out" / "program.ngc"
         program = default if default.exists() else None
-    if program is None:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from bench_run import raster_program
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_verify import program_text
 
-        text, n_pass, w = raster_program(job)
-        what = f"bench_run.raster_program: {n_pass} passes at {w:.3f} mm"
-    else:
-        text = Path(program).read_text(encoding="utf-8")
-        what = str(program)
+    text, what = program_text(job, program)
     got = {}
     real = sim.simulate
 
@@ -122,39 +116,22 @@ def run_tree(cutter, blades, tips, axes):
 @njit(cache=True, error_model="numpy")
 def cut_candidates(tips, axes, order, batch, ptr, cand, pts, blades, cut):
     """Each pose ``order[i]`` against the candidates ``cand[ptr[b]:ptr[b + 1]]`` of its batch
-    b = ``batch[order[i]]``: `_kernels.cut`'s per-blade screen and exact cut, the same
-    lines; returns the exact tests made."""
+    b = ``batch[order[i]]``: `_kernels.cut_blades`, the per-blade screen and exact cut
+    `_kernels.cut` runs on the blades of each pose's leaves; returns the exact tests made."""
     nrm = blades.normals
     height = blades.height
-    below = blades.below
-    above = blades.above
-    height_tol = blades.height_tol
+    run = np.empty((1, 2), np.int64)
+    lowered = np.empty(1, np.bool_)
     n_exact = 0
     for i in range(order.size):
         p = order[i]
         b = batch[p]
-        tip = tips[p]
-        axis = axes[p]
-        for u in range(ptr[b], ptr[b + 1]):
-            j = cand[u]
-            top = height[j] - height_tol
-            if top <= -below:
-                continue
-            half = 0.5 * (top + below)
-            off = 0.5 * (top - below)
-            rho, z = P.axial(
-                pts[j, 0] + off * nrm[j, 0],
-                pts[j, 1] + off * nrm[j, 1],
-                pts[j, 2] + off * nrm[j, 2],
-                tip,
-                axis,
-            )
-            if P.outside_distance(rho, z, cut) > half + 1e-10:
-                continue
-            n_exact += 1
-            v = kn._cut_to(tip, axis, pts[j], nrm[j], cut, below, above)
-            if v < height[j]:
-                height[j] = v
+        run[0, 0] = ptr[b]
+        run[0, 1] = ptr[b + 1]
+        n_exact += kn.cut_blades(
+            tips[p], axes[p], cand, run, 1, pts, nrm, height, blades.height_tol, blades.below,
+            blades.above, cut, lowered,
+        )  # fmt: skip
     return n_exact
 
 

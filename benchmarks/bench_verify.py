@@ -185,6 +185,21 @@ def _collide_alone(job, text):
     }
 
 
+def program_text(job, program):
+    """(text, what it is) of the program to verify for ``job``.
+
+    ``program``: a file, or None for the planner-free one-way v-raster of
+    `bench_run.raster_program`.
+    """
+    if program is None:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from bench_run import raster_program
+
+        text, n_pass, w = raster_program(job)
+        return text, f"bench_run.raster_program: one-way v-raster, {n_pass} passes at {w:.3f} mm"
+    return Path(program).read_text(encoding="utf-8"), str(program)
+
+
 def chair_seat(job_path, program, obstacles=True, serial=False):
     import dataclasses
 
@@ -194,15 +209,7 @@ def chair_seat(job_path, program, obstacles=True, serial=False):
     job = load_job(job_path)
     if not obstacles:
         job = dataclasses.replace(job, obstacles=())
-    if program is None:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from bench_run import raster_program
-
-        text, n_pass, w = raster_program(job)
-        what = f"bench_run.raster_program: one-way v-raster, {n_pass} passes at {w:.3f} mm"
-    else:
-        text = Path(program).read_text(encoding="utf-8")
-        what = str(program)
+    text, what = program_text(job, program)
     t0, c0 = time.perf_counter(), time.process_time()
     v = verify_program(job, text)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0

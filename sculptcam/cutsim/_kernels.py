@@ -310,20 +310,58 @@ def _cut_to(tip, axis, o, d, cut, below, above):
             return np.nan
         return -below
     if r > 0.0:
-        lo2, hi2 = P.ball_interval(z0, dz, a, b, c, r)
-        if math.isnan(lo):
-            lo = lo2
-        elif not math.isnan(lo2):
-            lo = min(lo, lo2)
-        if math.isnan(hi):
-            hi = hi2
-        elif not math.isnan(hi2):
-            hi = max(hi, hi2)
+        lo, hi = P.interval_hull(lo, hi, *P.ball_interval(z0, dz, a, b, c, r))
     t_in = lo + t0
     t_out = hi + t0
     if t_in <= above and t_out >= -below:
         return max(t_in, -below)
     return np.nan
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _beyond(x0, x1, x2, n0, n1, n2, off, slack, tip, axis, cut):
+    """Whether (x0, x1, x2) + off (n0, n1, n2) lies more than ``slack`` (+1e-10 mm) outside
+    the cutting part of the pose (tip, axis)."""
+    rho, z = P.axial(x0 + off * n0, x1 + off * n1, x2 + off * n2, tip, axis)
+    return P.outside_distance(rho, z, cut) > slack + 1e-10
+
+
+@njit(cache=True, error_model="numpy")
+def cut_blades(
+    tip, axis, ids, runs, nrun, pts, nrm, height, height_tol, below, above, cut, lowered
+):
+    """One pose against the blades ``ids[runs[r, 0]:runs[r, 1]]`` of each run r < ``nrun``.
+
+    A blade's remaining segment [-below, h - height_tol] can only meet the
+    cutting part if the part's outside distance from its midpoint is at most
+    its half-length (+1e-10 mm); a pose that fails could lower h by at most
+    height_tol. The blades that pass are cut (`_cut_to`) and ``height``
+    lowered; ``lowered[r]``: a height of run r was. Returns the exact tests.
+    One call per pose with all its runs: the arrays are handed over once,
+    not once per run.
+    """
+    n_exact = 0
+    for r in range(nrun):
+        changed = False
+        for u in range(runs[r, 0], runs[r, 1]):
+            j = ids[u]
+            top = height[j] - height_tol
+            if top <= -below:
+                continue
+            half = 0.5 * (top + below)
+            off = 0.5 * (top - below)
+            if _beyond(
+                pts[j, 0], pts[j, 1], pts[j, 2], nrm[j, 0], nrm[j, 1], nrm[j, 2], off, half, tip,
+                axis, cut,
+            ):  # fmt: skip
+                continue
+            n_exact += 1
+            v = _cut_to(tip, axis, pts[j], nrm[j], cut, below, above)
+            if v < height[j]:  # False for NaN: not cut
+                height[j] = v
+                changed = True
+        lowered[r] = changed
+    return n_exact
 
 
 @njit(cache=True, error_model="numpy")
@@ -409,12 +447,18 @@ def cut(tips, axes, tree, blades, cut):
     height_tol = blades.height_tol
     reach = max(below, above)
     stack = np.empty(_STACK, np.int64)
+    ident = np.arange(pts.shape[0])  # a leaf's blades are lo[k]:hi[k] in tree order
+    nleaf = radius.shape[0] - first_leaf
+    runs = np.empty((nleaf, 2), np.int64)  # a pose's leaves to cut, their blades
+    leaf_of = np.empty(nleaf, np.int64)
+    lowered = np.empty(nleaf, np.bool_)
     n_exact = 0
     for p in range(tips.shape[0]):
         tip = tips[p]
         axis = axes[p]
         stack[0] = 0
         top_s = 1
+        nrun = 0
         while top_s > 0:
             top_s -= 1
             k = stack[top_s]
@@ -432,48 +476,27 @@ def cut(tips, axes, tree, blades, cut):
             lt = leaf_top[li]
             if lt <= -below:
                 continue
-            off = 0.5 * (lt - below)
-            rho, z = P.axial(
-                centre[k, 0] + off * nbar[li, 0],
-                centre[k, 1] + off * nbar[li, 1],
-                centre[k, 2] + off * nbar[li, 2],
-                tip,
-                axis,
-            )
             ball = radius[k] + 0.5 * (lt + below) + sigma[li] * max(below, abs(lt))
-            if P.outside_distance(rho, z, cut) > ball + 1e-10:
+            if _beyond(
+                centre[k, 0], centre[k, 1], centre[k, 2], nbar[li, 0], nbar[li, 1], nbar[li, 2],
+                0.5 * (lt - below), ball, tip, axis, cut,
+            ):  # fmt: skip
                 continue
-            changed = False
-            for j in range(lo[k], hi[k]):
-                # The blade's remaining segment [-below, h - height_tol] can only
-                # meet the cutting part if the part's outside distance from its
-                # midpoint is at most its half-length (+1e-10 mm); a pose that
-                # fails could lower h by at most height_tol. Written out here:
-                # as a call, passing the arrays costs more than the screen.
-                top = height[j] - height_tol
-                if top <= -below:
-                    continue
-                half = 0.5 * (top + below)
-                off = 0.5 * (top - below)
-                rho, z = P.axial(
-                    pts[j, 0] + off * nrm[j, 0],
-                    pts[j, 1] + off * nrm[j, 1],
-                    pts[j, 2] + off * nrm[j, 2],
-                    tip,
-                    axis,
-                )
-                if P.outside_distance(rho, z, cut) > half + 1e-10:
-                    continue
-                n_exact += 1
-                v = _cut_to(tip, axis, pts[j], nrm[j], cut, below, above)
-                if v < height[j]:  # False for NaN: not cut
-                    height[j] = v
-                    changed = True
-            if changed:
+            # The leaf's blades are cut after the walk: no other leaf's test
+            # depends on them.
+            runs[nrun, 0] = lo[k]
+            runs[nrun, 1] = hi[k]
+            leaf_of[nrun] = li
+            nrun += 1
+        n_exact += cut_blades(
+            tip, axis, ident, runs, nrun, pts, nrm, height, height_tol, below, above, cut, lowered
+        )
+        for t in range(nrun):
+            if lowered[t]:
                 lt = -np.inf
-                for j in range(lo[k], hi[k]):
+                for j in range(runs[t, 0], runs[t, 1]):
                     lt = max(lt, height[j] - height_tol)
-                leaf_top[li] = lt
+                leaf_top[leaf_of[t]] = lt
     return n_exact
 
 

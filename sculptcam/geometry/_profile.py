@@ -344,15 +344,22 @@ def line_interval(tip, axis, o, d, cut):
             lo2, hi2 = ball_interval(z0, dz, a, b, c, r)
         else:
             lo2, hi2 = torus_interval(z0, dz, a, b, c, rp, r, big_r)
-        if math.isnan(lo):
-            lo = lo2
-        elif not math.isnan(lo2):
-            lo = min(lo, lo2)
-        if math.isnan(hi):
-            hi = hi2
-        elif not math.isnan(hi2):
-            hi = max(hi, hi2)
+        lo, hi = interval_hull(lo, hi, lo2, hi2)
     return lo + t0, hi + t0
+
+
+@njit(cache=True, error_model="numpy")
+def interval_hull(lo, hi, lo2, hi2):
+    """The hull of the intervals [lo, hi] and [lo2, hi2] (NaN ends: an empty interval)."""
+    if math.isnan(lo):
+        lo = lo2
+    elif not math.isnan(lo2):
+        lo = min(lo, lo2)
+    if math.isnan(hi):
+        hi = hi2
+    elif not math.isnan(hi2):
+        hi = max(hi, hi2)
+    return lo, hi
 
 
 # ---------------------------------------------------------------------------
