@@ -104,16 +104,10 @@ def amap_for(
         return found, True
     samples, _ = samples_for(job, out)
     inputs = job_inputs(job, samples, surface)
-    amap = compute_amap(
+    amap = amap_of(
         samples,
-        inputs["cutter"],
+        inputs,
         job.amap,
-        inputs["tilt_range_deg"],
-        obstacle_points=inputs["obstacle_points"],
-        refine=inputs["refine"],
-        tol=inputs["tol"],
-        margin=inputs["margin"],
-        reach=inputs["reach"],
         workers=workers,
         progress=progress,
         meta={
@@ -126,6 +120,24 @@ def amap_for(
     amap = AccessMap(**{**amap.__dict__, "meta": {**amap.meta, **_summary(amap)}})
     save_amap(path, amap)
     return amap, False
+
+
+def amap_of(samples, inputs: dict, settings, *, workers=None, progress=None, meta=None):
+    """`compute_amap` at ``samples`` with a job's inputs (`job_inputs`) and ``settings``."""
+    return compute_amap(
+        samples,
+        inputs["cutter"],
+        settings,
+        inputs["tilt_range_deg"],
+        obstacle_points=inputs["obstacle_points"],
+        refine=inputs["refine"],
+        tol=inputs["tol"],
+        margin=inputs["margin"],
+        reach=inputs["reach"],
+        workers=workers,
+        progress=progress,
+        meta=meta,
+    )
 
 
 def _misfit(job, amap: AccessMap) -> str | None:

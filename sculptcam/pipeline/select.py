@@ -113,9 +113,8 @@ def select_cutter(job, tools, *, workers: int | None = None, progress=None) -> d
         rejected cutter, the inaccessible ``count``, ``regions`` and
         ``bounds`` (`amap.regions.inaccessible_report`).
     """
-    from sculptcam.amap.amap import compute_amap
     from sculptcam.amap.regions import inaccessible_report
-    from sculptcam.pipeline.amap import job_inputs
+    from sculptcam.pipeline.amap import amap_of, job_inputs
     from sculptcam.pipeline.sample import samples_for
     from sculptcam.pipeline.setup import gc_tool
 
@@ -128,16 +127,11 @@ def select_cutter(job, tools, *, workers: int | None = None, progress=None) -> d
         from dataclasses import replace
 
         inputs = job_inputs(replace(job, cutter=cutter), samples) if job.obstacles else base
-        amap = compute_amap(
+        tool = gc_tool(replace(job, cutter=cutter))
+        amap = amap_of(
             samples,
-            gc_tool(replace(job, cutter=cutter)),
+            {**inputs, "cutter": tool, "refine": base["refine"], "reach": base["reach"]},
             job.amap,
-            inputs["tilt_range_deg"],
-            obstacle_points=inputs["obstacle_points"],
-            refine=base["refine"],
-            tol=inputs["tol"],
-            margin=inputs["margin"],
-            reach=base["reach"],
             workers=workers,
             progress=None if progress is None else progress(name),
         )
