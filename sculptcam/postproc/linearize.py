@@ -116,7 +116,7 @@ def linearize(
     seg_a, seg_b = tips[:-1], tips[1:]
     cone = math.radians(machine.singularity_cone)
     s = machine.directions
-    for _ in range(MAX_ROUNDS + 1):
+    for rounds in range(MAX_ROUNDS + 1):
         owner = np.minimum(np.floor(src[:-1]).astype(int), m - 2)
         dev = block_deviation(
             machine, joints[:-1], joints[1:], seg_a[owner], seg_b[owner], part_origin
@@ -126,13 +126,8 @@ def linearize(
             return tips, axes, joints, src
         pieces = np.bincount(owner, minlength=m - 1)
         worst = int(np.argmax(pieces[owner[bad]]))
-        if pieces[owner[bad[worst]]] * 2 > MAX_PIECES or _ == MAX_ROUNDS:
-            i = int(owner[bad[worst]])
-            raise UnsafeError(
-                f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
-                f"linearisation within {tol:g} mm did not converge ({pieces[i]} blocks, "
-                f"{dev[bad[worst]]:.4f} mm off)"
-            )
+        if pieces[owner[bad[worst]]] * 2 > MAX_PIECES or rounds == MAX_ROUNDS:
+            break  # not converging: the error below
         p_mid = 0.5 * (tips[bad] + tips[bad + 1])
         v_mid = axes[bad] + axes[bad + 1]
         v_mid /= np.linalg.norm(v_mid, axis=1, keepdims=True)
@@ -162,4 +157,9 @@ def linearize(
         axes = np.concatenate([axes, v_mid])[order]
         joints = np.concatenate([joints, q_mid])[order]
         src = np.concatenate([src, s_mid])[order]
-    raise AssertionError("unreachable")  # the loop returns or raises
+    i = int(owner[bad[worst]])
+    raise UnsafeError(
+        f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
+        f"linearisation within {tol:g} mm did not converge ({pieces[i]} blocks, "
+        f"{dev[bad[worst]]:.4f} mm off)"
+    )
