@@ -188,7 +188,7 @@ def test_faces_command_step_and_iges(capsys, part_iges):
     assert data["count"] == 15 and [r["index"] for r in data["faces"]] == list(range(15))
     floor = data["faces"][FLOOR]
     assert floor["kind"] == "bspline" and not floor["trimmed"] and floor["loops"] == 1
-    assert floor["area"] == pytest.approx(io_step.face_info(PART, FLOOR).area, rel=1e-9)
+    assert floor["area"] == pytest.approx(io_step.face_info(PART, FLOOR).area, rel=1e-4)
     assert floor["bbox"][1][2] == pytest.approx(13.3611, abs=1e-3)
     kinds = [r["kind"] for r in data["faces"]]
     assert kinds.count("plane") == 12 and kinds.count("cylinder") == 1

@@ -221,6 +221,17 @@ def test_loops_bound_the_face_area(kinds_step):
             assert np.abs(bbox - info.bbox).max() < 1e-4 * np.ptp(info.bbox), (p.name, i)
 
 
+def test_areas_in_closed_form(kinds_step):
+    """`measure` against closed forms: a sphere zone, a cylinder, the plate with a hole."""
+    path, kinds = kinds_step
+    sphere, cylinder, plate = (io_step.load_step_face(path, i) for i in (0, 3, len(kinds) - 1))
+    assert measure(sphere)[0] == pytest.approx(400.0 * 1.7 * (math.sin(1.2) - math.sin(0.1)),
+                                               rel=1e-9)  # fmt: skip
+    assert measure(cylinder)[0] == pytest.approx(2 * math.pi * 10.0 * 20.0, rel=1e-9)
+    # the hole's polyline chords leave a sliver of the circle: well under 1e-5 of the area
+    assert measure(plate)[0] == pytest.approx(800.0 - 16.0 * math.pi, rel=1e-5)
+
+
 def test_hole_loop_is_the_circle(kinds_step):
     """The plate's inner loop maps onto the circle of radius 4 about (0, 120, 0)."""
     path, kinds = kinds_step
@@ -315,3 +326,45 @@ def test_sample_is_current(tmp_path):
     subprocess.run([sys.executable, str(script)], check=True, capture_output=True)
     assert (tmp_path / "part.step").read_bytes() == PART.read_bytes()
     assert (tmp_path / "walls.stl").read_bytes() == (SAMPLE / "walls.stl").read_bytes()
+
+
+def _srgb(c: float) -> float:
+    """The sRGB transfer function (IEC 61966-2-1) of a linear component."""
+    return 12.92 * c if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055
+
+
+def test_names_and_colours(tmp_path):
+    """A face's colour (written by OpenCascade's XDE writer, linear RGB 0.8, 0.1, 0.2)
+    reads as the file's sRGB; a face entity's name reads as it is."""
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.Quantity import Quantity_Color, Quantity_TOC_RGB
+    from OCP.STEPCAFControl import STEPCAFControl_Writer
+    from OCP.TCollection import TCollection_ExtendedString
+    from OCP.TDocStd import TDocStd_Document
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.XCAFDoc import XCAFDoc_ColorSurf, XCAFDoc_DocumentTool
+
+    _quiet()
+    box = BRepPrimAPI_MakeBox(10.0, 20.0, 30.0).Shape()
+    doc = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
+    shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+    colours = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+    label = shapes.AddShape(box, False)
+    first = TopExp_Explorer(box, TopAbs_FACE).Current()
+    sub = shapes.AddSubShape(label, first)
+    colours.SetColor(sub, Quantity_Color(0.8, 0.1, 0.2, Quantity_TOC_RGB), XCAFDoc_ColorSurf)
+    writer = STEPCAFControl_Writer()
+    writer.SetColorMode(True)
+    assert writer.Transfer(doc, STEPControl_AsIs)
+    path = tmp_path / "box.step"
+    writer.Write(str(path))
+    text = path.read_text()
+    assert text.count("ADVANCED_FACE(''") == 6
+    path.write_text(text.replace("ADVANCED_FACE(''", "ADVANCED_FACE('lid'", 1))
+    infos = [io_step.face_info(path, i) for i in range(io_step.count_step_faces(path))]
+    coloured = [f for f in infos if f.colour is not None]
+    assert len(coloured) == 1
+    assert coloured[0].colour == pytest.approx([_srgb(0.8), _srgb(0.1), _srgb(0.2)], abs=1e-6)
+    assert [f.name for f in infos].count("lid") == 1
+    assert sum(f.name is not None for f in infos) == 1

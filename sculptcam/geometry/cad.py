@@ -63,11 +63,13 @@ def list_faces(path) -> list[dict]:
 
     Every row has ``index``, ``kind``, ``area`` (mm²), ``bbox`` (min and max
     corners, mm), ``loops``, ``trimmed``, ``conversion_error`` (mm) and
-    ``normal_error`` (rad). STEP rows add ``reversed``, ``name`` and ``colour``
-    (OpenCascade's area and box); IGES rows add ``entity`` (the directory
+    ``normal_error`` (rad). The area is the face's own surface integrated inside
+    its loops (`faces.measure`; OpenCascade's default integration is off by up
+    to 1e-5 of it on the sample). STEP rows add ``reversed``, ``name`` and
+    ``colour``, with OpenCascade's box; IGES rows add ``entity`` (the directory
     sequence number) and ``surface_index`` (the base surface's index among the
-    file's entity-128 surfaces, what ``surface.index`` takes), with area and box
-    from the face's own surface and loops (`faces.measure`). An IGES face whose
+    file's entity-128 surfaces, what ``surface.index`` takes), with the box of
+    `faces.measure`. An IGES face whose
     base surface cannot be read has ``kind`` its type, ``error`` the reason and
     no measures.
     """
@@ -82,7 +84,7 @@ def list_faces(path) -> list[dict]:
             rows.append({
                 "index": i,
                 "kind": info.kind,
-                "area": round(info.area, 6),
+                "area": round(measure(face)[0], 6),
                 "bbox": _box(info.bbox),
                 "loops": info.loops,
                 "trimmed": face.trimmed,

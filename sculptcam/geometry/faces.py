@@ -295,8 +295,9 @@ def measure(face: CadFace, rows: int = 256, order: int = 4) -> tuple[float, np.n
 
     Scanlines: the area ∫∫ |Su × Sv| du dv over the region inside the loops is a
     composite Gauss-Legendre rule in v, ``order`` points in each panel, the panels
-    ``rows / order`` equal ones split further at every polyline vertex and v knot (so
-    that the integrand is smooth within a panel); along each row, the u-intervals
+    ``rows / order`` equal ones split further at every loop curve's ends, where a loop
+    turns round in v, and at every v knot (so that the integrand is smooth within a
+    panel); along each row, the u-intervals
     inside the loops come from the loops' polylines (even-odd), each integrated by
     Gauss-Legendre on 16 equal panels split at the u knots. The box covers those
     points and the loop curves mapped onto the surface.
@@ -310,7 +311,13 @@ def measure(face: CadFace, rows: int = 256, order: int = 4) -> tuple[float, np.n
     (u0, u1), (v0, v1) = surface.domain
     x, w = np.polynomial.legendre.leggauss(order)
     panels = max(1, rows // order)
-    corners = np.concatenate([loop.polyline()[:, 1] for loop in face.loops])
+    corners = [np.array([c.evaluate(t)[1] for loop in face.loops for c in loop.curves
+                         for t in c.domain])]  # fmt: skip
+    for loop in face.loops:  # where a loop turns round in v: the rows' ends move fastest
+        lv = loop.polyline()[:, 1]
+        dv = np.sign(np.diff(lv))
+        corners.append(lv[1:-1][dv[1:] * dv[:-1] < 0])
+    corners = np.concatenate(corners)
     edges = np.unique(np.concatenate([np.linspace(v0, v1, panels + 1),
                                       np.clip(corners, v0, v1), surface.knots_v]))  # fmt: skip
     edges = edges[np.r_[True, np.diff(edges) > 1e-12 * (v1 - v0)]]

@@ -36,7 +36,8 @@ Each face (`load_step_face`) becomes a `CadFace`:
   2-D rational B-spline (exact for lines and circles), oriented as the wire
   runs. They are in the parameter space of the returned surface.
 - **name** of the STEP face entity where the file gives it one, and the face's
-  **colour** where the file gives one (the face's own, else its solid's).
+  **colour** where the file gives one (the face's own, else its solid's), as the
+  file's sRGB components in [0, 1].
 
 Every problem is an `InputError` naming the file and the field: ``(file)``
 for a file OpenCascade cannot read or that holds no face, ``face`` (or
@@ -123,27 +124,38 @@ class StepFaceInfo:
 
 
 class _Model:
-    """A read STEP file: its faces, names and colours (OpenCascade objects)."""
+    """A read STEP file: its faces, names and colours (OpenCascade objects).
+
+    Read once by OpenCascade's XDE reader, which keeps the file's colours and names
+    on the very shapes it returns.
+    """
 
     def __init__(self, path: Path):
         from OCP.IFSelect import IFSelect_RetDone
-        from OCP.STEPControl import STEPControl_Reader
+        from OCP.STEPCAFControl import STEPCAFControl_Reader
+        from OCP.TCollection import TCollection_ExtendedString
+        from OCP.TDocStd import TDocStd_Document
         from OCP.TopAbs import TopAbs_FACE
         from OCP.TopExp import TopExp_Explorer
         from OCP.TopoDS import TopoDS
+        from OCP.XCAFDoc import XCAFDoc_DocumentTool
 
         self.path = path
-        reader = STEPControl_Reader()
+        reader = STEPCAFControl_Reader()
+        reader.SetColorMode(True)
+        reader.SetNameMode(True)
         status = reader.ReadFile(str(path))
         if status != IFSelect_RetDone:
             raise InputError(
                 f"OpenCascade cannot read it as STEP ({status.name})", path, "(file)"
             )
-        reader.TransferRoots()
-        if reader.NbShapes() == 0:
-            raise InputError("the STEP file holds no shape OpenCascade can transfer", path,
-                             "(file)")  # fmt: skip
-        self.shape = reader.OneShape()
+        doc = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
+        if not reader.Transfer(doc):
+            raise InputError("OpenCascade cannot transfer the file's shapes", path, "(file)")
+        self.shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+        self.colour_tool = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+        self.doc = doc  # the tools live in it
+        self.shape = self.shapes.GetOneShape()
         faces = []
         explorer = TopExp_Explorer(self.shape, TopAbs_FACE)
         seen: dict[int, list] = {}
@@ -158,55 +170,36 @@ class _Model:
             raise InputError("the STEP file holds no face", path, "(file)")
         self.faces = faces
         self.converted: dict[int, CadFace] = {}
-        self.names = [_entity_name(reader, f) for f in faces]
-        self.colours = _colours(path, faces)
+        transfer = reader.ChangeReader().WS().TransferReader()
+        self.names = [_entity_name(transfer, f) for f in faces]
+        self.colours = [self._colour(f) for f in faces]
+
+    def _colour(self, face):
+        """The face's surface (or generic) colour, else its solid's, as the file's sRGB."""
+        from OCP.Quantity import Quantity_Color, Quantity_TOC_sRGB
+        from OCP.TDF import TDF_Label
+        from OCP.XCAFDoc import XCAFDoc_ColorGen, XCAFDoc_ColorSurf, XCAFDoc_ColorTool
+
+        colour = Quantity_Color()
+        kinds = (XCAFDoc_ColorSurf, XCAFDoc_ColorGen)
+        found = any(self.colour_tool.GetColor(face, kind, colour) for kind in kinds)
+        if not found:
+            label = TDF_Label()
+            if self.shapes.Search(face, label, True, True, True):
+                found = any(XCAFDoc_ColorTool.GetColor_s(label, kind, colour) for kind in kinds)
+        if not found:
+            return None
+        return tuple(round(float(c), 6) for c in colour.Values(Quantity_TOC_sRGB))
 
 
-def _entity_name(reader, face) -> str | None:
+def _entity_name(transfer, face) -> str | None:
     """The name of the STEP entity a face came from, if it has a non-empty one."""
-    item = reader.WS().TransferReader().EntityFromShapeResult(face, 1)
+    item = transfer.EntityFromShapeResult(face, 1)
     if item is None or not hasattr(item, "Name"):
         return None
     name = item.Name()
     text = name.ToCString() if name is not None else ""
     return text or None
-
-
-def _colours(path: Path, faces) -> list:
-    """Each face's colour by the XDE reader (the face's own, else its shape's), or None."""
-    from OCP.IFSelect import IFSelect_RetDone
-    from OCP.Quantity import Quantity_Color
-    from OCP.STEPCAFControl import STEPCAFControl_Reader
-    from OCP.TCollection import TCollection_ExtendedString
-    from OCP.TDocStd import TDocStd_Document
-    from OCP.XCAFDoc import XCAFDoc_ColorGen, XCAFDoc_ColorSurf, XCAFDoc_DocumentTool
-
-    doc = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
-    reader = STEPCAFControl_Reader()
-    reader.SetColorMode(True)
-    if reader.ReadFile(str(path)) != IFSelect_RetDone or not reader.Transfer(doc):
-        return [None] * len(faces)
-    tool = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
-    shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
-    colour = Quantity_Color()
-    out = []
-    from OCP.TDF import TDF_Label
-
-    for face in faces:
-        found = None
-        for kind in (XCAFDoc_ColorSurf, XCAFDoc_ColorGen):
-            if tool.GetColor(face, kind, colour):
-                found = (colour.Red(), colour.Green(), colour.Blue())
-                break
-        if found is None:
-            label = TDF_Label()
-            if shapes.Search(face, label, True, True, True):
-                for kind in (XCAFDoc_ColorSurf, XCAFDoc_ColorGen):
-                    if tool.GetColor(label, kind, colour):
-                        found = (colour.Red(), colour.Green(), colour.Blue())
-                        break
-        out.append(None if found is None else tuple(round(float(c), 6) for c in found))
-    return out
 
 
 @lru_cache(maxsize=4)
@@ -269,8 +262,9 @@ def _wires(face) -> list:
 
 
 def face_info(path, index: int) -> StepFaceInfo:
-    """Type, area (adaptive integration to a relative 1e-9), bounding box and loop count
-    of one face, by OpenCascade."""
+    """Type, area, bounding box and loop count of one face, by OpenCascade (its default
+    surface integration: within about 1e-4 of the area on the faces of the tests; its
+    adaptive one can be further off)."""
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
@@ -280,7 +274,7 @@ def face_info(path, index: int) -> StepFaceInfo:
     model = read_step(path)
     face = _pick(model, index, "face")
     props = GProp_GProps()
-    BRepGProp.SurfaceProperties_s(face, props, 1e-9)  # adaptive, relative accuracy 1e-9
+    BRepGProp.SurfaceProperties_s(face, props)
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(face, box, False, False)
     lo, hi = box.CornerMin(), box.CornerMax()
