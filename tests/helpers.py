@@ -3,7 +3,8 @@
 - paths: ROOT, the committed samples (ANALYTIC, CHAIR);
 - planning on analytic surfaces: `synthetic_amap`, `context`;
 - random directions and frames: `random_unit`, `random_frames`;
-- job files: `plane_yaml`, `write_tiny_job` (test_run's tiny job), `chair_seat_41`;
+- job files: `plane_yaml`, `write_tiny_job` (test_run's tiny job), `write_probe_job`
+  (the probes' and fault tests' job), `chair_seat_41`;
 - the degenerate surfaces of the fixture catalogue: `collapsed_triangle`,
   `flat_bicubic`, `paraboloid`, `monkey_saddle`.
 
@@ -13,12 +14,15 @@ for ``rs274.helpers``); benchmarks add tests/ to sys.path first.
 
 from __future__ import annotations
 
+import copy
 import types
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from sculptcam.geometry.surface import NurbsSurface
+from sculptcam.geometry.analytic import plane
+from sculptcam.geometry.surface import NurbsSurface, save_surface
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the exact analytic surfaces written by samples/make_samples.py
@@ -113,6 +117,27 @@ def write_tiny_job(folder: Path) -> Path:
     (folder / "plane.yaml").write_text(plane_yaml(20, 15))
     (folder / "job.yaml").write_text(TINY_JOB)
     return folder / "job.yaml"
+
+
+#: a small valid job: a 50 × 40 mm plane on a 7 × 7 grid, 8 θ bins, 15° λ steps
+PROBE_JOB = {
+    "name": "probe",
+    "surface": {"file": "part.surface.yaml"},
+    "cutter": {"radius": 5.0, "corner_radius": 1.0, "length": 30.0},
+    "tolerances": {"profile": 0.1, "scallop": 0.2},
+    "sampling": {"u": 7, "v": 7},
+    "amap": {"theta_bins": 8, "lambda_step": 15.0},
+    "output": "out",
+}
+
+
+def write_probe_job(folder: Path, file: str = "job.yaml", **changes) -> Path:
+    """`PROBE_JOB` with the top-level ``changes`` as ``folder / file``, its plane beside it
+    (``part.surface.yaml``); returns the job file's path."""
+    save_surface(folder / "part.surface.yaml", plane(50.0, 40.0))
+    path = folder / file
+    path.write_text(yaml.safe_dump({**copy.deepcopy(PROBE_JOB), **changes}, sort_keys=False))
+    return path
 
 
 def chair_seat_41():

@@ -21,24 +21,13 @@ import numpy as np
 import pytest
 import trimesh
 import yaml
+from helpers import write_probe_job
 
 from sculptcam.cli import main
 from sculptcam.fileio import FolderLock
-from sculptcam.geometry.analytic import plane
-from sculptcam.geometry.surface import save_surface
 
 CASE_SECONDS = 60
 
-JOB = {
-    "name": "probe",
-    "surface": {"file": "part.surface.yaml"},
-    "cutter": {"radius": 5.0, "corner_radius": 1.0, "length": 30.0},
-    "tolerances": {"profile": 0.1, "scallop": 0.2},
-    "sampling": {"u": 7, "v": 7},
-    "amap": {"theta_bins": 8, "lambda_step": 15.0},
-    "machine": "xyzac-trt",
-    "output": "out",
-}
 
 
 class CaseTimeout(Exception):
@@ -58,13 +47,9 @@ def bounded():
 
 
 def scene(folder: Path, **changes) -> Path:
-    """A valid job in ``folder`` with top-level ``changes``; returns the job file."""
-    save_surface(folder / "part.surface.yaml", plane(50.0, 40.0))
-    job = yaml.safe_load(yaml.safe_dump(JOB))
-    job.update(changes)
-    path = folder / "job.yaml"
-    path.write_text(yaml.safe_dump(job, sort_keys=False))
-    return path
+    """A valid job in ``folder`` (`helpers.PROBE_JOB` on the shipped machine) with top-level
+    ``changes``; returns the job file."""
+    return write_probe_job(folder, **{"machine": "xyzac-trt", **changes})
 
 
 def one_line(capsys, argv, code):

@@ -16,33 +16,19 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import write_probe_job
 
 from sculptcam.cli import main
 from sculptcam.fileio import LOCK_NAME, FolderLock
-from sculptcam.geometry.analytic import plane
-from sculptcam.geometry.surface import save_surface
 
 ROOT = Path(__file__).resolve().parents[1]
 SEAT = ROOT / "samples" / "chair_seat"
 #: seconds a worker may outlive its parent
 GRACE_S = 2.0
 
-TINY = {
-    "name": "tiny",
-    "surface": {"file": "part.surface.yaml"},
-    "cutter": {"radius": 5.0, "corner_radius": 1.0, "length": 30.0},
-    "tolerances": {"profile": 0.1, "scallop": 0.2},
-    "sampling": {"u": 7, "v": 7},
-    "amap": {"theta_bins": 8, "lambda_step": 15.0},
-    "output": "out",
-}
-
-
-def _tiny(folder: Path, **changes) -> Path:
-    save_surface(folder / "part.surface.yaml", plane(50.0, 40.0))
-    path = folder / f"{changes.get('name', 'tiny')}.yaml"
-    path.write_text(yaml.safe_dump({**TINY, **changes}))
-    return path
+def _tiny(folder: Path, name: str = "tiny", **changes) -> Path:
+    """`helpers.PROBE_JOB` named ``name`` with ``changes``, as ``folder / NAME.yaml``."""
+    return write_probe_job(folder, f"{name}.yaml", name=name, **changes)
 
 
 def _seat(folder: Path) -> Path:

@@ -174,6 +174,14 @@ def _nest(depth: int):
     return v
 
 
+def mutated_file(data, cases, name, base):
+    """A new case folder holding ``base`` with mutations (`mutated`) as text (`text_of`) in
+    the file ``name``; returns the folder."""
+    folder = cases.folder()
+    (folder / name).write_text(data.draw(text_of(data.draw(mutated(base)))))
+    return folder
+
+
 @st.composite
 def mutated(draw, base):
     """``base`` with one to three mutations (module docstring)."""
@@ -328,11 +336,8 @@ def test_fuzz_surface_files(worker, cases, files, data):
 @settings(FUZZ, max_examples=30)
 @given(data=st.data())
 def test_fuzz_machine_files(worker, cases, files, data):
-    folder = cases.folder()
-    (folder / "m.yaml").write_text(data.draw(text_of(data.draw(mutated(files["machine"])))))
-    job = copy.deepcopy(files["job"])
-    job["machine"] = "./m.yaml"
-    (folder / "job.yaml").write_text(yaml.safe_dump(job))
+    folder = mutated_file(data, cases, "m.yaml", files["machine"])
+    (folder / "job.yaml").write_text(yaml.safe_dump({**files["job"], "machine": "./m.yaml"}))
     check(worker.run(["validate", "job.yaml", "-q"], folder))
 
 
@@ -340,8 +345,7 @@ def test_fuzz_machine_files(worker, cases, files, data):
 @given(data=st.data())
 def test_fuzz_tool_lists(worker, cases, files, data):
     """select-cutter refuses a bad list before computing anything (exit 2), or runs."""
-    folder = cases.folder()
-    (folder / "tools.yaml").write_text(data.draw(text_of(data.draw(mutated(files["tools"])))))
+    folder = mutated_file(data, cases, "tools.yaml", files["tools"])
     reply = worker.run(["select-cutter", "job.yaml", "--tools", "tools.yaml", "-q",
                         "--workers", "1"], folder)  # fmt: skip
     assert "crash" not in reply, reply["crash"]

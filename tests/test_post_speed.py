@@ -39,47 +39,35 @@ MACHINES = [M, _reversed()]
 
 
 def _plain_rotation_sweep(machine, scene, origin, xy, q_from, q_to, known_xy=True, chunk=None):
+    """`sweeps.rotation_sweep` without its culling: every sample at every pose of the turn.
+
+    The poses and the samples' motion are the sweep's own (`sweeps._turn`,
+    `sweeps.turn_motion`: not what is tested); each sample's need at each pose
+    is taken over the whole (sample, pose) array, masked where the tool is too
+    far, in chunks of ``chunk`` point-poses as the sweep takes them (a chunk of
+    one pose is another BLAS routine).
+    """
     chunk = sweeps.LINK_CHUNK if chunk is None else chunk
     profile = scene.profile or ((0.0, float(scene.radius)),)
     pts = scene.points
     sigma, rho = float(scene.spacing), float(scene.radius)
-    da, dc = float(q_to[3] - q_from[3]), float(q_to[4] - q_from[4])
-    n = max(1, int(math.ceil(max(abs(da), abs(dc)) / sweeps.LINK_STEP - 1e-9)))
-    r = np.asarray(machine.rot_point, dtype=float)
-    d = np.array([0.0, machine.y_offset, machine.z_offset])
-    rel = pts + np.asarray(origin, dtype=float) - r
-    reach = np.linalg.norm(rel, axis=1) + float(np.linalg.norm(d))
-    mu = (abs(da) + abs(dc)) / n * reach
-    s = np.linspace(0.0, 1.0, n + 1)
-    sign = np.asarray(machine.directions, dtype=float)
-    tool = np.asarray(xy, dtype=float) * sign[:2]
+    step, rot, shift = sweeps._turn(machine, q_from, q_to)
+    rel, mu = sweeps.turn_motion(machine, pts, origin, step)
+    tool = np.asarray(xy, dtype=float) * np.asarray(machine.directions, dtype=float)[:2]
     best = -np.inf
     per = max(1, chunk // max(1, len(pts)))
-    for i0 in range(0, n + 1, per):
-        si = s[i0 : i0 + per]
-        a = (q_from[3] + si * da) * sign[3]
-        c = (q_from[4] + si * dc) * sign[4]
-        ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
-        rot = np.zeros((len(si), 3, 3))
-        rot[:, 0, 0], rot[:, 0, 1] = cc, -sc
-        rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = ca * sc, ca * cc, -sa
-        rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = sa * sc, sa * cc, ca
-        shift = (
-            r + d - np.stack([np.zeros_like(a), ca * d[1] - sa * d[2], sa * d[1] + ca * d[2]], -1)
-        )
-        z = rel @ rot[:, 2, :].T + shift[:, 2]
+    for i0 in range(0, len(rot), per):
+        rt, sh = rot[i0 : i0 + per], shift[i0 : i0 + per]
+        z = rel @ rt[:, 2, :].T + sh[:, 2]  # (points, poses)
         pad = np.broadcast_to((sigma + mu)[:, None], z.shape)
         if not known_xy:
             best = max(best, float((z + pad).max()))
             continue
-        x = rel @ rot[:, 0, :].T + (shift[:, 0] - tool[0])
-        y = rel @ rot[:, 1, :].T + (shift[:, 1] - tool[1])
-        near = x * x + y * y < (rho + pad) ** 2
-        if not near.any():
-            continue
-        zn, pn = z[near], pad[near]
-        h = _profile_height(profile, np.sqrt(x[near] ** 2 + y[near] ** 2), pn)
-        best = max(best, float((zn + pn - h).max()))
+        x = rel @ rt[:, 0, :].T + (sh[:, 0] - tool[0])
+        y = rel @ rt[:, 1, :].T + (sh[:, 1] - tool[1])
+        d2 = x * x + y * y
+        need = z + pad - _profile_height(profile, np.sqrt(d2), pad)
+        best = max(best, float(np.where(d2 < (rho + pad) ** 2, need, -np.inf).max()))
     return best
 
 
@@ -104,10 +92,8 @@ def _plain_low_link_clear(machine, scene, origin, q_from, q_to, clearance):
     profile = scene.profile or ((0.0, float(scene.radius)),)
     scene = scene.fine if scene.fine is not None else scene
     sign = np.asarray(machine.directions, dtype=float)
-    a = np.array(q_from, dtype=float)
-    b = np.array(q_to, dtype=float)
-    a[2] += clearance * sign[2]
-    b[2] += clearance * sign[2]
+    lift = np.r_[0.0, 0.0, clearance * sign[2], 0.0, 0.0]  # both ends raised by the clearance
+    a, b = np.asarray(q_from, dtype=float) + lift, np.asarray(q_to, dtype=float) + lift
     sigma, rho = float(scene.spacing), float(scene.radius)
     r = np.asarray(machine.rot_point, dtype=float)
     d = np.array([0.0, machine.y_offset, machine.z_offset])
