@@ -21,7 +21,7 @@ def _row_text(row: dict) -> str:
         extra.append(f"index {row['surface_index']}")
     if row.get("reversed"):
         extra.append("reversed")
-    if row.get("conversion_error"):
+    if row["kind"] != "bspline":
         extra.append(f"converted ±{row['conversion_error']:.2g} mm")
     if row.get("name"):
         extra.append(f"name {row['name']!r}")
