@@ -485,6 +485,8 @@ def memory_estimate(sampling: Sampling, amap: AmapSettings) -> int:
 
 
 def _size(nbytes: float) -> str:
+    if nbytes >= 2**40 * 1e6:
+        return f"10^{math.log10(nbytes) - 12 * math.log10(2):.0f} TiB"
     for unit, scale in (("TiB", 2**40), ("GiB", GIB), ("MiB", 2**20)):
         if nbytes >= scale:
             return f"{nbytes / scale:.3g} {unit}"
@@ -499,10 +501,13 @@ def _check_memory(r: _Reader, sampling: Sampling, amap: AmapSettings, limit_gb: 
         return
     n = lambda_count(amap.lambda_step, amap.max_tilt)
     default = Sampling(), AmapSettings()
+    # logarithms: an integer field may be far beyond the float range
     growth = {
-        "sampling": sampling.u * sampling.v / (default[0].u * default[0].v),
-        "amap.theta_bins": amap.theta_bins / default[1].theta_bins,
-        "amap.lambda_step": n / lambda_count(default[1].lambda_step, default[1].max_tilt),
+        "sampling": math.log(sampling.u) + math.log(sampling.v)
+        - math.log(default[0].u * default[0].v),
+        "amap.theta_bins": math.log(amap.theta_bins) - math.log(default[1].theta_bins),
+        "amap.lambda_step": math.log(n)
+        - math.log(lambda_count(default[1].lambda_step, default[1].max_tilt)),
     }
     culprit = max(growth, key=growth.get)
     raise InputError(

@@ -188,8 +188,10 @@ def test_huge_integer_in_a_number_field(tmp_path, capsys):
         ({"u": 3000, "v": 3000}, {}, "sampling", "GiB"),
         ({}, {"theta_bins": 10_000_000}, "amap.theta_bins", "TiB"),
         ({}, {"lambda_step": 1e-7}, "amap.lambda_step", "TiB"),
+        # an integer count far beyond the float range: no float arithmetic overflows
+        ({"u": 10**400, "v": 5}, {}, "sampling", "10^"),
     ],
-    ids=["sampling-1e5", "sampling-3000", "theta-bins-1e7", "lambda-step-1e-7"],
+    ids=["sampling-1e5", "sampling-3000", "theta-bins-1e7", "lambda-step-1e-7", "sampling-1e400"],
 )
 def test_sizes_beyond_the_memory_limit(tmp_path, capsys, sampling, amap, field, need):
     path = scene(tmp_path, sampling=sampling, amap=amap)
