@@ -368,3 +368,29 @@ def test_names_and_colours(tmp_path):
     assert coloured[0].colour == pytest.approx([_srgb(0.8), _srgb(0.1), _srgb(0.2)], abs=1e-6)
     assert [f.name for f in infos].count("lid") == 1
     assert sum(f.name is not None for f in infos) == 1
+
+
+@pytest.mark.slow
+def test_sample_job_runs_end_to_end(tmp_path):
+    """The sample job on a coarse grid (31 × 31, 24 θ bins, 3° λ steps; 13 s here): the
+    STEP floor between its walls is machined and verified safe."""
+    import json
+
+    import yaml
+
+    job = SAMPLE / "job.yaml"
+    data = yaml.safe_load(job.read_text())
+    data["surface"]["file"] = str(PART)
+    data["obstacles"] = [str(SAMPLE / o) for o in data["obstacles"]]
+    data["sampling"] = {"u": 31, "v": 31}
+    data["amap"].update(theta_bins=24, lambda_step=3.0)
+    data["output"] = "out"
+    path = tmp_path / "job.yaml"
+    path.write_text(yaml.safe_dump(data))
+    p = subprocess.run([sys.executable, "-m", "sculptcam", "run", str(path), "-q"],
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["safe"] and report["collisions"] == 0 and report["gouge_points"] == 0
+    assert report["max_scallop_mm"] <= data["tolerances"]["scallop"]
+    assert (tmp_path / "out" / "program.ngc").is_file()
