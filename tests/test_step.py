@@ -394,3 +394,29 @@ def test_sample_job_runs_end_to_end(tmp_path):
     assert report["safe"] and report["collisions"] == 0 and report["gouge_points"] == 0
     assert report["max_scallop_mm"] <= data["tolerances"]["scallop"]
     assert (tmp_path / "out" / "program.ngc").is_file()
+
+
+@pytest.mark.parametrize(("schema", "header"), [
+    ("AP203", "CONFIG_CONTROL_DESIGN"),
+    ("AP214IS", "AUTOMOTIVE_DESIGN"),
+    ("AP242DIS", "AP242_MANAGED_MODEL_BASED_3D_ENGINEERING"),
+])  # fmt: skip
+def test_application_protocols(tmp_path, schema, header):
+    """The sample solid written as AP203, AP214 and AP242 reads as the same faces: the
+    floor the same NURBS to the last bit."""
+    from OCP.Interface import Interface_Static
+
+    shape = io_step.read_step(PART).shape
+    Interface_Static.SetCVal_s("write.step.schema", schema)
+    try:
+        path = _write_step(shape, tmp_path / f"part_{schema}.step")
+    finally:
+        Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+    assert header in path.read_text()[:2000]
+    assert io_step.count_step_faces(path) == io_step.count_step_faces(PART)
+    ours = io_step.load_step_face(path, FLOOR).surface
+    theirs = io_step.load_step_face(PART, FLOOR).surface
+    assert ours.control_points.tobytes() == theirs.control_points.tobytes()
+    assert ours.weights.tobytes() == theirs.weights.tobytes()
+    kinds = [io_step.load_step_face(path, i).kind for i in range(15)]
+    assert kinds == [io_step.load_step_face(PART, i).kind for i in range(15)]
