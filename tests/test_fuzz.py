@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 import select
 import subprocess
 import sys
@@ -120,12 +121,18 @@ def worker(tmp_path_factory):
     w.close()
 
 
+#: a warning that does not change the exit code (``-q`` silences progress, not this)
+WARNING = re.compile(r"^sculptcam: .*: sampling: ")
+
+
 def check(reply: dict, codes=(0, 2, 3)) -> None:
-    """Exit 0, 2 or 3; one line on stderr for 2 and 3, none for 0 (``-q``)."""
+    """Exit 0, 2 or 3; one line on stderr for 2 and 3, none for 0 (``-q``) but the
+    sampling warning (`WARNING`)."""
     assert "crash" not in reply, reply["crash"]
     assert "hang" not in reply, f"no answer within {CASE_SECONDS} s"
     assert "died" not in reply, reply
-    code, lines = reply["code"], reply["stderr"].strip().splitlines()
+    code = reply["code"]
+    lines = [s for s in reply["stderr"].strip().splitlines() if not WARNING.match(s)]
     assert code in codes, reply
     assert len(lines) == (0 if code == 0 else 1), lines
     assert "Traceback" not in reply["stderr"]
