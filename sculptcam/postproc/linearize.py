@@ -109,19 +109,119 @@ def linearize(
         joint moves converge).
     """
     tips = np.asarray(tips, dtype=float)
+    seg_a, seg_b = tips[:-1], tips[1:]
+
+    def deviation(_tips, _axes, q, owner):
+        return block_deviation(machine, q[:-1], q[1:], seg_a[owner], seg_b[owner], part_origin)
+
+    return bisect(
+        machine,
+        tips,
+        axes,
+        joints,
+        part_origin,
+        deviation,
+        tol,
+        lambda pieces, err: (
+            f"linearisation within {tol:g} mm did not converge ({pieces} blocks, {err:.4f} mm off)"
+        ),
+        pass_index=pass_index,
+        first_index=first_index,
+    )
+
+
+def mid_joints(machine: Machine, p_mid, v_mid, q0, q1, part_origin) -> np.ndarray:
+    """Joints of CL-path points between two written points, on their branch.
+
+    Nearest in joint space to the lerped joints; where both ends and the new
+    axis are outside the singularity cone on one A sign, that branch (C its
+    azimuth unwound to the lerped C: nearest-in-joint-space could take the
+    other branch where C turns fast); where both ends are in the cone at one
+    held C, that C with A lerped (the joint-space midpoint).
+
+    Parameters
+    ----------
+    p_mid, v_mid : (k, 3) float, the points' tips and unit axes, part frame
+    q0, q1 : (k, 5) float, program joints of the written points either side
+    part_origin : (3,) float, mm, W
+
+    Returns
+    -------
+    (k, 5) float, program joints
+    """
+    s = machine.directions
+    cone = math.radians(machine.singularity_cone)
+    q_lerp = 0.5 * (q0 + q1)
+    q_mid = solve_near(machine, p_mid, v_mid, q_lerp, part_origin)
+    a0, a1 = q0[:, 3] * s[3], q1[:, 3] * s[3]
+    tilt = np.arccos(np.clip(v_mid[:, 2], -1.0, 1.0))
+    same = (np.abs(a0) >= cone) & (np.abs(a1) >= cone) & (tilt >= cone)
+    same &= np.sign(a0) == np.sign(a1)
+    if same.any():
+        sign = np.sign(a0[same])
+        phi = azimuth(v_mid[same]) + np.where(sign > 0, math.pi, 0.0)
+        c = unwind(phi, q_lerp[same, 4] * s[4])
+        q_mid[same] = joints_from_angles(
+            machine, p_mid[same], sign * tilt[same] * s[3], c * s[4], part_origin
+        )
+    held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (q0[:, 4] == q1[:, 4])
+    if held.any():
+        q_mid[held] = joints_from_angles(
+            machine, p_mid[held], q_lerp[held, 3], q_lerp[held, 4], part_origin
+        )
+    return q_mid
+
+
+def bisect(
+    machine: Machine,
+    tips,
+    axes,
+    joints,
+    part_origin,
+    block_error,
+    tol: float,
+    failure,
+    *,
+    pass_index: int = 0,
+    first_index: int = 0,
+):
+    """Bisect the blocks of a run of CL points until ``block_error`` is within ``tol``.
+
+    Each round, every block whose error exceeds ``tol`` gets its CL-path
+    midpoint (tip lerp, axis slerp; joints by `mid_joints`).
+
+    Parameters
+    ----------
+    tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
+    joints : (m, 5) float, program joints at those points (one branch)
+    part_origin : (3,) float, mm, W
+    block_error : callable (tips, axes, joints, owner) → (blocks,) float, where
+        ``owner`` (blocks,) int is the CL segment each block lies on
+    tol : float, in block_error's unit
+    failure : callable (pieces, error) → str, the words of the non-convergence error
+    pass_index, first_index : int, for messages: the pass and the CL index of row 0
+
+    Returns
+    -------
+    tips, axes : (k, 3) float, k ≥ m, the CL points plus inserted ones
+    joints : (k, 5) float
+    source : (k,) float, CL index + fraction along the CL segment of each point
+
+    Raises
+    ------
+    UnsafeError
+        Naming the pass and CL segment when bisection does not converge within
+        MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment.
+    """
+    tips = np.asarray(tips, dtype=float)
     axes = np.asarray(axes, dtype=float)
     joints = np.asarray(joints, dtype=float)
     m = len(tips)
     src = np.arange(m, dtype=float)
-    seg_a, seg_b = tips[:-1], tips[1:]
-    cone = math.radians(machine.singularity_cone)
-    s = machine.directions
     for rounds in range(MAX_ROUNDS + 1):
         owner = np.minimum(np.floor(src[:-1]).astype(int), m - 2)
-        dev = block_deviation(
-            machine, joints[:-1], joints[1:], seg_a[owner], seg_b[owner], part_origin
-        )
-        bad = np.flatnonzero(dev > tol)
+        err = block_error(tips, axes, joints, owner)
+        bad = np.flatnonzero(err > tol)
         if bad.size == 0:
             return tips, axes, joints, src
         pieces = np.bincount(owner, minlength=m - 1)
@@ -131,26 +231,7 @@ def linearize(
         p_mid = 0.5 * (tips[bad] + tips[bad + 1])
         v_mid = axes[bad] + axes[bad + 1]
         v_mid /= np.linalg.norm(v_mid, axis=1, keepdims=True)
-        q_lerp = 0.5 * (joints[bad] + joints[bad + 1])
-        q_mid = solve_near(machine, p_mid, v_mid, q_lerp, part_origin)
-        a0, a1 = joints[bad, 3] * s[3], joints[bad + 1, 3] * s[3]
-        # both ends on one branch outside the cone: the new point on that branch too
-        # (nearest-in-joint-space could take the other one where C turns fast)
-        tilt = np.arccos(np.clip(v_mid[:, 2], -1.0, 1.0))
-        same = (np.abs(a0) >= cone) & (np.abs(a1) >= cone) & (tilt >= cone)
-        same &= np.sign(a0) == np.sign(a1)
-        if same.any():
-            sign = np.sign(a0[same])
-            phi = azimuth(v_mid[same]) + np.where(sign > 0, math.pi, 0.0)
-            c = unwind(phi, q_lerp[same, 4] * s[4])
-            q_mid[same] = joints_from_angles(
-                machine, p_mid[same], sign * tilt[same] * s[3], c * s[4], part_origin
-            )
-        held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (joints[bad, 4] == joints[bad + 1, 4])
-        if held.any():
-            q_mid[held] = joints_from_angles(
-                machine, p_mid[held], q_lerp[held, 3], q_lerp[held, 4], part_origin
-            )
+        q_mid = mid_joints(machine, p_mid, v_mid, joints[bad], joints[bad + 1], part_origin)
         s_mid = 0.5 * (src[bad] + src[bad + 1])
         order = np.argsort(np.concatenate([src, s_mid]), kind="stable")
         tips = np.concatenate([tips, p_mid])[order]
@@ -160,6 +241,5 @@ def linearize(
     i = int(owner[bad[worst]])
     raise UnsafeError(
         f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
-        f"linearisation within {tol:g} mm did not converge ({pieces[i]} blocks, "
-        f"{dev[bad[worst]]:.4f} mm off)"
+        f"{failure(pieces[i], err[bad[worst]])}"
     )

@@ -24,14 +24,12 @@ from sculptcam.errors import UnsafeError
 from sculptcam.machine.kinematics import (
     LIMIT_EPS,
     axis_from_angles,
-    azimuth,
     joints_from_angles,
     limit_violation,
-    solve_near,
-    unwind,
     within_limits,
 )
 from sculptcam.machine.spec import AXES, AXIS_TOL_DEG, Machine
+from sculptcam.postproc.linearize import bisect
 
 #: interior poses checked at least in each TCP block
 TCP_CHECKS = 3
@@ -43,10 +41,6 @@ TCP_CHUNK = 200_000
 #: TCP block: twice the axis tolerance of a written point (AXIS_TOL_DEG, which the C
 #: hold in the singularity cone uses up), so bisection converges there too
 TCP_AXIS_TOL_DEG = 2.0 * AXIS_TOL_DEG
-#: bisection rounds before giving up (`subdivide_tcp`)
-MAX_ROUNDS = 30
-#: most blocks one CL segment may be split into before giving up (`subdivide_tcp`)
-MAX_PIECES = 4096
 
 
 def slerp(a, b, t) -> np.ndarray:
@@ -125,37 +119,6 @@ def axis_error_bound(machine: Machine, joints, axes) -> np.ndarray:
     return 2.0 * np.arcsin(np.minimum(1.0, 0.5 * total))
 
 
-def _mid_joints(machine: Machine, p_mid, v_mid, q0, q1, origin) -> np.ndarray:
-    """Joints of CL-path points between two written points, on their branch.
-
-    As in `linearize`: nearest in joint space to the lerped joints; where both
-    ends and the new axis are outside the singularity cone on one A sign, that
-    branch (C its azimuth unwound to the lerped C); where both ends are in the
-    cone at one held C, that C with A lerped.
-    """
-    s = machine.directions
-    cone = math.radians(machine.singularity_cone)
-    q_lerp = 0.5 * (q0 + q1)
-    q_mid = solve_near(machine, p_mid, v_mid, q_lerp, origin)
-    a0, a1 = q0[:, 3] * s[3], q1[:, 3] * s[3]
-    tilt = np.arccos(np.clip(v_mid[:, 2], -1.0, 1.0))
-    same = (np.abs(a0) >= cone) & (np.abs(a1) >= cone) & (tilt >= cone)
-    same &= np.sign(a0) == np.sign(a1)
-    if same.any():
-        sign = np.sign(a0[same])
-        phi = azimuth(v_mid[same]) + np.where(sign > 0, math.pi, 0.0)
-        c = unwind(phi, q_lerp[same, 4] * s[4])
-        q_mid[same] = joints_from_angles(
-            machine, p_mid[same], sign * tilt[same] * s[3], c * s[4], origin
-        )
-    held = (np.abs(a0) < cone) & (np.abs(a1) < cone) & (q0[:, 4] == q1[:, 4])
-    if held.any():
-        q_mid[held] = joints_from_angles(
-            machine, p_mid[held], q_lerp[held, 3], q_lerp[held, 4], origin
-        )
-    return q_mid
-
-
 def subdivide_tcp(
     machine: Machine,
     tips,
@@ -171,7 +134,7 @@ def subdivide_tcp(
 
     Every block whose `axis_error_bound` exceeds ``tol_deg`` gets its CL-path
     midpoint (tip lerp, axis slerp), with joints on the block's branch
-    (`_mid_joints`); rounds repeat until every block is within. The tip needs
+    (`linearize.mid_joints`); rounds repeat until every block is within. The tip needs
     nothing: the controller moves it straight along the CL segment, and every
     written point lies on it.
 
@@ -193,40 +156,24 @@ def subdivide_tcp(
     ------
     UnsafeError
         Naming the pass and CL segment when bisection does not converge within
-        MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment.
+        `linearize.MAX_ROUNDS` rounds or `linearize.MAX_PIECES` blocks per CL
+        segment (`linearize.bisect`).
     """
-    tips = np.asarray(tips, dtype=float)
-    axes = np.asarray(axes, dtype=float)
-    joints = np.asarray(joints, dtype=float)
-    m = len(tips)
-    src = np.arange(m, dtype=float)
-    tol = math.radians(tol_deg)
-    for rnd in range(MAX_ROUNDS + 1):
-        err = axis_error_bound(machine, joints, axes)
-        bad = np.flatnonzero(err > tol)
-        if bad.size == 0:
-            return tips, axes, joints, src
-        owner = np.minimum(np.floor(src[:-1]).astype(int), m - 2)
-        pieces = np.bincount(owner, minlength=m - 1)
-        worst = int(np.argmax(pieces[owner[bad]]))
-        if pieces[owner[bad[worst]]] * 2 > MAX_PIECES or rnd == MAX_ROUNDS:
-            i = int(owner[bad[worst]])
-            raise UnsafeError(
-                f"pass {pass_index}, CL segment {first_index + i}-{first_index + i + 1}: "
-                f"TCP subdivision to a tool axis within {tol_deg:g}° of the CL path did not "
-                f"converge ({pieces[i]} blocks, {math.degrees(err[bad[worst]]):.4f}° off)"
-            )
-        p_mid = 0.5 * (tips[bad] + tips[bad + 1])
-        v_mid = axes[bad] + axes[bad + 1]
-        v_mid /= np.linalg.norm(v_mid, axis=1, keepdims=True)
-        q_mid = _mid_joints(machine, p_mid, v_mid, joints[bad], joints[bad + 1], part_origin)
-        s_mid = 0.5 * (src[bad] + src[bad + 1])
-        order = np.argsort(np.concatenate([src, s_mid]), kind="stable")
-        tips = np.concatenate([tips, p_mid])[order]
-        axes = np.concatenate([axes, v_mid])[order]
-        joints = np.concatenate([joints, q_mid])[order]
-        src = np.concatenate([src, s_mid])[order]
-    raise AssertionError("unreachable")  # the loop returns or raises
+    return bisect(
+        machine,
+        tips,
+        axes,
+        joints,
+        part_origin,
+        lambda t, v, q, _owner: axis_error_bound(machine, q, v),
+        math.radians(tol_deg),
+        lambda pieces, err: (
+            f"TCP subdivision to a tool axis within {tol_deg:g}° of the CL path did not "
+            f"converge ({pieces} blocks, {math.degrees(err):.4f}° off)"
+        ),
+        pass_index=pass_index,
+        first_index=first_index,
+    )
 
 
 def world_violation(machine: Machine, tips, part_origin):
