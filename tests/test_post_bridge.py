@@ -196,8 +196,8 @@ def _far_scene():
 def test_low_link_tries_lower_lifts_down_to_the_least(monkeypatch, z_from, clearance, below):
     asked = []
 
-    def clear(machine, scene, origin, q_from, q_to, h):
-        asked.append((h, h < below))
+    def clear(machine, scene, origin, q_from, q_to, h, air=0.0):
+        asked.append((h, air, h < below))
         return h < below
 
     monkeypatch.setattr(links, "low_link_clear", clear)
@@ -211,21 +211,24 @@ def test_low_link_tries_lower_lifts_down_to_the_least(monkeypatch, z_from, clear
         zl, way = links.plan_link(setup, q_from, q_to, "test")
     except UnsafeError:
         zl, way = None, None
-    # only lifts from the full one down to the least
-    hs = [h for h, _ in asked]
+    # only lifts from the least up to the full one
+    hs = [h for h, _, _ in asked]
     assert all(least - 1e-12 <= h <= lift + 1e-12 for h in hs), (hs, least, lift)
     assert set(hs) <= {lift, 0.5 * lift, 0.25 * lift, links.SHORT_LIFT}
-    if hs:
-        assert hs[0] == lift  # the full lift first
-    # every candidate lift ≥ least was asked until one cleared
-    cands = [h for h in (lift, 0.5 * lift, 0.25 * lift, links.SHORT_LIFT) if least <= h <= lift]
+    cands = sorted(
+        {h for h in (lift, 0.5 * lift, 0.25 * lift, links.SHORT_LIFT) if least <= h <= lift}
+    )
+    with_air = [h for h, air, _ in asked if air == links.LOW_AIR]
     if any(h < below for h in cands):
-        first = next(h for h, ok in asked if ok)
-        assert [ok for _, ok in asked] == [False] * (len(asked) - 1) + [True]
+        # the air gap asked first, least lift first, until one clears: that one
+        first = min(h for h in cands if h < below)
+        assert with_air == [h for h in cands if h <= first] and hs == with_air
         assert math.isnan(zl) and len(way) == 2
         up = np.array([0.0, 0.0, first, 0.0, 0.0])
         np.testing.assert_allclose(way[0], q_from + up, atol=1e-12)
         np.testing.assert_allclose(way[1], q_to + up, atol=1e-12)
     else:
-        assert sorted(hs, reverse=True) == sorted(cands, reverse=True)
+        # every lift with the air gap (ascending), then without it (descending)
+        without = [h for h, air, _ in asked if air == 0.0]
+        assert with_air == cands and without == cands[::-1]
         assert zl is None or (math.isfinite(zl) and zl <= top)  # a high route, or UnsafeError

@@ -14,7 +14,7 @@ from sculptcam.machine.setup import ClearancePoints
 from sculptcam.postproc import links, plan
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.lowlink import low_link_clear
-from sculptcam.postproc.motion import Cut
+from sculptcam.postproc.motion import Cut, Move
 from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
 from sculptcam.postproc.sweeps import formula_z, rotation_sweep, traverse_sweep
@@ -96,13 +96,19 @@ def _post(cl, box, scene=None, bbox=None, tmp=None):
     return res, joints, moves.kind, own.part_origin
 
 
+@pytest.fixture
+def high_links(monkeypatch):
+    """Low links refused: the links between passes take the high routes."""
+    monkeypatch.setattr(links, "low_link_clear", lambda *args, **kwargs: False)
+
+
 def _link_z(joints, kind):
     """Formula Z of the rapids between the two passes (the second air run)."""
     return [a[2] * M.directions[2] for a, _ in _air_pairs(joints, kind)]
 
 
 @pytest.mark.slow
-def test_a_wide_obstacle_far_from_the_footprint_no_longer_raises_the_link(tmp_path):
+def test_a_wide_obstacle_far_from_the_footprint_no_longer_raises_the_link(tmp_path, high_links):
     cl, plate, box = _case()
     wall = _wall()
     bbox = np.stack([np.minimum(box[0], wall.min(0)), np.maximum(box[1], wall.max(0))])
@@ -122,7 +128,9 @@ def test_a_wide_obstacle_far_from_the_footprint_no_longer_raises_the_link(tmp_pa
     assert _brute_force_clear(joints, kind, np.r_[plate, wall], origin) >= 3
 
 
-def test_an_obstacle_under_the_footprint_during_the_reorientation_still_raises_it(tmp_path):
+def test_an_obstacle_under_the_footprint_during_the_reorientation_still_raises_it(
+    tmp_path, high_links
+):
     cl, plate, box = _case()
     _, joints, kind, origin = _post(cl, box, _scene(plate))
     pairs = list(_air_pairs(joints, kind))
@@ -180,7 +188,7 @@ def _pillar(tip, height):
     return np.array([[tip[0] + dx, tip[1] + dy, z] for z in zs for dx, dy in [(0, 0), *ring]])
 
 
-def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
+def test_a_turn_blocked_over_both_passes_happens_away_from_them(tmp_path, high_links):
     """Pillars that sweep under the tool mid-turn over the end and over the start."""
     cl, plate, box = _case()
     _, joints, kind, origin = _post(cl, box, _scene(plate))
@@ -204,16 +212,43 @@ def test_a_turn_blocked_over_both_passes_happens_at_a_parking_place(tmp_path):
     res, j2, k2, o2 = _post(cl, box, _scene(pts), tmp=tmp_path)
     assert "reorient clear of the scene" in res.program
     assert _brute_force_clear(j2, k2, pts, o2) >= 4
-    # the turn happened away from both passes, at an X or Y travel limit
-    turns = [(p, q) for p, q in _air_pairs(j2, k2) if abs(q[4] - p[4]) > 0.5 and p[2] == q[2]]
+    # the turns between the passes happen at an X or Y travel limit or to and from the
+    # level table (A = 0), on whichever of the routes that clear is the quickest
+    steps = res.motion.steps
+    cuts = [i for i, step in enumerate(steps) if isinstance(step, Cut)]
+    moves = [step.joints for step in steps[cuts[0] + 1 : cuts[1]] if isinstance(step, Move)]
+    pairs = zip(moves[:-1], moves[1:], strict=True)
+    turns = [(p, q) for p, q in pairs if not np.allclose(p[3:], q[3:])]
     lo, hi = M.lower, M.upper
-    assert any(
+    assert turns and all(
         np.isclose(p[0], lo[0])
         or np.isclose(p[0], hi[0])
         or np.isclose(p[1], lo[1])
         or np.isclose(p[1], hi[1])
-        for p, _ in turns
+        or p[3] == 0.0
+        or q[3] == 0.0
+        for p, q in turns
     )
+    _quickest_of_all_routes(_scene(pts), o2, a, b)
+
+
+def _quickest_of_all_routes(scene, origin, a, b):
+    """`links.plan_link`'s high route against every route swept and timed."""
+    q_from = np.r_[a[:2], a[2] - 30.0 * M.directions[2], a[3:]]
+    q_to = np.r_[b[:2], q_from[2], b[3:]]
+    setup = links.LinkSetup(M, origin, None, OPT.clearance, scene)
+    zl, route = links.plan_link(setup, q_from, q_to, "test", low=False)
+    ends = max(formula_z(M, q_from), formula_z(M, q_to))
+    top = links._top(M)
+    timed = []
+    for r in links._routes(M, q_from, q_to, True):
+        sweep = max(ends, links._route_sweep(M, scene, origin, q_from, r))
+        if sweep + OPT.clearance <= top:
+            z = sweep + OPT.clearance
+            timed.append((links._route_seconds(M, q_from, q_to, r, z, OPT.clearance), z))
+    assert timed
+    got = links._route_seconds(M, q_from, q_to, [(q[:2], q[3:]) for q in route], zl, OPT.clearance)
+    assert got == pytest.approx(min(t for t, _ in timed))
 
 
 def _brute_low_clear(machine, points, origin, qa, qb, profile, step=0.02):
@@ -279,6 +314,11 @@ def test_a_link_no_high_route_clears_goes_low(tmp_path, monkeypatch):
         return sweep(machine, scene, origin, q_from, route)
 
     monkeypatch.setattr(links, "_route_sweep", blocked)
+    # and no low link keeps the air gap: the low link without it, after the high routes
+    clear = links.low_link_clear
+    monkeypatch.setattr(
+        links, "low_link_clear", lambda *a, air=0.0: air == 0.0 and clear(*a, air=air)
+    )
     res, joints, kind, origin = _post(cl, box, _scene(plate), tmp=tmp_path)
     assert "low link, 20 mm along the tool axis" in res.program
     assert _brute_force_clear(joints, kind, plate, origin) >= 1

@@ -281,6 +281,16 @@ def solve_near(machine: Machine, tip, axis, reference, part_origin=(0.0, 0.0, 0.
     return joints_from_angles(machine, tip, ak * s[3], ck * s[4], part_origin)
 
 
+def rapid_seconds(machine: Machine, q0, q1) -> float:
+    """s: the slowest axis's travel from ``q0`` to ``q1`` (program joints) at its rapid velocity.
+
+    The time of one joint move without acceleration: the measure by which a pass
+    start's branch is chosen (`plan_pass`).
+    """
+    travel = np.abs(np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float))
+    return float(60.0 * np.max(travel / machine.rapid_velocity))
+
+
 # ---------------------------------------------------------------------------
 # Solution choice along a pass
 
@@ -433,6 +443,7 @@ def plan_pass(
     part_origin=(0.0, 0.0, 0.0),
     c_start: float = 0.0,
     pass_index: int = 0,
+    q_from=None,
 ) -> list[Segment]:
     """Choose the inverse solution along one pass, splitting it where one branch cannot go on.
 
@@ -442,14 +453,20 @@ def plan_pass(
     whole rest of the pass inside the limits wins, the preferred A sign first;
     otherwise the one that goes farthest, and the pass is split there (the next
     segment starts again at the last point the old one reached, so no CL segment
-    is lost). Linking the segments (retract, reorient, re-approach) is the
-    caller's.
+    is lost). With ``q_from``, where both A signs keep the rest of the pass
+    inside the limits, the one whose start the machine reaches sooner from
+    ``q_from`` (or from the end of the segment before) wins instead
+    (`rapid_seconds`; a tie: the preferred sign). Linking the segments
+    (retract, reorient, re-approach) is the caller's.
 
     Parameters
     ----------
     tips, axes : (n, 3) float, part frame; n ≥ 2
     c_start : float, rad, program C before the pass (C is unwound to it)
     pass_index : int, for messages
+    q_from : (5,) float or None, program joints where the machine is before the
+        pass (the end of the one before): choose between the two A signs by the
+        time to reach the start
 
     Returns
     -------
@@ -486,6 +503,7 @@ def plan_pass(
     order = (True, False) if prefer_p else (False, True)
     segments: list[Segment] = []
     start, c_ref = 0, c_start * s[4]
+    q_here = None if q_from is None else np.asarray(q_from, dtype=float)
     c_axis = machine.axis("C")
     c_limited = c_axis.max - c_axis.min < 36000.0
     while True:
@@ -500,9 +518,16 @@ def plan_pass(
             joints = joints_from_angles(machine, tips[start:], ak * s[3], ck * s[4], part_origin)
             ok = within_limits(machine, joints)
             reach = len(ok) if ok.all() else int(np.argmin(ok))  # points inside, from start
+            if reach == len(ok) and best is not None and best[0] == reach:
+                # both A signs reach the end: the start the machine reaches sooner
+                if rapid_seconds(machine, q_here, joints[0]) < rapid_seconds(
+                    machine, q_here, best[1][0]
+                ):
+                    best = (reach, joints)
+                break
             if best is None or reach > best[0]:
                 best = (reach, joints)
-            if reach == len(ok):
+            if reach == len(ok) and (q_here is None or turns or branch_p != order[0]):
                 break
         reach, joints = best
         last = start + reach - 1  # last point inside the limits on the best branch
@@ -520,3 +545,5 @@ def plan_pass(
         segments.append(Segment(start, last, joints[:reach]))
         start = last
         c_ref = joints[reach - 1, 4] * s[4]
+        if q_here is not None:
+            q_here = joints[reach - 1]

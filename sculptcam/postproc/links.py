@@ -19,6 +19,7 @@ import numpy as np
 from sculptcam.errors import UnsafeError
 from sculptcam.machine.setup import ClearancePoints
 from sculptcam.machine.spec import Machine
+from sculptcam.machine.timing import controller_limits, program_time
 from sculptcam.postproc.lowlink import low_link_clear
 from sculptcam.postproc.sweeps import box_sweep, formula_z, rotation_sweep, traverse_sweep
 
@@ -31,6 +32,12 @@ MIN_CLEARANCE = 0.5
 #: this much and checked against the dense scene with the tool's radius profile,
 #: is still a safe link (chair seat, A-map plan: pass 32 → 33, 4 mm and 12° apart)
 SHORT_LIFT = 2.0
+
+#: mm: the gap to the scene (the tool's radius profile grown by it on every side, on
+#: top of the sampling margins) of a low link taken before the high routes. Over
+#: surface still to be cut the finishing allowance stands above the design surface
+#: the scene samples, and a rapid must stay out of it
+LOW_AIR = 1.0
 
 
 @dataclass(frozen=True)
@@ -242,33 +249,78 @@ def plan_link(
         zl = link_height(setup, q_from, q_to, where)
         return zl, _at(machine, route, zl)
     top = _top(machine)
-    best = None
-    for route in _routes(machine, q_from, q_to, final_traverse):
-        sweep = max(ends, _route_sweep(machine, scene, origin, q_from, route))
-        if sweep + clearance <= top:
-            return sweep + clearance, _at(machine, route, sweep + clearance)
-        if best is None or sweep < best[0]:
-            best = (sweep, route)
-    # the low link lifts by the clearance, or as much as the Z travel leaves (≥ MIN_CLEARANCE)
-    # (under an overhang a full lift can put the spindle where the turn swings the
-    # overhang into it: lower lifts, down to SHORT_LIFT, are tried next)
+    # the lift along the axis the Z travel leaves at both ends, at most the clearance
     lift = min(
         clearance, top - float(formula_z(machine, q_from)), top - float(formula_z(machine, q_to))
     )
+    least = _least_clearance(clearance)
     if low and final_traverse:
-        least = _least_clearance(clearance)
-        lifts = sorted({lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT}, reverse=True)
-        for h in lifts:
+        # first the low link with the least lift that keeps LOW_AIR to the surface
+        for h in sorted({SHORT_LIFT, 0.25 * lift, 0.5 * lift, lift}):
+            if least <= h <= lift and low_link_clear(
+                machine, scene, origin, q_from, q_to, h, air=LOW_AIR
+            ):
+                return math.nan, _lifted(machine, q_from, q_to, h)
+    # the high routes that clear with the whole clearance: the quickest wins. Each
+    # route's time at the lowest height it could take (its ends plus the clearance)
+    # bounds it from below; routes are swept in that order until the bound passes
+    # the quickest found
+    routes = _routes(machine, q_from, q_to, final_traverse)
+    bounds = [_route_seconds(machine, q_from, q_to, r, ends + clearance, clearance) for r in routes]
+    best, quickest = None, None
+    for i in sorted(range(len(routes)), key=lambda i: (bounds[i], i)):
+        if quickest is not None and bounds[i] >= quickest[0]:
+            break
+        route = routes[i]
+        sweep = max(ends, _route_sweep(machine, scene, origin, q_from, route))
+        if sweep + clearance <= top:
+            t = _route_seconds(machine, q_from, q_to, route, sweep + clearance, clearance)
+            if quickest is None or t < quickest[0]:
+                quickest = (t, sweep + clearance, route)
+        elif best is None or sweep < best[0]:
+            best = (sweep, route)
+    if quickest is not None:
+        return quickest[1], _at(machine, quickest[2], quickest[1])
+    # the low link without the air gap, lifting by the clearance or as much as the Z
+    # travel leaves (under an overhang a full lift can put the spindle where the turn
+    # swings the overhang into it: lower lifts, down to SHORT_LIFT, are tried next)
+    if low and final_traverse:
+        for h in sorted({lift, 0.5 * lift, 0.25 * lift, SHORT_LIFT}, reverse=True):
             if least <= h <= lift and low_link_clear(machine, scene, origin, q_from, q_to, h):
-                up = np.r_[0.0, 0.0, h * machine.directions[2], 0.0, 0.0]
-                q0, q1 = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-                return math.nan, [q0 + up, q1 + up]
+                return math.nan, _lifted(machine, q_from, q_to, h)
     if best is None:
         raise LinkError(f"{where}: no route for the link")
     zl = _fit_height(machine, best[0], clearance)
     if zl is None:
         raise _height_error(machine, where, best[0], "scene under the tool", clearance)
     return zl, _at(machine, best[1], zl)
+
+
+def _route_seconds(machine, q_from, q_to, route, zl: float, clearance: float) -> float:
+    """s: the controller's time (`machine.timing`) for a high route's rapids at height ``zl``.
+
+    The retract over ``q_from``, the route's waypoints (`_routes`) and, when the
+    route ends over ``q_to``, the rapid down to the clearance over it; the
+    approach feed that follows is the same for every route and not counted.
+    """
+    path = [np.asarray(q_from, dtype=float), *_at(machine, route, zl)]
+    if len(route) and np.allclose(route[-1][0], np.asarray(q_to, dtype=float)[:2]):
+        z0 = float(formula_z(machine, q_to))
+        if zl > z0 + clearance:
+            path.append(with_z(machine, q_to, z0 + clearance))
+    q = np.array(path)
+    q[:, 3:] = np.degrees(q[:, 3:])
+    if len(q) < 2:
+        return 0.0
+    n = len(q) - 1
+    rapid, g93 = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
+    return program_time(q[:-1], q[1:], rapid, g93, np.zeros(n), controller_limits(machine)).total
+
+
+def _lifted(machine, q_from, q_to, h):
+    """The low link's two waypoints: ``q_from`` and ``q_to`` lifted by ``h`` mm along the axis."""
+    up = np.r_[0.0, 0.0, h * machine.directions[2], 0.0, 0.0]
+    return [np.asarray(q_from, dtype=float) + up, np.asarray(q_to, dtype=float) + up]
 
 
 def _at(machine, route, zl):

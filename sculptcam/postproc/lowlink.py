@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from sculptcam.geometry.scene import sample_margin
 from sculptcam.machine.kinematics import joints_from_angles
@@ -43,6 +44,8 @@ class _Move:
     profile : ((z0, radius), ...) float, mm, the tool's radius from height z0
         along the axis up to the next entry, the last without end (the spindle)
     a, b : (5,) float, program joints (mm, rad) of the move's ends, lifted
+    air : float, mm, the gap the move keeps to the surface (`low_link_clear`);
+        the culls (`_near`, `_batches`) pad every sample by it
     """
 
     machine: Machine
@@ -50,9 +53,10 @@ class _Move:
     profile: tuple
     a: np.ndarray
     b: np.ndarray
+    air: float = 0.0
 
 
-def low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
+def low_link_clear(machine, scene, origin, q_from, q_to, clearance, air: float = 0.0) -> bool:
     """Whether the tool clears the scene on a low link.
 
     Parameters
@@ -63,6 +67,10 @@ def low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     q_from, q_to : (5,) float, program joints (mm, rad): the end of one pass and
         the start of the next
     clearance : float, mm, the lift along the tool axis at both ends
+    air : float, mm: the gap the tool keeps to the surface during the move, on top
+        of the sampling margins (the tool's profile grown by it on every side);
+        the obstacles' samples keep only the margins. Where the scene has no
+        surface grid (``scene.grid`` None) every sample keeps it
 
     Returns
     -------
@@ -86,6 +94,10 @@ def low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     Culling (the same verdict as testing every sample at every pose): only the
     samples and poses `_batches` yields are tested, a batch at a time (a link
     that hits usually does so early).
+
+    The air gap is for the surface only: a pass not cut yet has its finishing
+    allowance standing above the design surface the samples are on, and a
+    rapid must stay out of it; an obstacle is where its mesh is.
     """
     profile = scene.profile or ((0.0, float(scene.radius)),)
     scene = scene.fine if scene.fine is not None else scene
@@ -94,19 +106,23 @@ def low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     b = np.array(q_to, dtype=float)
     a[2] += clearance * sign[2]
     b[2] += clearance * sign[2]
-    move = _Move(machine, origin, profile, a, b)
+    move = _Move(machine, origin, profile, a, b, float(air))
     sigma = float(scene.spacing)
     grid = scene.grid
-    n_grid = grid.n * grid.n if grid is not None else 0
+    n_grid = grid.n * grid.n if grid is not None else len(scene.points)
+
+    def gap(rows):  # the air each sample keeps: the surface grid's, not the meshes'
+        return np.where(rows < n_grid, move.air, 0.0)
+
     surface_hits, at_hit = [], []
     for at, q, rows, mu, n in _batches(move, scene):
-        touch = _touch(move, q, scene.points[rows], sigma + mu)
+        touch = _touch(move, q, scene.points[rows], sigma + mu + gap(rows))
         if touch.any():
             if grid is None:
                 return False  # no finer sampling to look with
             hit = rows[touch.any(axis=0)]
-            if _touch(move, q, scene.points[hit], np.zeros(len(hit))).any():
-                return False  # a scene point itself inside the tool at a pose
+            if _touch(move, q, scene.points[hit], gap(hit)).any():
+                return False  # a scene point itself inside the tool (and its air) at a pose
             surface_hits.append(hit)
             at_hit.append(at[touch.any(axis=1)] / n)  # fractions of the move
             step = 1.0 / n  # between two of the n + 1 poses
@@ -115,20 +131,23 @@ def low_link_clear(machine, scene, origin, q_from, q_to, clearance) -> bool:
     hits = np.unique(np.concatenate(surface_hits))
     on_surface = hits[hits < n_grid]
     dense, sigma_d = grid.refine(on_surface) if len(on_surface) else (np.zeros((0, 3)), 0.0)
+    air = np.full(len(dense), move.air)
     on_mesh = scene.points[hits[hits >= n_grid]]
     if len(on_mesh):
         fine = LOW_LINK_FINE_STEP * 2.0
-        dense = np.vstack([dense, grid.refine_meshes(on_mesh, sigma, fine)])
+        near_mesh = grid.refine_meshes(on_mesh, sigma, fine)
+        dense = np.vstack([dense, near_mesh])
+        air = np.r_[air, np.zeros(len(near_mesh))]
         sigma_d = max(sigma_d, sample_margin(fine))
     # a sample that cleared at a pose clears every scene point within σ of it from
     # the pose before to the pose after (`_batches`' n + 1 poses): look again only
     # around the other poses
     frac = np.unique(np.concatenate(at_hit))
     spans = np.column_stack([np.maximum(frac - step, 0.0), np.minimum(frac + step, 1.0)])
-    return _dense_clear(move, dense, sigma_d, spans)
+    return _dense_clear(move, dense, sigma_d, spans, air)
 
 
-def _dense_clear(move: _Move, pts, sigma: float, spans=None) -> bool:
+def _dense_clear(move: _Move, pts, sigma: float, spans=None, air=0.0) -> bool:
     """The low link's second look where samples came within σ + μ of the tool.
 
     Parameters
@@ -142,6 +161,7 @@ def _dense_clear(move: _Move, pts, sigma: float, spans=None) -> bool:
         of a dense sample
     spans : (k, 2) float or None, the fractions of the move to look at (default
         all of it)
+    air : (m,) float or float, mm, the gap each point keeps (`low_link_clear`)
 
     Returns
     -------
@@ -150,7 +170,7 @@ def _dense_clear(move: _Move, pts, sigma: float, spans=None) -> bool:
     Notes
     -----
     The poses are `LOW_LINK_FINE_STEP` apart, the tool grown by ``sigma`` plus
-    that motion. Every other scene point is within σ of a sample that cleared
+    that motion and the point's air. Every other scene point is within σ of a sample that cleared
     with σ. (Under the chair seat's arch the cutter's flank runs 0.49 mm from
     the arch's leg at a 49° lean: the 0.58 mm mesh margin alone refuses every
     low link there, and no high route fits the Z travel.)
@@ -172,7 +192,7 @@ def _dense_clear(move: _Move, pts, sigma: float, spans=None) -> bool:
     per = max(1, LINK_CHUNK // max(1, len(pts)))
     for i0 in range(0, len(s), per):
         q = a + s[i0 : i0 + per, None] * (b - a)
-        if _touch(move, q, pts, sigma + mu).any():
+        if _touch(move, q, pts, sigma + mu + air).any():
             return False
     return True
 
@@ -206,7 +226,7 @@ def _batches(move: _Move, scene):
     """
     machine, origin, profile, a, b = move.machine, move.origin, move.profile, move.a, move.b
     sign = np.asarray(machine.directions, dtype=float)
-    sigma = float(scene.spacing)
+    sigma = float(scene.spacing) + move.air
     idx, reach, travel, turn = _near(move, scene)
     if len(idx) == 0:
         return
@@ -221,8 +241,7 @@ def _batches(move: _Move, scene):
     block = max(1, min(LOW_LINK_BLOCK, LINK_CHUNK // sub.count))
     for i0 in range(0, n + 1, block):
         q = a + s[i0 : i0 + block, None] * (b - a)
-        j = joints_from_angles(machine, sub.centre[None], q[:, 3:4], q[:, 4:5], origin)
-        j = j[..., :3] * sign[:3]
+        j = machine_points(machine, origin, sub.centre, q)
         tool = q[:, :3] * sign[:3]
         dz = j[..., 2] - tool[:, 2:3]
         lo, hi = dz - grow - pad_k, dz + grow + pad_k
@@ -271,7 +290,7 @@ def _near(move: _Move, scene):
     """
     machine, a, b = move.machine, move.a, move.b
     sign = np.asarray(machine.directions, dtype=float)
-    sigma, rho = float(scene.spacing), float(scene.radius)
+    sigma, rho = float(scene.spacing) + move.air, float(scene.radius)
     r = np.asarray(machine.rot_point, dtype=float)
     d = float(np.linalg.norm([0.0, machine.y_offset, machine.z_offset]))
     origin = np.asarray(move.origin, dtype=float)
@@ -302,6 +321,54 @@ def _near(move: _Move, scene):
     return idx, reach, travel, turn
 
 
+def machine_points(machine, origin, pts, q) -> np.ndarray:
+    """Formula machine coordinates of part-frame points at each pose's A and C.
+
+    Parameters
+    ----------
+    machine : Machine
+    origin : (3,) float, mm, W
+    pts : (points, 3) float, mm, part frame
+    q : (poses, 5) float, program joints (only A and C are read)
+
+    Returns
+    -------
+    (poses, points, 3) float, mm: where each point is in the machine frame (the
+    formulas' signs, as `machine.kinematics.joints_from_angles` times the
+    directions) with the table at that pose's A and C
+
+    Notes
+    -----
+    The same rigid motion as `joints_from_angles`, written as one rotation
+    Rx(A) Rz(C) per pose and a matrix product over the points: the sines and
+    cosines are taken once per pose, not once per (pose, point). Equal to
+    `joints_from_angles` to rounding (about 1e-13 mm).
+    """
+    rot, shift = _rotations(machine, np.asarray(q, dtype=float).reshape(-1, 5))
+    r = np.asarray(machine.rot_point, dtype=float)
+    rel = np.asarray(pts, dtype=float) + np.asarray(origin, dtype=float) - r
+    return np.matmul(rel[None], rot.transpose(0, 2, 1)) + shift[:, None, :]
+
+
+def _rotations(machine, q):
+    """Each pose's rigid motion of the table: (poses, 3, 3) Rx(A) Rz(C) and (poses, 3) shift.
+
+    A point p (part frame) is at ``rot @ (p + W − r) + shift`` in formula machine
+    coordinates, r the C centre and d the A centre's offset from it:
+    ``shift = r + d − Rx(A) d`` (`machine.kinematics.joints_from_angles`).
+    """
+    sign = np.asarray(machine.directions, dtype=float)
+    a = q[:, 3] * sign[3]
+    c = q[:, 4] * sign[4]
+    r = np.asarray(machine.rot_point, dtype=float)
+    d = np.array([0.0, machine.y_offset, machine.z_offset])
+    ca, sa, cc, sc = np.cos(a), np.sin(a), np.cos(c), np.sin(c)
+    zero, one = np.zeros_like(a), np.ones_like(a)
+    rx = np.stack([one, zero, zero, zero, ca, -sa, zero, sa, ca], -1).reshape(-1, 3, 3)
+    rz = np.stack([cc, -sc, zero, sc, cc, zero, zero, zero, one], -1).reshape(-1, 3, 3)
+    return np.ascontiguousarray(rx @ rz), np.ascontiguousarray(r + d - rx @ d)
+
+
 def _touch(move: _Move, q, pts, pad) -> np.ndarray:
     """Which sample touches the tool, grown by ``pad``, at which pose.
 
@@ -310,23 +377,83 @@ def _touch(move: _Move, q, pts, pad) -> np.ndarray:
     move : _Move (its machine, origin and profile)
     q : (poses, 5) float, program joints
     pts : (points, 3) float, mm, part frame
-    pad : (points,) float, mm, σ + μ: the spacing plus each sample's motion
-        between poses (`low_link_clear`)
+    pad : (points,) float or float, mm, σ + μ (+ air): the spacing plus each
+        sample's motion between poses (`low_link_clear`)
 
     Returns
     -------
     (poses, points) bool
+
+    Notes
+    -----
+    Compiled (`_touch_kernel`); `_touch_numpy` is the same test in numpy, the
+    reference the tests compare it with.
     """
+    rel, rot, shift, tool, z0, z1, radius, pad = _touch_inputs(move, q, pts, pad)
+    out = np.empty((len(rot), len(rel)), dtype=np.bool_)
+    if out.size:
+        _touch_kernel(rel, rot, shift, tool, z0, z1, radius, pad, out)
+    return out
+
+
+def _touch_inputs(move: _Move, q, pts, pad):
+    """The arrays `_touch_kernel` reads: the points about the C centre, each pose's
+    rotation and shift (`machine_points`), the tool tips (formula machine
+    coordinates), the profile's bands and the pads."""
     machine, profile = move.machine, move.profile
     sign = np.asarray(machine.directions, dtype=float)
-    tops = [z for z, _ in profile[1:]] + [math.inf]
-    j = joints_from_angles(machine, pts[None], q[:, 3:4], q[:, 4:5], move.origin)
-    j = j[..., :3] * sign[:3]  # (poses, points, 3) formula machine coordinates
-    tool = q[:, :3] * sign[:3]
+    q = np.asarray(q, dtype=float).reshape(-1, 5)
+    pts = np.asarray(pts, dtype=float).reshape(-1, 3)
+    rot, shift = _rotations(machine, q)
+    r = np.asarray(machine.rot_point, dtype=float)
+    rel = np.ascontiguousarray(pts + np.asarray(move.origin, dtype=float) - r)
+    tool = np.ascontiguousarray(q[:, :3] * sign[:3])
+    z0 = np.array([z for z, _ in profile], dtype=float)
+    z1 = np.array([z for z, _ in profile[1:]] + [math.inf], dtype=float)
+    radius = np.array([rad for _, rad in profile], dtype=float)
+    pad = np.ascontiguousarray(np.broadcast_to(np.asarray(pad, dtype=float), len(rel)))
+    return rel, rot, shift, tool, z0, z1, radius, pad
+
+
+@njit(cache=True, error_model="numpy")
+def _touch_kernel(rel, rot, shift, tool, z0, z1, radius, pad, out):  # pragma: no cover - numba
+    """`_touch`'s test, compiled: ``out[p, i]`` whether point i touches the tool at pose p.
+
+    The point's machine position is ``rot[p] @ rel[i] + shift[p]``; it touches
+    when it is no more than its pad below the tip and within the pad of the
+    widest profile band that reaches within the pad of its height along the
+    axis (the same comparisons as `_touch_numpy`).
+    """
+    n_pose, n_pt = out.shape
+    n_band = len(z0)
+    for p in range(n_pose):
+        m = rot[p]
+        tx, ty, tz = tool[p, 0], tool[p, 1], tool[p, 2]
+        sx, sy, sz = shift[p, 0], shift[p, 1], shift[p, 2]
+        for i in range(n_pt):
+            x, y, z = rel[i, 0], rel[i, 1], rel[i, 2]
+            pd = pad[i]
+            dz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + sz - tz
+            if dz < -pd:
+                out[p, i] = False
+                continue
+            dx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + sx - tx
+            dy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + sy - ty
+            rad = 0.0
+            for k in range(n_band):
+                if dz + pd >= z0[k] and dz - pd < z1[k] and radius[k] > rad:
+                    rad = radius[k]
+            out[p, i] = dx * dx + dy * dy < (rad + pd) * (rad + pd)
+
+
+def _touch_numpy(move: _Move, q, pts, pad) -> np.ndarray:
+    """`_touch` in numpy (the reference of the compiled kernel)."""
+    rel, rot, shift, tool, z0, z1, radius, pad = _touch_inputs(move, q, pts, pad)
+    j = np.matmul(rel[None], rot.transpose(0, 2, 1)) + shift[:, None, :]
     dx, dy = j[..., 0] - tool[:, :1], j[..., 1] - tool[:, 1:2]
     dz = j[..., 2] - tool[:, 2:3]
     rad = np.zeros(dz.shape)
-    for (z0, radius), z1 in zip(profile, tops, strict=True):
-        over = (dz + pad >= z0) & (dz - pad < z1)
-        rad = np.where(over, np.maximum(rad, radius), rad)
+    for lo, hi, width in zip(z0, z1, radius, strict=True):
+        over = (dz + pad >= lo) & (dz - pad < hi)
+        rad = np.where(over, np.maximum(rad, width), rad)
     return (dx * dx + dy * dy < (rad + pad) ** 2) & (dz >= -pad)

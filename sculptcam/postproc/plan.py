@@ -258,7 +258,7 @@ def plan_motion(
         c_now = 0.0 if b.q is None else float(b.q[4])
         # points where the pass can change A branch, if it has to (kinematics)
         tips, axes, source = bridge_branches(machine, tips, axes, origin)
-        segments = plan_pass(machine, tips, axes, origin, c_now, k)
+        segments = plan_pass(machine, tips, axes, origin, c_now, k, q_from=b.q)
         for si, seg in enumerate(segments):
             st, sp = seg.start, seg.stop
             p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
