@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sculptcam.cli import main
+from sculptcam.cli.compare import MOTION_ROWS
 from sculptcam.toolpath.metrics import KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,7 +92,12 @@ def test_compare_json_has_both_strategies_and_ratios(job, capsys):
     out = run_json(capsys, "compare", str(job), "--json", "-q")
     assert set(out) == {"amap", "isoplanar", "ratio"}
     for name in ("amap", "isoplanar"):
-        assert set(out[name]) == set(KEYS)
+        # the plan's metrics and its posted program's motion rows
+        assert set(out[name]) == set(KEYS) | {key for key, _, _ in MOTION_ROWS}
+        assert out[name]["time_min"] == pytest.approx(
+            out[name]["cutting_min"] + out[name]["links_min"] + out[name]["reorientation_min"],
+            abs=3e-4,
+        )
     ratio = out["amap"]["passes"] / out["isoplanar"]["passes"]
     assert out["ratio"]["passes"] == pytest.approx(ratio)
 

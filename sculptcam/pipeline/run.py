@@ -436,7 +436,7 @@ def _post_and_verify(run: _Run, plan: _Plan):
     from sculptcam.pipeline.setup import job_clearance_points
     from sculptcam.pipeline.verify import verify_program
     from sculptcam.postproc.process import post_process
-    from sculptcam.verify.report import build_report
+    from sculptcam.verify.report import build_report, motion_figures
 
     def do_post():
         res = post_process(
@@ -556,6 +556,7 @@ def _post_and_verify(run: _Run, plan: _Plan):
         stage_times=clock.times,
         inputs_key=vkey,
         pictures=pictures,
+        motion=motion_figures(post.summary),
     )
     report["paths_file"] = plan.paths_path.name
     report["paths_key"] = keys["paths"]

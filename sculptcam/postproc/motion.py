@@ -126,3 +126,35 @@ def block_time(machine: Machine, q0, q1, length, feed: float | None, rapid: bool
     if feed is None:
         return t_axes
     return np.maximum(np.asarray(length) / feed, t_axes)
+
+
+def rotary_demand(machine: Machine, joints, tips, feed: float):
+    """The A and C rates a cutting run's programmed feed asks for, and where they set the pace.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : (k, 5) float, program joints (mm, rad) of a cutting run's poses
+    tips : (k, 3) float, mm, their tool tips, part frame
+    feed : float, mm/min, the programmed tip feed
+
+    Returns
+    -------
+    rates : (k − 1, 2) float, deg/s: |ΔA| and |ΔC| of each block over its time at
+        the programmed feed (tip length / feed); NaN where the tip does not move
+        (a turn on the spot asks for any rate)
+    limited : (k − 1,) bool, the rotaries, not the feed or X, Y, Z, set the
+        block's rate: an axis of A and C needs longer at its velocity limit
+        (``feed_velocity``) than the tip at the feed and than each of X, Y, Z at
+        its own limit
+    """
+    q = np.asarray(joints, dtype=float)
+    dq = np.abs(np.diff(q, axis=0))
+    length = np.linalg.norm(np.diff(np.asarray(tips, dtype=float), axis=0), axis=1)
+    t_feed = length / float(feed)  # min
+    moving = length > 0.0
+    rates = np.full((len(dq), 2), np.nan)
+    rates[moving] = np.degrees(dq[moving, 3:]) / (60.0 * t_feed[moving, None])
+    t_axes = dq / machine.feed_velocity
+    limited = t_axes[:, 3:].max(axis=1) > np.maximum(t_feed, t_axes[:, :3].max(axis=1))
+    return rates, limited

@@ -25,6 +25,14 @@
   ``unknown_moves``
 * ``path_metrics`` (the paths file's metrics: passes, path and link length,
   PCR, …) when the paths are known
+* ``motion`` (from the post's plan, `MOTION_KEYS`, when the run posted the
+  program): ``time_min`` (the controller's time model), ``cycle_min``
+  (``cutting``, ``links``: retracts, traverses, approaches, ``reorientation``:
+  every link move that turns A or C), ``rotary_travel_deg`` (``A``, ``C`` over
+  the program, ``A_cutting``, ``C_cutting``), ``rotary_rate_deg_s`` (per axis
+  the ``max`` and ``p99`` rate the programmed feed asks for while cutting,
+  beside its ``limit``), ``rotary_limited_min`` and ``rotary_limited_share``
+  (the cutting time whose pace A or C, not the feed or X, Y, Z, sets)
 * resolution: ``blades``, ``blade_grid``, ``blade_spacing_mm``,
   ``blade_spacing_required_mm``, ``fine_blades``, ``refined_patches``,
   ``poses``, ``substep_mm``, ``obstacle_points``, ``settings``
@@ -56,6 +64,22 @@ TABLE_ROWS = (
 )
 
 
+#: the post summary's keys ``report.json`` carries under ``motion``
+MOTION_KEYS = (
+    "time_min",
+    "cycle_min",
+    "rotary_travel_deg",
+    "rotary_rate_deg_s",
+    "rotary_limited_min",
+    "rotary_limited_share",
+)
+
+
+def motion_figures(summary: dict) -> dict:
+    """The post summary's (`postproc.plan.plan_motion`) motion figures, `MOTION_KEYS`."""
+    return {k: summary[k] for k in MOTION_KEYS if k in summary}
+
+
 def round_floats(obj, digits: int = DIGITS):
     """``obj`` with every float rounded (dicts, lists, tuples)."""
     if isinstance(obj, float):
@@ -77,9 +101,15 @@ def build_report(
     stage_times: dict | None = None,
     inputs_key: str | None = None,
     pictures: list | None = None,
+    motion: dict | None = None,
 ) -> dict:
-    """The ``report.json`` mapping from a verification's report dict and run context."""
+    """The ``report.json`` mapping from a verification's report dict and run context.
+
+    ``motion``: the post's motion figures (`motion_figures`), or None.
+    """
     out = dict(verification_report)
+    if motion:
+        out["motion"] = dict(motion)
     out["job"] = job_name
     out["strategy"] = strategy
     out["program"] = program
@@ -183,6 +213,7 @@ def markdown(report: dict, others: dict | None = None) -> str:
         f"{report['cutting_time_min']:.2f}, rapids {report['rapid_time_min']:.2f}); "
         f"{report['blocks']} blocks, {report['feed_length_mm']:.0f} mm of feed moves",
     ]
+    lines += _motion_lines(report.get("motion"))
     pm = report.get("path_metrics")
     if pm:
         lines += ["", "## Tool paths", ""]
@@ -205,6 +236,38 @@ def markdown(report: dict, others: dict | None = None) -> str:
         lines += ["", "## Stage times (s)", ""]
         lines += [f"- {k}: {v:.2f}" for k, v in times.items()]
     return "\n".join(lines) + "\n"
+
+
+def _motion_lines(motion) -> list:
+    """The ``report.md`` section of the post's motion figures (none without them)."""
+    if not motion or "cycle_min" not in motion:
+        return []
+    cycle, travel = motion["cycle_min"], motion["rotary_travel_deg"]
+    lines = [
+        "",
+        "## Motion (the controller's time model)",
+        "",
+        f"- Cycle {motion['time_min']:.2f} min: cutting {cycle['cutting']:.2f}, links "
+        f"{cycle['links']:.2f} (retracts, traverses, approaches), reorientation "
+        f"{cycle['reorientation']:.2f} (link moves that turn A or C)",
+        f"- Rotary travel: A {travel['A']:.0f}°, C {travel['C']:.0f}° "
+        f"(cutting: A {travel['A_cutting']:.0f}°, C {travel['C_cutting']:.0f}°)",
+    ]
+    rate = motion.get("rotary_rate_deg_s")
+    if rate:
+        lines.append(
+            "- Rates the feed asks for while cutting: "
+            + "; ".join(
+                f"{k} max {v['max']:.1f} °/s, 99th percentile {v['p99']:.1f} °/s "
+                f"(limit {v['limit']:.1f} °/s)"
+                for k, v in rate.items()
+            )
+        )
+        lines.append(
+            f"- Cutting time whose pace A or C sets: {motion['rotary_limited_min']:.2f} min "
+            f"({100.0 * motion['rotary_limited_share']:.1f} % of the cutting time)"
+        )
+    return lines
 
 
 def _simulation_lines(report: dict, h, tol) -> list:
