@@ -217,7 +217,10 @@ def test_the_post_and_the_verification_report_the_same_controller_time():
     res = post_process(m, cl, PostOptions(), box, INFO)
     moves = read_program(res.program, m)
     assert check.program_blend_tolerance(res.program) == pytest.approx(0.01)
-    ctrl = check.controller_times(m, moves, check.program_blend_tolerance(res.program))
+    # the G61 lines the post writes at corners and approaches: exact stops in both
+    exact = check.exact_stop_lines(res.program)
+    assert exact.sum() > 0
+    ctrl = check.controller_times(m, moves, check.program_blend_tolerance(res.program), exact)
     # the post's estimate starts once its safe start has named every axis (3 moves)
     s = res.summary
     assert ctrl[3:].sum() == pytest.approx(s["time_min"], abs=2e-4)

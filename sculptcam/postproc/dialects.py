@@ -22,6 +22,10 @@ from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch
 from sculptcam.postproc.options import blend_tolerance
 
 DIALECTS = ("linuxcnc",)
+#: degrees: where a cutting run's joint-space direction (XYZ, and A, C scaled by the
+#: tip's distance from the rotation point) turns by more than this, the block ending
+#: there stops exactly (G61) instead of blending (`corner_stops`)
+CORNER_STOP_DEG = 45.0
 #: the interpreter's feed clamp: rate = max(RATE_FLOOR, length × F) under G93
 RATE_FLOOR = 0.1
 
@@ -43,6 +47,43 @@ class ProgramInfo:
     cutter_length: float
     profile_tol: float
     scallop_tol: float
+
+
+def corner_stops(machine: Machine, joints, tips, part_origin, tcp: bool) -> np.ndarray:
+    """(k,) bool: the rows of a cutting run whose block ends in an exact stop (G61).
+
+    LinuxCNC's ``G64 P`` bounds the blend's deviation in the coordinates it plans
+    in, X Y Z; under identity kinematics the rotaries blend over the same
+    stretch, and at the tip's distance r from the rotation point an angle error
+    δ moves the tip by about r δ: at a pass start (the approach turning into the
+    cut) the controller's tip went 0.032 mm into the chair seat with P 0.002
+    mm, and 0.0065 mm where A reversed within a pass. So a joint run stops
+    exactly where its direction in (X, Y, Z, r A, r C) turns by more than
+    CORNER_STOP_DEG, and at its last row (the turn into the retract); the
+    approach feed before it stops too (`linuxcnc`). Under TCP the controller
+    plans the tip itself, whose blend P bounds: only the last row.
+
+    Parameters
+    ----------
+    joints : (k, 5) float, program joints (mm, rad)
+    tips : (k, 3) float, mm, part frame
+    part_origin : (3,) float, mm, W
+    tcp : bool, the run's kinematics mode
+    """
+    q = np.asarray(joints, dtype=float)
+    stop = np.zeros(len(q), dtype=bool)
+    stop[-1] = True
+    if tcp or len(q) < 3:
+        return stop
+    table = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
+    reach = np.linalg.norm(table - np.asarray(machine.rot_point, dtype=float), axis=1)
+    d = np.diff(q, axis=0)
+    u = np.c_[d[:, :3], d[:, 3:] * (0.5 * (reach[:-1] + reach[1:]))[:, None]]
+    n = np.linalg.norm(u, axis=1)
+    moving = (n[:-1] > 1e-9) & (n[1:] > 1e-9)
+    cos = np.einsum("ij,ij->i", u[:-1], u[1:]) / np.where(moving, n[:-1] * n[1:], 1.0)
+    stop[1:-1] = moving & (cos < math.cos(math.radians(CORNER_STOP_DEG)))
+    return stop
 
 
 def fmt(value: float, decimals: int) -> str:
@@ -360,7 +401,8 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) ->
         )
     )
     L.append(f"(PART_ORIGIN X{fmt(W[0], 4)} Y{fmt(W[1], 4)} Z{fmt(W[2], 4)})")
-    L.append(f"G21 G17 G40 G49 G80 G90 G94 G64 P{fmt(blend, machine.linear_decimals)}")
+    g64 = f"G64 P{fmt(blend, machine.linear_decimals)}"
+    L.append(f"G21 G17 G40 G49 G80 G90 G94 {g64}")
     L.append(machine.tcp_off)
     off = W if o.tcp else np.zeros(3)
     L.append(f"G10 L2 P1 X{fmt(off[0], 4)} Y{fmt(off[1], 4)} Z{fmt(off[2], 4)} A0 C0")
@@ -395,15 +437,23 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) ->
                 if not o.tcp and not w.g93:
                     L.append("G93")
                     w.g93 = True
+                # a feed move is an approach: it ends in an exact stop (`corner_stops`)
+                L.append("G61")
                 w.emit("G1", vals, step.time, force)
+                L.append(g64)
             force = False
         elif isinstance(step, Cut):
             if not o.tcp and not w.g93:
                 L.append("G93")
                 w.g93 = True
             rows, times = w.rows(tcp, step.joints, step.tips), step.times.tolist()
+            stops = corner_stops(machine, step.joints, step.tips, W, tcp)
             for i in range(1, len(rows)):
+                if stops[i]:
+                    L.append("G61")
                 w.emit("G1", rows[i], times[i], force)
+                if stops[i]:
+                    L.append(g64)
                 force = False
     if w.g93:
         L.append("G94")

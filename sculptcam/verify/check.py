@@ -449,16 +449,37 @@ def program_blend_tolerance(text: str) -> float | None:
     return 0.0
 
 
+def exact_stop_lines(text: str) -> np.ndarray:
+    """(lines + 1,) bool: program lines (1-based) with G61 or G61.1 in force after them.
+
+    The path-control mode is modal (group 13): G61/G61.1 stop exactly at the end
+    of every move until a G64; comments are skipped. Index 0 is unused.
+    """
+    rows = text.splitlines()
+    out = np.zeros(len(rows) + 1, dtype=bool)
+    exact = False
+    for i, raw in enumerate(rows, start=1):
+        line = re.sub(r"\([^)]*\)|;.*", "", raw).upper().replace(" ", "")
+        for m in _PATH_MODE.finditer(line):
+            exact = m.group(1) != "4"
+        out[i] = exact
+    return out
+
+
 def controller_times(
-    machine: Machine, moves: ProgramMoves, blend_tolerance: float | None = 0.0
+    machine: Machine,
+    moves: ProgramMoves,
+    blend_tolerance: float | None = 0.0,
+    exact: np.ndarray | None = None,
 ) -> np.ndarray:
     """Minutes per move as the controller's trajectory planner runs it (`machine.timing`).
 
     The planner's coordinates are the joints under identity kinematics and the
     tool tip (part frame) under TCP, A and C in degrees; ``blend_tolerance`` is
-    the program's ``G64 P`` in mm (0: ``G64`` without P; None: exact stop). A
-    kinematics switch (the remapped M-code waits for motion to end) stops the
-    machine. Unknown moves count 0.
+    the program's ``G64 P`` in mm (0: ``G64`` without P; None: exact stop).
+    ``exact`` (`exact_stop_lines`, indexed by ``moves.line``): the moves written
+    under G61 stop at their end. A kinematics switch (the remapped M-code waits
+    for motion to end) stops the machine. Unknown moves count 0.
     """
     ok = known_moves(moves)
     tcp = moves.tcp[:, None]
@@ -469,6 +490,10 @@ def controller_times(
     joints0 = np.r_[moves.joints[:1, :3], moves.joints[:-1, :3]]
     start = np.c_[np.where(tcp, tips0, joints0), np.r_[ac[:1], ac[:-1]]]
     start = np.where(ok[:, None], start, end)
+    stops = np.zeros(len(moves.kind), dtype=bool)
+    if exact is not None:
+        lines = np.clip(moves.line, 0, len(exact) - 1)
+        stops = exact[lines] & (moves.line < len(exact))
     timing = program_time(
         start,
         end,
@@ -477,7 +502,7 @@ def controller_times(
         np.where(np.isfinite(moves.feed), moves.feed, 0.0),
         controller_limits(machine),
         blend_tolerance,
-        stop_after=np.r_[moves.tcp[1:] != moves.tcp[:-1], False],
+        stop_after=np.r_[moves.tcp[1:] != moves.tcp[:-1], False] | stops,
     )
     return timing.seconds / 60.0
 
@@ -489,12 +514,14 @@ def machine_check(
     tool_length: float = 0.0,
     violations: list | None = None,
     blend_tolerance: float | None = 0.0,
+    exact: np.ndarray | None = None,
 ) -> dict:
     """Axis limits, steps, rotary rates and time of a program (JSON-ready).
 
     ``tool_length`` (mm) as in `limit_violations`; ``violations`` replaces the
     limit check with a list the caller has (`block_limit_violations`);
-    ``blend_tolerance`` (mm) is the program's ``G64 P`` (`controller_times`).
+    ``blend_tolerance`` (mm) is the program's ``G64 P`` and ``exact`` its G61
+    lines (`controller_times`).
 
     Returns
     -------
@@ -543,7 +570,7 @@ def machine_check(
     if i.size:
         xyz_len[i] = np.linalg.norm(q[i, :3] - q[i - 1, :3], axis=1)
     times = block_times(machine, moves, xyz_len)
-    ctrl = controller_times(machine, moves, blend_tolerance)
+    ctrl = controller_times(machine, moves, blend_tolerance, exact)
     feed = ok & (moves.kind == 1)
     fi = np.flatnonzero(feed & (seg_len >= 1e-3))
     rates = {}

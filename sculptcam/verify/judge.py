@@ -55,10 +55,10 @@ Choices (documented here and in the report's ``settings``):
   against the axis limits (`check.block_limit_violations`: block ends, and TCP
   moves at bounded samples), with Z at the spindle's gauge line
   (the tip's Z plus ``tool_length``) where the machine file's limits hold for
-  it (``limits_at: gauge_line``, `Machine.limit_offset`). A program that leaves them is judged at once: the report
-  names the first violating line, and the cut simulation and the collision
-  check are skipped (``simulated: false``), so no absurd coordinate can make the
-  sub-steps allocate without bound.
+  it (``limits_at: gauge_line``, `Machine.limit_offset`). A program that leaves
+  them is judged at once: the report names the first violating line, and the
+  cut simulation and the collision check are skipped (``simulated: false``), so
+  no absurd coordinate can make the sub-steps allocate without bound.
 
 **Safe** means every check holds: no axis-limit violation, no gouge beyond
 ``gouge_tol``, a remaining height of at most h (``scallop``) everywhere on the
@@ -643,6 +643,8 @@ def verify_program(
             poses,
             machine.limit_offset(settings.tool_length),
             blend_tolerance=check.program_blend_tolerance(text),
+            # the own reader's moves carry program lines; rs274's its call numbers
+            exact=check.exact_stop_lines(text) if parser == "own" else None,
         )
         times["machine_s"] = time.perf_counter() - t0
 
