@@ -25,12 +25,21 @@ from sculptcam.machine.kinematics import (
 )
 from sculptcam.machine.setup import ClearancePoints, auto_part_origin
 from sculptcam.machine.spec import AXIS_TOL_DEG, Machine
-from sculptcam.machine.timing import controller_limits, program_time
+from sculptcam.machine.timing import FUZZ, controller_limits, program_time
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.dialects import corner_stops
 from sculptcam.postproc.linearize import linearize
 from sculptcam.postproc.links import LinkError, LinkSetup, link_height, plan_link, with_z
-from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch, block_time
+from sculptcam.postproc.motion import (
+    Cut,
+    Motion,
+    Move,
+    Note,
+    Stop,
+    Switch,
+    block_time,
+    rotary_demand,
+)
 from sculptcam.postproc.options import PostOptions, blend_tolerance, check_tolerances
 from sculptcam.postproc.sweeps import box_corners, formula_z
 from sculptcam.postproc.tcp import check_tcp, subdivide_tcp, world_violation
@@ -390,18 +399,38 @@ def _summary(motion: Motion, passes: int, segments: int, cl_points: int) -> dict
 
 
 def _controller_time(machine: Machine, motion: Motion) -> dict:
-    """The controller's time for the plan (`machine.timing`), in minutes, by block kind.
+    """The controller's time for the plan (`machine.timing`), in minutes, and its rotary motion.
 
     Every target becomes a block in the coordinates the controller plans in:
     joints under identity kinematics, the tool tip (part frame) under TCP, A and
     C in degrees; cutting and link feeds run at their G93 times (identity) or the
-    feed (TCP, G94), blended at the program's ``G64 P``. Returns ``time_min``
-    (the whole program), ``cut_time_min`` (the cutting runs), ``link_time_min``
-    (the links' feed moves) and ``rapid_time_min``. A kinematics switch stops
-    the machine (the remapped M-code waits for motion to end).
+    feed (TCP, G94), blended at the program's ``G64 P``. A kinematics switch
+    stops the machine (the remapped M-code waits for motion to end).
+
+    Returns
+    -------
+    dict with
+        ``time_min`` (the whole program), by block kind ``cut_time_min`` (the
+        cutting runs), ``link_time_min`` (the links' feed moves) and
+        ``rapid_time_min``;
+        ``cycle_min``: the same time as ``cutting`` (the cutting runs),
+        ``links`` (every other block in which A and C stand still: retracts,
+        traverses, approaches) and ``reorientation`` (every other block that
+        turns A or C: the links' turns, low links' joint moves, the start and
+        the end);
+        ``rotary_travel_deg``: |ΔA| and |ΔC| summed over the program (``A``,
+        ``C``) and over the cutting runs (``A_cutting``, ``C_cutting``);
+        ``rotary_rate_deg_s``: for A and C, the largest rate and the 99th
+        percentile over the cutting blocks that the programmed feed asks for
+        (`motion.rotary_demand`) beside the axis's ``limit`` (its feed
+        velocity);
+        ``rotary_limited_min``: the controller's time of the cutting blocks whose
+        rate A or C, not the feed or X, Y, Z, sets, and ``rotary_limited_share``
+        of the cutting time.
     """
     o = motion.options
     start, end, rapid, inverse, feed, kinds, waits = [], [], [], [], [], [], []
+    rates, limited = [], []
     here = None  # (identity words, TCP words) of the last target
 
     def words(joints, tip):
@@ -436,11 +465,15 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
                 block(target, step.tcp, False, float(step.times[i]), "cut")
                 if stops[i]:
                     waits[-1] = True  # G61 at a corner and the run's end
+            r, lim = rotary_demand(machine, step.joints, step.tips, o.feed)
+            rates.append(r)
+            limited.append(lim)
     if not start:
         return {"time_min": 0.0, "cut_time_min": 0.0, "link_time_min": 0.0, "rapid_time_min": 0.0}
+    start, end = np.array(start), np.array(end)
     timing = program_time(
-        np.array(start),
-        np.array(end),
+        start,
+        end,
         np.array(rapid),
         np.array(inverse),
         np.array(feed),
@@ -450,10 +483,43 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
     )
     kinds = np.array(kinds)
     minutes = timing.seconds / 60.0
-    return {
+    turn = np.abs(np.where(np.isfinite(end - start), end - start, 0.0))[:, 3:]
+    cut = kinds == "cut"
+    turns = turn.max(axis=1) > FUZZ
+    out = {
         "time_min": round(float(minutes.sum()), 4),
         **{
             f"{k}_time_min": round(float(minutes[kinds == k].sum()), 4)
             for k in ("cut", "link", "rapid")
         },
+        "cycle_min": {
+            "cutting": round(float(minutes[cut].sum()), 4),
+            "links": round(float(minutes[~cut & ~turns].sum()), 4),
+            "reorientation": round(float(minutes[~cut & turns].sum()), 4),
+        },
+        "rotary_travel_deg": {
+            "A": round(float(turn[:, 0].sum()), 3),
+            "C": round(float(turn[:, 1].sum()), 3),
+            "A_cutting": round(float(turn[cut, 0].sum()), 3),
+            "C_cutting": round(float(turn[cut, 1].sum()), 3),
+        },
     }
+    if rates:
+        r = np.concatenate(rates)
+        limit = np.degrees(machine.feed_velocity[3:]) / 60.0
+        out["rotary_rate_deg_s"] = {
+            name: {
+                "max": round(float(np.nanmax(r[:, k])), 3) if np.isfinite(r[:, k]).any() else 0.0,
+                "p99": round(float(np.nanpercentile(r[:, k], 99)), 3)
+                if np.isfinite(r[:, k]).any()
+                else 0.0,
+                "limit": round(float(limit[k]), 3),
+            }
+            for k, name in enumerate(("A", "C"))
+        }
+        cut_minutes = minutes[cut]
+        slow = float(cut_minutes[np.concatenate(limited)].sum())
+        out["rotary_limited_min"] = round(slow, 4)
+        total = float(cut_minutes.sum())
+        out["rotary_limited_share"] = round(slow / total, 4) if total > 0 else 0.0
+    return out
