@@ -36,7 +36,6 @@ import numpy as np
 
 from sculptcam.errors import ArgumentError
 
-
 #: the needed counts scale the intervals by this much more than the worst edge asks:
 #: the chords of a non-uniform parametrisation (a rational arc) do not shrink exactly
 #: in proportion
