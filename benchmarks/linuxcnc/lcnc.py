@@ -1018,6 +1018,10 @@ def reversals(prog: Program, machine: dict) -> dict:
     return {"count": n, "first_lines": lines[:10]}
 
 
+#: mm: polled tips this close to the CL path count as cutting (`analyse`)
+CUT_BAND = 0.05
+
+
 def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.1):
     """Signed distance of ``points`` from the CL polylines along the surface normal.
 
@@ -1207,13 +1211,17 @@ def analyse(
                 "worst_axis_line": int(segl[int(np.argmax(ang))]),
             }
             if passes:
-                dev, _ = normal_deviation(tips[sel], passes)
-                into = np.maximum(-dev, 0.0)
+                # cutting only: polls within CUT_BAND of the CL path (a link's feed
+                # approaches along the tool axis from far above it)
+                dev, near = normal_deviation(tips[sel], passes)
+                cut = near <= CUT_BAND
+                into = np.maximum(-dev[cut], 0.0)
+                res["tracking"]["normal_polls"] = int(cut.sum())
                 res["tracking"]["normal_into_surface_mm"] = _pct(into)
-                res["tracking"]["normal_away_mm"] = _pct(np.maximum(dev, 0.0))
-                res["tracking"]["worst_normal_line"] = int(
-                    np.array([p.get("motion_line", 0) for p in run])[sel][int(np.argmax(into))]
-                )
+                res["tracking"]["normal_away_mm"] = _pct(np.maximum(dev[cut], 0.0))
+                if cut.any():
+                    ml = np.array([p.get("motion_line", 0) for p in run])[sel][cut]
+                    res["tracking"]["worst_normal_line"] = int(ml[int(np.argmax(into))])
             # the same against the executing block's neighbourhood only
             ml_sel = np.array([p.get("motion_line", 0) for p in run])[sel]
             dl, acl, okl = nearest_local(tips[sel], ml_sel, polys)
