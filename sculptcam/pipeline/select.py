@@ -114,11 +114,13 @@ def select_cutter(job, tools, *, workers: int | None = None, progress=None) -> d
         ``bounds`` (`amap.regions.inaccessible_report`).
     """
     from sculptcam.amap.regions import inaccessible_report
+    from sculptcam.machine.spec import load_machine
     from sculptcam.pipeline.amap import amap_of, job_inputs
     from sculptcam.pipeline.sample import samples_for
     from sculptcam.pipeline.setup import gc_tool
 
     samples, _ = samples_for(job, None)
+    machine = load_machine(job.machine)
     order = sorted(tools, key=lambda nt: size_key(nt[1]))
     results, selected = [], None
     base = job_inputs(job, samples)
@@ -130,7 +132,16 @@ def select_cutter(job, tools, *, workers: int | None = None, progress=None) -> d
         tool = gc_tool(replace(job, cutter=cutter))
         amap = amap_of(
             samples,
-            {**inputs, "cutter": tool, "refine": base["refine"], "reach": base["reach"]},
+            # the reach for this cutter's tool length (the machine's limits hold at the
+            # gauge line: a longer tool has less Z travel for its tip)
+            {
+                **inputs,
+                "cutter": tool,
+                "refine": base["refine"],
+                "reach": replace(
+                    base["reach"], machine=machine.for_tool(replace(job, cutter=cutter).tool_length)
+                ),
+            },
             job.amap,
             workers=workers,
             progress=None if progress is None else progress(name),
