@@ -191,12 +191,11 @@ def _pillar(tip, height):
 def test_a_turn_blocked_over_both_passes_happens_away_from_them(tmp_path, high_links):
     """Pillars that sweep under the tool mid-turn over the end and over the start."""
     cl, plate, box = _case()
-    _, joints, kind, origin = _post(cl, box, _scene(plate))
-    pairs = list(_air_pairs(joints, kind))
-    a, b = next(
-        (p, q) for p, q in pairs[1:] if np.allclose(p[:2], q[:2]) and abs(q[4] - p[4]) > 0.5
-    )
-    start = next(q for p, q in pairs if np.allclose(q[3:], b[3:]) and not np.allclose(q[:2], a[:2]))
+    res, _, _, origin = _post(cl, box, _scene(plate))
+    # the end of the first pass, the same place at the second's angles, the second's start
+    cuts = [step for step in res.motion.steps if isinstance(step, Cut)]
+    a, start = cuts[0].joints[-1], cuts[1].joints[0]
+    b = np.r_[a[:3], start[3:]]
     top = M.axis("Z").max
     pillars = []
     for xy in (a[:2], start[:2]):

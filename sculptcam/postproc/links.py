@@ -303,15 +303,28 @@ def _route_seconds(machine, q_from, q_to, route, zl: float, clearance: float) ->
     route ends over ``q_to``, the rapid down to the clearance over it; the
     approach feed that follows is the same for every route and not counted.
     """
-    path = [np.asarray(q_from, dtype=float), *_at(machine, route, zl)]
-    if len(route) and np.allclose(route[-1][0], np.asarray(q_to, dtype=float)[:2]):
-        z0 = float(formula_z(machine, q_to))
+    return path_seconds(machine, q_from, q_to, zl, _at(machine, route, zl), clearance)
+
+
+def path_seconds(machine, q_from, q_to, zl: float, waypoints, clearance: float) -> float:
+    """s: the controller's time for a link's rapids (`plan_link`'s ``zl`` and ``waypoints``).
+
+    A high link (finite ``zl``): the retract to ``zl`` over ``q_from``, the
+    waypoints and, when they end over ``q_to`` higher than the clearance, the
+    rapid down to it. A low link (``zl`` NaN): its two lifted waypoints. The
+    approach feed is not counted.
+    """
+    path = [np.asarray(q_from, dtype=float)]
+    if math.isfinite(zl):
+        path.append(with_z(machine, q_from, zl))
+    path += [np.asarray(q, dtype=float) for q in waypoints]
+    z0 = float(formula_z(machine, q_to))
+    last = path[-1]
+    if math.isfinite(zl) and np.allclose(last[:2], np.asarray(q_to, dtype=float)[:2]):
         if zl > z0 + clearance:
             path.append(with_z(machine, q_to, z0 + clearance))
     q = np.array(path)
     q[:, 3:] = np.degrees(q[:, 3:])
-    if len(q) < 2:
-        return 0.0
     n = len(q) - 1
     rapid, g93 = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
     return program_time(q[:-1], q[1:], rapid, g93, np.zeros(n), controller_limits(machine)).total

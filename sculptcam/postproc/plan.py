@@ -29,7 +29,14 @@ from sculptcam.machine.timing import FUZZ, controller_limits, program_time
 from sculptcam.postproc.cldata import ClPath
 from sculptcam.postproc.dialects import corner_stops
 from sculptcam.postproc.linearize import linearize
-from sculptcam.postproc.links import LinkError, LinkSetup, link_height, plan_link, with_z
+from sculptcam.postproc.links import (
+    LinkError,
+    LinkSetup,
+    link_height,
+    path_seconds,
+    plan_link,
+    with_z,
+)
 from sculptcam.postproc.motion import (
     Cut,
     Motion,
@@ -46,6 +53,8 @@ from sculptcam.postproc.tcp import check_tcp, subdivide_tcp, world_violation
 
 #: passes after an unreachable one tried before it (`plan_motion`)
 REORDER_TRIES = 8
+
+TWO_PI = 2.0 * math.pi
 
 
 class _Builder:
@@ -68,6 +77,48 @@ class _Builder:
         self.steps: list = []
         self.q = None  # current joints (unknown at program start)
         self.tcp = False
+        self._planned = {}  # (from, to, where) → plan_link's answer, for `c_turn` and `link`
+
+    def plan(self, q_from, q_to, where: str, low: bool = True):
+        """`links.plan_link` from ``q_from`` to ``q_to``, each answer computed once."""
+        key = (np.asarray(q_from, dtype=float).tobytes(), np.asarray(q_to).tobytes(), where, low)
+        if key not in self._planned:
+            if len(self._planned) > 3:
+                self._planned.clear()
+            self._planned[key] = plan_link(self.links, q_from, q_to, where, low=low)
+        return self._planned[key]
+
+    def c_turn(self, q_start, c_end: float, where: str) -> float:
+        """A whole turn of C (program value, rad: 0 or ±2π) to add to the next cutting run.
+
+        The turn that brings the run's end ``c_end`` nearer C = 0, where that
+        costs less than it saves: the link's rapids with the turn (their own
+        route, `links.plan_link` without a low link: a whole turn more at a low
+        lift would sweep the part under the tool) plus C's way home from the
+        run's end at its rapid velocity (the end unwinds C to 0), against the
+        same for the nearest turn. A link that is low with the nearest turn keeps
+        it, and so does one whose turned start leaves the limits or finds no
+        route.
+        """
+        turn = -TWO_PI * math.copysign(1.0, c_end) if c_end else 0.0
+        if self.q is None or abs(c_end + turn) >= abs(c_end):
+            return 0.0
+        zl, route = self.plan(self.q, q_start, where)
+        if not math.isfinite(zl):
+            return 0.0
+        alt = np.array(q_start, dtype=float)
+        alt[4] += turn
+        if not within_limits(self.m, alt):
+            return 0.0
+        try:
+            zl_alt, route_alt = self.plan(self.q, alt, where, low=False)
+        except LinkError:
+            return 0.0
+        v = float(self.m.rapid_velocity[4]) / 60.0  # rad/s
+        clear = self.o.clearance
+        keep = path_seconds(self.m, self.q, q_start, zl, route, clear) + abs(c_end) / v
+        turned = path_seconds(self.m, self.q, alt, zl_alt, route_alt, clear)
+        return turn if turned + abs(c_end + turn) / v < keep else 0.0
 
     def switch(self, tcp: bool) -> None:
         """Switch the kinematics mode when it changes (a `motion.Switch` step)."""
@@ -155,7 +206,7 @@ class _Builder:
             self.move("rapid", with_z(m, np.r_[np.nan, np.nan, 0.0, q_start[3:]], zl))
         else:
             q_end = self.q
-            zl, route = plan_link(links, q_end, q_start, where)
+            zl, route = self.plan(q_end, q_start, where)
             if not math.isfinite(zl):
                 # the low link: along the axis, one joint move, along the new axis
                 lift = float(formula_z(m, route[1]) - formula_z(m, q_start))
@@ -269,9 +320,17 @@ def plan_motion(
         # points where the pass can change A branch, if it has to (kinematics)
         tips, axes, source = bridge_branches(machine, tips, axes, origin)
         segments = plan_pass(machine, tips, axes, origin, c_now, k, q_from=b.q)
+        c_shift = 0.0  # whole turns of C this pass's runs start away from the nearest
         for si, seg in enumerate(segments):
             st, sp = seg.start, seg.stop
-            p, v, q = tips[st : sp + 1], axes[st : sp + 1], seg.joints
+            where = f"link to pass {k}" + (f" (segment {si})" if si else "")
+            q = seg.joints.copy()
+            q[:, 4] += c_shift
+            if b.q is not None:
+                turn = b.c_turn(q[0], float(q[-1, 4]), where)
+                q[:, 4] += turn
+                c_shift += turn
+            p, v = tips[st : sp + 1], axes[st : sp + 1]
             if options.tcp:
                 # the controller's A/C interpolation kept to the CL path's axis
                 p, v, q, src = subdivide_tcp(machine, p, v, q, origin, pass_index=k, first_index=st)
@@ -293,7 +352,6 @@ def plan_motion(
                         f"pass {k}, point {int(src[i])}: {limit_violation(machine, q[i])} "
                         "between CL points (linearised block)"
                     )
-            where = f"link to pass {k}" + (f" (segment {si})" if si else "")
             if si == 0:
                 b.steps.append(Note(f"pass {k}: CL points 0-{int(source[-1])}"))
             else:
