@@ -18,7 +18,7 @@ import pytest
 
 from sculptcam.machine.kinematics import plan_pass
 from sculptcam.postproc.cldata import ClPath
-from sculptcam.postproc.motion import rotary_demand
+from sculptcam.postproc.motion import Cut, Move, rotary_demand
 from sculptcam.postproc.options import PostOptions
 from sculptcam.postproc.process import post_process
 
@@ -82,6 +82,17 @@ def test_the_post_summary_reports_the_helix_rates_travel_and_rotary_limited_time
     # the inserted points' axes are on the CL chords' slerp, a little nearer the pole
     assert travel["A_cutting"] < 0.01 * travel["C_cutting"]
     assert travel["C"] >= travel["C_cutting"] and travel["A"] >= travel["A_cutting"]
+    # the link moves' X Y Z travel, step by step (an axis not commanded yet moves nowhere)
+    here, travel_xyz = None, 0.0
+    for step in res.motion.steps:
+        if isinstance(step, Move):
+            if here is not None:
+                d = step.joints[:3] - here
+                travel_xyz += float(np.linalg.norm(np.where(np.isfinite(d), d, 0.0)))
+            here = step.joints[:3]
+        elif isinstance(step, Cut):
+            here = step.joints[-1, :3]
+    assert s["link_travel_mm"] == pytest.approx(travel_xyz, abs=1e-3) and travel_xyz > 0.0
     cycle = s["cycle_min"]
     assert sum(cycle.values()) == pytest.approx(s["time_min"], abs=3e-4)
     assert cycle["cutting"] == pytest.approx(s["cut_time_min"], abs=1e-4)

@@ -476,6 +476,8 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
         traverses, approaches) and ``reorientation`` (every other block that
         turns A or C: the links' turns, low links' joint moves, the start and
         the end);
+        ``link_travel_mm``: the X Y Z path length of those other blocks (the
+        planner's coordinates: joints, or the tip under TCP);
         ``rotary_travel_deg``: |ΔA| and |ΔC| summed over the program (``A``,
         ``C``) and over the cutting runs (``A_cutting``, ``C_cutting``);
         ``rotary_rate_deg_s``: for A and C, the largest rate and the 99th
@@ -541,7 +543,8 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
     )
     kinds = np.array(kinds)
     minutes = timing.seconds / 60.0
-    turn = np.abs(np.where(np.isfinite(end - start), end - start, 0.0))[:, 3:]
+    step = np.where(np.isfinite(end - start), end - start, 0.0)
+    turn = np.abs(step[:, 3:])
     cut = kinds == "cut"
     turns = turn.max(axis=1) > FUZZ
     out = {
@@ -555,6 +558,7 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
             "links": round(float(minutes[~cut & ~turns].sum()), 4),
             "reorientation": round(float(minutes[~cut & turns].sum()), 4),
         },
+        "link_travel_mm": round(float(np.linalg.norm(step[~cut, :3], axis=1).sum()), 3),
         "rotary_travel_deg": {
             "A": round(float(turn[:, 0].sum()), 3),
             "C": round(float(turn[:, 1].sum()), 3),

@@ -28,7 +28,8 @@
 * ``motion`` (from the post's plan, `MOTION_KEYS`, when the run posted the
   program): ``time_min`` (the controller's time model), ``cycle_min``
   (``cutting``, ``links``: retracts, traverses, approaches, ``reorientation``:
-  every link move that turns A or C), ``rotary_travel_deg`` (``A``, ``C`` over
+  every link move that turns A or C), ``link_travel_mm`` (X Y Z path length of
+  the link moves), ``rotary_travel_deg`` (``A``, ``C`` over
   the program, ``A_cutting``, ``C_cutting``), ``rotary_rate_deg_s`` (per axis
   the ``max`` and ``p99`` rate the programmed feed asks for while cutting,
   beside its ``limit``), ``rotary_limited_min`` and ``rotary_limited_share``
@@ -68,6 +69,7 @@ TABLE_ROWS = (
 MOTION_KEYS = (
     "time_min",
     "cycle_min",
+    "link_travel_mm",
     "rotary_travel_deg",
     "rotary_rate_deg_s",
     "rotary_limited_min",
@@ -249,7 +251,8 @@ def _motion_lines(motion) -> list:
         "",
         f"- Cycle {motion['time_min']:.2f} min: cutting {cycle['cutting']:.2f}, links "
         f"{cycle['links']:.2f} (retracts, traverses, approaches), reorientation "
-        f"{cycle['reorientation']:.2f} (link moves that turn A or C)",
+        f"{cycle['reorientation']:.2f} (link moves that turn A or C); link moves "
+        f"{motion.get('link_travel_mm', 0.0):.0f} mm of X Y Z travel",
         f"- Rotary travel: A {travel['A']:.0f}°, C {travel['C']:.0f}° "
         f"(cutting: A {travel['A_cutting']:.0f}°, C {travel['C_cutting']:.0f}°)",
     ]
