@@ -88,25 +88,9 @@ def linearize(
     the new point is the joint-space midpoint (A lerped, C held) at the lerped
     tip instead, so the deviation of such a block shrinks with every round.
 
-    Parameters
-    ----------
-    tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
-    joints : (m, 5) float, program joints at those points (one branch)
-    tol : float, mm
-    pass_index, first_index : int, for messages: the pass and the CL index of row 0
-
-    Returns
-    -------
-    tips, axes : (k, 3) float, k ≥ m, the CL points plus inserted ones
-    joints : (k, 5) float
-    source : (k,) float, CL index + fraction along the CL segment of each point
-
-    Raises
-    ------
-    UnsafeError
-        Naming the pass and CL segment when bisection does not converge within
-        MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment (a guard: finite
-        joint moves converge).
+    Parameters and result as `bisect`'s, with ``tol`` in mm; the UnsafeError
+    of a bisection that does not converge is a guard (finite joint moves
+    converge).
     """
     tips = np.asarray(tips, dtype=float)
     seg_a, seg_b = tips[:-1], tips[1:]

@@ -138,26 +138,8 @@ def subdivide_tcp(
     nothing: the controller moves it straight along the CL segment, and every
     written point lies on it.
 
-    Parameters
-    ----------
-    tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
-    joints : (m, 5) float, program joints at those points (one branch)
-    part_origin : (3,) float, mm, W
-    tol_deg : float, degrees
-    pass_index, first_index : int, for messages: the pass and the CL index of row 0
-
-    Returns
-    -------
-    tips, axes : (k, 3) float, k ≥ m, the CL points plus inserted ones
-    joints : (k, 5) float
-    source : (k,) float, CL index + fraction along the CL segment of each point
-
-    Raises
-    ------
-    UnsafeError
-        Naming the pass and CL segment when bisection does not converge within
-        `linearize.MAX_ROUNDS` rounds or `linearize.MAX_PIECES` blocks per CL
-        segment (`linearize.bisect`).
+    Parameters and result as `linearize.bisect`'s, with the tolerance
+    ``tol_deg`` in degrees.
     """
     return bisect(
         machine,
