@@ -112,11 +112,10 @@ def command(job_file, output, workers, as_json, force, quiet):
     from sculptcam.machine.spec import load_machine
     from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.paths import job_context, paths_for
-    from sculptcam.pipeline.post import post_options, program_info
+    from sculptcam.pipeline.post import post_job
     from sculptcam.pipeline.sample import job_surface
     from sculptcam.pipeline.setup import job_boxes, job_clearance_points
     from sculptcam.postproc.cldata import ClPath
-    from sculptcam.postproc.process import post_process
     from sculptcam.toolpath.metrics import KEYS, normal_turn_floor, ratios, strip_length_floor
 
     job = load_job(job_file)
@@ -151,15 +150,7 @@ def command(job_file, output, workers, as_json, force, quiet):
             [(tp.cl[tp.pass_slice(k)], tp.axes[tp.pass_slice(k)]) for k in range(tp.passes)]
         )
         try:
-            posted = post_process(
-                machine,
-                cl,
-                post_options(job),
-                boxes[0],
-                program_info(job),
-                clearance_bbox=boxes[1],
-                clearance_points=scene,
-            )
+            posted = post_job(job, machine, cl, boxes, scene)
         except UnsafeError as exc:
             result[strategy]["post_refused"] = str(exc)
         else:

@@ -52,10 +52,9 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.machine.spec import load_machine
-    from sculptcam.pipeline.post import post_options, program_info
-    from sculptcam.pipeline.setup import job_boxes, job_clearance_points
+    from sculptcam.pipeline.post import post_job
+    from sculptcam.pipeline.setup import job_boxes
     from sculptcam.postproc.cldata import read_paths
-    from sculptcam.postproc.process import post_process
 
     progress = Progress(quiet)
     job = load_job(job_file)
@@ -71,17 +70,8 @@ def command(paths_file, job_file, output, apt_file, as_json, quiet):
     machine = load_machine(job.machine)
     cl = read_paths(paths_file, job.cutter)
     bbox, clearance_bbox = job_boxes(job)
-    info = program_info(job)
     progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
-    result = post_process(
-        machine,
-        cl,
-        post_options(job),
-        bbox,
-        info,
-        clearance_bbox=clearance_bbox,
-        clearance_points=job_clearance_points(job),
-    )
+    result = post_job(job, machine, cl, (bbox, clearance_bbox))
     _write_both(((program_path, result.program), (apt_path, result.apt)))
     s = result.summary
     progress.stage(

@@ -24,6 +24,27 @@ def post_options(job) -> PostOptions:
     )
 
 
+def post_job(job, machine, cl, boxes=None, clearance_points=None):
+    """`postproc.process.post_process` of CL data for a job: its options, header
+    facts, boxes (`setup.job_boxes`) and clearance points (`setup.job_clearance_points`),
+    ``boxes`` and ``clearance_points`` the job's if the caller has them already."""
+    from sculptcam.pipeline.setup import job_boxes, job_clearance_points
+    from sculptcam.postproc.process import post_process
+
+    boxes = boxes if boxes is not None else job_boxes(job)
+    if clearance_points is None:
+        clearance_points = job_clearance_points(job)
+    return post_process(
+        machine,
+        cl,
+        post_options(job),
+        boxes[0],
+        program_info(job),
+        clearance_bbox=boxes[1],
+        clearance_points=clearance_points,
+    )
+
+
 def program_info(job) -> ProgramInfo:
     """The facts the program's header states: job name, cutter, tolerances."""
     c = job.cutter

@@ -432,22 +432,12 @@ def _post_and_verify(run: _Run, plan: _Plan):
     settings, force, keys = run.settings, run.force, plan.keys
     pictures_ahead, maps_ahead, write_maps = plan.pictures_ahead, plan.maps_ahead, plan.write_maps
     from sculptcam.fileio import write_text
-    from sculptcam.pipeline.post import post_options, program_info
-    from sculptcam.pipeline.setup import job_clearance_points
+    from sculptcam.pipeline.post import post_job
     from sculptcam.pipeline.verify import verify_program
-    from sculptcam.postproc.process import post_process
     from sculptcam.verify.report import build_report, motion_figures
 
     def do_post():
-        res = post_process(
-            machine,
-            cl,
-            post_options(job),
-            boxes[0],
-            program_info(job),
-            clearance_bbox=boxes[1],
-            clearance_points=job_clearance_points(job),
-        )
+        res = post_job(job, machine, cl, boxes)
         write_text(out / names["apt"], res.apt)
         s = res.summary
         return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"

@@ -98,20 +98,11 @@ def linearize(
     def deviation(_tips, _axes, q, owner):
         return block_deviation(machine, q[:-1], q[1:], seg_a[owner], seg_b[owner], part_origin)
 
-    return bisect(
-        machine,
-        tips,
-        axes,
-        joints,
-        part_origin,
-        deviation,
-        tol,
-        lambda pieces, err: (
-            f"linearisation within {tol:g} mm did not converge ({pieces} blocks, {err:.4f} mm off)"
-        ),
-        pass_index=pass_index,
-        first_index=first_index,
-    )
+    def failure(pieces, err):
+        return f"linearisation within {tol:g} mm did not converge ({pieces} blocks, {err:.4f} mm)"
+
+    run = (tips, axes, joints)
+    return bisect(machine, run, part_origin, deviation, tol, failure, (pass_index, first_index))
 
 
 def mid_joints(machine: Machine, p_mid, v_mid, q0, q1, part_origin) -> np.ndarray:
@@ -156,19 +147,7 @@ def mid_joints(machine: Machine, p_mid, v_mid, q0, q1, part_origin) -> np.ndarra
     return q_mid
 
 
-def bisect(
-    machine: Machine,
-    tips,
-    axes,
-    joints,
-    part_origin,
-    block_error,
-    tol: float,
-    failure,
-    *,
-    pass_index: int = 0,
-    first_index: int = 0,
-):
+def bisect(machine: Machine, run, part_origin, block_error, tol: float, failure, where=(0, 0)):
     """Bisect the blocks of a run of CL points until ``block_error`` is within ``tol``.
 
     Each round, every block whose error exceeds ``tol`` gets its CL-path
@@ -176,14 +155,15 @@ def bisect(
 
     Parameters
     ----------
-    tips, axes : (m, 3) float, part frame, the CL points of one segment (m ≥ 2)
-    joints : (m, 5) float, program joints at those points (one branch)
+    run : (tips, axes, joints): tips and axes (m, 3) float, part frame, the CL
+        points of one segment (m ≥ 2); joints (m, 5) float, program joints at
+        those points (one branch)
     part_origin : (3,) float, mm, W
     block_error : callable (tips, axes, joints, owner) → (blocks,) float, where
         ``owner`` (blocks,) int is the CL segment each block lies on
     tol : float, in block_error's unit
     failure : callable (pieces, error) → str, the words of the non-convergence error
-    pass_index, first_index : int, for messages: the pass and the CL index of row 0
+    where : (pass_index, first_index), for messages: the pass and the CL index of row 0
 
     Returns
     -------
@@ -197,9 +177,8 @@ def bisect(
         Naming the pass and CL segment when bisection does not converge within
         MAX_ROUNDS rounds or MAX_PIECES blocks per CL segment.
     """
-    tips = np.asarray(tips, dtype=float)
-    axes = np.asarray(axes, dtype=float)
-    joints = np.asarray(joints, dtype=float)
+    tips, axes, joints = (np.asarray(a, dtype=float) for a in run)
+    pass_index, first_index = where
     m = len(tips)
     src = np.arange(m, dtype=float)
     for rounds in range(MAX_ROUNDS + 1):

@@ -141,21 +141,18 @@ def subdivide_tcp(
     Parameters and result as `linearize.bisect`'s, with the tolerance
     ``tol_deg`` in degrees.
     """
-    return bisect(
-        machine,
-        tips,
-        axes,
-        joints,
-        part_origin,
-        lambda t, v, q, _owner: axis_error_bound(machine, q, v),
-        math.radians(tol_deg),
-        lambda pieces, err: (
+
+    def failure(pieces, err):
+        return (
             f"TCP subdivision to a tool axis within {tol_deg:g}° of the CL path did not "
             f"converge ({pieces} blocks, {math.degrees(err):.4f}° off)"
-        ),
-        pass_index=pass_index,
-        first_index=first_index,
-    )
+        )
+
+    def error(_tips, v, q, _owner):
+        return axis_error_bound(machine, q, v)
+
+    run, tol = (tips, axes, joints), math.radians(tol_deg)
+    return bisect(machine, run, part_origin, error, tol, failure, (pass_index, first_index))
 
 
 def world_violation(machine: Machine, tips, part_origin):
