@@ -215,3 +215,15 @@ def monkey_saddle(c: float, size: float) -> NurbsSurface:
     ku = np.array([-h] * 4 + [h] * 4)
     kv = np.array([-h] * 3 + [h] * 3)
     return NurbsSurface(3, 2, ku, kv, cp, np.ones((4, 3)))
+
+
+class UnitSquareSurface:
+    """A duck-typed surface over [0, 1]² whose normalised parameters are its knots;
+    a subclass gives ``point(u, v)`` → (..., 3) on broadcast arrays."""
+
+    def from_normalized(self, s, t):
+        return np.asarray(s, dtype=float), np.asarray(t, dtype=float)
+
+    def evaluate(self, u, v):
+        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+        return self.point(u, v)

@@ -18,23 +18,20 @@ from sculptcam.machine.setup import ClearancePoints, clearance_points
 from sculptcam.postproc import lowlink
 
 sys.path.insert(0, str(Path(__file__).parent))
+from helpers import UnitSquareSurface  # noqa: E402
 from rs274.helpers import machine  # noqa: E402
 
 M = machine()
 R = 3.0
 
 
-class Wall:
-    """x ∈ [−10, 10], z ∈ [0, 40] at y = y0: a duck-typed surface (normalised = knots)."""
+class Wall(UnitSquareSurface):
+    """x ∈ [−10, 10], z ∈ [0, 40] at y = y0."""
 
     def __init__(self, y0):
         self.y0 = y0
 
-    def from_normalized(self, s, t):
-        return np.asarray(s, dtype=float), np.asarray(t, dtype=float)
-
-    def evaluate(self, u, v):
-        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+    def point(self, u, v):
         return np.stack([-10.0 + 20.0 * u, np.full(u.shape, self.y0), 40.0 * v], axis=-1)
 
 

@@ -25,6 +25,7 @@ from sculptcam.postproc.process import post_process
 from sculptcam.postproc.sweeps import formula_z
 
 sys.path.insert(0, str(Path(__file__).parent))
+from helpers import UnitSquareSurface  # noqa: E402
 from rs274.helpers import INFO, machine, tilted  # noqa: E402
 from test_post_dense_link import Cutter, Wall  # noqa: E402
 
@@ -88,17 +89,13 @@ def test_obstacles_keep_no_air_gap():
     assert not lowlink.low_link_clear(M, bare, origin, a, b, 1.0, air=1.0)
 
 
-class Plate:
+class Plate(UnitSquareSurface):
     """z = 5 over x, y ∈ [−30, 30] with a ridge of height ``ridge`` along y = 0."""
 
     def __init__(self, ridge):
         self.ridge = ridge
 
-    def from_normalized(self, s, t):
-        return np.asarray(s, dtype=float), np.asarray(t, dtype=float)
-
-    def evaluate(self, u, v):
-        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+    def point(self, u, v):
         x, y = -30.0 + 60.0 * u, -30.0 + 60.0 * v
         z = 5.0 + self.ridge * np.clip(1.0 - np.abs(y) / 1.5, 0.0, None)
         return np.stack([x, y, z], axis=-1)

@@ -8,16 +8,10 @@ from sculptcam.postproc.options import PostOptions
 
 def post_options(job) -> PostOptions:
     """What the post-processor needs from the job's ``post`` and ``tolerances``."""
-    p = job.post
+    taken = ("tcp", "feed", "spindle", "tool", "clearance", "coolant", "part_origin")
     return PostOptions(
-        tcp=p.tcp,
-        feed=p.feed,
-        spindle=p.spindle,
-        tool=p.tool,
-        clearance=p.clearance,
-        coolant=p.coolant,
+        **{key: getattr(job.post, key) for key in taken},
         linearize_tol=job.linearize_tol,
-        part_origin=p.part_origin,
         profile_tol=job.tolerances.profile,
         job_file=str(job.path),
         tool_length=job.tool_length,
