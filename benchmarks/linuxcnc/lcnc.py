@@ -1018,11 +1018,14 @@ def reversals(prog: Program, machine: dict) -> dict:
     return {"count": n, "first_lines": lines[:10]}
 
 
-#: mm: polled tips this close to the CL path count as cutting (`analyse`)
+#: mm and degrees: polled tips this close to the CL path, with the tool axis this close
+#: to the CL axis there, count as cutting (`analyse`): an approach passing near another
+#: pass's path with another axis does not
 CUT_BAND = 0.05
+CUT_AXIS_DEG = 0.5
 
 
-def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.1):
+def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.1, axes=None):
     """Signed distance of ``points`` from the CL polylines along the surface normal.
 
     ``passes``: a paths file's ``passes`` (``cl`` tips and ``normal`` surface
@@ -1031,7 +1034,8 @@ def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.
     ``spacing`` mm, then the exact projection on those segments and their
     neighbours); the normal there is the normalised lerp of the segment's end
     normals. Returns (deviation (n,) mm, + away from the material, − into it;
-    distance to the polyline (n,) mm).
+    distance to the polyline (n,) mm; with ``axes`` (n, 3), the angle (n,) in
+    degrees between each and the CL axis there, the lerp of the segment's ends').
     """
     from scipy.spatial import cKDTree
 
@@ -1039,6 +1043,9 @@ def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.
     P1 = np.concatenate([np.asarray(p["cl"], float)[1:] for p in passes if len(p["cl"]) > 1])
     N0 = np.concatenate([np.asarray(p["normal"], float)[:-1] for p in passes if len(p["cl"]) > 1])
     N1 = np.concatenate([np.asarray(p["normal"], float)[1:] for p in passes if len(p["cl"]) > 1])
+    V0 = np.concatenate([np.asarray(p["axis"], float)[:-1] for p in passes if len(p["cl"]) > 1])
+    V1 = np.concatenate([np.asarray(p["axis"], float)[1:] for p in passes if len(p["cl"]) > 1])
+    angle = np.zeros(len(points))
     seglen = np.linalg.norm(P1 - P0, axis=1)
     k = np.maximum(1, np.ceil(seglen / spacing).astype(int))
     si = np.repeat(np.arange(len(P0)), k)
@@ -1061,6 +1068,13 @@ def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.
             better = dist < best
             best[better] = dist[better]
             dev[better] = np.einsum("ij,ij->i", points - foot, n)[better]
+            if axes is not None:
+                v = V0[s] + t[:, None] * (V1[s] - V0[s])
+                v /= np.linalg.norm(v, axis=1)[:, None]
+                cos = np.clip(np.einsum("ij,ij->i", v, axes), -1.0, 1.0)
+                angle[better] = np.degrees(np.arccos(cos))[better]
+    if axes is not None:
+        return dev, best, angle
     return dev, best
 
 
@@ -1213,8 +1227,8 @@ def analyse(
             if passes:
                 # cutting only: polls within CUT_BAND of the CL path (a link's feed
                 # approaches along the tool axis from far above it)
-                dev, near = normal_deviation(tips[sel], passes)
-                cut = near <= CUT_BAND
+                dev, near, off = normal_deviation(tips[sel], passes, axes=axes[sel])
+                cut = (near <= CUT_BAND) & (off <= CUT_AXIS_DEG)
                 into = np.maximum(-dev[cut], 0.0)
                 res["tracking"]["normal_polls"] = int(cut.sum())
                 res["tracking"]["normal_into_surface_mm"] = _pct(into)

@@ -55,12 +55,11 @@ def corner_stops(machine: Machine, joints, tips, part_origin, tcp: bool) -> np.n
     LinuxCNC's ``G64 P`` bounds the blend's deviation in the coordinates it plans
     in, X Y Z; under identity kinematics the rotaries blend over the same
     stretch, and at the tip's distance r from the rotation point an angle error
-    δ moves the tip by about r δ: at a pass start (the approach turning into the
-    cut) the controller's tip went 0.032 mm into the chair seat with P 0.002
-    mm, and 0.0065 mm where A reversed within a pass. So a joint run stops
-    exactly where its direction in (X, Y, Z, r A, r C) turns by more than
-    CORNER_STOP_DEG, and at its last row (the turn into the retract); the
-    approach feed before it stops too (`linuxcnc`). Under TCP the controller
+    δ moves the tip by about r δ: where A reversed within a chair-seat pass the
+    controller's tip went 0.0062 mm into the surface with P 0.002 mm. So a
+    joint run stops exactly where its direction in (X, Y, Z, r A, r C) turns by
+    more than CORNER_STOP_DEG, and at its last row (the turn into the retract);
+    the approach feed before it stops too (`linuxcnc`). Under TCP the controller
     plans the tip itself, whose blend P bounds: only the last row.
 
     Parameters
