@@ -58,9 +58,14 @@ def test_the_threshold_is_the_weighted_turn():
         assert bool(corner_stops(M, q, q[:, :3], (0.0, 0.0, 0.0), False)[1]) is expected
 
 
-def test_under_tcp_only_the_end_stops():
+def test_under_tcp_a_rotary_reversal_stops_weighted_by_the_cutter_radius():
+    """Under TCP the lever of A and C is the cutter's radius: A reversing while the tip
+    moves 0.01 mm a block stops for a 6 mm cutter (0.1 mm of rim a block against 0.01)
+    and not for a zero radius (only the tip's direction counts, straight here)."""
     q, tips = _run([-60.0, -61.0, -62.0, -61.0, -60.0], x=np.linspace(50.0, 50.04, 5))
-    assert corner_stops(M, q, tips, (0.0, 0.0, 0.0), True).tolist() == [False] * 4 + [True]
+    origin = (0.0, 0.0, 0.0)
+    assert corner_stops(M, q, tips, origin, True, 6.0).tolist() == [False, False, True, False, True]
+    assert corner_stops(M, q, tips, origin, True, 0.0).tolist() == [False] * 4 + [True]
 
 
 def test_approaches_and_run_ends_are_written_under_g61():

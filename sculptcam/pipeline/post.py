@@ -15,6 +15,7 @@ def post_options(job) -> PostOptions:
         profile_tol=job.tolerances.profile,
         job_file=str(job.path),
         tool_length=job.tool_length,
+        cutter_radius=job.cutter.radius,
     )
 
 

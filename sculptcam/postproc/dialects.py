@@ -49,7 +49,9 @@ class ProgramInfo:
     scallop_tol: float
 
 
-def corner_stops(machine: Machine, joints, tips, part_origin, tcp: bool) -> np.ndarray:
+def corner_stops(
+    machine: Machine, joints, tips, part_origin, tcp: bool, radius: float = 0.0
+) -> np.ndarray:
     """(k,) bool: the rows of a cutting run whose block ends in an exact stop (G61).
 
     LinuxCNC's ``G64 P`` bounds the blend's deviation in the coordinates it plans
@@ -60,7 +62,12 @@ def corner_stops(machine: Machine, joints, tips, part_origin, tcp: bool) -> np.n
     joint run stops exactly where its direction in (X, Y, Z, r A, r C) turns by
     more than CORNER_STOP_DEG, and at its last row (the turn into the retract);
     the approach feed before it stops too (`linuxcnc`). Under TCP the controller
-    plans the tip itself, whose blend P bounds: only the last row.
+    plans the tip itself, whose blend P bounds, but A and C still blend at a
+    corner, turning the tool about the tip: its rim, ``radius`` (the cutter's)
+    from the axis, moves by radius × angle. On the chair seat's TCP program the
+    controller's axis left the commanded one by up to 0.157° where A reversed.
+    So a TCP run stops where its direction in (tip, radius A, radius C) turns by
+    more than CORNER_STOP_DEG.
 
     Parameters
     ----------
@@ -68,16 +75,22 @@ def corner_stops(machine: Machine, joints, tips, part_origin, tcp: bool) -> np.n
     tips : (k, 3) float, mm, part frame
     part_origin : (3,) float, mm, W
     tcp : bool, the run's kinematics mode
+    radius : float, mm, the cutter's radius (the lever of an axis error under TCP)
     """
     q = np.asarray(joints, dtype=float)
     stop = np.zeros(len(q), dtype=bool)
     stop[-1] = True
-    if tcp or len(q) < 3:
+    if len(q) < 3:
         return stop
-    table = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
-    reach = np.linalg.norm(table - np.asarray(machine.rot_point, dtype=float), axis=1)
     d = np.diff(q, axis=0)
-    u = np.c_[d[:, :3], d[:, 3:] * (0.5 * (reach[:-1] + reach[1:]))[:, None]]
+    if tcp:  # the controller's coordinates: the tip, and A, C about it
+        d[:, :3] = np.diff(np.asarray(tips, dtype=float), axis=0)
+        lever = np.full(len(d), float(radius))
+    else:
+        table = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
+        reach = np.linalg.norm(table - np.asarray(machine.rot_point, dtype=float), axis=1)
+        lever = 0.5 * (reach[:-1] + reach[1:])
+    u = np.c_[d[:, :3], d[:, 3:] * lever[:, None]]
     n = np.linalg.norm(u, axis=1)
     moving = (n[:-1] > 1e-9) & (n[1:] > 1e-9)
     cos = np.einsum("ij,ij->i", u[:-1], u[1:]) / np.where(moving, n[:-1] * n[1:], 1.0)
@@ -446,7 +459,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) ->
                 L.append("G93")
                 w.g93 = True
             rows, times = w.rows(tcp, step.joints, step.tips), step.times.tolist()
-            stops = corner_stops(machine, step.joints, step.tips, W, tcp)
+            stops = corner_stops(machine, step.joints, step.tips, W, tcp, o.cutter_radius)
             for i in range(1, len(rows)):
                 if stops[i]:
                     L.append("G61")
