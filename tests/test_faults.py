@@ -48,6 +48,14 @@ def _seat(folder: Path) -> Path:
     return path
 
 
+def _default_signals() -> None:
+    # a process started with SIGINT ignored keeps ignoring it (Python installs its
+    # Ctrl-C handler only where SIGINT is not ignored); the command under test starts
+    # as from a terminal, whatever an earlier test left in this process
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _start(args, cwd, **kw) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "sculptcam", *args],
@@ -55,6 +63,7 @@ def _start(args, cwd, **kw) -> subprocess.Popen:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_signals,
         **kw,
     )
 
