@@ -24,10 +24,14 @@ sys.path.insert(0, str(HERE.parent / "benchmarks" / "linuxcnc"))
 import lcnc  # noqa: E402
 from rs274.helpers import CASES, INFO, MACHINE_FILE, TOOL_LENGTH, machine_file  # noqa: E402
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(shutil.which("linuxcnc") is None, reason="needs linuxcnc-uspace"),
-]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(autouse=True)
+def _controller():
+    # the controller is an oracle of the suite, as rs274 is: missing, it is a failed
+    # install step (.ci/run installs linuxcnc-uspace), not a reason to skip
+    assert shutil.which("linuxcnc"), "install linuxcnc-uspace (see .ci/run)"
 
 
 def _run(tmp_path, text: str, name: str):
