@@ -126,35 +126,91 @@ def arch_mesh(tube_radius=6.0, rings=181, around=36) -> trimesh.Trimesh:
     return mesh
 
 
-CHAIR_JOB = """\
-# The paper's Fig. 8 benchmark: a chair seat under an arch (see samples/make_samples.py).
-name: chair-seat
-surface: {file: chair_seat.surface.yaml, index: 0, normal: auto, domain: {u: [0, 1], v: [0, 1]}}
-obstacles: [arch.stl]
-cutter: {radius: 6.0, corner_radius: 0.5, length: 35.0, holder: [{radius: 10.0, length: 30.0}]}
-tolerances: {profile: 0.1, scallop: 0.1}
-sampling: {u: 201, v: 201}
-amap: {theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}
-strategy: amap
-machine: xyzac-trt
-post: {dialect: linuxcnc, tcp: false, feed: 2000, spindle: 12000, tool: 1, clearance: 20.0}
-output: out
-"""
+#: the chair seat's cutter and holder (the analytic jobs machine with it too)
+SEAT_CUTTER = (
+    "{radius: 6.0, corner_radius: 0.5, length: 35.0, holder: [{radius: 10.0, length: 30.0}]}"
+)
+#: the post section of the jobs that state one
+POST = "{dialect: linuxcnc, tcp: false, feed: 2000, spindle: 12000, tool: 1, clearance: 20.0}"
 
 
-ANALYTIC_JOB = """\
-# {title}.
-# Written by samples/make_samples.py: the chair seat's cutter and tolerances, no obstacle.
-name: {name}
-surface: {{file: {name}.surface.yaml, index: 0, normal: auto}}
-cutter: {{radius: 6.0, corner_radius: 0.5, length: 35.0, holder: [{{radius: 10.0, length: 30.0}}]}}
-tolerances: {{profile: 0.1, scallop: 0.1}}
-sampling: {{u: 101, v: 101}}
-amap: {{theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}}
-strategy: amap
-machine: xyzac-trt
-output: out/{name}
-"""
+def job_yaml(
+    comment: str,
+    name: str,
+    surface: str,
+    cutter: str,
+    sampling: tuple[int, int],
+    *,
+    domain: str | None = None,
+    obstacles: tuple[str, ...] = (),
+    theta_bins: int = 72,
+    lambda_step: float = 1.0,
+    post: str | None = POST,
+    output: str = "out",
+) -> str:
+    """The text of a sample's job file.
+
+    Parameters
+    ----------
+    comment : str, the lines of the header comment (without ``#``)
+    name : str, the job's name
+    surface : str, the surface file, next to the job (index 0, normal auto)
+    cutter : str, the ``cutter`` mapping in YAML flow style
+    sampling : (u, v), the sample grid
+    domain : str or None, the ``surface.domain`` mapping in flow style, if any
+    obstacles : the obstacle mesh files, next to the job
+    theta_bins, lambda_step : the A-map's resolution (tilts up to 90°)
+    post : str or None, the ``post`` mapping in flow style; None leaves it out
+    output : str, the output folder
+
+    Returns
+    -------
+    str
+        The job in the samples' layout: every job shares the chair seat's
+        tolerances, strategy and machine.
+    """
+    where = f"file: {surface}, index: 0, normal: auto" + (f", domain: {domain}" if domain else "")
+    lines = [*(f"# {line}" for line in comment.splitlines()), f"name: {name}"]
+    lines.append(f"surface: {{{where}}}")
+    if obstacles:
+        lines.append(f"obstacles: [{', '.join(obstacles)}]")
+    lines += [
+        f"cutter: {cutter}",
+        "tolerances: {profile: 0.1, scallop: 0.1}",
+        f"sampling: {{u: {sampling[0]}, v: {sampling[1]}}}",
+        f"amap: {{theta_bins: {theta_bins}, lambda_step: {lambda_step}, max_tilt: 90.0}}",
+        "strategy: amap",
+        "machine: xyzac-trt",
+    ]
+    if post is not None:
+        lines.append(f"post: {post}")
+    lines.append(f"output: {output}")
+    return "\n".join(lines) + "\n"
+
+
+CHAIR_JOB = job_yaml(
+    "The paper's Fig. 8 benchmark: a chair seat under an arch (see samples/make_samples.py).",
+    "chair-seat",
+    "chair_seat.surface.yaml",
+    SEAT_CUTTER,
+    (201, 201),
+    domain="{u: [0, 1], v: [0, 1]}",
+    obstacles=("arch.stl",),
+)
+
+
+def analytic_job(name: str) -> str:
+    """The job of the analytic surface ``name``: the chair seat's cutter and
+    tolerances, no obstacle, no post section."""
+    comment = (
+        f"{ANALYTIC_TITLES[name]}.\n"
+        "Written by samples/make_samples.py: the chair seat's cutter and tolerances, no obstacle."
+    )
+    return job_yaml(
+        comment, name, f"{name}.surface.yaml", SEAT_CUTTER, (101, 101), post=None,
+        output=f"out/{name}",
+    )  # fmt: skip
+
 
 ANALYTIC_TITLES = {
     "plane": "A flat 100 × 80 mm plate",
@@ -190,8 +246,7 @@ def build(root: Path = HERE) -> dict:
     analytic_dir.mkdir(parents=True, exist_ok=True)
     for name, surf in analytic_surfaces().items():
         save_surface(analytic_dir / f"{name}.surface.yaml", surf)
-        job = ANALYTIC_JOB.format(name=name, title=ANALYTIC_TITLES[name])
-        (analytic_dir / f"{name}.job.yaml").write_text(job)
+        (analytic_dir / f"{name}.job.yaml").write_text(analytic_job(name))
     return report
 
 

@@ -152,11 +152,6 @@ def write_bridge_job(folder, *, height=None, nu=66, nv=44, theta_bins=36, lambda
     mb = bridge_module()
     save_surface(folder / "bridge.surface.yaml", mb.wavy_surface())
     mb.bridge_mesh(mb.BRIDGE_HEIGHT if height is None else height).export(folder / "bridge.stl")
-    job = mb.JOB.replace("sampling: {u: 113, v: 76}", f"sampling: {{u: {nu}, v: {nv}}}")
-    job = job.replace(
-        "amap: {theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}",
-        f"amap: {{theta_bins: {theta_bins}, lambda_step: {lambda_step}, max_tilt: 90.0}}",
-    )
-    assert f"u: {nu}" in job and f"theta_bins: {theta_bins}" in job
+    job = mb.job_text((nu, nv), theta_bins, lambda_step)
     (folder / "job.yaml").write_text(job)
     return folder / "job.yaml"

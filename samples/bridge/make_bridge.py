@@ -27,6 +27,7 @@ surface's curvature needs: docs/toolpaths.md, "Sampling").
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,20 @@ import trimesh
 from sculptcam.geometry.surface import NurbsSurface, save_surface
 
 HERE = Path(__file__).resolve().parent
+
+
+def _make_samples():
+    """``samples/make_samples.py`` as a module: the knots, the Greville abscissae and
+    the job text the samples share."""
+    spec = importlib.util.spec_from_file_location("make_samples", HERE.parent / "make_samples.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_SAMPLES = _make_samples()
+clamped_knots = _SAMPLES.clamped_knots
+greville = _SAMPLES.greville
 
 #: the part's extent, mm, and the spline's spans per axis (5 mm knot spacing)
 SIZE_X, SIZE_Y = 90.0, 60.0
@@ -54,17 +69,6 @@ LEG_FOOT = -10.0
 def wave_height(x, y):
     """The heights the control net is set to, mm."""
     return 2.0 * np.sin(2 * np.pi * x / 50.0) + 1.5 * np.sin(2 * np.pi * y / 40.0 + 0.7)
-
-
-def clamped_knots(a: float, b: float, spans: int) -> np.ndarray:
-    """Clamped cubic knots with ``spans`` uniform spans over [a, b]."""
-    return np.array([a] * 4 + list(np.linspace(a, b, spans + 1)[1:-1]) + [b] * 4, dtype=float)
-
-
-def greville(knots: np.ndarray, degree: int = 3) -> np.ndarray:
-    """Greville abscissae: the control-point parameters that give linear precision."""
-    n = len(knots) - degree - 1
-    return np.array([knots[i + 1 : i + 1 + degree].mean() for i in range(n)])
 
 
 def wavy_surface() -> NurbsSurface:
@@ -104,21 +108,28 @@ def bridge_mesh(height: float = BRIDGE_HEIGHT) -> trimesh.Trimesh:
     return out
 
 
-JOB = """\
-# A wavy surface under a bridge that spans it (see samples/bridge/make_bridge.py):
-# under the beam the holder must lean across it to clear it.
-name: bridge
-surface: {file: bridge.surface.yaml, index: 0, normal: auto}
-obstacles: [bridge.stl]
-cutter: {radius: 5.0, corner_radius: 1.0, length: 25.0, holder: [{radius: 9.0, length: 40.0}]}
-tolerances: {profile: 0.1, scallop: 0.1}
-sampling: {u: 113, v: 76}
-amap: {theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}
-strategy: amap
-machine: xyzac-trt
-post: {dialect: linuxcnc, tcp: false, feed: 2000, spindle: 12000, tool: 1, clearance: 20.0}
-output: out
-"""
+#: the bridge's cutter: R 5, r_f 1, 25 mm below a Ø18 holder
+CUTTER = "{radius: 5.0, corner_radius: 1.0, length: 25.0, holder: [{radius: 9.0, length: 40.0}]}"
+
+
+def job_text(sampling: tuple[int, int] = (113, 76), theta_bins: int = 72, lambda_step: float = 1.0):
+    """The bridge's job file: the sample's own with the defaults, a coarser one for
+    tests with a smaller grid (``sampling``, u × v) or A-map (``theta_bins``,
+    ``lambda_step``, degrees)."""
+    return _SAMPLES.job_yaml(
+        "A wavy surface under a bridge that spans it (see samples/bridge/make_bridge.py):\n"
+        "under the beam the holder must lean across it to clear it.",
+        "bridge",
+        "bridge.surface.yaml",
+        CUTTER,
+        sampling,
+        obstacles=("bridge.stl",),
+        theta_bins=theta_bins,
+        lambda_step=lambda_step,
+    )
+
+
+JOB = job_text()
 
 
 def build(root: Path = HERE) -> None:
