@@ -40,8 +40,19 @@ def angle(a, b):
     return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
 
 
+def machine_turn(a, b):
+    """|ΔA| + |ΔC| of an A/C table-tilting machine between tool axes a and b (3,) on one
+    branch, rad, from the machine's own inverse kinematics (A = −tilt, C = atan2(−x, −y)),
+    C the short way round."""
+    (ta, ca), (tb, cb) = (
+        (math.acos(max(-1.0, min(1.0, v[2]))), math.atan2(0.0 - v[0], 0.0 - v[1])) for v in (a, b)
+    )
+    dc = (cb - ca) % (2.0 * math.pi)
+    return abs(tb - ta) + min(dc, 2.0 * math.pi - dc)
+
+
 def brute_force(axes, offsets, ok, node, weights, max_step, jump_weight, tips=None, free=None,
-                tip_weight=0.0):  # fmt: skip
+                tip_weight=0.0, rotary_weight=0.0):  # fmt: skip
     """Every choice of one admissible candidate per point: (least cost, its choices)."""
     n = len(offsets) - 1
     ranges = [[j for j in range(offsets[i], offsets[i + 1]) if ok[j]] for i in range(n)]
@@ -54,6 +65,8 @@ def brute_force(axes, offsets, ok, node, weights, max_step, jump_weight, tips=No
             if tips is not None:
                 moved = float(np.linalg.norm(tips[pick[i + 1]] - tips[pick[i]]))
                 cost += tip_weight * max(0.0, moved - free[i])
+            if rotary_weight:
+                cost += weights[i] * rotary_weight * machine_turn(axes[pick[i]], axes[pick[i + 1]])
         if cost < best - 1e-12:
             best, arg = cost, [pick]
         elif abs(cost - best) <= 1e-12:
@@ -69,7 +82,7 @@ def test_the_programme_finds_the_exhaustive_minimum():
         offsets = np.concatenate([[0], np.cumsum(counts)])
         M = int(offsets[-1])
         # near one another, like the cells of neighbouring points (and some far)
-        base = random_unit(rng, 1)[0]
+        base = random_unit(rng, 1)[0] if trial % 6 != 1 else np.array([0.0, 0.0, 1.0])
         axes = unit(base + rng.normal(scale=0.05 if trial % 2 else 0.6, size=(M, 3)))
         ok = rng.random(M) < 0.7
         for i in range(n):  # at least one admissible candidate per point
@@ -83,9 +96,13 @@ def test_the_programme_finds_the_exhaustive_minimum():
             tip = {"tips": rng.normal(scale=3.0, size=(M, 3)),
                    "free": rng.uniform(0.0, 4.0, size=max(n - 1, 0)),
                    "tip_weight": float(rng.uniform(0.0, 2.0))}  # fmt: skip
+        if trial % 3 == 1:  # the rotary axes' turn, near the pole on some trials
+            tip["rotary_weight"] = float(rng.choice([0.5, 1.0, 4.0]))
         choice, cost = smooth.best_postures(
             axes, offsets, ok, node, weights, max_step, jump,
             tip.get("tips"), tip.get("free"), tip.get("tip_weight", smooth.TIP_WEIGHT),
+            rotary=smooth.rotary_angles(axes) if "rotary_weight" in tip else None,
+            rotary_weight=tip.get("rotary_weight", 0.0),
         )  # fmt: skip
         want, picks = brute_force(axes, offsets, ok, node, weights, max_step, jump, **tip)
         assert cost == pytest.approx(want, rel=1e-9, abs=1e-12)
@@ -202,6 +219,28 @@ def test_the_tip_term_keeps_the_lean_on_its_side():
     assert cost == pytest.approx(flip + 2 * smooth.JUMP_WEIGHT * math.radians(1) + 0.01 * 4 * Rp)
 
 
+def lean(tilt_deg, azimuth_deg):
+    t, a = np.radians(tilt_deg), np.radians(azimuth_deg)
+    return np.array([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), np.cos(t)])
+
+
+def test_the_rotary_term_keeps_c_still_near_the_pole():
+    # a 3 deg lean toward +x; next, the same lean toward -x (6 deg of axis turn, but C
+    # turns half a revolution) or a 9.5 deg lean toward +x (6.5 deg, A only)
+    axes = np.array([lean(3.0, 0.0), lean(3.0, 180.0), lean(9.5, 0.0)])
+    offsets = np.array([0, 1, 3])
+    choice, cost = smooth.best_postures(axes, offsets, max_step=1.0, rotary_weight=1.0)
+    assert choice.tolist() == [0, 0]  # without the rotary term: the swing, 6 deg
+    assert cost == pytest.approx(math.radians(6.0), rel=1e-9)
+    rot = smooth.rotary_angles(axes)
+    np.testing.assert_allclose(rot[:, 0], np.radians([3.0, 3.0, 9.5]), atol=1e-12)
+    choice, cost = smooth.best_postures(axes, offsets, max_step=1.0, rotary=rot, rotary_weight=1.0)
+    assert choice.tolist() == [0, 1]  # the lean grows instead: 6.5 deg of turn and of A
+    assert cost == pytest.approx(2.0 * math.radians(6.5), rel=1e-9)
+    swing = smooth.step_cost(axes[0], axes[1], max_step=1.0, rotary_weight=1.0)
+    assert swing == pytest.approx(math.radians(6.0) + math.pi, rel=1e-9)
+
+
 def test_malformed_inputs_are_refused():
     axes = meridian([0.0, 5.0, 10.0, 15.0])
     with pytest.raises(ArgumentError, match="no admissible"):
@@ -218,6 +257,10 @@ def test_malformed_inputs_are_refused():
         smooth.best_postures(axes, [0, 2, 4], tips=np.zeros((3, 3)))
     with pytest.raises(ArgumentError, match="tip"):
         smooth.best_postures(axes, [0, 2, 4], tips=np.zeros((4, 3)), tip_free=[-1.0])
+    with pytest.raises(ArgumentError, match="rotary"):
+        smooth.best_postures(axes, [0, 2, 4], rotary=np.zeros((4, 3)))
+    with pytest.raises(ArgumentError, match="rotary"):
+        smooth.best_postures(axes, [0, 2, 4], rotary=np.zeros((4, 2)), rotary_weight=-1.0)
 
 
 def test_step_cost_is_the_angle_plus_the_penalty():

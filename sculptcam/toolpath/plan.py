@@ -689,9 +689,12 @@ def smooth_station_axes(ctx: PlanContext, geo: dict) -> tuple[np.ndarray, np.nda
     between neighbouring stations beyond the larger of their distance and the planned
     postures' own change there (a lean that swings round at a small λ moves the tip
     by up to 2(R − r_f), and the straight tip move between them sweeps the flat
-    bottom through the surface). The planned postures are one of the choices, so the
-    chosen axes turn no more than theirs do (in angle, steps above the continuity
-    step and tip moves beyond the allowance counted).
+    bottom through the surface), plus `smooth.ROTARY_WEIGHT` per radian the A/C
+    machine's rotary axes turn between neighbouring stations (`smooth.rotary_angles`:
+    near the pole a small turn of the axis is a large turn of C). The planned
+    postures are one of the choices, so the chosen axes turn no more than theirs do
+    (in angle, steps above the continuity step, tip moves beyond the allowance and
+    rotary turns counted).
 
     Returns
     -------
@@ -734,7 +737,10 @@ def smooth_station_axes(ctx: PlanContext, geo: dict) -> tuple[np.ndarray, np.nda
     free = np.maximum(
         np.linalg.norm(np.diff(pts, axis=0), axis=1), np.linalg.norm(np.diff(own, axis=0), axis=1)
     )
-    choice, _ = smooth.best_postures(axes, offsets, node_cost=PULL * off, tips=tips, tip_free=free)
+    choice, _ = smooth.best_postures(
+        axes, offsets, node_cost=PULL * off, tips=tips, tip_free=free,
+        rotary=smooth.rotary_angles(axes),
+    )  # fmt: skip
     return axes[offsets[:-1] + choice], planned
 
 

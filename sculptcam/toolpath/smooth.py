@@ -17,6 +17,7 @@ tip offsets C):
     Σ_i node[c_i]
     + Σ_i weight_i · (φ_i + jump_weight · max(0, φ_i − max_step))
     + Σ_i tip_weight · max(0, |C[c_{i+1}] − C[c_i]| − tip_free_i)
+    + Σ_i weight_i · rotary_weight · (|Δt_i| + |Δa_i|)
 
 with φ_i = ∠(V[c_i], V[c_{i+1}]), radians (2 asin(|ΔV|/2): the angle, not the
 chord, so a turn spread over several steps costs what one step of the whole
@@ -33,6 +34,20 @@ lean: at λ = 3° a lean that swings from lagging to leading turns the axis by
 between two written points, so such a swing sweeps the flat bottom across
 the surface (on the chair seat's dish, 0.09 mm deep). A change of the offset
 beyond ``tip_free_i`` (mm, the caller's allowance) costs ``tip_weight`` per mm.
+
+The rotary term is for the machine's rotary axes. On the A/C table-tilting
+machine the project posts for (the part frame aligned with the table at
+A = C = 0), a tool axis V is reached with |A| = t = acos(V_z), its tilt from
+the table's Z, and C = the azimuth a of V about Z (up to the branch's sign and
+half turn, the same along a pass). The machine turns A by |Δt| and C by |Δa|
+(a taken the short way round) between two postures, and near the pole (t
+small) a posture change the angle term finds cheap can turn C by tens of
+degrees: a lean of 3° that swings from one side to the other turns the axis by
+6° and C by 180°. The rotary axes set the pace of a five-axis cut on the
+controller (their rate and acceleration limits; every block that moves them
+blends parabolically, docs/machines.md), so each radian of A or C costs
+``rotary_weight`` times what a radian of axis turn costs. ``rotary`` (M, 2)
+holds each candidate's (t, a), radians (`rotary_angles`).
 
 Exactness: the programme keeps, for every candidate of point i, the least cost
 of any choice of points 0 … i ending there, and its predecessor; the minimum
@@ -58,6 +73,7 @@ import numpy as np
 from numba import njit
 
 from sculptcam.errors import ArgumentError
+from sculptcam.machine.kinematics import azimuth
 from sculptcam.toolpath.surfwalk import cross, unit
 
 #: a step between neighbouring points above which each further radian costs
@@ -66,6 +82,17 @@ MAX_STEP = math.radians(5.0)
 JUMP_WEIGHT = 10.0
 #: the cost of each mm the tip offset changes beyond its allowance, rad/mm
 TIP_WEIGHT = 1.0
+#: the cost of each radian the rotary axes turn (A and C), per radian of axis turn
+ROTARY_WEIGHT = 1.0
+
+
+def rotary_angles(axes) -> np.ndarray:
+    """The A/C table-tilting machine's rotary coordinates of tool axes (..., 3): (tilt
+    from the part's Z, azimuth about it), radians (..., 2) (module docstring; the
+    azimuth is `machine.kinematics.azimuth`'s, 0 at the pole)."""
+    V = np.asarray(axes, dtype=float)
+    tilt = np.arccos(np.clip(V[..., 2], -1.0, 1.0))
+    return np.stack([tilt, azimuth(V)], axis=-1)
 
 
 def best_postures(
@@ -79,6 +106,8 @@ def best_postures(
     tips=None,
     tip_free=None,
     tip_weight: float = TIP_WEIGHT,
+    rotary=None,
+    rotary_weight: float = ROTARY_WEIGHT,
 ) -> tuple[np.ndarray, float]:
     """The least-cost choice of one admissible candidate axis per point (module docstring).
 
@@ -98,6 +127,9 @@ def best_postures(
     tip_free : (n − 1,) float ≥ 0 or None, mm, how much the tip offset may change on
         each step before it costs (default 0)
     tip_weight : float ≥ 0, rad/mm, the cost of each mm beyond ``tip_free``
+    rotary : (M, 2) float or None, radians, each candidate's (tilt, azimuth)
+        (`rotary_angles`; default: none, no rotary term)
+    rotary_weight : float ≥ 0, the cost of each radian of |Δtilt| and |Δazimuth|
 
     Returns
     -------
@@ -134,6 +166,12 @@ def best_postures(
         raise ArgumentError("tips must be (M, 3), tip_free (n − 1,)")
     if np.any(free < 0) or tip_weight < 0:
         raise ArgumentError("tip allowances and the tip weight must be ≥ 0")
+    if rotary is None:
+        rot, rotary_weight = np.zeros((M, 2)), 0.0
+    else:
+        rot = np.ascontiguousarray(rotary, dtype=np.float64)
+    if rot.shape != (M, 2) or rotary_weight < 0:
+        raise ArgumentError("rotary must be (M, 2), the rotary weight ≥ 0")
     has = np.add.reduceat(ok.astype(np.int64), offsets[:-1]) if M else np.zeros(n, int)
     has = np.where(np.diff(offsets) > 0, has, 0)
     if np.any(has == 0):
@@ -142,7 +180,7 @@ def best_postures(
     chosen, cost = _least_cost(
         axes, offsets, np.ascontiguousarray(ok), np.ascontiguousarray(node),
         np.ascontiguousarray(w), float(max_step), float(jump_weight), C,
-        np.ascontiguousarray(free), float(tip_weight),
+        np.ascontiguousarray(free), float(tip_weight), rot, float(rotary_weight),
     )  # fmt: skip
     return chosen - offsets[:-1], float(cost)
 
@@ -150,15 +188,21 @@ def best_postures(
 def step_cost(
     a, b, weight=1.0, max_step: float = MAX_STEP, jump_weight: float = JUMP_WEIGHT,
     tip_a=None, tip_b=None, tip_free=0.0, tip_weight: float = TIP_WEIGHT,
+    rotary_weight: float = 0.0,
 ):  # fmt: skip
     """The cost of the step between unit axes ``a`` and ``b`` (..., 3), with tip offsets
-    ``tip_a``, ``tip_b`` (..., 3) mm or None (module docstring), radians."""
+    ``tip_a``, ``tip_b`` (..., 3) mm or None and the rotary term of ``rotary_weight``
+    (module docstring), radians."""
     chord = np.linalg.norm(np.asarray(b, dtype=float) - np.asarray(a, dtype=float), axis=-1)
     phi = 2.0 * np.arcsin(np.minimum(1.0, 0.5 * chord))
     cost = weight * (phi + jump_weight * np.maximum(0.0, phi - max_step))
     if tip_a is not None:
         moved = np.linalg.norm(np.asarray(tip_b, float) - np.asarray(tip_a, float), axis=-1)
         cost = cost + tip_weight * np.maximum(0.0, moved - tip_free)
+    if rotary_weight > 0.0:
+        ra, rb = rotary_angles(a), rotary_angles(b)
+        turn = np.abs(np.angle(np.exp(1j * (rb[..., 1] - ra[..., 1]))))
+        cost = cost + weight * rotary_weight * (np.abs(rb[..., 0] - ra[..., 0]) + turn)
     return cost
 
 
@@ -183,7 +227,18 @@ def _tip_step(tips, a, b, free, tip_weight):
 
 
 @njit(cache=True)
-def _least_cost(axes, offsets, ok, node, weights, max_step, jump_weight, tips, free, tip_weight):
+def _rotary_step(rot, a, b, rotary_weight):
+    d = abs(rot[b, 1] - rot[a, 1])
+    if d > math.pi:
+        d = 2.0 * math.pi - d
+    return rotary_weight * (abs(rot[b, 0] - rot[a, 0]) + d)
+
+
+@njit(cache=True)
+def _least_cost(
+    axes, offsets, ok, node, weights, max_step, jump_weight, tips, free, tip_weight, rot,
+    rotary_weight,
+):  # fmt: skip
     """The dynamic programme of `best_postures`: (global index of each point's chosen
     candidate (n,), total cost)."""
     n = offsets.size - 1
@@ -204,7 +259,10 @@ def _least_cost(axes, offsets, ok, node, weights, max_step, jump_weight, tips, f
             for a in range(offsets[i - 1], offsets[i]):
                 if best[a] >= low:  # also skips the inadmissible (inf)
                     continue
-                total = best[a] + w * _step(axes, a, b, max_step, jump_weight)
+                step = _step(axes, a, b, max_step, jump_weight)
+                if rotary_weight > 0.0:
+                    step += _rotary_step(rot, a, b, rotary_weight)
+                total = best[a] + w * step
                 if tip_weight > 0.0:
                     total += _tip_step(tips, a, b, allow, tip_weight)
                 if total < low:
