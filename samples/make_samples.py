@@ -146,6 +146,7 @@ def job_yaml(
     theta_bins: int = 72,
     lambda_step: float = 1.0,
     post: str | None = POST,
+    paths: str | None = None,
     output: str = "out",
 ) -> str:
     """The text of a sample's job file.
@@ -161,6 +162,7 @@ def job_yaml(
     obstacles : the obstacle mesh files, next to the job
     theta_bins, lambda_step : the A-map's resolution (tilts up to 90°)
     post : str or None, the ``post`` mapping in flow style; None leaves it out
+    paths : str or None, the ``paths`` mapping in flow style; None leaves it out
     output : str, the output folder
 
     Returns
@@ -180,6 +182,7 @@ def job_yaml(
         f"sampling: {{u: {sampling[0]}, v: {sampling[1]}}}",
         f"amap: {{theta_bins: {theta_bins}, lambda_step: {lambda_step}, max_tilt: 90.0}}",
         "strategy: amap",
+        *([f"paths: {paths}"] if paths is not None else []),
         "machine: xyzac-trt",
     ]
     if post is not None:
@@ -196,6 +199,7 @@ CHAIR_JOB = job_yaml(
     (201, 201),
     domain="{u: [0, 1], v: [0, 1]}",
     obstacles=("arch.stl",),
+    paths="{postures: smooth}",
 )
 
 

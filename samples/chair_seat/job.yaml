@@ -7,6 +7,7 @@ tolerances: {profile: 0.1, scallop: 0.1}
 sampling: {u: 201, v: 201}
 amap: {theta_bins: 72, lambda_step: 1.0, max_tilt: 90.0}
 strategy: amap
+paths: {postures: smooth}
 machine: xyzac-trt
 post: {dialect: linuxcnc, tcp: false, feed: 2000, spindle: 12000, tool: 1, clearance: 20.0}
 output: out
