@@ -19,10 +19,11 @@ from sculptcam.errors import UnsafeError
 from sculptcam.machine.kinematics import LIMIT_EPS, joints_from_angles
 from sculptcam.machine.spec import AXES, Machine
 from sculptcam.postproc.motion import Cut, Motion, Move, Note, Stop, Switch
-from sculptcam.postproc.options import blend_tolerance
+from sculptcam.postproc.options import PostOptions, blend_tolerance
+from sculptcam.postproc.tcp import blend_stops
 
 DIALECTS = ("linuxcnc",)
-#: degrees: where a cutting run's joint-space direction (XYZ, and A, C scaled by the
+#: degrees: where a joint-mode cutting run's direction (XYZ, and A, C scaled by the
 #: tip's distance from the rotation point) turns by more than this, the block ending
 #: there stops exactly (G61) instead of blending (`corner_stops`)
 CORNER_STOP_DEG = 45.0
@@ -50,7 +51,7 @@ class ProgramInfo:
 
 
 def corner_stops(
-    machine: Machine, joints, tips, part_origin, tcp: bool, radius: float = 0.0
+    machine: Machine, joints, tips, part_origin, tcp: bool, options: PostOptions | None = None
 ) -> np.ndarray:
     """(k,) bool: the rows of a cutting run whose block ends in an exact stop (G61).
 
@@ -63,11 +64,12 @@ def corner_stops(
     more than CORNER_STOP_DEG, and at its last row (the turn into the retract);
     the approach feed before it stops too (`linuxcnc`). Under TCP the controller
     plans the tip itself, whose blend P bounds, but A and C still blend at a
-    corner, turning the tool about the tip: its rim, ``radius`` (the cutter's)
-    from the axis, moves by radius × angle. On the chair seat's TCP program the
-    controller's axis left the commanded one by up to 0.157° where A reversed.
-    So a TCP run stops where its direction in (tip, radius A, radius C) turns by
-    more than CORNER_STOP_DEG.
+    corner and turn the tool about the tip, by an angle that depends on how
+    much their rate per unit length changes there and on how fast the blend
+    is: a TCP run stops where the controller's blend would turn the axis more
+    than `tcp.TCP_BLEND_AXIS_DEG` off the commanded one or take the tip further
+    off the path than the linearisation and blending tolerances together (the
+    tip's linearisation error is zero under TCP), `tcp.blend_stops`.
 
     Parameters
     ----------
@@ -75,21 +77,22 @@ def corner_stops(
     tips : (k, 3) float, mm, part frame
     part_origin : (3,) float, mm, W
     tcp : bool, the run's kinematics mode
-    radius : float, mm, the cutter's radius (the lever of an axis error under TCP)
+    options : PostOptions, the run's feed and tolerances (needed under TCP)
     """
     q = np.asarray(joints, dtype=float)
+    if tcp:
+        if options is None:
+            raise ValueError("corner_stops: a TCP run needs the post options (feed, tolerances)")
+        blend = blend_tolerance(machine, options)
+        return blend_stops(machine, tips, q, options.feed, blend, options.linearize_tol + blend)
     stop = np.zeros(len(q), dtype=bool)
     stop[-1] = True
     if len(q) < 3:
         return stop
     d = np.diff(q, axis=0)
-    if tcp:  # the controller's coordinates: the tip, and A, C about it
-        d[:, :3] = np.diff(np.asarray(tips, dtype=float), axis=0)
-        lever = np.full(len(d), float(radius))
-    else:
-        table = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
-        reach = np.linalg.norm(table - np.asarray(machine.rot_point, dtype=float), axis=1)
-        lever = 0.5 * (reach[:-1] + reach[1:])
+    table = np.asarray(tips, dtype=float) + np.asarray(part_origin, dtype=float)
+    reach = np.linalg.norm(table - np.asarray(machine.rot_point, dtype=float), axis=1)
+    lever = 0.5 * (reach[:-1] + reach[1:])
     u = np.c_[d[:, :3], d[:, 3:] * lever[:, None]]
     n = np.linalg.norm(u, axis=1)
     moving = (n[:-1] > 1e-9) & (n[1:] > 1e-9)
@@ -459,7 +462,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) ->
                 L.append("G93")
                 w.g93 = True
             rows, times = w.rows(tcp, step.joints, step.tips), step.times.tolist()
-            stops = corner_stops(machine, step.joints, step.tips, W, tcp, o.cutter_radius)
+            stops = corner_stops(machine, step.joints, step.tips, W, tcp, o)
             for i in range(1, len(rows)):
                 if stops[i]:
                     L.append("G61")

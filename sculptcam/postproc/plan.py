@@ -519,9 +519,7 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
                 waits[-1] = True  # an approach feed ends in an exact stop (G61)
         elif isinstance(step, Cut):
             here = words(step.joints[0], step.tips[0])
-            stops = corner_stops(
-                machine, step.joints, step.tips, motion.part_origin, step.tcp, o.cutter_radius
-            )
+            stops = corner_stops(machine, step.joints, step.tips, motion.part_origin, step.tcp, o)
             for i in range(1, len(step.joints)):
                 target = words(step.joints[i], step.tips[i])
                 block(target, step.tcp, False, float(step.times[i]), "cut")

@@ -12,6 +12,12 @@ so `check_tcp` checks each block at enough poses (`tcp_samples`) that a limit
 excess between them stays below TCP_EPS, and the world position (the tip in
 the table frame, which the controller checks against the axis limits too) at
 every written point: it is linear in a block.
+
+At a corner between two TCP blocks LinuxCNC blends: ``G64 P`` bounds the
+tip's blend, but A and C blend over the same stretch and turn the tool off
+the commanded axis. `blend_deviation` computes that turn (and the tip's
+departure) from the controller's own parabolic-blend rule, and `blend_stops`
+chooses the corners that stop exactly (G61) instead.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from sculptcam.machine.kinematics import (
     within_limits,
 )
 from sculptcam.machine.spec import AXES, AXIS_TOL_DEG, Machine
+from sculptcam.machine.timing import FUZZ, controller_limits
 from sculptcam.postproc.linearize import bisect
 
 #: interior poses checked at least in each TCP block
@@ -41,6 +48,18 @@ TCP_CHUNK = 200_000
 #: TCP block: twice the axis tolerance of a written point (AXIS_TOL_DEG, which the C
 #: hold in the singularity cone uses up), so bisection converges there too
 TCP_AXIS_TOL_DEG = 2.0 * AXIS_TOL_DEG
+#: degrees: most the controller's blend of A and C at a TCP corner may turn the tool axis
+#: off the commanded one (`blend_stops`); with TCP_AXIS_TOL_DEG between the commanded
+#: axis and the CL path's, the axis stays within 0.05° of the CL axis
+TCP_BLEND_AXIS_DEG = 0.03
+#: rows from a TCP run's start within which the block after a corner may be the last one
+#: in the controller's motion queue (`blend_deviation`): the kinematics switch before the
+#: run empties the queue, and the task refills it a block or two ahead (LinuxCNC 2.9 on
+#: the chair seat: at most 3 blocks queued during a run's first 5 blocks, at least 9 after)
+SHALLOW_QUEUE_ROWS = 6
+#: instants of a blend at which `blend_deviation` evaluates the pose (and the instant
+#: at which the two blocks are equally far from the corner)
+BLEND_SAMPLES = 33
 
 
 def slerp(a, b, t) -> np.ndarray:
@@ -314,3 +333,206 @@ def _worst_pose(machine, q) -> np.ndarray:
             break
     over = np.maximum(q[:, k] - machine.upper[k], machine.lower[k] - q[:, k])
     return q[int(np.argmax(over))]
+
+
+def _segment_limits(machine: Machine, tips, joints, feed: float):
+    """Length, velocity and acceleration of each TCP block as LinuxCNC plans it.
+
+    The planner's coordinates under TCP are the tip (mm) and A, C (degrees); a
+    block's length L is its tip length (its A/C length if the tip stands), its
+    velocity the feed held to ``L / max_k(d_k / v_k)`` and its acceleration
+    ``L / max_k(d_k / a_k)`` over the axes k that move by d_k
+    (``getStraightVelocity``, ``getStraightAcceleration``; as `machine.timing`).
+
+    Returns
+    -------
+    length : (k - 1,) float; still : (k - 1,) bool, the tip stands;
+    vel : (k - 1,) float, units/s; acc : (k - 1,) float, units/s² (inf: no limit)
+    """
+    lim = controller_limits(machine)
+    p = np.asarray(tips, dtype=float)
+    ac = np.degrees(np.asarray(joints, dtype=float)[:, 3:])
+    delta = np.diff(np.c_[p, ac], axis=0)
+    d = np.abs(delta)
+    d = np.where(d < FUZZ, 0.0, d)
+    xyz = np.linalg.norm(np.where(d[:, :3] > 0.0, delta[:, :3], 0.0), axis=1)
+    abc = np.linalg.norm(np.where(d[:, 3:] > 0.0, delta[:, 3:], 0.0), axis=1)
+    still = xyz <= 0.0
+    length = np.where(still, abc, xyz)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_vel = (d / lim.velocity).max(axis=1)
+        t_acc = (d / lim.acceleration).max(axis=1)
+        vel = np.where(t_vel > 0.0, length / t_vel, 0.0)
+        acc = np.where(t_acc > 0.0, length / t_acc, np.inf)
+    vel = np.minimum(vel, float(feed) / 60.0)
+    vel = np.minimum(vel, length / lim.cycle_time)
+    vel = np.where(still, vel, np.minimum(vel, lim.linear_velocity))
+    return length, still, vel, acc
+
+
+def blend_deviation(machine: Machine, tips, joints, feed: float, tolerance: float):
+    """How far LinuxCNC's parabolic blend at each corner of a TCP run turns the axis and tip.
+
+    Under M428 every block that turns A or C ends in a parabolic blend
+    (``tp.c``: no blend arc or tangent junction when a rotary axis moves). The
+    current block decelerates to rest at half its acceleration a₀; once it is on
+    that final deceleration and slower than the blend velocity v_b
+    (``tpComputeBlendVelocity``: both blocks' triangle velocities √(a L), their
+    feeds and 2 √(a₀ P / cos θ) with θ half the supplement of the tip's turn),
+    the next block starts and accelerates at its own tangential acceleration
+    a₁ (half its limit when it too ends in a blend, the whole when it ends in
+    an exact stop: LinuxCNC 2.9 drives it at its requested speed, the blend's
+    ramped target only applies to synchronised motion). For t ∈ [0, v_b / a₀]
+    the current block is d₁ = (v_b − a₀ t)² / (2 a₀) short of the corner and the
+    next one d₂ = a₁ t² / 2 past it (held to its own speed and length), so
+
+        tip = c − d₁ u₁ + d₂ u₂,    (A, C) = (A, C)_c − d₁ q₁ + d₂ q₂
+
+    with u the blocks' tip directions and q their A/C change per unit length.
+    The deviation is measured against the commanded path at the point nearest
+    the tip: the angle between the axis there (A, C interpolated along the
+    block) and the blended axis, and the tip's distance from the path. A block
+    queued last is blended as not yet final (its triangle velocity over half
+    its length, ``tpCalculateTriangleVel``), which raises v_b: both are taken
+    for the run's first `SHALLOW_QUEUE_ROWS` rows, where the queue is short,
+    and for a next block that ends in an exact stop (on the controller such a
+    block blends in as though queued last; the whole length is taken
+    elsewhere). Against LinuxCNC's own blends on the chair seat (about 4 000
+    corners each of two TCP programs) the largest measured axis deviation is
+    1.2 times this one at most, the 99th percentile of the ratio 1.1.
+
+    Parameters
+    ----------
+    machine : Machine
+    tips : (k, 3) float, mm, the run's tips (part frame)
+    joints : (k, 5) float, program joints (mm, rad)
+    feed : float, mm/min, the run's G94 feed
+    tolerance : float, mm, the ``G64 P`` tolerance (0: none)
+
+    Returns
+    -------
+    axis : (k, 2) float, degrees: at row i the largest axis deviation of the blend
+        at the corner ending row i's block, ``[:, 0]`` when the next block ends
+        in a blend, ``[:, 1]`` when it ends in an exact stop; 0 at the first and
+        last rows; inf where a block turns on the spot (no tip motion: no stop
+        is left out there)
+    tip : (k, 2) float, mm, the tip's largest distance from the commanded path,
+        likewise
+    """
+    p = np.asarray(tips, dtype=float)
+    q = np.asarray(joints, dtype=float)
+    k = len(p)
+    axis_dev = np.zeros((k, 2))
+    tip_dev = np.zeros((k, 2))
+    if k < 3:
+        return axis_dev, tip_dev
+    length, still, vel, acc = _segment_limits(machine, p, q, feed)
+    ac = q[:, 3:]
+    seg = np.diff(p, axis=0)
+    safe = np.where(still, 1.0, length)
+    u = np.where(still[:, None], 0.0, seg / safe[:, None])
+    rate = np.where(still[:, None], 0.0, np.diff(ac, axis=0) / safe[:, None])
+    i0, i1 = np.arange(k - 2), np.arange(1, k - 1)  # the blocks before and after each corner
+    corner = np.arange(1, k - 1)
+    l0, l1, v0, v1 = length[i0], length[i1], vel[i0], vel[i1]
+    a0 = 0.5 * acc[i0]
+    cos_dir = np.einsum("ij,ij->i", u[i0], u[i1])
+    theta = 0.5 * np.arccos(np.clip(-cos_dir, -1.0, 1.0))
+    capped = (tolerance > 0.0) & (np.cos(theta) > math.cos(0.5 * math.pi - 1e-3))
+    v_tol = 2.0 * np.sqrt(a0 * tolerance / np.where(capped, np.cos(theta), 1.0))
+    s = np.linspace(0.0, 1.0, BLEND_SAMPLES)
+    bad = still[i0] | still[i1] | ~np.isfinite(a0) | ~np.isfinite(acc[i1]) | (v0 <= 0) | (v1 <= 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for col, scale in enumerate((0.5, 1.0)):
+            a1 = scale * acc[i1]
+            shallow = (corner < SHALLOW_QUEUE_ROWS) | (col == 1)
+            for reach_len in (l1, np.where(shallow, 0.5 * l1, l1)):  # final, or queued last
+                r0 = np.minimum(np.sqrt(a0 * l0), v0)
+                r1 = np.minimum(np.sqrt(a1 * reach_len), v1)
+                t_blend = np.minimum(np.minimum(l0 / r0, l1 / r1), np.maximum(r0 / a0, r1 / a1))
+                vb = np.minimum(r0, t_blend * a0)
+                vb = np.where(capped, np.minimum(vb, v_tol), vb)
+                # the instants sampled, and the one at which the two blocks are equally far
+                # from the corner (where the deviation of a straight corner peaks)
+                meet = np.minimum(vb / (a0 + np.sqrt(a0 * a1)), vb / a0)
+                t = np.c_[(vb / a0)[:, None] * s[None, :], meet]
+                d1 = (vb[:, None] - a0[:, None] * t) ** 2 / (2.0 * a0[:, None])
+                t_top = (v1 / a1)[:, None]
+                d2 = np.where(
+                    t <= t_top, 0.5 * a1[:, None] * t**2, v1[:, None] * (t - 0.5 * t_top)
+                )
+                d1 = np.minimum(d1, l0[:, None])
+                d2 = np.minimum(d2, l1[:, None])
+                c = p[corner][:, None, :]
+                pose = c - d1[..., None] * u[i0][:, None, :] + d2[..., None] * u[i1][:, None, :]
+                ang = (
+                    ac[corner][:, None, :]
+                    - d1[..., None] * rate[i0][:, None, :]
+                    + d2[..., None] * rate[i1][:, None, :]
+                )
+                # the nearest point of the commanded path: on the block before or after
+                x0 = np.clip(np.einsum("jsk,jk->js", pose - p[i0][:, None, :], u[i0]), 0, None)
+                x0 = np.minimum(x0, l0[:, None])
+                f0 = p[i0][:, None, :] + x0[..., None] * u[i0][:, None, :]
+                x1 = np.clip(np.einsum("jsk,jk->js", pose - c, u[i1]), 0, None)
+                x1 = np.minimum(x1, l1[:, None])
+                f1 = c + x1[..., None] * u[i1][:, None, :]
+                e0 = np.linalg.norm(pose - f0, axis=2)
+                e1 = np.linalg.norm(pose - f1, axis=2)
+                first = e0 <= e1
+                ref = np.where(
+                    first[..., None],
+                    ac[i0][:, None, :] + x0[..., None] * rate[i0][:, None, :],
+                    ac[corner][:, None, :] + x1[..., None] * rate[i1][:, None, :],
+                )
+                w = axis_from_angles(machine, ang[..., 0], ang[..., 1])
+                r = axis_from_angles(machine, ref[..., 0], ref[..., 1])
+                sin = np.linalg.norm(np.cross(w, r), axis=2)
+                dev = np.degrees(np.arctan2(sin, np.einsum("jsk,jsk->js", w, r))).max(axis=1)
+                off = np.minimum(e0, e1).max(axis=1)
+                dev = np.where(bad, np.inf, np.nan_to_num(dev, nan=np.inf))
+                off = np.where(bad, np.inf, np.nan_to_num(off, nan=np.inf))
+                axis_dev[corner, col] = np.maximum(axis_dev[corner, col], dev)
+                tip_dev[corner, col] = np.maximum(tip_dev[corner, col], off)
+    return axis_dev, tip_dev
+
+
+def blend_stops(
+    machine: Machine,
+    tips,
+    joints,
+    feed: float,
+    tolerance: float,
+    tip_tol: float,
+    axis_tol_deg: float = TCP_BLEND_AXIS_DEG,
+) -> np.ndarray:
+    """(k,) bool: the rows of a TCP run whose block ends in an exact stop (G61).
+
+    The last row stops (the turn into the retract); every other corner stops
+    where LinuxCNC's blend there (`blend_deviation`) would turn the tool axis
+    more than ``axis_tol_deg`` off the commanded one or take the tip more than
+    ``tip_tol`` off the commanded path. A block that ends in an exact stop
+    accelerates at its whole limit, so the blend before it is asymmetric and
+    larger: the corners are decided from the run's end backwards, each knowing
+    whether the block after it stops.
+
+    Parameters
+    ----------
+    machine : Machine
+    tips : (k, 3) float, mm, part frame
+    joints : (k, 5) float, program joints (mm, rad)
+    feed : float, mm/min, the run's G94 feed
+    tolerance : float, mm, the program's ``G64 P``
+    tip_tol : float, mm, most the blend may take the tip off the commanded path
+    axis_tol_deg : float, degrees
+    """
+    k = len(np.asarray(tips))
+    stop = np.zeros(k, dtype=bool)
+    if k == 0:
+        return stop
+    stop[-1] = True
+    axis_dev, tip_dev = blend_deviation(machine, tips, joints, feed, tolerance)
+    too_far = (axis_dev > axis_tol_deg) | (tip_dev > tip_tol)
+    for i in range(k - 2, 0, -1):
+        stop[i] = bool(too_far[i, 1 if stop[i + 1] else 0])
+    return stop
