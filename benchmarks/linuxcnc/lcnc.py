@@ -1022,6 +1022,10 @@ def reversals(prog: Program, machine: dict) -> dict:
 #: to the CL axis there, count as cutting (`analyse`): an approach passing near another
 #: pass's path with another axis does not
 CUT_BAND = 0.05
+#: mm: a poll whose world position and joints disagree by more than this mixes two servo
+#: cycles (LinuxCNC copies its motion status without a lock while the servo thread
+#: writes it); tracking leaves it out (`analyse`)
+TORN_MM = 1e-6
 CUT_AXIS_DEG = 0.5
 
 
@@ -1202,11 +1206,19 @@ def analyse(
         ptab_world = world[tcp_mask][:, :3].copy()
         ptab_world[:, 2] -= toolz[tcp_mask]
         chk["tcp_world_minus_tool_vs_fk_tip_max"] = float(np.max(np.abs(ptab_world - ptab)))
+    # a torn poll: world position and joints from different servo cycles (status copied
+    # while the servo thread writes it); its tip and axis are no state the machine had
+    torn = np.zeros(len(run), dtype=bool)
+    if idm.any():
+        torn[idm] = np.max(np.abs(world[idm][:, [0, 1, 2, 3, 5]] - Jh[idm]), axis=1) > TORN_MM
+    if tcp_mask.any():
+        torn[tcp_mask] = np.max(np.abs(ptab_world - ptab), axis=1) > TORN_MM
+    chk["torn_polls"] = int(torn.sum())
     res["fk_check"] = chk
     polys = commanded_path(prog, machine, feed_only=True)
     if polys:
         # polled states inside the slice's feed moves (motion_type 2 = FEED)
-        sel = (mtype == 2) & (moving)
+        sel = (mtype == 2) & moving & ~torn
         lines = np.array([p.get("motion_line", 0) for p in run])
         if lm:
             lines = np.array([lm.get(int(x), -1) for x in lines])
@@ -1233,6 +1245,15 @@ def analyse(
                 res["tracking"]["normal_polls"] = int(cut.sum())
                 res["tracking"]["normal_into_surface_mm"] = _pct(into)
                 res["tracking"]["normal_away_mm"] = _pct(np.maximum(dev[cut], 0.0))
+                # the polled axis against the CL path's (the paths file's axes, not the
+                # program's A and C): what the cut sees
+                res["tracking"]["axis_to_cl_deg"] = _pct(off[cut])
+                if cut.any():
+                    res["tracking"]["worst_axis_to_cl_line"] = int(
+                        np.array([p.get("motion_line", 0) for p in run])[sel][cut][
+                            int(np.argmax(off[cut]))
+                        ]
+                    )
                 if cut.any():
                     ml = np.array([p.get("motion_line", 0) for p in run])[sel][cut]
                     res["tracking"]["worst_normal_line"] = int(ml[int(np.argmax(into))])
