@@ -1219,9 +1219,8 @@ def analyse(
     if polys:
         # polled states inside the slice's feed moves (motion_type 2 = FEED)
         sel = (mtype == 2) & moving & ~torn
+        # the executed program's own lines (a slice's: `prog` is the program run)
         lines = np.array([p.get("motion_line", 0) for p in run])
-        if lm:
-            lines = np.array([lm.get(int(x), -1) for x in lines])
         feed_lines = {bl.line for bl in prog.blocks if bl.motion == 1}
         sel &= np.isin(lines, list(feed_lines))
         if sel.any():
