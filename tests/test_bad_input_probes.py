@@ -204,7 +204,12 @@ def test_sizes_beyond_the_memory_limit(tmp_path, capsys, sampling, amap, field, 
 
 
 def test_the_memory_limit_is_a_job_field(tmp_path, capsys):
-    path = scene(tmp_path, sampling={"u": 3000, "v": 3000}, compute={"memory_limit_gb": 1000})
+    # 2·10⁶ θ bins on the 7 × 7 grid: ~16 GiB by the estimate, above the default 8 GiB,
+    # while validate samples only the small grid
+    big = {"theta_bins": 2_000_000, "lambda_step": 15.0}
+    line = one_line(capsys, ["validate", str(scene(tmp_path, amap=big))], 2)
+    assert "amap.theta_bins" in line and "8 GiB limit (compute.memory_limit_gb)" in line
+    path = scene(tmp_path, amap=big, compute={"memory_limit_gb": 1000})
     assert main(["validate", str(path), "-q"]) == 0
     path = scene(tmp_path, compute={"memory_limit_gb": 0})
     line = one_line(capsys, ["validate", str(path)], 2)

@@ -15,9 +15,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # the A-map and paths of a small flat job are computed for real, once per command
 pytestmark = pytest.mark.slow
 
+#: the central 40 % of the surface in u and v (the plate: x ∈ [−20, 20], y ∈ [−16, 16] mm)
 JOB = """\
 name: flat
-surface: {{file: {surface}}}
+surface: {{file: {surface}, domain: {{u: [0.3, 0.7], v: [0.3, 0.7]}}}}
 cutter: {{radius: 6.0, corner_radius: 2.0, length: 30.0}}
 tolerances: {{profile: 0.05, scallop: 0.05}}
 sampling: {{u: 15, v: 13}}
@@ -58,9 +59,9 @@ def test_paths_writes_keyed_file_reuses_it_and_reruns_byte_identical(job, capsys
     forced = run_json(capsys, "paths", str(job), "--json", "-q", "--force")
     assert not forced["reused"]
     assert path.read_bytes() == first
-    # flat plate, tool led by one λ step (10°) along X: 100 mm passes along X; the
+    # flat plate, tool led by one λ step (10°) along X: 40 mm passes along X; the
     # strips of a tilted tool do not reach the pass ends' corners, so at most two
-    # edge passes run along the X = ±50 edges
+    # edge passes run along the X = ±20 edges
     m = out["metrics"]
     assert m["avg_pcr_per_mm"] == 0.0
     lengths, edges = [], 0
@@ -68,11 +69,11 @@ def test_paths_writes_keyed_file_reuses_it_and_reruns_byte_identical(job, capsys
         cc = np.asarray(p["cc"])
         if np.ptp(cc[:, 0]) < 1e-6:
             edges += 1
-            assert abs(abs(cc[0, 0]) - 50.0) < 1e-6
+            assert abs(abs(cc[0, 0]) - 20.0) < 1e-6
         else:
             assert np.ptp(cc[:, 1]) < 1e-6
             lengths.append(np.linalg.norm(np.diff(cc, axis=0), axis=1).sum())
-    assert edges <= 2 and np.allclose(lengths, 100.0, rtol=1e-5)
+    assert edges <= 2 and np.allclose(lengths, 40.0, rtol=1e-5)
 
 
 def test_strategy_override_writes_its_own_file(job, capsys):
