@@ -17,7 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from sculptcam.errors import InputError
+from sculptcam.geometry.check_surfaces import (
+    DEFAULT_TOLERANCE,
+    IGES_SUFFIXES,
+    REST,
+    STEP_SUFFIXES,
+    CheckSurfaces,
+)
 from sculptcam.geometry.cutter import Cutter, HolderSegment
+from sculptcam.postproc.options import ProgramSettings
 from sculptcam.yamlsafe import describe, kind, load_yaml, show
 
 STRATEGIES = ("amap", "isoplanar")
@@ -107,27 +115,24 @@ class PathSettings:
 
 
 @dataclass(frozen=True)
-class PostSettings:
-    """Post-processor settings.
+class PostSettings(ProgramSettings):
+    """Post-processor settings: the `ProgramSettings` the program carries out
+    as stated (tcp, feed, spindle, tool, clearance, coolant, part_origin) and
+    these, which the pipeline resolves against the rest of the job.
 
-    part_origin : None for 'auto' (centre the part's bounding box on the C axis,
-        lowest point on the table), else (x, y, z) of the part origin in the
-        table frame at A = C = 0, mm.
+    dialect : the output dialect ('linuxcnc').
     linearize_tol : mm; None means min(tolerances.profile / 10, tolerances.inward).
     tool_length : mm, the tool table's length of the tool (spindle gauge line to
         tip); None means the cutter's length plus its holder stack
         (``Cutter.total_length``). Machine limits at the gauge line hold for the
         tip's Z plus this length.
+
+    ``part_origin`` None is 'auto' (centre the part's bounding box on the C axis,
+    lowest point on the table), else (x, y, z) of the part origin in the table
+    frame at A = C = 0, mm.
     """
 
     dialect: str = "linuxcnc"
-    tcp: bool = False
-    feed: float = 2000.0
-    spindle: float = 12000.0
-    tool: int = 1
-    clearance: float = 20.0
-    coolant: str = "flood"
-    part_origin: tuple[float, float, float] | None = None
     linearize_tol: float | None = None
     tool_length: float | None = None
 
@@ -140,7 +145,7 @@ class Job:
     path: Path
     surface: SurfaceSpec
     cutter: Cutter
-    obstacles: tuple[Path, ...] = ()
+    obstacles: tuple[Path | CheckSurfaces, ...] = ()  # mesh files, CAD faces
     tolerances: Tolerances = field(default_factory=Tolerances)
     sampling: Sampling = field(default_factory=Sampling)
     amap: AmapSettings = field(default_factory=AmapSettings)
@@ -374,6 +379,66 @@ def _read_surface(r: _Reader) -> SurfaceSpec:
     return SurfaceSpec(path, index, normal, (_range01(d, "u"), _range01(d, "v")), face)
 
 
+def _read_obstacles(r: _Reader, surface: SurfaceSpec) -> list[Path | CheckSurfaces]:
+    """``obstacles``: mesh files, and faces of STEP/IGES files (`_read_check_surfaces`)."""
+    raw = r.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise r.error("obstacles", f"expected a list of mesh files, got {_kind(raw)}")
+    obstacles = []
+    for i, item in enumerate(raw):
+        if isinstance(item, dict):
+            entry = _Reader(item, r.file, f"obstacles[{i}]")
+            obstacles.append(_read_check_surfaces(entry, surface))
+            continue
+        if not isinstance(item, str):
+            raise r.error(
+                f"obstacles[{i}]",
+                f"expected a mesh file name or {{file: CAD file, faces: ...}}, got {_kind(item)}",
+            )
+        obstacles.append(r.existing_file(f"obstacles[{i}]", item))
+    return obstacles
+
+
+def _read_check_surfaces(c: _Reader, surface: SurfaceSpec) -> CheckSurfaces:
+    """One ``obstacles[i]: {file, faces, tolerance}`` entry: faces of a STEP or IGES file.
+
+    ``faces: rest`` is every face but the machined one(s) when the job's surface is
+    in the same file (a STEP face, or the IGES faces standing on ``surface.index``);
+    indices out of range are found when the file is read (`check_surfaces`)."""
+    c.reject_unknown(("file", "faces", "tolerance"))
+    path = c.existing_file("file")
+    suffix = path.suffix.lower()
+    if suffix not in STEP_SUFFIXES + IGES_SUFFIXES:
+        raise c.error(
+            "file",
+            f"check surfaces come from a STEP or IGES file (.step, .stp, .igs, .iges), got "
+            f"{suffix or 'no suffix'!r}; a mesh is named by its file alone (obstacles: [x.stl])",
+        )
+    faces = c.get("faces", required=True)
+    if faces == REST:
+        selection = REST
+    elif (
+        isinstance(faces, list)
+        and faces
+        and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in faces)
+    ):
+        twice = next((x for k, x in enumerate(faces) if x in faces[:k]), None)
+        if twice is not None:
+            raise c.error("faces", f"face {twice} is listed twice")
+        selection = tuple(faces)
+    else:
+        raise c.error(
+            "faces",
+            f"expected rest or a non-empty list of face indices (integers ≥ 0, as "
+            f"`sculptcam faces` lists them), got {describe(faces)}",
+        )
+    tolerance = c.number("tolerance", DEFAULT_TOLERANCE, positive=True)
+    machined = None
+    if path == surface.file:
+        machined = surface.face if suffix in STEP_SUFFIXES else surface.index
+    return CheckSurfaces(path, selection, tolerance, machined, c.file, c.prefix)
+
+
 def _read_cutter(r: _Reader) -> Cutter:
     c = r.sub("cutter")
     c.reject_unknown(("radius", "corner_radius", "length", "holder"))
@@ -538,14 +603,7 @@ def load_job(path) -> Job:
     name = r.string("name", path.stem.removesuffix(".job") or "job")
     surface = _read_surface(r)
 
-    obstacles_raw = r.get("obstacles", [])
-    if not isinstance(obstacles_raw, list):
-        raise r.error("obstacles", f"expected a list of mesh files, got {_kind(obstacles_raw)}")
-    obstacles = []
-    for i, item in enumerate(obstacles_raw):
-        if not isinstance(item, str):
-            raise r.error(f"obstacles[{i}]", f"expected a file name, got {_kind(item)}")
-        obstacles.append(r.existing_file(f"obstacles[{i}]", item))
+    obstacles = _read_obstacles(r, surface)
 
     cutter = _read_cutter(r)
 
@@ -625,7 +683,10 @@ def load_job(path) -> Job:
 
 
 def file_digest(path: Path) -> str:
-    """sha256 of a file's bytes, hex."""
+    """sha256 of a file's bytes, hex (of a `CheckSurfaces` obstacle: of its file and
+    selection, `CheckSurfaces.digest`)."""
+    if isinstance(path, CheckSurfaces):
+        return path.digest()
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 

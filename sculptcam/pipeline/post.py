@@ -8,9 +8,8 @@ from sculptcam.postproc.options import PostOptions
 
 def post_options(job) -> PostOptions:
     """What the post-processor needs from the job's ``post`` and ``tolerances``."""
-    taken = ("tcp", "feed", "spindle", "tool", "clearance", "coolant", "part_origin")
     return PostOptions(
-        **{key: getattr(job.post, key) for key in taken},
+        **job.post.program_settings(),
         linearize_tol=job.linearize_tol,
         profile_tol=job.tolerances.profile,
         job_file=str(job.path),

@@ -1,23 +1,29 @@
 """The post's settings from the job, and the tolerances they imply.
 
-`PostOptions` carries what the post needs from a job (`pipeline.post.post_options`
-builds it). `check_tolerances` refuses a linearisation tolerance the output
-resolution or the profile tolerance cannot honour; `blend_tolerance` is the
-controller's path blending (G64 P) that shares the profile tolerance with it.
+`ProgramSettings` are the post settings a job states and the program carries
+out as they are; `PostOptions` adds what the post needs from the rest of the job
+(`pipeline.post.post_options` builds it). `check_tolerances` refuses a
+linearisation tolerance the output resolution or the profile tolerance cannot
+honour; `blend_tolerance` is the controller's path blending (G64 P) that shares
+the profile tolerance with it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from sculptcam.errors import InputError
 from sculptcam.machine.spec import Machine
 
 
 @dataclass(frozen=True)
-class PostOptions:
-    """What the post needs from the job (`pipeline.post.post_options`).
+class ProgramSettings:
+    """The post settings a job states and the program carries out as they are.
+
+    A job's ``post`` section (`job.PostSettings`) is one of these plus the fields
+    only the job has; `PostOptions` is one plus what the post derives from the
+    rest of the job.
 
     Attributes
     ----------
@@ -27,9 +33,31 @@ class PostOptions:
     tool : int, tool number
     clearance : float, mm, retract distance along the tool axis for links
     coolant : str, 'flood' | 'mist' | 'off'
-    linearize_tol : float, mm, tip deviation allowed under joint interpolation
     part_origin : (3,) float, mm, or None: W, the part origin in the table frame
         at A = C = 0; None is 'auto' (`machine.setup.auto_part_origin`)
+    """
+
+    tcp: bool = False
+    feed: float = 2000.0
+    spindle: float = 12000.0
+    tool: int = 1
+    clearance: float = 20.0
+    coolant: str = "flood"
+    part_origin: tuple[float, float, float] | None = None
+
+    def program_settings(self) -> dict:
+        """The `ProgramSettings` fields of this object by name (of a subclass too)."""
+        return {f.name: getattr(self, f.name) for f in fields(ProgramSettings)}
+
+
+@dataclass(frozen=True)
+class PostOptions(ProgramSettings):
+    """What the post needs from the job (`pipeline.post.post_options`): the
+    `ProgramSettings` and these.
+
+    Attributes
+    ----------
+    linearize_tol : float, mm, tip deviation allowed under joint interpolation
     profile_tol : float, mm, the job's profile tolerance τ: linearisation plus the
         controller's blending (G64 P, `blend_tolerance`) stay within it
     job_file : str or None, the job file, named by errors in these settings
@@ -40,14 +68,7 @@ class PostOptions:
         corner (`dialects.corner_stops`)
     """
 
-    tcp: bool = False
-    feed: float = 2000.0
-    spindle: float = 12000.0
-    tool: int = 1
-    clearance: float = 20.0
-    coolant: str = "flood"
     linearize_tol: float = 0.01
-    part_origin: tuple[float, float, float] | None = None
     profile_tol: float = 0.1
     job_file: str | None = None
     tool_length: float = 0.0
