@@ -97,39 +97,60 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: list[str]) -> int:
+    """Run the command line ``args``; every failure is one line on stderr, and with
+    ``--json`` also one JSON object on stdout (`_fail`) unless the command printed
+    its own."""
+    from sculptcam.cli.options import _JSON
+
+    _JSON["printed"] = False
+    wants_json = "--json" in (args[: args.index("--")] if "--" in args else args)
+
+    def fail(code: int, line: str, exc=None) -> int:
+        click.echo(line, err=True)
+        if wants_json and not _JSON["printed"]:
+            _fail_json(code, line, exc)
+        return code
+
     try:
         with cli.make_context("sculptcam", args) as ctx:
             rv = cli.invoke(ctx)
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except click.exceptions.Abort:
-        click.echo("sculptcam: aborted", err=True)
-        return 1
+        return fail(1, "sculptcam: aborted")
     except click.UsageError as exc:
         where = exc.ctx.command_path if exc.ctx is not None else "sculptcam"
-        click.echo(f"{where}: {' '.join(exc.format_message().split())} (see --help)", err=True)
-        return 2
+        return fail(2, f"{where}: {' '.join(exc.format_message().split())} (see --help)")
     except click.ClickException as exc:
-        click.echo(f"sculptcam: {exc.format_message()}", err=True)
-        return exc.exit_code
+        return fail(exc.exit_code, f"sculptcam: {exc.format_message()}")
     except SculptcamError as exc:
-        click.echo(f"sculptcam: {' '.join(str(exc).split())}", err=True)
-        return exc.exit_code
+        return fail(exc.exit_code, f"sculptcam: {' '.join(str(exc).split())}", exc)
     except Terminated:
-        click.echo("sculptcam: terminated (SIGTERM)", err=True)
-        return 143
+        return fail(143, "sculptcam: terminated (SIGTERM)")
     except KeyboardInterrupt:
-        click.echo("sculptcam: interrupted", err=True)
-        return 130
+        return fail(130, "sculptcam: interrupted")
     except OSError as exc:
         if exc.errno == errno.EPIPE:  # the reader of stdout went away: nothing to say
             sys.stdout = PacifyFlushWrapper(sys.stdout)
             sys.stderr = PacifyFlushWrapper(sys.stderr)
             return 1
         where = f"{exc.filename}: " if exc.filename else ""
-        click.echo(f"sculptcam: {where}{exc.strerror or exc}", err=True)
-        return 2
+        return fail(2, f"sculptcam: {where}{exc.strerror or exc}")
     return rv if isinstance(rv, int) else 0
+
+
+def _fail_json(code: int, line: str, exc=None) -> None:
+    """The failure object of a ``--json`` command: exit code, reason, the stderr line
+    (without its ``sculptcam:`` prefix) and, for bad input, file and field."""
+    from sculptcam.cli.options import echo_json, failure_fields
+
+    message = line.removeprefix("sculptcam: ")
+    fields = failure_fields(exc if exc is not None else message, code)
+    fields["error"] = " ".join(message.split())
+    try:
+        echo_json(fields)
+    except OSError:  # stdout is gone as well: the stderr line stands alone
+        pass
 
 
 if __name__ == "__main__":

@@ -41,8 +41,10 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
     limits (ML), local gouging (LG), rear gouging (RG) and global collision
     (GC)? Writes the feasibility mask, λ_min / λ_max per bin and the bounding
     constraints; reuses DIR/amap.npz (and samples.npz) when current unless
-    --force. Points with an empty A-map are reported (the map is still
-    written; later stages refuse to cut them).
+    --force, and then refreshes its timestamp (for make). Progress on stderr:
+    a bar on a terminal, a line every tenth of the points in a log. Points
+    with an empty A-map are reported (the map is still written; later stages
+    refuse to cut them).
 
     With --at U,V: computes and prints the A-map at one point (JSON with
     --json), and with --plot draws it.
@@ -54,7 +56,7 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
     from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.pipeline.amap import amap_at, amap_for, parse_at
-    from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir
+    from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir, refresh
     from sculptcam.pipeline.sample import samples_for
 
     job = load_job(job_file)
@@ -75,11 +77,14 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
             click.echo(f"amap at u={u:g} v={v:g}: {free} feasible postures")
         return 0
     start = time.perf_counter()
-    amap, reused = amap_for(job, out, force=force, progress=progress.bar("amap"), workers=workers)
+    bar = progress.bar("amap", "points")
+    amap, reused = amap_for(job, out, force=force, progress=bar, workers=workers)
     seconds = time.perf_counter() - start
     samples, _ = samples_for(job, out)
     report = inaccessible_report(amap, samples)
     path = out / ARTIFACTS["amap"]
+    if reused:
+        refresh(path)
     progress.stage(f"amap: {amap.m} points {'reused' if reused else 'written'}: {path}")
     if report["count"]:
         progress.stage(f"amap: {report['count']} inaccessible points (empty A-map):")

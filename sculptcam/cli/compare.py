@@ -129,26 +129,31 @@ def command(job_file, output, workers, as_json, force, quiet):
     boxes = job_boxes(job)
     scene = job_clearance_points(job)
     for strategy in ("amap", "isoplanar"):
-        from sculptcam.pipeline.artifacts import is_current, output_dir
+        from sculptcam.pipeline.artifacts import is_current, output_dir, refresh
         from sculptcam.pipeline.paths import artifact
 
         name, key = artifact(job, strategy)
         if context is None and (force or not is_current(output_dir(job, output) / name, key)):
-            context = job_context(job, output, workers=workers)
+            context = job_context(
+                job, output, progress=progress.bar("amap", "points"), workers=workers
+            )
         tp, reused, path = paths_for(
             job,
             output,
             strategy=strategy,
             force=force,
-            progress=progress.stage,
+            progress=progress.steps(f"paths {strategy}"),
             context=context,
             workers=workers,
         )
+        if reused:
+            refresh(path)
         progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
         result[strategy] = {k: tp.metrics()[k] for k in KEYS}
         cl = ClPath.from_passes(
             [(tp.cl[tp.pass_slice(k)], tp.axes[tp.pass_slice(k)]) for k in range(tp.passes)]
         )
+        progress.stage(f"compare: posting {strategy}: {cl.passes} passes → {machine.name}")
         try:
             posted = post_job(job, machine, cl, boxes, scene)
         except UnsafeError as exc:
@@ -192,7 +197,7 @@ def command(job_file, output, workers, as_json, force, quiet):
             f"amap floor / isoplanar average PCR = {floors['amap'] / iso:.3f}"
         )
     if context is None:
-        context = job_context(job, output, workers=workers)
+        context = job_context(job, output, progress=progress.bar("amap", "points"), workers=workers)
     floor = strip_length_floor(context, job.tolerances.scallop)
     length = result["isoplanar"]["path_length_mm"]
     click.echo(

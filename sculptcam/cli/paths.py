@@ -45,8 +45,10 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     whose scallop stays below h, corrected for smoothness (RH/LH, Eq. 2) and
     relocated so every step is the longest the profile tolerance τ allows.
     isoplanar: parallel vertical planes along the direction of least average
-    PCR, spaced per pass for h. Reuses the file when current unless --force;
-    --json prints the metrics (passes, CC points, lengths, PCR, axis steps).
+    PCR, spaced per pass for h. Reuses the file when current unless --force
+    (and refreshes its timestamp, for make); the planner's steps and, when it
+    has to be computed, the A-map's progress go to stderr; --json prints the
+    metrics (passes, CC points, lengths, PCR, axis steps).
     A sampling grid too coarse for the surface's curvature is named on stderr
     with the spacing it needs (docs/toolpaths.md, "Sampling"); the exit code
     does not change.
@@ -54,7 +56,7 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
     """
     from sculptcam.job import load_job
-    from sculptcam.pipeline.artifacts import output_dir
+    from sculptcam.pipeline.artifacts import output_dir, refresh
     from sculptcam.pipeline.paths import paths_for
     from sculptcam.pipeline.sample import samples_for
 
@@ -63,8 +65,16 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     output = claim_output(output_dir(job, output), plot)
     warn_sampling(job, samples_for(job, output)[0])
     tp, reused, path = paths_for(
-        job, output, strategy=strategy, force=force, progress=progress.stage, workers=workers
+        job,
+        output,
+        strategy=strategy,
+        force=force,
+        progress=progress.steps(f"paths {strategy or job.strategy}"),
+        workers=workers,
+        amap_progress=progress.bar("amap", "points"),
     )
+    if reused:
+        refresh(path)
     m = tp.metrics()
     progress.stage(
         f"paths: {m['passes']} passes, {m['cc_points']} CC points "

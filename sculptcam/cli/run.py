@@ -8,6 +8,7 @@ from sculptcam.cli.options import (
     Progress,
     claim_output,
     echo_json,
+    failure_fields,
     force_option,
     job_argument,
     json_option,
@@ -46,9 +47,14 @@ def command(job_file, output, strategy, keep_unsafe, force, workers, as_json, qu
     inputs did not change are reused (--force recomputes). If verification
     finds a gouge beyond 0.005 mm, a collision or an axis-limit violation, the
     program is not written and the exit code is 3 (the report says where).
+    Progress on stderr: a line per stage, the A-map's points (a bar on a
+    terminal, a line every tenth in a log), the planner's and the
+    verification's steps. --json prints one object per strategy verified, with
+    exit_code, reason and error added when the run fails.
 
     Example: sculptcam run samples/chair_seat/job.yaml -o out/seat --strategy both
     """
+    from sculptcam.errors import UnsafeError
     from sculptcam.job import load_job
     from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.run import run_job
@@ -62,37 +68,44 @@ def command(job_file, output, strategy, keep_unsafe, force, workers, as_json, qu
         chosen = [job.strategy] + [s for s in ("amap", "isoplanar") if s != job.strategy]
     else:
         chosen = [strategy]
-    results = run_job(
-        job,
-        output,
-        strategies=chosen,
-        force=force,
-        workers=workers,
-        keep_unsafe=keep_unsafe,
-        progress=progress.stage,
-    )
-    if as_json:
-        echo_json(
-            {
-                r.strategy: {
-                    "files": sorted(r.files),
-                    "safe": r.safe,
-                    **{
-                        k: r.report[k]
-                        for k in (
-                            "max_scallop_mm",
-                            "p99_scallop_mm",
-                            "max_gouge_mm",
-                            "collisions",
-                            "axis_limit_violations",
-                            "machining_time_min",
-                            "stage_times_s",
-                        )
-                    },
-                }
-                for r in results
-            }
+    try:
+        results = run_job(
+            job,
+            output,
+            strategies=chosen,
+            force=force,
+            workers=workers,
+            keep_unsafe=keep_unsafe,
+            progress=progress.stage,
+            detail=progress,
         )
+    except UnsafeError as exc:
+        if as_json:  # what was verified, and why the run fails
+            echo_json({**_summary(getattr(exc, "results", [])), **failure_fields(exc)})
+        raise
+    if as_json:
+        echo_json(_summary(results))
+
+
+def _summary(results) -> dict:
+    """{strategy: its files, verdict and headline figures} of the run's results."""
+    keys = (
+        "max_scallop_mm",
+        "p99_scallop_mm",
+        "max_gouge_mm",
+        "collisions",
+        "axis_limit_violations",
+        "machining_time_min",
+        "stage_times_s",
+    )
+    return {
+        r.strategy: {
+            "files": sorted(r.files),
+            "safe": r.safe,
+            **{k: r.report.get(k) for k in keys},
+        }
+        for r in results
+    }
 
 
 COMMAND = command

@@ -34,9 +34,10 @@ def command(job_file, tools_file, workers, as_json, quiet):
     machine (largest first: radius, then corner radius). Prints the selected
     cutter and, for each rejected one, where it fails (parameter regions of
     the inaccessible points) and why (the bounding constraint). Exit 3 when
-    no cutter reaches every point.
+    no cutter reaches every point. Each cutter's A-map shows its progress on
+    stderr (a bar on a terminal, a line every tenth of the points in a log).
 
-    Example: sculptcam select-cutter samples/chair_seat/job.yaml --tools tools.yaml --json
+    Example: sculptcam select-cutter samples/chair_seat/job.yaml --tools samples/tools.yaml --json
     """
     from sculptcam.amap.regions import describe_region
     from sculptcam.errors import UnsafeError
@@ -48,7 +49,7 @@ def command(job_file, tools_file, workers, as_json, quiet):
     claim_output(job.output)  # its samples.npz
     progress = Progress(quiet)
     result = select_cutter(
-        job, tools, workers=workers, progress=lambda name: progress.bar(f"amap {name}")
+        job, tools, workers=workers, progress=lambda name: progress.bar(f"amap {name}", "points")
     )
     if as_json:
         echo_json(result)

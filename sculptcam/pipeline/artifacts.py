@@ -7,12 +7,19 @@ arrays that fit the job (`reuse`; otherwise it says so on stderr and
 recomputes it), recomputes it when told to (`force`), and a reader handed an
 artifact of other inputs refuses it with a `StaleArtifactError` naming the file.
 A command that writes into an output folder first claims it (`claim_output`).
+
+Make: a command that reuses its artifact refreshes the artifact's timestamp
+(`refresh`), so a Makefile rule whose inputs were touched but not changed is
+up to date after the command, and the rules after it see their input as new
+only when it was recomputed or refreshed (docs/pipeline.md, "Make").
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
+import os
 from dataclasses import asdict
 from pathlib import Path
 
@@ -71,6 +78,37 @@ def stage_keys(job: Job) -> dict[str, str]:
     paths = digest("paths/6", amap, asdict(job.tolerances), job.strategy, *smooth)
     post = digest("post/1", paths, asdict(job.post), job.linearize_tol, file_digest(job.machine))
     return {"samples": samples, "amap": amap, "paths": paths, "post": post}
+
+
+def post_file_key(job: Job, paths_text: bytes) -> str:
+    """Inputs key of a program posted from a paths file (`sculptcam post`): the post
+    stage's key (paths, post settings, machine, and through them every input before),
+    the job's name (the program's header states it) and the paths file's bytes."""
+    return digest(
+        "post-file/1", stage_keys(job)["post"], job.name, hashlib.sha256(paths_text).hexdigest()
+    )
+
+
+def file_sha256(path) -> str | None:
+    """sha256 of a file's bytes, hex, or None when it cannot be read."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def refresh(*paths) -> None:
+    """Set the modification time of reused artifacts to now, in the order given
+    (upstream first), so make takes each as no older than what it came from. Files
+    that are missing are skipped; a file that cannot be touched is left as it is
+    (with a line on stderr; the next make runs its rule again, which reuses it again)."""
+    for path in paths:
+        try:
+            os.utime(path)
+        except FileNotFoundError:
+            continue
+        except OSError as exc:  # read-only, not ours: make runs the rule again next time
+            log.warning("%s: cannot refresh its timestamp (%s)", path, exc.strerror or exc)
 
 
 def output_dir(job: Job, override=None) -> Path:

@@ -58,11 +58,14 @@ def paths_for(
     progress=None,
     context: PlanContext | None = None,
     workers: int | None = None,
+    amap_progress=None,
 ) -> tuple[ToolPaths, bool, Path]:
     """The job's tool paths: reuse the artifact when current, else plan and write it.
 
     ``context``: the planning context if the caller has it (`job_context` otherwise);
-    ``workers``: processes it may use (None: every core; the plan does not depend on it).
+    ``workers``: processes it may use (None: every core; the plan does not depend on it);
+    ``progress``: callable(str), the planner's steps; ``amap_progress``: callable(done,
+    total), the A-map's points when `job_context` has to compute it.
 
     Returns
     -------
@@ -76,7 +79,9 @@ def paths_for(
     found = None if force else reuse(path, key, read_paths)
     if found is not None:
         return found, True, path
-    ctx = context if context is not None else job_context(job, out_dir, workers=workers)
+    if context is None:
+        context = job_context(job, out_dir, progress=amap_progress, workers=workers)
+    ctx = context
     tp = plan(ctx, strategy, progress)
     write_paths(
         path,

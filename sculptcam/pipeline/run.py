@@ -16,13 +16,21 @@ removed, so no stale program sits next to a report that says "unsafe"), the
 report says where, and `UnsafeError` (exit 3) is raised after the report is
 written. ``keep_unsafe`` writes the program as ``program.UNSAFE.ngc``.
 
-Reuse: samples, A-map and paths are reused by their stages when current. The
-post always runs (deterministic, about a second) and the verification is
+Reuse: samples, A-map and paths are reused by their stages when current, and
+every file the run reused or wrote gets its timestamp refreshed at the end,
+upstream first (`artifacts.refresh`), so a Makefile rule around ``run`` is up to
+date after it. The post always runs (deterministic, about a second) and the verification is
 reused when ``report.json`` is intact (its ``digest``, `report_digest`, matches
 its content: an edited report is never trusted), records the same
 ``inputs_key`` — a hash of the post stage's key, the program text and the
 verify settings — and every file it lists is present. ``force`` recomputes
 every stage.
+
+Progress: ``progress`` hears one line per stage; ``detail`` (the command line's
+`cli.options.Progress`, or any object with its ``bar(label, unit)``,
+``steps(label)`` and ``stage(text)``) the long stages' own: the A-map's points,
+the planner's and the verification's steps, the post's start. Neither changes
+a result.
 """
 
 from __future__ import annotations
@@ -398,6 +406,7 @@ class _Run:
     workers: int | None
     context: object = None
     failures: list = field(default_factory=list)
+    detail: object = None
 
 
 @dataclass
@@ -437,6 +446,10 @@ def _post_and_verify(run: _Run, plan: _Plan):
     from sculptcam.verify.report import build_report, motion_figures
 
     def do_post():
+        if run.detail is not None:
+            run.detail.stage(
+                f"post {strategy}: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}"
+            )
         res = post_job(job, machine, cl, boxes)
         write_text(out / names["apt"], res.apt)
         s = res.summary
@@ -487,7 +500,7 @@ def _post_and_verify(run: _Run, plan: _Plan):
             program,
             settings=settings,
             machine=machine,
-            progress=None,
+            progress=None if run.detail is None else run.detail.steps(f"verify {strategy}"),
             surface=run.surface,
             tool=run.tool,
             on_heights=pictures_ahead.heights if pictures_ahead is not None else None,
@@ -563,6 +576,7 @@ def run_job(
     progress=None,
     settings=None,
     workers: int | None = None,
+    detail=None,
 ) -> list[RunResult]:
     """Run every stage for the job and write all outputs (module docstring).
 
@@ -574,6 +588,7 @@ def run_job(
     force : recompute every stage
     keep_unsafe : write an unsafe program as ``program.UNSAFE.ngc``
     progress : callable(str), one line per stage
+    detail : the long stages' progress (module docstring), or None
     settings : VerifySettings, default from the job
     workers : int or None, processes the stages may use (None: every core); the
         outputs do not depend on it
@@ -586,13 +601,14 @@ def run_job(
     ------
     UnsafeError
         After writing the reports, when a strategy's program is unsafe (or its
-        points are inaccessible).
+        points are inaccessible); its ``results`` attribute then holds the list of
+        RunResult of the strategies that were verified.
     """
     from sculptcam.amap.regions import require_accessible
     from sculptcam.machine.spec import load_machine
     from sculptcam.parallel import can_fork
     from sculptcam.pipeline.amap import amap_for
-    from sculptcam.pipeline.artifacts import is_current, output_dir, stage_keys
+    from sculptcam.pipeline.artifacts import ARTIFACTS, is_current, output_dir, refresh, stage_keys
     from sculptcam.pipeline.paths import artifact, paths_for
     from sculptcam.pipeline.sample import job_surface, samples_for
     from sculptcam.pipeline.setup import job_boxes, job_tool
@@ -626,7 +642,8 @@ def run_job(
     samples = clock.stage("sample", do_samples)
 
     def do_amap():
-        a, r = amap_for(job, out, force=force, progress=None, surface=surface, workers=workers)
+        bar = None if detail is None else detail.bar("amap", "points")
+        a, r = amap_for(job, out, force=force, progress=bar, surface=surface, workers=workers)
         reused["amap"] = r
         return a, f"{'reused' if r else 'wrote'} amap.npz ({a.m} points)"
 
@@ -641,7 +658,7 @@ def run_job(
     results = []
     run = _Run(
         job, out, settings, machine, boxes, surface, tool, samples, amap, clock, say, force,
-        keep_unsafe, workers,
+        keep_unsafe, workers, detail=detail,
     )  # fmt: skip
     context = None
     # plans still to make: with two, the second is planned in a second process
@@ -649,6 +666,7 @@ def run_job(
     artifacts = {s: artifact(job, s) for s in strategies}
     todo = [s for s, (name, key) in artifacts.items() if force or not is_current(out / name, key)]
     ahead = None
+    paths_files = []  # of the strategies verified, in order
     if todo:  # the planning context (made once; the S-map picture reads its posture field)
         context = make_context(
             surface, samples, amap, job.cutter, job.tolerances, workers,
@@ -677,9 +695,10 @@ def run_job(
                         force_here, note = False, f", planned alongside in {seconds:.1f} s"
                 # (context is None only when every plan was current; `paths_for`
                 # makes its own if a file changed since)
+                steps = None if detail is None or note else detail.steps(f"paths {strategy}")
                 tp, r, path = paths_for(
                     job, out, strategy=strategy, force=force_here, context=context,
-                    workers=workers,
+                    workers=workers, progress=steps,
                 )  # fmt: skip
                 run_reused["paths"] = r and not note
                 verb = "reused" if r and not note else "wrote"
@@ -735,6 +754,7 @@ def run_job(
                         worker.discard()
             if result is not None:
                 results.append(result)
+                paths_files.append(paths_path)
     finally:
         if maps_ahead is not None:
             maps_ahead.discard()  # a no-op once committed
@@ -759,6 +779,8 @@ def run_job(
         )
         if names["report"] not in res.files:
             res.files.extend([names["report"], names["report_md"]])
+    upstream = [out / ARTIFACTS["samples"], out / ARTIFACTS["amap"], *paths_files]
+    refresh(*upstream, *(out / f for r in results for f in sorted(r.files)))
     unsafe = [r for r in results if not r.safe]
     if unsafe or run.failures:
         lines = [
@@ -769,5 +791,7 @@ def run_job(
             + f" — see {names_for(job, r.strategy)['report_md']}"
             for r in unsafe
         ]
-        raise UnsafeError(" | ".join(run.failures + lines))
+        error = UnsafeError(" | ".join(run.failures + lines))
+        error.results = results
+        raise error
     return results

@@ -8,6 +8,8 @@ judge a program for a job.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from pathlib import Path
 
 from sculptcam.errors import InputError
@@ -85,11 +87,34 @@ def verify_program(
     )
 
 
+def read_program(program) -> str:
+    """The text of a program file (InputError naming it when it cannot be read)."""
+    path = Path(program)
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the program ({exc})", path) from exc
+
+
 def verify_file(job, program, **kwargs) -> Verification:
     """`verify_program` on a program file (InputError when it cannot be read)."""
     path = Path(program)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the program ({exc})", path) from exc
-    return verify_program(job, text, path=path, **kwargs)
+    return verify_program(job, read_program(path), path=path, **kwargs)
+
+
+def verify_file_key(job, text: str, settings: VerifySettings, parser: str, name: str) -> str:
+    """Inputs key of `sculptcam verify`'s report on a program: the post stage's key
+    (every job input the part, the tool and the machine come from), the job's name,
+    the program's name and text, the settings and the G-code reader."""
+    from sculptcam.job import digest
+    from sculptcam.pipeline.artifacts import stage_keys
+
+    return digest(
+        "verify-file/1",
+        stage_keys(job)["post"],
+        job.name,
+        name,
+        hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        dataclasses.asdict(settings),
+        parser,
+    )

@@ -42,6 +42,7 @@ def post_process(
     *,
     clearance_bbox=None,
     clearance_points=None,
+    progress=None,
 ) -> PostResult:
     """Post-process CL data for one machine.
 
@@ -60,6 +61,8 @@ def post_process(
     clearance_points : `machine.setup.ClearancePoints`, keyword, or None: samples
         of the whole part and the obstacles (`pipeline.setup.job_clearance_points`);
         when given, link heights count only the points under the tool's footprint
+    progress : callable(str), keyword, or None: one line per step (the motion
+        planned, the program written, the APT written)
 
     Returns
     -------
@@ -75,8 +78,15 @@ def post_process(
     gauge = machine
     machine = machine.for_tool(options.tool_length)  # every check below is for the tip
     motion = plan_motion(machine, cl, options, part_bbox, clearance_bbox, clearance_points)
+    if progress is not None:
+        progress(f"motion planned: {cl.passes} passes, {len(cl.tips)} CL points")
     program = linuxcnc(machine, motion, info, gauge)
+    if progress is not None:
+        n = program.count("\n")
+        progress(f"program written: {n} lines")
     apt = apt_text(machine, motion, info)
+    if progress is not None:
+        progress(f"APT written: {apt.count('GOTO/')} poses")
     summary = dict(motion.summary)
     summary["lines"] = program.count("\n")
     # motion blocks as written (the G93 writer may split a planned block in several)

@@ -603,7 +603,7 @@ def verify_program(
         poses = check.interpolate(machine, moves, counts.astype(np.int64))
         times["interpolate_s"] = time.perf_counter() - t0
         say(
-            f"verify: {moves.kind.size} blocks → {poses.count} poses (Δs {ds:.3f} mm), "
+            f"{moves.kind.size} blocks → {poses.count} poses (Δs {ds:.3f} mm), "
             f"{blades.points.shape[0]} blades at {blades.spacing:.3f} mm"
         )
 
@@ -616,6 +616,7 @@ def verify_program(
         sim_tips, sim_axes = poses.tips[live], poses.axes[live]
         height = sim.simulate(cutter, blades, sim_tips, sim_axes, workers=workers)
         times["simulate_s"] = time.perf_counter() - t0
+        say(f"cut simulation: {int(live.sum())} poses cut {blades.points.shape[0]} blades")
         if on_heights is not None:
             on_heights(blades, height, grid, moves)
 
@@ -635,6 +636,7 @@ def verify_program(
         else:
             centres = centres[:0]
         times["refine_s"] = time.perf_counter() - t0
+        say(f"refined: {int(centres.size)} patches, {int(fine_h.size)} fine blades")
 
         t0 = time.perf_counter()
         mc = check.machine_check(
@@ -647,6 +649,7 @@ def verify_program(
             exact=check.exact_stop_lines(text) if parser == "own" else None,
         )
         times["machine_s"] = time.perf_counter() - t0
+        say(f"machine check: {poses.count} poses")
 
         t0 = time.perf_counter()
         collisions, n_obstacle, n_collision_poses, _, lines = collide.result()
