@@ -69,7 +69,8 @@ def test_amap_command_writes_the_artifact_and_reuses_it(tmp_path, capsys):
     assert json.loads(captured.out)["reused"] is True
     assert "reused" in captured.err
     assert main(["amap", str(job), "-o", str(out), "--force", "--workers", "1"]) == 0
-    assert "amap [" in capsys.readouterr().err
+    # not a terminal: the log form, a line per tenth, the last one complete
+    assert "amap: 100% (" in capsys.readouterr().err
 
 
 def test_amap_at_one_point_prints_json_and_plots(tmp_path, capsys):

@@ -160,7 +160,9 @@ def test_verify_cli_writes_the_report_and_exits_3_on_a_gouge(job, tmp_path, caps
     assert main([*args, "--program", str(bad)]) == 3
     err = capsys.readouterr().err
     assert "gouge" in err and "unsafe" in err
-    assert json.loads((out / "bad.report.json").read_text())["max_gouge_mm"] > 0.04
+    # an unsafe report is written under a name make does not take for the target
+    assert not (out / "bad.report.json").exists()
+    assert json.loads((out / "bad.UNSAFE.report.json").read_text())["max_gouge_mm"] > 0.04
 
 
 def test_rs274_parser_reads_the_same_motion(job, tmp_path):
