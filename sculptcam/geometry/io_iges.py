@@ -48,6 +48,10 @@ with its transformation. N1 = 0 makes the surface's parameter rectangle the
 outer loop. A loop that does not close in parameter space, a 142 without a
 parameter-space curve, or a base surface of another type is an error.
 
+`occ_iges_faces` gives the same faces, in the same numbering, as OpenCascade
+reads them (its IGES reader transfers each face's entity on its own), for
+tessellating them as check surfaces (`check_surfaces`).
+
 Every problem is an `InputError` naming the file and the field, for entity
 data ``entity128[i] (D<seq>).<field>`` and ``entity144[i] (D<seq>).<field>``.
 """
@@ -692,3 +696,61 @@ def iges_face_entity(path, index: int) -> tuple[int, int | None, str]:
         return seq, None, "?"
     return seq, (surfaces.index(pts) if e["type"] == 128 else None), _SURFACE_KINDS.get(
         e["type"], f"entity {e['type']}")
+
+
+def occ_iges_faces(path) -> list:
+    """The file's faces as OpenCascade faces, numbered as `load_iges_face` numbers them.
+
+    OpenCascade's IGES reader (``IGESControl_Reader``, which converts the model to
+    millimetres) transfers each face's entity (directory sequence number s is
+    entity (s + 1)/2) on its own. Read once per process while the file's size and
+    time stay the same. Needs the ``step`` extra (OpenCascade).
+
+    Returns
+    -------
+    list of TopoDS_Face, one per face of `count_iges_faces`
+
+    Raises
+    ------
+    InputError
+        Naming the file: OpenCascade is missing or cannot read the file; naming
+        ``face i``: OpenCascade makes no single face of the entity.
+    """
+    path = Path(path)
+    _, faces = _face_entries(path)  # our reader's checks and numbering first
+    st = path.stat()
+    return _occ_faces_cached(str(path.resolve()), (st.st_size, st.st_mtime_ns), tuple(faces))
+
+
+@lru_cache(maxsize=4)
+def _occ_faces_cached(path: str, stamp: tuple, sequences: tuple[int, ...]) -> list:
+    from sculptcam.geometry.io_step import _ocp
+
+    _ocp(path)
+    from OCP.IFSelect import IFSelect_RetDone
+    from OCP.IGESControl import IGESControl_Reader
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    reader = IGESControl_Reader()
+    status = reader.ReadFile(path)
+    if status != IFSelect_RetDone:
+        raise InputError(f"OpenCascade cannot read it as IGES ({status.name})", path, "(file)")
+    out = []
+    for index, seq in enumerate(sequences):
+        reader.ClearShapes()
+        found = []
+        if reader.TransferOne((seq + 1) // 2):
+            explorer = TopExp_Explorer(reader.OneShape(), TopAbs_FACE)
+            while explorer.More():
+                found.append(TopoDS.Face(explorer.Current()))
+                explorer.Next()
+        if len(found) != 1:
+            raise InputError(
+                f"OpenCascade makes {len(found)} faces of entity D{seq}, expected one",
+                path,
+                f"face {index}",
+            )
+        out.append(found[0])
+    return out

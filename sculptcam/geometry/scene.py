@@ -45,7 +45,9 @@ MAX_OBSTACLE_POINTS = 10_000_000
 
 
 def load_obstacle(path):
-    """Load an obstacle mesh (STL, OBJ, PLY) in the part frame.
+    """Load an obstacle mesh (STL, OBJ, PLY) in the part frame; faces of a STEP or
+    IGES file (a `check_surfaces.CheckSurfaces`) come tessellated
+    (`check_surfaces.load_check_surfaces`).
 
     Raises
     ------
@@ -57,8 +59,11 @@ def load_obstacle(path):
     """
     import trimesh
 
+    from sculptcam.geometry.check_surfaces import CheckSurfaces, load_check_surfaces
     from sculptcam.geometry.surface import MAX_COORDINATE
 
+    if isinstance(path, CheckSurfaces):
+        return load_check_surfaces(path)
     path = Path(path)
     if not path.is_file():
         raise InputError("obstacle mesh not found", path)
