@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from occ_helpers import quiet, write_step
 from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepBuilderAPI import (
     BRepBuilderAPI_MakeEdge,
@@ -32,7 +33,7 @@ from OCP.Geom import (
 )
 from OCP.GeomAPI import GeomAPI_PointsToBSpline, GeomAPI_ProjectPointOnSurf
 from OCP.gp import gp_Ax1, gp_Ax2, gp_Ax3, gp_Dir, gp_Pnt, gp_Vec
-from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
+from OCP.STEPControl import STEPControl_AsIs
 from OCP.TopoDS import TopoDS, TopoDS_Compound
 
 from sculptcam.errors import InputError
@@ -44,22 +45,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "samples" / "step_face"
 PART = SAMPLE / "part.step"
 FLOOR = 8  # the sample's untrimmed rational B-spline floor
-
-
-def _quiet():
-    from OCP.Message import Message
-
-    messenger = Message.DefaultMessenger_s()
-    for printer in list(messenger.Printers()):
-        messenger.RemovePrinter(printer)
-
-
-def _write_step(shape, path: Path) -> Path:
-    _quiet()
-    writer = STEPControl_Writer()
-    writer.Transfer(shape, STEPControl_AsIs)
-    writer.Write(str(path))
-    return path
 
 
 def _kinds_shape():
@@ -112,7 +97,7 @@ def _kinds_shape():
 @pytest.fixture(scope="module")
 def kinds_step(tmp_path_factory):
     shape, kinds = _kinds_shape()
-    return _write_step(shape, tmp_path_factory.mktemp("step") / "kinds.step"), kinds
+    return write_step(shape, tmp_path_factory.mktemp("step") / "kinds.step"), kinds
 
 
 def _grid(surface, n=9):
@@ -281,7 +266,7 @@ def test_bad_files(tmp_path):
         io_step.count_step_faces(garbage)
     with pytest.raises(InputError, match=r"\(file\): cannot read"):
         io_step.count_step_faces(tmp_path / "missing.step")
-    empty = _write_step(TopoDS_Compound(), tmp_path / "empty.step")
+    empty = write_step(TopoDS_Compound(), tmp_path / "empty.step")
     with pytest.raises(InputError, match="no"):
         io_step.count_step_faces(empty)
     with pytest.raises(InputError, match=r"face: out of range: the file has 15 faces"):
@@ -345,7 +330,7 @@ def test_names_and_colours(tmp_path):
     from OCP.TopExp import TopExp_Explorer
     from OCP.XCAFDoc import XCAFDoc_ColorSurf, XCAFDoc_DocumentTool
 
-    _quiet()
+    quiet()
     box = BRepPrimAPI_MakeBox(10.0, 20.0, 30.0).Shape()
     doc = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
     shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
@@ -409,7 +394,7 @@ def test_application_protocols(tmp_path, schema, header):
     shape = io_step.read_step(PART).shape
     Interface_Static.SetCVal_s("write.step.schema", schema)
     try:
-        path = _write_step(shape, tmp_path / f"part_{schema}.step")
+        path = write_step(shape, tmp_path / f"part_{schema}.step")
     finally:
         Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
     assert header in path.read_text()[:2000]

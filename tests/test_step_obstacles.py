@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import trimesh
 import yaml
+from occ_helpers import quiet, write_step
 from OCP.BRep import BRep_Builder
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeVertex
@@ -29,7 +30,6 @@ from OCP.Geom import Geom_BSplineSurface
 from OCP.GeomAPI import GeomAPI_PointsToBSplineSurface
 from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt, gp_Pnt2d, gp_Trsf, gp_Vec
 from OCP.IGESControl import IGESControl_Writer
-from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
 from OCP.TopAbs import TopAbs_FACE, TopAbs_IN, TopAbs_ON
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopLoc import TopLoc_Location
@@ -52,14 +52,6 @@ from sculptcam.job import load_job
 ON_FACE = 1e-7
 
 
-def _quiet():
-    from OCP.Message import Message
-
-    messenger = Message.DefaultMessenger_s()
-    for printer in list(messenger.Printers()):
-        messenger.RemovePrinter(printer)
-
-
 def _compound(*shapes):
     builder = BRep_Builder()
     compound = TopoDS_Compound()
@@ -67,14 +59,6 @@ def _compound(*shapes):
     for shape in shapes:
         builder.Add(compound, shape)
     return compound
-
-
-def _write_step(shape, path: Path) -> Path:
-    _quiet()
-    writer = STEPControl_Writer()
-    writer.Transfer(shape, STEPControl_AsIs)
-    writer.Write(str(path))
-    return path
 
 
 def _faces(shape) -> list:
@@ -223,7 +207,7 @@ def part(tmp_path_factory) -> Path:
     lo, hi = BLOCK
     block = BRepPrimAPI_MakeBox(gp_Pnt(*lo), gp_Pnt(*hi)).Shape()
     path = tmp_path_factory.mktemp("part") / "part.step"
-    _write_step(_compound(_bspline_face(), block), path)
+    write_step(_compound(_bspline_face(), block), path)
     assert len(read_step(path).faces) == 7
     return path
 
@@ -231,7 +215,7 @@ def part(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def part_iges(part, tmp_path_factory) -> Path:
     """The same part written as IGES by OpenCascade (trimmed surfaces, entity 144)."""
-    _quiet()
+    quiet()
     writer = IGESControl_Writer("MM", 0)
     writer.AddShape(read_step(part).shape)
     writer.ComputeModel()
@@ -367,7 +351,7 @@ def test_bad_selections(part, tmp_path, capsys, entry, field, problem):
 
 def test_rest_leaving_no_face(tmp_path, capsys):
     """A file whose only face is the machined one has no rest."""
-    path = _write_step(_bspline_face(), tmp_path / "patch.step")
+    path = write_step(_bspline_face(), tmp_path / "patch.step")
     job = _job(tmp_path, path, [{"file": str(path), "faces": "rest"}])
     _one_line(capsys, job, "obstacles[0].faces", "rest leaves no face: patch.step has 1 face")
 
