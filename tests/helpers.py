@@ -3,6 +3,7 @@
 - paths: ROOT, the committed samples (ANALYTIC, CHAIR);
 - planning on analytic surfaces: `synthetic_amap`, `context`;
 - random directions and frames: `random_unit`, `random_frames`;
+- the command in a child process: `run_cli`;
 - job files: `plane_yaml`, `write_tiny_job` (test_run's tiny job), `write_probe_job`
   (the probes' and fault tests' job), `chair_seat_41`;
 - the degenerate surfaces of the fixture catalogue: `collapsed_triangle`,
@@ -15,6 +16,9 @@ for ``rs274.helpers``); benchmarks add tests/ to sys.path first.
 from __future__ import annotations
 
 import copy
+import os
+import subprocess
+import sys
 import types
 from pathlib import Path
 
@@ -25,6 +29,21 @@ from sculptcam.geometry.analytic import plane
 from sculptcam.geometry.surface import NurbsSurface, save_surface
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args, cwd, timeout: float = 120):
+    """``python -m sculptcam ARGS`` in ``cwd`` (this tree first on the path), its
+    output captured as text: the CompletedProcess."""
+    return subprocess.run(
+        [sys.executable, "-m", "sculptcam", *(str(a) for a in args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+
+
 #: the exact analytic surfaces written by samples/make_samples.py
 ANALYTIC = ROOT / "samples" / "analytic"
 CHAIR = ROOT / "samples" / "chair_seat"

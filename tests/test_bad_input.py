@@ -7,14 +7,13 @@ reference machine), breaks one thing, and runs `sculptcam validate` and
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 import yaml
+from helpers import run_cli
 
 from sculptcam.cli import main
 from sculptcam.geometry.analytic import plane
@@ -188,19 +187,9 @@ CASES = [
 ]
 
 
-def _run(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "sculptcam", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=120,
-    )
-
-
 def test_good_job_validates(tmp_path):
     job = _write_scene(tmp_path, GOOD_JOB)
-    p = _run("validate", str(job), cwd=tmp_path)
+    p = run_cli("validate", str(job), cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("ok")
 
@@ -236,7 +225,7 @@ def test_real_process_one_line_no_traceback(tmp_path, case):
     path = _write_scene(tmp_path, job)
     if file_edit:
         file_edit(tmp_path)
-    p = _run("validate", str(path), cwd=tmp_path)
+    p = run_cli("validate", str(path), cwd=tmp_path)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
@@ -244,23 +233,23 @@ def test_real_process_one_line_no_traceback(tmp_path, case):
 
 
 def test_usage_errors_exit_2(tmp_path):
-    p = _run("sample", cwd=tmp_path)  # missing JOB
+    p = run_cli("sample", cwd=tmp_path)  # missing JOB
     assert p.returncode == 2
     assert len(p.stderr.strip().splitlines()) == 1
-    p = _run("validate", str(tmp_path / "nope.yaml"), cwd=tmp_path)
+    p = run_cli("validate", str(tmp_path / "nope.yaml"), cwd=tmp_path)
     assert p.returncode == 2
     assert "nope.yaml" in p.stderr
 
 
 def test_job_not_a_mapping(tmp_path):
     (tmp_path / "job.yaml").write_text("- just\n- a list\n")
-    p = _run("validate", str(tmp_path / "job.yaml"), cwd=tmp_path)
+    p = run_cli("validate", str(tmp_path / "job.yaml"), cwd=tmp_path)
     assert p.returncode == 2
     assert "job.yaml" in p.stderr and "mapping" in p.stderr
 
 
 def test_invalid_yaml_names_line(tmp_path):
     (tmp_path / "job.yaml").write_text("name: [unclosed\ncutter: {radius: 1}\n")
-    p = _run("validate", str(tmp_path / "job.yaml"), cwd=tmp_path)
+    p = run_cli("validate", str(tmp_path / "job.yaml"), cwd=tmp_path)
     assert p.returncode == 2
     assert "job.yaml" in p.stderr and "line" in p.stderr

@@ -5,13 +5,10 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import re
-import subprocess
-import sys
 
 import pytest
-from helpers import ROOT, write_tiny_job
+from helpers import ROOT, run_cli, write_tiny_job
 
 from sculptcam.cli.options import Progress
 
@@ -24,15 +21,7 @@ class Terminal(io.StringIO):
 
 
 def sculptcam(folder, *args):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "sculptcam", *args],
-        cwd=folder,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        env=env,
-    )
+    return run_cli(*args, cwd=folder, timeout=600)
 
 
 def test_the_log_form_writes_a_line_per_tenth():
@@ -42,9 +31,7 @@ def test_the_log_form_writes_a_line_per_tenth():
         bar(done, 1000)
     lines = log.getvalue().splitlines()
     # the start, then one line each time another tenth is done: 1000 updates, 11 lines
-    assert [int(re.match(r"amap: +(\d+)%", s).group(1)) for s in lines] == list(
-        range(0, 101, 10)
-    )
+    assert [int(re.match(r"amap: +(\d+)%", s).group(1)) for s in lines] == list(range(0, 101, 10))
     assert lines[-1].startswith("amap: 100% (1000/1000 points, ") and "ETA" not in lines[-1]
     assert all("points/s" in s and "ETA" in s for s in lines[:-1])
 
