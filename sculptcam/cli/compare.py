@@ -12,6 +12,7 @@ from sculptcam.cli.options import (
     job_argument,
     json_option,
     output_option,
+    plan_paths,
     quiet_option,
     workers_option,
 )
@@ -111,7 +112,7 @@ def command(job_file, output, workers, as_json, force, quiet):
     from sculptcam.job import load_job
     from sculptcam.machine.spec import load_machine
     from sculptcam.pipeline.artifacts import output_dir
-    from sculptcam.pipeline.paths import job_context, paths_for
+    from sculptcam.pipeline.paths import job_context
     from sculptcam.pipeline.post import post_job
     from sculptcam.pipeline.sample import job_surface
     from sculptcam.pipeline.setup import job_boxes, job_clearance_points
@@ -129,7 +130,7 @@ def command(job_file, output, workers, as_json, force, quiet):
     boxes = job_boxes(job)
     scene = job_clearance_points(job)
     for strategy in ("amap", "isoplanar"):
-        from sculptcam.pipeline.artifacts import is_current, output_dir, refresh
+        from sculptcam.pipeline.artifacts import is_current, output_dir
         from sculptcam.pipeline.paths import artifact
 
         name, key = artifact(job, strategy)
@@ -137,17 +138,8 @@ def command(job_file, output, workers, as_json, force, quiet):
             context = job_context(
                 job, output, progress=progress.bar("amap", "points"), workers=workers
             )
-        tp, reused, path = paths_for(
-            job,
-            output,
-            strategy=strategy,
-            force=force,
-            progress=progress.steps(f"paths {strategy}"),
-            context=context,
-            workers=workers,
-        )
-        if reused:
-            refresh(path)
+        tp, reused, path = plan_paths(job, output, strategy, force, workers, progress,
+                                      context=context)  # fmt: skip
         progress.stage(f"compare: {strategy} {'reused' if reused else 'written'}: {path}")
         result[strategy] = {k: tp.metrics()[k] for k in KEYS}
         cl = ClPath.from_passes(

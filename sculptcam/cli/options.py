@@ -84,6 +84,23 @@ def failure_fields(exc, code: int | None = None) -> dict:
     return fields
 
 
+def plan_paths(job, output, strategy, force, workers, progress, **extra):
+    """`pipeline.paths.paths_for` with a command's progress (the planner's steps) and
+    the reused file's timestamp refreshed (for make); ``extra`` goes to paths_for.
+
+    Returns (paths, reused, path)."""
+    from sculptcam.pipeline.artifacts import refresh
+    from sculptcam.pipeline.paths import paths_for
+
+    steps = progress.steps(f"paths {strategy or job.strategy}")
+    tp, reused, path = paths_for(
+        job, output, strategy=strategy, force=force, progress=steps, workers=workers, **extra
+    )
+    if reused:
+        refresh(path)
+    return tp, reused, path
+
+
 class Progress:
     """Progress of the long stages on stderr; nothing at all when ``quiet``.
 

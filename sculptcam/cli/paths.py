@@ -12,6 +12,7 @@ from sculptcam.cli.options import (
     job_argument,
     json_option,
     output_option,
+    plan_paths,
     quiet_option,
     workers_option,
 )
@@ -56,25 +57,15 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     Example: sculptcam paths samples/chair_seat/job.yaml -o out/seat --plot paths.png --json
     """
     from sculptcam.job import load_job
-    from sculptcam.pipeline.artifacts import output_dir, refresh
-    from sculptcam.pipeline.paths import paths_for
+    from sculptcam.pipeline.artifacts import output_dir
     from sculptcam.pipeline.sample import samples_for
 
     job = load_job(job_file)
     progress = Progress(quiet)
     output = claim_output(output_dir(job, output), plot)
     warn_sampling(job, samples_for(job, output)[0])
-    tp, reused, path = paths_for(
-        job,
-        output,
-        strategy=strategy,
-        force=force,
-        progress=progress.steps(f"paths {strategy or job.strategy}"),
-        workers=workers,
-        amap_progress=progress.bar("amap", "points"),
-    )
-    if reused:
-        refresh(path)
+    tp, reused, path = plan_paths(job, output, strategy, force, workers, progress,
+                                  amap_progress=progress.bar("amap", "points"))  # fmt: skip
     m = tp.metrics()
     progress.stage(
         f"paths: {m['passes']} passes, {m['cc_points']} CC points "
