@@ -68,3 +68,25 @@ def test_the_controller_refuses_a_block_only_the_gauge_line_leaves(tmp_path):
     res = _run(tmp_path, text, "gauge.ngc")
     assert not res["completed"]
     assert any(e["line"] == 9 and "limit" in e["text"] for e in res["errors"]), res["errors"]
+
+
+def test_the_tracking_finds_the_nearest_segment_beside_a_cluster_of_tiny_ones():
+    """`lcnc.nearest_segments` against the brute-force minimum over every segment: a
+    polyline whose points crowd together (0.0001 mm apart, as where a CL path turns on
+    the spot) beside long segments, and points around them (seeded)."""
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    corner = np.array([5.0, 0.0, 0.0])
+    crowd = corner + np.cumsum(np.full((300, 3), 1e-4 / np.sqrt(3.0)), axis=0)
+    poly = np.r_[[[0.0, 0.0, 0.0]], [corner], crowd, [[5.2, 4.0, 0.3]], [[9.0, 4.5, 0.0]]]
+    P0, P1 = poly[:-1], poly[1:]
+    pts = np.r_[
+        corner + rng.normal(scale=0.01, size=(300, 3)),
+        rng.uniform([0.0, -0.5, -0.5], [9.0, 5.0, 0.5], size=(300, 3)),
+    ]
+    _, _, dist = lcnc.nearest_segments(pts, P0, P1, 0.1)
+    d = P1 - P0
+    t = np.clip(np.einsum("pij,ij->pi", pts[:, None] - P0, d) / np.einsum("ij,ij->i", d, d), 0, 1)
+    brute = np.linalg.norm(pts[:, None] - (P0 + t[..., None] * d), axis=2).min(axis=1)
+    assert np.allclose(dist, brute, rtol=0.0, atol=1e-12)

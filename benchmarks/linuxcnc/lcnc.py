@@ -933,20 +933,7 @@ def nearest_on_polylines(points: np.ndarray, polys, spacing: float = 0.25):
     except ImportError:
         cKDTree = None
     if cKDTree is not None and len(P0) > 2000:
-        seglen = np.linalg.norm(P1 - P0, axis=1)
-        k = np.maximum(1, np.ceil(seglen / spacing).astype(int))
-        si = np.repeat(np.arange(len(P0)), k)
-        frac = (np.arange(si.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
-        samples = P0[si] + frac[:, None] * (P1[si] - P0[si])
-        tree = cKDTree(samples)
-        _, idx = tree.query(points, k=8)
-        for j in range(idx.shape[1]):
-            seg = si[idx[:, j]]
-            for off in (-1, 0, 1):
-                s2 = np.clip(seg + off, 0, len(P0) - 1)
-                dist, t = exact(np.arange(n), s2)
-                better = dist < best
-                best[better], best_seg[better], best_t[better] = dist[better], s2[better], t[better]
+        best_seg, best_t, best = nearest_segments(points, P0, P1, spacing)
     else:
         chunk = max(1, 2_000_000 // max(1, len(P0)))
         for s in range(0, n, chunk):
@@ -1029,54 +1016,73 @@ TORN_MM = 1e-6
 CUT_AXIS_DEG = 0.5
 
 
+def nearest_segments(points, P0, P1, spacing: float):
+    """Exact nearest segment (P0[i], P1[i]) of each point: (segment (n,), t (n,), dist (n,)).
+
+    Candidates come from a k-d tree (scipy) of samples at most ``spacing`` apart
+    on every segment: the nearest segment lies within d₀ of a point, d₀ its
+    nearest sample's distance, and has a sample within d₀ + spacing / 2, so
+    every segment with a sample in that ball is tested exactly (dense clusters
+    of tiny segments, where a fixed number of neighbours misses the long
+    segment beside them, included).
+    """
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    seglen = np.linalg.norm(P1 - P0, axis=1)
+    k = np.maximum(1, np.ceil(seglen / spacing).astype(int))
+    si = np.repeat(np.arange(len(P0)), k)
+    frac = (np.arange(si.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    tree = cKDTree(P0[si] + frac[:, None] * (P1[si] - P0[si]))
+    d0, _ = tree.query(points, k=1)
+    balls = tree.query_ball_point(points, d0 + 0.5 * spacing + 1e-9)
+    counts = np.array([len(b) for b in balls])
+    pi = np.repeat(np.arange(len(points)), counts)
+    seg = si[np.concatenate([np.asarray(b, dtype=int) for b in balls])] if counts.sum() else si[:0]
+    pair = np.unique(np.c_[pi, seg], axis=0)
+    pi, seg = pair[:, 0], pair[:, 1]
+    d = P1[seg] - P0[seg]
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.einsum("ij,ij->i", points[pi] - P0[seg], d) / np.where(dd > 0, dd, 1.0)
+    t = np.clip(np.where(dd > 0, t, 0.0), 0.0, 1.0)
+    dist = np.linalg.norm(points[pi] - (P0[seg] + t[:, None] * d), axis=1)
+    order = np.lexsort((dist, pi))
+    first = order[np.r_[True, pi[order][1:] != pi[order][:-1]]]
+    best_seg = np.zeros(len(points), dtype=int)
+    best_t = np.zeros(len(points))
+    best = np.full(len(points), np.inf)
+    best_seg[pi[first]], best_t[pi[first]], best[pi[first]] = seg[first], t[first], dist[first]
+    return best_seg, best_t, best
+
+
 def normal_deviation(points: np.ndarray, passes: list[dict], spacing: float = 0.1, axes=None):
     """Signed distance of ``points`` from the CL polylines along the surface normal.
 
     ``passes``: a paths file's ``passes`` (``cl`` tips and ``normal`` surface
     normals per CL point, part frame). Each point is matched to its nearest
-    point on a CL segment (candidates from a k-d tree of samples every
-    ``spacing`` mm, then the exact projection on those segments and their
-    neighbours); the normal there is the normalised lerp of the segment's end
+    point on a CL segment (`nearest_segments`, samples every ``spacing`` mm);
+    the normal there is the normalised lerp of the segment's end
     normals. Returns (deviation (n,) mm, + away from the material, − into it;
     distance to the polyline (n,) mm; with ``axes`` (n, 3), the angle (n,) in
     degrees between each and the CL axis there, the lerp of the segment's ends').
     """
-    from scipy.spatial import cKDTree
-
     P0 = np.concatenate([np.asarray(p["cl"], float)[:-1] for p in passes if len(p["cl"]) > 1])
     P1 = np.concatenate([np.asarray(p["cl"], float)[1:] for p in passes if len(p["cl"]) > 1])
     N0 = np.concatenate([np.asarray(p["normal"], float)[:-1] for p in passes if len(p["cl"]) > 1])
     N1 = np.concatenate([np.asarray(p["normal"], float)[1:] for p in passes if len(p["cl"]) > 1])
     V0 = np.concatenate([np.asarray(p["axis"], float)[:-1] for p in passes if len(p["cl"]) > 1])
     V1 = np.concatenate([np.asarray(p["axis"], float)[1:] for p in passes if len(p["cl"]) > 1])
+    s, t, best = nearest_segments(points, P0, P1, spacing)
+    foot = P0[s] + t[:, None] * (P1[s] - P0[s])
+    n = N0[s] + t[:, None] * (N1[s] - N0[s])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    dev = np.einsum("ij,ij->i", points - foot, n)
     angle = np.zeros(len(points))
-    seglen = np.linalg.norm(P1 - P0, axis=1)
-    k = np.maximum(1, np.ceil(seglen / spacing).astype(int))
-    si = np.repeat(np.arange(len(P0)), k)
-    frac = (np.arange(si.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
-    tree = cKDTree(P0[si] + frac[:, None] * (P1[si] - P0[si]))
-    _, idx = tree.query(points, k=6)
-    best = np.full(len(points), np.inf)
-    dev = np.zeros(len(points))
-    for j in range(idx.shape[1]):
-        for off in (-1, 0, 1):
-            s = np.clip(si[idx[:, j]] + off, 0, len(P0) - 1)
-            d = P1[s] - P0[s]
-            dd = np.einsum("ij,ij->i", d, d)
-            t = np.einsum("ij,ij->i", points - P0[s], d) / np.where(dd > 0, dd, 1.0)
-            t = np.clip(np.where(dd > 0, t, 0.0), 0.0, 1.0)
-            foot = P0[s] + t[:, None] * d
-            dist = np.linalg.norm(points - foot, axis=1)
-            n = N0[s] + t[:, None] * (N1[s] - N0[s])
-            n /= np.linalg.norm(n, axis=1)[:, None]
-            better = dist < best
-            best[better] = dist[better]
-            dev[better] = np.einsum("ij,ij->i", points - foot, n)[better]
-            if axes is not None:
-                v = V0[s] + t[:, None] * (V1[s] - V0[s])
-                v /= np.linalg.norm(v, axis=1)[:, None]
-                cos = np.clip(np.einsum("ij,ij->i", v, axes), -1.0, 1.0)
-                angle[better] = np.degrees(np.arccos(cos))[better]
+    if axes is not None:
+        v = V0[s] + t[:, None] * (V1[s] - V0[s])
+        v /= np.linalg.norm(v, axis=1)[:, None]
+        cos = np.clip(np.einsum("ij,ij->i", v, axes), -1.0, 1.0)
+        angle = np.degrees(np.arccos(cos))
     if axes is not None:
         return dev, best, angle
     return dev, best
