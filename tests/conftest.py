@@ -11,6 +11,8 @@ Tests over ~1.5 s carry the ``slow`` marker (pyproject.toml): ``python -m pytest
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 from helpers import (
@@ -25,6 +27,21 @@ from helpers import (
 
 from sculptcam.geometry import analytic
 from sculptcam.geometry.surface import load_surface
+
+# --------------------------------------------------------------------------
+# the process's signal handlers
+
+
+@pytest.fixture(autouse=True)
+def signals_left_alone():
+    """Every test leaves SIGINT and SIGTERM as it found them: the commands that
+    test_faults starts inherit an ignored signal, and a test that changed one would
+    change what every later test in the process sees."""
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    yield
+    after = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    assert after == before, f"SIGINT, SIGTERM handlers {before} -> {after}"
+
 
 # --------------------------------------------------------------------------
 # planes

@@ -50,8 +50,10 @@ def _seat(folder: Path) -> Path:
 
 def _default_signals() -> None:
     # a process started with SIGINT ignored keeps ignoring it (Python installs its
-    # Ctrl-C handler only where SIGINT is not ignored); the command under test starts
-    # as from a terminal, whatever an earlier test left in this process
+    # Ctrl-C handler only where SIGINT is not ignored), and pytest itself may have
+    # been: a shell without job control starts a background job (`cmd &`, as CI
+    # scripts and nohup do) with SIGINT and SIGQUIT ignored. The command under test
+    # starts as from a terminal; no test changes the handlers (conftest.py checks)
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 

@@ -42,19 +42,41 @@ def _coarse(job: Path, folder: Path) -> tuple[Path, str]:
     return path, data["name"]
 
 
+#: how many sample runs go at once: each is a process of its own, mostly on one core
+AT_ONCE = 2
+
+
+@pytest.fixture(scope="module")
+def runs(request, tmp_path_factory):
+    """The coarse run of every sample selected, `AT_ONCE` at a time, all started when
+    the first test asks: {job file: future of (output folder, completed process)}."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(job):
+        path, _ = _coarse(job, tmp_path_factory.mktemp(job.parent.name))
+        p = subprocess.run(
+            [sys.executable, "-m", "sculptcam", "run", str(path), "-q"],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        return path.parent / "out", p
+
+    chosen = {item.callspec.params["job"] for item in request.session.items
+              if getattr(item, "originalname", None) == "test_sample_runs"}  # fmt: skip
+    pool = ThreadPoolExecutor(AT_ONCE)
+    # in JOBS' order: the chair seat, the longest, first
+    yield {job: pool.submit(run, job) for job in JOBS if job in chosen}
+    pool.shutdown(wait=True)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("job", JOBS, ids=[p.parent.name + "/" + p.name for p in JOBS])
-def test_sample_runs(tmp_path, job):
-    path, name = _coarse(job, tmp_path)
-    p = subprocess.run(
-        [sys.executable, "-m", "sculptcam", "run", str(path), "-q"],
-        capture_output=True,
-        text=True,
-        timeout=1800,
-    )
+def test_sample_runs(runs, job):
+    out, p = runs[job].result()
+    name = yaml.safe_load(job.read_text())["name"]
     assert "Traceback" not in p.stderr
     assert p.returncode == EXPECTED.get(name, 0), p.stderr
-    out = tmp_path / "out"
     assert (out / "report.json").is_file()
     if p.returncode == 0:
         assert p.stderr == "" and (out / "program.ngc").is_file()
