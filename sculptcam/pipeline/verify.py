@@ -3,7 +3,8 @@
 `job_part` collects what `verify.judge.verify_program` needs from a job (the
 design surface and its machined rectangle, the cutter, the tool with its spindle,
 the obstacle meshes, the setup's part origin); `verify_program` and `verify_file`
-judge a program for a job.
+judge a program for a job and add to the verification's report what its setup
+sheet tells the machinist (`report_facts`).
 """
 
 from __future__ import annotations
@@ -73,18 +74,51 @@ def verify_program(
     from sculptcam.machine.spec import load_machine
 
     machine = machine or load_machine(job.machine)
+    settings = settings or verify_settings(job)
     part = job_part(job, machine, surface=surface, tool=tool)
-    return judge(
+    v = judge(
         text,
         part,
         machine,
-        settings or verify_settings(job),
+        settings,
         parser=parser,
         path=path,
         progress=progress,
         on_heights=on_heights,
         workers=workers,
     )
+    v.report.update(report_facts(v, text, part, machine, settings))
+    return v
+
+
+def report_facts(v: Verification, text: str, part: Part, machine, settings) -> dict:
+    """The report's setup sheet and where to look (`verify.report.setup_facts`,
+    `verify.report.program_spots`): ``setup``, ``worst_spots``, ``rotary_moves``.
+
+    The part origin is the one the program was read with (its ``(PART_ORIGIN …)``
+    line, else the job's setup), the tool length the one the Z limits were
+    checked with, the stock the simulation's allowance.
+    """
+    from sculptcam.verify.reader import part_origin_of
+    from sculptcam.verify.report import program_spots, setup_facts
+
+    try:
+        part_origin_of(text)
+        stated = True
+    except InputError:
+        stated = False
+    setup = setup_facts(
+        text,
+        part_origin=v.moves.part_origin,
+        origin_from_program=stated,
+        cutter=part.cutter,
+        tool_length=settings.tool_length,
+        stock=settings.stock,
+        machine_name=machine.name,
+        tcp_codes=(machine.tcp_on, machine.tcp_off),
+        obstacles=tuple(name for name, _ in part.obstacles),
+    )
+    return {"setup": setup, **program_spots(v.report, text, v.moves, v.poses)}
 
 
 def read_program(program) -> str:
