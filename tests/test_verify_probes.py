@@ -119,7 +119,8 @@ def test_a_program_cut_before_its_end_is_unsafe(job, capsys):
         f"program ends without M2/M30 at line {len(half)} (spindle still on: M3, coolant "
         "still on: M8)"
     ) in err[0]
-    report = (job.path.parent / "rep" / "half.report.json").read_text()
+    # an unsafe program's report is named so that make does not take it for the target
+    report = (job.path.parent / "rep" / "half.UNSAFE.report.json").read_text()
     assert '"code": null' in report and '"spindle": "M3"' in report
 
 
