@@ -396,3 +396,25 @@ def test_verify_command_writes_the_html_beside_the_markdown(plane, tmp_path, cap
         round(report["controller_rapid_time_min"], 2),
         round(report["controller_time_min"], 2),
     ]
+
+
+def test_the_verify_command_reuses_a_report_only_with_its_html(plane, tmp_path, capsys):
+    job, _ = plane
+    prog = tmp_path / "p.ngc"
+    prog.write_text(program(job, zigzag()))
+    out = tmp_path / "rep"
+    args = ["verify", str(job.path), "-o", str(out), "--max-blades", str(BLADES), "--program"]
+    assert main([*args, str(prog)]) == 0
+    assert "reused" not in capsys.readouterr().err
+    assert main([*args, str(prog)]) == 0
+    assert "verify: reused" in capsys.readouterr().err
+    (out / "p.report.html").unlink()  # a report without its html is verified again
+    assert main([*args, str(prog)]) == 0
+    assert "verify: reused" not in capsys.readouterr().err
+    assert (out / "p.report.html").is_file()
+    # the same name, now unsafe: the safe verdict's three files go
+    prog.write_text(program(job, zigzag(dip=(1, 0.05))))
+    assert main([*args, str(prog)]) == 3
+    capsys.readouterr()
+    assert not any((out / f"p.report.{ext}").exists() for ext in ("json", "md", "html"))
+    assert all((out / f"p.UNSAFE.report.{ext}").is_file() for ext in ("json", "md", "html"))

@@ -57,11 +57,11 @@ def command(job_file, program, parser, max_blades, output, workers, as_json, for
     (joint-linear in joint mode), cuts the job's design surface (remaining
     height: scallop, gouge), checks the holder against the part and the whole
     tool against every obstacle over all moves, and the steps and rotary rates.
-    Writes PROGRAM.report.json, PROGRAM.report.md and PROGRAM.remaining.png
+    Writes PROGRAM.report.json, PROGRAM.report.md, PROGRAM.report.html and PROGRAM.remaining.png
     into the output folder. Exit 3 unless every check holds: a program that
     leaves the axis limits (then nothing is simulated), gouges beyond 0.005 mm,
     leaves more than h, collides or ends without M2/M30 (the report says where);
-    its report is then PROGRAM.UNSAFE.report.json and .md, and a
+    its report is then PROGRAM.UNSAFE.report.json, .md and .html, and a
     PROGRAM.report.json of an earlier verdict is removed, so make never takes
     an unsafe program for verified. A report of the same inputs (job, program
     text, settings, reader) is reused unless --force: its timestamp is
@@ -101,12 +101,14 @@ def command(job_file, program, parser, max_blades, output, workers, as_json, for
 
 def report_names(stem: str) -> dict:
     """The report files of program ``stem``: under ``safe`` its verdict when it passes,
-    under ``unsafe`` when it does not ((json, md) each)."""
+    under ``unsafe`` when it does not ((json, md, html) each)."""
     return {
         "safe": f"{stem}.report.json",
         "safe_md": f"{stem}.report.md",
+        "safe_html": f"{stem}.report.html",
         "unsafe": f"{stem}.UNSAFE.report.json",
         "unsafe_md": f"{stem}.UNSAFE.report.md",
+        "unsafe_html": f"{stem}.UNSAFE.report.html",
     }
 
 
@@ -138,6 +140,8 @@ def _verify(job, program, text, settings, parser, workers, out, key, progress):
             result.grid,
             h=settings.scallop,
             gouge_tol=settings.gouge_tol,
+            fine_points=result.fine_points,
+            fine_remaining=result.fine_remaining,
             title=f"{job.name}: {Path(program).name}",
         )
     else:  # nothing was cut: no picture, and none left from an earlier run
@@ -154,7 +158,8 @@ def _verify(job, program, text, settings, parser, workers, out, key, progress):
     report["digest"] = report_digest(report)
     names = report_names(stem)
     verdict, other = ("safe", "unsafe") if result.safe else ("unsafe", "safe")
-    for name in (names[other], names[f"{other}_md"]):  # the earlier verdict goes
+    for kind in ("", "_md", "_html"):  # the earlier verdict's files go
+        name = names[f"{other}{kind}"]
         (out / name).unlink(missing_ok=True)
     j, _ = write_report(out, report, json_name=names[verdict], md_name=names[f"{verdict}_md"])
     r = report
@@ -180,7 +185,7 @@ def _current_report(out: Path, names: dict, key: str):
             continue
         if bool(report.get("safe")) != (verdict == "safe"):
             continue
-        if not (out / names[f"{verdict}_md"]).is_file():
+        if not all((out / names[f"{verdict}_{k}"]).is_file() for k in ("md", "html")):
             continue
         if all((out / f).is_file() for f in report.get("pictures", [])):
             return report
@@ -192,7 +197,8 @@ def _refresh_report(out: Path, names: dict, report: dict) -> None:
 
     verdict = "safe" if report["safe"] else "unsafe"
     pictures = [out / f for f in report.get("pictures", [])]
-    refresh(*pictures, out / names[f"{verdict}_md"], out / names[verdict])
+    refresh(*pictures, out / names[f"{verdict}_md"], out / names[f"{verdict}_html"],
+            out / names[verdict])  # fmt: skip
 
 
 COMMAND = command
