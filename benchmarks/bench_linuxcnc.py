@@ -35,6 +35,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks" / "linuxcnc"))
 
@@ -251,17 +253,111 @@ def _passes(path):
     return json.loads(Path(path).read_text())["passes"] if path else None
 
 
-def reanalyse(work: Path, paths=None) -> dict:
+def _exact_stops(prog: lcnc.Program) -> set[int]:
+    """Lines (1-based) of the blocks written under G61 / G61.1 (they end in a stop)."""
+    out, exact = set(), False
+    for i, raw in enumerate(prog.lines, start=1):
+        for m in re.finditer(r"G6([14])(\.1)?(?![0-9])", lcnc._strip(raw).replace(" ", "")):
+            exact = m.group(1) == "1"
+        if exact:
+            out.add(i)
+    return out
+
+
+def corner_check(prog: lcnc.Program, machine: dict, machine_file, states: dict) -> dict:
+    """The controller's axis deviation at each blended TCP corner against `tcp.blend_deviation`.
+
+    Runs are the program's consecutive TCP feed blocks, after the first when that
+    one stops (the approach); a corner is the end of a block not written under G61
+    with a block after it. Measured: the largest angle between a polled axis and
+    the commanded one (A, C interpolated at the tip's nearest commanded point)
+    over the polls nearest that corner (the commanded segment's nearer end).
+    Computed: `blend_deviation` for the next block ending in a blend or a stop
+    (inf, counted apart, where a block does not move the tip as written).
+    """
+    from sculptcam.machine.spec import load_machine
+    from sculptcam.postproc.tcp import blend_deviation
+
+    m = load_machine(machine_file)
+    stops = _exact_stops(prog)
+    computed: dict[int, float] = {}
+    run: list[lcnc.Block] = []
+
+    def flush(blocks):
+        if blocks and blocks[0].line in stops:
+            blocks = blocks[1:]
+        if len(blocks) < 2:
+            return
+        ends = np.array([b.end for b in blocks])
+        tips = np.r_[blocks[0].start[None, :3], ends[:, :3]] + prog.g54[:3] - prog.part_origin
+        ac = np.radians(np.r_[blocks[0].start[None, 3:], ends[:, 3:]])
+        tol = prog.blend_tolerance or 0.0
+        axis, _ = blend_deviation(m, tips, np.c_[tips, ac], blocks[0].feed, tol)
+        for i in range(len(blocks) - 1):
+            if blocks[i].line not in stops:
+                computed[blocks[i].line] = float(axis[i + 1, int(blocks[i + 1].line in stops)])
+
+    for bl in prog.blocks:
+        if bl.tcp and bl.motion == 1 and not bl.inverse_time:
+            run.append(bl)
+        else:
+            flush(run)
+            run = []
+    flush(run)
+    polys = lcnc.commanded_path(prog, machine, feed_only=True)
+    P0, P1, AC0, AC1, LN = lcnc._segments(polys)
+    seg, t, _ = lcnc.nearest_segments(states["tips"], P0, P1, 0.1)
+    ac = AC0[seg] + t[:, None] * (AC1[seg] - AC0[seg])
+    cos = np.einsum("ij,ij->i", lcnc.tool_axis(ac[:, 0], ac[:, 1]), states["axes"])
+    ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    corner = np.where(t > 0.5, LN[seg], LN[np.maximum(seg - 1, 0)])
+    measured: dict[int, float] = {}
+    for line, a in zip(corner.tolist(), ang.tolist(), strict=True):
+        if line in computed:
+            measured[line] = max(measured.get(line, 0.0), a)
+    keys = sorted(measured)
+    if not keys:
+        return {"corners": 0}
+    meas = np.array([measured[k] for k in keys])
+    comp = np.array([computed[k] for k in keys])
+    big = comp > 0.01
+    ratio = meas[big] / comp[big]
+    worst = int(np.argmax(meas))
+    return {
+        "corners": len(keys),
+        "measured_max_deg": float(meas.max()),
+        "computed_at_measured_max_deg": float(comp[worst]),
+        "worst_line": keys[worst],
+        "computed_max_deg": float(comp[np.isfinite(comp)].max(initial=0.0)),
+        "turns_on_the_spot": int((~np.isfinite(comp)).sum()),
+        "measured_over_computed": {
+            "corners": int(big.sum()),
+            "p50": float(np.percentile(ratio, 50)) if big.any() else None,
+            "p99": float(np.percentile(ratio, 99)) if big.any() else None,
+            "max": float(ratio.max()) if big.any() else None,
+        },
+    }
+
+
+def reanalyse(work: Path, paths=None, corners: bool = False) -> dict:
     """Analyse a kept run folder again (``--keep``; ``run.json`` + ``config/display.jsonl``)."""
     info = json.loads((work / "run.json").read_text())
     machine = lcnc.load_machine(info["machine"])
     prog = lcnc.parse_program(info["program"], machine)
     run_prog = lcnc.parse_program(info["run_program"], machine)
     lm = {int(k): v for k, v in (info["line_map"] or {}).items()} or None
+    states: dict = {}
     res = lcnc.analyse(
-        lcnc.read_log(work / "config" / "display.jsonl"), run_prog, machine, lm, _passes(paths)
+        lcnc.read_log(work / "config" / "display.jsonl"),
+        run_prog,
+        machine,
+        lm,
+        _passes(paths),
+        states,
     )
     res.pop("events", None)
+    if corners and states:
+        res["corners"] = corner_check(run_prog, machine, info["machine"], states)
     a, b = info["lines"]
     limits = info.get("model_limits")
     if limits is None:  # a folder kept before the limits were stored: the config as now
@@ -324,11 +420,16 @@ def main(argv=None) -> int:
         help="multiply every acceleration (experiment: is the time acceleration-bound?)",
     )
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
+    ap.add_argument(
+        "--corners",
+        action="store_true",
+        help="with --reanalyse: each blended TCP corner's axis deviation against "
+        "sculptcam.postproc.tcp.blend_deviation",
+    )
     args = ap.parse_args(argv)
     if args.reanalyse:
-        json.dump(
-            {"reanalysed": [reanalyse(w, args.paths) for w in args.reanalyse]}, sys.stdout, indent=1
-        )
+        out = [reanalyse(w, args.paths, args.corners) for w in args.reanalyse]
+        json.dump({"reanalysed": out}, sys.stdout, indent=1)
         print()
         return 0
     if not args.program:

@@ -1094,11 +1094,14 @@ def analyse(
     machine: dict,
     line_map: dict | None = None,
     passes: list[dict] | None = None,
+    states: dict | None = None,
 ) -> dict:
     """Completion, errors, controller time and tracking from the display's log.
 
     ``passes`` (a paths file's, optional): the tip's deviation from the CL path
-    along the surface normal too (`normal_deviation`).
+    along the surface normal too (`normal_deviation`). ``states`` (a dict,
+    optional) receives the tracked polls: ``tips`` (n, 3) part frame, ``axes``
+    (n, 3), ``lines`` (n,) the executed program's line of each.
     """
     polls = [r for r in records if r.get("kind") == "poll"]
     errors = [r for r in records if r.get("kind") == "error"]
@@ -1229,6 +1232,8 @@ def analyse(
         lines = np.array([p.get("motion_line", 0) for p in run])
         feed_lines = {bl.line for bl in prog.blocks if bl.motion == 1}
         sel &= np.isin(lines, list(feed_lines))
+        if states is not None:
+            states.update(tips=tips[sel], axes=axes[sel], lines=lines[sel])
         if sel.any():
             dist, ac, segl = nearest_on_polylines(tips[sel], polys)
             vcmd = tool_axis(ac[:, 0], ac[:, 1])

@@ -397,9 +397,10 @@ def blend_deviation(machine: Machine, tips, joints, feed: float, tolerance: floa
     for the run's first `SHALLOW_QUEUE_ROWS` rows, where the queue is short,
     and for a next block that ends in an exact stop (on the controller such a
     block blends in as though queued last; the whole length is taken
-    elsewhere). Against LinuxCNC's own blends on the chair seat (about 4 000
-    corners each of two TCP programs) the largest measured axis deviation is
-    1.2 times this one at most, the 99th percentile of the ratio 1.1.
+    elsewhere). Against LinuxCNC's own blends at the corners of three
+    chair-seat TCP programs the measured axis deviation is at most 1.11 times
+    this one (the 99th percentile of the ratio 1.03; docs/machines.md, "TCP
+    corners").
 
     Parameters
     ----------
