@@ -160,7 +160,7 @@ class Timing:
         return float(self.seconds.sum())
 
 
-def _segments(start, end, rapid, inverse_time, feed, limits: Limits):
+def segments(start, end, rapid, inverse_time, feed, limits: Limits):
     """Length, velocity and acceleration limits of every segment (``emccanon.cc``).
 
     Returns
@@ -324,7 +324,7 @@ def program_time(
     inverse_time = np.broadcast_to(np.asarray(inverse_time, dtype=bool), (b,))
     feed = np.broadcast_to(np.asarray(feed, dtype=float), (b,))
     sync = np.zeros(b, dtype=bool) if stop_after is None else np.asarray(stop_after, dtype=bool)
-    length, cart, ang, vel, acc, nominal, unit, moving = _segments(
+    length, cart, ang, vel, acc, nominal, unit, moving = segments(
         start, end, rapid, inverse_time, feed, limits
     )
     idx = np.flatnonzero(moving & (vel > 0.0))

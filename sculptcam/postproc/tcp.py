@@ -35,7 +35,7 @@ from sculptcam.machine.kinematics import (
     within_limits,
 )
 from sculptcam.machine.spec import AXES, AXIS_TOL_DEG, Machine
-from sculptcam.machine.timing import FUZZ, controller_limits
+from sculptcam.machine.timing import controller_limits, segments
 from sculptcam.postproc.linearize import bisect
 
 #: interior poses checked at least in each TCP block
@@ -349,25 +349,12 @@ def _segment_limits(machine: Machine, tips, joints, feed: float):
     length : (k - 1,) float; still : (k - 1,) bool, the tip stands;
     vel : (k - 1,) float, units/s; acc : (k - 1,) float, units/s² (inf: no limit)
     """
-    lim = controller_limits(machine)
     p = np.asarray(tips, dtype=float)
-    ac = np.degrees(np.asarray(joints, dtype=float)[:, 3:])
-    delta = np.diff(np.c_[p, ac], axis=0)
-    d = np.abs(delta)
-    d = np.where(d < FUZZ, 0.0, d)
-    xyz = np.linalg.norm(np.where(d[:, :3] > 0.0, delta[:, :3], 0.0), axis=1)
-    abc = np.linalg.norm(np.where(d[:, 3:] > 0.0, delta[:, 3:], 0.0), axis=1)
-    still = xyz <= 0.0
-    length = np.where(still, abc, xyz)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_vel = (d / lim.velocity).max(axis=1)
-        t_acc = (d / lim.acceleration).max(axis=1)
-        vel = np.where(t_vel > 0.0, length / t_vel, 0.0)
-        acc = np.where(t_acc > 0.0, length / t_acc, np.inf)
-    vel = np.minimum(vel, float(feed) / 60.0)
-    vel = np.minimum(vel, length / lim.cycle_time)
-    vel = np.where(still, vel, np.minimum(vel, lim.linear_velocity))
-    return length, still, vel, acc
+    q = np.c_[p, np.degrees(np.asarray(joints, dtype=float)[:, 3:])]
+    length, cart, _, vel, acc, *_ = segments(
+        q[:-1], q[1:], False, False, float(feed), controller_limits(machine)
+    )
+    return length, ~cart, vel, acc
 
 
 def blend_deviation(machine: Machine, tips, joints, feed: float, tolerance: float):
@@ -459,9 +446,7 @@ def blend_deviation(machine: Machine, tips, joints, feed: float, tolerance: floa
                 t = np.c_[(vb / a0)[:, None] * s[None, :], meet]
                 d1 = (vb[:, None] - a0[:, None] * t) ** 2 / (2.0 * a0[:, None])
                 t_top = (v1 / a1)[:, None]
-                d2 = np.where(
-                    t <= t_top, 0.5 * a1[:, None] * t**2, v1[:, None] * (t - 0.5 * t_top)
-                )
+                d2 = np.where(t <= t_top, 0.5 * a1[:, None] * t**2, v1[:, None] * (t - 0.5 * t_top))
                 d1 = np.minimum(d1, l0[:, None])
                 d2 = np.minimum(d2, l1[:, None])
                 c = p[corner][:, None, :]
