@@ -147,7 +147,7 @@ def command(job_file, output, workers, as_json, force, quiet):
         )
         progress.stage(f"compare: posting {strategy}: {cl.passes} passes → {machine.name}")
         try:
-            posted = post_job(job, machine, cl, boxes, scene)
+            posted = post_job(job, machine, cl, boxes, scene, progress.steps(f"post {strategy}"))
         except UnsafeError as exc:
             result[strategy]["post_refused"] = str(exc)
         else:

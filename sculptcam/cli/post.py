@@ -94,7 +94,7 @@ def command(paths_file, job_file, output, apt_file, as_json, force, quiet):
         cl = read_paths(paths_file, job.cutter)
         bbox, clearance_bbox = job_boxes(job)
         progress.stage(f"post: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}")
-        result = post_job(job, machine, cl, (bbox, clearance_bbox))
+        result = post_job(job, machine, cl, (bbox, clearance_bbox), progress=progress.steps("post"))
         _write_both(((program_path, result.program), (apt_path, result.apt)))
         s = {
             **result.summary,

@@ -14,14 +14,14 @@ def post_options(job) -> PostOptions:
         profile_tol=job.tolerances.profile,
         job_file=str(job.path),
         tool_length=job.tool_length,
-        cutter_radius=job.cutter.radius,
     )
 
 
-def post_job(job, machine, cl, boxes=None, clearance_points=None):
+def post_job(job, machine, cl, boxes=None, clearance_points=None, progress=None):
     """`postproc.process.post_process` of CL data for a job: its options, header
     facts, boxes (`setup.job_boxes`) and clearance points (`setup.job_clearance_points`),
-    ``boxes`` and ``clearance_points`` the job's if the caller has them already."""
+    ``boxes`` and ``clearance_points`` the job's if the caller has them already;
+    ``progress`` (callable(str) or None) gets a line per step."""
     from sculptcam.pipeline.setup import job_boxes, job_clearance_points
     from sculptcam.postproc.process import post_process
 
@@ -36,6 +36,7 @@ def post_job(job, machine, cl, boxes=None, clearance_points=None):
         program_info(job),
         clearance_bbox=boxes[1],
         clearance_points=clearance_points,
+        progress=progress,
     )
 
 

@@ -64,15 +64,12 @@ class PostOptions(ProgramSettings):
     tool_length : float, mm, the tool table's length of the tool (gauge line to
         tip): the post plans with the machine's limits for the tip of that tool
         (`Machine.for_tool`) and states it in the program's header
-    cutter_radius : float, mm, R: the lever of a tool-axis error at a TCP
-        corner (`dialects.corner_stops`)
     """
 
     linearize_tol: float = 0.01
     profile_tol: float = 0.1
     job_file: str | None = None
     tool_length: float = 0.0
-    cutter_radius: float = 0.0
 
 
 def check_tolerances(machine: Machine, options: PostOptions) -> None:
