@@ -28,7 +28,8 @@ from sculptcam.cli.options import (
     "plot",
     type=click.Path(dir_okay=False, path_type=str),
     default=None,
-    help="With --at: draw the A-map in the (θ, λ) plane to this PNG.",
+    help="Draw to this PNG: with --at the A-map in the (θ, λ) plane, without it the "
+    "tilt map of the whole surface.",
 )
 @workers_option
 @json_option
@@ -46,14 +47,17 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
     with an empty A-map are reported (the map is still written; later stages
     refuse to cut them).
 
+    With --plot PNG (no --at): draws the whole surface's tilt map, the
+    smallest free tilt λ_min at every sample with the inaccessible and narrow
+    samples, what bounds λ_min, and the obstacles' shadow outlined.
+
     With --at U,V: computes and prints the A-map at one point (JSON with
     --json), and with --plot draws it.
 
-    Example: sculptcam amap samples/chair_seat/job.yaml -o out/seat --at 0.2,0.8 --plot a.png
+    Example: sculptcam amap samples/chair_seat/job.yaml -o out/seat --plot amap.png
     """
     from sculptcam.amap.plots import plot_point
     from sculptcam.amap.regions import describe_region, inaccessible_report
-    from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.pipeline.amap import amap_at, amap_for, parse_at
     from sculptcam.pipeline.artifacts import ARTIFACTS, output_dir, refresh
@@ -61,8 +65,6 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
 
     job = load_job(job_file)
     progress = Progress(quiet)
-    if plot and not at:
-        raise InputError("--plot needs --at U,V", field="--plot")
     out = claim_output(output_dir(job, output), plot)
     if at:
         u, v = parse_at(at)
@@ -86,6 +88,12 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
     if reused:
         refresh(path)
     progress.stage(f"amap: {amap.m} points {'reused' if reused else 'written'}: {path}")
+    picture = None
+    if plot:
+        from sculptcam.pipeline.pictures import draw_tilt_map
+
+        picture = draw_tilt_map(job, plot, samples, amap)
+        progress.stage(f"amap: tilt map written: {plot}")
     if report["count"]:
         progress.stage(f"amap: {report['count']} inaccessible points (empty A-map):")
         for region in report["regions"][:10]:
@@ -101,6 +109,7 @@ def command(job_file, output, at, plot, workers, as_json, force, quiet):
                 "seconds": round(seconds, 3),
                 "inaccessible": report,
                 "key": amap.meta.get("key", ""),
+                **({"plot": {"file": str(plot), **picture}} if plot else {}),
             }
         )
     return 0

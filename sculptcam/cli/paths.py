@@ -32,7 +32,8 @@ from sculptcam.cli.options import (
     "plot",
     type=click.Path(dir_okay=False, path_type=str),
     default=None,
-    help="Draw the passes (top and 3-D views, initial path in black, tool axes) to this PNG.",
+    help="Draw the passes over the surface (top and 3-D views, initial path in black, "
+    "the tool axis every k points) to this PNG, as `run` draws paths.png.",
 )
 @workers_option
 @json_option
@@ -63,7 +64,8 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
     job = load_job(job_file)
     progress = Progress(quiet)
     output = claim_output(output_dir(job, output), plot)
-    warn_sampling(job, samples_for(job, output)[0])
+    samples = samples_for(job, output)[0]
+    warn_sampling(job, samples)
     tp, reused, path = plan_paths(job, output, strategy, force, workers, progress,
                                   amap_progress=progress.bar("amap", "points"))  # fmt: skip
     m = tp.metrics()
@@ -72,12 +74,9 @@ def command(job_file, output, strategy, plot, workers, as_json, force, quiet):
         f"{'reused' if reused else 'written'}: {path}"
     )
     if plot:
-        from sculptcam.pipeline.sample import job_surface
-        from sculptcam.toolpath.plots import plot_paths
+        from sculptcam.pipeline.pictures import draw_paths
 
-        surface = job_surface(job)
-        grid = _surface_grid(surface, job.surface.domain)
-        plot_paths(plot, tp, grid, title=f"{job.name}: {tp.strategy}, {m['passes']} passes")
+        draw_paths(job, plot, tp, samples)
         progress.stage(f"paths: plot written: {plot}")
     if as_json:
         echo_json({"file": str(path), "reused": reused, "strategy": tp.strategy, "metrics": m})
@@ -98,15 +97,6 @@ def warn_sampling(job, samples) -> None:
     check = sampling_check(samples, chord_budget(GOUGE_TOL, job.tolerances.inward), clearance)
     if check.coarse:
         click.echo(f"sculptcam: {job.path}: {check.message()}", err=True)
-
-
-def _surface_grid(surface, domain, n: int = 41):
-    import numpy as np
-
-    (s0, s1), (t0, t1) = domain
-    s, t = np.meshgrid(np.linspace(s0, s1, n), np.linspace(t0, t1, n), indexing="ij")
-    u, v = surface.from_normalized(s, t)
-    return surface.evaluate(u, v)
 
 
 COMMAND = command

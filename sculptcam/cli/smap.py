@@ -19,13 +19,16 @@ from sculptcam.cli.options import (
 @click.command("smap")
 @job_argument
 @output_option
-@click.option("--at", "at", required=True, metavar="U,V", help="The point, normalised (0–1).")
+@click.option(
+    "--at", "at", default=None, metavar="U,V", help="The point, normalised (0–1)."
+)
 @click.option(
     "--plot",
     "plot",
     type=click.Path(dir_okay=False, path_type=str),
     default=None,
-    help="Draw the polar S-map (as the paper's Fig. 2 / 8c) to this PNG.",
+    help="Draw to this PNG: with --at the polar S-map (as the paper's Fig. 2 / 8c), "
+    "without it the best cutting direction over the whole surface.",
 )
 @workers_option
 @json_option
@@ -41,10 +44,16 @@ def command(job_file, output, at, plot, workers, as_json, quiet):
     job's samples and A-maps. --json prints β (1° steps), PCR(β) and the best
     and worst directions.
 
+    Without --at, --plot PNG draws the S-map field of the whole surface: at a
+    thinned grid of samples a stroke along the direction of least PCR,
+    coloured by that PCR (--json prints the picture's numbers).
+
     Example: sculptcam smap samples/chair_seat/job.yaml --at 0.2,0.8 --json --plot smap.png
+    (or --plot smap.png alone: the whole surface)
     """
     import numpy as np
 
+    from sculptcam.errors import InputError
     from sculptcam.job import load_job
     from sculptcam.pipeline.amap import parse_at
     from sculptcam.pipeline.artifacts import output_dir
@@ -53,10 +62,22 @@ def command(job_file, output, at, plot, workers, as_json, quiet):
     from sculptcam.toolpath.smap import smap_at
 
     job = load_job(job_file)
-    s, t = parse_at(at)
+    if at is None and not plot:
+        raise InputError(
+            "give --at U,V (one point) or --plot PNG (the whole surface)", field="--at"
+        )
+    s, t = parse_at(at) if at is not None else (None, None)
     output = claim_output(output_dir(job, output), plot)
     progress = Progress(quiet)
-    ctx = job_context(job, output, workers=workers)
+    ctx = job_context(job, output, workers=workers, progress=progress.bar("amap", "points"))
+    if at is None:
+        from sculptcam.pipeline.pictures import draw_smap_field
+
+        facts = draw_smap_field(job, plot, ctx.field.samples, None, ctx.field)
+        progress.stage(f"smap: S-map field written: {plot}")
+        if as_json:
+            echo_json({"plot": {"file": str(plot), **facts}})
+        return
     surface = job_surface(job)
     u, v = surface.from_normalized(s, t)
     g = ctx.patch.local(np.array([[float(u), float(v)]]))
@@ -75,7 +96,13 @@ def command(job_file, output, at, plot, workers, as_json, quiet):
     if plot:
         from sculptcam.toolpath.plots import plot_smap
 
-        plot_smap(plot, sm, title=f"S-map at u={s:g}, v={t:g} ({job.name})")
+        x, y, z = (float(c) for c in g["S"][0])
+        plot_smap(
+            plot,
+            sm,
+            title=f"{job.name}: S-map at u, v = {s:g}, {t:g} (normalised 0–1),\n"
+            f"point X {x:.2f}, Y {y:.2f}, Z {z:.2f} mm",
+        )
         progress.stage(f"smap: plot written: {plot}")
     if as_json:
         echo_json(result)

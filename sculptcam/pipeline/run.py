@@ -3,11 +3,11 @@
 ``run_job(job)`` drives every stage for one or both strategies and writes,
 into the output folder, ``samples.npz``, ``amap.npz``, ``paths.json``,
 ``cl.apt``, ``program.ngc``, ``report.json``, ``report.md`` and the pictures
-(`sculptcam.verify.plots`). A strategy other than the job's own gets its
-name in every file it owns (``paths.isoplanar.json``, ``program.isoplanar.ngc``,
-``report.isoplanar.json``, ``remaining.isoplanar.png``, …), as the paths stage
-already does, so both plans live side by side and ``report.md`` carries the
-Table-1 comparison when both have run.
+(`sculptcam.pipeline.pictures`, `sculptcam.verify.plots`). A strategy other than
+the job's own gets its name in every file it owns (``paths.isoplanar.json``,
+``program.isoplanar.ngc``, ``report.isoplanar.json``, ``remaining.isoplanar.png``,
+…), as the paths stage already does, so both plans live side by side and
+``report.md`` carries the Table-1 comparison when both have run.
 
 Safety: the program text is verified in memory before it is written. If the
 verification finds a gouge beyond 0.005 mm, a collision or an axis-limit
@@ -160,26 +160,13 @@ class _Clock:
         return value
 
 
-def _representative(samples) -> int:
-    """The sample nearest the middle of the grid (the A-map / S-map picture's point)."""
-    nu, nv = samples.shape
-    return int((nu // 2) * nv + nv // 2)
-
-
 def _early_pictures(job, out, names, samples, amap, context, tp, write_maps) -> dict:
     """{file name: draw(path)} of one strategy's pictures that need no verification:
-    the paths, and (``write_maps``) the A-map and S-map at the representative point."""
-    from sculptcam.verify import plots
+    the paths, and (``write_maps``) the A-map and S-map over the surface."""
+    from sculptcam.pipeline import pictures
 
     def paths_png(path):
-        plots.paths_picture(
-            path,
-            tp.cc,
-            tp.axes,
-            tp.offsets,
-            needle=min(job.cutter.length, 0.06 * float(np.ptp(tp.cc[:, :2], axis=0).max())),
-            title=f"{job.name} ({tp.strategy})",
-        )
+        pictures.draw_paths(job, path, tp, samples)
 
     draw = {names["paths_png"]: paths_png}
     if write_maps:
@@ -188,41 +175,28 @@ def _early_pictures(job, out, names, samples, amap, context, tp, write_maps) -> 
 
 
 def _map_pictures(job, out, names, samples, amap, context) -> dict:
-    """{file name: draw(path)} of the A-map and S-map pictures at the representative
-    point: they need the samples and the A-map only."""
-    from sculptcam.verify import plots
+    """{file name: draw(path)} of the whole surface's A-map (tilt map) and S-map
+    (best cutting directions) pictures: they need the samples and the A-map only
+    (`pipeline.pictures`)."""
+    from sculptcam.pipeline import pictures
 
     def amap_png(path):
-        from sculptcam.amap.plots import plot_point
-        from sculptcam.pipeline.amap import amap_at
-
-        (s0, s1), (t0, t1) = job.surface.domain
-        u, v = 0.5 * (s0 + s1), 0.5 * (t0 + t1)
-        info, detail = amap_at(job, u, v, out)
-        plot_point(info, detail, path)
+        pictures.draw_tilt_map(job, path, samples, amap)
 
     def smap_png(path):
-        from sculptcam.toolpath.posture import posture_field
-        from sculptcam.toolpath.smap import smap_at
-
-        i = _representative(samples)
-        pf = context.field if context is not None else posture_field(samples, amap)
-        sm = smap_at(pf, samples.points[i], samples.normals[i], job.cutter.radius)
-        best, _ = sm.best()
-        plots.smap_picture(
-            path,
-            sm.beta,
-            sm.pcr,
-            where=f"at sample {i} (u, v = {samples.uv[i][0]:.3f}, {samples.uv[i][1]:.3f})",
-            best=best,
-        )
+        field = context.field if context is not None else None
+        pictures.draw_smap_field(job, path, samples, amap, field)
 
     return {names["amap_png"]: amap_png, names["smap_png"]: smap_png}
 
 
-def _late_pictures(job, names, tp, settings, machine, points, remaining, grid, joints, kind):
+def _late_pictures(
+    job, names, tp, settings, machine, points, remaining, grid, joints, kind,
+    fine_points=None, fine_remaining=None,
+):  # fmt: skip
     """{file name: draw(path)} of the pictures of the verification's arrays: the
-    remaining height (coarse blades) and the program's A and C."""
+    remaining height (coarse blades, and the refined ones the report's max
+    includes) and the program's A and C."""
     from sculptcam.verify import plots
 
     def remaining_png(path):
@@ -233,6 +207,8 @@ def _late_pictures(job, names, tp, settings, machine, points, remaining, grid, j
             grid,
             h=settings.scallop,
             gouge_tol=settings.gouge_tol,
+            fine_points=fine_points,
+            fine_remaining=fine_remaining,
             title=f"{job.name} ({tp.strategy}): remaining height",
         )
 
@@ -275,6 +251,8 @@ def _pictures(job, out, names, samples, amap, context, tp, ver, settings, machin
             ver.grid,
             ver.moves.joints,
             ver.moves.kind,
+            ver.fine_points,
+            ver.fine_remaining,
         )
     )
     files = []
@@ -292,8 +270,8 @@ def _existing_maps(out, names, write_maps) -> list:
 
 def _picture_worker(staging, early, late, recv, send):
     """Forked: draw ``early`` into ``staging``, then (unless ``late`` is None)
-    ``late(*data)`` once the verification has sent its arrays (received by a
-    thread meanwhile)."""
+    ``late(*coarse, *fine)`` once the run has sent the verification's coarse arrays
+    and then its refined blades (received by a thread meanwhile)."""
     import os
     import threading
 
@@ -307,7 +285,8 @@ def _picture_worker(staging, early, late, recv, send):
 
         def receive():
             try:
-                got["data"] = recv.recv()
+                coarse = recv.recv()
+                got["data"] = coarse + recv.recv()
             except EOFError:
                 pass
 
@@ -356,19 +335,26 @@ class _ForkedPictures:
             recv.close()
 
     def heights(self, blades, remaining, grid, moves):
-        """`verify_program`'s ``on_heights``: the arrays of the late pictures."""
+        """`verify_program`'s ``on_heights``: the coarse arrays of the late pictures."""
         try:
             self.send.send((blades.points, remaining, grid, moves.joints, moves.kind))
         except OSError:  # the worker is gone: commit reports why
-            pass
-        finally:
             self.send.close()
 
-    def commit(self, out, names) -> None:
-        """Wait for the worker and move its pictures ``names`` into ``out``, in order."""
+    def commit(self, out, names, ver=None) -> None:
+        """Send the refined blades of ``ver`` (the Verification, when the late pictures
+        are drawn here), wait for the worker and move its pictures ``names`` into
+        ``out``, in order."""
         import os
 
         try:
+            if self.send is not None and not self.send.closed:
+                try:
+                    self.send.send((ver.fine_points, ver.fine_remaining))
+                except OSError:  # the worker is gone: its result says why
+                    pass
+                finally:
+                    self.send.close()
             self.worker.result()
             for name in names:
                 os.replace(self.staging / name, out / name)
@@ -528,7 +514,7 @@ def _post_and_verify(run: _Run, plan: _Plan):
     draw_maps = write_maps and maps_ahead is None  # drawn by this strategy's pictures
     if pictures_ahead is not None:
         order = _picture_order(names, draw_maps)
-        pictures_ahead.commit(out, order)
+        pictures_ahead.commit(out, order, ver)
         pictures = order + _existing_maps(out, names, draw_maps)
     else:
         pictures = _pictures(
