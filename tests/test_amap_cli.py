@@ -90,7 +90,10 @@ def test_amap_at_one_point_prints_json_and_plots(tmp_path, capsys):
     np.testing.assert_allclose(info["point"], surface.evaluate(u, v)[0], atol=1e-9)
     np.testing.assert_allclose(np.abs(info["normal"]), [0, 0, 1], atol=1e-9)  # the flat part
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert main(["amap", str(job), "--plot", str(png)]) == 2
+    # without --at, the whole surface's tilt map (a picture of its own)
+    whole = tmp_path / "whole.png"
+    assert main(["amap", str(job), "--plot", str(whole), "-q"]) == 0
+    assert whole.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and whole.read_bytes() != png.read_bytes()
     assert main(["amap", str(job), "--at", "1.5,0.2"]) == 2
 
 
