@@ -14,7 +14,7 @@ from sculptcam.pipeline.run import run_job
 from sculptcam.pipeline.verify import verify_settings
 
 ARTIFACTS = ("samples.npz", "amap.npz", "paths.json", "cl.apt", "program.ngc")
-REPORTS = ("report.json", "report.md")
+REPORTS = ("report.json", "report.md", "report.html")
 PICTURES = ("remaining.png", "paths.png", "amap.png", "smap.png", "angles.png")
 
 pytestmark = pytest.mark.slow  # every test runs, or reruns, the tiny job end to end
@@ -105,6 +105,10 @@ def test_an_edited_report_is_verified_again_not_reused(first, folder, tmp_path):
     # and an intact report is still reused
     (res,) = run_job(job, out, settings=small(job))
     assert res.reused["verify"] is True
+    # but not without its html page
+    (out / "report.html").unlink()
+    (res,) = run_job(job, out, settings=small(job))
+    assert res.reused["verify"] is False and (out / "report.html").is_file()
 
 
 def gouging_post(monkeypatch, depth=0.05):

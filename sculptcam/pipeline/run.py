@@ -77,6 +77,7 @@ def names_for(job, strategy: str) -> dict:
         "apt": f"cl{tag}.apt",
         "report": f"report{tag}.json",
         "report_md": f"report{tag}.md",
+        "report_html": f"report{tag}.html",
         "remaining": f"remaining{tag}.png",
         "paths_png": f"paths{tag}.png",
         "angles": f"angles{tag}.png",
@@ -436,7 +437,8 @@ def _post_and_verify(run: _Run, plan: _Plan):
             run.detail.stage(
                 f"post {strategy}: {cl.passes} passes, {len(cl.tips)} CL points → {machine.name}"
             )
-        res = post_job(job, machine, cl, boxes)
+        steps = run.detail.steps(f"post {strategy}") if run.detail is not None else None
+        res = post_job(job, machine, cl, boxes, progress=steps)
         write_text(out / names["apt"], res.apt)
         s = res.summary
         return res, f"{s['blocks']} blocks, ~{s['time_min']:.2f} min; wrote {names['apt']}"
@@ -456,6 +458,7 @@ def _post_and_verify(run: _Run, plan: _Plan):
         and _sealed(old)
         and old.get("inputs_key") == vkey
         and all((out / f).is_file() for f in old.get("pictures", []))
+        and all((out / names[k]).is_file() for k in ("report_md", "report_html"))
     )
     if reuse:
         # the files a fresh run would leave: the program, or only on request its unsafe copy
@@ -475,7 +478,8 @@ def _post_and_verify(run: _Run, plan: _Plan):
         safe = bool(old.get("safe"))
         if not safe:
             (out / names["program"]).unlink(missing_ok=True)
-        files = [names["apt"], names["report"], names["report_md"], *old.get("pictures", [])]
+        files = [names["apt"], *(names[k] for k in ("report", "report_md", "report_html"))]
+        files += old.get("pictures", [])
         if old.get("program"):
             files.append(old["program"])
         return RunResult(strategy, report, files, safe, {**plan.reused, "verify": True})
@@ -764,7 +768,7 @@ def run_job(
             out, res.report, json_name=names["report"], md_name=names["report_md"], others=others
         )
         if names["report"] not in res.files:
-            res.files.extend([names["report"], names["report_md"]])
+            res.files.extend([names["report"], names["report_md"], names["report_html"]])
     upstream = [out / ARTIFACTS["samples"], out / ARTIFACTS["amap"], *paths_files]
     refresh(*upstream, *(out / f for r in results for f in sorted(r.files)))
     unsafe = [r for r in results if not r.safe]
