@@ -568,7 +568,8 @@ def _check_memory(r: _Reader, sampling: Sampling, amap: AmapSettings, limit_gb: 
     default = Sampling(), AmapSettings()
     # logarithms: an integer field may be far beyond the float range
     growth = {
-        "sampling": math.log(sampling.u) + math.log(sampling.v)
+        "sampling": math.log(sampling.u)
+        + math.log(sampling.v)
         - math.log(default[0].u * default[0].v),
         "amap.theta_bins": math.log(amap.theta_bins) - math.log(default[1].theta_bins),
         "amap.lambda_step": math.log(n)

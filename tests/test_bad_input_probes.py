@@ -29,7 +29,6 @@ from sculptcam.fileio import FolderLock
 CASE_SECONDS = 60
 
 
-
 class CaseTimeout(Exception):
     """A case ran longer than CASE_SECONDS (a hang)."""
 

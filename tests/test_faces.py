@@ -83,12 +83,15 @@ def test_iges_faces_are_the_step_faces(part_iges):
         _, su, sv = iges.surface.first_derivatives(uv[:, 0], uv[:, 1])
         theirs = np.cross(su, sv) * (-1.0 if iges.reversed else 1.0)
         cos = np.einsum("ij,ij->i", outward, theirs) / (
-            np.linalg.norm(outward, axis=1) * np.linalg.norm(theirs, axis=1))
+            np.linalg.norm(outward, axis=1) * np.linalg.norm(theirs, axis=1)
+        )
         assert cos.min() > 1 - 1e-9, i  # the same outward side (a reversed face's
         # surface is written reversed in IGES)
-        same = len(step.surface.knots_u) == len(iges.surface.knots_u) and np.allclose(
-            step.surface.knots_u, iges.surface.knots_u, atol=1e-9) and np.allclose(
-            step.surface.control_points, iges.surface.control_points, atol=1e-7)
+        same = (
+            len(step.surface.knots_u) == len(iges.surface.knots_u)
+            and np.allclose(step.surface.knots_u, iges.surface.knots_u, atol=1e-9)
+            and np.allclose(step.surface.control_points, iges.surface.control_points, atol=1e-7)
+        )
         assert same or i != FLOOR
         if same:  # the same parameters: the same loops in parameter space
             assert np.abs(a - iges.surface.evaluate(u, v)).max() < 1e-7, i
@@ -203,7 +206,8 @@ def test_faces_command_step_and_iges(capsys, part_iges):
     assert rc == 0 and len(rows) == 15
     assert [r["trimmed"] for r in rows] == [r["trimmed"] for r in data["faces"]]
     assert rows[FLOOR]["surface_index"] == FLOOR and rows[FLOOR]["area"] == pytest.approx(
-        floor["area"], rel=1e-6)
+        floor["area"], rel=1e-6
+    )
 
 
 def test_faces_command_bad_files(capsys, tmp_path):

@@ -26,6 +26,7 @@ SEAT = ROOT / "samples" / "chair_seat"
 #: seconds a worker may outlive its parent
 GRACE_S = 2.0
 
+
 def _tiny(folder: Path, name: str = "tiny", **changes) -> Path:
     """`helpers.PROBE_JOB` named ``name`` with ``changes``, as ``folder / NAME.yaml``."""
     return write_probe_job(folder, f"{name}.yaml", name=name, **changes)

@@ -108,9 +108,7 @@ def test_round_trip_is_exact(tmp_path):
     assert np.array_equal(back.evaluate(u, v), s.evaluate(u, v))
 
 
-def test_index_picks_among_entity_128_in_file_order_and_agrees_with_pyiges(
-    tmp_path, torus_patch
-):
+def test_index_picks_among_entity_128_in_file_order_and_agrees_with_pyiges(tmp_path, torus_patch):
     import pyiges
 
     rng = np.random.default_rng(2)

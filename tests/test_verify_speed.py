@@ -88,6 +88,7 @@ def test_cancel_stops_a_running_worker():
 # --------------------------------------------------------------------------
 # the collision check alongside the simulation
 
+
 def _verify_job(folder):
     """The verify tests' plane job with a bar the holder runs through over pass 3
     and one the spindle hits, and its zigzag program."""

@@ -473,9 +473,7 @@ class Scene:
     theta_deg: np.ndarray | None = None
     lam_deg: np.ndarray | None = None
     near_cloud: Cloud | None = None
-    state: KernelState = field(
-        default_factory=KernelState, init=False, repr=False, compare=False
-    )
+    state: KernelState = field(default_factory=KernelState, init=False, repr=False, compare=False)
 
     @property
     def near(self) -> Cloud:

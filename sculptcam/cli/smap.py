@@ -19,9 +19,7 @@ from sculptcam.cli.options import (
 @click.command("smap")
 @job_argument
 @output_option
-@click.option(
-    "--at", "at", default=None, metavar="U,V", help="The point, normalised (0–1)."
-)
+@click.option("--at", "at", default=None, metavar="U,V", help="The point, normalised (0–1).")
 @click.option(
     "--plot",
     "plot",

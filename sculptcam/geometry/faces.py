@@ -96,8 +96,7 @@ class TrimCurve:
             return knots
         n = max(1, per_span * self.degree)
         steps = [
-            np.linspace(a, b, n, endpoint=False)
-            for a, b in zip(knots[:-1], knots[1:], strict=True)
+            np.linspace(a, b, n, endpoint=False) for a, b in zip(knots[:-1], knots[1:], strict=True)
         ]
         return np.concatenate([*steps, knots[-1:]])
 
@@ -136,8 +135,10 @@ def _shift_loops(loops, shift) -> tuple[TrimLoop, ...]:
     if not np.any(shift):
         return loops
     return tuple(
-        TrimLoop(tuple(TrimCurve(c.degree, c.knots, c.poles + shift, c.weights)
-                       for c in loop.curves), loop.outer)  # fmt: skip
+        TrimLoop(
+            tuple(TrimCurve(c.degree, c.knots, c.poles + shift, c.weights) for c in loop.curves),
+            loop.outer,
+        )  # fmt: skip
         for loop in loops
     )
 

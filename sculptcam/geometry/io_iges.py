@@ -648,8 +648,7 @@ def load_iges_face(path, index: int, field: str = "face") -> CadFace:
         kind = _SURFACE_KINDS.get(surf["type"], "other") if surf is not None else "?"
         raise InputError(f"its base surface is {got} ({kind}); only entity 128 (rational "
                          "B-spline surface) is read", path, f"{base}.PTS")  # fmt: skip
-    surface = _surface_128(surf, surfaces.index(pts), entries, sections, pd, rd, path,
-                           clamp=True)
+    surface = _surface_128(surf, surfaces.index(pts), entries, sections, pd, rd, path, clamp=True)
     loops = []
     pointers = [(_int(t[4], path, f"{base}.PTO"), True)] if n1 else []
     pointers += [(_int(t[5 + k], path, f"{base}.PTI[{k}]"), False) for k in range(n2)]
@@ -694,8 +693,11 @@ def iges_face_entity(path, index: int) -> tuple[int, int | None, str]:
     e = entries.get(pts)
     if e is None:
         return seq, None, "?"
-    return seq, (surfaces.index(pts) if e["type"] == 128 else None), _SURFACE_KINDS.get(
-        e["type"], f"entity {e['type']}")
+    return (
+        seq,
+        (surfaces.index(pts) if e["type"] == 128 else None),
+        _SURFACE_KINDS.get(e["type"], f"entity {e['type']}"),
+    )
 
 
 def occ_iges_faces(path) -> list:

@@ -146,9 +146,7 @@ class _Model:
         reader.SetNameMode(True)
         status = reader.ReadFile(str(path))
         if status != IFSelect_RetDone:
-            raise InputError(
-                f"OpenCascade cannot read it as STEP ({status.name})", path, "(file)"
-            )
+            raise InputError(f"OpenCascade cannot read it as STEP ({status.name})", path, "(file)")
         doc = TDocStd_Document(TCollection_ExtendedString("XmlXCAF"))
         if not reader.Transfer(doc):
             raise InputError("OpenCascade cannot transfer the file's shapes", path, "(file)")

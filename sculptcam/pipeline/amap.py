@@ -81,9 +81,7 @@ def job_inputs(job, samples, surface=None) -> dict:
     }
 
 
-def amap_for(
-    job, out_dir=None, *, force: bool = False, progress=None, workers=None, surface=None
-):
+def amap_for(job, out_dir=None, *, force: bool = False, progress=None, workers=None, surface=None):
     """The job's A-maps: reuse ``amap.npz`` when current, else compute and write it.
 
     ``surface``: the job's surface when the caller has it loaded already.
@@ -233,5 +231,3 @@ def amap_at(job, u: float, v: float, out_dir=None) -> tuple[dict, dict]:
         "bound_max": [BOUND_NAMES[c] for c in bmax[0]],
     }
     return info, {**detail, "theta_deg": theta_deg, "lambda_deg": lambda_deg}
-
-

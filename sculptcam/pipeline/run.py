@@ -522,7 +522,16 @@ def _post_and_verify(run: _Run, plan: _Plan):
         pictures = order + _existing_maps(out, names, draw_maps)
     else:
         pictures = _pictures(
-            job, out, names, run.samples, run.amap, run.context, tp, ver, settings, machine,
+            job,
+            out,
+            names,
+            run.samples,
+            run.amap,
+            run.context,
+            tp,
+            ver,
+            settings,
+            machine,
             draw_maps,
         )
     clock.times["pictures"] = time.perf_counter() - t0
@@ -611,9 +620,7 @@ def run_job(
     strategies = list(strategies or [job.strategy])
     for s in strategies:
         if s not in STRATEGIES:
-            raise SculptcamError(
-                f"unknown strategy {s!r} (expected {', '.join(STRATEGIES)})"
-            )
+            raise SculptcamError(f"unknown strategy {s!r} (expected {', '.join(STRATEGIES)})")
     out = output_dir(job, out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = settings or verify_settings(job)
