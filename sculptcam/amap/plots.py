@@ -10,11 +10,11 @@ are millimetres in the part frame, angles degrees.
 
 from __future__ import annotations
 
-import io
-import json
-import textwrap
-
 import numpy as np
+
+from sculptcam.figures import legend as _legend
+from sculptcam.figures import pyplot as _pyplot
+from sculptcam.figures import save_png as _save
 
 COLOURS = {
     "feasible": "#ffffff",
@@ -47,35 +47,9 @@ BOUND_COLOURS = {
 }
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, path, facts: dict | None = None) -> None:
-    from sculptcam.fileio import write_bytes
-
-    metadata = {"Software": None}
-    if facts is not None:
-        metadata["sculptcam"] = json.dumps(facts, sort_keys=True)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, metadata=metadata)
-    plt.close(fig)
-    write_bytes(path, buffer.getvalue())
-
-
 def constraint_legend() -> str:
     """The bound names of an A-map in words, one sentence."""
     return "; ".join(f"{k}: {v}" for k, v in CONSTRAINT_WORDS.items()) + "."
-
-
-def _legend(fig, text: str, width: int = 150) -> None:
-    paragraphs = [textwrap.fill(p, width) for p in text.split("\n")]
-    fig.text(0.01, 0.01, "\n".join(paragraphs), fontsize=7.5, va="bottom", ha="left")
 
 
 def plot_point(info: dict, detail: dict, path) -> None:

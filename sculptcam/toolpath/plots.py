@@ -11,11 +11,11 @@ carries a legend in words. Lengths are millimetres in the part frame, PCR
 
 from __future__ import annotations
 
-import io
-import json
-import textwrap
-
 import numpy as np
+
+from sculptcam.figures import figure as _figure
+from sculptcam.figures import legend as _legend
+from sculptcam.figures import save_png as _save
 
 #: the posture change rate in words (both S-map pictures)
 PCR_WORDS = (
@@ -25,31 +25,6 @@ PCR_WORDS = (
     "direction β with the A-map's posture rule (the smallest free tilt at the θ nearest "
     "the direction). β is the angle of the direction seen from +Z, from the part's +X."
 )
-
-
-def _figure(*args, **kwargs):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt, plt.figure(*args, **kwargs)
-
-
-def _save(plt, fig, path, facts: dict | None = None) -> None:
-    from sculptcam.fileio import write_bytes
-
-    metadata = {"Software": None}
-    if facts is not None:
-        metadata["sculptcam"] = json.dumps(facts, sort_keys=True)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata=metadata)
-    plt.close(fig)
-    write_bytes(path, buf.getvalue())
-
-
-def _legend(fig, text: str, width: int) -> None:
-    fig.text(0.01, 0.01, textwrap.fill(text, width), fontsize=7.5, va="bottom", ha="left")
 
 
 def plot_smap(path, smap, title: str = "") -> None:

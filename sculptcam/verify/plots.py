@@ -20,36 +20,11 @@ The A-map and S-map pictures of the whole surface are drawn by
 
 from __future__ import annotations
 
-import io
-import json
-import textwrap
-
 import numpy as np
 
-from sculptcam.fileio import write_bytes
-
-
-def _figure(*args, **kwargs):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt, plt.figure(*args, **kwargs)
-
-
-def _save(plt, fig, path, facts: dict | None = None):
-    metadata = {"Software": None}
-    if facts is not None:
-        metadata["sculptcam"] = json.dumps(facts, sort_keys=True)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata=metadata)
-    plt.close(fig)
-    return write_bytes(path, buf.getvalue())
-
-
-def _legend(fig, text: str, width: int) -> None:
-    fig.text(0.01, 0.01, textwrap.fill(text, width), fontsize=7.5, va="bottom", ha="left")
+from sculptcam.figures import figure as _figure
+from sculptcam.figures import legend as _legend
+from sculptcam.figures import save_png as _save
 
 
 def _pooled(x, y, z, grid, limit: int = 400):
