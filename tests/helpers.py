@@ -3,7 +3,7 @@
 - paths: ROOT, the committed samples (ANALYTIC, CHAIR);
 - planning on analytic surfaces: `synthetic_amap`, `context`;
 - random directions and frames: `random_unit`, `random_frames`;
-- the command in a child process: `run_cli`;
+- the command in a child process: `run_cli`; a verification's report: `verification_report`;
 - job files: `plane_yaml`, `write_tiny_job` (test_run's tiny job), `write_probe_job`
   (the probes' and fault tests' job), `chair_seat_41`;
 - the degenerate surfaces of the fixture catalogue: `collapsed_triangle`,
@@ -246,3 +246,47 @@ class UnitSquareSurface:
     def evaluate(self, u, v):
         u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
         return self.point(u, v)
+
+
+def verification_report(**kw) -> dict:
+    """A verification's report (`verify.judge`'s keys, a safe plan's made-up numbers)
+    with ``kw`` on top: the report tests' input."""
+    r = {
+        "max_scallop_mm": 0.0812345678,
+        "p99_scallop_mm": 0.07,
+        "max_gouge_mm": 0.0012,
+        "gouge_points": 0,
+        "gouge_examples": [],
+        "uncut_area_pct": 0.25,
+        "uncut_blades": 0,
+        "collisions": 0,
+        "collision_examples": [],
+        "axis_limit_violations": 0,
+        "axis_limit_examples": [],
+        "max_axis_step": {k: {"value": 1.0, "line": 10} for k in "XYZAC"},
+        "max_a_deg_per_mm": {"value": 0.5, "line": 12},
+        "max_c_deg_per_mm": {"value": 2.5, "line": 14},
+        "a_range_deg": [-30.0, 0.0],
+        "c_range_deg": [-10.0, 10.0],
+        "machining_time_min": 12.5,
+        "cutting_time_min": 11.0,
+        "rapid_time_min": 1.5,
+        "feed_length_mm": 9000.0,
+        "blocks": 1000,
+        "unknown_moves": 2,
+        "surface_area_mm2": 22400.0,
+        "blades": 300000,
+        "blade_grid": [600, 500],
+        "blade_spacing_mm": 0.27,
+        "blade_spacing_required_mm": 0.027,
+        "fine_blades": 5000,
+        "refined_patches": 64,
+        "poses": 50000,
+        "substep_mm": 0.2,
+        "obstacle_points": 9000,
+        "settings": {"scallop": 0.1, "gouge_tol": 0.005},
+        "safe": True,
+        "problems": [],
+    }
+    r.update(kw)
+    return r

@@ -5,50 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
+from helpers import verification_report as base
 
 from sculptcam.verify.report import build_report, comparison_table, markdown, write_report
-
-
-def base(**kw):
-    r = {
-        "max_scallop_mm": 0.0812345678,
-        "p99_scallop_mm": 0.07,
-        "max_gouge_mm": 0.0012,
-        "gouge_points": 0,
-        "gouge_examples": [],
-        "uncut_area_pct": 0.25,
-        "uncut_blades": 0,
-        "collisions": 0,
-        "collision_examples": [],
-        "axis_limit_violations": 0,
-        "axis_limit_examples": [],
-        "max_axis_step": {k: {"value": 1.0, "line": 10} for k in "XYZAC"},
-        "max_a_deg_per_mm": {"value": 0.5, "line": 12},
-        "max_c_deg_per_mm": {"value": 2.5, "line": 14},
-        "a_range_deg": [-30.0, 0.0],
-        "c_range_deg": [-10.0, 10.0],
-        "machining_time_min": 12.5,
-        "cutting_time_min": 11.0,
-        "rapid_time_min": 1.5,
-        "feed_length_mm": 9000.0,
-        "blocks": 1000,
-        "unknown_moves": 2,
-        "surface_area_mm2": 22400.0,
-        "blades": 300000,
-        "blade_grid": [600, 500],
-        "blade_spacing_mm": 0.27,
-        "blade_spacing_required_mm": 0.027,
-        "fine_blades": 5000,
-        "refined_patches": 64,
-        "poses": 50000,
-        "substep_mm": 0.2,
-        "obstacle_points": 9000,
-        "settings": {"scallop": 0.1, "gouge_tol": 0.005},
-        "safe": True,
-        "problems": [],
-    }
-    r.update(kw)
-    return r
 
 
 def test_build_report_rounds_and_adds_the_run_context():

@@ -12,6 +12,7 @@ import re
 from html.parser import HTMLParser
 
 import pytest
+from helpers import verification_report
 from verify_plane import program, write_job, zigzag
 
 from sculptcam.cli import main
@@ -336,32 +337,17 @@ def test_rotary_moves_name_their_lines_and_sections(plane):
 def test_a_report_without_the_sheet_keys_still_renders_its_checks():
     """A report of an earlier version (no setup, checks or spots): the checks table
     comes from its own keys, and no setup is made up."""
-    old = {
-        "safe": True,
-        "problems": [],
-        "job": "seat",
-        "strategy": "amap",
-        "program": "program.ngc",
-        "simulated": False,
-        "skipped": "test",
-        "max_scallop_mm": None,
-        "max_gouge_mm": None,
-        "collisions": None,
-        "axis_limit_violations": 0,
-        "axis_limit_examples": [],
-        "max_axis_step": {k: {"value": 1.0, "line": 10} for k in "XYZAC"},
-        "max_a_deg_per_mm": {"value": 0.5, "line": 12},
-        "max_c_deg_per_mm": {"value": 2.5, "line": 14},
-        "a_range_deg": [-30.0, 0.0],
-        "c_range_deg": [-10.0, 10.0],
-        "machining_time_min": 12.5,
-        "cutting_time_min": 11.0,
-        "rapid_time_min": 1.5,
-        "feed_length_mm": 9000.0,
-        "blocks": 1000,
-        "settings": {"scallop": 0.1, "gouge_tol": 0.005},
-        "program_end": {"code": "M30", "line": 99, "spindle": "off", "coolant": "off"},
-    }
+    old = verification_report(
+        job="seat",
+        strategy="amap",
+        program="program.ngc",
+        simulated=False,
+        skipped="test",
+        max_scallop_mm=None,
+        max_gouge_mm=None,
+        collisions=None,
+        program_end={"code": "M30", "line": 99, "spindle": "off", "coolant": "off"},
+    )
     md = markdown(old)
     assert "## Setup" not in md
     rows = {r[0]: r for r in md_table(md, "## Checks")}
