@@ -47,3 +47,12 @@ def save_png(plt, fig, path, facts: dict | None = None):
     fig.savefig(buffer, format="png", dpi=110, metadata=metadata)
     plt.close(fig)
     return write_bytes(path, buffer.getvalue())
+
+
+def top_view(ax, title: str, facts: str) -> None:
+    """A part-frame top view's axes: equal scales, X and Y in mm, the picture's own
+    ``title`` (if any) over the line of ``facts`` it shows."""
+    ax.set_aspect("equal")
+    ax.set_xlabel("X (mm, part frame)")
+    ax.set_ylabel("Y (mm, part frame)")
+    ax.set_title((title + "\n" if title else "") + facts, fontsize=9)

@@ -16,6 +16,7 @@ import numpy as np
 from sculptcam.figures import figure as _figure
 from sculptcam.figures import legend as _legend
 from sculptcam.figures import save_png as _save
+from sculptcam.figures import top_view
 
 #: the posture change rate in words (both S-map pictures)
 PCR_WORDS = (
@@ -116,15 +117,10 @@ def smap_field(
     if shadow is not None and np.any(shadow):
         S = np.asarray(shadow, dtype=float).reshape(nu, nv)
         ax.contour(X, Y, S, levels=[0.5], colors="black", linewidths=1.1, linestyles="--")
-    ax.set_aspect("equal")
-    ax.set_xlabel("X (mm, part frame)")
-    ax.set_ylabel("Y (mm, part frame)")
-    ax.set_title(
-        (title + "\n" if title else "")
-        + f"smoothest cutting direction at {idx.size} samples; least PCR "
-        + f"{lo:.4f} to {hi:.4f} 1/mm",
-        fontsize=9,
-    )
+    top_view(
+        ax, title, f"smoothest cutting direction at {idx.size} samples; least PCR "
+        f"{lo:.4f} to {hi:.4f} 1/mm",
+    )  # fmt: skip
     _legend(
         fig,
         "Top view, X and Y in mm (part frame), the surface's height in grey. Each stroke "

@@ -25,6 +25,7 @@ import numpy as np
 from sculptcam.figures import figure as _figure
 from sculptcam.figures import legend as _legend
 from sculptcam.figures import save_png as _save
+from sculptcam.figures import top_view
 
 
 def _pooled(x, y, z, grid, limit: int = 400):
@@ -138,17 +139,12 @@ def remaining_map(
             -0.3, h, f"h = {h:g}", transform=bar.ax.get_yaxis_transform(), va="center",
             ha="right", fontsize=8,
         )  # fmt: skip
-    ax.set_aspect("equal")
-    ax.set_xlabel("X (mm, part frame)")
-    ax.set_ylabel("Y (mm, part frame)")
     n_gouge = int(np.count_nonzero(full < -gouge_tol) + np.count_nonzero(fine_h < -gouge_tol))
     shown = f"{top:.4f}"
-    ax.set_title(
-        (title + "\n" if title else "")
-        + f"max {shown} mm (h = {h:g} mm) at X {at[0]:.1f}, Y {at[1]:.1f}; "
-        + f"max gouge {deep:.4f} mm; {n_gouge} blades gouged > {gouge_tol:g} mm",
-        fontsize=9,
-    )
+    top_view(
+        ax, title, f"max {shown} mm (h = {h:g} mm) at X {at[0]:.1f}, Y {at[1]:.1f}; "
+        f"max gouge {deep:.4f} mm; {n_gouge} blades gouged > {gouge_tol:g} mm",
+    )  # fmt: skip
     _legend(
         fig,
         "Top view, X and Y in mm (part frame). Remaining height: how far the simulated cut "
