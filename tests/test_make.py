@@ -9,17 +9,14 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 
 import pytest
 from helpers import CHAIR, ROOT, write_tiny_job
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(shutil.which("make") is None, reason="GNU make is not installed"),
-]
+# GNU make is installed by .ci/run; a machine without it fails here rather than skipping
+pytestmark = pytest.mark.slow
 
 MAKEFILE = CHAIR / "Makefile"
 STAGES = ("sample", "amap", "paths", "post", "verify")
