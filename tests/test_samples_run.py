@@ -1,11 +1,12 @@
 """Every committed sample runs: `sculptcam run` on each job under ``samples/`` at a
-coarse grid (31 × 31 samples, 24 θ bins, 3° λ steps) exits 0, or 3 where the table
-below says so, with a message naming where.
+coarse grid (31 × 31 samples, 24 θ bins, 3° λ steps; the chair seat 51 × 51) exits
+0, or 3 where the table below says so, with a message naming where.
 
 The sphere cap's u = 0 edge is its pole (a collapsed edge, Su × Sv = 0): it runs,
-the pole machined with the limit normal there. At this coarse grid the chair seat's
-plan does not verify (a gouge and a cusp between the coarse A-map's samples; its
-committed 201 × 201 job verifies safe): exit 3, naming the points.
+the pole machined with the limit normal there. At a coarse grid the chair seat's
+plan does not verify (a gouge between the coarse A-map's samples; its committed
+201 × 201 job verifies safe): exit 3, naming the point. At 31 × 31 its plan falls
+apart into 385 passes and takes twice as long as at 51 × 51 to be refused.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ JOBS = [ROOT / "samples" / "chair_seat" / "job.yaml",
         *sorted((ROOT / "samples" / "analytic").glob("*.job.yaml"))]  # fmt: skip
 #: exit code of each sample at the coarse grid (0 when not listed)
 EXPECTED = {"chair-seat": 3}
+#: the coarse grid of each sample (31 × 31 when not listed)
+GRID = {"chair-seat": 51}
 
 
 def test_every_sample_has_a_job():
@@ -34,7 +37,8 @@ def _coarse(job: Path, folder: Path) -> tuple[Path, str]:
     data = yaml.safe_load(job.read_text())
     data["surface"]["file"] = str((job.parent / data["surface"]["file"]).resolve())
     data["obstacles"] = [str((job.parent / o).resolve()) for o in data.get("obstacles", [])]
-    data["sampling"] = {"u": 31, "v": 31}
+    n = GRID.get(data["name"], 31)
+    data["sampling"] = {"u": n, "v": n}
     data["amap"].update(theta_bins=24, lambda_step=3.0)
     data["output"] = "out"
     path = folder / "job.yaml"
