@@ -462,7 +462,7 @@ def linuxcnc(machine: Machine, motion: Motion, info: ProgramInfo, gauge=None) ->
                 L.append("G93")
                 w.g93 = True
             rows, times = w.rows(tcp, step.joints, step.tips), step.times.tolist()
-            stops = corner_stops(machine, step.joints, step.tips, W, tcp, o)
+            stops = step.stops
             for i in range(1, len(rows)):
                 if stops[i]:
                     L.append("G61")

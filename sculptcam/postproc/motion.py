@@ -53,6 +53,8 @@ class Cut:
     pass_index : int, the pass (0-based, as ``passes[k]`` in the paths file)
     segment : int, the piece of the pass (a pass is split where it changes branch)
     tcp : bool, the kinematics mode the run is written in
+    stops : (k,) bool, the rows whose block ends in an exact stop
+        (`dialects.corner_stops`: decided once, read by the writer and the time model)
     """
 
     joints: np.ndarray
@@ -63,6 +65,7 @@ class Cut:
     pass_index: int
     segment: int
     tcp: bool
+    stops: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -360,7 +360,8 @@ def plan_motion(
             b.link(q[0], where, first=b.q is None)
             length = np.r_[0.0, np.linalg.norm(np.diff(p, axis=0), axis=1)]
             times = np.r_[0.0, block_time(machine, q[:-1], q[1:], length[1:], options.feed)]
-            b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp))
+            stops = corner_stops(machine, q, p, origin, b.tcp, options)
+            b.steps.append(Cut(q, p, v, times, src, k, si, b.tcp, stops))
             b.q = q[-1]
 
     # passes in their order; where the link to one is impossible, the next few
@@ -519,7 +520,7 @@ def _controller_time(machine: Machine, motion: Motion) -> dict:
                 waits[-1] = True  # an approach feed ends in an exact stop (G61)
         elif isinstance(step, Cut):
             here = words(step.joints[0], step.tips[0])
-            stops = corner_stops(machine, step.joints, step.tips, motion.part_origin, step.tcp, o)
+            stops = step.stops
             for i in range(1, len(step.joints)):
                 target = words(step.joints[i], step.tips[i])
                 block(target, step.tcp, False, float(step.times[i]), "cut")
